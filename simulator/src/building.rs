@@ -1,0 +1,545 @@
+//! Rescue buildings: rooms on floors along a corridor, open exits, one-way-opening doors and
+//! robots defined by their skills, compiled into one [`Mdp`] per robot.
+//!
+//! The file format is documented in `docs/building-format.md`; the paper's building is embedded
+//! as [`Building::embedded_default`]. Nothing about that particular layout is hard-wired here.
+
+use crate::error::{Error, from_toml, line_of};
+use crate::mdp::{Mdp, MdpBuilder, index_names};
+use irle_common::{ObjectiveId, RobotId, Weights};
+use serde::Deserialize;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+/// The text of the embedded default building (the paper's, reconstructed).
+pub const DEFAULT_BUILDING: &str = include_str!("../buildings/rescue.toml");
+
+/// The name given to the embedded default building in messages.
+pub const DEFAULT_BUILDING_SOURCE: &str = "<embedded default building>";
+
+/// The reserved name of the absorbing exit state.
+pub const EXIT: &str = "EXIT";
+
+/// The three actions of a building robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Move {
+    /// To the next room in corridor order.
+    Forward,
+    /// To the previous room in corridor order.
+    Backward,
+    /// Through the room's door.
+    RoomCross,
+}
+
+impl Move {
+    /// The action's name in files and output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Move::Forward => "forward",
+            Move::Backward => "backward",
+            Move::RoomCross => "room-cross",
+        }
+    }
+}
+
+/// A skill a robot may have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Skill {
+    /// Go up stairs.
+    Climb,
+    /// Go down stairs.
+    Descend,
+    /// Open a door from its push side.
+    Push,
+    /// Open a door from its pull side.
+    Pull,
+}
+
+/// What happens on a step; features are paid when their event occurs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Event {
+    /// Every step from a room, failed ones included.
+    Step,
+    /// A successful room-cross.
+    Door,
+    /// A successful move between floors, up or down.
+    Stair,
+    /// A successful move to a higher floor.
+    Climb,
+    /// A successful move to a lower floor.
+    Descend,
+    /// Entering EXIT.
+    Exit,
+}
+
+/// A validated building: its robots compiled to MDPs, and its objectives.
+#[derive(Debug, Clone)]
+pub struct Building {
+    name: String,
+    robots: Vec<(RobotId, Mdp)>,
+    objectives: Vec<(ObjectiveId, Weights)>,
+    rooms: Vec<RoomInfo>,
+}
+
+/// What a renderer or report needs to know about a room.
+#[derive(Debug, Clone)]
+pub struct RoomInfo {
+    /// The room's name.
+    pub name: String,
+    /// The room's floor.
+    pub floor: i64,
+}
+
+impl Building {
+    /// The paper's rescue building, compiled from the embedded file.
+    pub fn embedded_default() -> Result<Self, Error> {
+        Self::from_toml_str(DEFAULT_BUILDING_SOURCE, DEFAULT_BUILDING)
+    }
+
+    /// Loads a building file.
+    pub fn from_file(path: &Path) -> Result<Self, Error> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&path.display().to_string(), &text)
+    }
+
+    /// Parses and compiles a building from TOML; `file` names it in error messages.
+    pub fn from_toml_str(file: &str, text: &str) -> Result<Self, Error> {
+        let raw: RawBuilding = toml::from_str(text).map_err(|e| from_toml(file, text, e))?;
+        Compiler { file, text }.compile(raw)
+    }
+
+    /// The building's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The rooms in corridor order.
+    pub fn rooms(&self) -> &[RoomInfo] {
+        &self.rooms
+    }
+
+    /// The robots in file order, each with its MDP.
+    pub fn robots(&self) -> &[(RobotId, Mdp)] {
+        &self.robots
+    }
+
+    /// The MDP of one robot.
+    pub fn robot(&self, name: &str) -> Result<&Mdp, Error> {
+        self.robots
+            .iter()
+            .find(|(id, _)| id.as_str() == name)
+            .map(|(_, mdp)| mdp)
+            .ok_or_else(|| Error::UnknownRobot {
+                name: name.to_string(),
+                known: join(self.robots.iter().map(|(id, _)| id.as_str())),
+            })
+    }
+
+    /// The objectives in file order.
+    pub fn objectives(&self) -> &[(ObjectiveId, Weights)] {
+        &self.objectives
+    }
+}
+
+fn join<'a>(names: impl Iterator<Item = &'a str>) -> String {
+    names.collect::<Vec<_>>().join(", ")
+}
+
+type Spanned<T> = toml::Spanned<T>;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBuilding {
+    name: String,
+    gamma: Spanned<f64>,
+    action_order: Spanned<Vec<Move>>,
+    initial: Spanned<RawInitial>,
+    features: Vec<Spanned<RawFeature>>,
+    rooms: Vec<Spanned<RawRoom>>,
+    #[serde(default)]
+    exits: Vec<Spanned<RawExit>>,
+    #[serde(default)]
+    doors: Vec<Spanned<RawDoor>>,
+    robots: Vec<Spanned<RawRobot>>,
+    #[serde(default)]
+    objectives: BTreeMap<String, Spanned<Vec<f64>>>,
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum RawInitial {
+    Named(String),
+    Table(BTreeMap<String, f64>),
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFeature {
+    name: String,
+    on: Event,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRoom {
+    name: String,
+    floor: i64,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawExit {
+    room: String,
+    action: Move,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawDoor {
+    rooms: [String; 2],
+    push_from: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRobot {
+    name: String,
+    skills: Vec<Skill>,
+}
+
+/// A door seen from one room: where it leads and the skill needed from this side.
+#[derive(Clone, Copy)]
+struct DoorSide {
+    to: usize,
+    needs: Skill,
+}
+
+/// Where a step from a room goes and which events it raises.
+struct Outcome {
+    to: usize,
+    events: Vec<Event>,
+}
+
+struct Compiler<'a> {
+    file: &'a str,
+    text: &'a str,
+}
+
+impl Compiler<'_> {
+    fn at<T>(&self, spanned: &Spanned<T>, message: String) -> Error {
+        Error::Invalid {
+            file: self.file.to_string(),
+            line: Some(line_of(self.text, spanned.span().start)),
+            message,
+        }
+    }
+
+    fn nowhere(&self, message: String) -> Error {
+        Error::Invalid {
+            file: self.file.to_string(),
+            line: None,
+            message,
+        }
+    }
+
+    fn compile(&self, raw: RawBuilding) -> Result<Building, Error> {
+        let gamma = *raw.gamma.get_ref();
+        if !(gamma > 0.0 && gamma < 1.0) {
+            return Err(self.at(&raw.gamma, format!("gamma {gamma} is outside (0, 1)")));
+        }
+        let order = raw.action_order.get_ref();
+        let mut sorted: Vec<&str> = order.iter().map(|m| m.name()).collect();
+        sorted.sort_unstable();
+        if sorted != ["backward", "forward", "room-cross"] {
+            return Err(self.at(
+                &raw.action_order,
+                "action_order must list backward, room-cross and forward, each once".into(),
+            ));
+        }
+        if raw.features.is_empty() {
+            return Err(self.nowhere("a building needs at least one feature".into()));
+        }
+        if raw.rooms.is_empty() {
+            return Err(self.nowhere("a building needs at least one room".into()));
+        }
+
+        // States: the rooms in corridor order, then EXIT.
+        let mut state_names: Vec<String> = Vec::with_capacity(raw.rooms.len() + 1);
+        for room in &raw.rooms {
+            if room.get_ref().name == EXIT {
+                return Err(self.at(room, format!("{EXIT} is reserved for the exit state")));
+            }
+            state_names.push(room.get_ref().name.clone());
+        }
+        state_names.push(EXIT.to_string());
+        let exit = state_names.len() - 1;
+        let index = index_names("room", &state_names, |m| self.nowhere(m))?;
+        let room_index = |name: &str, spanned_line: &dyn Fn(String) -> Error| {
+            index
+                .get(name)
+                .copied()
+                .ok_or_else(|| spanned_line(format!("unknown room {name:?}")))
+        };
+
+        let mut open_exit: HashMap<(usize, Move), ()> = HashMap::new();
+        for spanned in &raw.exits {
+            let e = spanned.get_ref();
+            let room = room_index(&e.room, &|m| self.at(spanned, m))?;
+            if room == exit {
+                return Err(self.at(
+                    spanned,
+                    format!("an exit must start from a room, not {EXIT}"),
+                ));
+            }
+            if e.action == Move::RoomCross {
+                return Err(self.at(
+                    spanned,
+                    "an open exit is taken by forward or backward; use a door for room-cross"
+                        .into(),
+                ));
+            }
+            open_exit.insert((room, e.action), ());
+        }
+
+        let mut doors: Vec<Option<DoorSide>> = vec![None; state_names.len()];
+        for spanned in &raw.doors {
+            let d = spanned.get_ref();
+            let a = room_index(&d.rooms[0], &|m| self.at(spanned, format!("door: {m}")))?;
+            let b = room_index(&d.rooms[1], &|m| self.at(spanned, format!("door: {m}")))?;
+            if a == b {
+                return Err(self.at(
+                    spanned,
+                    format!("door leads from {:?} to itself", d.rooms[0]),
+                ));
+            }
+            let push = room_index(&d.push_from, &|m| {
+                self.at(spanned, format!("door push_from: {m}"))
+            })?;
+            if push != a && push != b {
+                return Err(self.at(
+                    spanned,
+                    format!(
+                        "door push_from {:?} is not one of its rooms {:?}",
+                        d.push_from, d.rooms
+                    ),
+                ));
+            }
+            for (from, to) in [(a, b), (b, a)] {
+                if from == exit {
+                    continue;
+                }
+                if doors[from].is_some() {
+                    return Err(self.at(
+                        spanned,
+                        format!(
+                            "room {:?} has a second door; a room has at most one",
+                            state_names[from]
+                        ),
+                    ));
+                }
+                let needs = if from == push {
+                    Skill::Push
+                } else {
+                    Skill::Pull
+                };
+                doors[from] = Some(DoorSide { to, needs });
+            }
+        }
+
+        let floors: Vec<i64> = raw.rooms.iter().map(|r| r.get_ref().floor).collect();
+        let feature_names: Vec<String> = raw
+            .features
+            .iter()
+            .map(|f| f.get_ref().name.clone())
+            .collect();
+        index_names("feature", &feature_names, |m| self.nowhere(m))?;
+        let feature_events: Vec<Event> = raw.features.iter().map(|f| f.get_ref().on).collect();
+
+        let initial = self.initial(&raw.initial, &index, state_names.len())?;
+
+        let mut objectives = Vec::new();
+        for (name, weights) in &raw.objectives {
+            let id = ObjectiveId::new(name.clone()).map_err(|e| self.at(weights, e.to_string()))?;
+            if weights.get_ref().len() != feature_names.len() {
+                return Err(self.at(
+                    weights,
+                    format!(
+                        "objective {name:?} has {} weights for {} features",
+                        weights.get_ref().len(),
+                        feature_names.len()
+                    ),
+                ));
+            }
+            let w = Weights::new(weights.get_ref().clone())
+                .map_err(|e| self.at(weights, format!("objective {name:?}: {e}")))?;
+            objectives.push((id, w));
+        }
+
+        let layout = Layout {
+            floors: &floors,
+            exit,
+            open_exit: &open_exit,
+            doors: &doors,
+        };
+        let mut robots: Vec<(RobotId, Mdp)> = Vec::new();
+        for spanned in &raw.robots {
+            let r = spanned.get_ref();
+            let id = RobotId::new(r.name.clone()).map_err(|e| self.at(spanned, e.to_string()))?;
+            if robots.iter().any(|(other, _)| *other == id) {
+                return Err(self.at(spanned, format!("robot {:?} is defined twice", r.name)));
+            }
+            let mut builder = MdpBuilder::new(
+                self.file,
+                gamma,
+                state_names.clone(),
+                order.iter().map(|m| m.name().to_string()).collect(),
+                feature_names.clone(),
+            );
+            for state in 0..state_names.len() {
+                for &action in order {
+                    let (successors, phi) = if state == exit {
+                        (vec![(exit, 1.0)], vec![0.0; feature_names.len()])
+                    } else {
+                        let outcome = layout.step(state, action, &r.skills);
+                        let phi = feature_events
+                            .iter()
+                            .map(|e| if outcome.events.contains(e) { 1.0 } else { 0.0 })
+                            .collect();
+                        (vec![(outcome.to, 1.0)], phi)
+                    };
+                    builder.push_row(&successors, &phi);
+                }
+            }
+            let mdp = builder.build(initial.clone())?;
+            if !layout.exit_reachable(&mdp) {
+                return Err(self.at(
+                    spanned,
+                    format!("robot {:?} cannot reach {EXIT} from any room", r.name),
+                ));
+            }
+            robots.push((id, mdp));
+        }
+        if robots.is_empty() {
+            return Err(self.nowhere("a building needs at least one robot".into()));
+        }
+        let rooms = raw
+            .rooms
+            .iter()
+            .map(|r| RoomInfo {
+                name: r.get_ref().name.clone(),
+                floor: r.get_ref().floor,
+            })
+            .collect();
+        Ok(Building {
+            name: raw.name,
+            robots,
+            objectives,
+            rooms,
+        })
+    }
+
+    fn initial(
+        &self,
+        raw: &Spanned<RawInitial>,
+        index: &HashMap<String, usize>,
+        n: usize,
+    ) -> Result<Vec<f64>, Error> {
+        match raw.get_ref() {
+            RawInitial::Named(name) if name == "uniform" => Ok(vec![1.0 / n as f64; n]),
+            RawInitial::Named(name) if name == "uniform-rooms" => {
+                let mut p = vec![1.0 / (n - 1) as f64; n];
+                p[n - 1] = 0.0;
+                Ok(p)
+            }
+            RawInitial::Named(name) => Err(self.at(raw, format!(
+                "initial {name:?} is not \"uniform\", \"uniform-rooms\" or a table of probabilities"
+            ))),
+            RawInitial::Table(table) => {
+                let mut p = vec![0.0; n];
+                for (name, probability) in table {
+                    let state = index.get(name).ok_or_else(|| self.at(raw, format!("initial names unknown room {name:?}")))?;
+                    p[*state] = *probability;
+                }
+                Ok(p)
+            }
+        }
+    }
+}
+
+/// The parts of a building that decide where a move goes.
+struct Layout<'a> {
+    floors: &'a [i64],
+    exit: usize,
+    open_exit: &'a HashMap<(usize, Move), ()>,
+    doors: &'a [Option<DoorSide>],
+}
+
+impl Layout<'_> {
+    fn step(&self, room: usize, action: Move, skills: &[Skill]) -> Outcome {
+        let stay = Outcome {
+            to: room,
+            events: vec![Event::Step],
+        };
+        if self.open_exit.contains_key(&(room, action)) {
+            return Outcome {
+                to: self.exit,
+                events: vec![Event::Step, Event::Exit],
+            };
+        }
+        let n_rooms = self.floors.len();
+        match action {
+            Move::Forward | Move::Backward => {
+                let target = match action {
+                    Move::Forward if room + 1 < n_rooms => room + 1,
+                    Move::Backward if room > 0 => room - 1,
+                    _ => return stay,
+                };
+                let (from_floor, to_floor) = (self.floors[room], self.floors[target]);
+                if from_floor == to_floor {
+                    return Outcome {
+                        to: target,
+                        events: vec![Event::Step],
+                    };
+                }
+                let (skill, event) = if to_floor > from_floor {
+                    (Skill::Climb, Event::Climb)
+                } else {
+                    (Skill::Descend, Event::Descend)
+                };
+                if !skills.contains(&skill) {
+                    return stay;
+                }
+                Outcome {
+                    to: target,
+                    events: vec![Event::Step, Event::Stair, event],
+                }
+            }
+            Move::RoomCross => match self.doors[room] {
+                Some(door) if skills.contains(&door.needs) => {
+                    let mut events = vec![Event::Step, Event::Door];
+                    if door.to == self.exit {
+                        events.push(Event::Exit);
+                    }
+                    Outcome {
+                        to: door.to,
+                        events,
+                    }
+                }
+                _ => stay,
+            },
+        }
+    }
+
+    /// Whether some room can reach EXIT under some sequence of actions.
+    fn exit_reachable(&self, mdp: &Mdp) -> bool {
+        (0..self.exit).any(|room| {
+            (0..mdp.n_actions()).any(|a| mdp.successors(room, a).0.contains(&(self.exit as u32)))
+        })
+    }
+}

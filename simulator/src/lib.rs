@@ -1,0 +1,20 @@
+//! The simulator: what a robot can do in a building, and the RL-solvers that find its
+//! preferred optimal policy and exact feature expectations for a weight vector.
+//!
+//! - [`building`] reads building files (and the embedded default) and compiles them to MDPs;
+//! - [`mdp`] holds the general finite MDP and its file format;
+//! - [`solver`] is the exact RL-solver (policy iteration plus one linear solve for mu);
+//! - [`qlearning`] is the model-free RL-solver for black-box simulators, and Monte-Carlo rollouts.
+//!
+//! This crate knows nothing of evaluators, polytopes or transports.
+
+pub mod building;
+mod error;
+pub mod mdp;
+pub mod qlearning;
+pub mod solver;
+
+pub use building::Building;
+pub use error::Error;
+pub use mdp::{Mdp, MdpBuilder};
+pub use solver::{ExactSolver, Solution, SolveStats, SolverSettings};

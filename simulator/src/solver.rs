@@ -1,0 +1,530 @@
+//! The exact RL-solver: for weights w, the preferred optimal policy of the MDP with reward
+//! r(s, a) = <w, phi(s, a)>, and its exact feature expectations mu.
+//!
+//! Policy iteration evaluates each policy exactly by solving (I - gamma T_pi) V = r_pi. Once it
+//! has converged, every state takes the first action, in the MDP's preferred order, whose Q is
+//! within `tie_tolerance * max(1, max |Q|)` of the state's best: any policy greedy for V* has
+//! value V*, so this changes no value and makes the answer unique (Definition 1 of the paper).
+//! The feature expectations then come from one more linear solve,
+//! mu = Phi_pi^T d with (I - gamma T_pi)^T d = p0, and Eval = <w, mu> = p0 . V.
+//!
+//! Small models are solved with a dense LU decomposition; larger ones with BiCGSTAB on the
+//! sparse rows, so memory stays proportional to the number of transitions.
+
+use crate::error::Error;
+use crate::mdp::Mdp;
+use irle_common::{FeatureExpectations, Policy, Weights, dot};
+use nalgebra::DMatrix;
+
+/// Knobs of the exact solver; the defaults reproduce the paper.
+#[derive(Debug, Clone)]
+pub struct SolverSettings {
+    /// Actions whose Q is within this fraction of max(1, max |Q|) of the best are tied.
+    pub tie_tolerance: f64,
+    /// Policy-iteration rounds before giving up.
+    pub max_iterations: usize,
+    /// Models with at most this many states are solved densely.
+    pub dense_limit: usize,
+    /// Relative residual at which the iterative linear solver stops.
+    pub linear_tolerance: f64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        Self {
+            tie_tolerance: 1e-9,
+            max_iterations: 1000,
+            dense_limit: 2000,
+            linear_tolerance: 1e-13,
+        }
+    }
+}
+
+/// Work done by one solve, for profiling and reports.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SolveStats {
+    /// Policy evaluations performed.
+    pub policy_evaluations: u32,
+    /// Whether the solve started from the previous call's policy.
+    pub warm_started: bool,
+}
+
+/// The preferred optimal policy for some weights, with its exact feature expectations.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    /// The action index taken in each state.
+    pub policy: Policy,
+    /// The feature expectations mu(pi) under the initial distribution.
+    pub mu: FeatureExpectations,
+    /// <w, mu> for the weights that were solved for.
+    pub eval: f64,
+    /// The optimal state values V*.
+    pub values: Vec<f64>,
+    /// What the solve cost.
+    pub stats: SolveStats,
+}
+
+/// The exact RL-solver for one MDP; it remembers its last policy to warm-start the next solve.
+#[derive(Debug)]
+pub struct ExactSolver<'m> {
+    mdp: &'m Mdp,
+    settings: SolverSettings,
+    last_policy: Option<Vec<u32>>,
+}
+
+impl<'m> ExactSolver<'m> {
+    /// A solver for `mdp` with default settings.
+    pub fn new(mdp: &'m Mdp) -> Self {
+        Self::with_settings(mdp, SolverSettings::default())
+    }
+
+    /// A solver for `mdp` with the given settings.
+    pub fn with_settings(mdp: &'m Mdp, settings: SolverSettings) -> Self {
+        Self {
+            mdp,
+            settings,
+            last_policy: None,
+        }
+    }
+
+    /// The MDP this solver solves.
+    pub fn mdp(&self) -> &'m Mdp {
+        self.mdp
+    }
+
+    /// The preferred optimal policy for `weights`, its feature expectations and its Eval.
+    pub fn solve(&mut self, weights: &Weights) -> Result<Solution, Error> {
+        let mdp = self.mdp;
+        if weights.len() != mdp.n_features() {
+            return Err(Error::WeightsLength {
+                expected: mdp.n_features(),
+                actual: weights.len(),
+            });
+        }
+        let (n, m) = (mdp.n_states(), mdp.n_actions());
+        let rewards: Vec<f64> = (0..n * m)
+            .map(|row| dot(weights.as_slice(), mdp.features(row / m, row % m)))
+            .collect();
+        let mut stats = SolveStats::default();
+        let mut policy = match &self.last_policy {
+            Some(previous) if previous.len() == n => {
+                stats.warm_started = true;
+                previous.clone()
+            }
+            // Cold start: the preferred action with the best immediate reward.
+            _ => (0..n)
+                .map(|s| {
+                    preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance) as u32
+                })
+                .collect(),
+        };
+
+        let mut values;
+        let mut q = vec![0.0; n * m];
+        let mut phase = Phase::Improve;
+        loop {
+            if stats.policy_evaluations as usize >= self.settings.max_iterations {
+                return Err(Error::Numerical(format!(
+                    "policy iteration did not converge in {} rounds",
+                    self.settings.max_iterations
+                )));
+            }
+            values = self.evaluate(&policy, &rewards)?;
+            stats.policy_evaluations += 1;
+            self.q_values(&rewards, &values, &mut q);
+            let scale = q.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+            let tolerance = self.settings.tie_tolerance * scale;
+            if update_policy(&mut policy, &q, m, tolerance, phase) {
+                continue;
+            }
+            match phase {
+                // Converged: now move every state to its preferred tied action, then re-check.
+                Phase::Improve => {
+                    phase = Phase::Prefer;
+                    if !update_policy(&mut policy, &q, m, tolerance, phase) {
+                        break;
+                    }
+                }
+                Phase::Prefer => break,
+            }
+        }
+
+        let mu = self.feature_expectations(&policy)?;
+        let eval = weights.evaluate(&mu);
+        self.last_policy = Some(policy.clone());
+        Ok(Solution {
+            policy: Policy(policy),
+            mu,
+            eval,
+            values,
+            stats,
+        })
+    }
+
+    /// Exact feature expectations of any policy: mu = Phi_pi^T d, (I - gamma T_pi)^T d = p0.
+    pub fn feature_expectations(&self, policy: &[u32]) -> Result<FeatureExpectations, Error> {
+        let mdp = self.mdp;
+        let (n, k) = (mdp.n_states(), mdp.n_features());
+        let occupancy = if n <= self.settings.dense_limit {
+            let matrix = self.dense_system(policy).transpose();
+            let rhs = nalgebra::DVector::from_column_slice(mdp.initial());
+            let solution = matrix
+                .lu()
+                .solve(&rhs)
+                .ok_or_else(|| Error::Numerical("singular system (I - gamma T)^T".into()))?;
+            solution.as_slice().to_vec()
+        } else {
+            let step = |x: &[f64], y: &mut [f64]| self.apply_transposed(policy, x, y);
+            bicgstab(step, mdp.initial(), self.settings.linear_tolerance)?
+        };
+        let mut mu = vec![0.0; k];
+        for (s, d) in occupancy.iter().enumerate() {
+            for (total, phi) in mu.iter_mut().zip(mdp.features(s, policy[s] as usize)) {
+                *total += d * phi;
+            }
+        }
+        Ok(FeatureExpectations::new(mu)?)
+    }
+
+    /// V_pi: solves (I - gamma T_pi) V = r_pi.
+    fn evaluate(&self, policy: &[u32], rewards: &[f64]) -> Result<Vec<f64>, Error> {
+        let (n, m) = (self.mdp.n_states(), self.mdp.n_actions());
+        let r_pi: Vec<f64> = (0..n)
+            .map(|s| rewards[s * m + policy[s] as usize])
+            .collect();
+        if n <= self.settings.dense_limit {
+            let rhs = nalgebra::DVector::from_vec(r_pi);
+            let solution = self
+                .dense_system(policy)
+                .lu()
+                .solve(&rhs)
+                .ok_or_else(|| Error::Numerical("singular system I - gamma T".into()))?;
+            Ok(solution.as_slice().to_vec())
+        } else {
+            let step = |x: &[f64], y: &mut [f64]| self.apply(policy, x, y);
+            bicgstab(step, &r_pi, self.settings.linear_tolerance)
+        }
+    }
+
+    fn dense_system(&self, policy: &[u32]) -> DMatrix<f64> {
+        let (n, gamma) = (self.mdp.n_states(), self.mdp.gamma());
+        let mut matrix = DMatrix::<f64>::identity(n, n);
+        for s in 0..n {
+            let (next, p) = self.mdp.successors(s, policy[s] as usize);
+            for (t, p) in next.iter().zip(p) {
+                matrix[(s, *t as usize)] -= gamma * p;
+            }
+        }
+        matrix
+    }
+
+    /// y = (I - gamma T_pi) x.
+    fn apply(&self, policy: &[u32], x: &[f64], y: &mut [f64]) {
+        let gamma = self.mdp.gamma();
+        for (s, out) in y.iter_mut().enumerate() {
+            let (next, p) = self.mdp.successors(s, policy[s] as usize);
+            let expected: f64 = next.iter().zip(p).map(|(t, p)| p * x[*t as usize]).sum();
+            *out = x[s] - gamma * expected;
+        }
+    }
+
+    /// y = (I - gamma T_pi)^T x.
+    fn apply_transposed(&self, policy: &[u32], x: &[f64], y: &mut [f64]) {
+        let gamma = self.mdp.gamma();
+        y.copy_from_slice(x);
+        for (s, xs) in x.iter().enumerate() {
+            let (next, p) = self.mdp.successors(s, policy[s] as usize);
+            for (t, p) in next.iter().zip(p) {
+                y[*t as usize] -= gamma * p * xs;
+            }
+        }
+    }
+
+    fn q_values(&self, rewards: &[f64], values: &[f64], q: &mut [f64]) {
+        let (n, m, gamma) = (self.mdp.n_states(), self.mdp.n_actions(), self.mdp.gamma());
+        for s in 0..n {
+            for a in 0..m {
+                let (next, p) = self.mdp.successors(s, a);
+                let expected: f64 = next
+                    .iter()
+                    .zip(p)
+                    .map(|(t, p)| p * values[*t as usize])
+                    .sum();
+                q[s * m + a] = rewards[s * m + a] + gamma * expected;
+            }
+        }
+    }
+}
+
+/// What a policy-update sweep may change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// Switch a state's action only for a gain larger than the tolerance, so rounding cannot cycle.
+    Improve,
+    /// Move each state to the first action in preferred order among those tied for the best.
+    Prefer,
+}
+
+/// One greedy sweep over all states; true if some action changed.
+fn update_policy(
+    policy: &mut [u32],
+    q: &[f64],
+    n_actions: usize,
+    tolerance: f64,
+    phase: Phase,
+) -> bool {
+    let mut changed = false;
+    for (s, action) in policy.iter_mut().enumerate() {
+        let row = &q[s * n_actions..(s + 1) * n_actions];
+        let best = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let current = *action as usize;
+        if phase == Phase::Improve && row[current] >= best - tolerance {
+            continue;
+        }
+        let next = row
+            .iter()
+            .position(|v| *v >= best - tolerance)
+            .unwrap_or(current);
+        if next != current {
+            *action = next as u32;
+            changed = true;
+        }
+    }
+    changed
+}
+
+/// The first index whose value is within the tie tolerance of the maximum.
+fn preferred_best(values: &[f64], tie_tolerance: f64) -> usize {
+    let best = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let tolerance = tie_tolerance * best.abs().max(1.0);
+    values
+        .iter()
+        .position(|v| *v >= best - tolerance)
+        .unwrap_or(0)
+}
+
+/// Solves A x = b by BiCGSTAB, with `apply(x, y)` computing y = A x.
+fn bicgstab(
+    apply: impl Fn(&[f64], &mut [f64]),
+    b: &[f64],
+    tolerance: f64,
+) -> Result<Vec<f64>, Error> {
+    let n = b.len();
+    let norm = |v: &[f64]| dot(v, v).sqrt();
+    let b_norm = norm(b).max(f64::MIN_POSITIVE);
+    let mut x = b.to_vec();
+    let mut r = vec![0.0; n];
+    apply(&x, &mut r);
+    for (ri, bi) in r.iter_mut().zip(b) {
+        *ri = bi - *ri;
+    }
+    let r_hat = r.clone();
+    let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
+    let (mut v, mut p, mut s, mut t) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    for _ in 0..10 * n.max(100) {
+        if norm(&r) <= tolerance * b_norm {
+            return Ok(x);
+        }
+        let rho_next = dot(&r_hat, &r);
+        if rho_next == 0.0 || omega == 0.0 {
+            break;
+        }
+        let beta = (rho_next / rho) * (alpha / omega);
+        rho = rho_next;
+        for i in 0..n {
+            p[i] = r[i] + beta * (p[i] - omega * v[i]);
+        }
+        apply(&p, &mut v);
+        alpha = rho / dot(&r_hat, &v);
+        for i in 0..n {
+            s[i] = r[i] - alpha * v[i];
+        }
+        apply(&s, &mut t);
+        let tt = dot(&t, &t);
+        omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
+        for i in 0..n {
+            x[i] += alpha * p[i] + omega * s[i];
+            r[i] = s[i] - omega * t[i];
+        }
+    }
+    if norm(&r) <= tolerance * b_norm * 1e3 {
+        return Ok(x);
+    }
+    Err(Error::Numerical(format!(
+        "BiCGSTAB stalled at relative residual {:.3e}",
+        norm(&r) / b_norm
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::building::{Building, DEFAULT_BUILDING};
+    use crate::qlearning::{Sampled, rollout_feature_expectations};
+    use irle_common::SplitMix64;
+
+    fn weights(values: &[f64]) -> Weights {
+        Weights::new(values.to_vec()).unwrap()
+    }
+
+    /// Worked by hand: with w = 1, a goes to b (reward 1), b stays (0.5 per step).
+    /// V(b) = 0.5 / (1 - 0.5) = 1, V(a) = 1 + 0.5 V(b) = 1.5, and mu = V(a) as w = 1, p0 = a.
+    #[test]
+    fn two_state_mdp_worked_by_hand() {
+        let text = include_str!("../../docs/examples/two-states.toml");
+        let mdp = Mdp::from_toml_str("two-states.toml", text).unwrap();
+        let solution = ExactSolver::new(&mdp).solve(&weights(&[1.0])).unwrap();
+        assert_eq!(solution.policy.0, vec![1, 0]);
+        assert!((solution.values[0] - 1.5).abs() < 1e-12);
+        assert!((solution.values[1] - 1.0).abs() < 1e-12);
+        assert!((solution.mu.as_slice()[0] - 1.5).abs() < 1e-12);
+        assert!((solution.eval - 1.5).abs() < 1e-12);
+        // With w = -1 the cost is avoided: a stays, b leaves towards a.
+        let avoid = ExactSolver::new(&mdp).solve(&weights(&[-1.0])).unwrap();
+        assert_eq!(avoid.policy.0, vec![0, 1]);
+        assert!(avoid.eval.abs() < 1e-12);
+    }
+
+    #[test]
+    fn reference_layout_values_of_the_default_building() {
+        let building = Building::embedded_default().unwrap();
+        let expected = [
+            (
+                "walker",
+                -0.8517,
+                -0.7744,
+                "BBBBBBBBBBBFFF",
+                "BBBBBBBBBBBFFF",
+            ),
+            (
+                "puller",
+                -0.7942,
+                -0.7681,
+                "BBXBBBBBFXBXFF",
+                "BBBBBBBBBXBFFF",
+            ),
+            (
+                "crawler",
+                -0.7446,
+                -0.6812,
+                "BBBBBBBFFFFXFF",
+                "BBBBBBBFFFFFFF",
+            ),
+        ];
+        for (robot, eval1, eval2, policy1, policy2) in expected {
+            let mdp = building.robot(robot).unwrap();
+            for (objective, eval, policy) in [("w1", eval1, policy1), ("w2", eval2, policy2)] {
+                let w = &building
+                    .objectives()
+                    .iter()
+                    .find(|(id, _)| id.as_str() == objective)
+                    .unwrap()
+                    .1;
+                let solution = ExactSolver::new(mdp).solve(w).unwrap();
+                assert!(
+                    (solution.eval - eval).abs() < 5e-5,
+                    "{robot} {objective}: {}",
+                    solution.eval
+                );
+                assert_eq!(letters(mdp, &solution), policy, "{robot} {objective}");
+            }
+        }
+    }
+
+    fn letters(mdp: &Mdp, solution: &Solution) -> String {
+        let rooms = mdp.n_states() - 1;
+        solution.policy.0[..rooms]
+            .iter()
+            .map(|a| match mdp.action_names()[*a as usize].as_str() {
+                "forward" => 'F',
+                "backward" => 'B',
+                _ => 'X',
+            })
+            .collect()
+    }
+
+    #[test]
+    fn ties_are_broken_by_the_building_action_order() {
+        // A walker never crosses a door, so door-only weights make every action tie at 0.
+        let door_only = weights(&[0.0, -1.0, 0.0]);
+        let building = Building::embedded_default().unwrap();
+        let walker = building.robot("walker").unwrap();
+        let solution = ExactSolver::new(walker).solve(&door_only).unwrap();
+        assert_eq!(letters(walker, &solution), "B".repeat(14));
+        let reordered = DEFAULT_BUILDING.replace(
+            "action_order = [\"backward\", \"room-cross\", \"forward\"]",
+            "action_order = [\"forward\", \"backward\", \"room-cross\"]",
+        );
+        let building = Building::from_toml_str("reordered.toml", &reordered).unwrap();
+        let walker = building.robot("walker").unwrap();
+        let solution = ExactSolver::new(walker).solve(&door_only).unwrap();
+        assert_eq!(letters(walker, &solution), "F".repeat(14));
+    }
+
+    #[test]
+    fn exact_mu_agrees_with_monte_carlo_rollouts() {
+        let building = Building::embedded_default().unwrap();
+        let mut rng = SplitMix64::new(11);
+        for (_, mdp) in building.robots() {
+            let solution = ExactSolver::new(mdp)
+                .solve(&weights(&[-0.1, -0.3, -0.6]))
+                .unwrap();
+            let estimate = rollout_feature_expectations(
+                &mut Sampled(mdp),
+                &solution.policy,
+                4000,
+                1e-9,
+                &mut rng,
+            );
+            for i in 0..3 {
+                let gap = (estimate.mean[i] - solution.mu.as_slice()[i]).abs();
+                assert!(
+                    gap <= 4.0 * estimate.standard_error[i] + 1e-9,
+                    "feature {i}: {gap} vs se {}",
+                    estimate.standard_error[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn sparse_and_dense_linear_solves_agree() {
+        let building = Building::embedded_default().unwrap();
+        let mdp = building.robot("puller").unwrap();
+        let w = weights(&[-0.1, -0.15, -0.75]);
+        let dense = ExactSolver::new(mdp).solve(&w).unwrap();
+        let sparse_settings = SolverSettings {
+            dense_limit: 0,
+            ..SolverSettings::default()
+        };
+        let sparse = ExactSolver::with_settings(mdp, sparse_settings)
+            .solve(&w)
+            .unwrap();
+        assert_eq!(dense.policy, sparse.policy);
+        for (a, b) in dense.mu.as_slice().iter().zip(sparse.mu.as_slice()) {
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn warm_start_gives_the_same_answer_and_rejects_wrong_lengths() {
+        let building = Building::embedded_default().unwrap();
+        let mdp = building.robot("crawler").unwrap();
+        let mut solver = ExactSolver::new(mdp);
+        let first = solver.solve(&weights(&[-0.1, -0.15, -0.75])).unwrap();
+        let second = solver.solve(&weights(&[-0.1, -0.3, -0.6])).unwrap();
+        assert!(second.stats.warm_started);
+        let cold = ExactSolver::new(mdp)
+            .solve(&weights(&[-0.1, -0.3, -0.6]))
+            .unwrap();
+        assert_eq!(second.policy, cold.policy);
+        assert_ne!(first.policy, second.policy);
+        assert!(matches!(
+            solver.solve(&weights(&[1.0])),
+            Err(Error::WeightsLength {
+                expected: 3,
+                actual: 1
+            })
+        ));
+    }
+}

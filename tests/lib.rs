@@ -1,0 +1,1 @@
+//! Support crate for the integration tests; the tests live in `tests.rs`.
