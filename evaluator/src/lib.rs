@@ -1,1 +1,28 @@
-//! placeholder
+//! Evaluators: given the feature expectations of two policies, say which one is preferred.
+//!
+//! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
+//! tolerance. An evaluator sees only feature expectations, never a learner's polytope.
+
+mod linear;
+
+pub use linear::{DEFAULT_INDIFFERENCE, LinearEvaluator};
+
+/// Errors of an evaluator.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The pair's length differs from the evaluator's number of features.
+    #[error("the evaluator has {expected} features but was shown {actual}")]
+    FeatureCount {
+        /// The evaluator's number of features.
+        expected: usize,
+        /// The number of features received.
+        actual: usize,
+    },
+    /// An invalid indifference tolerance.
+    #[error("indifference tolerance {0} must be finite and non-negative")]
+    BadTolerance(f64),
+    /// An invalid shared value.
+    #[error(transparent)]
+    Common(#[from] irle_common::Error),
+}

@@ -1,1 +1,65 @@
-//! placeholder
+//! The learner: the Incremental Feasibility Algorithm, the LIS-solver, and the `irle` launcher.
+//!
+//! - [`ports`]: the two oracles the algorithm talks to (RL-solver, evaluator);
+//! - [`feasibility`]: the algorithm of Table I, generic over the ports and a [`strategy`];
+//! - [`polytope`]: the LIS-solver (exact vertex enumeration), over [`constraint`]s;
+//! - [`lp`]: the linear programs (Clarabel);
+//! - [`in_process`]: the ports implemented by calling the simulator and evaluator directly;
+//! - [`experiment`]: the paper's experiment (Tables II-IV) and its report;
+//! - [`paper`]: the published tables, printed beside ours.
+#![warn(missing_docs)]
+
+pub mod constraint;
+pub mod experiment;
+pub mod feasibility;
+pub mod in_process;
+pub mod lp;
+pub mod paper;
+pub mod polytope;
+pub mod ports;
+pub mod strategy;
+
+pub use feasibility::{
+    FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, Query, StepOutcome, WeightSign,
+};
+
+/// Everything that can stop a learning run.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// The RL-solver port failed.
+    #[error("RL-solver failed: {0}")]
+    Solver(#[source] ports::PortError),
+    /// The evaluator port failed.
+    #[error("evaluator failed: {0}")]
+    Evaluator(#[source] ports::PortError),
+    /// The LIS-solver could not build the polytope.
+    #[error("LIS-solver: {0}")]
+    Lis(#[from] polytope::LisError),
+    /// The evaluator's answers admit no linear evaluator.
+    #[error("the evaluator's answers are inconsistent with any linear evaluator: {0}")]
+    Inconsistent(String),
+    /// The run reached its iteration limit without converging.
+    #[error("no convergence after {0} iterations")]
+    NotConverged(u32),
+    /// A strategy name this build does not offer.
+    #[error("unknown strategy {0:?}; this build offers: paper")]
+    UnknownStrategy(String),
+    /// A report was asked for before the first iteration.
+    #[error("the run has not started")]
+    NotStarted,
+    /// A port returned vectors of the wrong length.
+    #[error("expected {expected} features, the RL-solver returned {actual}")]
+    Dimension {
+        /// The learner's number of features.
+        expected: usize,
+        /// The length received.
+        actual: usize,
+    },
+    /// A simulator failure outside a port (loading a building, solving for a report).
+    #[error(transparent)]
+    Simulator(#[from] irle_simulator::Error),
+    /// An invalid shared value.
+    #[error(transparent)]
+    Common(#[from] irle_common::Error),
+}

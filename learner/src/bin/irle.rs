@@ -1,1 +1,171 @@
-fn main() {}
+//! `irle`: the user-facing launcher. It parses the command line and hands off to the library.
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use irle_learner::experiment;
+use irle_learner::{FeasibilitySettings, WeightSign};
+use irle_simulator::{Building, ExactSolver, Mdp};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Inverse Reinforcement Learning with Evaluation: learn reward weights from an evaluator's
+/// preferences between pairs of policies.
+#[derive(Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Reproduce the paper's experiment (Tables II, III and IV) and print it beside the paper's values.
+    Reproduce {
+        /// Run every learner, the simulator and the evaluators inside this process.
+        #[arg(long)]
+        in_process: bool,
+        /// Also write the tables as JSON to this file.
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// A building file to use instead of the embedded default (see docs/building-format.md).
+        #[arg(long, value_name = "FILE")]
+        building: Option<PathBuf>,
+        /// The query strategy of every learner.
+        #[arg(long, default_value = "paper")]
+        strategy: String,
+        /// The sign of the objectives' weights: negative when every feature is undesirable.
+        #[arg(long, value_enum, default_value_t = Sign::Negative)]
+        sign: Sign,
+    },
+    /// Print one robot's preferred optimal policy, its feature expectations mu and Eval = <w, mu>.
+    Solve {
+        /// The robot of the building (ignored with --mdp).
+        #[arg(long, required_unless_present = "mdp")]
+        robot: Option<String>,
+        /// The weights, comma-separated, one per feature (e.g. -0.1,-0.15,-0.75).
+        #[arg(
+            long,
+            value_delimiter = ',',
+            allow_negative_numbers = true,
+            required = true
+        )]
+        weights: Vec<f64>,
+        /// A building file to use instead of the embedded default.
+        #[arg(long, value_name = "FILE", conflicts_with = "mdp")]
+        building: Option<PathBuf>,
+        /// A general MDP file (see docs/mdp-format.md) instead of a building.
+        #[arg(long, value_name = "FILE")]
+        mdp: Option<PathBuf>,
+        /// Print {"policy": [...], "mu": [...], "eval": x} instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Sign {
+    Negative,
+    Positive,
+}
+
+fn load_building(path: Option<&PathBuf>) -> Result<Building> {
+    Ok(match path {
+        Some(path) => Building::from_file(path)?,
+        None => Building::embedded_default()?,
+    })
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Reproduce {
+            in_process,
+            json,
+            building,
+            strategy,
+            sign,
+        } => {
+            if !in_process {
+                bail!(
+                    "the multi-process mode is not available in this build yet; run `irle reproduce --in-process`"
+                );
+            }
+            let compare_with_paper = building.is_none();
+            let building = load_building(building.as_ref())?;
+            let sign = match sign {
+                Sign::Negative => WeightSign::Negative,
+                Sign::Positive => WeightSign::Positive,
+            };
+            let settings = FeasibilitySettings {
+                sign,
+                ..FeasibilitySettings::default()
+            };
+            let tables = experiment::reproduce_in_process(&building, &strategy, &settings)
+                .context("the experiment failed")?;
+            print!("{}", tables.render(compare_with_paper));
+            if let Some(path) = json {
+                let text = serde_json::to_string_pretty(&tables.to_json())?;
+                std::fs::write(&path, text + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+        }
+        Command::Solve {
+            robot,
+            weights,
+            building,
+            mdp,
+            json,
+        } => {
+            let loaded;
+            let model: &Mdp = match &mdp {
+                Some(path) => {
+                    loaded = Mdp::from_file(path)?;
+                    &loaded
+                }
+                None => {
+                    let building = load_building(building.as_ref())?;
+                    let robot = robot.context("--robot is required with a building")?;
+                    loaded = building.robot(&robot)?.clone();
+                    &loaded
+                }
+            };
+            let weights = irle_common::Weights::new(weights).context("invalid --weights")?;
+            let solution = ExactSolver::new(model).solve(&weights)?;
+            if json {
+                let value = serde_json::json!({
+                    "policy": solution.policy.0,
+                    "mu": solution.mu.as_slice(),
+                    "eval": solution.eval,
+                });
+                println!("{value}");
+            } else {
+                println!("{:<12} action", "state");
+                for (state, action) in solution.policy.0.iter().enumerate() {
+                    println!(
+                        "{:<12} {}",
+                        model.state_names()[state],
+                        model.action_names()[*action as usize]
+                    );
+                }
+                let mu: Vec<String> = model
+                    .feature_names()
+                    .iter()
+                    .zip(solution.mu.as_slice())
+                    .map(|(n, v)| format!("{n}={v:.6}"))
+                    .collect();
+                println!("mu   {}", mu.join(" "));
+                println!("eval {:.6}", solution.eval);
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("irle: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

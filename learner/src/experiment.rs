@@ -1,0 +1,284 @@
+//! The paper's experiment: every robot learns every objective, then every learned weight
+//! vector is transferred to every robot (Tables II, III and IV), and the report of it.
+
+use crate::feasibility::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility};
+use crate::in_process::{LocalEvaluator, LocalSolver};
+use crate::{Error, paper, strategy};
+use irle_evaluator::LinearEvaluator;
+use irle_simulator::{Building, ExactSolver};
+use serde_json::{Map, Value, json};
+use std::fmt::Write;
+
+/// One learning run's row of Table III.
+#[derive(Debug, Clone)]
+pub struct LearnedCell {
+    /// The average of the final vertices, in w space.
+    pub weights: Vec<f64>,
+    /// Distinct questions put to the evaluator.
+    pub queries: usize,
+    /// The full report of the run.
+    pub report: FeasibilityReport,
+}
+
+/// Tables II-IV of one experiment, indexed by the building's robot and objective order.
+#[derive(Debug, Clone)]
+pub struct Tables {
+    /// Robot names, in building order.
+    pub robots: Vec<String>,
+    /// Objective names, in building order.
+    pub objectives: Vec<String>,
+    /// Table II: `optimal[robot][objective]`, Eval of the optimal policy.
+    pub optimal: Vec<Vec<f64>>,
+    /// Table III: `learned[robot][objective]`.
+    pub learned: Vec<Vec<LearnedCell>>,
+    /// Table IV: `transfer[learned_by][objective][evaluated_on]`, Eval under the objective.
+    pub transfer: Vec<Vec<Vec<f64>>>,
+}
+
+/// Table II: Eval of each robot's optimal policy under each objective.
+pub fn optimal_evaluations(building: &Building) -> Result<Vec<Vec<f64>>, Error> {
+    building
+        .robots()
+        .iter()
+        .map(|(_, mdp)| {
+            let mut solver = ExactSolver::new(mdp);
+            building
+                .objectives()
+                .iter()
+                .map(|(_, w)| Ok(solver.solve(w)?.eval))
+                .collect()
+        })
+        .collect()
+}
+
+/// One learning run in this process: `robot` learns objective `objective` with `strategy_name`.
+pub fn learn_in_process(
+    building: &Building,
+    robot: usize,
+    objective: usize,
+    strategy_name: &str,
+    settings: &FeasibilitySettings,
+) -> Result<FeasibilityReport, Error> {
+    let (_, mdp) = &building.robots()[robot];
+    let (_, weights) = &building.objectives()[objective];
+    let strategy = strategy::by_name(strategy_name)
+        .ok_or_else(|| Error::UnknownStrategy(strategy_name.to_string()))?;
+    let learner = IncrementalFeasibility::new(
+        mdp.n_features(),
+        LocalSolver(ExactSolver::new(mdp)),
+        LocalEvaluator(LinearEvaluator::new(weights.clone())),
+        strategy,
+        settings.clone(),
+    );
+    learner.run()
+}
+
+/// Table IV for learned weights: `transfer[learned_by][objective][evaluated_on]`.
+pub fn transfer_evaluations(
+    building: &Building,
+    learned: &[Vec<Vec<f64>>],
+) -> Result<Vec<Vec<Vec<f64>>>, Error> {
+    let mut transfer = Vec::new();
+    for per_objective in learned {
+        let mut row = Vec::new();
+        for (objective, learned_weights) in per_objective.iter().enumerate() {
+            let original = &building.objectives()[objective].1;
+            let learned_weights = irle_common::Weights::new(learned_weights.clone())?;
+            let mut cells = Vec::new();
+            for (_, mdp) in building.robots() {
+                let solution = ExactSolver::new(mdp).solve(&learned_weights)?;
+                cells.push(original.evaluate(&solution.mu));
+            }
+            row.push(cells);
+        }
+        transfer.push(row);
+    }
+    Ok(transfer)
+}
+
+/// Runs the whole experiment in this process.
+pub fn reproduce_in_process(
+    building: &Building,
+    strategy_name: &str,
+    settings: &FeasibilitySettings,
+) -> Result<Tables, Error> {
+    let mut learned = Vec::new();
+    for robot in 0..building.robots().len() {
+        let mut row = Vec::new();
+        for objective in 0..building.objectives().len() {
+            let report = learn_in_process(building, robot, objective, strategy_name, settings)?;
+            row.push(LearnedCell {
+                weights: report.weights.as_slice().to_vec(),
+                queries: report.queries.len(),
+                report,
+            });
+        }
+        learned.push(row);
+    }
+    assemble(building, learned)
+}
+
+/// Builds Tables II and IV around the learning runs of Table III.
+pub fn assemble(building: &Building, learned: Vec<Vec<LearnedCell>>) -> Result<Tables, Error> {
+    let weights: Vec<Vec<Vec<f64>>> = learned
+        .iter()
+        .map(|row| row.iter().map(|c| c.weights.clone()).collect())
+        .collect();
+    Ok(Tables {
+        robots: building
+            .robots()
+            .iter()
+            .map(|(id, _)| id.to_string())
+            .collect(),
+        objectives: building
+            .objectives()
+            .iter()
+            .map(|(id, _)| id.to_string())
+            .collect(),
+        optimal: optimal_evaluations(building)?,
+        transfer: transfer_evaluations(building, &weights)?,
+        learned,
+    })
+}
+
+fn round(value: f64, decimals: i32) -> f64 {
+    let scale = 10f64.powi(decimals);
+    (value * scale).round() / scale
+}
+
+impl Tables {
+    /// The JSON document of `--json`: `table2[robot][objective]`, `table3[robot][objective]`,
+    /// `table4[learned_by][objective][evaluated_on]`.
+    pub fn to_json(&self) -> Value {
+        let mut table2 = Map::new();
+        let mut table3 = Map::new();
+        let mut table4 = Map::new();
+        for (r, robot) in self.robots.iter().enumerate() {
+            let mut t2 = Map::new();
+            let mut t3 = Map::new();
+            let mut t4 = Map::new();
+            for (o, objective) in self.objectives.iter().enumerate() {
+                t2.insert(objective.clone(), json!(round(self.optimal[r][o], 4)));
+                let cell = &self.learned[r][o];
+                let weights: Vec<f64> = cell.weights.iter().map(|w| round(*w, 4)).collect();
+                t3.insert(
+                    objective.clone(),
+                    json!({"weights": weights, "queries": cell.queries}),
+                );
+                let mut on = Map::new();
+                for (e, evaluated_on) in self.robots.iter().enumerate() {
+                    on.insert(
+                        evaluated_on.clone(),
+                        json!(round(self.transfer[r][o][e], 3)),
+                    );
+                }
+                t4.insert(objective.clone(), Value::Object(on));
+            }
+            table2.insert(robot.clone(), Value::Object(t2));
+            table3.insert(robot.clone(), Value::Object(t3));
+            table4.insert(robot.clone(), Value::Object(t4));
+        }
+        json!({"table2": table2, "table3": table3, "table4": table4})
+    }
+
+    /// The three tables as text; with `paper`, the published values and the differences too.
+    pub fn render(&self, paper: bool) -> String {
+        let mut out = String::new();
+        let cell = |ours: f64, published: Option<f64>| match (paper, published) {
+            (true, Some(p)) => format!("{ours:>7.3} {p:>7.3} {:>+7.3}", round(ours, 3) - p),
+            _ => format!("{ours:>7.3}"),
+        };
+        let header = |out: &mut String, first: &str| {
+            let _ = write!(out, "{first:<12}");
+            for robot in &self.robots {
+                let width = if paper { 23 } else { 7 };
+                let _ = write!(out, " | {robot:^width$}");
+            }
+            out.push('\n');
+            if paper {
+                let _ = write!(out, "{:<12}", "");
+                for _ in &self.robots {
+                    let _ = write!(out, " | {:>7} {:>7} {:>7}", "ours", "paper", "diff");
+                }
+                out.push('\n');
+            }
+        };
+
+        out.push_str("Table II: Eval of the optimal policy\n");
+        header(&mut out, "objective");
+        for (o, objective) in self.objectives.iter().enumerate() {
+            let _ = write!(out, "{objective:<12}");
+            for (r, robot) in self.robots.iter().enumerate() {
+                let _ = write!(
+                    out,
+                    " | {}",
+                    cell(self.optimal[r][o], paper::table2(robot, objective))
+                );
+            }
+            out.push('\n');
+        }
+
+        out.push_str(
+            "\nTable III: learned weights (average of the final vertices) and questions asked\n",
+        );
+        for (r, robot) in self.robots.iter().enumerate() {
+            for (o, objective) in self.objectives.iter().enumerate() {
+                let learned = &self.learned[r][o];
+                let weights: Vec<String> = learned
+                    .weights
+                    .iter()
+                    .map(|w| format!("{w:>7.3}"))
+                    .collect();
+                let _ = write!(
+                    out,
+                    "{robot:<8} {objective:<4} ours  ({}) queries {:>3}",
+                    weights.join(","),
+                    learned.queries
+                );
+                if let (true, Some((published, queries))) = (paper, paper::table3(robot, objective))
+                {
+                    let published: Vec<String> =
+                        published.iter().map(|w| format!("{w:>7.3}")).collect();
+                    let gaps: Vec<String> = learned
+                        .weights
+                        .iter()
+                        .zip(
+                            paper::table3(robot, objective)
+                                .map(|p| p.0)
+                                .unwrap_or_default(),
+                        )
+                        .map(|(a, b)| format!("{:>+7.3}", round(*a, 3) - b))
+                        .collect();
+                    let _ = write!(
+                        out,
+                        "\n              paper ({}) queries {queries:>3}\n              diff  ({}) queries {:>+3}",
+                        published.join(","),
+                        gaps.join(","),
+                        learned.queries as i64 - queries as i64
+                    );
+                }
+                out.push('\n');
+            }
+        }
+
+        out.push_str("\nTable IV: Eval under the objective of the policy each robot gets from learned weights\n");
+        header(&mut out, "learned by");
+        for (l, learned_by) in self.robots.iter().enumerate() {
+            for (o, objective) in self.objectives.iter().enumerate() {
+                let _ = write!(out, "{:<12}", format!("{learned_by} {objective}"));
+                for (e, evaluated_on) in self.robots.iter().enumerate() {
+                    let _ = write!(
+                        out,
+                        " | {}",
+                        cell(
+                            self.transfer[l][o][e],
+                            paper::table4(learned_by, objective, evaluated_on)
+                        )
+                    );
+                }
+                out.push('\n');
+            }
+        }
+        out
+    }
+}

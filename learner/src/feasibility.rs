@@ -1,0 +1,354 @@
+//! The Incremental Feasibility Algorithm (Table I of the paper), with the readings of
+//! `BUILDING.md`: work in u = -w for negative weights, closure vertices, "not implied by G",
+//! one constraint per iteration, and every answer cached so no pair is ever asked twice.
+//!
+//! ```text
+//! H = {c0: sum(u) = 1}, G = {c_i: u_i >= 0}
+//! repeat
+//!     move the chosen c from H to G; P_W = LIS-solver(G); H = {}
+//!     for each vertex pair (u', u'') chosen by the strategy:
+//!         (pi', mu') = RL-solver(s u'), (pi'', mu'') = RL-solver(s u'')
+//!         verdict = f_e(mu', mu'')                       (cached; identical mu are not asked)
+//!         c = <s u, mu' - mu''> (> | = | <) 0            (by the verdict)
+//!         if c is not implied by G: H = H + {c}
+//! until H is empty
+//! ```
+//!
+//! This module does not know how the RL-solver or the evaluator are reached.
+
+use crate::Error;
+use crate::constraint::Constraint;
+use crate::lp::{self, LpOutcome};
+use crate::polytope::Polytope;
+use crate::ports::{Evaluator, PolicySolution, RlSolver};
+use crate::strategy::QueryStrategy;
+use irle_common::{FeatureExpectations, Verdict, Weights};
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// Which sign the evaluator's weights have; the polytope lives in u = sign * w on the simplex.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum WeightSign {
+    /// w = u: all features desirable.
+    Positive,
+    /// w = -u: all features undesirable (the paper's experiment).
+    Negative,
+}
+
+impl WeightSign {
+    fn factor(self) -> f64 {
+        match self {
+            WeightSign::Positive => 1.0,
+            WeightSign::Negative => -1.0,
+        }
+    }
+}
+
+/// Settings of one learning run.
+#[derive(Debug, Clone)]
+pub struct FeasibilitySettings {
+    /// The sign convention of the weights.
+    pub sign: WeightSign,
+    /// Iterations before the run gives up.
+    pub max_iterations: u32,
+    /// Feature-expectation pairs closer than this (max norm, relative to max(1, |mu|)) are one.
+    pub same_mu_tolerance: f64,
+}
+
+impl Default for FeasibilitySettings {
+    fn default() -> Self {
+        Self {
+            sign: WeightSign::Negative,
+            max_iterations: 500,
+            same_mu_tolerance: 1e-12,
+        }
+    }
+}
+
+/// One question put to the evaluator, with everything needed to audit it.
+#[derive(Debug, Clone, Serialize)]
+pub struct Query {
+    /// The iteration that asked it (1-based).
+    pub iteration: u32,
+    /// The weights of the first policy (w').
+    pub first_weights: Vec<f64>,
+    /// The weights of the second policy (w'').
+    pub second_weights: Vec<f64>,
+    /// mu'.
+    pub first_mu: Vec<f64>,
+    /// mu''.
+    pub second_mu: Vec<f64>,
+    /// The verdict f_e(mu', mu''): 1, 0 or -1.
+    pub verdict: i8,
+}
+
+/// What one iteration did.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StepOutcome {
+    /// A new constraint is waiting in H: another iteration is needed.
+    Continue,
+    /// H is empty: the run has converged.
+    Converged,
+}
+
+/// The result of a finished run.
+#[derive(Debug, Clone)]
+pub struct FeasibilityReport {
+    /// The learned weights: the average of the final vertices, in w space.
+    pub weights: Weights,
+    /// The final vertices of P_W, in w space.
+    pub vertices: Vec<Weights>,
+    /// Every distinct question asked, in order.
+    pub queries: Vec<Query>,
+    /// Vertex pairs visited over all iterations, cached answers included.
+    pub pair_visits: usize,
+    /// Pairs not asked because both policies had the same feature expectations.
+    pub identical_pairs: usize,
+    /// Iterations (LIS-solver calls) performed.
+    pub iterations: u32,
+    /// The constraints G at the end, in u space.
+    pub constraints: Vec<Constraint>,
+}
+
+/// The stateful learner: the polytope, the pending constraints H and the answer cache.
+pub struct IncrementalFeasibility<S, E, Q> {
+    solver: S,
+    evaluator: E,
+    strategy: Q,
+    settings: FeasibilitySettings,
+    /// P_W and G; `None` until the first iteration moves c0 into G.
+    polytope: Option<Polytope>,
+    dimension: usize,
+    /// H: constraints not implied by G, in generation order.
+    pending: Vec<Constraint>,
+    /// RL-solver answers by vertex (bit pattern of u), so a vertex is solved once.
+    solutions: HashMap<Vec<u64>, PolicySolution>,
+    /// Evaluator answers by ordered (mu', mu'') bit patterns.
+    answers: HashMap<(Vec<u64>, Vec<u64>), Verdict>,
+    queries: Vec<Query>,
+    pair_visits: usize,
+    identical_pairs: usize,
+    iteration: u32,
+}
+
+fn bits(values: &[f64]) -> Vec<u64> {
+    values.iter().map(|v| v.to_bits()).collect()
+}
+
+impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q> {
+    /// A learner over `dimension` features.
+    pub fn new(
+        dimension: usize,
+        solver: S,
+        evaluator: E,
+        strategy: Q,
+        settings: FeasibilitySettings,
+    ) -> Self {
+        Self {
+            solver,
+            evaluator,
+            strategy,
+            settings,
+            polytope: None,
+            dimension,
+            pending: Vec::new(),
+            solutions: HashMap::new(),
+            answers: HashMap::new(),
+            queries: Vec::new(),
+            pair_visits: 0,
+            identical_pairs: 0,
+            iteration: 0,
+        }
+    }
+
+    /// The current polytope P_W, after the first iteration.
+    pub fn polytope(&self) -> Option<&Polytope> {
+        self.polytope.as_ref()
+    }
+
+    /// The questions asked so far.
+    pub fn queries(&self) -> &[Query] {
+        &self.queries
+    }
+
+    /// Iterations done so far.
+    pub fn iteration(&self) -> u32 {
+        self.iteration
+    }
+
+    /// Maps a point of u space to weights.
+    fn to_weights(&self, point: &[f64]) -> Result<Weights, Error> {
+        let factor = self.settings.sign.factor();
+        Ok(Weights::new(
+            point.iter().map(|x| factor * x + 0.0).collect(),
+        )?)
+    }
+
+    /// One iteration of Table I.
+    pub fn step(&mut self) -> Result<StepOutcome, Error> {
+        if self.iteration >= self.settings.max_iterations {
+            return Err(Error::NotConverged(self.settings.max_iterations));
+        }
+        self.iteration += 1;
+        let polytope = match self.polytope.take() {
+            // The first iteration moves c0 into G, which makes P_W the simplex.
+            None => Polytope::simplex(self.dimension),
+            Some(mut polytope) => {
+                let chosen = self.strategy.choose(&self.pending);
+                let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
+                polytope.cut(constraint)?;
+                polytope
+            }
+        };
+        self.check_consistent(&polytope)?;
+        self.pending.clear();
+
+        let pairs = self.strategy.pairs(polytope.vertices());
+        for (i, j) in pairs {
+            self.pair_visits += 1;
+            let first = polytope.vertices()[i].point.clone();
+            let second = polytope.vertices()[j].point.clone();
+            let first_mu = self.solution(&first)?.mu;
+            let second_mu = self.solution(&second)?.mu;
+            let Some(verdict) = self.verdict(&first, &second, &first_mu, &second_mu)? else {
+                continue;
+            };
+            let Some(constraint) = self.constraint_for(&first_mu, &second_mu, verdict)? else {
+                continue;
+            };
+            if !polytope.implies(&constraint) {
+                self.pending.push(constraint);
+            }
+        }
+        self.polytope = Some(polytope);
+        Ok(if self.pending.is_empty() {
+            StepOutcome::Converged
+        } else {
+            StepOutcome::Continue
+        })
+    }
+
+    /// Iterates until H is empty and reports.
+    pub fn run(mut self) -> Result<FeasibilityReport, Error> {
+        while self.step()? == StepOutcome::Continue {}
+        self.report()
+    }
+
+    /// The report of the run so far.
+    pub fn report(&self) -> Result<FeasibilityReport, Error> {
+        let polytope = self.polytope.as_ref().ok_or(Error::NotStarted)?;
+        let vertices = polytope
+            .vertices()
+            .iter()
+            .map(|v| self.to_weights(&v.point))
+            .collect::<Result<_, _>>()?;
+        Ok(FeasibilityReport {
+            weights: self.to_weights(&polytope.vertex_average())?,
+            vertices,
+            queries: self.queries.clone(),
+            pair_visits: self.pair_visits,
+            identical_pairs: self.identical_pairs,
+            iterations: self.iteration,
+            constraints: polytope.constraints().to_vec(),
+        })
+    }
+
+    /// Refuses to go on when the answers admit no linear evaluator (strictly).
+    fn check_consistent(&self, polytope: &Polytope) -> Result<(), Error> {
+        match lp::strict_margin(self.dimension, polytope.constraints()) {
+            LpOutcome::Optimal { value, .. } if value > 1e-9 => Ok(()),
+            LpOutcome::Optimal { value, .. } => Err(Error::Inconsistent(format!(
+                "no weights satisfy every strict answer (best margin {value:.3e})"
+            ))),
+            LpOutcome::Infeasible => Err(Error::Inconsistent(
+                "the answers leave no weights at all".into(),
+            )),
+            // An unreliable LP must not stop a run the vertex enumeration says is fine.
+            LpOutcome::Inconclusive(_) => Ok(()),
+        }
+    }
+
+    fn solution(&mut self, point: &[f64]) -> Result<PolicySolution, Error> {
+        let key = bits(point);
+        if let Some(solution) = self.solutions.get(&key) {
+            return Ok(solution.clone());
+        }
+        let weights = self.to_weights(point)?;
+        let solution = self.solver.solve(&weights).map_err(Error::Solver)?;
+        if solution.mu.len() != self.dimension {
+            return Err(Error::Dimension {
+                expected: self.dimension,
+                actual: solution.mu.len(),
+            });
+        }
+        self.solutions.insert(key, solution.clone());
+        Ok(solution)
+    }
+
+    /// The cached or freshly asked verdict; `None` when the pair is not worth asking.
+    fn verdict(
+        &mut self,
+        first: &[f64],
+        second: &[f64],
+        first_mu: &FeatureExpectations,
+        second_mu: &FeatureExpectations,
+    ) -> Result<Option<Verdict>, Error> {
+        let scale = first_mu
+            .as_slice()
+            .iter()
+            .chain(second_mu.as_slice())
+            .fold(1.0f64, |m, v| m.max(v.abs()));
+        let same = first_mu
+            .as_slice()
+            .iter()
+            .zip(second_mu.as_slice())
+            .all(|(a, b)| (a - b).abs() <= self.settings.same_mu_tolerance * scale);
+        if same {
+            self.identical_pairs += 1;
+            return Ok(None);
+        }
+        let (a, b) = (bits(first_mu.as_slice()), bits(second_mu.as_slice()));
+        if let Some(verdict) = self.answers.get(&(a.clone(), b.clone())) {
+            return Ok(Some(*verdict));
+        }
+        if let Some(verdict) = self.answers.get(&(b.clone(), a.clone())) {
+            return Ok(Some(verdict.reversed()));
+        }
+        let verdict = self
+            .evaluator
+            .compare(first_mu, second_mu)
+            .map_err(Error::Evaluator)?;
+        self.answers.insert((a, b), verdict);
+        self.queries.push(Query {
+            iteration: self.iteration,
+            first_weights: self.to_weights(first)?.as_slice().to_vec(),
+            second_weights: self.to_weights(second)?.as_slice().to_vec(),
+            first_mu: first_mu.as_slice().to_vec(),
+            second_mu: second_mu.as_slice().to_vec(),
+            verdict: verdict.code(),
+        });
+        Ok(Some(verdict))
+    }
+
+    /// c_{w', w''} in u space: <s u, mu' - mu''> compared with 0 as the verdict says.
+    fn constraint_for(
+        &self,
+        first_mu: &FeatureExpectations,
+        second_mu: &FeatureExpectations,
+        verdict: Verdict,
+    ) -> Result<Option<Constraint>, Error> {
+        let factor = self.settings.sign.factor();
+        let difference: Vec<f64> = first_mu
+            .difference(second_mu)?
+            .iter()
+            .map(|d| factor * d)
+            .collect();
+        Ok(match verdict {
+            Verdict::PreferFirst => Constraint::greater(difference, 0.0),
+            Verdict::PreferSecond => {
+                Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0)
+            }
+            Verdict::Indifferent => Constraint::equal(difference, 0.0),
+        })
+    }
+}

@@ -1,0 +1,34 @@
+//! The learner's ports implemented in one process: the simulator's exact solver and the
+//! linear evaluator called directly (the `--in-process` mode and most tests).
+
+use crate::ports::{Evaluator, PolicySolution, PortError, RlSolver};
+use irle_common::{FeatureExpectations, Verdict, Weights};
+use irle_evaluator::LinearEvaluator;
+use irle_simulator::ExactSolver;
+
+/// The exact RL-solver of one robot, as a port.
+pub struct LocalSolver<'m>(pub ExactSolver<'m>);
+
+impl RlSolver for LocalSolver<'_> {
+    fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
+        let solution = self.0.solve(weights)?;
+        Ok(PolicySolution {
+            policy: solution.policy,
+            mu: solution.mu,
+            eval: solution.eval,
+        })
+    }
+}
+
+/// The linear evaluator, as a port.
+pub struct LocalEvaluator(pub LinearEvaluator);
+
+impl Evaluator for LocalEvaluator {
+    fn compare(
+        &mut self,
+        first: &FeatureExpectations,
+        second: &FeatureExpectations,
+    ) -> Result<Verdict, PortError> {
+        Ok(self.0.verdict(first, second)?)
+    }
+}

@@ -1,0 +1,205 @@
+//! Linear programs over the constraints G, solved with Clarabel. This is the only module that
+//! names clarabel.
+//!
+//! Two programs are offered. The **margin LP** asks whether the answers admit weights that meet
+//! every strict constraint strictly (the paper's c > 0, not only its closure):
+//!
+//! ```text
+//!   maximise   t
+//!   subject to a_i . u - b_i >= t   for strict inequalities (answers 1 and -1),
+//!              a_i . u - b_i >= 0   for closed inequalities (u_i >= 0),
+//!              a_i . u  = b_i       for equalities (c0: sum(u) = 1, and answers 0),
+//!              t <= 1.
+//! ```
+//!
+//! t* > 0 means the strict system is feasible; t* <= 0 means the evaluator's answers contradict
+//! every linear evaluator. The **range LP** gives min and max of c . u over the closure of G,
+//! which tells whether a new constraint is implied without looking at vertices.
+//!
+//! Clarabel's standard form is `A x + s = b, s in K`; a row a . u >= b enters as
+//! `-a . u + s = -b` with s in the non-negative cone, an equality with s in the zero cone.
+
+use crate::constraint::{Constraint, Relation};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+/// The outcome of an LP: an optimum, infeasibility, or no reliable answer.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LpOutcome {
+    /// Solved: the optimal value and a point attaining it.
+    Optimal {
+        /// The optimal objective value.
+        value: f64,
+        /// An optimal point (u, and t for the margin LP).
+        point: Vec<f64>,
+    },
+    /// The constraints have no feasible point.
+    Infeasible,
+    /// The solver stopped without a reliable answer, for the stated reason.
+    Inconclusive(String),
+}
+
+/// Sorts constraints into Clarabel's rows: equalities (zero cone) first, then inequalities.
+struct Rows {
+    /// Dense rows of A, one per constraint row, over `n_columns` variables.
+    matrix: Vec<Vec<f64>>,
+    rhs: Vec<f64>,
+    n_zero: usize,
+}
+
+fn rows(constraints: &[Constraint], n_columns: usize, margin_column: Option<usize>) -> Rows {
+    let mut equalities = Vec::new();
+    let mut inequalities = Vec::new();
+    for c in constraints {
+        let mut row: Vec<f64> = c.normal.iter().map(|a| -a).collect();
+        row.resize(n_columns, 0.0);
+        match c.relation {
+            Relation::Equal => equalities.push((row, -c.offset)),
+            Relation::AtLeast { strict } => {
+                if let (true, Some(t)) = (strict, margin_column) {
+                    row[t] = 1.0;
+                }
+                inequalities.push((row, -c.offset));
+            }
+        }
+    }
+    let n_zero = equalities.len();
+    let (matrix, rhs) = equalities.into_iter().chain(inequalities).unzip();
+    Rows {
+        matrix,
+        rhs,
+        n_zero,
+    }
+}
+
+fn csc(dense: &[Vec<f64>], n_columns: usize) -> CscMatrix<f64> {
+    let mut colptr = vec![0];
+    let (mut rowval, mut nzval) = (Vec::new(), Vec::new());
+    for column in 0..n_columns {
+        for (r, row) in dense.iter().enumerate() {
+            if row[column] != 0.0 {
+                rowval.push(r);
+                nzval.push(row[column]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(dense.len(), n_columns, colptr, rowval, nzval)
+}
+
+fn solve(objective: &[f64], mut rows: Rows) -> LpOutcome {
+    let n = objective.len();
+    if rows.matrix.len() == rows.n_zero {
+        // Clarabel needs every cone non-empty: add the trivially true row 0 <= 1.
+        rows.matrix.push(vec![0.0; n]);
+        rows.rhs.push(1.0);
+    }
+    let n_rows = rows.matrix.len();
+    let a = csc(&rows.matrix, n);
+    let p = CscMatrix::zeros((n, n));
+    let mut cones = Vec::new();
+    if rows.n_zero > 0 {
+        cones.push(SupportedConeT::ZeroConeT(rows.n_zero));
+    }
+    cones.push(SupportedConeT::NonnegativeConeT(n_rows - rows.n_zero));
+    let settings = match DefaultSettingsBuilder::default()
+        .verbose(false)
+        .tol_gap_abs(1e-10)
+        .tol_gap_rel(1e-10)
+        .tol_feas(1e-10)
+        .build()
+    {
+        Ok(settings) => settings,
+        Err(e) => return LpOutcome::Inconclusive(format!("invalid solver settings: {e}")),
+    };
+    let mut solver = match DefaultSolver::new(&p, objective, &a, &rows.rhs, &cones, settings) {
+        Ok(solver) => solver,
+        Err(e) => return LpOutcome::Inconclusive(format!("solver set-up failed: {e}")),
+    };
+    solver.solve();
+    let solution = &solver.solution;
+    match solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => LpOutcome::Optimal {
+            value: solution.obj_val,
+            point: solution.x.clone(),
+        },
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            LpOutcome::Infeasible
+        }
+        other => LpOutcome::Inconclusive(format!("clarabel stopped with status {other:?}")),
+    }
+}
+
+/// The margin LP: the largest t such that every strict constraint holds with slack t (t <= 1).
+pub fn strict_margin(dimension: usize, constraints: &[Constraint]) -> LpOutcome {
+    let n = dimension + 1;
+    let mut rows = rows(constraints, n, Some(dimension));
+    let mut cap = vec![0.0; n];
+    cap[dimension] = 1.0;
+    rows.matrix.push(cap);
+    rows.rhs.push(1.0);
+    let mut objective = vec![0.0; n];
+    objective[dimension] = -1.0;
+    match solve(&objective, rows) {
+        LpOutcome::Optimal { value, point } => LpOutcome::Optimal {
+            value: -value,
+            point,
+        },
+        other => other,
+    }
+}
+
+/// min and max of `direction . u` over the closure of the constraints.
+pub fn range(direction: &[f64], constraints: &[Constraint]) -> (LpOutcome, LpOutcome) {
+    let n = direction.len();
+    let low = solve(direction, rows(constraints, n, None));
+    let negated: Vec<f64> = direction.iter().map(|d| -d).collect();
+    let high = match solve(&negated, rows(constraints, n, None)) {
+        LpOutcome::Optimal { value, point } => LpOutcome::Optimal {
+            value: -value,
+            point,
+        },
+        other => other,
+    };
+    (low, high)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_margin(constraints: &[Constraint], expected: Option<f64>) {
+        match (strict_margin(2, constraints), expected) {
+            (LpOutcome::Optimal { value, .. }, Some(margin)) => {
+                assert!((value - margin).abs() < 1e-6, "{value} vs {margin}")
+            }
+            (LpOutcome::Optimal { value, .. }, None) => assert!(
+                value <= 1e-7,
+                "expected no strict solution, got margin {value}"
+            ),
+            (outcome, expected) => panic!("{outcome:?} vs {expected:?}"),
+        }
+    }
+
+    #[test]
+    fn margin_detects_contradicting_strict_answers() {
+        let mut constraints = Constraint::simplex(2);
+        constraints.extend(Constraint::greater(vec![1.0, -1.0], 0.0));
+        // u0 - u1 > 0 on the segment: the best margin is at u = (1, 0), slack 1/sqrt(2).
+        check_margin(&constraints, Some(std::f64::consts::FRAC_1_SQRT_2));
+        constraints.extend(Constraint::greater(vec![-1.0, 1.0], 0.0));
+        check_margin(&constraints, None);
+    }
+
+    #[test]
+    fn range_of_a_direction_over_the_simplex() {
+        let (low, high) = range(&[1.0, 3.0], &Constraint::simplex(2));
+        assert!(matches!(low, LpOutcome::Optimal { value, .. } if (value - 1.0).abs() < 1e-7));
+        assert!(matches!(high, LpOutcome::Optimal { value, .. } if (value - 3.0).abs() < 1e-7));
+        let mut empty = Constraint::simplex(2);
+        empty.extend(Constraint::at_least(vec![1.0, 1.0], 2.0));
+        assert_eq!(range(&[1.0, 0.0], &empty).0, LpOutcome::Infeasible);
+    }
+}

@@ -1,0 +1,332 @@
+//! The LIS-solver: the exact vertex list of the bounded polyhedron P_W of a set of linear
+//! constraints, kept up to date one constraint at a time (the double-description method).
+//!
+//! Cutting by a ≥ constraint keeps the vertices that satisfy it and adds the crossing point of
+//! every edge that leaves it; cutting by an equality keeps the vertices on the hyperplane and
+//! adds the same crossing points, which also lowers the dimension. Two vertices span an edge
+//! when the constraints tight at both have rank dim - 1 (the algebraic adjacency test), which
+//! stays exact for degenerate vertices where more than dim constraints meet.
+//!
+//! Tolerances: normals have unit length; a point is on a hyperplane when its slack is within
+//! [`TIGHT_TOLERANCE`]; two vertices closer than [`MERGE_TOLERANCE`] (max norm) are one; ranks
+//! use singular values above [`RANK_TOLERANCE`]. Strict constraints are entered by closure.
+
+use crate::constraint::Constraint;
+use nalgebra::DMatrix;
+
+/// |a . v - b| at or below this puts v on the hyperplane of a (unit-length) constraint.
+pub const TIGHT_TOLERANCE: f64 = 1e-9;
+/// Vertices closer than this in every coordinate are merged.
+pub const MERGE_TOLERANCE: f64 = 1e-9;
+/// Singular values at or below this count as zero in the adjacency rank test.
+pub const RANK_TOLERANCE: f64 = 1e-9;
+/// Half the side of the box that bounds a polytope while it is built from scratch.
+pub const BOUNDING_BOX: f64 = 1e6;
+
+/// A vertex of P_W and the constraints tight at it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Vertex {
+    /// The coordinates.
+    pub point: Vec<f64>,
+    /// Indices (into the polytope's constraints) of the constraints tight here, ascending.
+    pub tight: Vec<usize>,
+}
+
+/// Why the LIS-solver could not return a polytope.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LisError {
+    /// The constraints leave no point at all, not even on the boundary.
+    #[error("the constraints are infeasible: no weights satisfy all of them")]
+    Infeasible,
+    /// The feasible set is not bounded, so it has no finite vertex list.
+    #[error("the feasible set is unbounded; add bounds such as the simplex constraints")]
+    Unbounded,
+    /// A constraint of the wrong dimension.
+    #[error("constraint has {actual} coefficients for {expected} weights")]
+    Dimension {
+        /// The polytope's dimension.
+        expected: usize,
+        /// The constraint's length.
+        actual: usize,
+    },
+}
+
+/// A bounded convex polytope in vertex and constraint form.
+#[derive(Debug, Clone)]
+pub struct Polytope {
+    dimension: usize,
+    constraints: Vec<Constraint>,
+    /// How many leading constraints are the internal bounding box (0 once checked bounded).
+    n_bounding: usize,
+    vertices: Vec<Vertex>,
+}
+
+impl Polytope {
+    /// The standard simplex {u : sum(u) = 1, u >= 0}: constraint i is u_i >= 0, constraint k the sum.
+    pub fn simplex(dimension: usize) -> Self {
+        let constraints = Constraint::simplex(dimension);
+        let vertices = (0..dimension)
+            .map(|corner| {
+                let mut point = vec![0.0; dimension];
+                point[corner] = 1.0;
+                Vertex {
+                    point,
+                    tight: Vec::new(),
+                }
+            })
+            .collect();
+        let mut polytope = Self {
+            dimension,
+            constraints,
+            n_bounding: 0,
+            vertices,
+        };
+        polytope.retighten();
+        polytope.sort_vertices();
+        polytope
+    }
+
+    /// The LIS-solver from scratch: the vertices of the polytope of `constraints`.
+    pub fn from_constraints(
+        dimension: usize,
+        constraints: &[Constraint],
+    ) -> Result<Self, LisError> {
+        let mut polytope = Self::bounding_box(dimension);
+        for constraint in constraints {
+            polytope.cut(constraint.clone())?;
+        }
+        let bounded = polytope
+            .vertices
+            .iter()
+            .all(|v| v.tight.iter().all(|i| *i >= polytope.n_bounding));
+        if !bounded {
+            return Err(LisError::Unbounded);
+        }
+        // The box is slack everywhere: drop it so indices match the caller's constraints.
+        let n_box = polytope.n_bounding;
+        polytope.constraints.drain(..n_box);
+        polytope.n_bounding = 0;
+        for vertex in &mut polytope.vertices {
+            vertex.tight.iter_mut().for_each(|i| *i -= n_box);
+        }
+        Ok(polytope)
+    }
+
+    fn bounding_box(dimension: usize) -> Self {
+        let mut constraints = Vec::with_capacity(2 * dimension);
+        for i in 0..dimension {
+            for sign in [1.0, -1.0] {
+                let mut normal = vec![0.0; dimension];
+                normal[i] = sign;
+                constraints.extend(Constraint::at_least(normal, -BOUNDING_BOX));
+            }
+        }
+        let vertices = (0..1usize << dimension)
+            .map(|corner| {
+                let point = (0..dimension)
+                    .map(|i| {
+                        if corner >> i & 1 == 1 {
+                            -BOUNDING_BOX
+                        } else {
+                            BOUNDING_BOX
+                        }
+                    })
+                    .collect();
+                Vertex {
+                    point,
+                    tight: Vec::new(),
+                }
+            })
+            .collect();
+        let mut polytope = Self {
+            dimension,
+            n_bounding: 2 * dimension,
+            constraints,
+            vertices,
+        };
+        polytope.retighten();
+        polytope
+    }
+
+    /// The number of weights (the ambient dimension k).
+    pub fn dimension(&self) -> usize {
+        self.dimension
+    }
+
+    /// The vertices, in a deterministic order: survivors of each cut first, then new ones.
+    pub fn vertices(&self) -> &[Vertex] {
+        &self.vertices
+    }
+
+    /// The constraints G that define the polytope.
+    pub fn constraints(&self) -> &[Constraint] {
+        &self.constraints
+    }
+
+    /// The average of the vertices (a point of the relative interior).
+    pub fn vertex_average(&self) -> Vec<f64> {
+        let mut average = vec![0.0; self.dimension];
+        for vertex in &self.vertices {
+            for (total, x) in average.iter_mut().zip(&vertex.point) {
+                *total += x;
+            }
+        }
+        let count = self.vertices.len().max(1) as f64;
+        average.iter_mut().for_each(|x| *x /= count);
+        average
+    }
+
+    /// Whether every point of the polytope satisfies `constraint` (within the tolerance).
+    ///
+    /// A linear function attains its minimum over a polytope at a vertex, so checking the
+    /// vertices is the exact answer of the LP min { a . u : u in P_W }.
+    pub fn implies(&self, constraint: &Constraint) -> bool {
+        self.vertices.iter().all(|v| {
+            let slack = constraint.slack(&v.point);
+            if constraint.is_equality() {
+                slack.abs() <= TIGHT_TOLERANCE
+            } else {
+                slack >= -TIGHT_TOLERANCE
+            }
+        })
+    }
+
+    /// Adds a constraint to G and updates the vertices; on `Infeasible` nothing changes.
+    pub fn cut(&mut self, constraint: Constraint) -> Result<(), LisError> {
+        if constraint.normal.len() != self.dimension {
+            return Err(LisError::Dimension {
+                expected: self.dimension,
+                actual: constraint.normal.len(),
+            });
+        }
+        let slacks: Vec<f64> = self
+            .vertices
+            .iter()
+            .map(|v| constraint.slack(&v.point))
+            .collect();
+        let on = |s: f64| s.abs() <= TIGHT_TOLERANCE;
+        let equality = constraint.is_equality();
+        let mut next: Vec<Vec<f64>> = Vec::new();
+        for (vertex, slack) in self.vertices.iter().zip(&slacks) {
+            if on(*slack) || (!equality && *slack > 0.0) {
+                next.push(vertex.point.clone());
+            }
+        }
+        // New vertices: where an edge from a strictly inside vertex to a strictly outside one
+        // crosses the hyperplane.
+        for (i, inside) in self.vertices.iter().enumerate() {
+            if slacks[i] <= TIGHT_TOLERANCE {
+                continue;
+            }
+            for (j, outside) in self.vertices.iter().enumerate() {
+                if slacks[j] >= -TIGHT_TOLERANCE || !self.adjacent(inside, outside) {
+                    continue;
+                }
+                let t = slacks[i] / (slacks[i] - slacks[j]);
+                let point: Vec<f64> = inside
+                    .point
+                    .iter()
+                    .zip(&outside.point)
+                    .map(|(a, b)| a + t * (b - a))
+                    .collect();
+                next.push(point);
+            }
+        }
+        if next.is_empty() {
+            return Err(LisError::Infeasible);
+        }
+        self.constraints.push(constraint);
+        self.vertices = deduplicate(next)
+            .into_iter()
+            .map(|point| Vertex {
+                point,
+                tight: Vec::new(),
+            })
+            .collect();
+        self.retighten();
+        self.sort_vertices();
+        Ok(())
+    }
+
+    /// Puts the vertices in the order a brute-force LIS-solver would find them: by the
+    /// lexicographically smallest set of k constraints (in G's order) that defines each one.
+    ///
+    /// That order depends only on G, not on the history of cuts, and it is the order of
+    /// enumerating k-subsets of G, so pairs are visited as Table I's loop would visit them.
+    fn sort_vertices(&mut self) {
+        let mut keyed: Vec<(Vec<usize>, Vertex)> = std::mem::take(&mut self.vertices)
+            .into_iter()
+            .map(|vertex| (self.smallest_basis(&vertex.tight), vertex))
+            .collect();
+        keyed.sort_by(|a, b| a.0.cmp(&b.0));
+        self.vertices = keyed.into_iter().map(|(_, vertex)| vertex).collect();
+    }
+
+    /// The greedy (hence lexicographically smallest) basis among the tight constraints.
+    fn smallest_basis(&self, tight: &[usize]) -> Vec<usize> {
+        let mut basis: Vec<usize> = Vec::with_capacity(self.dimension);
+        for &index in tight {
+            basis.push(index);
+            let rows = DMatrix::from_fn(basis.len(), self.dimension, |r, c| {
+                self.constraints[basis[r]].normal[c]
+            });
+            if rows.rank(RANK_TOLERANCE) < basis.len() {
+                basis.pop();
+            }
+            if basis.len() == self.dimension {
+                break;
+            }
+        }
+        basis
+    }
+
+    /// Recomputes every vertex's tight set against every constraint.
+    fn retighten(&mut self) {
+        for vertex in &mut self.vertices {
+            vertex.tight = self
+                .constraints
+                .iter()
+                .enumerate()
+                .filter(|(_, c)| c.slack(&vertex.point).abs() <= TIGHT_TOLERANCE)
+                .map(|(i, _)| i)
+                .collect();
+        }
+    }
+
+    /// Whether two vertices span an edge: their common tight constraints have rank dim - 1.
+    fn adjacent(&self, u: &Vertex, v: &Vertex) -> bool {
+        let common: Vec<usize> = u
+            .tight
+            .iter()
+            .filter(|i| v.tight.binary_search(i).is_ok())
+            .copied()
+            .collect();
+        let needed = self.dimension - 1;
+        if common.len() < needed {
+            return false;
+        }
+        if needed == 0 {
+            return true;
+        }
+        let rows = DMatrix::from_fn(common.len(), self.dimension, |r, c| {
+            self.constraints[common[r]].normal[c]
+        });
+        rows.rank(RANK_TOLERANCE) == needed
+    }
+}
+
+/// Drops points that repeat an earlier one within the merge tolerance, keeping the first.
+fn deduplicate(points: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+    let mut kept: Vec<Vec<f64>> = Vec::with_capacity(points.len());
+    for point in points {
+        let repeated = kept.iter().any(|k| {
+            k.iter()
+                .zip(&point)
+                .all(|(a, b)| (a - b).abs() <= MERGE_TOLERANCE)
+        });
+        if !repeated {
+            kept.push(point);
+        }
+    }
+    kept
+}

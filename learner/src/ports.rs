@@ -1,0 +1,52 @@
+//! The learner's two oracles, the paper's RL-solver and evaluator, as traits.
+//!
+//! The Incremental Feasibility loop sees only these; `in_process` implements them by calling
+//! the simulator and evaluator libraries directly, and transports implement them over IPC.
+
+use irle_common::{FeatureExpectations, Policy, Verdict, Weights};
+
+/// A boxed error from whatever stands behind a port.
+pub type PortError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// What the RL-solver returns for a weight vector.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicySolution {
+    /// The preferred optimal policy for the weights.
+    pub policy: Policy,
+    /// Its exact feature expectations.
+    pub mu: FeatureExpectations,
+    /// <w, mu> for the weights asked about.
+    pub eval: f64,
+}
+
+/// (pi, mu) = RL-solver(w): the preferred optimal policy for w and its feature expectations.
+pub trait RlSolver {
+    /// Solves the MDP with reward <w, phi>.
+    fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError>;
+}
+
+/// f_e(mu', mu''): which of two feature expectations the evaluator prefers.
+pub trait Evaluator {
+    /// Compares `first` (mu') with `second` (mu'').
+    fn compare(
+        &mut self,
+        first: &FeatureExpectations,
+        second: &FeatureExpectations,
+    ) -> Result<Verdict, PortError>;
+}
+
+impl<T: RlSolver + ?Sized> RlSolver for &mut T {
+    fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
+        (**self).solve(weights)
+    }
+}
+
+impl<T: Evaluator + ?Sized> Evaluator for &mut T {
+    fn compare(
+        &mut self,
+        first: &FeatureExpectations,
+        second: &FeatureExpectations,
+    ) -> Result<Verdict, PortError> {
+        (**self).compare(first, second)
+    }
+}
