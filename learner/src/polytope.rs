@@ -330,3 +330,176 @@ fn deduplicate(points: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
     }
     kept
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use irle_common::SplitMix64;
+    use proptest::prelude::*;
+
+    const CHECK_TOLERANCE: f64 = 1e-7;
+
+    /// The slow, obviously correct LIS-solver: solve every k-subset of constraints of full
+    /// rank, keep the feasible points, drop repeats.
+    fn brute_force_vertices(dimension: usize, constraints: &[Constraint]) -> Vec<Vec<f64>> {
+        let mut found: Vec<Vec<f64>> = Vec::new();
+        let n = constraints.len();
+        let mut subset: Vec<usize> = (0..dimension).collect();
+        if n < dimension {
+            return found;
+        }
+        loop {
+            let rows = DMatrix::from_fn(dimension, dimension, |r, c| {
+                constraints[subset[r]].normal[c]
+            });
+            let rhs = nalgebra::DVector::from_fn(dimension, |r, _| constraints[subset[r]].offset);
+            let solved = if rows.rank(RANK_TOLERANCE) == dimension {
+                rows.lu().solve(&rhs)
+            } else {
+                None
+            };
+            if let Some(point) = solved {
+                let point: Vec<f64> = point.iter().copied().collect();
+                let feasible = constraints.iter().all(|c| {
+                    let slack = c.slack(&point);
+                    if c.is_equality() {
+                        slack.abs() <= CHECK_TOLERANCE
+                    } else {
+                        slack >= -CHECK_TOLERANCE
+                    }
+                });
+                let repeated = found.iter().any(|f| {
+                    f.iter()
+                        .zip(&point)
+                        .all(|(a, b)| (a - b).abs() <= CHECK_TOLERANCE)
+                });
+                if feasible && !repeated {
+                    found.push(point);
+                }
+            }
+            // Next k-subset in lexicographic order.
+            let mut i = dimension;
+            while i > 0 && subset[i - 1] == n - dimension + i - 1 {
+                i -= 1;
+            }
+            if i == 0 {
+                return found;
+            }
+            subset[i - 1] += 1;
+            for j in i..dimension {
+                subset[j] = subset[j - 1] + 1;
+            }
+        }
+    }
+
+    fn check_same_vertices(polytope: &Polytope, expected: &[Vec<f64>]) {
+        let got: Vec<&Vec<f64>> = polytope.vertices().iter().map(|v| &v.point).collect();
+        let near = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6);
+        for e in expected {
+            assert!(
+                got.iter().any(|g| near(g, e)),
+                "missing vertex {e:?}; got {got:?}"
+            );
+        }
+        for g in &got {
+            assert!(
+                expected.iter().any(|e| near(g, e)),
+                "spurious vertex {g:?}; expected {expected:?}"
+            );
+        }
+        assert_eq!(got.len(), expected.len(), "duplicate vertices in {got:?}");
+    }
+
+    /// Random constraints around a common interior point, so the polytope is never empty.
+    /// With `degenerate`, some pass exactly through that point or repeat an earlier one, and
+    /// one may be an equality.
+    fn random_constraints(
+        seed: u64,
+        dimension: usize,
+        count: usize,
+        degenerate: bool,
+    ) -> Vec<Constraint> {
+        let mut rng = SplitMix64::new(seed);
+        let mut centre: Vec<f64> = (0..dimension).map(|_| 0.2 + rng.next_f64()).collect();
+        let total: f64 = centre.iter().sum();
+        centre.iter_mut().for_each(|x| *x /= total);
+        let mut constraints = Constraint::simplex(dimension);
+        for index in 0..count {
+            let normal: Vec<f64> = (0..dimension).map(|_| 2.0 * rng.next_f64() - 1.0).collect();
+            let through_centre = irle_common::dot(&normal, &centre);
+            let slack = if degenerate && rng.below(2) == 0 {
+                0.0
+            } else {
+                0.3 * rng.next_f64()
+            };
+            let constraint = if degenerate && index == 0 && rng.below(3) == 0 {
+                Constraint::equal(normal, through_centre)
+            } else if degenerate && index > 0 && rng.below(4) == 0 {
+                Some(constraints[constraints.len() - 1].clone())
+            } else {
+                Constraint::at_least(normal, through_centre - slack)
+            };
+            constraints.extend(constraint);
+        }
+        constraints
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn incremental_vertices_equal_brute_force(seed in any::<u64>(), dimension in 2usize..=4, count in 0usize..7, degenerate in any::<bool>()) {
+            let constraints = random_constraints(seed, dimension, count, degenerate);
+            let mut polytope = Polytope::simplex(dimension);
+            for constraint in &constraints[dimension + 1..] {
+                polytope.cut(constraint.clone()).unwrap();
+            }
+            check_same_vertices(&polytope, &brute_force_vertices(dimension, &constraints));
+            let scratch = Polytope::from_constraints(dimension, &constraints).unwrap();
+            check_same_vertices(&scratch, &brute_force_vertices(dimension, &constraints));
+        }
+    }
+
+    #[test]
+    fn a_cut_through_a_vertex_and_an_equality_lower_the_dimension() {
+        let mut polytope = Polytope::simplex(3);
+        // u0 >= u1 passes through the vertex e2 = (0, 0, 1): a degenerate cut.
+        polytope
+            .cut(Constraint::at_least(vec![1.0, -1.0, 0.0], 0.0).unwrap())
+            .unwrap();
+        check_same_vertices(
+            &polytope,
+            &[
+                vec![1.0, 0.0, 0.0],
+                vec![0.0, 0.0, 1.0],
+                vec![0.5, 0.5, 0.0],
+            ],
+        );
+        // u2 = u0 cuts the triangle down to a segment.
+        polytope
+            .cut(Constraint::equal(vec![1.0, 0.0, -1.0], 0.0).unwrap())
+            .unwrap();
+        check_same_vertices(
+            &polytope,
+            &[vec![0.5, 0.0, 0.5], vec![1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0]],
+        );
+        assert!(polytope.implies(&Constraint::at_least(vec![1.0, -1.0, 0.0], 0.0).unwrap()));
+        assert!(!polytope.implies(&Constraint::at_least(vec![0.0, 1.0, 0.0], 0.2).unwrap()));
+    }
+
+    #[test]
+    fn infeasible_cuts_leave_the_polytope_unchanged_and_unbounded_sets_are_refused() {
+        let mut polytope = Polytope::simplex(2);
+        let before = polytope.vertices().to_vec();
+        assert_eq!(
+            polytope.cut(Constraint::at_least(vec![1.0, 1.0], 2.0).unwrap()),
+            Err(LisError::Infeasible)
+        );
+        assert_eq!(polytope.vertices(), &before[..]);
+        let half_plane = [Constraint::at_least(vec![1.0, 0.0], 0.0).unwrap()];
+        assert_eq!(
+            Polytope::from_constraints(2, &half_plane).unwrap_err(),
+            LisError::Unbounded
+        );
+    }
+}

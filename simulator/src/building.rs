@@ -543,3 +543,135 @@ impl Layout<'_> {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_error(edit: (&str, &str), expected_line: Option<usize>, expected_words: &str) {
+        assert!(
+            DEFAULT_BUILDING.contains(edit.0),
+            "test edit {:?} does not apply",
+            edit.0
+        );
+        let text = DEFAULT_BUILDING.replacen(edit.0, edit.1, 1);
+        let error = Building::from_toml_str("mine.toml", &text).unwrap_err();
+        let shown = error.to_string();
+        assert!(shown.starts_with("mine.toml"), "{shown}");
+        assert!(shown.contains(expected_words), "{shown}");
+        if let (Error::Invalid { line, .. }, Some(expected)) = (&error, expected_line) {
+            assert_eq!(*line, Some(expected), "{shown}");
+        }
+    }
+
+    fn line_containing(needle: &str) -> usize {
+        DEFAULT_BUILDING
+            .lines()
+            .position(|l| l.contains(needle))
+            .unwrap()
+            + 1
+    }
+
+    #[test]
+    fn the_default_building_has_fifteen_states_and_three_robots() {
+        let building = Building::embedded_default().unwrap();
+        assert_eq!(building.robots().len(), 3);
+        let walker = building.robot("walker").unwrap();
+        assert_eq!(walker.n_states(), 15);
+        assert_eq!(walker.action_names(), ["backward", "room-cross", "forward"]);
+        // The walker cannot climb from room 3 to 4: it stays and pays Walk only.
+        let forward = 2;
+        assert_eq!(walker.successors(2, forward).0, &[2]);
+        assert_eq!(walker.features(2, forward), &[1.0, 0.0, 0.0]);
+        // The crawler climbs and pays Walk and Stair.
+        let crawler = building.robot("crawler").unwrap();
+        assert_eq!(crawler.successors(2, forward).0, &[3]);
+        assert_eq!(crawler.features(2, forward), &[1.0, 0.0, 1.0]);
+        // The puller pulls the door of room 3 open to the exit; the crawler cannot.
+        let cross = 1;
+        assert_eq!(
+            building.robot("puller").unwrap().successors(2, cross).0,
+            &[14]
+        );
+        assert_eq!(crawler.successors(2, cross).0, &[2]);
+        assert!(matches!(
+            building.robot("flyer"),
+            Err(Error::UnknownRobot { .. })
+        ));
+    }
+
+    #[test]
+    fn file_errors_name_the_file_the_line_and_the_problem() {
+        let door = "{ rooms = [\"5\", \"10\"], push_from = \"5\" }";
+        check_error(
+            (door, "{ rooms = [\"5\", \"99\"], push_from = \"5\" }"),
+            Some(line_containing(door)),
+            "unknown room \"99\"",
+        );
+        check_error(
+            (door, "{ rooms = [\"5\", \"10\"], push_from = \"7\" }"),
+            Some(line_containing(door)),
+            "push_from \"7\" is not one of its rooms",
+        );
+        check_error(
+            (door, "{ rooms = [\"2\", \"10\"], push_from = \"2\" }"),
+            Some(line_containing(door)),
+            "second door",
+        );
+        check_error(
+            ("gamma = 0.99", "gamma = 1.0"),
+            Some(line_containing("gamma = 0.99")),
+            "gamma 1 is outside (0, 1)",
+        );
+        check_error(
+            ("w1 = [-0.10, -0.15, -0.75]", "w1 = [-0.10, -0.15]"),
+            Some(line_containing("w1 = [")),
+            "2 weights for 3 features",
+        );
+        check_error(
+            ("skills = [\"descend\"]", "skills = [\"fly\"]"),
+            Some(line_containing("skills = [\"descend\"]")),
+            "unknown variant `fly`",
+        );
+        check_error(
+            (
+                "initial = \"uniform\"",
+                "initial = { \"1\" = 0.5, EXIT = 0.4 }",
+            ),
+            None,
+            "summing to 0.9",
+        );
+        check_error(
+            ("initial = \"uniform\"", "initial = \"everywhere\""),
+            Some(line_containing("initial = \"uniform\"")),
+            "\"everywhere\" is not",
+        );
+        check_error(
+            (
+                "{ room = \"1\", action = \"backward\" },\n    { room = \"14\", action = \"forward\" },",
+                "",
+            ),
+            None,
+            "cannot reach EXIT",
+        );
+        check_error(
+            (
+                "action_order = [\"backward\", \"room-cross\", \"forward\"]",
+                "action_order = [\"backward\", \"forward\"]",
+            ),
+            Some(line_containing("action_order =")),
+            "each once",
+        );
+    }
+
+    #[test]
+    fn a_missing_file_is_reported_with_its_path() {
+        let error = Building::from_file(Path::new("/nonexistent/building.toml")).unwrap_err();
+        assert!(
+            error
+                .to_string()
+                .starts_with("cannot read /nonexistent/building.toml"),
+            "{error}"
+        );
+    }
+}

@@ -269,6 +269,9 @@ pub(crate) fn index_names(
     Ok(index)
 }
 
+/// One (state, action) row while a file is compiled: successors with probabilities, and phi.
+type Row = (Vec<(usize, f64)>, Vec<f64>);
+
 impl RawMdp {
     fn compile(self, file: &str, text: &str) -> Result<Mdp, Error> {
         let at = |offset: usize, message: String| Error::Invalid {
@@ -294,7 +297,7 @@ impl RawMdp {
             initial[state] = p;
         }
 
-        let mut rows: Vec<Option<(Vec<(usize, f64)>, Vec<f64>)>> = vec![None; n * m];
+        let mut rows: Vec<Option<Row>> = vec![None; n * m];
         for spanned in self.transitions {
             let offset = spanned.span().start;
             let t = spanned.into_inner();

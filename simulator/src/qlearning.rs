@@ -229,3 +229,48 @@ pub fn rollout_feature_expectations(
         standard_error,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::building::Building;
+    use crate::solver::ExactSolver;
+
+    /// Q-learning from samples finds the exact solver's policy on every robot of the default
+    /// building, and its rollout estimate of mu is within 4 standard errors (plus 1e-6) of the
+    /// exact mu.
+    #[test]
+    fn model_free_solver_agrees_with_the_exact_solver_on_the_building() {
+        let building = Building::embedded_default().unwrap();
+        for (robot, mdp) in building.robots() {
+            for (objective, weights) in building.objectives() {
+                let exact = ExactSolver::new(mdp).solve(weights).unwrap();
+                let learned = solve(&mut Sampled(mdp), weights, &QLearningSettings::default());
+                assert_eq!(learned.policy, exact.policy, "{robot} {objective}");
+                for i in 0..mdp.n_features() {
+                    let gap = (learned.mu.mean[i] - exact.mu.as_slice()[i]).abs();
+                    assert!(
+                        gap <= 4.0 * learned.mu.standard_error[i] + 1e-6,
+                        "{robot} {objective} feature {i}: gap {gap}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn equal_seeds_give_equal_results() {
+        let building = Building::embedded_default().unwrap();
+        let (_, mdp) = &building.robots()[1];
+        let settings = QLearningSettings {
+            episodes: 500,
+            rollouts: 100,
+            ..QLearningSettings::default()
+        };
+        let w = &building.objectives()[0].1;
+        let a = solve(&mut Sampled(mdp), w, &settings);
+        let b = solve(&mut Sampled(mdp), w, &settings);
+        assert_eq!(a.q, b.q);
+        assert_eq!(a.mu.mean, b.mu.mean);
+    }
+}

@@ -43,13 +43,8 @@ enum Command {
         #[arg(long, required_unless_present = "mdp")]
         robot: Option<String>,
         /// The weights, comma-separated, one per feature (e.g. -0.1,-0.15,-0.75).
-        #[arg(
-            long,
-            value_delimiter = ',',
-            allow_negative_numbers = true,
-            required = true
-        )]
-        weights: Vec<f64>,
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_weights)]
+        weights: WeightList,
         /// A building file to use instead of the embedded default.
         #[arg(long, value_name = "FILE", conflicts_with = "mdp")]
         building: Option<PathBuf>,
@@ -66,6 +61,22 @@ enum Command {
 enum Sign {
     Negative,
     Positive,
+}
+
+/// Weights as typed on the command line, before validation.
+#[derive(Clone)]
+struct WeightList(Vec<f64>);
+
+/// Parses comma-separated weights such as `-0.1,-0.15,-0.75`.
+fn parse_weights(text: &str) -> Result<WeightList, String> {
+    text.split(',')
+        .map(|part| {
+            part.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("{part:?} is not a number"))
+        })
+        .collect::<Result<_, _>>()
+        .map(WeightList)
 }
 
 fn load_building(path: Option<&PathBuf>) -> Result<Building> {
@@ -128,7 +139,7 @@ fn run(cli: Cli) -> Result<()> {
                     &loaded
                 }
             };
-            let weights = irle_common::Weights::new(weights).context("invalid --weights")?;
+            let weights = irle_common::Weights::new(weights.0).context("invalid --weights")?;
             let solution = ExactSolver::new(model).solve(&weights)?;
             if json {
                 let value = serde_json::json!({

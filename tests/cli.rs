@@ -1,0 +1,157 @@
+//! The `irle` binary as a user runs it.
+
+use crate::harness::{TempDir, binary, run_with_timeout};
+use std::process::Command;
+use std::time::Duration;
+
+const TIMEOUT: Duration = Duration::from_secs(120);
+
+#[test]
+fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
+    let dir = TempDir::new("reproduce");
+    let json_path = dir.0.join("tables.json");
+    let output = run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["reproduce", "--in-process", "--json"])
+            .arg(&json_path),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let text = String::from_utf8(output.stdout).unwrap();
+    for heading in ["Table II", "Table III", "Table IV", "paper"] {
+        assert!(text.contains(heading), "missing {heading} in\n{text}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json_path).unwrap()).unwrap();
+    assert_eq!(json["table2"]["walker"]["w1"].as_f64(), Some(-0.8517));
+    assert_eq!(
+        json["table3"]["walker"]["w1"]["weights"]
+            .as_array()
+            .map(|a| a.len()),
+        Some(3)
+    );
+    assert!(
+        json["table3"]["crawler"]["w2"]["queries"]
+            .as_u64()
+            .is_some()
+    );
+    assert_eq!(
+        json["table4"]["walker"]["w2"]["puller"].as_f64(),
+        Some(-0.870)
+    );
+}
+
+#[test]
+fn solve_prints_policy_mu_and_eval_as_json() {
+    let output = run_with_timeout(
+        Command::new(binary("irle")).args([
+            "solve",
+            "--robot",
+            "crawler",
+            "--weights",
+            "-0.1,-0.3,-0.6",
+            "--json",
+        ]),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(json["policy"].as_array().map(|a| a.len()), Some(15));
+    assert_eq!(json["mu"].as_array().map(|a| a.len()), Some(3));
+    assert!((json["eval"].as_f64().unwrap() + 0.6812).abs() < 5e-5);
+}
+
+#[test]
+fn solve_loads_a_general_mdp_file() {
+    let mdp = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/examples/two-states.toml"
+    );
+    let output = run_with_timeout(
+        Command::new(binary("irle")).args(["solve", "--mdp", mdp, "--weights", "1", "--json"]),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(json["policy"], serde_json::json!([1, 0]));
+    assert!((json["eval"].as_f64().unwrap() - 1.5).abs() < 1e-12);
+}
+
+#[test]
+fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
+    let dir = TempDir::new("bad-input");
+    let building = dir.0.join("broken.toml");
+    std::fs::write(&building, "name = \"x\"\ngamma = 2.0\n").unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec![
+                "solve".into(),
+                "--robot".into(),
+                "flyer".into(),
+                "--weights".into(),
+                "-1,0,0".into(),
+            ],
+            "unknown robot \"flyer\"",
+        ),
+        (
+            vec![
+                "solve".into(),
+                "--robot".into(),
+                "walker".into(),
+                "--weights".into(),
+                "-1,0".into(),
+            ],
+            "2 components but the model has 3 features",
+        ),
+        (
+            vec![
+                "solve".into(),
+                "--robot".into(),
+                "walker".into(),
+                "--weights".into(),
+                "NaN,0,0".into(),
+            ],
+            "non-finite",
+        ),
+        (
+            vec![
+                "solve".into(),
+                "--robot".into(),
+                "walker".into(),
+                "--weights".into(),
+                "-1,0,0".into(),
+                "--building".into(),
+                building.display().to_string(),
+            ],
+            "broken.toml",
+        ),
+        (
+            vec![
+                "reproduce".into(),
+                "--in-process".into(),
+                "--strategy".into(),
+                "psychic".into(),
+            ],
+            "unknown strategy \"psychic\"",
+        ),
+    ];
+    for (args, expected) in cases {
+        let output = run_with_timeout(Command::new(binary("irle")).args(&args), TIMEOUT);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
+    }
+}
