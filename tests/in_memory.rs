@@ -25,9 +25,10 @@ fn theorem_1_every_consistent_weight_gives_the_optimal_policy() {
     for (r, (robot, mdp)) in building.robots().iter().enumerate() {
         for (o, (objective, original)) in building.objectives().iter().enumerate() {
             let cell = &tables.learned[r][o];
+            let report = report.as_ref().unwrap();
             let optimal = tables.optimal[r][o];
             let mut solver = ExactSolver::new(mdp);
-            let learned_policy = solver.solve(&cell.report.weights).unwrap().policy;
+            let learned_policy = solver.solve(&report.weights).unwrap().policy;
             for _ in 0..20 {
                 // A random point with all convex coefficients positive lies in the relative interior.
                 let coefficients: Vec<f64> = cell
@@ -38,7 +39,7 @@ fn theorem_1_every_consistent_weight_gives_the_optimal_policy() {
                     .collect();
                 let total: f64 = coefficients.iter().sum();
                 let mut point = vec![0.0; mdp.n_features()];
-                for (vertex, c) in cell.report.vertices.iter().zip(&coefficients) {
+                for (vertex, c) in report.vertices.iter().zip(&coefficients) {
                     for (p, v) in point.iter_mut().zip(vertex.as_slice()) {
                         *p += c / total * v;
                     }
@@ -88,6 +89,7 @@ fn table_three_is_near_the_paper_and_no_question_is_repeated() {
     for (r, robot) in tables.robots.iter().enumerate() {
         for (o, objective) in tables.objectives.iter().enumerate() {
             let cell = &tables.learned[r][o];
+            let report = report.as_ref().unwrap();
             let (published, queries) = irle_learner::paper::table3(robot, objective).unwrap();
             for (ours, theirs) in cell.weights.iter().zip(published) {
                 assert!(

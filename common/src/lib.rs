@@ -3,12 +3,18 @@
 //! This crate holds plain domain types ([`Weights`], [`FeatureExpectations`], [`Verdict`],
 //! [`RobotId`], [`ObjectiveId`]), the typed [`Error`] for invalid values, and the seeded
 //! random-number generator every crate uses so that runs are reproducible.
-//! It knows nothing about buildings, solvers, polytopes or transports.
+//! [`wire`] holds the `#[repr(C)]` messages that cross processes, [`services`] their names, and
+//! [`ipc`] the request-response and publish-subscribe plumbing over iceoryx2 that every process
+//! shares. It knows nothing about buildings, solvers or polytopes.
 #![warn(missing_docs)]
 
+pub mod cli;
 mod error;
+pub mod ipc;
 mod model;
 mod rng;
+pub mod services;
+pub mod wire;
 
 pub use error::Error;
 pub use model::{FeatureExpectations, ObjectiveId, Policy, RobotId, Verdict, Weights, dot};

@@ -1,10 +1,14 @@
 //! Evaluators: given the feature expectations of two policies, say which one is preferred.
 //!
 //! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
-//! tolerance. An evaluator sees only feature expectations, never a learner's polytope.
+//! tolerance; [`judge`] has the noisy and the stdin/stdout judges, and [`ipc`] serves any judge
+//! as the `verdict` service. An evaluator sees only feature expectations, never a learner's polytope.
 
+pub mod ipc;
+pub mod judge;
 mod linear;
 
+pub use judge::{Judge, NoisyEvaluator, StreamJudge};
 pub use linear::{DEFAULT_INDIFFERENCE, LinearEvaluator};
 
 /// Errors of an evaluator.
@@ -22,6 +26,9 @@ pub enum Error {
     /// An invalid indifference tolerance.
     #[error("indifference tolerance {0} must be finite and non-negative")]
     BadTolerance(f64),
+    /// A judge could not decide (a closed terminal, a broken pipe).
+    #[error("{0}")]
+    Judge(String),
     /// An invalid shared value.
     #[error(transparent)]
     Common(#[from] irle_common::Error),

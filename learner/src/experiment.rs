@@ -16,8 +16,8 @@ pub struct LearnedCell {
     pub weights: Vec<f64>,
     /// Distinct questions put to the evaluator.
     pub queries: usize,
-    /// The full report of the run.
-    pub report: FeasibilityReport,
+    /// The full report of the run, when it ran in this process.
+    pub report: Option<FeasibilityReport>,
 }
 
 /// Tables II-IV of one experiment, indexed by the building's robot and objective order.
@@ -110,7 +110,7 @@ pub fn reproduce_in_process(
             row.push(LearnedCell {
                 weights: report.weights.as_slice().to_vec(),
                 queries: report.queries.len(),
-                report,
+                report: Some(report),
             });
         }
         learned.push(row);

@@ -208,9 +208,11 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             self.pair_visits += 1;
             let first = polytope.vertices()[i].point.clone();
             let second = polytope.vertices()[j].point.clone();
-            let first_mu = self.solution(&first)?.mu;
-            let second_mu = self.solution(&second)?.mu;
-            let Some(verdict) = self.verdict(&first, &second, &first_mu, &second_mu)? else {
+            let first_solution = self.solution(&first)?;
+            let second_solution = self.solution(&second)?;
+            let (first_mu, second_mu) = (first_solution.mu.clone(), second_solution.mu.clone());
+            let Some(verdict) = self.verdict(&first, &second, &first_solution, &second_solution)?
+            else {
                 continue;
             };
             let Some(constraint) = self.constraint_for(&first_mu, &second_mu, verdict)? else {
@@ -290,9 +292,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         &mut self,
         first: &[f64],
         second: &[f64],
-        first_mu: &FeatureExpectations,
-        second_mu: &FeatureExpectations,
+        first_solution: &PolicySolution,
+        second_solution: &PolicySolution,
     ) -> Result<Option<Verdict>, Error> {
+        let (first_mu, second_mu) = (&first_solution.mu, &second_solution.mu);
         let scale = first_mu
             .as_slice()
             .iter()
@@ -316,7 +319,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
         let verdict = self
             .evaluator
-            .compare(first_mu, second_mu)
+            .compare(first_solution, second_solution)
             .map_err(Error::Evaluator)?;
         self.answers.insert((a, b), verdict);
         self.queries.push(Query {

@@ -2,7 +2,8 @@
 //! linear evaluator called directly (the `--in-process` mode and most tests).
 
 use crate::ports::{Evaluator, PolicySolution, PortError, RlSolver};
-use irle_common::{FeatureExpectations, Verdict, Weights};
+use irle_common::wire::policy_id;
+use irle_common::{Verdict, Weights};
 use irle_evaluator::LinearEvaluator;
 use irle_simulator::ExactSolver;
 
@@ -13,7 +14,7 @@ impl RlSolver for LocalSolver<'_> {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
         let solution = self.0.solve(weights)?;
         Ok(PolicySolution {
-            policy: solution.policy,
+            policy_id: policy_id(&solution.policy.0),
             mu: solution.mu,
             eval: solution.eval,
         })
@@ -26,9 +27,9 @@ pub struct LocalEvaluator(pub LinearEvaluator);
 impl Evaluator for LocalEvaluator {
     fn compare(
         &mut self,
-        first: &FeatureExpectations,
-        second: &FeatureExpectations,
+        first: &PolicySolution,
+        second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
-        Ok(self.0.verdict(first, second)?)
+        Ok(self.0.verdict(&first.mu, &second.mu)?)
     }
 }

@@ -13,6 +13,8 @@ pub mod constraint;
 pub mod experiment;
 pub mod feasibility;
 pub mod in_process;
+pub mod ipc;
+pub mod launcher;
 pub mod lp;
 pub mod paper;
 pub mod polytope;

@@ -3,7 +3,7 @@
 //! The Incremental Feasibility loop sees only these; `in_process` implements them by calling
 //! the simulator and evaluator libraries directly, and transports implement them over IPC.
 
-use irle_common::{FeatureExpectations, Policy, Verdict, Weights};
+use irle_common::{FeatureExpectations, Verdict, Weights};
 
 /// A boxed error from whatever stands behind a port.
 pub type PortError = Box<dyn std::error::Error + Send + Sync + 'static>;
@@ -11,8 +11,8 @@ pub type PortError = Box<dyn std::error::Error + Send + Sync + 'static>;
 /// What the RL-solver returns for a weight vector.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolicySolution {
-    /// The preferred optimal policy for the weights.
-    pub policy: Policy,
+    /// A stable fingerprint of the preferred optimal policy (see `irle_common::wire::policy_id`).
+    pub policy_id: u64,
     /// Its exact feature expectations.
     pub mu: FeatureExpectations,
     /// <w, mu> for the weights asked about.
@@ -25,13 +25,13 @@ pub trait RlSolver {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError>;
 }
 
-/// f_e(mu', mu''): which of two feature expectations the evaluator prefers.
+/// f_e(mu', mu''): which of two policies, by their feature expectations, the evaluator prefers.
 pub trait Evaluator {
     /// Compares `first` (mu') with `second` (mu'').
     fn compare(
         &mut self,
-        first: &FeatureExpectations,
-        second: &FeatureExpectations,
+        first: &PolicySolution,
+        second: &PolicySolution,
     ) -> Result<Verdict, PortError>;
 }
 
@@ -44,8 +44,8 @@ impl<T: RlSolver + ?Sized> RlSolver for &mut T {
 impl<T: Evaluator + ?Sized> Evaluator for &mut T {
     fn compare(
         &mut self,
-        first: &FeatureExpectations,
-        second: &FeatureExpectations,
+        first: &PolicySolution,
+        second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
         (**self).compare(first, second)
     }

@@ -10,6 +10,7 @@
 
 pub mod building;
 mod error;
+pub mod ipc;
 pub mod mdp;
 pub mod qlearning;
 pub mod solver;

@@ -2,10 +2,12 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
+use irle_common::cli::ServiceArgs;
 use irle_learner::experiment;
+use irle_learner::launcher::{self, EvaluatorSpec, LaunchPlan, LearnerSpec, ProcessInfo};
 use irle_learner::{FeasibilitySettings, WeightSign};
 use irle_simulator::{Building, ExactSolver, Mdp};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Inverse Reinforcement Learning with Evaluation: learn reward weights from an evaluator's
@@ -21,9 +23,12 @@ struct Cli {
 enum Command {
     /// Reproduce the paper's experiment (Tables II, III and IV) and print it beside the paper's values.
     Reproduce {
-        /// Run every learner, the simulator and the evaluators inside this process.
+        /// Run every learner, the simulator and the evaluators inside this process instead of
+        /// as 1 simulator, 1 evaluator per objective and 1 learner per (robot, objective).
         #[arg(long)]
         in_process: bool,
+        #[command(flatten)]
+        service: ServiceArgs,
         /// Also write the tables as JSON to this file.
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
@@ -86,35 +91,139 @@ fn load_building(path: Option<&PathBuf>) -> Result<Building> {
     })
 }
 
+/// The paper's experiment as separate processes: 1 simulator, 1 evaluator per objective and
+/// 1 learner per (robot, objective), started unless already served.
+fn reproduce_across_processes(
+    building: &Building,
+    building_path: Option<&Path>,
+    service: &ServiceArgs,
+    strategy: &str,
+    sign: Sign,
+) -> Result<(experiment::Tables, Vec<ProcessInfo>)> {
+    let building_args: Vec<String> = match building_path {
+        Some(path) => vec!["--building".into(), path.display().to_string()],
+        None => Vec::new(),
+    };
+    let sign = match sign {
+        Sign::Negative => "negative",
+        Sign::Positive => "positive",
+    };
+    let evaluators = building
+        .objectives()
+        .iter()
+        .map(|(id, _)| EvaluatorSpec {
+            name: id.to_string(),
+            args: [
+                vec!["--objective".to_string(), id.to_string()],
+                building_args.clone(),
+            ]
+            .concat(),
+        })
+        .collect();
+    let n_features = building.robots()[0].1.n_features().to_string();
+    let mut learners = Vec::new();
+    for (robot, _) in building.robots() {
+        for (objective, _) in building.objectives() {
+            learners.push(LearnerSpec {
+                name: format!("{robot}-{objective}"),
+                robot: robot.to_string(),
+                evaluator: objective.to_string(),
+                args: [
+                    "--strategy",
+                    strategy,
+                    "--sign",
+                    sign,
+                    "--features",
+                    &n_features,
+                ]
+                .map(String::from)
+                .to_vec(),
+            });
+        }
+    }
+    let plan = LaunchPlan {
+        service: service.clone(),
+        bin_dir: launcher::sibling_dir(),
+        simulator_args: building_args,
+        evaluators,
+        learners,
+    };
+    let node = irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
+    let outcome = launcher::launch(&node, &plan, |report| {
+        if report.state == irle_common::wire::progress_state::DONE {
+            eprintln!(
+                "irle: {} converged: {} questions in {} iterations",
+                report.learner, report.n_queries, report.iteration
+            );
+        }
+    })
+    .context("the multi-process experiment failed")?;
+    let n_objectives = building.objectives().len();
+    let mut learned: Vec<Vec<experiment::LearnedCell>> = Vec::new();
+    for (index, report) in outcome.results.into_iter().enumerate() {
+        if index % n_objectives == 0 {
+            learned.push(Vec::new());
+        }
+        if let Some(row) = learned.last_mut() {
+            row.push(experiment::LearnedCell {
+                weights: report.weights,
+                queries: report.n_queries as usize,
+                report: None,
+            });
+        }
+    }
+    Ok((experiment::assemble(building, learned)?, outcome.processes))
+}
+
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Reproduce {
             in_process,
+            service,
             json,
-            building,
+            building: building_path,
             strategy,
             sign,
         } => {
-            if !in_process {
-                bail!(
-                    "the multi-process mode is not available in this build yet; run `irle reproduce --in-process`"
-                );
-            }
-            let compare_with_paper = building.is_none();
-            let building = load_building(building.as_ref())?;
-            let sign = match sign {
-                Sign::Negative => WeightSign::Negative,
-                Sign::Positive => WeightSign::Positive,
+            let compare_with_paper = building_path.is_none();
+            let building = load_building(building_path.as_ref())?;
+            let (tables, processes) = if in_process {
+                let sign = match sign {
+                    Sign::Negative => WeightSign::Negative,
+                    Sign::Positive => WeightSign::Positive,
+                };
+                let settings = FeasibilitySettings {
+                    sign,
+                    ..FeasibilitySettings::default()
+                };
+                (
+                    experiment::reproduce_in_process(&building, &strategy, &settings)
+                        .context("the experiment failed")?,
+                    None,
+                )
+            } else {
+                if irle_learner::strategy::by_name(&strategy).is_none() {
+                    bail!(
+                        "unknown strategy {strategy:?}; this build offers: {}",
+                        irle_learner::strategy::STRATEGIES.join(", ")
+                    );
+                }
+                let (tables, processes) = reproduce_across_processes(
+                    &building,
+                    building_path.as_deref(),
+                    &service,
+                    &strategy,
+                    sign,
+                )?;
+                (tables, Some(processes))
             };
-            let settings = FeasibilitySettings {
-                sign,
-                ..FeasibilitySettings::default()
-            };
-            let tables = experiment::reproduce_in_process(&building, &strategy, &settings)
-                .context("the experiment failed")?;
             print!("{}", tables.render(compare_with_paper));
             if let Some(path) = json {
-                let text = serde_json::to_string_pretty(&tables.to_json())?;
+                let mut document = tables.to_json();
+                if let Some(processes) = processes {
+                    document["processes"] = serde_json::to_value(processes)?;
+                }
+                let text = serde_json::to_string_pretty(&document)?;
                 std::fs::write(&path, text + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
             }

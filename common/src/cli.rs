@@ -1,0 +1,63 @@
+//! Command-line flags every irle process shares: the experiment namespace and service limits.
+
+use crate::ipc::WaitSettings;
+use crate::services::Limits;
+use std::time::Duration;
+
+/// Flags that say which services a process joins and how long it waits for peers.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServiceArgs {
+    /// The experiment: every service name is namespaced by it, so experiments never cross.
+    #[arg(long, default_value = "default", value_parser = parse_experiment)]
+    pub experiment: String,
+    /// Clients per service (learners sharing one evaluator); must be equal in every process.
+    #[arg(long, default_value_t = Limits::default().max_clients)]
+    pub max_clients: usize,
+    /// Processes per service; must be equal in every process.
+    #[arg(long, default_value_t = Limits::default().max_nodes)]
+    pub max_nodes: usize,
+    /// Seconds to wait for a peer (a server to appear, an answer) before giving up.
+    #[arg(long, default_value_t = 600)]
+    pub wait_timeout: u64,
+}
+
+impl ServiceArgs {
+    /// The service limits these flags give.
+    pub fn limits(&self) -> Limits {
+        Limits {
+            max_clients: self.max_clients,
+            max_nodes: self.max_nodes,
+        }
+    }
+
+    /// The wait settings these flags give.
+    pub fn wait(&self) -> WaitSettings {
+        WaitSettings {
+            timeout: Duration::from_secs(self.wait_timeout),
+            ..WaitSettings::default()
+        }
+    }
+
+    /// The flags to pass on to a child process so it joins the same services.
+    pub fn to_args(&self) -> Vec<String> {
+        vec![
+            "--experiment".into(),
+            self.experiment.clone(),
+            "--max-clients".into(),
+            self.max_clients.to_string(),
+            "--max-nodes".into(),
+            self.max_nodes.to_string(),
+            "--wait-timeout".into(),
+            self.wait_timeout.to_string(),
+        ]
+    }
+}
+
+/// An experiment name: 1 to 64 characters of `[A-Za-z0-9_-]`.
+pub fn parse_experiment(text: &str) -> Result<String, String> {
+    crate::RobotId::new(text)
+        .map(|_| text.to_string())
+        .map_err(|_| {
+            format!("experiment name {text:?} must be 1 to 64 characters of [A-Za-z0-9_-]")
+        })
+}

@@ -1,0 +1,496 @@
+//! Request-response and publish-subscribe over iceoryx2, shared by every irle process.
+//!
+//! Request-response has no wake-up of its own, so each service comes with two event services
+//! (see [`crate::services`]): clients notify `<name>/requests` after sending, the server
+//! notifies `<name>/responses` after answering. Both sides block in a `WaitSet` (epoll), so an
+//! idle process uses no CPU; every wait is bounded and says what it is waiting for.
+//! The server wakes every listening client; each client only looks at its own pending request,
+//! so a response reaches only the learner that asked.
+
+use crate::services::{self, Limits};
+use iceoryx2::port::client::Client;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// The iceoryx2 service flavour irle uses between processes.
+pub type Ipc = ipc::Service;
+
+/// A process's iceoryx2 node: one per process, opened with [`open_node`].
+pub type IpcNode = Node<Ipc>;
+
+/// Failures of the transport.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum IpcError {
+    /// iceoryx2 refused an operation.
+    #[error("iceoryx2: {operation} failed: {detail}")]
+    Transport {
+        /// What was being done.
+        operation: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// A bounded wait ran out.
+    #[error("timed out after {waited:?} waiting for {what}")]
+    Timeout {
+        /// What was awaited, in words.
+        what: String,
+        /// How long.
+        waited: Duration,
+    },
+    /// SIGINT or SIGTERM arrived while waiting.
+    #[error("interrupted by a termination signal while waiting for {0}")]
+    Interrupted(String),
+}
+
+fn transport(operation: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
+    let operation = operation.into();
+    move |detail| IpcError::Transport {
+        operation,
+        detail: format!("{detail:?}"),
+    }
+}
+
+macro_rules! try_ipc {
+    ($expr:expr, $($what:tt)+) => {
+        $expr.map_err(|e| transport(format!($($what)+))(&e))?
+    };
+}
+
+/// How long to wait for a peer, and how often to say so.
+#[derive(Debug, Clone, Copy)]
+pub struct WaitSettings {
+    /// Give up after this long.
+    pub timeout: Duration,
+    /// Print a "still waiting" line this often.
+    pub report_every: Duration,
+}
+
+impl Default for WaitSettings {
+    fn default() -> Self {
+        Self {
+            timeout: Duration::from_secs(600),
+            report_every: Duration::from_secs(5),
+        }
+    }
+}
+
+/// Creates a node named `name` and removes the resources of dead nodes left by crashes.
+pub fn open_node(name: &str) -> Result<IpcNode, IpcError> {
+    // iceoryx2 warns on stderr that it uses its default configuration; irle means to.
+    set_log_level(LogLevel::Error);
+    let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
+    let node = try_ipc!(
+        NodeBuilder::new().name(&node_name).create::<Ipc>(),
+        "creating node {name:?}"
+    );
+    node.try_cleanup_dead_nodes();
+    Ok(node)
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    Ok(try_ipc!(ServiceName::new(name), "naming service {name:?}"))
+}
+
+type Factory<Req, Resp> = RequestResponseFactory<Ipc, Req, (), Resp, ()>;
+
+fn open_request_response<Req, Resp>(
+    node: &IpcNode,
+    name: &str,
+    limits: Limits,
+) -> Result<Factory<Req, Resp>, IpcError>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    Ok(try_ipc!(
+        node.service_builder(&service_name(name)?)
+            .request_response::<Req, Resp>()
+            .max_clients(limits.max_clients)
+            .max_servers(4)
+            .max_nodes(limits.max_nodes)
+            .max_active_requests_per_client(16)
+            .max_response_buffer_size(16)
+            .open_or_create(),
+        "opening request-response service {name}"
+    ))
+}
+
+fn open_event(
+    node: &IpcNode,
+    name: &str,
+    limits: Limits,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+    Ok(try_ipc!(
+        node.service_builder(&service_name(name)?)
+            .event()
+            .max_listeners(limits.max_nodes)
+            .max_notifiers(limits.max_nodes)
+            .max_nodes(limits.max_nodes)
+            .open_or_create(),
+        "opening event service {name}"
+    ))
+}
+
+/// Whether some process serves the request-response service `name` right now.
+pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, IpcError>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    node.try_cleanup_dead_nodes();
+    let exists = try_ipc!(
+        Ipc::does_exist(
+            &service_name(name)?,
+            Config::global_config(),
+            MessagingPattern::RequestResponse
+        ),
+        "looking up {name}"
+    );
+    if !exists {
+        return Ok(false);
+    }
+    let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+    Ok(factory.dynamic_config().number_of_servers() > 0)
+}
+
+/// How a serving loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ServeEnd {
+    /// SIGINT or SIGTERM.
+    Signal,
+    /// The tick callback asked to stop.
+    Stopped,
+}
+
+/// The server side of a request-response service with its wake-up events.
+pub struct RpcServer<
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+> {
+    name: String,
+    server: Server<Ipc, Req, (), Resp, ()>,
+    requests: Listener<Ipc>,
+    responses: Notifier<Ipc>,
+    /// Kept so the services stay open while the server lives.
+    _factory: Factory<Req, Resp>,
+}
+
+impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Copy + 'static>
+    RpcServer<Req, Resp>
+{
+    /// Opens (or creates) the service `name` and its events, and becomes a server of it.
+    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
+        let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+        let server = try_ipc!(
+            factory.server_builder().create(),
+            "creating a server of {name}"
+        );
+        let requests = try_ipc!(
+            open_event(node, &services::requests_event(name), limits)?
+                .listener_builder()
+                .create(),
+            "listening on {name}/requests"
+        );
+        let responses = try_ipc!(
+            open_event(node, &services::responses_event(name), limits)?
+                .notifier_builder()
+                .create(),
+            "notifying {name}/responses"
+        );
+        Ok(Self {
+            name: name.to_string(),
+            server,
+            requests,
+            responses,
+            _factory: factory,
+        })
+    }
+
+    /// Answers requests with `handle` until a signal arrives or `tick` (called at least every
+    /// `tick_every`) returns false.
+    pub fn serve(
+        &self,
+        node: &IpcNode,
+        mut handle: impl FnMut(&Req) -> Resp,
+        tick_every: Duration,
+        mut tick: impl FnMut() -> bool,
+    ) -> Result<ServeEnd, IpcError> {
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let _requests_guard = try_ipc!(
+            waitset.attach_notification(&self.requests),
+            "attaching {}/requests",
+            self.name
+        );
+        let mut last_tick = Instant::now();
+        loop {
+            let mut answered = 0usize;
+            while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+                let response = handle(active.payload());
+                // A client that vanished after asking is no reason to stop serving the others.
+                if let Err(error) = active.send_copy(response) {
+                    eprintln!(
+                        "irle: could not answer a request on {}: {error:?}",
+                        self.name
+                    );
+                }
+                answered += 1;
+            }
+            if answered > 0 {
+                try_ipc!(self.responses.notify(), "notifying {}/responses", self.name);
+            }
+            if last_tick.elapsed() >= tick_every {
+                last_tick = Instant::now();
+                node.try_cleanup_dead_nodes();
+                if !tick() {
+                    return Ok(ServeEnd::Stopped);
+                }
+            }
+            let outcome = try_ipc!(
+                waitset.wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    tick_every
+                ),
+                "waiting on {}",
+                self.name
+            );
+            if matches!(
+                outcome,
+                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
+            ) {
+                return Ok(ServeEnd::Signal);
+            }
+            try_ipc!(
+                self.requests.try_wait(|_| {}),
+                "draining {}/requests",
+                self.name
+            );
+        }
+    }
+}
+
+/// The client side of a request-response service with its wake-up events.
+pub struct RpcClient<
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+> {
+    name: String,
+    /// Who answers, in words, for messages ("evaluator w1").
+    peer: String,
+    factory: Factory<Req, Resp>,
+    client: Client<Ipc, Req, (), Resp, ()>,
+    requests: Notifier<Ipc>,
+    responses: Listener<Ipc>,
+}
+
+impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Copy + 'static>
+    RpcClient<Req, Resp>
+{
+    /// Opens (or creates) the service `name`; `peer` names the server in messages.
+    pub fn create(
+        node: &IpcNode,
+        name: &str,
+        peer: &str,
+        limits: Limits,
+    ) -> Result<Self, IpcError> {
+        let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+        let client = try_ipc!(
+            factory.client_builder().create(),
+            "creating a client of {name}"
+        );
+        let requests = try_ipc!(
+            open_event(node, &services::requests_event(name), limits)?
+                .notifier_builder()
+                .create(),
+            "notifying {name}/requests"
+        );
+        let responses = try_ipc!(
+            open_event(node, &services::responses_event(name), limits)?
+                .listener_builder()
+                .create(),
+            "listening on {name}/responses"
+        );
+        Ok(Self {
+            name: name.to_string(),
+            peer: peer.to_string(),
+            factory,
+            client,
+            requests,
+            responses,
+        })
+    }
+
+    /// Sends `request` and waits for its response; waits for a server first if there is none,
+    /// and sends again if the server disappears before answering.
+    pub fn call(
+        &self,
+        node: &IpcNode,
+        request: Req,
+        settings: &WaitSettings,
+    ) -> Result<Resp, IpcError> {
+        let started = Instant::now();
+        let mut reported = Instant::now();
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let _guard = try_ipc!(
+            waitset.attach_notification(&self.responses),
+            "attaching {}/responses",
+            self.name
+        );
+        let slice = Duration::from_millis(200);
+        let wait = |what: &str, reported: &mut Instant| -> Result<(), IpcError> {
+            if started.elapsed() > settings.timeout {
+                return Err(IpcError::Timeout {
+                    what: format!("{what} ({})", self.name),
+                    waited: started.elapsed(),
+                });
+            }
+            if reported.elapsed() >= settings.report_every {
+                *reported = Instant::now();
+                eprintln!(
+                    "irle: still waiting for {what} after {:.0} s ({})",
+                    started.elapsed().as_secs_f64(),
+                    self.name
+                );
+            }
+            let outcome = try_ipc!(
+                waitset
+                    .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, slice),
+                "waiting on {}",
+                self.name
+            );
+            if matches!(
+                outcome,
+                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
+            ) {
+                return Err(IpcError::Interrupted(what.to_string()));
+            }
+            try_ipc!(
+                self.responses.try_wait(|_| {}),
+                "draining {}/responses",
+                self.name
+            );
+            Ok(())
+        };
+        loop {
+            let mut announced = false;
+            while self.factory.dynamic_config().number_of_servers() == 0 {
+                if !announced {
+                    eprintln!("irle: waiting for {} to appear ({})", self.peer, self.name);
+                    announced = true;
+                }
+                node.try_cleanup_dead_nodes();
+                wait(&format!("{} to appear", self.peer), &mut reported)?;
+            }
+            let pending = try_ipc!(self.client.send_copy(request), "sending on {}", self.name);
+            try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
+            let mut checked = Instant::now();
+            loop {
+                if let Some(response) = try_ipc!(pending.receive(), "receiving on {}", self.name) {
+                    return Ok(*response.payload());
+                }
+                if checked.elapsed() >= Duration::from_secs(1) {
+                    // Dead servers are only noticed once someone cleans up after them.
+                    checked = Instant::now();
+                    node.try_cleanup_dead_nodes();
+                }
+                if !pending.is_connected() || self.factory.dynamic_config().number_of_servers() == 0
+                {
+                    eprintln!(
+                        "irle: {} went away before answering; asking again when it is back",
+                        self.peer
+                    );
+                    break;
+                }
+                wait(&format!("an answer from {}", self.peer), &mut reported)?;
+            }
+        }
+    }
+}
+
+/// The publishing side of a learner's `progress` service.
+pub struct ProgressPublisher<T: Debug + ZeroCopySend + Copy + 'static> {
+    publisher: Publisher<Ipc, T, ()>,
+    factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>,
+}
+
+fn open_publish_subscribe<T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &IpcNode,
+    name: &str,
+    limits: Limits,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, IpcError> {
+    Ok(try_ipc!(
+        node.service_builder(&service_name(name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(2)
+            .max_subscribers(limits.max_clients)
+            .max_nodes(limits.max_nodes)
+            .history_size(1)
+            .subscriber_max_buffer_size(16)
+            .open_or_create(),
+        "opening publish-subscribe service {name}"
+    ))
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressPublisher<T> {
+    /// Opens (or creates) the service `name` and becomes its publisher.
+    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
+        let factory = open_publish_subscribe::<T>(node, name, limits)?;
+        let publisher = try_ipc!(
+            factory.publisher_builder().create(),
+            "creating a publisher of {name}"
+        );
+        Ok(Self { publisher, factory })
+    }
+
+    /// Publishes one message to every subscriber.
+    pub fn publish(&self, message: T) -> Result<(), IpcError> {
+        try_ipc!(self.publisher.send_copy(message), "publishing");
+        Ok(())
+    }
+
+    /// How many subscribers are connected.
+    pub fn subscribers(&self) -> usize {
+        self.factory.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// The subscribing side of a `progress` service.
+pub struct ProgressSubscriber<T: Debug + ZeroCopySend + Copy + 'static> {
+    subscriber: Subscriber<Ipc, T, ()>,
+    _factory: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
+    /// Opens (or creates) the service `name` and subscribes to it.
+    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
+        let factory = open_publish_subscribe::<T>(node, name, limits)?;
+        let subscriber = try_ipc!(
+            factory.subscriber_builder().create(),
+            "subscribing to {name}"
+        );
+        Ok(Self {
+            subscriber,
+            _factory: factory,
+        })
+    }
+
+    /// The next message, if one is waiting.
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        Ok(try_ipc!(self.subscriber.receive(), "receiving progress")
+            .map(|sample| *sample.payload()))
+    }
+}
+
+/// Sleeps up to `duration` unless a termination signal arrives; false on a signal.
+pub fn pause(node: &IpcNode, duration: Duration) -> bool {
+    node.wait(duration).is_ok()
+}

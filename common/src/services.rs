@@ -1,0 +1,51 @@
+//! Service names, defined once, namespaced by the experiment: `irle/<experiment>/...`.
+//!
+//! Each request-response service has two companion event services: `<name>/requests`, which
+//! the server listens on and clients notify after sending, and `<name>/responses`, which the
+//! clients listen on and the server notifies after answering.
+
+/// The root of every irle service name.
+pub const ROOT: &str = "irle";
+
+/// The simulator's `solve` request-response service.
+pub fn solve(experiment: &str) -> String {
+    format!("{ROOT}/{experiment}/simulator/solve")
+}
+
+/// The `verdict` request-response service of the evaluator called `evaluator`.
+pub fn verdict(experiment: &str, evaluator: &str) -> String {
+    format!("{ROOT}/{experiment}/evaluator/{evaluator}/verdict")
+}
+
+/// The `progress` publish-subscribe service of the learner called `learner`.
+pub fn progress(experiment: &str, learner: &str) -> String {
+    format!("{ROOT}/{experiment}/learner/{learner}/progress")
+}
+
+/// The event service a server listens on for new requests.
+pub fn requests_event(service: &str) -> String {
+    format!("{service}/requests")
+}
+
+/// The event service clients listen on for new responses.
+pub fn responses_event(service: &str) -> String {
+    format!("{service}/responses")
+}
+
+/// Capacity limits every process opens the services with; they must agree everywhere.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Limits {
+    /// Clients (learners, monitors) per request-response service.
+    pub max_clients: usize,
+    /// Nodes (processes) per service; also the event services' listeners and notifiers.
+    pub max_nodes: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_clients: 64,
+            max_nodes: 80,
+        }
+    }
+}

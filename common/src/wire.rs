@@ -1,0 +1,614 @@
+//! **API boundary.** The `#[repr(C)]` messages that cross process boundaries over iceoryx2.
+//!
+//! Every message is fixed-size and self-contained: no pointers, no host-local handles, so any
+//! language with C structs (Python ctypes, C, C++) can read and write it, and a bridge can carry
+//! it between hosts unchanged. `docs/protocol.md` documents the same layouts for non-Rust
+//! implementers; a change here is a new [`PROTOCOL_VERSION`] and means redeploying every process.
+//!
+//! Layout rules, which break silently if ignored:
+//! - fields are ordered so that no implicit padding is needed (4-byte fields in pairs, then
+//!   8-byte fields, then arrays); explicit `_reserved` fields fill any gap;
+//! - vectors are `[f64; MAX_FEATURES]` with the used length in `n_features`; unused entries are 0;
+//! - names and messages are `[u8; N]`, UTF-8, zero-padded (no terminator needed when full);
+//! - the `type_name` of each struct is what other languages must declare.
+//!
+//! Every message is validated on receipt ([`SolveRequest::decode`] and friends): version, length,
+//! finiteness and ranges. A malformed message yields a [`WireError`], never a panic.
+
+use crate::{FeatureExpectations, Verdict, Weights};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// The protocol version every message carries; receivers refuse any other.
+pub const PROTOCOL_VERSION: u32 = 1;
+/// The largest number of features a message can carry.
+pub const MAX_FEATURES: usize = 64;
+/// The size of name fields (robot, learner).
+pub const NAME_LEN: usize = 64;
+/// The size of error-message fields.
+pub const MESSAGE_LEN: usize = 192;
+
+/// Status codes of responses. 0 is success; anything else comes with an error message.
+pub mod status {
+    /// The request was served.
+    pub const OK: i32 = 0;
+    /// The request's protocol version is not this receiver's.
+    pub const BAD_VERSION: i32 = 1;
+    /// A length field is out of range or does not match the receiver's model.
+    pub const BAD_LENGTH: i32 = 2;
+    /// A vector has a NaN or infinite component.
+    pub const NOT_FINITE: i32 = 3;
+    /// The request names a robot the simulator does not serve.
+    pub const UNKNOWN_ROBOT: i32 = 4;
+    /// The simulator or evaluator failed while serving a valid request.
+    pub const FAILED: i32 = 5;
+    /// A name field is not valid UTF-8 or not a valid identifier.
+    pub const BAD_NAME: i32 = 6;
+}
+
+/// What can be wrong with a received message.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum WireError {
+    /// The sender speaks another protocol version.
+    #[error("protocol version {received} received, this build speaks {PROTOCOL_VERSION}")]
+    Version {
+        /// The version in the message.
+        received: u32,
+    },
+    /// `n_features` is 0 or above [`MAX_FEATURES`].
+    #[error("message carries {0} features; 1 to {MAX_FEATURES} are allowed")]
+    Length(u32),
+    /// A vector is invalid (non-finite).
+    #[error("{0}")]
+    Value(#[from] crate::Error),
+    /// A name field is not UTF-8.
+    #[error("a name field is not valid UTF-8")]
+    Name,
+    /// A verdict code outside {-1, 0, 1}.
+    #[error("verdict code {0} is not one of -1, 0, 1")]
+    Verdict(i32),
+    /// The peer answered with an error status.
+    #[error("peer reported error {status}: {message}")]
+    Remote {
+        /// The status code.
+        status: i32,
+        /// The peer's message.
+        message: String,
+    },
+}
+
+impl WireError {
+    /// The response status that reports this error to the sender.
+    pub fn status(&self) -> i32 {
+        match self {
+            WireError::Version { .. } => status::BAD_VERSION,
+            WireError::Length(_) => status::BAD_LENGTH,
+            WireError::Value(crate::Error::NonFinite { .. }) => status::NOT_FINITE,
+            WireError::Value(crate::Error::LengthMismatch { .. }) => status::BAD_LENGTH,
+            WireError::Name | WireError::Value(crate::Error::BadIdentifier(_)) => status::BAD_NAME,
+            _ => status::FAILED,
+        }
+    }
+}
+
+/// Copies `text` into a zero-padded fixed field, cutting at a character boundary.
+pub fn write_text<const N: usize>(text: &str) -> [u8; N] {
+    let mut field = [0u8; N];
+    let mut end = text.len().min(N);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    field[..end].copy_from_slice(&text.as_bytes()[..end]);
+    field
+}
+
+/// Reads a zero-padded fixed text field.
+pub fn read_text(field: &[u8]) -> Result<&str, WireError> {
+    let end = field.iter().position(|b| *b == 0).unwrap_or(field.len());
+    std::str::from_utf8(&field[..end]).map_err(|_| WireError::Name)
+}
+
+fn check_header(version: u32, n_features: u32) -> Result<usize, WireError> {
+    if version != PROTOCOL_VERSION {
+        return Err(WireError::Version { received: version });
+    }
+    if n_features == 0 || n_features as usize > MAX_FEATURES {
+        return Err(WireError::Length(n_features));
+    }
+    Ok(n_features as usize)
+}
+
+fn write_vector(values: &[f64]) -> [f64; MAX_FEATURES] {
+    let mut field = [0.0; MAX_FEATURES];
+    field[..values.len()].copy_from_slice(values);
+    field
+}
+
+fn check_fits(n: usize) -> Result<u32, WireError> {
+    if n == 0 || n > MAX_FEATURES {
+        return Err(WireError::Length(n as u32));
+    }
+    Ok(n as u32)
+}
+
+/// simulator `solve` request: the preferred optimal policy of `robot` for `weights`, please.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleSolveRequest")]
+pub struct SolveRequest {
+    /// Must be [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// The number of weights used in `weights`.
+    pub n_features: u32,
+    /// Chosen by the client; echoed in the response.
+    pub request_id: u64,
+    /// The robot's name, UTF-8, zero-padded.
+    pub robot: [u8; NAME_LEN],
+    /// The weights w.
+    pub weights: [f64; MAX_FEATURES],
+}
+
+/// simulator `solve` response.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleSolveResponse")]
+pub struct SolveResponse {
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// [`status::OK`] or an error code; on error `message` says why.
+    pub status: i32,
+    /// The request's id.
+    pub request_id: u64,
+    /// A stable 64-bit fingerprint of the policy (FNV-1a of its action indices).
+    pub policy_id: u64,
+    /// Eval = <w, mu> under the requested weights.
+    pub eval: f64,
+    /// The number of components used in `mu`.
+    pub n_features: u32,
+    /// The number of states of the robot's MDP.
+    pub n_states: u32,
+    /// Policy evaluations the solve took.
+    pub policy_evaluations: u32,
+    /// 1 if the solve was warm-started from the robot's previous policy.
+    pub warm_started: u32,
+    /// The feature expectations mu.
+    pub mu: [f64; MAX_FEATURES],
+    /// Empty on success, else the error, UTF-8, zero-padded.
+    pub message: [u8; MESSAGE_LEN],
+}
+
+/// evaluator `verdict` request: which of mu' and mu'' do you prefer?
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleVerdictRequest")]
+pub struct VerdictRequest {
+    /// Must be [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// The number of components used in each mu.
+    pub n_features: u32,
+    /// Unique per learner; echoed in the response.
+    pub query_id: u64,
+    /// The policy id of mu' (0 if unknown), for evaluators that want to look at behaviour.
+    pub first_policy_id: u64,
+    /// The policy id of mu'' (0 if unknown).
+    pub second_policy_id: u64,
+    /// The asking learner's name, UTF-8, zero-padded (e.g. "crawler-w2").
+    pub learner: [u8; NAME_LEN],
+    /// The asking learner's robot, UTF-8, zero-padded, so an evaluator can show behaviour.
+    pub robot: [u8; NAME_LEN],
+    /// mu'.
+    pub first_mu: [f64; MAX_FEATURES],
+    /// mu''.
+    pub second_mu: [f64; MAX_FEATURES],
+}
+
+/// evaluator `verdict` response.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleVerdictResponse")]
+pub struct VerdictResponse {
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// [`status::OK`] or an error code; on error `message` says why.
+    pub status: i32,
+    /// The request's query id.
+    pub query_id: u64,
+    /// 1 (prefer mu'), 0 (indifferent) or -1 (prefer mu'').
+    pub verdict: i32,
+    /// The evaluator's number of features (lets a learner detect a mismatch on the first reply).
+    pub n_features: u32,
+    /// Empty on success, else the error, UTF-8, zero-padded.
+    pub message: [u8; MESSAGE_LEN],
+}
+
+/// learner `progress` (publish-subscribe): where a learner is.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleProgress")]
+pub struct Progress {
+    /// [`PROTOCOL_VERSION`].
+    pub version: u32,
+    /// 0 running, 1 done (converged), 2 failed (see `message`).
+    pub state: u32,
+    /// Iterations so far.
+    pub iteration: u32,
+    /// Vertices of the current polytope.
+    pub n_vertices: u32,
+    /// Distinct questions asked so far.
+    pub n_queries: u32,
+    /// The number of components used in `weights`.
+    pub n_features: u32,
+    /// Vertex pairs visited so far (cached answers included).
+    pub pair_visits: u64,
+    /// The learner's name, UTF-8, zero-padded.
+    pub learner: [u8; NAME_LEN],
+    /// The current average of the vertices, in w space.
+    pub weights: [f64; MAX_FEATURES],
+    /// Empty unless failed, UTF-8, zero-padded.
+    pub message: [u8; MESSAGE_LEN],
+}
+
+/// [`Progress::state`] values.
+pub mod progress_state {
+    /// Still learning.
+    pub const RUNNING: u32 = 0;
+    /// Converged; `weights` are the learned weights.
+    pub const DONE: u32 = 1;
+    /// Stopped with an error; `message` says why.
+    pub const FAILED: u32 = 2;
+}
+
+impl SolveRequest {
+    /// A request for `robot` and `weights`.
+    pub fn new(request_id: u64, robot: &str, weights: &Weights) -> Result<Self, WireError> {
+        Ok(Self {
+            version: PROTOCOL_VERSION,
+            n_features: check_fits(weights.len())?,
+            request_id,
+            robot: write_text(robot),
+            weights: write_vector(weights.as_slice()),
+        })
+    }
+
+    /// The robot and weights, validated.
+    pub fn decode(&self) -> Result<(String, Weights), WireError> {
+        let n = check_header(self.version, self.n_features)?;
+        let robot = read_text(&self.robot)?.to_string();
+        Ok((robot, Weights::new(self.weights[..n].to_vec())?))
+    }
+}
+
+/// A solve answer as the learner uses it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolveAnswer {
+    /// The policy's fingerprint.
+    pub policy_id: u64,
+    /// Its feature expectations.
+    pub mu: FeatureExpectations,
+    /// Eval under the requested weights.
+    pub eval: f64,
+}
+
+impl SolveResponse {
+    /// A successful response.
+    pub fn ok(
+        request_id: u64,
+        policy_id: u64,
+        mu: &FeatureExpectations,
+        eval: f64,
+        n_states: u32,
+        policy_evaluations: u32,
+        warm_started: bool,
+    ) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            status: status::OK,
+            request_id,
+            policy_id,
+            eval,
+            n_features: mu.len() as u32,
+            n_states,
+            policy_evaluations,
+            warm_started: warm_started as u32,
+            mu: write_vector(mu.as_slice()),
+            message: [0; MESSAGE_LEN],
+        }
+    }
+
+    /// An error response.
+    pub fn error(request_id: u64, status: i32, message: &str) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            status,
+            request_id,
+            policy_id: 0,
+            eval: 0.0,
+            n_features: 0,
+            n_states: 0,
+            policy_evaluations: 0,
+            warm_started: 0,
+            mu: [0.0; MAX_FEATURES],
+            message: write_text(message),
+        }
+    }
+
+    /// The answer, validated; an error status becomes [`WireError::Remote`].
+    pub fn decode(&self) -> Result<SolveAnswer, WireError> {
+        if self.version != PROTOCOL_VERSION {
+            return Err(WireError::Version {
+                received: self.version,
+            });
+        }
+        if self.status != status::OK {
+            return Err(WireError::Remote {
+                status: self.status,
+                message: read_text(&self.message).unwrap_or("?").to_string(),
+            });
+        }
+        let n = check_header(self.version, self.n_features)?;
+        if !self.eval.is_finite() {
+            return Err(crate::Error::NonFinite {
+                what: "eval",
+                index: 0,
+                value: self.eval,
+            }
+            .into());
+        }
+        Ok(SolveAnswer {
+            policy_id: self.policy_id,
+            mu: FeatureExpectations::new(self.mu[..n].to_vec())?,
+            eval: self.eval,
+        })
+    }
+}
+
+/// A verdict request as the evaluator uses it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VerdictQuestion {
+    /// The asking learner.
+    pub learner: String,
+    /// The asking learner's robot.
+    pub robot: String,
+    /// The learner's query id.
+    pub query_id: u64,
+    /// mu'.
+    pub first: FeatureExpectations,
+    /// mu''.
+    pub second: FeatureExpectations,
+    /// Policy ids of mu' and mu'' (0 if unknown).
+    pub policy_ids: (u64, u64),
+}
+
+impl VerdictRequest {
+    /// A request comparing `first` (mu') with `second` (mu'').
+    pub fn new(question: &VerdictQuestion) -> Result<Self, WireError> {
+        let n = check_fits(question.first.len())?;
+        if question.second.len() != question.first.len() {
+            return Err(crate::Error::LengthMismatch {
+                what: "feature-expectation pair",
+                expected: question.first.len(),
+                actual: question.second.len(),
+            }
+            .into());
+        }
+        Ok(Self {
+            version: PROTOCOL_VERSION,
+            n_features: n,
+            query_id: question.query_id,
+            first_policy_id: question.policy_ids.0,
+            second_policy_id: question.policy_ids.1,
+            learner: write_text(&question.learner),
+            robot: write_text(&question.robot),
+            first_mu: write_vector(question.first.as_slice()),
+            second_mu: write_vector(question.second.as_slice()),
+        })
+    }
+
+    /// The question, validated.
+    pub fn decode(&self) -> Result<VerdictQuestion, WireError> {
+        let n = check_header(self.version, self.n_features)?;
+        Ok(VerdictQuestion {
+            learner: read_text(&self.learner)?.to_string(),
+            robot: read_text(&self.robot)?.to_string(),
+            query_id: self.query_id,
+            first: FeatureExpectations::new(self.first_mu[..n].to_vec())?,
+            second: FeatureExpectations::new(self.second_mu[..n].to_vec())?,
+            policy_ids: (self.first_policy_id, self.second_policy_id),
+        })
+    }
+}
+
+impl VerdictResponse {
+    /// A verdict for `query_id` from an evaluator with `n_features` features.
+    pub fn ok(query_id: u64, verdict: Verdict, n_features: usize) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            status: status::OK,
+            query_id,
+            verdict: verdict.code() as i32,
+            n_features: n_features as u32,
+            message: [0; MESSAGE_LEN],
+        }
+    }
+
+    /// An error response.
+    pub fn error(query_id: u64, status: i32, n_features: usize, message: &str) -> Self {
+        Self {
+            version: PROTOCOL_VERSION,
+            status,
+            query_id,
+            verdict: 0,
+            n_features: n_features as u32,
+            message: write_text(message),
+        }
+    }
+
+    /// The verdict, validated; an error status becomes [`WireError::Remote`].
+    pub fn decode(&self) -> Result<Verdict, WireError> {
+        if self.version != PROTOCOL_VERSION {
+            return Err(WireError::Version {
+                received: self.version,
+            });
+        }
+        if self.status != status::OK {
+            return Err(WireError::Remote {
+                status: self.status,
+                message: read_text(&self.message).unwrap_or("?").to_string(),
+            });
+        }
+        Verdict::from_code(self.verdict as i64).map_err(|_| WireError::Verdict(self.verdict))
+    }
+}
+
+/// A progress report as a monitor uses it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProgressReport {
+    /// The learner's name.
+    pub learner: String,
+    /// [`progress_state`] value.
+    pub state: u32,
+    /// Iterations so far.
+    pub iteration: u32,
+    /// Vertices of the current polytope.
+    pub n_vertices: u32,
+    /// Distinct questions asked so far.
+    pub n_queries: u32,
+    /// Vertex pairs visited so far.
+    pub pair_visits: u64,
+    /// The current (or, when done, learned) weights.
+    pub weights: Vec<f64>,
+    /// Why it failed, if it did.
+    pub message: String,
+}
+
+impl Progress {
+    /// Encodes a report.
+    pub fn new(report: &ProgressReport) -> Result<Self, WireError> {
+        Ok(Self {
+            version: PROTOCOL_VERSION,
+            state: report.state,
+            iteration: report.iteration,
+            n_vertices: report.n_vertices,
+            n_queries: report.n_queries,
+            n_features: check_fits(report.weights.len())?,
+            pair_visits: report.pair_visits,
+            learner: write_text(&report.learner),
+            weights: write_vector(&report.weights),
+            message: write_text(&report.message),
+        })
+    }
+
+    /// The report, validated.
+    pub fn decode(&self) -> Result<ProgressReport, WireError> {
+        let n = check_header(self.version, self.n_features)?;
+        if self.state > progress_state::FAILED {
+            return Err(WireError::Length(self.state));
+        }
+        let weights = self.weights[..n].to_vec();
+        Weights::new(weights.clone())?;
+        Ok(ProgressReport {
+            learner: read_text(&self.learner)?.to_string(),
+            state: self.state,
+            iteration: self.iteration,
+            n_vertices: self.n_vertices,
+            n_queries: self.n_queries,
+            pair_visits: self.pair_visits,
+            weights,
+            message: read_text(&self.message)?.to_string(),
+        })
+    }
+}
+
+/// A stable 64-bit fingerprint of a policy (FNV-1a over its action indices, little-endian).
+pub fn policy_id(actions: &[u32]) -> u64 {
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    for action in actions {
+        for byte in action.to_le_bytes() {
+            hash ^= byte as u64;
+            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    hash
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn mu(values: &[f64]) -> FeatureExpectations {
+        FeatureExpectations::new(values.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn messages_round_trip() {
+        let weights = Weights::new(vec![-0.1, -0.2, -0.7]).unwrap();
+        let request = SolveRequest::new(7, "crawler", &weights).unwrap();
+        assert_eq!(request.decode().unwrap(), ("crawler".to_string(), weights));
+        let question = VerdictQuestion {
+            learner: "puller-w1".into(),
+            robot: "puller".into(),
+            query_id: 3,
+            first: mu(&[1.0, 2.0]),
+            second: mu(&[2.0, 1.0]),
+            policy_ids: (5, 6),
+        };
+        assert_eq!(
+            VerdictRequest::new(&question).unwrap().decode().unwrap(),
+            question
+        );
+        assert_eq!(
+            VerdictResponse::ok(3, Verdict::PreferSecond, 2)
+                .decode()
+                .unwrap(),
+            Verdict::PreferSecond
+        );
+    }
+
+    #[test]
+    fn malformed_messages_are_refused() {
+        let weights = Weights::new(vec![1.0]).unwrap();
+        let mut request = SolveRequest::new(1, "walker", &weights).unwrap();
+        request.version = 9;
+        assert_eq!(
+            request.decode().unwrap_err(),
+            WireError::Version { received: 9 }
+        );
+        request.version = PROTOCOL_VERSION;
+        request.n_features = 65;
+        assert_eq!(request.decode().unwrap_err().status(), status::BAD_LENGTH);
+        request.n_features = 1;
+        request.weights[0] = f64::NAN;
+        assert_eq!(request.decode().unwrap_err().status(), status::NOT_FINITE);
+        let mut response = VerdictResponse::ok(1, Verdict::Indifferent, 3);
+        response.verdict = 2;
+        assert_eq!(response.decode().unwrap_err(), WireError::Verdict(2));
+        let error = VerdictResponse::error(1, status::BAD_LENGTH, 3, "expected 3 features");
+        assert!(matches!(
+            error.decode(),
+            Err(WireError::Remote { status: 2, .. })
+        ));
+        assert_eq!(read_text(&write_text::<4>("héllo")).unwrap(), "hé");
+    }
+
+    #[test]
+    fn layouts_have_no_hidden_padding() {
+        // The sizes other languages must reproduce (see docs/protocol.md).
+        assert_eq!(
+            std::mem::size_of::<SolveRequest>(),
+            16 + NAME_LEN + 8 * MAX_FEATURES
+        );
+        assert_eq!(
+            std::mem::size_of::<SolveResponse>(),
+            48 + 8 * MAX_FEATURES + MESSAGE_LEN
+        );
+        assert_eq!(
+            std::mem::size_of::<VerdictRequest>(),
+            32 + 2 * NAME_LEN + 16 * MAX_FEATURES
+        );
+        assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
+        assert_eq!(
+            std::mem::size_of::<Progress>(),
+            32 + NAME_LEN + 8 * MAX_FEATURES + MESSAGE_LEN
+        );
+    }
+}

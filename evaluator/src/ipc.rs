@@ -1,0 +1,62 @@
+//! The evaluator's `verdict` service: validates each question and answers it with a judge.
+
+use crate::judge::Judge;
+use irle_common::ipc::{IpcError, IpcNode, RpcServer, ServeEnd};
+use irle_common::services::{self, Limits};
+use irle_common::wire::{VerdictRequest, VerdictResponse, status};
+use std::time::Duration;
+
+/// Serves `verdict` as evaluator `name` of `experiment` until SIGINT/SIGTERM.
+pub fn serve(
+    node: &IpcNode,
+    experiment: &str,
+    name: &str,
+    judge: &mut dyn Judge,
+    limits: Limits,
+) -> Result<ServeEnd, IpcError> {
+    let service = services::verdict(experiment, name);
+    let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, limits)?;
+    eprintln!("irle-evaluator: serving {service}");
+    server.serve(
+        node,
+        |request| answer(judge, request),
+        Duration::from_secs(1),
+        || true,
+    )
+}
+
+/// One request's answer; every failure becomes an error response, logged.
+pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictResponse {
+    let k = judge.n_features().unwrap_or(request.n_features as usize);
+    let question = match request.decode() {
+        Ok(question) => question,
+        Err(error) => {
+            eprintln!(
+                "irle-evaluator: refused query {}: {error}",
+                request.query_id
+            );
+            return VerdictResponse::error(request.query_id, error.status(), k, &error.to_string());
+        }
+    };
+    if question.first.len() != k {
+        let message = format!(
+            "this evaluator has {k} features, the question has {}",
+            question.first.len()
+        );
+        eprintln!(
+            "irle-evaluator: refused query {} from {}: {message}",
+            question.query_id, question.learner
+        );
+        return VerdictResponse::error(question.query_id, status::BAD_LENGTH, k, &message);
+    }
+    match judge.judge(&question) {
+        Ok(verdict) => VerdictResponse::ok(question.query_id, verdict, k),
+        Err(error) => {
+            eprintln!(
+                "irle-evaluator: query {} from {}: {error}",
+                question.query_id, question.learner
+            );
+            VerdictResponse::error(question.query_id, status::FAILED, k, &error.to_string())
+        }
+    }
+}

@@ -1,0 +1,126 @@
+//! Judges: whatever decides a verdict for a question, behind one trait, so the `verdict`
+//! service can serve a linear, a noisy or a human evaluator alike.
+
+use crate::{Error, LinearEvaluator};
+use irle_common::wire::VerdictQuestion;
+use irle_common::{SplitMix64, Verdict};
+use std::io::{BufRead, Write};
+
+/// Decides verdicts for the `verdict` service.
+pub trait Judge {
+    /// The number of features this judge expects, if it has one.
+    fn n_features(&self) -> Option<usize>;
+    /// The verdict on `question`, or why there is none.
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error>;
+}
+
+impl Judge for LinearEvaluator {
+    fn n_features(&self) -> Option<usize> {
+        Some(self.weights().len())
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        self.verdict(&question.first, &question.second)
+    }
+}
+
+/// A linear evaluator that answers wrongly with a given probability.
+///
+/// Whether a question is flipped depends only on the seed and the question (learner, query id
+/// and both mu), never on arrival order, so runs repeat whatever the scheduling.
+#[derive(Debug, Clone)]
+pub struct NoisyEvaluator {
+    /// The honest evaluator underneath.
+    pub inner: LinearEvaluator,
+    /// Probability of answering the opposite (or, for indifference, a random preference).
+    pub noise: f64,
+    /// The seed of the flips.
+    pub seed: u64,
+}
+
+impl Judge for NoisyEvaluator {
+    fn n_features(&self) -> Option<usize> {
+        self.inner.n_features()
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        let honest = self.inner.judge(question)?;
+        let mut key = self.seed ^ question.query_id.rotate_left(17);
+        for byte in question.learner.bytes() {
+            key = key.rotate_left(5) ^ byte as u64;
+        }
+        for v in question
+            .first
+            .as_slice()
+            .iter()
+            .chain(question.second.as_slice())
+        {
+            key = key.rotate_left(7) ^ v.to_bits();
+        }
+        let mut rng = SplitMix64::new(key);
+        if rng.next_f64() >= self.noise {
+            return Ok(honest);
+        }
+        Ok(match honest {
+            Verdict::Indifferent if rng.below(2) == 0 => Verdict::PreferFirst,
+            Verdict::Indifferent => Verdict::PreferSecond,
+            other => other.reversed(),
+        })
+    }
+}
+
+/// A judge that shows each question on a writer (one JSON line) and reads the verdict from a
+/// reader: `1` (prefer the first), `-1` or `2` (prefer the second), `0` or `=` (indifferent).
+pub struct StreamJudge<R: BufRead, W: Write> {
+    input: R,
+    output: W,
+    n_features: Option<usize>,
+}
+
+impl<R: BufRead, W: Write> StreamJudge<R, W> {
+    /// A judge over `input` and `output`; `n_features` is checked when given.
+    pub fn new(input: R, output: W, n_features: Option<usize>) -> Self {
+        Self {
+            input,
+            output,
+            n_features,
+        }
+    }
+}
+
+impl<R: BufRead, W: Write> Judge for StreamJudge<R, W> {
+    fn n_features(&self) -> Option<usize> {
+        self.n_features
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        let shown = serde_json::json!({
+            "learner": question.learner,
+            "robot": question.robot,
+            "query_id": question.query_id,
+            "first": question.first.as_slice(),
+            "second": question.second.as_slice(),
+            "answer": "1 = first, -1 or 2 = second, 0 or = indifferent",
+        });
+        let io = |e: std::io::Error| Error::Judge(format!("terminal: {e}"));
+        writeln!(self.output, "{shown}").map_err(io)?;
+        self.output.flush().map_err(io)?;
+        loop {
+            let mut line = String::new();
+            if self.input.read_line(&mut line).map_err(io)? == 0 {
+                return Err(Error::Judge(
+                    "standard input closed before an answer".into(),
+                ));
+            }
+            match line.trim() {
+                "1" => return Ok(Verdict::PreferFirst),
+                "-1" | "2" => return Ok(Verdict::PreferSecond),
+                "0" | "=" => return Ok(Verdict::Indifferent),
+                other => {
+                    writeln!(self.output, "{}", serde_json::json!({"error": format!("{other:?} is not 1, -1, 2, 0 or =; answer again")})).map_err(io)?;
+                    self.output.flush().map_err(io)?;
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,135 @@
+//! `irle-evaluator`: serves the `verdict` service with a linear, noisy or stdin/stdout judge.
+//! It parses the command line and hands off to `irle_evaluator::ipc::serve`.
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use irle_common::Weights;
+use irle_common::cli::ServiceArgs;
+use irle_evaluator::{Judge, LinearEvaluator, NoisyEvaluator, StreamJudge};
+use irle_simulator::Building;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Serve an evaluator: given two feature expectations mu' and mu'', answer 1 (prefer mu'),
+/// 0 (indifferent) or -1 (prefer mu'').
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The evaluator's name in the service name (default: the objective's name, else "linear").
+    #[arg(long)]
+    name: Option<String>,
+    /// The linear evaluator's weights, comma-separated (e.g. -0.1,-0.15,-0.75).
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "objective")]
+    weights: Option<String>,
+    /// A named objective of the building (e.g. w1) as the linear evaluator's weights.
+    #[arg(long)]
+    objective: Option<String>,
+    /// The building whose objectives --objective names (default: the embedded building).
+    #[arg(long, value_name = "FILE")]
+    building: Option<PathBuf>,
+    /// |<w, mu' - mu''>| below this is indifference.
+    #[arg(long, default_value_t = irle_evaluator::DEFAULT_INDIFFERENCE)]
+    indifference: f64,
+    /// Probability of a wrong answer (a noisy evaluator); flips depend only on --seed and the question.
+    #[arg(long, default_value_t = 0.0)]
+    noise: f64,
+    /// The seed of the noisy evaluator.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Ask on stdout and read each verdict from stdin (a person or any program can answer).
+    #[arg(long, conflicts_with_all = ["weights", "objective"])]
+    stdin: bool,
+    /// With --stdin: the number of features to accept (default: any).
+    #[arg(long)]
+    features: Option<usize>,
+}
+
+fn parse_weights(text: &str) -> Result<Weights> {
+    let values = text
+        .split(',')
+        .map(|part| {
+            part.trim()
+                .parse::<f64>()
+                .with_context(|| format!("--weights: {part:?} is not a number"))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Weights::new(values).context("invalid --weights")
+}
+
+fn run(cli: Cli) -> Result<()> {
+    if !(0.0..=1.0).contains(&cli.noise) {
+        bail!("--noise {} is not a probability in [0, 1]", cli.noise);
+    }
+    let (default_name, mut judge): (String, Box<dyn Judge>) = if cli.stdin {
+        let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
+        ("stdin".into(), Box::new(judge))
+    } else {
+        let (name, weights) = match (&cli.weights, &cli.objective) {
+            (Some(text), None) => ("linear".to_string(), parse_weights(text)?),
+            (None, Some(objective)) => {
+                let building = match &cli.building {
+                    Some(path) => Building::from_file(path)?,
+                    None => Building::embedded_default()?,
+                };
+                let known: Vec<String> = building
+                    .objectives()
+                    .iter()
+                    .map(|(id, _)| id.to_string())
+                    .collect();
+                let weights = building
+                    .objectives()
+                    .iter()
+                    .find(|(id, _)| id.as_str() == objective)
+                    .map(|(_, w)| w.clone());
+                let weights = weights.with_context(|| {
+                    format!(
+                        "unknown objective {objective:?}; the building has {}",
+                        known.join(", ")
+                    )
+                })?;
+                (objective.clone(), weights)
+            }
+            _ => bail!("give the evaluator --weights, --objective or --stdin"),
+        };
+        let linear = LinearEvaluator::new(weights).with_indifference(cli.indifference)?;
+        if cli.noise > 0.0 {
+            (
+                name,
+                Box::new(NoisyEvaluator {
+                    inner: linear,
+                    noise: cli.noise,
+                    seed: cli.seed,
+                }),
+            )
+        } else {
+            (name, Box::new(linear))
+        }
+    };
+    let name = cli.name.clone().unwrap_or(default_name);
+    irle_common::cli::parse_experiment(&name)
+        .map_err(anyhow::Error::msg)
+        .context("invalid --name")?;
+    let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
+    irle_evaluator::ipc::serve(
+        &node,
+        &cli.service.experiment,
+        &name,
+        judge.as_mut(),
+        cli.service.limits(),
+    )
+    .context("serving verdict")?;
+    eprintln!("irle-evaluator: stopped");
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("irle-evaluator: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,146 @@
+//! `irle-learner`: one learner process — one robot, one evaluator, one strategy — talking to
+//! the simulator and the evaluator over iceoryx2 and publishing its progress.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use irle_common::cli::ServiceArgs;
+use irle_common::wire::{ProgressReport, progress_state};
+use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
+use irle_learner::{
+    FeasibilitySettings, IncrementalFeasibility, StepOutcome, WeightSign, strategy,
+};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Learn one robot's reward weights from an evaluator's verdicts (the Incremental Feasibility
+/// Algorithm), asking the simulator for policies and the evaluator for preferences.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(flatten)]
+    service: ServiceArgs,
+    /// The robot to learn for (served by irle-simulator).
+    #[arg(long)]
+    robot: String,
+    /// The evaluator to ask (the name it serves under, e.g. w1).
+    #[arg(long)]
+    evaluator: String,
+    /// The query strategy.
+    #[arg(long, default_value = "paper")]
+    strategy: String,
+    /// The number of features.
+    #[arg(long, default_value_t = 3)]
+    features: usize,
+    /// The sign of the weights: negative when every feature is undesirable.
+    #[arg(long, default_value = "negative", value_parser = ["negative", "positive"])]
+    sign: String,
+    /// This learner's name in service names and questions (default: <robot>-<evaluator>).
+    #[arg(long)]
+    name: Option<String>,
+    /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
+    #[arg(long, default_value_t = 0.5)]
+    linger: f64,
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let name = cli
+        .name
+        .clone()
+        .unwrap_or_else(|| format!("{}-{}", cli.robot, cli.evaluator));
+    irle_common::cli::parse_experiment(&name)
+        .map_err(anyhow::Error::msg)
+        .context("invalid learner name")?;
+    let strategy = strategy::by_name(&cli.strategy).with_context(|| {
+        format!(
+            "unknown strategy {:?}; this build offers: {}",
+            cli.strategy,
+            strategy::STRATEGIES.join(", ")
+        )
+    })?;
+    let sign = if cli.sign == "positive" {
+        WeightSign::Positive
+    } else {
+        WeightSign::Negative
+    };
+    let (experiment, limits, wait) = (
+        &cli.service.experiment,
+        cli.service.limits(),
+        cli.service.wait(),
+    );
+    let node = irle_common::ipc::open_node(&format!("irle-learner-{name}"))
+        .context("cannot join iceoryx2")?;
+    let progress = ProgressSender::create(&node, experiment, &name, limits)?;
+    let solver = RemoteSolver::connect(&node, experiment, &cli.robot, limits, wait)?;
+    let evaluator = RemoteEvaluator::connect(
+        &node,
+        experiment,
+        &cli.evaluator,
+        &name,
+        &cli.robot,
+        limits,
+        wait,
+    )?;
+    let settings = FeasibilitySettings {
+        sign,
+        ..FeasibilitySettings::default()
+    };
+    let mut learner =
+        IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings);
+
+    let report_of = |learner: &IncrementalFeasibility<_, _, _>,
+                     state: u32,
+                     message: String|
+     -> ProgressReport {
+        let (weights, n_vertices, pair_visits) = match learner.report() {
+            Ok(report) => (
+                report.weights.as_slice().to_vec(),
+                report.vertices.len() as u32,
+                report.pair_visits as u64,
+            ),
+            Err(_) => (vec![0.0; cli.features], 0, 0),
+        };
+        ProgressReport {
+            learner: name.clone(),
+            state,
+            iteration: learner.iteration(),
+            n_vertices,
+            n_queries: learner.queries().len() as u32,
+            pair_visits,
+            weights,
+            message,
+        }
+    };
+    let outcome = loop {
+        match learner.step() {
+            Ok(StepOutcome::Continue) => progress
+                .send(&report_of(&learner, progress_state::RUNNING, String::new()))
+                .map_err(anyhow::Error::from_boxed)?,
+            Ok(StepOutcome::Converged) => break Ok(()),
+            Err(error) => break Err(error),
+        }
+    };
+    let final_report = match &outcome {
+        Ok(()) => report_of(&learner, progress_state::DONE, String::new()),
+        Err(error) => report_of(&learner, progress_state::FAILED, error.to_string()),
+    };
+    progress
+        .send(&final_report)
+        .map_err(anyhow::Error::from_boxed)?;
+    println!(
+        "{}",
+        serde_json::json!({"learner": name, "state": if outcome.is_ok() { "done" } else { "failed" }, "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration})
+    );
+    // Stay briefly so a monitor that subscribed can read the final report.
+    irle_common::ipc::pause(&node, Duration::from_secs_f64(cli.linger.max(0.0)));
+    outcome.with_context(|| format!("learner {name} failed"))
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("irle-learner: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
