@@ -71,3 +71,128 @@ impl Drop for TempDir {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// A name unique to this test process and call, for experiments and temp files.
+pub fn unique(name: &str) -> String {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static COUNTER: AtomicUsize = AtomicUsize::new(0);
+    format!(
+        "t{}-{}-{name}",
+        std::process::id(),
+        COUNTER.fetch_add(1, Ordering::Relaxed)
+    )
+}
+
+/// Processes a test started: stopped (SIGTERM, then SIGKILL) when dropped; their stderr goes
+/// to files so a failing test can show it.
+pub struct Processes {
+    dir: TempDir,
+    children: Vec<(String, std::process::Child)>,
+}
+
+impl Processes {
+    /// An empty set whose logs live in a fresh temp dir.
+    pub fn new(name: &str) -> Self {
+        Self {
+            dir: TempDir::new(&unique(name)),
+            children: Vec::new(),
+        }
+    }
+
+    /// The path of a process's stderr log.
+    pub fn log_path(&self, label: &str) -> PathBuf {
+        self.dir.0.join(format!("{label}.stderr"))
+    }
+
+    /// Starts `command` under `label`, stderr to its log; stdout/stdin as the command says.
+    pub fn start(&mut self, label: &str, command: &mut Command) -> &mut std::process::Child {
+        let log = std::fs::File::create(self.log_path(label)).expect("the log file can be created");
+        let child = command
+            .stderr(Stdio::from(log))
+            .spawn()
+            .unwrap_or_else(|e| panic!("{label} does not start: {e}"));
+        self.children.push((label.to_string(), child));
+        &mut self.children.last_mut().expect("just pushed").1
+    }
+
+    /// The stderr written so far by `label`.
+    pub fn log(&self, label: &str) -> String {
+        std::fs::read_to_string(self.log_path(label)).unwrap_or_default()
+    }
+
+    /// Waits until `label`'s stderr contains `needle`, at most `timeout`.
+    pub fn wait_for_log(&self, label: &str, needle: &str, timeout: Duration) {
+        let started = Instant::now();
+        while !self.log(label).contains(needle) {
+            assert!(
+                started.elapsed() < timeout,
+                "{label} did not print {needle:?} within {timeout:?}; it printed:\n{}",
+                self.log(label)
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Waits for `label` to exit, at most `timeout`, and returns its stdout if it was piped.
+    pub fn wait_exit(
+        &mut self,
+        label: &str,
+        timeout: Duration,
+    ) -> (std::process::ExitStatus, String) {
+        let index = self
+            .children
+            .iter()
+            .position(|(l, _)| l == label)
+            .expect("a started label");
+        let started = Instant::now();
+        loop {
+            let child = &mut self.children[index].1;
+            if let Some(status) = child.try_wait().expect("the child can be waited for") {
+                let mut stdout = String::new();
+                if let Some(mut pipe) = child.stdout.take() {
+                    use std::io::Read;
+                    let _ = pipe.read_to_string(&mut stdout);
+                }
+                return (status, stdout);
+            }
+            assert!(
+                started.elapsed() < timeout,
+                "{label} did not exit within {timeout:?}; it printed:\n{}",
+                self.log(label)
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// Every log, labelled, for a failure message.
+    pub fn all_logs(&self) -> String {
+        self.children
+            .iter()
+            .map(|(label, _)| format!("--- {label}\n{}", self.log(label)))
+            .collect()
+    }
+}
+
+impl Drop for Processes {
+    fn drop(&mut self) {
+        for (_, child) in &mut self.children {
+            if let Ok(None) = child.try_wait() {
+                // SAFETY: kill(2) on a child this test spawned and has not reaped.
+                unsafe {
+                    libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+                }
+            }
+        }
+        let started = Instant::now();
+        for (_, child) in &mut self.children {
+            while let Ok(None) = child.try_wait() {
+                if started.elapsed() > Duration::from_secs(5) {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+        }
+    }
+}

@@ -25,14 +25,13 @@ fn theorem_1_every_consistent_weight_gives_the_optimal_policy() {
     for (r, (robot, mdp)) in building.robots().iter().enumerate() {
         for (o, (objective, original)) in building.objectives().iter().enumerate() {
             let cell = &tables.learned[r][o];
-            let report = report.as_ref().unwrap();
+            let report = cell.report.as_ref().unwrap();
             let optimal = tables.optimal[r][o];
             let mut solver = ExactSolver::new(mdp);
             let learned_policy = solver.solve(&report.weights).unwrap().policy;
             for _ in 0..20 {
                 // A random point with all convex coefficients positive lies in the relative interior.
-                let coefficients: Vec<f64> = cell
-                    .report
+                let coefficients: Vec<f64> = report
                     .vertices
                     .iter()
                     .map(|_| 0.05 + rng.next_f64())
@@ -89,7 +88,7 @@ fn table_three_is_near_the_paper_and_no_question_is_repeated() {
     for (r, robot) in tables.robots.iter().enumerate() {
         for (o, objective) in tables.objectives.iter().enumerate() {
             let cell = &tables.learned[r][o];
-            let report = report.as_ref().unwrap();
+            let report = cell.report.as_ref().unwrap();
             let (published, queries) = irle_learner::paper::table3(robot, objective).unwrap();
             for (ours, theirs) in cell.weights.iter().zip(published) {
                 assert!(
@@ -103,8 +102,7 @@ fn table_three_is_near_the_paper_and_no_question_is_repeated() {
                 "{robot} {objective}: {} questions",
                 cell.queries
             );
-            let mut pairs: Vec<(Vec<u64>, Vec<u64>)> = cell
-                .report
+            let mut pairs: Vec<(Vec<u64>, Vec<u64>)> = report
                 .queries
                 .iter()
                 .map(|q| {
@@ -140,14 +138,14 @@ fn runs_are_deterministic() {
 /// An evaluator that contradicts itself is reported, not looped on.
 #[test]
 fn an_inconsistent_evaluator_is_reported() {
-    use irle_common::{FeatureExpectations, Verdict};
+    use irle_common::Verdict;
     use irle_learner::ports::{Evaluator, PortError};
     struct Contrarian(usize);
     impl Evaluator for Contrarian {
         fn compare(
             &mut self,
-            _: &FeatureExpectations,
-            _: &FeatureExpectations,
+            _: &irle_learner::ports::PolicySolution,
+            _: &irle_learner::ports::PolicySolution,
         ) -> Result<Verdict, PortError> {
             // Prefers whichever comes first: a cycle no linear evaluator can produce.
             self.0 += 1;

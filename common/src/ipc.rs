@@ -139,6 +139,19 @@ fn open_event(
     ))
 }
 
+/// Whether the request-response service `name` has any resources on this host.
+pub fn request_response_exists(name: &str) -> Result<bool, IpcError> {
+    set_log_level(LogLevel::Error);
+    Ok(try_ipc!(
+        Ipc::does_exist(
+            &service_name(name)?,
+            Config::global_config(),
+            MessagingPattern::RequestResponse
+        ),
+        "looking up {name}"
+    ))
+}
+
 /// Whether some process serves the request-response service `name` right now.
 pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, IpcError>
 where

@@ -587,7 +587,8 @@ mod tests {
             error.decode(),
             Err(WireError::Remote { status: 2, .. })
         ));
-        assert_eq!(read_text(&write_text::<4>("héllo")).unwrap(), "hé");
+        assert_eq!(read_text(&write_text::<4>("héllo")).unwrap(), "hél");
+        assert_eq!(read_text(&write_text::<2>("hé")).unwrap(), "h");
     }
 
     #[test]

@@ -313,13 +313,13 @@ pub fn launch(
         }
         for (i, index) in learner_index.iter().enumerate() {
             let (info, child) = &mut children.running[*index];
-            if results[i].is_none() {
-                if let Ok(Some(status)) = child.try_wait() {
-                    return Err(LaunchError::Learner {
-                        learner: info.name.clone(),
-                        message: format!("exited ({status}) without a result"),
-                    });
-                }
+            if results[i].is_none()
+                && let Ok(Some(status)) = child.try_wait()
+            {
+                return Err(LaunchError::Learner {
+                    learner: info.name.clone(),
+                    message: format!("exited ({status}) without a result"),
+                });
             }
         }
         for index in &services_started {

@@ -31,10 +31,10 @@ pub use feasibility::{
 pub enum Error {
     /// The RL-solver port failed.
     #[error("RL-solver failed: {0}")]
-    Solver(#[source] ports::PortError),
+    Solver(ports::PortError),
     /// The evaluator port failed.
     #[error("evaluator failed: {0}")]
-    Evaluator(#[source] ports::PortError),
+    Evaluator(ports::PortError),
     /// The LIS-solver could not build the polytope.
     #[error("LIS-solver: {0}")]
     Lis(#[from] polytope::LisError),

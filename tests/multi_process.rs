@@ -1,0 +1,360 @@
+//! The product as users run it: separate processes over iceoryx2.
+//! Every test has its own experiment name, so tests run in parallel without crossing.
+
+use crate::harness::{Processes, TempDir, binary, run_with_timeout, unique};
+use irle_learner::FeasibilitySettings;
+use irle_learner::experiment::learn_in_process;
+use irle_simulator::{Building, ExactSolver};
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const TIMEOUT: Duration = Duration::from_secs(120);
+
+fn learner_result(stdout: &str) -> serde_json::Value {
+    serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .unwrap_or_else(|e| panic!("learner printed no result ({e}): {stdout:?}"))
+}
+
+/// What the same learner computes in one process.
+fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
+    let building = Building::embedded_default().unwrap();
+    let r = building
+        .robots()
+        .iter()
+        .position(|(id, _)| id.as_str() == robot)
+        .unwrap();
+    let o = building
+        .objectives()
+        .iter()
+        .position(|(id, _)| id.as_str() == objective)
+        .unwrap();
+    let report =
+        learn_in_process(&building, r, o, "paper", &FeasibilitySettings::default()).unwrap();
+    (report.weights.as_slice().to_vec(), report.queries.len())
+}
+
+fn check_learner_matches_in_process(result: &serde_json::Value, robot: &str, objective: &str) {
+    let (weights, queries) = in_process_result(robot, objective);
+    assert_eq!(result["state"], "done", "{result}");
+    let got: Vec<f64> = result["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(
+        got, weights,
+        "{robot} {objective}: weights differ from the in-process run"
+    );
+    assert_eq!(
+        result["queries"].as_u64(),
+        Some(queries as u64),
+        "{robot} {objective}"
+    );
+}
+
+fn learner(experiment: &str, robot: &str, evaluator: &str, name: &str) -> Command {
+    let mut command = Command::new(binary("irle-learner"));
+    command
+        .args([
+            "--experiment",
+            experiment,
+            "--robot",
+            robot,
+            "--evaluator",
+            evaluator,
+            "--name",
+            name,
+            "--linger",
+            "0",
+            "--wait-timeout",
+            "60",
+        ])
+        .stdout(Stdio::piped());
+    command
+}
+
+fn server(name: &str, experiment: &str, args: &[&str]) -> Command {
+    let mut command = Command::new(binary(name));
+    command
+        .args(["--experiment", experiment])
+        .args(args)
+        .stdout(Stdio::null());
+    command
+}
+
+#[test]
+fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
+    let dir = TempDir::new(&unique("reproduce"));
+    let experiment = unique("paper");
+    let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
+    let output = run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["reproduce", "--experiment", &experiment, "--json"])
+            .arg(&multi),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let reference = run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["reproduce", "--in-process", "--json"])
+            .arg(&single),
+        TIMEOUT,
+    );
+    assert!(reference.status.success());
+    assert_eq!(output.stdout, reference.stdout, "the printed tables differ");
+    let multi: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&multi).unwrap()).unwrap();
+    let single: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&single).unwrap()).unwrap();
+    for table in ["table2", "table3", "table4"] {
+        assert_eq!(multi[table], single[table], "{table} differs");
+    }
+    let processes = multi["processes"].as_array().unwrap();
+    assert_eq!(processes.len(), 9, "{processes:?}");
+    let mut pids: Vec<u64> = processes
+        .iter()
+        .map(|p| p["pid"].as_u64().unwrap())
+        .collect();
+    pids.sort();
+    pids.dedup();
+    assert_eq!(pids.len(), 9, "pids are not distinct");
+    let roles = |role: &str| processes.iter().filter(|p| p["role"] == role).count();
+    assert_eq!(
+        (roles("simulator"), roles("evaluator"), roles("learner")),
+        (1, 2, 6)
+    );
+    for pid in pids {
+        assert!(
+            !std::path::Path::new(&format!("/proc/{pid}")).exists() || is_zombie_free(pid),
+            "process {pid} is still running"
+        );
+    }
+    for service in [
+        irle_common::services::solve(&experiment),
+        irle_common::services::verdict(&experiment, "w1"),
+    ] {
+        assert!(
+            !irle_common::ipc::request_response_exists(&service).unwrap(),
+            "{service} was left behind"
+        );
+    }
+}
+
+/// A pid may have been reused by an unrelated process; only an irle binary counts as left over.
+fn is_zombie_free(pid: u64) -> bool {
+    let command = std::fs::read_to_string(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+    !command.contains("irle-")
+}
+
+#[test]
+fn an_evaluator_that_is_already_served_is_used_not_replaced() {
+    let experiment = unique("external");
+    let mut processes = Processes::new("external");
+    processes.start(
+        "w1",
+        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
+    );
+    processes.wait_for_log("w1", "serving", TIMEOUT);
+    let dir = TempDir::new(&unique("external-json"));
+    let json = dir.0.join("out.json");
+    let output = run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["reproduce", "--experiment", &experiment, "--json"])
+            .arg(&json),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let document: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let w1 = document["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["role"] == "evaluator" && p["name"] == "w1")
+        .cloned()
+        .unwrap();
+    assert_eq!(w1["started"], false, "{w1}");
+    // The external evaluator is still serving: the launcher did not stop what it did not start.
+    assert!(
+        processes.log("w1").contains("serving") && !processes.log("w1").contains("stopped"),
+        "{}",
+        processes.all_logs()
+    );
+}
+
+#[test]
+fn sixteen_learners_share_one_evaluator_without_lost_or_misrouted_verdicts() {
+    let experiment = unique("sixteen");
+    let mut processes = Processes::new("sixteen");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start(
+        "evaluator",
+        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
+    );
+    let robots = ["walker", "puller", "crawler"];
+    for i in 0..16 {
+        let robot = robots[i % 3];
+        processes.start(
+            &format!("learner-{i}"),
+            &mut learner(&experiment, robot, "w1", &format!("{robot}-{i}")),
+        );
+    }
+    for i in 0..16 {
+        let (status, stdout) = processes.wait_exit(&format!("learner-{i}"), TIMEOUT);
+        assert!(
+            status.success(),
+            "learner {i} failed:\n{}",
+            processes.all_logs()
+        );
+        check_learner_matches_in_process(&learner_result(&stdout), robots[i % 3], "w1");
+    }
+}
+
+#[test]
+fn a_learner_started_before_its_evaluator_waits_says_so_and_proceeds() {
+    let experiment = unique("late");
+    let mut processes = Processes::new("late");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start(
+        "learner",
+        &mut learner(&experiment, "puller", "w2", "puller-w2"),
+    );
+    processes.wait_for_log("learner", "waiting for evaluator \"w2\"", TIMEOUT);
+    processes.start(
+        "evaluator",
+        &mut server("irle-evaluator", &experiment, &["--objective", "w2"]),
+    );
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w2");
+}
+
+#[test]
+fn the_stdin_evaluator_takes_verdicts_from_a_script() {
+    let experiment = unique("stdin");
+    let mut processes = Processes::new("stdin");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    let evaluator = processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args([
+                "--experiment",
+                &experiment,
+                "--stdin",
+                "--features",
+                "3",
+                "--name",
+                "person",
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped()),
+    );
+    let (mut to_evaluator, from_evaluator) = (
+        evaluator.stdin.take().unwrap(),
+        evaluator.stdout.take().unwrap(),
+    );
+    // The script answers as the paper's w1 evaluator would.
+    let script = std::thread::spawn(move || {
+        let w1 = [-0.10, -0.15, -0.75];
+        let mut answered = 0;
+        for line in BufReader::new(from_evaluator).lines() {
+            let Ok(line) = line else { break };
+            let question: serde_json::Value =
+                serde_json::from_str(&line).expect("each question is one JSON line");
+            let value = |key: &str| -> f64 {
+                question[key]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .zip(w1)
+                    .map(|(m, w)| m.as_f64().unwrap() * w)
+                    .sum()
+            };
+            let margin = value("first") - value("second");
+            let answer = if margin.abs() < 1e-10 {
+                "="
+            } else if margin > 0.0 {
+                "1"
+            } else {
+                "2"
+            };
+            if writeln!(to_evaluator, "{answer}").is_err() {
+                break;
+            }
+            answered += 1;
+        }
+        answered
+    });
+    processes.start(
+        "learner",
+        &mut learner(&experiment, "crawler", "person", "crawler-person"),
+    );
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");
+    drop(processes);
+    assert!(script.join().unwrap() > 0);
+}
+
+#[test]
+fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
+    let python = crate::python::venv_with_iceoryx2();
+    let experiment = unique("python");
+    let weights = [-0.10, -0.30, -0.60];
+    let mut processes = Processes::new("python");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../evaluator/examples/python_evaluator.py"
+    );
+    let weights_flag = format!("--weights={},{},{}", weights[0], weights[1], weights[2]);
+    processes.start(
+        "python",
+        Command::new(&python)
+            .args([
+                script,
+                "--experiment",
+                &experiment,
+                "--name",
+                "py",
+                &weights_flag,
+            ])
+            .stdout(Stdio::null()),
+    );
+    processes.wait_for_log("python", "serving", TIMEOUT);
+    processes.start(
+        "learner",
+        &mut learner(&experiment, "crawler", "py", "crawler-py"),
+    );
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = learner_result(&stdout);
+    let learned: Vec<f64> = result["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let building = Building::embedded_default().unwrap();
+    let crawler = building.robot("crawler").unwrap();
+    let objective = irle_common::Weights::new(weights.to_vec()).unwrap();
+    let optimal = ExactSolver::new(crawler).solve(&objective).unwrap().eval;
+    let learned_mu = ExactSolver::new(crawler)
+        .solve(&irle_common::Weights::new(learned).unwrap())
+        .unwrap()
+        .mu;
+    assert!(
+        (objective.evaluate(&learned_mu) - optimal).abs() < 1e-9,
+        "the learned weights' policy is not optimal for the Python evaluator"
+    );
+}
