@@ -358,3 +358,37 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
         "the learned weights' policy is not optimal for the Python evaluator"
     );
 }
+
+#[test]
+fn an_experiment_file_runs_its_learners_as_processes() {
+    let experiment = unique("file");
+    let dir = TempDir::new(&unique("experiment-file"));
+    let json = dir.0.join("out.json");
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/examples/experiment.toml"
+    );
+    let output = run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["experiment", file, "--experiment", &experiment, "--json"])
+            .arg(&json),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let document: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let learners = document["learners"].as_array().unwrap();
+    assert_eq!(learners.len(), 4);
+    let mut careful = learners[0].clone();
+    careful["state"] = "done".into();
+    check_learner_matches_in_process(&careful, "crawler", "w1");
+    assert_eq!(
+        document["processes"].as_array().unwrap().len(),
+        7,
+        "1 simulator, 2 evaluators, 4 learners"
+    );
+}

@@ -18,7 +18,9 @@ use std::time::{Duration, Instant};
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
     /// A binary could not be started.
-    #[error("cannot start {binary}: {source}")]
+    #[error(
+        "cannot start {binary}: {source} (the irle binaries are built together by `cargo build --release --workspace`)"
+    )]
     Spawn {
         /// The binary's path.
         binary: PathBuf,

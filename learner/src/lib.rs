@@ -11,6 +11,7 @@
 
 pub mod constraint;
 pub mod experiment;
+pub mod experiment_file;
 pub mod feasibility;
 pub mod in_process;
 pub mod ipc;

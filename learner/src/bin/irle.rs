@@ -42,6 +42,17 @@ enum Command {
         #[arg(long, value_enum, default_value_t = Sign::Negative)]
         sign: Sign,
     },
+    /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
+    /// its own process (format: docs/experiment-format.md).
+    Experiment {
+        /// The experiment file.
+        file: PathBuf,
+        #[command(flatten)]
+        service: ServiceArgs,
+        /// Also write the results as JSON to this file.
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+    },
     /// Print one robot's preferred optimal policy, its feature expectations mu and Eval = <w, mu>.
     Solve {
         /// The robot of the building (ignored with --mdp).
@@ -225,6 +236,50 @@ fn run(cli: Cli) -> Result<()> {
                 }
                 let text = serde_json::to_string_pretty(&document)?;
                 std::fs::write(&path, text + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+        }
+        Command::Experiment {
+            file,
+            service,
+            json,
+        } => {
+            let loaded =
+                irle_learner::experiment_file::load(&file, &service, launcher::sibling_dir())?;
+            let node =
+                irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
+            let outcome = launcher::launch(&node, &loaded.plan, |report| {
+                if report.state == irle_common::wire::progress_state::DONE {
+                    eprintln!(
+                        "irle: {} converged: {} questions in {} iterations",
+                        report.learner, report.n_queries, report.iteration
+                    );
+                }
+            })
+            .context("the experiment failed")?;
+            let mut rows = Vec::new();
+            println!(
+                "{:<24} {:<10} {:<12} {:>9} {:>10}  weights",
+                "learner", "robot", "evaluator", "questions", "iterations"
+            );
+            for (spec, report) in loaded.plan.learners.iter().zip(&outcome.results) {
+                let weights: Vec<String> =
+                    report.weights.iter().map(|w| format!("{w:.4}")).collect();
+                println!(
+                    "{:<24} {:<10} {:<12} {:>9} {:>10}  ({})",
+                    spec.name,
+                    spec.robot,
+                    spec.evaluator,
+                    report.n_queries,
+                    report.iteration,
+                    weights.join(", ")
+                );
+                rows.push(serde_json::json!({"name": spec.name, "robot": spec.robot, "evaluator": spec.evaluator, "weights": report.weights, "queries": report.n_queries, "iterations": report.iteration}));
+            }
+            if let Some(path) = json {
+                let document =
+                    serde_json::json!({"learners": rows, "processes": outcome.processes});
+                std::fs::write(&path, serde_json::to_string_pretty(&document)? + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
             }
         }

@@ -1,0 +1,201 @@
+//! `irle experiment FILE`: a user-defined set of (robot, evaluator, strategy) learners.
+//!
+//! ```toml
+//! building = "my-building.toml"        # optional; default: the embedded building
+//!
+//! [[evaluators]]
+//! name = "careful"                     # the name it serves under
+//! objective = "w1"                     # a building objective, or: weights = [-0.2, -0.2, -0.6]
+//! # indifference = 1e-10, noise = 0.1, seed = 7 (optional)
+//!
+//! [[learners]]
+//! robot = "crawler"
+//! evaluator = "careful"
+//! # strategy = "paper", name = "crawler-careful" (optional)
+//! ```
+//!
+//! Relative paths are relative to the experiment file.
+
+use crate::launcher::{EvaluatorSpec, LaunchPlan, LearnerSpec};
+use crate::strategy;
+use irle_common::cli::ServiceArgs;
+use irle_simulator::Building;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// Why an experiment file cannot be run.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct ExperimentFileError {
+    /// The file.
+    pub file: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawExperiment {
+    building: Option<PathBuf>,
+    #[serde(default)]
+    evaluators: Vec<RawEvaluator>,
+    learners: Vec<RawLearner>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEvaluator {
+    name: String,
+    objective: Option<String>,
+    weights: Option<Vec<f64>>,
+    indifference: Option<f64>,
+    noise: Option<f64>,
+    seed: Option<u64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLearner {
+    robot: String,
+    evaluator: String,
+    strategy: Option<String>,
+    name: Option<String>,
+}
+
+/// A parsed, checked experiment: the building and the launch plan.
+pub struct ExperimentFile {
+    /// The building the learners use.
+    pub building: Building,
+    /// What to start.
+    pub plan: LaunchPlan,
+}
+
+/// Reads and checks an experiment file; `service` and `bin_dir` complete the plan.
+pub fn load(
+    path: &Path,
+    service: &ServiceArgs,
+    bin_dir: PathBuf,
+) -> Result<ExperimentFile, ExperimentFileError> {
+    let file = path.display().to_string();
+    let fail = |message: String| ExperimentFileError {
+        file: file.clone(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let raw: RawExperiment = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let building_path = raw.building.as_ref().map(|p| base.join(p));
+    let building = match &building_path {
+        Some(p) => Building::from_file(p),
+        None => Building::embedded_default(),
+    }
+    .map_err(|e| fail(e.to_string()))?;
+    let building_args: Vec<String> = building_path
+        .iter()
+        .flat_map(|p| ["--building".to_string(), p.display().to_string()])
+        .collect();
+
+    let mut evaluators = Vec::new();
+    for e in &raw.evaluators {
+        irle_common::cli::parse_experiment(&e.name)
+            .map_err(|m| fail(format!("evaluator name: {m}")))?;
+        let mut args = match (&e.objective, &e.weights) {
+            (Some(objective), None) => {
+                if !building
+                    .objectives()
+                    .iter()
+                    .any(|(id, _)| id.as_str() == objective)
+                {
+                    return Err(fail(format!(
+                        "evaluator {:?}: the building has no objective {objective:?}",
+                        e.name
+                    )));
+                }
+                [
+                    vec!["--objective".to_string(), objective.clone()],
+                    building_args.clone(),
+                ]
+                .concat()
+            }
+            (None, Some(weights)) => {
+                let k = building.robots()[0].1.n_features();
+                if weights.len() != k {
+                    return Err(fail(format!(
+                        "evaluator {:?} has {} weights for {k} features",
+                        e.name,
+                        weights.len()
+                    )));
+                }
+                let joined: Vec<String> = weights.iter().map(|w| w.to_string()).collect();
+                vec![format!("--weights={}", joined.join(","))]
+            }
+            _ => {
+                return Err(fail(format!(
+                    "evaluator {:?} needs exactly one of objective or weights",
+                    e.name
+                )));
+            }
+        };
+        for (flag, value) in [
+            ("--indifference", e.indifference.map(|v| v.to_string())),
+            ("--noise", e.noise.map(|v| v.to_string())),
+            ("--seed", e.seed.map(|v| v.to_string())),
+        ] {
+            if let Some(value) = value {
+                args.extend([flag.to_string(), value]);
+            }
+        }
+        evaluators.push(EvaluatorSpec {
+            name: e.name.clone(),
+            args,
+        });
+    }
+
+    let n_features = building.robots()[0].1.n_features().to_string();
+    let mut learners: Vec<LearnerSpec> = Vec::new();
+    for l in &raw.learners {
+        building.robot(&l.robot).map_err(|e| fail(e.to_string()))?;
+        let strategy_name = l.strategy.clone().unwrap_or_else(|| "paper".into());
+        if strategy::by_name(&strategy_name).is_none() {
+            return Err(fail(format!(
+                "unknown strategy {strategy_name:?}; this build offers: {}",
+                strategy::STRATEGIES.join(", ")
+            )));
+        }
+        let name = l
+            .name
+            .clone()
+            .unwrap_or_else(|| format!("{}-{}", l.robot, l.evaluator));
+        irle_common::cli::parse_experiment(&name)
+            .map_err(|m| fail(format!("learner name: {m}")))?;
+        if learners.iter().any(|other| other.name == name) {
+            return Err(fail(format!(
+                "two learners are called {name:?}; give one a `name`"
+            )));
+        }
+        learners.push(LearnerSpec {
+            name,
+            robot: l.robot.clone(),
+            evaluator: l.evaluator.clone(),
+            args: vec![
+                "--strategy".into(),
+                strategy_name,
+                "--features".into(),
+                n_features.clone(),
+            ],
+        });
+    }
+    if learners.is_empty() {
+        return Err(fail(
+            "an experiment needs at least one [[learners]] entry".into(),
+        ));
+    }
+    let plan = LaunchPlan {
+        service: service.clone(),
+        bin_dir,
+        simulator_args: building_args,
+        evaluators,
+        learners,
+    };
+    Ok(ExperimentFile { building, plan })
+}
