@@ -7,3 +7,4 @@ mod harness;
 mod in_memory;
 mod multi_process;
 mod python;
+mod tidy;
