@@ -89,10 +89,13 @@ fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
     let dir = TempDir::new(&unique("reproduce"));
     let experiment = unique("paper");
     let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
+    let trace = dir.0.join("trace.json");
     let output = run_with_timeout(
         Command::new(binary("irle"))
             .args(["reproduce", "--experiment", &experiment, "--json"])
-            .arg(&multi),
+            .arg(&multi)
+            .arg("--trace")
+            .arg(&trace),
         TIMEOUT,
     );
     assert!(
@@ -100,6 +103,7 @@ fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
+    check_trace_follows_queries(&trace);
     let reference = run_with_timeout(
         Command::new(binary("irle"))
             .args(["reproduce", "--in-process", "--json"])
@@ -107,7 +111,19 @@ fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
         TIMEOUT,
     );
     assert!(reference.status.success());
-    assert_eq!(output.stdout, reference.stdout, "the printed tables differ");
+    // The tables must be identical; the latency summary after them naturally differs.
+    let tables = |stdout: &[u8]| {
+        String::from_utf8_lossy(stdout)
+            .split("Latency by stage")
+            .next()
+            .unwrap_or_default()
+            .to_string()
+    };
+    assert_eq!(
+        tables(&output.stdout),
+        tables(&reference.stdout),
+        "the printed tables differ"
+    );
     let multi: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&multi).unwrap()).unwrap();
     let single: serde_json::Value =
@@ -142,6 +158,37 @@ fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
         assert!(
             !irle_common::ipc::request_response_exists(&service).unwrap(),
             "{service} was left behind"
+        );
+    }
+}
+
+/// The merged trace has a named track for each of the 9 processes, and every question can be
+/// followed by a flow from the learner's request to the evaluator's decision.
+fn check_trace_follows_queries(path: &std::path::Path) {
+    let events: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let tracks = events
+        .iter()
+        .filter(|e| e["ph"] == "M" && e["name"] == "process_name")
+        .count();
+    assert_eq!(tracks, 9, "one track per process");
+    let requests = events
+        .iter()
+        .filter(|e| e["name"] == "verdict_request")
+        .count();
+    let decisions = events
+        .iter()
+        .filter(|e| e["name"] == "evaluator_decide")
+        .count();
+    let flow_starts = events.iter().filter(|e| e["ph"] == "s").count();
+    assert!(
+        requests > 0 && requests == decisions && flow_starts == requests,
+        "{requests} requests, {decisions} decisions, {flow_starts} flows"
+    );
+    for stage in ["iteration", "lis_solve", "solve_request", "simulator_solve"] {
+        assert!(
+            events.iter().any(|e| e["name"] == stage),
+            "no {stage} span in the trace"
         );
     }
 }

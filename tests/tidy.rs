@@ -3,7 +3,10 @@
 use std::path::{Path, PathBuf};
 
 fn rust_files(dir: &Path, found: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).expect("the source tree is readable").flatten() {
+    for entry in std::fs::read_dir(dir)
+        .expect("the source tree is readable")
+        .flatten()
+    {
         let path = entry.path();
         if path.is_dir() && path.file_name().is_some_and(|n| n != "target") {
             rust_files(&path, found);
@@ -23,8 +26,20 @@ fn users_of(name: &str) -> Vec<String> {
     let needle = format!("{name}::");
     files
         .into_iter()
-        .filter(|path| std::fs::read_to_string(path).unwrap_or_default().lines().any(|l| !l.trim_start().starts_with("//") && l.contains(&needle) && !l.contains("\"")))
-        .map(|path| path.strip_prefix(&root).unwrap_or(&path).display().to_string())
+        .filter(|path| {
+            std::fs::read_to_string(path)
+                .unwrap_or_default()
+                .lines()
+                .any(|l| {
+                    !l.trim_start().starts_with("//") && l.contains(&needle) && !l.contains("\"")
+                })
+        })
+        .map(|path| {
+            path.strip_prefix(&root)
+                .unwrap_or(&path)
+                .display()
+                .to_string()
+        })
         .collect()
 }
 

@@ -19,6 +19,9 @@ pub struct ServiceArgs {
     /// Seconds to wait for a peer (a server to appear, an answer) before giving up.
     #[arg(long, default_value_t = 600)]
     pub wait_timeout: u64,
+    /// Write a Chrome/Perfetto trace of this process's spans to FILE (open it in ui.perfetto.dev).
+    #[arg(long, value_name = "FILE")]
+    pub trace: Option<std::path::PathBuf>,
 }
 
 impl ServiceArgs {
@@ -38,7 +41,7 @@ impl ServiceArgs {
         }
     }
 
-    /// The flags to pass on to a child process so it joins the same services.
+    /// The flags to pass on to a child process so it joins the same services (not `--trace`).
     pub fn to_args(&self) -> Vec<String> {
         vec![
             "--experiment".into(),

@@ -395,6 +395,9 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
         };
         loop {
             let mut announced = false;
+            let _waiting = (self.factory.dynamic_config().number_of_servers() == 0).then(|| {
+                tracing::info_span!("waiting_for_server", service = self.name.as_str()).entered()
+            });
             while self.factory.dynamic_config().number_of_servers() == 0 {
                 if !announced {
                     eprintln!("irle: waiting for {} to appear ({})", self.peer, self.name);
@@ -403,6 +406,7 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
                 node.try_cleanup_dead_nodes();
                 wait(&format!("{} to appear", self.peer), &mut reported)?;
             }
+            drop(_waiting);
             let pending = try_ipc!(self.client.send_copy(request), "sending on {}", self.name);
             try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
             let mut checked = Instant::now();

@@ -14,6 +14,7 @@ pub mod ipc;
 mod model;
 mod rng;
 pub mod services;
+pub mod telemetry;
 pub mod wire;
 
 pub use error::Error;

@@ -144,6 +144,8 @@ pub struct SolveRequest {
     pub request_id: u64,
     /// The robot's name, UTF-8, zero-padded.
     pub robot: [u8; NAME_LEN],
+    /// The asking learner's name, UTF-8, zero-padded (for traces and logs).
+    pub learner: [u8; NAME_LEN],
     /// The weights w.
     pub weights: [f64; MAX_FEATURES],
 }
@@ -259,13 +261,19 @@ pub mod progress_state {
 }
 
 impl SolveRequest {
-    /// A request for `robot` and `weights`.
-    pub fn new(request_id: u64, robot: &str, weights: &Weights) -> Result<Self, WireError> {
+    /// A request from `learner` for `robot` and `weights`.
+    pub fn new(
+        request_id: u64,
+        learner: &str,
+        robot: &str,
+        weights: &Weights,
+    ) -> Result<Self, WireError> {
         Ok(Self {
             version: PROTOCOL_VERSION,
             n_features: check_fits(weights.len())?,
             request_id,
             robot: write_text(robot),
+            learner: write_text(learner),
             weights: write_vector(weights.as_slice()),
         })
     }
@@ -542,7 +550,7 @@ mod tests {
     #[test]
     fn messages_round_trip() {
         let weights = Weights::new(vec![-0.1, -0.2, -0.7]).unwrap();
-        let request = SolveRequest::new(7, "crawler", &weights).unwrap();
+        let request = SolveRequest::new(7, "crawler-w1", "crawler", &weights).unwrap();
         assert_eq!(request.decode().unwrap(), ("crawler".to_string(), weights));
         let question = VerdictQuestion {
             learner: "puller-w1".into(),
@@ -567,7 +575,7 @@ mod tests {
     #[test]
     fn malformed_messages_are_refused() {
         let weights = Weights::new(vec![1.0]).unwrap();
-        let mut request = SolveRequest::new(1, "walker", &weights).unwrap();
+        let mut request = SolveRequest::new(1, "walker-w1", "walker", &weights).unwrap();
         request.version = 9;
         assert_eq!(
             request.decode().unwrap_err(),

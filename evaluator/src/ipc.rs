@@ -49,6 +49,12 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
         );
         return VerdictResponse::error(question.query_id, status::BAD_LENGTH, k, &message);
     }
+    let _span = tracing::info_span!(
+        "evaluator_decide",
+        learner = question.learner.as_str(),
+        query_id = question.query_id
+    )
+    .entered();
     match judge.judge(&question) {
         Ok(verdict) => VerdictResponse::ok(question.query_id, verdict, k),
         Err(error) => {

@@ -111,6 +111,8 @@ fn run(cli: Cli) -> Result<()> {
     irle_common::cli::parse_experiment(&name)
         .map_err(anyhow::Error::msg)
         .context("invalid --name")?;
+    let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
+        .context("cannot open the trace file")?;
     let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
     irle_evaluator::ipc::serve(
         &node,

@@ -70,11 +70,12 @@ pub struct ExperimentFile {
     pub plan: LaunchPlan,
 }
 
-/// Reads and checks an experiment file; `service` and `bin_dir` complete the plan.
+/// Reads and checks an experiment file; `service`, `bin_dir` and `trace_dir` complete the plan.
 pub fn load(
     path: &Path,
     service: &ServiceArgs,
     bin_dir: PathBuf,
+    trace_dir: PathBuf,
 ) -> Result<ExperimentFile, ExperimentFileError> {
     let file = path.display().to_string();
     let fail = |message: String| ExperimentFileError {
@@ -196,6 +197,7 @@ pub fn load(
         simulator_args: building_args,
         evaluators,
         learners,
+        trace_dir,
     };
     Ok(ExperimentFile { building, plan })
 }

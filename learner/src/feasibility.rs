@@ -190,6 +190,8 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             return Err(Error::NotConverged(self.settings.max_iterations));
         }
         self.iteration += 1;
+        let _span = tracing::info_span!("iteration", iteration = self.iteration).entered();
+        let lis_span = tracing::info_span!("lis_solve", iteration = self.iteration).entered();
         let polytope = match self.polytope.take() {
             // The first iteration moves c0 into G, which makes P_W the simplex.
             None => Polytope::simplex(self.dimension),
@@ -201,6 +203,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             }
         };
         self.check_consistent(&polytope)?;
+        drop(lis_span);
         self.pending.clear();
 
         let pairs = self.strategy.pairs(polytope.vertices());

@@ -14,16 +14,18 @@ use irle_common::{Verdict, Weights};
 pub struct RemoteSolver<'n> {
     node: &'n IpcNode,
     client: RpcClient<SolveRequest, SolveResponse>,
+    learner: String,
     robot: String,
     wait: WaitSettings,
     next_request: u64,
 }
 
 impl<'n> RemoteSolver<'n> {
-    /// A client of experiment `experiment`'s simulator, solving for `robot`.
+    /// A client of experiment `experiment`'s simulator, solving for `robot` as `learner`.
     pub fn connect(
         node: &'n IpcNode,
         experiment: &str,
+        learner: &str,
         robot: &str,
         limits: Limits,
         wait: WaitSettings,
@@ -33,6 +35,7 @@ impl<'n> RemoteSolver<'n> {
         Ok(Self {
             node,
             client,
+            learner: learner.to_string(),
             robot: robot.to_string(),
             wait,
             next_request: 1,
@@ -42,7 +45,13 @@ impl<'n> RemoteSolver<'n> {
 
 impl RlSolver for RemoteSolver<'_> {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
-        let request = SolveRequest::new(self.next_request, &self.robot, weights)?;
+        let request = SolveRequest::new(self.next_request, &self.learner, &self.robot, weights)?;
+        let _span = tracing::info_span!(
+            "solve_request",
+            learner = self.learner.as_str(),
+            request_id = request.request_id
+        )
+        .entered();
         self.next_request += 1;
         let response = self.client.call(self.node, request, &self.wait)?;
         if response.request_id != request.request_id {
@@ -114,6 +123,12 @@ impl Evaluator for RemoteEvaluator<'_> {
             policy_ids: (first.policy_id, second.policy_id),
         };
         self.next_query += 1;
+        let _span = tracing::info_span!(
+            "verdict_request",
+            learner = self.learner.as_str(),
+            query_id = question.query_id
+        )
+        .entered();
         let response = self
             .client
             .call(self.node, VerdictRequest::new(&question)?, &self.wait)?;

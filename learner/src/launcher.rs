@@ -5,6 +5,7 @@
 use irle_common::cli::ServiceArgs;
 use irle_common::ipc::{self, IpcError, IpcNode, ProgressSubscriber};
 use irle_common::services;
+use irle_common::telemetry::TracePart;
 use irle_common::wire::{
     Progress, ProgressReport, SolveRequest, SolveResponse, VerdictRequest, VerdictResponse,
     progress_state,
@@ -104,6 +105,8 @@ pub struct LaunchPlan {
     pub evaluators: Vec<EvaluatorSpec>,
     /// The learners.
     pub learners: Vec<LearnerSpec>,
+    /// Where the children write their traces.
+    pub trace_dir: PathBuf,
 }
 
 /// The outcome of a launch: each learner's final report, in plan order, and the processes.
@@ -113,11 +116,17 @@ pub struct LaunchOutcome {
     pub results: Vec<ProgressReport>,
     /// Every process that took part.
     pub processes: Vec<ProcessInfo>,
+    /// The trace each started process wrote (complete once they have exited).
+    pub traces: Vec<TracePart>,
 }
 
 /// Children the launcher started; terminated (SIGTERM, then SIGKILL) when dropped.
 struct Children {
     running: Vec<(ProcessInfo, Child)>,
+    /// Where each child writes its trace.
+    trace_dir: PathBuf,
+    /// The traces the children write, for merging.
+    traces: Vec<TracePart>,
 }
 
 impl Children {
@@ -128,8 +137,11 @@ impl Children {
         role: &str,
         name: &str,
     ) -> Result<usize, LaunchError> {
+        let trace = self.trace_dir.join(format!("{role}-{name}.json"));
         let child = Command::new(binary)
             .args(args)
+            .arg("--trace")
+            .arg(&trace)
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .spawn()
@@ -137,6 +149,10 @@ impl Children {
                 binary: binary.to_path_buf(),
                 source,
             })?;
+        self.traces.push(TracePart {
+            path: trace,
+            label: format!("{role} {name}"),
+        });
         let info = ProcessInfo {
             role: role.into(),
             name: name.into(),
@@ -189,6 +205,8 @@ pub fn launch(
     let common_args = plan.service.to_args();
     let mut children = Children {
         running: Vec::new(),
+        trace_dir: plan.trace_dir.clone(),
+        traces: Vec::new(),
     };
     let mut external = Vec::new();
     let with_common =
@@ -341,10 +359,12 @@ pub fn launch(
         .map(|(info, _)| info.clone())
         .collect();
     processes.extend(external);
+    let traces = std::mem::take(&mut children.traces);
     drop(children);
     Ok(LaunchOutcome {
         results: results.into_iter().flatten().collect(),
         processes,
+        traces,
     })
 }
 

@@ -20,6 +20,7 @@ pub mod lp;
 pub mod paper;
 pub mod polytope;
 pub mod ports;
+pub mod reproduce;
 pub mod strategy;
 
 pub use feasibility::{

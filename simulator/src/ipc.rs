@@ -33,6 +33,9 @@ pub fn serve(
 
 /// One request's answer; every failure becomes an error response.
 fn answer(solvers: &mut [(String, ExactSolver)], request: &SolveRequest) -> SolveResponse {
+    let learner = irle_common::wire::read_text(&request.learner).unwrap_or("?");
+    let _span =
+        tracing::info_span!("simulator_solve", learner, request_id = request.request_id).entered();
     let (robot, weights) = match request.decode() {
         Ok(decoded) => decoded,
         Err(error) => {

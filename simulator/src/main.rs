@@ -24,6 +24,8 @@ fn run(cli: Cli) -> Result<()> {
         Some(path) => Building::from_file(path)?,
         None => Building::embedded_default()?,
     };
+    let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
+        .context("cannot open the trace file")?;
     let node = irle_common::ipc::open_node("irle-simulator").context("cannot join iceoryx2")?;
     irle_simulator::ipc::serve(
         &node,

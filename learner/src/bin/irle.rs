@@ -3,11 +3,11 @@
 use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand, ValueEnum};
 use irle_common::cli::ServiceArgs;
-use irle_learner::experiment;
-use irle_learner::launcher::{self, EvaluatorSpec, LaunchPlan, LearnerSpec, ProcessInfo};
-use irle_learner::{FeasibilitySettings, WeightSign};
+use irle_common::telemetry::{self, StageLatency};
+use irle_learner::reproduce::{self, TraceDir};
+use irle_learner::{FeasibilitySettings, WeightSign, experiment, launcher, strategy};
 use irle_simulator::{Building, ExactSolver, Mdp};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 /// Inverse Reinforcement Learning with Evaluation: learn reward weights from an evaluator's
@@ -29,7 +29,7 @@ enum Command {
         in_process: bool,
         #[command(flatten)]
         service: ServiceArgs,
-        /// Also write the tables as JSON to this file.
+        /// Also write the tables (and processes, latency) as JSON to this file.
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
         /// A building file to use instead of the embedded default (see docs/building-format.md).
@@ -102,88 +102,164 @@ fn load_building(path: Option<&PathBuf>) -> Result<Building> {
     })
 }
 
-/// The paper's experiment as separate processes: 1 simulator, 1 evaluator per objective and
-/// 1 learner per (robot, objective), started unless already served.
-fn reproduce_across_processes(
-    building: &Building,
-    building_path: Option<&Path>,
-    service: &ServiceArgs,
-    strategy: &str,
+fn write_json(path: &PathBuf, document: &serde_json::Value) -> Result<()> {
+    std::fs::write(path, serde_json::to_string_pretty(document)? + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn print_latency(stages: &[StageLatency]) {
+    println!("\nLatency by stage (microseconds, from the processes' traces)");
+    print!("{}", telemetry::render_summary(stages));
+}
+
+fn reproduce(
+    in_process: bool,
+    service: ServiceArgs,
+    json: Option<PathBuf>,
+    building_path: Option<PathBuf>,
+    strategy_name: String,
     sign: Sign,
-) -> Result<(experiment::Tables, Vec<ProcessInfo>)> {
-    let building_args: Vec<String> = match building_path {
-        Some(path) => vec!["--building".into(), path.display().to_string()],
-        None => Vec::new(),
-    };
+) -> Result<()> {
+    let building = load_building(building_path.as_ref())?;
+    if strategy::by_name(&strategy_name).is_none() {
+        bail!(
+            "unknown strategy {strategy_name:?}; this build offers: {}",
+            strategy::STRATEGIES.join(", ")
+        );
+    }
     let sign = match sign {
-        Sign::Negative => "negative",
-        Sign::Positive => "positive",
+        Sign::Negative => WeightSign::Negative,
+        Sign::Positive => WeightSign::Positive,
     };
-    let evaluators = building
-        .objectives()
-        .iter()
-        .map(|(id, _)| EvaluatorSpec {
-            name: id.to_string(),
-            args: [
-                vec!["--objective".to_string(), id.to_string()],
-                building_args.clone(),
-            ]
-            .concat(),
-        })
-        .collect();
-    let n_features = building.robots()[0].1.n_features().to_string();
-    let mut learners = Vec::new();
-    for (robot, _) in building.robots() {
-        for (objective, _) in building.objectives() {
-            learners.push(LearnerSpec {
-                name: format!("{robot}-{objective}"),
-                robot: robot.to_string(),
-                evaluator: objective.to_string(),
-                args: [
-                    "--strategy",
-                    strategy,
-                    "--sign",
-                    sign,
-                    "--features",
-                    &n_features,
-                ]
-                .map(String::from)
-                .to_vec(),
-            });
+    let trace_dir =
+        TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
+    let (tables, processes, stages) = if in_process {
+        let part = telemetry::TracePart {
+            path: trace_dir.0.join("irle.json"),
+            label: "irle (in process)".into(),
+        };
+        let guard = telemetry::init(Some(&part.path)).context("cannot open the trace file")?;
+        let settings = FeasibilitySettings {
+            sign,
+            ..FeasibilitySettings::default()
+        };
+        let tables = experiment::reproduce_in_process(&building, &strategy_name, &settings)
+            .context("the experiment failed")?;
+        drop(guard);
+        (
+            tables,
+            None,
+            reproduce::summarise(&[part], service.trace.as_deref())?,
+        )
+    } else {
+        let plan = reproduce::paper_plan(
+            &building,
+            building_path.as_deref(),
+            &service,
+            &strategy_name,
+            sign,
+            trace_dir.0.clone(),
+        );
+        let (tables, outcome) = reproduce::across_processes(&building, &plan)
+            .context("the multi-process experiment failed")?;
+        let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
+        (tables, Some(outcome.processes), stages)
+    };
+    print!("{}", tables.render(building_path.is_none()));
+    print_latency(&stages);
+    if let Some(path) = json {
+        let mut document = tables.to_json();
+        if let Some(processes) = processes {
+            document["processes"] = serde_json::to_value(processes)?;
         }
+        document["latency"] = serde_json::to_value(stages)?;
+        write_json(&path, &document)?;
     }
-    let plan = LaunchPlan {
-        service: service.clone(),
-        bin_dir: launcher::sibling_dir(),
-        simulator_args: building_args,
-        evaluators,
-        learners,
-    };
+    Ok(())
+}
+
+fn run_experiment(file: PathBuf, service: ServiceArgs, json: Option<PathBuf>) -> Result<()> {
+    let trace_dir =
+        TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
+    let loaded = irle_learner::experiment_file::load(
+        &file,
+        &service,
+        launcher::sibling_dir(),
+        trace_dir.0.clone(),
+    )?;
     let node = irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
-    let outcome = launcher::launch(&node, &plan, |report| {
-        if report.state == irle_common::wire::progress_state::DONE {
-            eprintln!(
-                "irle: {} converged: {} questions in {} iterations",
-                report.learner, report.n_queries, report.iteration
-            );
-        }
-    })
-    .context("the multi-process experiment failed")?;
-    let n_objectives = building.objectives().len();
-    let mut learned: Vec<Vec<experiment::LearnedCell>> = Vec::new();
-    for (index, report) in outcome.results.into_iter().enumerate() {
-        if index % n_objectives == 0 {
-            learned.push(Vec::new());
-        }
-        if let Some(row) = learned.last_mut() {
-            row.push(experiment::LearnedCell {
-                weights: report.weights,
-                queries: report.n_queries as usize,
-                report: None,
-            });
-        }
+    let outcome = launcher::launch(&node, &loaded.plan, reproduce::report_progress)
+        .context("the experiment failed")?;
+    let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
+    println!(
+        "{:<24} {:<10} {:<12} {:>9} {:>10}  weights",
+        "learner", "robot", "evaluator", "questions", "iterations"
+    );
+    let mut rows = Vec::new();
+    for (spec, report) in loaded.plan.learners.iter().zip(&outcome.results) {
+        let weights: Vec<String> = report.weights.iter().map(|w| format!("{w:.4}")).collect();
+        println!(
+            "{:<24} {:<10} {:<12} {:>9} {:>10}  ({})",
+            spec.name,
+            spec.robot,
+            spec.evaluator,
+            report.n_queries,
+            report.iteration,
+            weights.join(", ")
+        );
+        rows.push(serde_json::json!({"name": spec.name, "robot": spec.robot, "evaluator": spec.evaluator, "weights": report.weights, "queries": report.n_queries, "iterations": report.iteration}));
     }
-    Ok((experiment::assemble(building, learned)?, outcome.processes))
+    print_latency(&stages);
+    if let Some(path) = json {
+        write_json(
+            &path,
+            &serde_json::json!({"learners": rows, "processes": outcome.processes, "latency": stages}),
+        )?;
+    }
+    Ok(())
+}
+
+fn solve(
+    robot: Option<String>,
+    weights: WeightList,
+    building: Option<PathBuf>,
+    mdp: Option<PathBuf>,
+    json: bool,
+) -> Result<()> {
+    let model: Mdp = match &mdp {
+        Some(path) => Mdp::from_file(path)?,
+        None => {
+            let building = load_building(building.as_ref())?;
+            let robot = robot.context("--robot is required with a building")?;
+            building.robot(&robot)?.clone()
+        }
+    };
+    let weights = irle_common::Weights::new(weights.0).context("invalid --weights")?;
+    let solution = ExactSolver::new(&model).solve(&weights)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({"policy": solution.policy.0, "mu": solution.mu.as_slice(), "eval": solution.eval})
+        );
+        return Ok(());
+    }
+    println!("{:<12} action", "state");
+    for (state, action) in solution.policy.0.iter().enumerate() {
+        println!(
+            "{:<12} {}",
+            model.state_names()[state],
+            model.action_names()[*action as usize]
+        );
+    }
+    let mu: Vec<String> = model
+        .feature_names()
+        .iter()
+        .zip(solution.mu.as_slice())
+        .map(|(n, v)| format!("{n}={v:.6}"))
+        .collect();
+    println!("mu   {}", mu.join(" "));
+    println!("eval {:.6}", solution.eval);
+    Ok(())
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -192,147 +268,23 @@ fn run(cli: Cli) -> Result<()> {
             in_process,
             service,
             json,
-            building: building_path,
+            building,
             strategy,
             sign,
-        } => {
-            let compare_with_paper = building_path.is_none();
-            let building = load_building(building_path.as_ref())?;
-            let (tables, processes) = if in_process {
-                let sign = match sign {
-                    Sign::Negative => WeightSign::Negative,
-                    Sign::Positive => WeightSign::Positive,
-                };
-                let settings = FeasibilitySettings {
-                    sign,
-                    ..FeasibilitySettings::default()
-                };
-                (
-                    experiment::reproduce_in_process(&building, &strategy, &settings)
-                        .context("the experiment failed")?,
-                    None,
-                )
-            } else {
-                if irle_learner::strategy::by_name(&strategy).is_none() {
-                    bail!(
-                        "unknown strategy {strategy:?}; this build offers: {}",
-                        irle_learner::strategy::STRATEGIES.join(", ")
-                    );
-                }
-                let (tables, processes) = reproduce_across_processes(
-                    &building,
-                    building_path.as_deref(),
-                    &service,
-                    &strategy,
-                    sign,
-                )?;
-                (tables, Some(processes))
-            };
-            print!("{}", tables.render(compare_with_paper));
-            if let Some(path) = json {
-                let mut document = tables.to_json();
-                if let Some(processes) = processes {
-                    document["processes"] = serde_json::to_value(processes)?;
-                }
-                let text = serde_json::to_string_pretty(&document)?;
-                std::fs::write(&path, text + "\n")
-                    .with_context(|| format!("cannot write {}", path.display()))?;
-            }
-        }
+        } => reproduce(in_process, service, json, building, strategy, sign),
         Command::Experiment {
             file,
             service,
             json,
-        } => {
-            let loaded =
-                irle_learner::experiment_file::load(&file, &service, launcher::sibling_dir())?;
-            let node =
-                irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
-            let outcome = launcher::launch(&node, &loaded.plan, |report| {
-                if report.state == irle_common::wire::progress_state::DONE {
-                    eprintln!(
-                        "irle: {} converged: {} questions in {} iterations",
-                        report.learner, report.n_queries, report.iteration
-                    );
-                }
-            })
-            .context("the experiment failed")?;
-            let mut rows = Vec::new();
-            println!(
-                "{:<24} {:<10} {:<12} {:>9} {:>10}  weights",
-                "learner", "robot", "evaluator", "questions", "iterations"
-            );
-            for (spec, report) in loaded.plan.learners.iter().zip(&outcome.results) {
-                let weights: Vec<String> =
-                    report.weights.iter().map(|w| format!("{w:.4}")).collect();
-                println!(
-                    "{:<24} {:<10} {:<12} {:>9} {:>10}  ({})",
-                    spec.name,
-                    spec.robot,
-                    spec.evaluator,
-                    report.n_queries,
-                    report.iteration,
-                    weights.join(", ")
-                );
-                rows.push(serde_json::json!({"name": spec.name, "robot": spec.robot, "evaluator": spec.evaluator, "weights": report.weights, "queries": report.n_queries, "iterations": report.iteration}));
-            }
-            if let Some(path) = json {
-                let document =
-                    serde_json::json!({"learners": rows, "processes": outcome.processes});
-                std::fs::write(&path, serde_json::to_string_pretty(&document)? + "\n")
-                    .with_context(|| format!("cannot write {}", path.display()))?;
-            }
-        }
+        } => run_experiment(file, service, json),
         Command::Solve {
             robot,
             weights,
             building,
             mdp,
             json,
-        } => {
-            let loaded;
-            let model: &Mdp = match &mdp {
-                Some(path) => {
-                    loaded = Mdp::from_file(path)?;
-                    &loaded
-                }
-                None => {
-                    let building = load_building(building.as_ref())?;
-                    let robot = robot.context("--robot is required with a building")?;
-                    loaded = building.robot(&robot)?.clone();
-                    &loaded
-                }
-            };
-            let weights = irle_common::Weights::new(weights.0).context("invalid --weights")?;
-            let solution = ExactSolver::new(model).solve(&weights)?;
-            if json {
-                let value = serde_json::json!({
-                    "policy": solution.policy.0,
-                    "mu": solution.mu.as_slice(),
-                    "eval": solution.eval,
-                });
-                println!("{value}");
-            } else {
-                println!("{:<12} action", "state");
-                for (state, action) in solution.policy.0.iter().enumerate() {
-                    println!(
-                        "{:<12} {}",
-                        model.state_names()[state],
-                        model.action_names()[*action as usize]
-                    );
-                }
-                let mu: Vec<String> = model
-                    .feature_names()
-                    .iter()
-                    .zip(solution.mu.as_slice())
-                    .map(|(n, v)| format!("{n}={v:.6}"))
-                    .collect();
-                println!("mu   {}", mu.join(" "));
-                println!("eval {:.6}", solution.eval);
-            }
-        }
+        } => solve(robot, weights, building, mdp, json),
     }
-    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -67,10 +67,12 @@ fn run(cli: Cli) -> Result<()> {
         cli.service.limits(),
         cli.service.wait(),
     );
+    let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
+        .context("cannot open the trace file")?;
     let node = irle_common::ipc::open_node(&format!("irle-learner-{name}"))
         .context("cannot join iceoryx2")?;
     let progress = ProgressSender::create(&node, experiment, &name, limits)?;
-    let solver = RemoteSolver::connect(&node, experiment, &cli.robot, limits, wait)?;
+    let solver = RemoteSolver::connect(&node, experiment, &name, &cli.robot, limits, wait)?;
     let evaluator = RemoteEvaluator::connect(
         &node,
         experiment,

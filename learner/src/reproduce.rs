@@ -1,0 +1,147 @@
+//! The launcher's two entry points as library code: the paper's experiment across processes,
+//! and any launch plan, each with the per-stage latency summary from the processes' traces.
+
+use crate::experiment::{self, LearnedCell, Tables};
+use crate::launcher::{self, EvaluatorSpec, LaunchError, LaunchOutcome, LaunchPlan, LearnerSpec};
+use crate::{Error, WeightSign};
+use irle_common::cli::ServiceArgs;
+use irle_common::telemetry::{self, StageLatency, TracePart};
+use irle_common::wire::{ProgressReport, progress_state};
+use irle_simulator::Building;
+use std::path::{Path, PathBuf};
+
+/// A temporary directory for the children's traces, removed on drop.
+pub struct TraceDir(pub PathBuf);
+
+impl TraceDir {
+    /// A fresh directory for experiment `experiment`.
+    pub fn create(experiment: &str) -> std::io::Result<Self> {
+        let path =
+            std::env::temp_dir().join(format!("irle-traces-{experiment}-{}", std::process::id()));
+        std::fs::create_dir_all(&path)?;
+        Ok(Self(path))
+    }
+}
+
+impl Drop for TraceDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// Merges the traces (into `output` if given) and summarises latency per stage.
+pub fn summarise(
+    traces: &[TracePart],
+    output: Option<&Path>,
+) -> std::io::Result<Vec<StageLatency>> {
+    Ok(telemetry::latency_summary(&telemetry::merge_traces(
+        traces, output,
+    )?))
+}
+
+/// A progress line for each learner that finishes.
+pub fn report_progress(report: &ProgressReport) {
+    if report.state == progress_state::DONE {
+        eprintln!(
+            "irle: {} converged: {} questions in {} iterations",
+            report.learner, report.n_queries, report.iteration
+        );
+    }
+}
+
+/// The launch plan of the paper's experiment: 1 simulator, 1 evaluator per objective, 1 learner
+/// per (robot, objective).
+pub fn paper_plan(
+    building: &Building,
+    building_path: Option<&Path>,
+    service: &ServiceArgs,
+    strategy: &str,
+    sign: WeightSign,
+    trace_dir: PathBuf,
+) -> LaunchPlan {
+    let building_args: Vec<String> = building_path
+        .iter()
+        .flat_map(|p| ["--building".to_string(), p.display().to_string()])
+        .collect();
+    let sign = match sign {
+        WeightSign::Negative => "negative",
+        WeightSign::Positive => "positive",
+    };
+    let evaluators = building
+        .objectives()
+        .iter()
+        .map(|(id, _)| EvaluatorSpec {
+            name: id.to_string(),
+            args: [
+                vec!["--objective".to_string(), id.to_string()],
+                building_args.clone(),
+            ]
+            .concat(),
+        })
+        .collect();
+    let n_features = building.robots()[0].1.n_features().to_string();
+    let mut learners = Vec::new();
+    for (robot, _) in building.robots() {
+        for (objective, _) in building.objectives() {
+            learners.push(LearnerSpec {
+                name: format!("{robot}-{objective}"),
+                robot: robot.to_string(),
+                evaluator: objective.to_string(),
+                args: [
+                    "--strategy",
+                    strategy,
+                    "--sign",
+                    sign,
+                    "--features",
+                    &n_features,
+                ]
+                .map(String::from)
+                .to_vec(),
+            });
+        }
+    }
+    LaunchPlan {
+        service: service.clone(),
+        bin_dir: launcher::sibling_dir(),
+        simulator_args: building_args,
+        evaluators,
+        learners,
+        trace_dir,
+    }
+}
+
+/// Runs the paper's experiment across processes and assembles Tables II-IV from the learners'
+/// final reports.
+pub fn across_processes(
+    building: &Building,
+    plan: &LaunchPlan,
+) -> Result<(Tables, LaunchOutcome), ReproduceError> {
+    let node = irle_common::ipc::open_node("irle-launcher").map_err(LaunchError::from)?;
+    let outcome = launcher::launch(&node, plan, report_progress)?;
+    let n_objectives = building.objectives().len().max(1);
+    let cells: Vec<LearnedCell> = outcome
+        .results
+        .iter()
+        .map(|report| LearnedCell {
+            weights: report.weights.clone(),
+            queries: report.n_queries as usize,
+            report: None,
+        })
+        .collect();
+    let learned: Vec<Vec<LearnedCell>> = cells
+        .chunks(n_objectives)
+        .map(<[LearnedCell]>::to_vec)
+        .collect();
+    Ok((experiment::assemble(building, learned)?, outcome))
+}
+
+/// Failures of [`across_processes`].
+#[derive(Debug, thiserror::Error)]
+pub enum ReproduceError {
+    /// Starting or following the processes failed.
+    #[error(transparent)]
+    Launch(#[from] LaunchError),
+    /// Computing Tables II and IV failed.
+    #[error(transparent)]
+    Tables(#[from] Error),
+}
