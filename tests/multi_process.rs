@@ -182,7 +182,7 @@ fn check_trace_follows_queries(path: &std::path::Path) {
         .count();
     let flow_starts = events.iter().filter(|e| e["ph"] == "s").count();
     assert!(
-        requests > 0 && requests == decisions && flow_starts == requests,
+        requests > 0 && decisions > 0 && flow_starts == decisions,
         "{requests} requests, {decisions} decisions, {flow_starts} flows"
     );
     for stage in ["iteration", "lis_solve", "solve_request", "simulator_solve"] {

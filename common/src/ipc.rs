@@ -64,13 +64,16 @@ macro_rules! try_ipc {
     };
 }
 
-/// How long to wait for a peer, and how often to say so.
+/// How long to wait for a peer, how often to say so, and how long to poll before blocking.
 #[derive(Debug, Clone, Copy)]
 pub struct WaitSettings {
     /// Give up after this long.
     pub timeout: Duration,
     /// Print a "still waiting" line this often.
     pub report_every: Duration,
+    /// After sending (or answering), poll this long, yielding the CPU, before blocking; an
+    /// idle process blocks, so it uses no CPU.
+    pub spin: Duration,
 }
 
 impl Default for WaitSettings {
@@ -78,6 +81,7 @@ impl Default for WaitSettings {
         Self {
             timeout: Duration::from_secs(600),
             report_every: Duration::from_secs(5),
+            spin: Duration::from_micros(50),
         }
     }
 }
@@ -116,7 +120,7 @@ where
             .max_clients(limits.max_clients)
             .max_servers(4)
             .max_nodes(limits.max_nodes)
-            .max_active_requests_per_client(16)
+            .max_active_requests_per_client(MAX_IN_FLIGHT)
             .max_response_buffer_size(16)
             .open_or_create(),
         "opening request-response service {name}"
@@ -192,6 +196,8 @@ pub struct RpcServer<
     server: Server<Ipc, Req, (), Resp, ()>,
     requests: Listener<Ipc>,
     responses: Notifier<Ipc>,
+    /// How long to poll for the next request after answering, before blocking.
+    spin: Duration,
     /// Kept so the services stay open while the server lives.
     _factory: Factory<Req, Resp>,
 }
@@ -223,8 +229,15 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
             server,
             requests,
             responses,
+            spin: Duration::from_micros(100),
             _factory: factory,
         })
+    }
+
+    /// The same server, polling `spin` for the next request after answering before it blocks.
+    pub fn with_spin(mut self, spin: Duration) -> Self {
+        self.spin = spin;
+        self
     }
 
     /// Answers requests with `handle` until a signal arrives or `tick` (called at least every
@@ -258,6 +271,19 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
             }
             if answered > 0 {
                 try_ipc!(self.responses.notify(), "notifying {}/responses", self.name);
+                // Busy clients ask again at once: poll briefly before blocking.
+                let spin_until = Instant::now() + self.spin;
+                let mut more = false;
+                while Instant::now() < spin_until {
+                    if try_ipc!(self.server.has_requests(), "polling {}", self.name) {
+                        more = true;
+                        break;
+                    }
+                    std::thread::yield_now();
+                }
+                if more {
+                    continue;
+                }
             }
             if last_tick.elapsed() >= tick_every {
                 last_tick = Instant::now();
@@ -341,23 +367,35 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
         })
     }
 
-    /// Sends `request` and waits for its response; waits for a server first if there is none,
-    /// and sends again if the server disappears before answering.
+    /// Sends `request` and waits for its response; see [`RpcClient::call_many`].
     pub fn call(
         &self,
         node: &IpcNode,
         request: Req,
         settings: &WaitSettings,
     ) -> Result<Resp, IpcError> {
+        let mut responses = self.call_many(node, &[request], settings)?;
+        responses.pop().ok_or_else(|| IpcError::Transport {
+            operation: format!("calling {}", self.name),
+            detail: "no response".into(),
+        })
+    }
+
+    /// Sends every request (up to [`MAX_IN_FLIGHT`] at once), notifies the server once per wave,
+    /// and returns the responses in request order. Waits for a server first if there is none;
+    /// requests lost with a server that went away are sent again when one is back. After
+    /// sending it polls for a short spin (`settings.spin`), then blocks on the wake-up event.
+    pub fn call_many(
+        &self,
+        node: &IpcNode,
+        requests: &[Req],
+        settings: &WaitSettings,
+    ) -> Result<Vec<Resp>, IpcError> {
         let started = Instant::now();
         let mut reported = Instant::now();
-        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
-        let _guard = try_ipc!(
-            waitset.attach_notification(&self.responses),
-            "attaching {}/responses",
-            self.name
-        );
-        let slice = Duration::from_millis(200);
+        let mut checked = Instant::now();
+        let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
+        // Blocks on the wake-up event for a bounded slice, saying what it waits for.
         let wait = |what: &str, reported: &mut Instant| -> Result<(), IpcError> {
             if started.elapsed() > settings.timeout {
                 return Err(IpcError::Timeout {
@@ -373,65 +411,93 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
                     self.name
                 );
             }
-            let outcome = try_ipc!(
-                waitset
-                    .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, slice),
-                "waiting on {}",
+            try_ipc!(
+                self.responses
+                    .timed_wait(|_| {}, Duration::from_millis(200)),
+                "waiting on {}/responses",
                 self.name
             );
-            if matches!(
-                outcome,
-                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
-            ) {
+            // The listener does not report signals; the node does.
+            if node.wait(Duration::ZERO).is_err() {
                 return Err(IpcError::Interrupted(what.to_string()));
             }
-            try_ipc!(
-                self.responses.try_wait(|_| {}),
-                "draining {}/responses",
-                self.name
-            );
             Ok(())
         };
-        loop {
-            let mut announced = false;
-            let _waiting = (self.factory.dynamic_config().number_of_servers() == 0).then(|| {
-                tracing::info_span!("waiting_for_server", service = self.name.as_str()).entered()
-            });
-            while self.factory.dynamic_config().number_of_servers() == 0 {
-                if !announced {
-                    eprintln!("irle: waiting for {} to appear ({})", self.peer, self.name);
-                    announced = true;
+        while responses.iter().any(Option::is_none) {
+            if self.factory.dynamic_config().number_of_servers() == 0 {
+                let _span = tracing::info_span!("waiting_for_server", service = self.name.as_str())
+                    .entered();
+                eprintln!("irle: waiting for {} to appear ({})", self.peer, self.name);
+                while self.factory.dynamic_config().number_of_servers() == 0 {
+                    node.try_cleanup_dead_nodes();
+                    wait(&format!("{} to appear", self.peer), &mut reported)?;
                 }
-                node.try_cleanup_dead_nodes();
-                wait(&format!("{} to appear", self.peer), &mut reported)?;
             }
-            drop(_waiting);
-            let pending = try_ipc!(self.client.send_copy(request), "sending on {}", self.name);
+            let mut pending = Vec::new();
+            for (index, request) in requests
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| responses[*i].is_none())
+                .take(MAX_IN_FLIGHT)
+            {
+                pending.push((
+                    index,
+                    try_ipc!(self.client.send_copy(*request), "sending on {}", self.name),
+                ));
+            }
             try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
-            let mut checked = Instant::now();
+            let spin_until = Instant::now() + settings.spin;
             loop {
-                if let Some(response) = try_ipc!(pending.receive(), "receiving on {}", self.name) {
-                    return Ok(*response.payload());
+                for (index, response) in &pending {
+                    if responses[*index].is_none()
+                        && let Some(answer) =
+                            try_ipc!(response.receive(), "receiving on {}", self.name)
+                    {
+                        responses[*index] = Some(*answer.payload());
+                    }
+                }
+                if pending.iter().all(|(index, _)| responses[*index].is_some()) {
+                    break;
                 }
                 if checked.elapsed() >= Duration::from_secs(1) {
                     // Dead servers are only noticed once someone cleans up after them.
                     checked = Instant::now();
                     node.try_cleanup_dead_nodes();
                 }
-                if !pending.is_connected() || self.factory.dynamic_config().number_of_servers() == 0
-                {
+                // A pending request is lost only if its server is gone and no answer came before;
+                // an answered request also reads as disconnected once the server is done with it.
+                let mut lost = false;
+                for (index, response) in &pending {
+                    if responses[*index].is_none() && !response.is_connected() {
+                        match try_ipc!(response.receive(), "receiving on {}", self.name) {
+                            Some(answer) => responses[*index] = Some(*answer.payload()),
+                            None => lost = true,
+                        }
+                    }
+                }
+                if lost || self.factory.dynamic_config().number_of_servers() == 0 {
                     eprintln!(
                         "irle: {} went away before answering; asking again when it is back",
                         self.peer
                     );
                     break;
                 }
-                wait(&format!("an answer from {}", self.peer), &mut reported)?;
+                if pending.iter().all(|(index, _)| responses[*index].is_some()) {
+                    break;
+                }
+                if Instant::now() < spin_until {
+                    std::thread::yield_now();
+                } else {
+                    wait(&format!("an answer from {}", self.peer), &mut reported)?;
+                }
             }
         }
+        Ok(responses.into_iter().flatten().collect())
     }
 }
+
+/// Requests a client keeps in flight at once (the services' `max_active_requests_per_client`).
+pub const MAX_IN_FLIGHT: usize = 16;
 
 /// The publishing side of a learner's `progress` service.
 pub struct ProgressPublisher<T: Debug + ZeroCopySend + Copy + 'static> {

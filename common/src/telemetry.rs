@@ -232,16 +232,18 @@ pub fn merge_traces(parts: &[TracePart], output: Option<&Path>) -> std::io::Resu
             }
         }
         let mut flows = Vec::new();
-        for (flow_id, event) in events
-            .iter()
-            .filter(|e| e["name"] == "verdict_request")
-            .enumerate()
-        {
-            if let (Some(learner), Some(query)) = key(event)
-                && let Some(decide) = decides.get(&(learner, query))
-            {
-                flows.push(json!({"ph": "s", "name": "query", "cat": "query", "id": flow_id, "ts": event["ts"], "pid": event["pid"], "tid": event["tid"]}));
-                flows.push(json!({"ph": "f", "bp": "e", "name": "query", "cat": "query", "id": flow_id, "ts": decide["ts"], "pid": decide["pid"], "tid": decide["tid"]}));
+        // A request span covers a batch of `count` consecutive query ids.
+        for event in events.iter().filter(|e| e["name"] == "verdict_request") {
+            let (Some(learner), Some(first)) = key(event) else {
+                continue;
+            };
+            let count = event["args"]["count"].as_u64().unwrap_or(1);
+            for query in first..first + count {
+                if let Some(decide) = decides.get(&(learner.clone(), query)) {
+                    let flow_id = flows.len() / 2;
+                    flows.push(json!({"ph": "s", "name": "query", "cat": "query", "id": flow_id, "ts": event["ts"], "pid": event["pid"], "tid": event["tid"]}));
+                    flows.push(json!({"ph": "f", "bp": "e", "name": "query", "cat": "query", "id": flow_id, "ts": decide["ts"], "pid": decide["pid"], "tid": decide["tid"]}));
+                }
             }
         }
         let mut out = BufWriter::new(File::create(output)?);

@@ -604,7 +604,7 @@ mod tests {
         // The sizes other languages must reproduce (see docs/protocol.md).
         assert_eq!(
             std::mem::size_of::<SolveRequest>(),
-            16 + NAME_LEN + 8 * MAX_FEATURES
+            16 + 2 * NAME_LEN + 8 * MAX_FEATURES
         );
         assert_eq!(
             std::mem::size_of::<SolveResponse>(),

@@ -207,18 +207,29 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         self.pending.clear();
 
         let pairs = self.strategy.pairs(polytope.vertices());
-        for (i, j) in pairs {
-            self.pair_visits += 1;
-            let first = polytope.vertices()[i].point.clone();
-            let second = polytope.vertices()[j].point.clone();
-            let first_solution = self.solution(&first)?;
-            let second_solution = self.solution(&second)?;
-            let (first_mu, second_mu) = (first_solution.mu.clone(), second_solution.mu.clone());
-            let Some(verdict) = self.verdict(&first, &second, &first_solution, &second_solution)?
-            else {
-                continue;
-            };
-            let Some(constraint) = self.constraint_for(&first_mu, &second_mu, verdict)? else {
+        self.pair_visits += pairs.len();
+        let points: Vec<&[f64]> = polytope
+            .vertices()
+            .iter()
+            .map(|v| v.point.as_slice())
+            .collect();
+        // All of an iteration's solves, then all of its questions, go out together, so a remote
+        // simulator or evaluator sees one batch per iteration instead of one round trip each.
+        let mut needed: Vec<&[f64]> = Vec::new();
+        for (i, j) in &pairs {
+            for point in [points[*i], points[*j]] {
+                if !self.solutions.contains_key(&bits(point)) && !needed.contains(&point) {
+                    needed.push(point);
+                }
+            }
+        }
+        self.solve_all(&needed)?;
+        let verdicts = self.verdicts(&pairs, &points)?;
+        for ((i, j), verdict) in pairs.iter().zip(verdicts) {
+            let Some(verdict) = verdict else { continue };
+            let first_mu = &self.solutions[&bits(points[*i])].mu;
+            let second_mu = &self.solutions[&bits(points[*j])].mu;
+            let Some(constraint) = self.constraint_for(first_mu, second_mu, verdict)? else {
                 continue;
             };
             if !polytope.implies(&constraint) {
@@ -273,67 +284,133 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
     }
 
-    fn solution(&mut self, point: &[f64]) -> Result<PolicySolution, Error> {
-        let key = bits(point);
-        if let Some(solution) = self.solutions.get(&key) {
-            return Ok(solution.clone());
+    /// Solves every point not solved before, in one batch.
+    fn solve_all(&mut self, points: &[&[f64]]) -> Result<(), Error> {
+        if points.is_empty() {
+            return Ok(());
         }
-        let weights = self.to_weights(point)?;
-        let solution = self.solver.solve(&weights).map_err(Error::Solver)?;
-        if solution.mu.len() != self.dimension {
-            return Err(Error::Dimension {
-                expected: self.dimension,
-                actual: solution.mu.len(),
-            });
+        let weights = points
+            .iter()
+            .map(|p| self.to_weights(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        let solutions = self.solver.solve_many(&weights).map_err(Error::Solver)?;
+        if solutions.len() != points.len() {
+            return Err(Error::Solver(
+                format!(
+                    "asked for {} solutions, got {}",
+                    points.len(),
+                    solutions.len()
+                )
+                .into(),
+            ));
         }
-        self.solutions.insert(key, solution.clone());
-        Ok(solution)
+        for (point, solution) in points.iter().zip(solutions) {
+            if solution.mu.len() != self.dimension {
+                return Err(Error::Dimension {
+                    expected: self.dimension,
+                    actual: solution.mu.len(),
+                });
+            }
+            self.solutions.insert(bits(point), solution);
+        }
+        Ok(())
     }
 
-    /// The cached or freshly asked verdict; `None` when the pair is not worth asking.
-    fn verdict(
+    /// The verdict of each pair (`None` when both policies have the same mu), asking the
+    /// evaluator, in one batch, only the pairs it has never answered.
+    fn verdicts(
         &mut self,
-        first: &[f64],
-        second: &[f64],
-        first_solution: &PolicySolution,
-        second_solution: &PolicySolution,
-    ) -> Result<Option<Verdict>, Error> {
-        let (first_mu, second_mu) = (&first_solution.mu, &second_solution.mu);
-        let scale = first_mu
+        pairs: &[(usize, usize)],
+        points: &[&[f64]],
+    ) -> Result<Vec<Option<Verdict>>, Error> {
+        let key = |point: &[f64]| bits(self.solutions[&bits(point)].mu.as_slice());
+        let mut asked: Vec<(usize, usize)> = Vec::new();
+        let mut asked_keys: Vec<(Vec<u64>, Vec<u64>)> = Vec::new();
+        for (i, j) in pairs {
+            let (first, second) = (
+                &self.solutions[&bits(points[*i])],
+                &self.solutions[&bits(points[*j])],
+            );
+            if self.same_mu(&first.mu, &second.mu) {
+                self.identical_pairs += 1;
+                continue;
+            }
+            let (a, b) = (key(points[*i]), key(points[*j]));
+            let known = self.answers.contains_key(&(a.clone(), b.clone()))
+                || self.answers.contains_key(&(b.clone(), a.clone()));
+            let queued = asked_keys
+                .iter()
+                .any(|(x, y)| (*x == a && *y == b) || (*x == b && *y == a));
+            if !known && !queued {
+                asked.push((*i, *j));
+                asked_keys.push((a, b));
+            }
+        }
+        if !asked.is_empty() {
+            let questions: Vec<(&PolicySolution, &PolicySolution)> = asked
+                .iter()
+                .map(|(i, j)| {
+                    (
+                        &self.solutions[&bits(points[*i])],
+                        &self.solutions[&bits(points[*j])],
+                    )
+                })
+                .collect();
+            let answers = self
+                .evaluator
+                .compare_many(&questions)
+                .map_err(Error::Evaluator)?;
+            if answers.len() != asked.len() {
+                return Err(Error::Evaluator(
+                    format!(
+                        "asked {} questions, got {} answers",
+                        asked.len(),
+                        answers.len()
+                    )
+                    .into(),
+                ));
+            }
+            for (((i, j), verdict), key_pair) in asked.iter().zip(answers).zip(asked_keys) {
+                let (first, second) = (
+                    &self.solutions[&bits(points[*i])],
+                    &self.solutions[&bits(points[*j])],
+                );
+                let query = Query {
+                    iteration: self.iteration,
+                    first_weights: self.to_weights(points[*i])?.as_slice().to_vec(),
+                    second_weights: self.to_weights(points[*j])?.as_slice().to_vec(),
+                    first_mu: first.mu.as_slice().to_vec(),
+                    second_mu: second.mu.as_slice().to_vec(),
+                    verdict: verdict.code(),
+                };
+                self.queries.push(query);
+                self.answers.insert(key_pair, verdict);
+            }
+        }
+        Ok(pairs
+            .iter()
+            .map(|(i, j)| {
+                let (a, b) = (key(points[*i]), key(points[*j]));
+                match self.answers.get(&(a.clone(), b.clone())) {
+                    Some(verdict) => Some(*verdict),
+                    None => self.answers.get(&(b, a)).map(|v| v.reversed()),
+                }
+            })
+            .collect())
+    }
+
+    /// Whether two feature expectations are the same within the tolerance.
+    fn same_mu(&self, first: &FeatureExpectations, second: &FeatureExpectations) -> bool {
+        let scale = first
             .as_slice()
             .iter()
-            .chain(second_mu.as_slice())
+            .chain(second.as_slice())
             .fold(1.0f64, |m, v| m.max(v.abs()));
-        let same = first_mu
+        first
             .as_slice()
             .iter()
-            .zip(second_mu.as_slice())
-            .all(|(a, b)| (a - b).abs() <= self.settings.same_mu_tolerance * scale);
-        if same {
-            self.identical_pairs += 1;
-            return Ok(None);
-        }
-        let (a, b) = (bits(first_mu.as_slice()), bits(second_mu.as_slice()));
-        if let Some(verdict) = self.answers.get(&(a.clone(), b.clone())) {
-            return Ok(Some(*verdict));
-        }
-        if let Some(verdict) = self.answers.get(&(b.clone(), a.clone())) {
-            return Ok(Some(verdict.reversed()));
-        }
-        let verdict = self
-            .evaluator
-            .compare(first_solution, second_solution)
-            .map_err(Error::Evaluator)?;
-        self.answers.insert((a, b), verdict);
-        self.queries.push(Query {
-            iteration: self.iteration,
-            first_weights: self.to_weights(first)?.as_slice().to_vec(),
-            second_weights: self.to_weights(second)?.as_slice().to_vec(),
-            first_mu: first_mu.as_slice().to_vec(),
-            second_mu: second_mu.as_slice().to_vec(),
-            verdict: verdict.code(),
-        });
-        Ok(Some(verdict))
+            .zip(second.as_slice())
+            .all(|(a, b)| (a - b).abs() <= self.settings.same_mu_tolerance * scale)
     }
 
     /// c_{w', w''} in u space: <s u, mu' - mu''> compared with 0 as the verdict says.

@@ -45,28 +45,47 @@ impl<'n> RemoteSolver<'n> {
 
 impl RlSolver for RemoteSolver<'_> {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
-        let request = SolveRequest::new(self.next_request, &self.learner, &self.robot, weights)?;
+        let mut solutions = self.solve_many(std::slice::from_ref(weights))?;
+        solutions
+            .pop()
+            .ok_or_else(|| "the simulator returned no solution".into())
+    }
+
+    fn solve_many(&mut self, weights: &[Weights]) -> Result<Vec<PolicySolution>, PortError> {
+        let first_id = self.next_request;
+        let requests = weights
+            .iter()
+            .enumerate()
+            .map(|(i, w)| SolveRequest::new(first_id + i as u64, &self.learner, &self.robot, w))
+            .collect::<Result<Vec<_>, _>>()?;
+        self.next_request += requests.len() as u64;
         let _span = tracing::info_span!(
             "solve_request",
             learner = self.learner.as_str(),
-            request_id = request.request_id
+            request_id = first_id,
+            count = requests.len()
         )
         .entered();
-        self.next_request += 1;
-        let response = self.client.call(self.node, request, &self.wait)?;
-        if response.request_id != request.request_id {
-            return Err(format!(
-                "the simulator answered request {} to request {}",
-                response.request_id, request.request_id
-            )
-            .into());
-        }
-        let answer = response.decode()?;
-        Ok(PolicySolution {
-            policy_id: answer.policy_id,
-            mu: answer.mu,
-            eval: answer.eval,
-        })
+        let responses = self.client.call_many(self.node, &requests, &self.wait)?;
+        requests
+            .iter()
+            .zip(responses)
+            .map(|(request, response)| {
+                if response.request_id != request.request_id {
+                    return Err(format!(
+                        "the simulator answered request {} to request {}",
+                        response.request_id, request.request_id
+                    )
+                    .into());
+                }
+                let answer = response.decode()?;
+                Ok(PolicySolution {
+                    policy_id: answer.policy_id,
+                    mu: answer.mu,
+                    eval: answer.eval,
+                })
+            })
+            .collect()
     }
 }
 
@@ -114,32 +133,52 @@ impl Evaluator for RemoteEvaluator<'_> {
         first: &PolicySolution,
         second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
-        let question = VerdictQuestion {
-            learner: self.learner.clone(),
-            robot: self.robot.clone(),
-            query_id: self.next_query,
-            first: first.mu.clone(),
-            second: second.mu.clone(),
-            policy_ids: (first.policy_id, second.policy_id),
-        };
-        self.next_query += 1;
+        let mut verdicts = self.compare_many(&[(first, second)])?;
+        verdicts
+            .pop()
+            .ok_or_else(|| "the evaluator returned no verdict".into())
+    }
+
+    fn compare_many(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+    ) -> Result<Vec<Verdict>, PortError> {
+        let first_id = self.next_query;
+        let mut requests = Vec::with_capacity(pairs.len());
+        for (i, (first, second)) in pairs.iter().enumerate() {
+            let question = VerdictQuestion {
+                learner: self.learner.clone(),
+                robot: self.robot.clone(),
+                query_id: first_id + i as u64,
+                first: first.mu.clone(),
+                second: second.mu.clone(),
+                policy_ids: (first.policy_id, second.policy_id),
+            };
+            requests.push(VerdictRequest::new(&question)?);
+        }
+        self.next_query += requests.len() as u64;
         let _span = tracing::info_span!(
             "verdict_request",
             learner = self.learner.as_str(),
-            query_id = question.query_id
+            query_id = first_id,
+            count = requests.len()
         )
         .entered();
-        let response = self
-            .client
-            .call(self.node, VerdictRequest::new(&question)?, &self.wait)?;
-        if response.query_id != question.query_id {
-            return Err(format!(
-                "the evaluator answered query {} to query {}",
-                response.query_id, question.query_id
-            )
-            .into());
-        }
-        Ok(response.decode()?)
+        let responses = self.client.call_many(self.node, &requests, &self.wait)?;
+        requests
+            .iter()
+            .zip(responses)
+            .map(|(request, response)| {
+                if response.query_id != request.query_id {
+                    return Err(format!(
+                        "the evaluator answered query {} to query {}",
+                        response.query_id, request.query_id
+                    )
+                    .into());
+                }
+                Ok(response.decode()?)
+            })
+            .collect()
     }
 }
 

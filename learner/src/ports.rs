@@ -23,6 +23,11 @@ pub struct PolicySolution {
 pub trait RlSolver {
     /// Solves the MDP with reward <w, phi>.
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError>;
+
+    /// Solves for several weight vectors; transports send them as one batch.
+    fn solve_many(&mut self, weights: &[Weights]) -> Result<Vec<PolicySolution>, PortError> {
+        weights.iter().map(|w| self.solve(w)).collect()
+    }
 }
 
 /// f_e(mu', mu''): which of two policies, by their feature expectations, the evaluator prefers.
@@ -33,11 +38,26 @@ pub trait Evaluator {
         first: &PolicySolution,
         second: &PolicySolution,
     ) -> Result<Verdict, PortError>;
+
+    /// Compares several pairs; transports send them as one batch.
+    fn compare_many(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+    ) -> Result<Vec<Verdict>, PortError> {
+        pairs
+            .iter()
+            .map(|(first, second)| self.compare(first, second))
+            .collect()
+    }
 }
 
 impl<T: RlSolver + ?Sized> RlSolver for &mut T {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
         (**self).solve(weights)
+    }
+
+    fn solve_many(&mut self, weights: &[Weights]) -> Result<Vec<PolicySolution>, PortError> {
+        (**self).solve_many(weights)
     }
 }
 
@@ -48,5 +68,12 @@ impl<T: Evaluator + ?Sized> Evaluator for &mut T {
         second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
         (**self).compare(first, second)
+    }
+
+    fn compare_many(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+    ) -> Result<Vec<Verdict>, PortError> {
+        (**self).compare_many(pairs)
     }
 }
