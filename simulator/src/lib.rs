@@ -10,6 +10,7 @@
 
 pub mod building;
 mod error;
+pub mod gridworld;
 pub mod ipc;
 pub mod mdp;
 pub mod qlearning;

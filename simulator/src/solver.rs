@@ -25,8 +25,10 @@ pub struct SolverSettings {
     pub max_iterations: usize,
     /// Models with at most this many states are solved densely.
     pub dense_limit: usize,
-    /// Relative residual at which the iterative linear solver stops.
+    /// Relative residual at which the iterative linear solver stops (exact evaluations).
     pub linear_tolerance: f64,
+    /// Relative residual of the inexact evaluations large models improve on first.
+    pub rough_tolerance: f64,
 }
 
 impl Default for SolverSettings {
@@ -34,8 +36,9 @@ impl Default for SolverSettings {
         Self {
             tie_tolerance: 1e-9,
             max_iterations: 1000,
-            dense_limit: 2000,
+            dense_limit: 300,
             linear_tolerance: 1e-13,
+            rough_tolerance: 1e-6,
         }
     }
 }
@@ -69,7 +72,16 @@ pub struct Solution {
 pub struct ExactSolver<'m> {
     mdp: &'m Mdp,
     settings: SolverSettings,
-    last_policy: Option<Vec<u32>>,
+    /// The previous solve, to warm-start the next one.
+    last: Option<LastSolve>,
+}
+
+/// What a solve leaves for the next one.
+#[derive(Debug, Clone)]
+struct LastSolve {
+    policy: Vec<u32>,
+    values: Vec<f64>,
+    mu: FeatureExpectations,
 }
 
 impl<'m> ExactSolver<'m> {
@@ -83,7 +95,7 @@ impl<'m> ExactSolver<'m> {
         Self {
             mdp,
             settings,
-            last_policy: None,
+            last: None,
         }
     }
 
@@ -96,40 +108,32 @@ impl<'m> ExactSolver<'m> {
     pub fn solve(&mut self, weights: &Weights) -> Result<Solution, Error> {
         let mdp = self.mdp;
         if weights.len() != mdp.n_features() {
-            return Err(Error::WeightsLength {
-                expected: mdp.n_features(),
-                actual: weights.len(),
-            });
+            return Err(Error::WeightsLength { expected: mdp.n_features(), actual: weights.len() });
         }
         let (n, m) = (mdp.n_states(), mdp.n_actions());
-        let rewards: Vec<f64> = (0..n * m)
-            .map(|row| dot(weights.as_slice(), mdp.features(row / m, row % m)))
-            .collect();
+        let rewards: Vec<f64> = (0..n * m).map(|row| dot(weights.as_slice(), mdp.features(row / m, row % m))).collect();
         let mut stats = SolveStats::default();
-        let mut policy = match &self.last_policy {
-            Some(previous) if previous.len() == n => {
+        let (mut policy, mut values) = match &self.last {
+            Some(last) if last.policy.len() == n => {
                 stats.warm_started = true;
-                previous.clone()
+                (last.policy.clone(), last.values.clone())
             }
             // Cold start: the preferred action with the best immediate reward.
-            _ => (0..n)
-                .map(|s| {
-                    preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance) as u32
-                })
-                .collect(),
+            _ => {
+                let policy = (0..n).map(|s| preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance) as u32).collect();
+                (policy, vec![0.0; n])
+            }
         };
-
-        let mut values;
         let mut q = vec![0.0; n * m];
-        let mut phase = Phase::Improve;
+        // Large models first improve on inexact (warm-started) evaluations; every answer is
+        // then confirmed on exact ones, so the result does not depend on the shortcut.
+        let mut phase = if n > self.settings.dense_limit { Phase::Rough } else { Phase::Improve };
         loop {
             if stats.policy_evaluations as usize >= self.settings.max_iterations {
-                return Err(Error::Numerical(format!(
-                    "policy iteration did not converge in {} rounds",
-                    self.settings.max_iterations
-                )));
+                return Err(Error::Numerical(format!("policy iteration did not converge in {} rounds", self.settings.max_iterations)));
             }
-            values = self.evaluate(&policy, &rewards)?;
+            let accuracy = if phase == Phase::Rough { self.settings.rough_tolerance } else { self.settings.linear_tolerance };
+            values = self.evaluate(&policy, &rewards, &values, accuracy)?;
             stats.policy_evaluations += 1;
             self.q_values(&rewards, &values, &mut q);
             let scale = q.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
@@ -138,6 +142,7 @@ impl<'m> ExactSolver<'m> {
                 continue;
             }
             match phase {
+                Phase::Rough => phase = Phase::Improve,
                 // Converged: now move every state to its preferred tied action, then re-check.
                 Phase::Improve => {
                     phase = Phase::Prefer;
@@ -149,16 +154,14 @@ impl<'m> ExactSolver<'m> {
             }
         }
 
-        let mu = self.feature_expectations(&policy)?;
+        // mu depends on the policy only: an unchanged policy keeps its mu.
+        let mu = match &self.last {
+            Some(last) if last.policy == policy => last.mu.clone(),
+            _ => self.feature_expectations(&policy)?,
+        };
         let eval = weights.evaluate(&mu);
-        self.last_policy = Some(policy.clone());
-        Ok(Solution {
-            policy: Policy(policy),
-            mu,
-            eval,
-            values,
-            stats,
-        })
+        self.last = Some(LastSolve { policy: policy.clone(), values: values.clone(), mu: mu.clone() });
+        Ok(Solution { policy: Policy(policy), mu, eval, values, stats })
     }
 
     /// Exact feature expectations of any policy: mu = Phi_pi^T d, (I - gamma T_pi)^T d = p0.
@@ -174,8 +177,8 @@ impl<'m> ExactSolver<'m> {
                 .ok_or_else(|| Error::Numerical("singular system (I - gamma T)^T".into()))?;
             solution.as_slice().to_vec()
         } else {
-            let step = |x: &[f64], y: &mut [f64]| self.apply_transposed(policy, x, y);
-            bicgstab(step, mdp.initial(), self.settings.linear_tolerance)?
+            let system = PolicyMatrix::transposed(mdp, policy);
+            bicgstab(|x, y| system.apply(x, y), mdp.initial(), &[], self.settings.linear_tolerance)?
         };
         let mut mu = vec![0.0; k];
         for (s, d) in occupancy.iter().enumerate() {
@@ -187,7 +190,7 @@ impl<'m> ExactSolver<'m> {
     }
 
     /// V_pi: solves (I - gamma T_pi) V = r_pi.
-    fn evaluate(&self, policy: &[u32], rewards: &[f64]) -> Result<Vec<f64>, Error> {
+    fn evaluate(&self, policy: &[u32], rewards: &[f64], guess: &[f64], tolerance: f64) -> Result<Vec<f64>, Error> {
         let (n, m) = (self.mdp.n_states(), self.mdp.n_actions());
         let r_pi: Vec<f64> = (0..n)
             .map(|s| rewards[s * m + policy[s] as usize])
@@ -201,8 +204,8 @@ impl<'m> ExactSolver<'m> {
                 .ok_or_else(|| Error::Numerical("singular system I - gamma T".into()))?;
             Ok(solution.as_slice().to_vec())
         } else {
-            let step = |x: &[f64], y: &mut [f64]| self.apply(policy, x, y);
-            bicgstab(step, &r_pi, self.settings.linear_tolerance)
+            let system = PolicyMatrix::new(self.mdp, policy);
+            bicgstab(|x, y| system.apply(x, y), &r_pi, guess, tolerance)
         }
     }
 
@@ -216,28 +219,6 @@ impl<'m> ExactSolver<'m> {
             }
         }
         matrix
-    }
-
-    /// y = (I - gamma T_pi) x.
-    fn apply(&self, policy: &[u32], x: &[f64], y: &mut [f64]) {
-        let gamma = self.mdp.gamma();
-        for (s, out) in y.iter_mut().enumerate() {
-            let (next, p) = self.mdp.successors(s, policy[s] as usize);
-            let expected: f64 = next.iter().zip(p).map(|(t, p)| p * x[*t as usize]).sum();
-            *out = x[s] - gamma * expected;
-        }
-    }
-
-    /// y = (I - gamma T_pi)^T x.
-    fn apply_transposed(&self, policy: &[u32], x: &[f64], y: &mut [f64]) {
-        let gamma = self.mdp.gamma();
-        y.copy_from_slice(x);
-        for (s, xs) in x.iter().enumerate() {
-            let (next, p) = self.mdp.successors(s, policy[s] as usize);
-            for (t, p) in next.iter().zip(p) {
-                y[*t as usize] -= gamma * p * xs;
-            }
-        }
     }
 
     fn q_values(&self, rewards: &[f64], values: &[f64], q: &mut [f64]) {
@@ -256,9 +237,88 @@ impl<'m> ExactSolver<'m> {
     }
 }
 
+/// I - gamma T_pi (or its transpose) as compact rows, built once per linear solve so the
+/// solver's products stream through contiguous memory.
+struct PolicyMatrix {
+    /// Row `s` spans `start[s]..start[s + 1]`.
+    start: Vec<usize>,
+    column: Vec<u32>,
+    /// gamma * p, so y = x - sum(coefficient * x[column]).
+    coefficient: Vec<f64>,
+}
+
+/// Models at least this large split each product over two threads.
+const PARALLEL_STATES: usize = 100_000;
+
+impl PolicyMatrix {
+    /// The rows of I - gamma T_pi.
+    fn new(mdp: &Mdp, policy: &[u32]) -> Self {
+        let gamma = mdp.gamma();
+        let mut matrix = Self { start: Vec::with_capacity(policy.len() + 1), column: Vec::new(), coefficient: Vec::new() };
+        matrix.start.push(0);
+        for (s, action) in policy.iter().enumerate() {
+            let (next, p) = mdp.successors(s, *action as usize);
+            matrix.column.extend_from_slice(next);
+            matrix.coefficient.extend(p.iter().map(|p| gamma * p));
+            matrix.start.push(matrix.column.len());
+        }
+        matrix
+    }
+
+    /// The rows of (I - gamma T_pi)^T.
+    fn transposed(mdp: &Mdp, policy: &[u32]) -> Self {
+        let forward = Self::new(mdp, policy);
+        let n = policy.len();
+        let mut count = vec![0usize; n + 1];
+        for c in &forward.column {
+            count[*c as usize + 1] += 1;
+        }
+        for i in 0..n {
+            count[i + 1] += count[i];
+        }
+        let mut fill = count.clone();
+        let mut column = vec![0u32; forward.column.len()];
+        let mut coefficient = vec![0.0; forward.column.len()];
+        for s in 0..n {
+            for k in forward.start[s]..forward.start[s + 1] {
+                let target = forward.column[k] as usize;
+                column[fill[target]] = s as u32;
+                coefficient[fill[target]] = forward.coefficient[k];
+                fill[target] += 1;
+            }
+        }
+        Self { start: count, column, coefficient }
+    }
+
+    /// y = x - sum over each row; split over two threads for large models (each thread owns
+    /// half of y, so the result does not depend on scheduling).
+    fn apply(&self, x: &[f64], y: &mut [f64]) {
+        let rows = |first: usize, out: &mut [f64]| {
+            for (offset, value) in out.iter_mut().enumerate() {
+                let s = first + offset;
+                let span = self.start[s]..self.start[s + 1];
+                let sum: f64 = self.column[span.clone()].iter().zip(&self.coefficient[span]).map(|(c, a)| a * x[*c as usize]).sum();
+                *value = x[s] - sum;
+            }
+        };
+        if y.len() < PARALLEL_STATES {
+            rows(0, y);
+            return;
+        }
+        let half = y.len() / 2;
+        let (low, high) = y.split_at_mut(half);
+        std::thread::scope(|scope| {
+            scope.spawn(|| rows(half, high));
+            rows(0, low);
+        });
+    }
+}
+
 /// What a policy-update sweep may change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {
+    /// As `Improve`, on inexact evaluations (large models only).
+    Rough,
     /// Switch a state's action only for a gain larger than the tolerance, so rounding cannot cycle.
     Improve,
     /// Move each state to the first action in preferred order among those tied for the best.
@@ -278,7 +338,7 @@ fn update_policy(
         let row = &q[s * n_actions..(s + 1) * n_actions];
         let best = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let current = *action as usize;
-        if phase == Phase::Improve && row[current] >= best - tolerance {
+        if phase != Phase::Prefer && row[current] >= best - tolerance {
             continue;
         }
         let next = row
@@ -307,12 +367,14 @@ fn preferred_best(values: &[f64], tie_tolerance: f64) -> usize {
 fn bicgstab(
     apply: impl Fn(&[f64], &mut [f64]),
     b: &[f64],
+    guess: &[f64],
     tolerance: f64,
 ) -> Result<Vec<f64>, Error> {
     let n = b.len();
     let norm = |v: &[f64]| dot(v, v).sqrt();
     let b_norm = norm(b).max(f64::MIN_POSITIVE);
-    let mut x = b.to_vec();
+    // A good guess (the previous solve's values) saves most iterations.
+    let mut x = if guess.len() == n { guess.to_vec() } else { b.to_vec() };
     let mut r = vec![0.0; n];
     apply(&x, &mut r);
     for (ri, bi) in r.iter_mut().zip(b) {

@@ -1,0 +1,90 @@
+//! `irle-bench`: the benchmarks. Each prints its figures and the command that reproduces them;
+//! the figures go into BENCHMARKS.md. Nothing here is asserted.
+//!
+//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|e2e|all>`
+
+mod ipc;
+mod lis;
+mod solver;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+/// irle's benchmarks; each compares against a baseline measured in the same run.
+#[derive(Parser)]
+#[command(about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Verdict round trips over irle's iceoryx2 services vs a blocking Unix socket.
+    Ipc(ipc::IpcArgs),
+    /// The exact RL-solver on gridworlds of 10^3 to 10^6 states vs plain value iteration.
+    Solver(solver::SolverArgs),
+    /// Vertex enumeration (LIS-solver) vs brute force.
+    Lis(lis::LisArgs),
+    /// Wall time of `irle reproduce`, in-process and across processes, by stage.
+    E2e,
+    #[command(hide = true)]
+    IpcClient(ipc::ClientArgs),
+    #[command(hide = true)]
+    UdsServer(ipc::UdsServerArgs),
+    #[command(hide = true)]
+    UdsClient(ipc::ClientArgs),
+    #[command(hide = true)]
+    SolverOne(solver::OneArgs),
+}
+
+fn main() -> Result<()> {
+    match Cli::parse().command {
+        Command::Ipc(args) => ipc::run(&args),
+        Command::Solver(args) => solver::run(&args),
+        Command::Lis(args) => lis::run(&args),
+        Command::E2e => e2e(),
+        Command::IpcClient(args) => ipc::iceoryx2_client(&args),
+        Command::UdsServer(args) => ipc::uds_server(&args),
+        Command::UdsClient(args) => ipc::uds_client(&args),
+        Command::SolverOne(args) => solver::one(&args),
+    }
+}
+
+/// The directory of this executable, where the other irle binaries are.
+pub fn bin_dir() -> std::path::PathBuf {
+    irle_learner::launcher::sibling_dir()
+}
+
+/// Peak resident memory of this process, in MiB (VmHWM).
+pub fn peak_memory_mib() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|kb| kb.parse::<f64>().ok())
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
+fn e2e() -> Result<()> {
+    println!("command: cargo run --release -p irle-tests --bin irle-bench -- e2e");
+    let irle = bin_dir().join("irle");
+    for (label, args) in [("in-process", vec!["reproduce", "--in-process"]), ("9 processes", vec!["reproduce", "--experiment", "bench-e2e"])] {
+        let mut times = Vec::new();
+        let mut last = String::new();
+        for _ in 0..5 {
+            let started = std::time::Instant::now();
+            let output = std::process::Command::new(&irle).args(&args).stderr(std::process::Stdio::null()).output()?;
+            times.push(started.elapsed().as_secs_f64() * 1000.0);
+            anyhow::ensure!(output.status.success(), "irle {args:?} failed");
+            last = String::from_utf8_lossy(&output.stdout).to_string();
+        }
+        times.sort_by(f64::total_cmp);
+        println!("\nirle {}: wall time median {:.1} ms (min {:.1}, max {:.1}) over 5 runs", args.join(" "), times[2], times[0], times[4]);
+        println!("{label}: stages of the last run");
+        print!("{}", last.split("Latency by stage").nth(1).unwrap_or("\n"));
+    }
+    Ok(())
+}
