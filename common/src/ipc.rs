@@ -8,6 +8,7 @@
 //! so a response reaches only the learner that asked.
 
 use crate::services::{self, Limits};
+use crate::wire::Routed;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -84,6 +85,16 @@ impl Default for WaitSettings {
             spin: Duration::from_micros(50),
         }
     }
+}
+
+/// A spin duration from the environment variable `name` (microseconds), else `default_us`.
+fn spin_from_env(name: &str, default_us: u64) -> Duration {
+    Duration::from_micros(
+        std::env::var(name)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(default_us),
+    )
 }
 
 /// Creates a node named `name` and removes the resources of dead nodes left by crashes.
@@ -189,21 +200,27 @@ pub enum ServeEnd {
 
 /// The server side of a request-response service with its wake-up events.
 pub struct RpcServer<
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 > {
     name: String,
     server: Server<Ipc, Req, (), Resp, ()>,
     requests: Listener<Ipc>,
+    /// The shared `<name>/responses`, for clients without a token.
     responses: Notifier<Ipc>,
+    /// Each client's own `<name>/responses/<token>`, opened on first use.
+    client_notifiers: std::cell::RefCell<std::collections::HashMap<u64, Notifier<Ipc>>>,
+    limits: Limits,
     /// How long to poll for the next request after answering, before blocking.
     spin: Duration,
     /// Kept so the services stay open while the server lives.
     _factory: Factory<Req, Resp>,
 }
 
-impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Copy + 'static>
-    RpcServer<Req, Resp>
+impl<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+> RpcServer<Req, Resp>
 {
     /// Opens (or creates) the service `name` and its events, and becomes a server of it.
     pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
@@ -229,9 +246,40 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
             server,
             requests,
             responses,
-            spin: Duration::from_micros(100),
+            client_notifiers: Default::default(),
+            limits,
+            spin: spin_from_env("IRLE_SERVER_SPIN_US", 100),
             _factory: factory,
         })
+    }
+
+    /// Wakes the clients that sent the answered requests: each on its own event, so the
+    /// others sleep on.
+    fn wake(&self, node: &IpcNode, tokens: &[u64]) -> Result<(), IpcError> {
+        let mut notifiers = self.client_notifiers.borrow_mut();
+        for token in tokens {
+            if *token == 0 {
+                try_ipc!(self.responses.notify(), "notifying {}/responses", self.name);
+                continue;
+            }
+            if !notifiers.contains_key(token) {
+                let name = client_responses_event(&self.name, *token);
+                let notifier = try_ipc!(
+                    open_event(node, &name, self.limits)?
+                        .notifier_builder()
+                        .create(),
+                    "notifying {name}"
+                );
+                notifiers.insert(*token, notifier);
+            }
+            if let Some(notifier) = notifiers.get(token)
+                && notifier.notify().is_err()
+            {
+                // The client is gone; forget its notifier.
+                notifiers.remove(token);
+            }
+        }
+        Ok(())
     }
 
     /// The same server, polling `spin` for the next request after answering before it blocks.
@@ -258,8 +306,13 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
         let mut last_tick = Instant::now();
         loop {
             let mut answered = 0usize;
+            let mut wake: Vec<u64> = Vec::new();
             while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
                 let response = handle(active.payload());
+                let token = active.payload().reply_to();
+                if !wake.contains(&token) {
+                    wake.push(token);
+                }
                 // A client that vanished after asking is no reason to stop serving the others.
                 if let Err(error) = active.send_copy(response) {
                     eprintln!(
@@ -270,7 +323,7 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
                 answered += 1;
             }
             if answered > 0 {
-                try_ipc!(self.responses.notify(), "notifying {}/responses", self.name);
+                self.wake(node, &wake)?;
                 // Busy clients ask again at once: poll briefly before blocking.
                 let spin_until = Instant::now() + self.spin;
                 let mut more = false;
@@ -318,7 +371,7 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
 
 /// The client side of a request-response service with its wake-up events.
 pub struct RpcClient<
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 > {
     name: String,
@@ -327,11 +380,18 @@ pub struct RpcClient<
     factory: Factory<Req, Resp>,
     client: Client<Ipc, Req, (), Resp, ()>,
     requests: Notifier<Ipc>,
+    /// This client's own wake-up event, `<name>/responses/<token>`.
     responses: Listener<Ipc>,
+    /// Carried in every request so the server wakes only this client.
+    token: u64,
+    /// Kept so this client's wake-up event service stays open.
+    _responses_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
 }
 
-impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Copy + 'static>
-    RpcClient<Req, Resp>
+impl<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+> RpcClient<Req, Resp>
 {
     /// Opens (or creates) the service `name`; `peer` names the server in messages.
     pub fn create(
@@ -351,11 +411,12 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
                 .create(),
             "notifying {name}/requests"
         );
+        let token = new_token();
+        let responses_name = client_responses_event(name, token);
+        let responses_service = open_event(node, &responses_name, limits)?;
         let responses = try_ipc!(
-            open_event(node, &services::responses_event(name), limits)?
-                .listener_builder()
-                .create(),
-            "listening on {name}/responses"
+            responses_service.listener_builder().create(),
+            "listening on {responses_name}"
         );
         Ok(Self {
             name: name.to_string(),
@@ -364,6 +425,8 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
             client,
             requests,
             responses,
+            token,
+            _responses_service: responses_service,
         })
     }
 
@@ -440,9 +503,11 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
                 .filter(|(i, _)| responses[*i].is_none())
                 .take(MAX_IN_FLIGHT)
             {
+                let mut request = *request;
+                request.set_reply_to(self.token);
                 pending.push((
                     index,
-                    try_ipc!(self.client.send_copy(*request), "sending on {}", self.name),
+                    try_ipc!(self.client.send_copy(request), "sending on {}", self.name),
                 ));
             }
             try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
@@ -494,6 +559,18 @@ impl<Req: Debug + ZeroCopySend + Copy + 'static, Resp: Debug + ZeroCopySend + Co
         }
         Ok(responses.into_iter().flatten().collect())
     }
+}
+
+/// The event service on which the server wakes the client with wake-up token `token`.
+pub fn client_responses_event(service: &str, token: u64) -> String {
+    format!("{}/{token:016x}", services::responses_event(service))
+}
+
+/// A wake-up token unique to this client port on this host.
+fn new_token() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    ((std::process::id() as u64) << 24) | NEXT.fetch_add(1, Ordering::Relaxed)
 }
 
 /// Requests a client keeps in flight at once (the services' `max_active_requests_per_client`).

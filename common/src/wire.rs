@@ -142,6 +142,9 @@ pub struct SolveRequest {
     pub n_features: u32,
     /// Chosen by the client; echoed in the response.
     pub request_id: u64,
+    /// The client's wake-up token: the server notifies `<service>/responses/<token as 16 hex
+    /// digits>` after answering (0: the shared `<service>/responses`). Set by the transport.
+    pub reply_to: u64,
     /// The robot's name, UTF-8, zero-padded.
     pub robot: [u8; NAME_LEN],
     /// The asking learner's name, UTF-8, zero-padded (for traces and logs).
@@ -190,6 +193,8 @@ pub struct VerdictRequest {
     pub n_features: u32,
     /// Unique per learner; echoed in the response.
     pub query_id: u64,
+    /// The client's wake-up token, as in [`SolveRequest::reply_to`]. Set by the transport.
+    pub reply_to: u64,
     /// The policy id of mu' (0 if unknown), for evaluators that want to look at behaviour.
     pub first_policy_id: u64,
     /// The policy id of mu'' (0 if unknown).
@@ -272,6 +277,7 @@ impl SolveRequest {
             version: PROTOCOL_VERSION,
             n_features: check_fits(weights.len())?,
             request_id,
+            reply_to: 0,
             robot: write_text(robot),
             learner: write_text(learner),
             weights: write_vector(weights.as_slice()),
@@ -403,6 +409,7 @@ impl VerdictRequest {
             version: PROTOCOL_VERSION,
             n_features: n,
             query_id: question.query_id,
+            reply_to: 0,
             first_policy_id: question.policy_ids.0,
             second_policy_id: question.policy_ids.1,
             learner: write_text(&question.learner),
@@ -527,6 +534,32 @@ impl Progress {
     }
 }
 
+/// A request whose server should wake only the client that sent it.
+pub trait Routed {
+    /// The client's wake-up token (0: none).
+    fn reply_to(&self) -> u64;
+    /// Sets the client's wake-up token.
+    fn set_reply_to(&mut self, token: u64);
+}
+
+impl Routed for SolveRequest {
+    fn reply_to(&self) -> u64 {
+        self.reply_to
+    }
+    fn set_reply_to(&mut self, token: u64) {
+        self.reply_to = token;
+    }
+}
+
+impl Routed for VerdictRequest {
+    fn reply_to(&self) -> u64 {
+        self.reply_to
+    }
+    fn set_reply_to(&mut self, token: u64) {
+        self.reply_to = token;
+    }
+}
+
 /// A stable 64-bit fingerprint of a policy (FNV-1a over its action indices, little-endian).
 pub fn policy_id(actions: &[u32]) -> u64 {
     let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
@@ -604,7 +637,7 @@ mod tests {
         // The sizes other languages must reproduce (see docs/protocol.md).
         assert_eq!(
             std::mem::size_of::<SolveRequest>(),
-            16 + 2 * NAME_LEN + 8 * MAX_FEATURES
+            24 + 2 * NAME_LEN + 8 * MAX_FEATURES
         );
         assert_eq!(
             std::mem::size_of::<SolveResponse>(),
@@ -612,7 +645,7 @@ mod tests {
         );
         assert_eq!(
             std::mem::size_of::<VerdictRequest>(),
-            32 + 2 * NAME_LEN + 16 * MAX_FEATURES
+            40 + 2 * NAME_LEN + 16 * MAX_FEATURES
         );
         assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
         assert_eq!(

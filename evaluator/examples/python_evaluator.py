@@ -34,6 +34,7 @@ class VerdictRequest(ctypes.Structure):
         ("version", ctypes.c_uint32),
         ("n_features", ctypes.c_uint32),
         ("query_id", ctypes.c_uint64),
+        ("reply_to", ctypes.c_uint64),
         ("first_policy_id", ctypes.c_uint64),
         ("second_policy_id", ctypes.c_uint64),
         ("learner", ctypes.c_uint8 * NAME_LEN),
@@ -121,23 +122,31 @@ def main() -> int:
     )
     server = service.server_builder().create()
     requests = event_service(node, name + "/requests").listener_builder().create()
-    responses = event_service(node, name + "/responses").notifier_builder().create()
+    # Each client names its own wake-up event in `reply_to`; 0 means the shared one.
+    wake_ups = {0: event_service(node, name + "/responses").notifier_builder().create()}
+
+    def wake(token: int):
+        if token not in wake_ups:
+            event = event_service(node, f"{name}/responses/{token:016x}")
+            wake_ups[token] = event.notifier_builder().create()
+        wake_ups[token].notify()
+
     waitset = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)
     guard = waitset.attach_notification(requests)
     print(f"python evaluator: serving {name}", file=sys.stderr, flush=True)
 
     while True:
-        answered = 0
+        tokens = set()
         while True:
             active = server.receive()
             if active is None:
                 break
-            active.send_copy(answer(active.payload().contents, weights, args.indifference))
+            request = active.payload().contents
+            active.send_copy(answer(request, weights, args.indifference))
+            tokens.add(request.reply_to)
             active.delete()
-            answered += 1
-        if answered:
-            # The Python binding can only wake every listener; irle's clients expect that.
-            responses.notify()
+        for token in sorted(tokens):
+            wake(token)
         (_, result) = waitset.wait_and_process_with_timeout(iox2.Duration.from_secs(1))
         if result in (iox2.WaitSetRunResult.TerminationRequest, iox2.WaitSetRunResult.Interrupt):
             break

@@ -11,9 +11,19 @@ use irle_common::SplitMix64;
 pub fn gridworld(side: usize, n_features: usize, gamma: f64, seed: u64) -> Result<Mdp, Error> {
     let n = side * side;
     let mut rng = SplitMix64::new(seed);
-    let names = |prefix: &str, count: usize| (0..count).map(|i| format!("{prefix}{i}")).collect::<Vec<_>>();
+    let names = |prefix: &str, count: usize| {
+        (0..count)
+            .map(|i| format!("{prefix}{i}"))
+            .collect::<Vec<_>>()
+    };
     let actions = ["up", "down", "left", "right"].map(String::from).to_vec();
-    let mut builder = MdpBuilder::new("<gridworld>", gamma, names("s", n), actions, names("f", n_features));
+    let mut builder = MdpBuilder::new(
+        "<gridworld>",
+        gamma,
+        names("s", n),
+        actions,
+        names("f", n_features),
+    );
     let mut phi = vec![0.0; n_features];
     for state in 0..n {
         let (row, column) = (state / side, state % side);

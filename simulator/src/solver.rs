@@ -108,10 +108,15 @@ impl<'m> ExactSolver<'m> {
     pub fn solve(&mut self, weights: &Weights) -> Result<Solution, Error> {
         let mdp = self.mdp;
         if weights.len() != mdp.n_features() {
-            return Err(Error::WeightsLength { expected: mdp.n_features(), actual: weights.len() });
+            return Err(Error::WeightsLength {
+                expected: mdp.n_features(),
+                actual: weights.len(),
+            });
         }
         let (n, m) = (mdp.n_states(), mdp.n_actions());
-        let rewards: Vec<f64> = (0..n * m).map(|row| dot(weights.as_slice(), mdp.features(row / m, row % m))).collect();
+        let rewards: Vec<f64> = (0..n * m)
+            .map(|row| dot(weights.as_slice(), mdp.features(row / m, row % m)))
+            .collect();
         let mut stats = SolveStats::default();
         let (mut policy, mut values) = match &self.last {
             Some(last) if last.policy.len() == n => {
@@ -120,19 +125,35 @@ impl<'m> ExactSolver<'m> {
             }
             // Cold start: the preferred action with the best immediate reward.
             _ => {
-                let policy = (0..n).map(|s| preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance) as u32).collect();
+                let policy = (0..n)
+                    .map(|s| {
+                        preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance)
+                            as u32
+                    })
+                    .collect();
                 (policy, vec![0.0; n])
             }
         };
         let mut q = vec![0.0; n * m];
         // Large models first improve on inexact (warm-started) evaluations; every answer is
         // then confirmed on exact ones, so the result does not depend on the shortcut.
-        let mut phase = if n > self.settings.dense_limit { Phase::Rough } else { Phase::Improve };
+        let mut phase = if n > self.settings.dense_limit {
+            Phase::Rough
+        } else {
+            Phase::Improve
+        };
         loop {
             if stats.policy_evaluations as usize >= self.settings.max_iterations {
-                return Err(Error::Numerical(format!("policy iteration did not converge in {} rounds", self.settings.max_iterations)));
+                return Err(Error::Numerical(format!(
+                    "policy iteration did not converge in {} rounds",
+                    self.settings.max_iterations
+                )));
             }
-            let accuracy = if phase == Phase::Rough { self.settings.rough_tolerance } else { self.settings.linear_tolerance };
+            let accuracy = if phase == Phase::Rough {
+                self.settings.rough_tolerance
+            } else {
+                self.settings.linear_tolerance
+            };
             values = self.evaluate(&policy, &rewards, &values, accuracy)?;
             stats.policy_evaluations += 1;
             self.q_values(&rewards, &values, &mut q);
@@ -160,8 +181,18 @@ impl<'m> ExactSolver<'m> {
             _ => self.feature_expectations(&policy)?,
         };
         let eval = weights.evaluate(&mu);
-        self.last = Some(LastSolve { policy: policy.clone(), values: values.clone(), mu: mu.clone() });
-        Ok(Solution { policy: Policy(policy), mu, eval, values, stats })
+        self.last = Some(LastSolve {
+            policy: policy.clone(),
+            values: values.clone(),
+            mu: mu.clone(),
+        });
+        Ok(Solution {
+            policy: Policy(policy),
+            mu,
+            eval,
+            values,
+            stats,
+        })
     }
 
     /// Exact feature expectations of any policy: mu = Phi_pi^T d, (I - gamma T_pi)^T d = p0.
@@ -178,7 +209,12 @@ impl<'m> ExactSolver<'m> {
             solution.as_slice().to_vec()
         } else {
             let system = PolicyMatrix::transposed(mdp, policy);
-            bicgstab(|x, y| system.apply(x, y), mdp.initial(), &[], self.settings.linear_tolerance)?
+            bicgstab(
+                |x, y| system.apply(x, y),
+                mdp.initial(),
+                &[],
+                self.settings.linear_tolerance,
+            )?
         };
         let mut mu = vec![0.0; k];
         for (s, d) in occupancy.iter().enumerate() {
@@ -190,7 +226,13 @@ impl<'m> ExactSolver<'m> {
     }
 
     /// V_pi: solves (I - gamma T_pi) V = r_pi.
-    fn evaluate(&self, policy: &[u32], rewards: &[f64], guess: &[f64], tolerance: f64) -> Result<Vec<f64>, Error> {
+    fn evaluate(
+        &self,
+        policy: &[u32],
+        rewards: &[f64],
+        guess: &[f64],
+        tolerance: f64,
+    ) -> Result<Vec<f64>, Error> {
         let (n, m) = (self.mdp.n_states(), self.mdp.n_actions());
         let r_pi: Vec<f64> = (0..n)
             .map(|s| rewards[s * m + policy[s] as usize])
@@ -254,7 +296,11 @@ impl PolicyMatrix {
     /// The rows of I - gamma T_pi.
     fn new(mdp: &Mdp, policy: &[u32]) -> Self {
         let gamma = mdp.gamma();
-        let mut matrix = Self { start: Vec::with_capacity(policy.len() + 1), column: Vec::new(), coefficient: Vec::new() };
+        let mut matrix = Self {
+            start: Vec::with_capacity(policy.len() + 1),
+            column: Vec::new(),
+            coefficient: Vec::new(),
+        };
         matrix.start.push(0);
         for (s, action) in policy.iter().enumerate() {
             let (next, p) = mdp.successors(s, *action as usize);
@@ -287,7 +333,11 @@ impl PolicyMatrix {
                 fill[target] += 1;
             }
         }
-        Self { start: count, column, coefficient }
+        Self {
+            start: count,
+            column,
+            coefficient,
+        }
     }
 
     /// y = x - sum over each row; split over two threads for large models (each thread owns
@@ -297,7 +347,11 @@ impl PolicyMatrix {
             for (offset, value) in out.iter_mut().enumerate() {
                 let s = first + offset;
                 let span = self.start[s]..self.start[s + 1];
-                let sum: f64 = self.column[span.clone()].iter().zip(&self.coefficient[span]).map(|(c, a)| a * x[*c as usize]).sum();
+                let sum: f64 = self.column[span.clone()]
+                    .iter()
+                    .zip(&self.coefficient[span])
+                    .map(|(c, a)| a * x[*c as usize])
+                    .sum();
                 *value = x[s] - sum;
             }
         };
@@ -374,7 +428,11 @@ fn bicgstab(
     let norm = |v: &[f64]| dot(v, v).sqrt();
     let b_norm = norm(b).max(f64::MIN_POSITIVE);
     // A good guess (the previous solve's values) saves most iterations.
-    let mut x = if guess.len() == n { guess.to_vec() } else { b.to_vec() };
+    let mut x = if guess.len() == n {
+        guess.to_vec()
+    } else {
+        b.to_vec()
+    };
     let mut r = vec![0.0; n];
     apply(&x, &mut r);
     for (ri, bi) in r.iter_mut().zip(b) {

@@ -2,4 +2,6 @@
 use anyhow::Result;
 #[derive(clap::Args)]
 pub struct LisArgs {}
-pub fn run(_: &LisArgs) -> Result<()> { Ok(()) }
+pub fn run(_: &LisArgs) -> Result<()> {
+    Ok(())
+}

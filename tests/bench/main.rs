@@ -71,18 +71,33 @@ pub fn peak_memory_mib() -> f64 {
 fn e2e() -> Result<()> {
     println!("command: cargo run --release -p irle-tests --bin irle-bench -- e2e");
     let irle = bin_dir().join("irle");
-    for (label, args) in [("in-process", vec!["reproduce", "--in-process"]), ("9 processes", vec!["reproduce", "--experiment", "bench-e2e"])] {
+    for (label, args) in [
+        ("in-process", vec!["reproduce", "--in-process"]),
+        (
+            "9 processes",
+            vec!["reproduce", "--experiment", "bench-e2e"],
+        ),
+    ] {
         let mut times = Vec::new();
         let mut last = String::new();
         for _ in 0..5 {
             let started = std::time::Instant::now();
-            let output = std::process::Command::new(&irle).args(&args).stderr(std::process::Stdio::null()).output()?;
+            let output = std::process::Command::new(&irle)
+                .args(&args)
+                .stderr(std::process::Stdio::null())
+                .output()?;
             times.push(started.elapsed().as_secs_f64() * 1000.0);
             anyhow::ensure!(output.status.success(), "irle {args:?} failed");
             last = String::from_utf8_lossy(&output.stdout).to_string();
         }
         times.sort_by(f64::total_cmp);
-        println!("\nirle {}: wall time median {:.1} ms (min {:.1}, max {:.1}) over 5 runs", args.join(" "), times[2], times[0], times[4]);
+        println!(
+            "\nirle {}: wall time median {:.1} ms (min {:.1}, max {:.1}) over 5 runs",
+            args.join(" "),
+            times[2],
+            times[0],
+            times[4]
+        );
         println!("{label}: stages of the last run");
         print!("{}", last.split("Latency by stage").nth(1).unwrap_or("\n"));
     }

@@ -34,18 +34,35 @@ pub struct OneArgs {
 
 pub fn run(args: &SolverArgs) -> Result<()> {
     let sides: Vec<String> = args.sides.iter().map(|s| s.to_string()).collect();
-    println!("command: cargo run --release -p irle-tests --bin irle-bench -- solver --sides {} --gamma {}", sides.join(","), args.gamma);
-    println!("{:>9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9}", "states", "solve s", "warm s", "same-w s", "evals", "peak MiB", "VI s", "VI/solve");
+    println!(
+        "command: cargo run --release -p irle-tests --bin irle-bench -- solver --sides {} --gamma {}",
+        sides.join(","),
+        args.gamma
+    );
+    println!(
+        "{:>9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9}",
+        "states", "solve s", "warm s", "same-w s", "evals", "peak MiB", "VI s", "VI/solve"
+    );
     for side in &args.sides {
         let baseline = side * side <= args.baseline_limit;
         let output = std::process::Command::new(std::env::current_exe()?)
-            .args(["solver-one", "--side", &side.to_string(), "--gamma", &args.gamma.to_string()])
+            .args([
+                "solver-one",
+                "--side",
+                &side.to_string(),
+                "--gamma",
+                &args.gamma.to_string(),
+            ])
             .args(baseline.then_some("--baseline"))
             .output()
             .context("running one size")?;
         print!("{}", String::from_utf8_lossy(&output.stdout));
         if !output.status.success() {
-            println!("{:>9} failed: {}", side * side, String::from_utf8_lossy(&output.stderr));
+            println!(
+                "{:>9} failed: {}",
+                side * side,
+                String::from_utf8_lossy(&output.stderr)
+            );
         }
     }
     Ok(())
@@ -55,7 +72,9 @@ pub fn run(args: &SolverArgs) -> Result<()> {
 /// `tolerance`; returns the sweeps done.
 fn value_iteration(mdp: &Mdp, weights: &[f64], tolerance: f64) -> usize {
     let (n, m, gamma) = (mdp.n_states(), mdp.n_actions(), mdp.gamma());
-    let rewards: Vec<f64> = (0..n * m).map(|row| irle_common::dot(weights, mdp.features(row / m, row % m))).collect();
+    let rewards: Vec<f64> = (0..n * m)
+        .map(|row| irle_common::dot(weights, mdp.features(row / m, row % m)))
+        .collect();
     let mut values = vec![0.0; n];
     let mut next = vec![0.0; n];
     for sweep in 1..100_000 {
@@ -64,7 +83,13 @@ fn value_iteration(mdp: &Mdp, weights: &[f64], tolerance: f64) -> usize {
             let mut best = f64::NEG_INFINITY;
             for a in 0..m {
                 let (succ, p) = mdp.successors(s, a);
-                let q = rewards[s * m + a] + gamma * succ.iter().zip(p).map(|(t, p)| p * values[*t as usize]).sum::<f64>();
+                let q = rewards[s * m + a]
+                    + gamma
+                        * succ
+                            .iter()
+                            .zip(p)
+                            .map(|(t, p)| p * values[*t as usize])
+                            .sum::<f64>();
                 best = best.max(q);
             }
             residual = residual.max((best - values[s]).abs());
@@ -102,6 +127,16 @@ pub fn one(args: &OneArgs) -> Result<()> {
     } else {
         ("-".into(), "-".into())
     };
-    println!("{:>9} {:>10.3} {:>10.3} {:>10.3} {:>10} {:>10.0} {:>10} {:>9}", mdp.n_states(), solve_s, warm_s, same_s, cold.stats.policy_evaluations, peak, vi, ratio);
+    println!(
+        "{:>9} {:>10.3} {:>10.3} {:>10.3} {:>10} {:>10.0} {:>10} {:>9}",
+        mdp.n_states(),
+        solve_s,
+        warm_s,
+        same_s,
+        cold.stats.policy_evaluations,
+        peak,
+        vi,
+        ratio
+    );
     Ok(())
 }
