@@ -304,6 +304,7 @@ impl<
             self.name
         );
         let mut last_tick = Instant::now();
+        let mut last_cleanup = Instant::now();
         loop {
             let mut answered = 0usize;
             let mut wake: Vec<u64> = Vec::new();
@@ -340,7 +341,11 @@ impl<
             }
             if last_tick.elapsed() >= tick_every {
                 last_tick = Instant::now();
-                node.try_cleanup_dead_nodes();
+                // Hygiene only (clients clean up when they wait): rarely, so idle costs nothing.
+                if last_cleanup.elapsed() >= Duration::from_secs(30) {
+                    last_cleanup = Instant::now();
+                    node.try_cleanup_dead_nodes();
+                }
                 if !tick() {
                     return Ok(ServeEnd::Stopped);
                 }

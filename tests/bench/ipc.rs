@@ -37,6 +37,17 @@ pub struct ClientArgs {
     /// Questions sent together per round trip.
     #[arg(long, default_value_t = 1)]
     batch: usize,
+    /// Wall-clock start (UNIX microseconds): every client connects first, then all start together.
+    #[arg(long, default_value_t = 0.0)]
+    start_at: f64,
+}
+
+/// Sleeps until the common start time.
+fn wait_for_start(start_at: f64) {
+    let remaining = start_at - now_us();
+    if remaining > 0.0 {
+        std::thread::sleep(Duration::from_micros(remaining as u64));
+    }
 }
 
 /// Flags of the socket server.
@@ -87,6 +98,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
         timeout: Duration::from_secs(60),
         ..WaitSettings::default()
     };
+    wait_for_start(args.start_at);
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut latencies = Vec::with_capacity(args.count);
     let mut start = 0.0;
@@ -121,6 +133,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
 pub fn uds_client(args: &ClientArgs) -> Result<()> {
     let mut stream =
         UnixStream::connect(&args.target).context("connecting to the socket server")?;
+    wait_for_start(args.start_at);
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut latencies = Vec::with_capacity(args.count);
     let mut response = vec![0u8; RESPONSE_BYTES];
@@ -363,6 +376,8 @@ pub fn run(args: &IpcArgs) -> Result<()> {
                 iox.verdicts_per_s / uds.verdicts_per_s
             );
         }
+        // Let the last clients' exits settle, then watch the idle evaluator.
+        std::thread::sleep(Duration::from_secs(1));
         let before = cpu_ticks(evaluator.id());
         std::thread::sleep(Duration::from_secs(2));
         let idle = cpu_ticks(evaluator.id()) - before;
