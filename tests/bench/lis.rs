@@ -35,7 +35,10 @@ fn binomial(n: u64, k: u64) -> u64 {
 
 pub fn run(args: &LisArgs) -> Result<()> {
     println!("command: cargo run --release -p irle-tests --bin irle-bench -- lis");
-    println!("{:>2} {:>4} {:>9} {:>12} {:>14} {:>14} {:>9}", "k", "m", "vertices", "cut ms", "per cut us", "brute ms", "ratio");
+    println!(
+        "{:>2} {:>4} {:>9} {:>12} {:>14} {:>14} {:>9}",
+        "k", "m", "vertices", "cut ms", "per cut us", "brute ms", "ratio"
+    );
     for k in 3..=8usize {
         for m in [10usize, 50, 100, 200] {
             let all = constraints(k as u64 * 1000 + m as u64, k, m);
@@ -52,12 +55,20 @@ pub fn run(args: &LisArgs) -> Result<()> {
                 let started = Instant::now();
                 let count = brute_force_count(k, &every);
                 let ms = started.elapsed().as_secs_f64() * 1000.0;
-                assert_eq!(count, polytope.vertices().len(), "brute force disagrees at k={k} m={m}");
+                assert_eq!(
+                    count,
+                    polytope.vertices().len(),
+                    "brute force disagrees at k={k} m={m}"
+                );
                 (format!("{ms:.1}"), format!("{:.1}x", ms / cut_ms.max(1e-6)))
             } else {
                 ("-".into(), "-".into())
             };
-            println!("{k:>2} {m:>4} {:>9} {cut_ms:>12.2} {:>14.1} {brute:>14} {ratio:>9}", polytope.vertices().len(), cut_ms * 1000.0 / m as f64);
+            println!(
+                "{k:>2} {m:>4} {:>9} {cut_ms:>12.2} {:>14.1} {brute:>14} {ratio:>9}",
+                polytope.vertices().len(),
+                cut_ms * 1000.0 / m as f64
+            );
         }
     }
     Ok(())
@@ -74,8 +85,18 @@ mod nalgebra_free {
         let mut found: Vec<Vec<f64>> = Vec::new();
         loop {
             if let Some(point) = solve(k, constraints, &subset) {
-                let feasible = constraints.iter().all(|c| if c.is_equality() { c.slack(&point).abs() <= 1e-7 } else { c.slack(&point) >= -1e-7 });
-                if feasible && !found.iter().any(|f| f.iter().zip(&point).all(|(a, b)| (a - b).abs() <= 1e-7)) {
+                let feasible = constraints.iter().all(|c| {
+                    if c.is_equality() {
+                        c.slack(&point).abs() <= 1e-7
+                    } else {
+                        c.slack(&point) >= -1e-7
+                    }
+                });
+                if feasible
+                    && !found
+                        .iter()
+                        .any(|f| f.iter().zip(&point).all(|(a, b)| (a - b).abs() <= 1e-7))
+                {
                     found.push(point);
                 }
             }
@@ -94,22 +115,26 @@ mod nalgebra_free {
     }
 
     fn solve(k: usize, constraints: &[Constraint], rows: &[usize]) -> Option<Vec<f64>> {
-        let mut a: Vec<Vec<f64>> = rows.iter().map(|r| {
-            let mut row = constraints[*r].normal.clone();
-            row.push(constraints[*r].offset);
-            row
-        }).collect();
+        let mut a: Vec<Vec<f64>> = rows
+            .iter()
+            .map(|r| {
+                let mut row = constraints[*r].normal.clone();
+                row.push(constraints[*r].offset);
+                row
+            })
+            .collect();
         for col in 0..k {
             let pivot = (col..k).max_by(|x, y| a[*x][col].abs().total_cmp(&a[*y][col].abs()))?;
             if a[pivot][col].abs() < 1e-9 {
                 return None;
             }
             a.swap(col, pivot);
-            for r in 0..k {
+            let pivot_row = a[col].clone();
+            for (r, row) in a.iter_mut().enumerate() {
                 if r != col {
-                    let factor = a[r][col] / a[col][col];
-                    for c in col..=k {
-                        a[r][c] -= factor * a[col][c];
+                    let factor = row[col] / pivot_row[col];
+                    for (value, pivot_value) in row.iter_mut().zip(&pivot_row).skip(col) {
+                        *value -= factor * pivot_value;
                     }
                 }
             }
