@@ -166,3 +166,173 @@ fn an_inconsistent_evaluator_is_reported() {
         other => panic!("expected an inconsistency report, got {other:?}"),
     }
 }
+
+/// Every strategy ends with the learning robot's optimal policy on all six rescue scenarios,
+/// and every strategy but the paper's stops on the regret certificate.
+#[test]
+fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
+    let building = Building::embedded_default().unwrap();
+    let optimal = irle_learner::experiment::optimal_evaluations(&building).unwrap();
+    for strategy in irle_learner::strategy::STRATEGIES {
+        for (r, (robot, mdp)) in building.robots().iter().enumerate() {
+            for (o, (objective, original)) in building.objectives().iter().enumerate() {
+                let report = irle_learner::experiment::learn_in_process(
+                    &building,
+                    r,
+                    o,
+                    strategy,
+                    &FeasibilitySettings::default(),
+                )
+                .unwrap();
+                let mu = ExactSolver::new(mdp).solve(&report.weights).unwrap().mu;
+                let eval = original.evaluate(&mu);
+                assert!(
+                    (eval - optimal[r][o]).abs() < 1e-9,
+                    "{strategy} {robot} {objective}: {eval} vs {}",
+                    optimal[r][o]
+                );
+                assert_eq!(
+                    report.certified,
+                    *strategy != "paper",
+                    "{strategy} {robot} {objective}"
+                );
+                if *strategy != "paper" {
+                    assert!(
+                        report.regret_bounds.last().copied().unwrap_or(1.0) <= 1e-6,
+                        "{strategy}: {:?}",
+                        report.regret_bounds
+                    );
+                }
+            }
+        }
+    }
+}
+
+/// `implied` asks a subset of the paper strategy's questions, in the same order.
+#[test]
+fn the_implied_strategy_only_drops_questions() {
+    let building = Building::embedded_default().unwrap();
+    for r in 0..building.robots().len() {
+        for o in 0..building.objectives().len() {
+            let paper = irle_learner::experiment::learn_in_process(
+                &building,
+                r,
+                o,
+                "paper",
+                &FeasibilitySettings::default(),
+            )
+            .unwrap();
+            let implied = irle_learner::experiment::learn_in_process(
+                &building,
+                r,
+                o,
+                "implied",
+                &FeasibilitySettings::default(),
+            )
+            .unwrap();
+            let key = |q: &irle_learner::Query| {
+                (
+                    q.first_mu.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                    q.second_mu.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                )
+            };
+            let paper_keys: Vec<_> = paper.queries.iter().map(key).collect();
+            let mut position = 0;
+            for question in &implied.queries {
+                let found = paper_keys[position..]
+                    .iter()
+                    .position(|k| *k == key(question));
+                assert!(
+                    found.is_some(),
+                    "implied asked a question the paper strategy did not"
+                );
+                position += found.unwrap() + 1;
+            }
+            assert!(implied.queries.len() <= paper.queries.len());
+        }
+    }
+}
+
+/// On small random MDPs, whenever a strategy stops on its certificate, an exhaustive check over
+/// every deterministic policy finds no consistent weight vertex with positive regret, and the
+/// final policy is optimal for the hidden evaluator.
+#[test]
+fn the_certified_stop_agrees_with_an_exhaustive_check() {
+    use irle_simulator::MdpBuilder;
+    for seed in 0..12u64 {
+        let mut rng = SplitMix64::new(seed);
+        let (n, m, k) = (3usize, 2usize, 3usize);
+        let names = |p: &str, c: usize| (0..c).map(|i| format!("{p}{i}")).collect::<Vec<_>>();
+        let mut builder =
+            MdpBuilder::new("random", 0.9, names("s", n), names("a", m), names("f", k));
+        for _ in 0..n * m {
+            let next = rng.below(n);
+            let other = rng.below(n);
+            let successors = if next == other {
+                vec![(next, 1.0)]
+            } else {
+                vec![(next.min(other), 0.6), (next.max(other), 0.4)]
+            };
+            let phi: Vec<f64> = (0..k).map(|_| rng.next_f64()).collect();
+            builder.push_row(&successors, &phi);
+        }
+        let mdp = builder.build(vec![1.0 / n as f64; n]).unwrap();
+        let raw: Vec<f64> = (0..k).map(|_| 0.05 + rng.next_f64()).collect();
+        let total: f64 = raw.iter().sum();
+        let hidden = Weights::new(raw.iter().map(|w| -w / total).collect()).unwrap();
+        // Every deterministic policy's mu, for the exhaustive check.
+        let exact = ExactSolver::new(&mdp);
+        let all_mu: Vec<Vec<f64>> = (0..m.pow(n as u32))
+            .map(|code| {
+                let policy: Vec<u32> = (0..n)
+                    .map(|s| ((code / m.pow(s as u32)) % m) as u32)
+                    .collect();
+                exact
+                    .feature_expectations(&policy)
+                    .unwrap()
+                    .as_slice()
+                    .to_vec()
+            })
+            .collect();
+        let best = all_mu
+            .iter()
+            .map(|mu| irle_common::dot(hidden.as_slice(), mu))
+            .fold(f64::NEG_INFINITY, f64::max);
+        for strategy in ["implied", "active", "volume-removal", "random"] {
+            let learner = irle_learner::IncrementalFeasibility::new(
+                k,
+                irle_learner::in_process::LocalSolver(ExactSolver::new(&mdp)),
+                irle_learner::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
+                    hidden.clone(),
+                )),
+                irle_learner::strategy::by_name(strategy).unwrap(),
+                FeasibilitySettings::default(),
+            );
+            let report = learner.run().unwrap();
+            let current = ExactSolver::new(&mdp).solve(&report.weights).unwrap().mu;
+            let eval = hidden.evaluate(&current);
+            assert!(
+                (eval - best).abs() < 1e-9,
+                "seed {seed} {strategy}: {eval} vs best {best}"
+            );
+            assert!(
+                report.certified,
+                "seed {seed} {strategy} stopped without its certificate"
+            );
+            {
+                for vertex in &report.vertices {
+                    let value = |mu: &[f64]| irle_common::dot(vertex.as_slice(), mu);
+                    let regret = all_mu
+                        .iter()
+                        .map(|mu| value(mu))
+                        .fold(f64::NEG_INFINITY, f64::max)
+                        - value(current.as_slice());
+                    assert!(
+                        regret <= 1e-7,
+                        "seed {seed} {strategy}: regret {regret} at a vertex after a certified stop"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -20,8 +20,9 @@ use crate::Error;
 use crate::constraint::Constraint;
 use crate::lp::{self, LpOutcome};
 use crate::polytope::Polytope;
+use crate::polytope::TIGHT_TOLERANCE;
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
-use crate::strategy::QueryStrategy;
+use crate::strategy::{Candidate, Mode, QueryStrategy};
 use irle_common::{FeatureExpectations, Verdict, Weights};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -53,6 +54,8 @@ pub struct FeasibilitySettings {
     pub max_iterations: u32,
     /// Feature-expectation pairs closer than this (max norm, relative to max(1, |mu|)) are one.
     pub same_mu_tolerance: f64,
+    /// A regret bound at most this (relative to max(1, |mu|)) certifies the current policy.
+    pub certificate_tolerance: f64,
 }
 
 impl Default for FeasibilitySettings {
@@ -61,6 +64,7 @@ impl Default for FeasibilitySettings {
             sign: WeightSign::Negative,
             max_iterations: 500,
             same_mu_tolerance: 1e-12,
+            certificate_tolerance: 1e-9,
         }
     }
 }
@@ -108,6 +112,12 @@ pub struct FeasibilityReport {
     pub iterations: u32,
     /// The constraints G at the end, in u space.
     pub constraints: Vec<Constraint>,
+    /// Questions not asked because W already implied their answers (`implied`).
+    pub implied_skips: usize,
+    /// The regret bound of the current policy at the start of each iteration.
+    pub regret_bounds: Vec<f64>,
+    /// Whether the run stopped on the regret certificate (zero regret over W).
+    pub certified: bool,
 }
 
 /// The stateful learner: the polytope, the pending constraints H and the answer cache.
@@ -128,8 +138,17 @@ pub struct IncrementalFeasibility<S, E, Q> {
     queries: Vec<Query>,
     pair_visits: usize,
     identical_pairs: usize,
+    /// Questions not asked because W implied their answers.
+    implied_skips: usize,
+    /// The regret bound at the start of each iteration.
+    regret_bounds: Vec<f64>,
+    /// Whether the run stopped on the regret certificate.
+    certified: bool,
     iteration: u32,
 }
+
+/// LP values within this (times |d|) of 0 do not imply an answer.
+const IMPLIED_MARGIN: f64 = 1e-7;
 
 fn bits(values: &[f64]) -> Vec<u64> {
     values.iter().map(|v| v.to_bits()).collect()
@@ -157,6 +176,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             queries: Vec::new(),
             pair_visits: 0,
             identical_pairs: 0,
+            implied_skips: 0,
+            regret_bounds: Vec::new(),
+            certified: false,
             iteration: 0,
         }
     }
@@ -196,9 +218,11 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             // The first iteration moves c0 into G, which makes P_W the simplex.
             None => Polytope::simplex(self.dimension),
             Some(mut polytope) => {
-                let chosen = self.strategy.choose(&self.pending);
-                let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
-                polytope.cut(constraint)?;
+                if !self.pending.is_empty() {
+                    let chosen = self.strategy.choose(&self.pending);
+                    let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
+                    polytope.cut(constraint)?;
+                }
                 polytope
             }
         };
@@ -206,34 +230,79 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         drop(lis_span);
         self.pending.clear();
 
-        let pairs = self.strategy.pairs(polytope.vertices());
-        self.pair_visits += pairs.len();
         let points: Vec<&[f64]> = polytope
             .vertices()
             .iter()
             .map(|v| v.point.as_slice())
             .collect();
+        let pairs = match self.strategy.mode() {
+            Mode::AllPairs => self.strategy.pairs(polytope.vertices()),
+            Mode::OneAtATime => Vec::new(),
+        };
         // All of an iteration's solves, then all of its questions, go out together, so a remote
         // simulator or evaluator sees one batch per iteration instead of one round trip each.
+        let average = polytope.vertex_average();
         let mut needed: Vec<&[f64]> = Vec::new();
-        for (i, j) in &pairs {
-            for point in [points[*i], points[*j]] {
-                if !self.solutions.contains_key(&bits(point)) && !needed.contains(&point) {
-                    needed.push(point);
-                }
+        let every_vertex: Vec<usize> = (0..points.len()).collect();
+        let involved: Vec<usize> = match self.strategy.mode() {
+            Mode::AllPairs => pairs.iter().flat_map(|(i, j)| [*i, *j]).collect(),
+            Mode::OneAtATime => every_vertex,
+        };
+        for point in involved
+            .iter()
+            .map(|i| points[*i])
+            .chain(std::iter::once(average.as_slice()))
+        {
+            if !self.solutions.contains_key(&bits(point)) && !needed.contains(&point) {
+                needed.push(point);
             }
         }
         self.solve_all(&needed)?;
-        let verdicts = self.verdicts(&pairs, &points)?;
-        for ((i, j), verdict) in pairs.iter().zip(verdicts) {
-            let Some(verdict) = verdict else { continue };
-            let first_mu = &self.solutions[&bits(points[*i])].mu;
-            let second_mu = &self.solutions[&bits(points[*j])].mu;
-            let Some(constraint) = self.constraint_for(first_mu, second_mu, verdict)? else {
-                continue;
-            };
-            if !polytope.implies(&constraint) {
-                self.pending.push(constraint);
+        let regret = self.regret_bound(&points, &average);
+        self.regret_bounds.push(regret);
+        if self.strategy.certified_stop() && self.is_certified(regret, &average) {
+            self.certified = true;
+            self.polytope = Some(polytope);
+            return Ok(StepOutcome::Converged);
+        }
+        match self.strategy.mode() {
+            Mode::AllPairs => {
+                self.pair_visits += pairs.len();
+                let verdicts = self.verdicts(&pairs, &points, &polytope)?;
+                for ((i, j), verdict) in pairs.iter().zip(verdicts) {
+                    let Some(verdict) = verdict else { continue };
+                    let first_mu = &self.solutions[&bits(points[*i])].mu;
+                    let second_mu = &self.solutions[&bits(points[*j])].mu;
+                    let Some(constraint) = self.constraint_for(first_mu, second_mu, verdict)?
+                    else {
+                        continue;
+                    };
+                    if !polytope.implies(&constraint) {
+                        self.pending.push(constraint);
+                    }
+                }
+            }
+            Mode::OneAtATime => {
+                let candidates = self.candidates(&points, &polytope);
+                if !candidates.is_empty() {
+                    let chosen = self
+                        .strategy
+                        .pick(&candidates, &polytope)
+                        .min(candidates.len() - 1);
+                    let (i, j) = (candidates[chosen].first, candidates[chosen].second);
+                    self.pair_visits += 1;
+                    if let Some(Some(verdict)) = self.verdicts(&[(i, j)], &points, &polytope)?.pop()
+                    {
+                        let first_mu = &self.solutions[&bits(points[i])].mu;
+                        let second_mu = &self.solutions[&bits(points[j])].mu;
+                        if let Some(constraint) =
+                            self.constraint_for(first_mu, second_mu, verdict)?
+                            && !polytope.implies(&constraint)
+                        {
+                            self.pending.push(constraint);
+                        }
+                    }
+                }
             }
         }
         self.polytope = Some(polytope);
@@ -242,6 +311,95 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         } else {
             StepOutcome::Continue
         })
+    }
+
+    /// The largest regret of the current policy (optimal at `average`) over the closure of W:
+    /// max over vertices v of <w_v, mu_v - mu_current>, exact because regret is convex in w.
+    fn regret_bound(&self, points: &[&[f64]], average: &[f64]) -> f64 {
+        let current = &self.solutions[&bits(average)].mu;
+        let factor = self.settings.sign.factor();
+        points
+            .iter()
+            .filter_map(|point| self.solutions.get(&bits(point)).map(|s| (point, s)))
+            .map(|(point, solution)| {
+                let gain: f64 = point
+                    .iter()
+                    .zip(solution.mu.as_slice().iter().zip(current.as_slice()))
+                    .map(|(u, (a, b))| factor * u * (a - b))
+                    .sum();
+                gain.max(0.0)
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Whether the regret bound certifies the current policy (relative to its evaluation).
+    fn is_certified(&self, regret: f64, average: &[f64]) -> bool {
+        let scale = self.solutions[&bits(average)]
+            .mu
+            .as_slice()
+            .iter()
+            .fold(1.0f64, |m, v| m.max(v.abs()));
+        regret <= self.settings.certificate_tolerance * scale
+    }
+
+    /// Vertex pairs whose answer is not known yet: different mu, and W on both sides of the
+    /// answer's hyperplane.
+    fn candidates(&self, points: &[&[f64]], polytope: &Polytope) -> Vec<Candidate> {
+        let factor = self.settings.sign.factor();
+        let mut candidates = Vec::new();
+        for i in 0..points.len() {
+            for j in i + 1..points.len() {
+                let (first, second) = (
+                    &self.solutions[&bits(points[i])].mu,
+                    &self.solutions[&bits(points[j])].mu,
+                );
+                if self.same_mu(first, second) {
+                    continue;
+                }
+                let normal: Vec<f64> = first
+                    .as_slice()
+                    .iter()
+                    .zip(second.as_slice())
+                    .map(|(a, b)| factor * (a - b))
+                    .collect();
+                let Some(unit) = Constraint::at_least(normal.clone(), 0.0) else {
+                    continue;
+                };
+                let slacks = polytope.vertices().iter().map(|v| unit.slack(&v.point));
+                let (low, high) = slacks.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+                    (l.min(x), h.max(x))
+                });
+                if low < -TIGHT_TOLERANCE && high > TIGHT_TOLERANCE {
+                    candidates.push(Candidate {
+                        first: i,
+                        second: j,
+                        normal,
+                    });
+                }
+            }
+        }
+        candidates
+    }
+
+    /// The answer W already implies for the normal `d` (u space), from two LPs over G:
+    /// min and max of d . u.
+    fn implied_verdict(&self, normal: &[f64], polytope: &Polytope) -> Option<Verdict> {
+        let (low, high) = lp::range(normal, polytope.constraints());
+        let (LpOutcome::Optimal { value: low, .. }, LpOutcome::Optimal { value: high, .. }) =
+            (low, high)
+        else {
+            return None;
+        };
+        let margin = IMPLIED_MARGIN * irle_common::dot(normal, normal).sqrt().max(1.0);
+        if low > margin {
+            Some(Verdict::PreferFirst)
+        } else if high < -margin {
+            Some(Verdict::PreferSecond)
+        } else if low > -margin && high < margin {
+            Some(Verdict::Indifferent)
+        } else {
+            None
+        }
     }
 
     /// Iterates until H is empty and reports.
@@ -266,6 +424,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             identical_pairs: self.identical_pairs,
             iterations: self.iteration,
             constraints: polytope.constraints().to_vec(),
+            implied_skips: self.implied_skips,
+            regret_bounds: self.regret_bounds.clone(),
+            certified: self.certified,
         })
     }
 
@@ -322,6 +483,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         &mut self,
         pairs: &[(usize, usize)],
         points: &[&[f64]],
+        polytope: &Polytope,
     ) -> Result<Vec<Option<Verdict>>, Error> {
         let key = |point: &[f64]| bits(self.solutions[&bits(point)].mu.as_slice());
         let mut asked: Vec<(usize, usize)> = Vec::new();
@@ -341,6 +503,21 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             let queued = asked_keys
                 .iter()
                 .any(|(x, y)| (*x == a && *y == b) || (*x == b && *y == a));
+            if !known && !queued && self.strategy.skip_implied() {
+                let factor = self.settings.sign.factor();
+                let normal: Vec<f64> = first
+                    .mu
+                    .as_slice()
+                    .iter()
+                    .zip(second.mu.as_slice())
+                    .map(|(a, b)| factor * (a - b))
+                    .collect();
+                if self.implied_verdict(&normal, polytope).is_some() {
+                    // Its constraint would be implied too, so the answer changes nothing.
+                    self.implied_skips += 1;
+                    continue;
+                }
+            }
             if !known && !queued {
                 asked.push((*i, *j));
                 asked_keys.push((a, b));

@@ -47,7 +47,9 @@ pub enum Error {
     #[error("no convergence after {0} iterations")]
     NotConverged(u32),
     /// A strategy name this build does not offer.
-    #[error("unknown strategy {0:?}; this build offers: paper")]
+    #[error(
+        "unknown strategy {0:?}; this build offers: paper, implied, active, volume-removal, random"
+    )]
     UnknownStrategy(String),
     /// A report was asked for before the first iteration.
     #[error("the run has not started")]

@@ -13,7 +13,8 @@
 //! ```
 //!
 //! t* > 0 means the strict system is feasible; t* <= 0 means the evaluator's answers contradict
-//! every linear evaluator. The **range LP** gives min and max of c . u over the closure of G,
+//! every linear evaluator. With the margin on every inequality instead, the same LP gives the
+//! **Chebyshev centre** of W (normals have unit length), which the active strategy aims at. The **range LP** gives min and max of c . u over the closure of G,
 //! which tells whether a new constraint is implied without looking at vertices.
 //!
 //! Clarabel's standard form is `A x + s = b, s in K`; a row a . u >= b enters as
@@ -49,7 +50,20 @@ struct Rows {
     n_zero: usize,
 }
 
-fn rows(constraints: &[Constraint], n_columns: usize, margin_column: Option<usize>) -> Rows {
+/// Which inequalities a margin variable t enters (a . u - b >= t).
+#[derive(Clone, Copy, PartialEq)]
+enum Margin {
+    /// Only the strict ones (the margin LP).
+    Strict,
+    /// Every inequality (the Chebyshev centre, as normals have unit length).
+    All,
+}
+
+fn rows(
+    constraints: &[Constraint],
+    n_columns: usize,
+    margin_column: Option<(usize, Margin)>,
+) -> Rows {
     let mut equalities = Vec::new();
     let mut inequalities = Vec::new();
     for c in constraints {
@@ -58,7 +72,9 @@ fn rows(constraints: &[Constraint], n_columns: usize, margin_column: Option<usiz
         match c.relation {
             Relation::Equal => equalities.push((row, -c.offset)),
             Relation::AtLeast { strict } => {
-                if let (true, Some(t)) = (strict, margin_column) {
+                if let Some((t, margin)) = margin_column
+                    && (strict || margin == Margin::All)
+                {
                     row[t] = 1.0;
                 }
                 inequalities.push((row, -c.offset));
@@ -134,8 +150,18 @@ fn solve(objective: &[f64], mut rows: Rows) -> LpOutcome {
 
 /// The margin LP: the largest t such that every strict constraint holds with slack t (t <= 1).
 pub fn strict_margin(dimension: usize, constraints: &[Constraint]) -> LpOutcome {
+    margin_lp(dimension, constraints, Margin::Strict)
+}
+
+/// The Chebyshev centre of the closure of the constraints: the point deepest inside every
+/// inequality (within the equalities' subspace); `value` is the depth, `point[..dimension]` the centre.
+pub fn chebyshev_center(dimension: usize, constraints: &[Constraint]) -> LpOutcome {
+    margin_lp(dimension, constraints, Margin::All)
+}
+
+fn margin_lp(dimension: usize, constraints: &[Constraint], margin: Margin) -> LpOutcome {
     let n = dimension + 1;
-    let mut rows = rows(constraints, n, Some(dimension));
+    let mut rows = rows(constraints, n, Some((dimension, margin)));
     let mut cap = vec![0.0; n];
     cap[dimension] = 1.0;
     rows.matrix.push(cap);

@@ -1,17 +1,77 @@
-//! Query strategies: which vertex pairs to put to the evaluator, and which new constraint to
-//! add to G next. The paper's strategy is [`PaperStrategy`].
+//! Query strategies: which questions to put to the evaluator, and when to stop.
+//!
+//! - `paper`: Table I as printed: every vertex pair each iteration, the first new constraint
+//!   enters G, stop when no pair yields a new constraint.
+//! - `implied`: the paper's pairs, but a question whose answer the current W already implies
+//!   (two LPs: min and max of <u, mu' - mu''> over W) is not asked; stops at the certificate.
+//! - `active`: one question at a time, the vertex pair whose separating hyperplane passes
+//!   nearest the Chebyshev centre of W (the answer cuts W most evenly); re-plans after each
+//!   answer; stops at the certificate.
+//! - `volume-removal`: the sampling baseline of the preference-learning literature (Sadigh et
+//!   al. 2017, APReL): the pair that maximises the worst-case fraction of samples of W removed.
+//! - `random`: a uniformly random informative pair, as a floor to compare against.
+//!
+//! The certificate (Theorem 1's condition): the regret of the current policy is at most a
+//! tolerance for every w consistent with the answers. Regret is convex in w, so its maximum
+//! over the polytope is attained at a vertex, and the bound over the vertices is exact.
 
 use crate::constraint::Constraint;
-use crate::polytope::Vertex;
+use crate::lp::{self, LpOutcome};
+use crate::polytope::{Polytope, Vertex};
+use irle_common::SplitMix64;
+
+/// How a strategy uses an iteration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    /// Visit a set of vertex pairs (Table I); the answers' new constraints wait in H.
+    AllPairs,
+    /// Ask one chosen question and cut W with its answer at once.
+    OneAtATime,
+}
+
+/// An informative question: two vertices whose policies differ, with the normal `d` (u space)
+/// of its answer's constraint (`d . u > 0` if the first is preferred).
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    /// The first vertex's index.
+    pub first: usize,
+    /// The second vertex's index.
+    pub second: usize,
+    /// s (mu' - mu'') in u space.
+    pub normal: Vec<f64>,
+}
 
 /// A pluggable choice of questions for the Incremental Feasibility loop.
 pub trait QueryStrategy {
     /// The strategy's name as given to `--strategy`.
     fn name(&self) -> &'static str;
-    /// The vertex pairs (indices into `vertices`) to compare in this iteration, in order.
-    fn pairs(&mut self, vertices: &[Vertex]) -> Vec<(usize, usize)>;
+    /// How the strategy uses an iteration.
+    fn mode(&self) -> Mode {
+        Mode::AllPairs
+    }
+    /// Whether to stop as soon as the regret bound certifies the current policy.
+    fn certified_stop(&self) -> bool {
+        false
+    }
+    /// Whether to skip questions whose answer W already implies (`AllPairs` mode).
+    fn skip_implied(&self) -> bool {
+        false
+    }
+    /// The vertex pairs (indices into `vertices`) to compare in this iteration (`AllPairs`).
+    fn pairs(&mut self, vertices: &[Vertex]) -> Vec<(usize, usize)> {
+        let n = vertices.len();
+        (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .collect()
+    }
     /// Which of the non-implied candidate constraints (in generation order) enters G next.
-    fn choose(&mut self, candidates: &[Constraint]) -> usize;
+    fn choose(&mut self, _candidates: &[Constraint]) -> usize {
+        0
+    }
+    /// Which candidate question to ask (`OneAtATime`); `candidates` is never empty.
+    fn pick(&mut self, _candidates: &[Candidate], _polytope: &Polytope) -> usize {
+        0
+    }
 }
 
 /// Table I as printed: every unordered pair of distinct vertices, and the first new constraint.
@@ -22,26 +82,167 @@ impl QueryStrategy for PaperStrategy {
     fn name(&self) -> &'static str {
         "paper"
     }
+}
 
-    fn pairs(&mut self, vertices: &[Vertex]) -> Vec<(usize, usize)> {
-        let n = vertices.len();
-        (0..n)
-            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
-            .collect()
+/// The paper's pairs without the questions whose answers are already implied.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ImpliedStrategy;
+
+impl QueryStrategy for ImpliedStrategy {
+    fn name(&self) -> &'static str {
+        "implied"
     }
+    fn certified_stop(&self) -> bool {
+        true
+    }
+    fn skip_implied(&self) -> bool {
+        true
+    }
+}
 
-    fn choose(&mut self, _candidates: &[Constraint]) -> usize {
-        0
+/// One question at a time: the hyperplane nearest the Chebyshev centre of W.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ActiveStrategy;
+
+impl QueryStrategy for ActiveStrategy {
+    fn name(&self) -> &'static str {
+        "active"
+    }
+    fn mode(&self) -> Mode {
+        Mode::OneAtATime
+    }
+    fn certified_stop(&self) -> bool {
+        true
+    }
+    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
+        let centre = match lp::chebyshev_center(polytope.dimension(), polytope.constraints()) {
+            LpOutcome::Optimal { point, .. } => point[..polytope.dimension()].to_vec(),
+            // Without a centre, the vertex average is a point of W too.
+            _ => polytope.vertex_average(),
+        };
+        nearest(candidates, |c| {
+            let length = irle_common::dot(&c.normal, &c.normal)
+                .sqrt()
+                .max(f64::MIN_POSITIVE);
+            irle_common::dot(&c.normal, &centre).abs() / length
+        })
+    }
+}
+
+/// The index minimising `score` (the first on ties, so runs repeat).
+fn nearest(candidates: &[Candidate], score: impl Fn(&Candidate) -> f64) -> usize {
+    let mut best = (0, f64::INFINITY);
+    for (index, candidate) in candidates.iter().enumerate() {
+        let value = score(candidate);
+        if value < best.1 {
+            best = (index, value);
+        }
+    }
+    best.0
+}
+
+/// Points of W: random convex combinations of its vertices (Dirichlet(1) weights), seeded.
+///
+/// This covers W but is not uniform on it; the literature's hit-and-run sampler would be.
+pub fn sample_points(polytope: &Polytope, count: usize, rng: &mut SplitMix64) -> Vec<Vec<f64>> {
+    let vertices = polytope.vertices();
+    (0..count)
+        .map(|_| {
+            let weights: Vec<f64> = vertices
+                .iter()
+                .map(|_| -(1.0 - rng.next_f64()).ln())
+                .collect();
+            let total: f64 = weights.iter().sum();
+            let mut point = vec![0.0; polytope.dimension()];
+            for (vertex, weight) in vertices.iter().zip(&weights) {
+                for (p, v) in point.iter_mut().zip(&vertex.point) {
+                    *p += weight / total * v;
+                }
+            }
+            point
+        })
+        .collect()
+}
+
+/// The sampling baseline: the question whose worst answer removes the most samples of W.
+#[derive(Debug, Clone)]
+pub struct VolumeRemovalStrategy {
+    rng: SplitMix64,
+    samples: usize,
+}
+
+impl Default for VolumeRemovalStrategy {
+    fn default() -> Self {
+        Self {
+            rng: SplitMix64::new(17),
+            samples: 200,
+        }
+    }
+}
+
+impl QueryStrategy for VolumeRemovalStrategy {
+    fn name(&self) -> &'static str {
+        "volume-removal"
+    }
+    fn mode(&self) -> Mode {
+        Mode::OneAtATime
+    }
+    fn certified_stop(&self) -> bool {
+        true
+    }
+    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
+        let points = sample_points(polytope, self.samples, &mut self.rng);
+        // Maximising the smaller side is minimising its negative.
+        nearest(candidates, |c| {
+            let positive = points
+                .iter()
+                .filter(|p| irle_common::dot(&c.normal, p) > 0.0)
+                .count();
+            -(positive.min(points.len() - positive) as f64)
+        })
+    }
+}
+
+/// A uniformly random informative question (seeded).
+#[derive(Debug, Clone)]
+pub struct RandomStrategy {
+    rng: SplitMix64,
+}
+
+impl Default for RandomStrategy {
+    fn default() -> Self {
+        Self {
+            rng: SplitMix64::new(23),
+        }
+    }
+}
+
+impl QueryStrategy for RandomStrategy {
+    fn name(&self) -> &'static str {
+        "random"
+    }
+    fn mode(&self) -> Mode {
+        Mode::OneAtATime
+    }
+    fn certified_stop(&self) -> bool {
+        true
+    }
+    fn pick(&mut self, candidates: &[Candidate], _polytope: &Polytope) -> usize {
+        self.rng.below(candidates.len())
     }
 }
 
 /// The strategies this build offers, by name.
-pub const STRATEGIES: &[&str] = &["paper"];
+pub const STRATEGIES: &[&str] = &["paper", "implied", "active", "volume-removal", "random"];
 
 /// The strategy called `name`, if this build has it.
 pub fn by_name(name: &str) -> Option<Box<dyn QueryStrategy>> {
     match name {
         "paper" => Some(Box::new(PaperStrategy)),
+        "implied" => Some(Box::new(ImpliedStrategy)),
+        "active" => Some(Box::new(ActiveStrategy)),
+        "volume-removal" => Some(Box::new(VolumeRemovalStrategy::default())),
+        "random" => Some(Box::new(RandomStrategy::default())),
         _ => None,
     }
 }
@@ -50,12 +251,22 @@ impl QueryStrategy for Box<dyn QueryStrategy> {
     fn name(&self) -> &'static str {
         (**self).name()
     }
-
+    fn mode(&self) -> Mode {
+        (**self).mode()
+    }
+    fn certified_stop(&self) -> bool {
+        (**self).certified_stop()
+    }
+    fn skip_implied(&self) -> bool {
+        (**self).skip_implied()
+    }
     fn pairs(&mut self, vertices: &[Vertex]) -> Vec<(usize, usize)> {
         (**self).pairs(vertices)
     }
-
     fn choose(&mut self, candidates: &[Constraint]) -> usize {
         (**self).choose(candidates)
+    }
+    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
+        (**self).pick(candidates, polytope)
     }
 }
