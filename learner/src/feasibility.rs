@@ -118,6 +118,19 @@ pub struct FeasibilityReport {
     pub regret_bounds: Vec<f64>,
     /// Whether the run stopped on the regret certificate (zero regret over W).
     pub certified: bool,
+    /// Where each iteration started: questions so far, regret bound, current policy's mu.
+    pub history: Vec<IterationRecord>,
+}
+
+/// The state at the start of one iteration, for plots and benchmarks.
+#[derive(Debug, Clone, Serialize)]
+pub struct IterationRecord {
+    /// Distinct questions asked before this iteration.
+    pub questions: usize,
+    /// The regret bound of the current policy over W.
+    pub regret_bound: f64,
+    /// The current policy's (optimal at the vertex average) feature expectations.
+    pub current_mu: Vec<f64>,
 }
 
 /// The stateful learner: the polytope, the pending constraints H and the answer cache.
@@ -144,6 +157,8 @@ pub struct IncrementalFeasibility<S, E, Q> {
     regret_bounds: Vec<f64>,
     /// Whether the run stopped on the regret certificate.
     certified: bool,
+    /// Where each iteration started.
+    history: Vec<IterationRecord>,
     iteration: u32,
 }
 
@@ -179,6 +194,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             implied_skips: 0,
             regret_bounds: Vec::new(),
             certified: false,
+            history: Vec::new(),
             iteration: 0,
         }
     }
@@ -260,6 +276,11 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         self.solve_all(&needed)?;
         let regret = self.regret_bound(&points, &average);
         self.regret_bounds.push(regret);
+        self.history.push(IterationRecord {
+            questions: self.queries.len(),
+            regret_bound: regret,
+            current_mu: self.solutions[&bits(&average)].mu.as_slice().to_vec(),
+        });
         if self.strategy.certified_stop() && self.is_certified(regret, &average) {
             self.certified = true;
             self.polytope = Some(polytope);
@@ -283,6 +304,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 }
             }
             Mode::OneAtATime => {
+                // The current policy (optimal at the vertex average) is a candidate endpoint too.
+                let mut points = points.clone();
+                points.push(average.as_slice());
                 let candidates = self.candidates(&points, &polytope);
                 if !candidates.is_empty() {
                     let chosen = self
@@ -370,10 +394,18 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                     (l.min(x), h.max(x))
                 });
                 if low < -TIGHT_TOLERANCE && high > TIGHT_TOLERANCE {
+                    // How much the answer can matter: the largest value gap at a vertex.
+                    let stake = polytope
+                        .vertices()
+                        .iter()
+                        .map(|v| irle_common::dot(&normal, &v.point).abs())
+                        .fold(0.0, f64::max);
                     candidates.push(Candidate {
                         first: i,
                         second: j,
                         normal,
+                        involves_current: j == points.len() - 1,
+                        stake,
                     });
                 }
             }
@@ -427,6 +459,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             implied_skips: self.implied_skips,
             regret_bounds: self.regret_bounds.clone(),
             certified: self.certified,
+            history: self.history.clone(),
         })
     }
 

@@ -4,9 +4,10 @@
 //!   enters G, stop when no pair yields a new constraint.
 //! - `implied`: the paper's pairs, but a question whose answer the current W already implies
 //!   (two LPs: min and max of <u, mu' - mu''> over W) is not asked; stops at the certificate.
-//! - `active`: one question at a time, the vertex pair whose separating hyperplane passes
-//!   nearest the Chebyshev centre of W (the answer cuts W most evenly); re-plans after each
-//!   answer; stops at the certificate.
+//! - `active`: one question at a time: the current policy against the alternative that could
+//!   beat it by most somewhere in W (the answer either certifies it there or replaces it); among
+//!   equals, the hyperplane nearest the Chebyshev centre of W (the most even cut); re-plans after
+//!   each answer; stops at the certificate.
 //! - `volume-removal`: the sampling baseline of the preference-learning literature (Sadigh et
 //!   al. 2017, APReL): the pair that maximises the worst-case fraction of samples of W removed.
 //! - `random`: a uniformly random informative pair, as a floor to compare against.
@@ -39,6 +40,10 @@ pub struct Candidate {
     pub second: usize,
     /// s (mu' - mu'') in u space.
     pub normal: Vec<f64>,
+    /// Whether the second endpoint is the current policy (optimal at the vertex average).
+    pub involves_current: bool,
+    /// The largest |<w, mu' - mu''>| over the vertices: how much the answer can matter.
+    pub stake: f64,
 }
 
 /// A pluggable choice of questions for the Incremental Feasibility loop.

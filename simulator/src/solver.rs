@@ -137,6 +137,7 @@ impl<'m> ExactSolver<'m> {
         let mut q = vec![0.0; n * m];
         // Large models first improve on inexact (warm-started) evaluations; every answer is
         // then confirmed on exact ones, so the result does not depend on the shortcut.
+        let mut prefer_rounds = 0;
         let mut phase = if n > self.settings.dense_limit {
             Phase::Rough
         } else {
@@ -159,6 +160,14 @@ impl<'m> ExactSolver<'m> {
             self.q_values(&rewards, &values, &mut q);
             let scale = q.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
             let tolerance = self.settings.tie_tolerance * scale;
+            if phase == Phase::Prefer {
+                prefer_rounds += 1;
+                // Tied actions keep V within the tolerance, but near-ties can move in and out
+                // of it; a few rounds settle every real tie, so stop there rather than cycle.
+                if prefer_rounds > MAX_PREFER_ROUNDS {
+                    break;
+                }
+            }
             if update_policy(&mut policy, &q, m, tolerance, phase) {
                 continue;
             }
@@ -367,6 +376,9 @@ impl PolicyMatrix {
         });
     }
 }
+
+/// Re-evaluations allowed while moving states to their preferred tied actions.
+const MAX_PREFER_ROUNDS: usize = 8;
 
 /// What a policy-update sweep may change.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -1,10 +1,11 @@
 //! `irle-bench`: the benchmarks. Each prints its figures and the command that reproduces them;
 //! the figures go into BENCHMARKS.md. Nothing here is asserted.
 //!
-//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|e2e|all>`
+//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|e2e>`
 
 mod ipc;
 mod lis;
+mod questions;
 mod solver;
 
 use anyhow::Result;
@@ -26,6 +27,8 @@ enum Command {
     Solver(solver::SolverArgs),
     /// Vertex enumeration (LIS-solver) vs brute force.
     Lis(lis::LisArgs),
+    /// Questions per strategy: the six rescue scenarios and random MDPs.
+    Questions(questions::QuestionsArgs),
     /// Wall time of `irle reproduce`, in-process and across processes, by stage.
     E2e,
     #[command(hide = true)]
@@ -43,6 +46,7 @@ fn main() -> Result<()> {
         Command::Ipc(args) => ipc::run(&args),
         Command::Solver(args) => solver::run(&args),
         Command::Lis(args) => lis::run(&args),
+        Command::Questions(args) => questions::run(&args),
         Command::E2e => e2e(),
         Command::IpcClient(args) => ipc::iceoryx2_client(&args),
         Command::UdsServer(args) => ipc::uds_server(&args),

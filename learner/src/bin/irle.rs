@@ -35,7 +35,9 @@ enum Command {
         /// A building file to use instead of the embedded default (see docs/building-format.md).
         #[arg(long, value_name = "FILE")]
         building: Option<PathBuf>,
-        /// The query strategy of every learner.
+        /// The query strategy of every learner: paper (Table I), implied (skip answers W already
+        /// implies), active (one question at a time, certified stop), volume-removal (the
+        /// sampling baseline of the literature), random (random informative pairs).
         #[arg(long, default_value = "paper")]
         strategy: String,
         /// The sign of the objectives' weights: negative when every feature is undesirable.

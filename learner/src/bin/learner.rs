@@ -25,7 +25,7 @@ struct Cli {
     /// The evaluator to ask (the name it serves under, e.g. w1).
     #[arg(long)]
     evaluator: String,
-    /// The query strategy.
+    /// The query strategy: paper, implied, active, volume-removal or random.
     #[arg(long, default_value = "paper")]
     strategy: String,
     /// The number of features.

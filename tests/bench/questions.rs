@@ -1,0 +1,151 @@
+//! Questions per strategy: the six rescue scenarios, and random gridworld MDPs with a hidden
+//! random linear evaluator, k = 4 and 8 (more with `--features`). Baseline in the same run: the
+//! paper's strategy on the rescue scenarios, and random pairs on the MDPs.
+
+use anyhow::Result;
+use irle_common::{SplitMix64, Weights};
+use irle_evaluator::LinearEvaluator;
+use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+use irle_learner::{
+    FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign, experiment,
+    strategy,
+};
+use irle_simulator::gridworld::gridworld;
+use irle_simulator::{Building, ExactSolver};
+use std::time::Instant;
+
+/// Flags of `irle-bench questions`.
+#[derive(clap::Args)]
+pub struct QuestionsArgs {
+    /// Random MDPs per feature count.
+    #[arg(long, default_value_t = 5)]
+    seeds: u64,
+    /// Feature counts of the random MDPs.
+    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8])]
+    features: Vec<usize>,
+    /// Grid side of the random MDPs (|S| = side^2).
+    #[arg(long, default_value_t = 15)]
+    side: usize,
+}
+
+const COMPARED: [&str; 4] = ["random", "volume-removal", "implied", "active"];
+
+pub fn run(args: &QuestionsArgs) -> Result<()> {
+    let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
+    println!(
+        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {}",
+        args.seeds,
+        features.join(","),
+        args.side
+    );
+    rescue()?;
+    for k in &args.features {
+        random_mdps(*k, args)?;
+    }
+    Ok(())
+}
+
+fn rescue() -> Result<()> {
+    let building = Building::embedded_default()?;
+    let optimal = experiment::optimal_evaluations(&building)?;
+    println!("\nThe six rescue scenarios (questions per run; all final policies checked optimal):");
+    let mut paper_total = 0;
+    for name in strategy::STRATEGIES {
+        let mut counts = Vec::new();
+        let mut all_optimal = true;
+        for (r, (_, mdp)) in building.robots().iter().enumerate() {
+            for (o, (_, original)) in building.objectives().iter().enumerate() {
+                let report = experiment::learn_in_process(
+                    &building,
+                    r,
+                    o,
+                    name,
+                    &FeasibilitySettings::default(),
+                )?;
+                let mu = ExactSolver::new(mdp).solve(&report.weights)?.mu;
+                all_optimal &= (original.evaluate(&mu) - optimal[r][o]).abs() < 1e-9;
+                counts.push(report.queries.len());
+            }
+        }
+        let total: usize = counts.iter().sum();
+        if *name == "paper" {
+            paper_total = total;
+        }
+        let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
+        println!(
+            "  {name:<15} total {total:>3} ({}) = {:.2}x paper; optimal: {all_optimal}",
+            shown.join(", "),
+            total as f64 / paper_total.max(1) as f64
+        );
+    }
+    Ok(())
+}
+
+/// Questions until the current policy has zero true regret, and until the certified stop.
+fn milestones(report: &FeasibilityReport, hidden: &Weights, best: f64) -> (usize, usize) {
+    let scale = best.abs().max(1.0);
+    let zero_regret = report
+        .history
+        .iter()
+        .find(|h| best - irle_common::dot(hidden.as_slice(), &h.current_mu) <= 1e-9 * scale)
+        .map(|h| h.questions)
+        .unwrap_or(report.queries.len());
+    (zero_regret, report.queries.len())
+}
+
+fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
+    println!(
+        "\nRandom {0}x{0} gridworlds, k = {k}, {1} seeds (mean questions to zero regret / to the certified stop, ms per question):",
+        args.side, args.seeds
+    );
+    let mut baseline = None;
+    for name in COMPARED {
+        let (mut to_zero, mut to_stop, mut millis, mut questions) = (0.0, 0.0, 0.0, 0usize);
+        for seed in 0..args.seeds {
+            let mdp = gridworld(args.side, k, 0.9, 100 + seed)?;
+            let mut rng = SplitMix64::new(seed);
+            let raw: Vec<f64> = (0..k).map(|_| rng.next_f64()).collect();
+            let total: f64 = raw.iter().sum();
+            let hidden = Weights::new(raw.iter().map(|w| w / total).collect())?;
+            let best = ExactSolver::new(&mdp).solve(&hidden)?.eval;
+            let strategy =
+                strategy::by_name(name).ok_or_else(|| anyhow::anyhow!("no strategy {name}"))?;
+            let settings = FeasibilitySettings {
+                sign: WeightSign::Positive,
+                ..FeasibilitySettings::default()
+            };
+            let learner = IncrementalFeasibility::new(
+                k,
+                LocalSolver(ExactSolver::new(&mdp)),
+                LocalEvaluator(LinearEvaluator::new(hidden.clone())),
+                strategy,
+                settings,
+            );
+            let started = Instant::now();
+            let report = learner.run()?;
+            millis += started.elapsed().as_secs_f64() * 1000.0;
+            let (zero, stop) = milestones(&report, &hidden, best);
+            to_zero += zero as f64;
+            to_stop += stop as f64;
+            questions += report.queries.len();
+        }
+        let seeds = args.seeds as f64;
+        let ratio = match baseline {
+            None => {
+                baseline = Some(to_zero / seeds);
+                "baseline".to_string()
+            }
+            Some(b) => format!(
+                "{:.2}x fewer to zero regret than random",
+                b / (to_zero / seeds).max(1e-9)
+            ),
+        };
+        println!(
+            "  {name:<15} {:>6.1} / {:>6.1} questions, {:>8.1} ms/question  ({ratio})",
+            to_zero / seeds,
+            to_stop / seeds,
+            millis / questions.max(1) as f64
+        );
+    }
+    Ok(())
+}
