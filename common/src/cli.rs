@@ -64,3 +64,18 @@ pub fn parse_experiment(text: &str) -> Result<String, String> {
             format!("experiment name {text:?} must be 1 to 64 characters of [A-Za-z0-9_-]")
         })
 }
+
+/// A binary's exit: success, or the error and its causes on one line after the program's name
+/// (with `{:#}`, so an `anyhow` chain reads "what failed: why") and a non-zero code.
+pub fn exit_code<E: std::fmt::Display>(
+    program: &str,
+    result: Result<(), E>,
+) -> std::process::ExitCode {
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("{program}: {error:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -127,11 +127,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("irle-evaluator: {error:#}");
-            ExitCode::FAILURE
-        }
-    }
+    irle_common::cli::exit_code("irle-evaluator", run(Cli::parse()))
 }

@@ -162,6 +162,9 @@ pub struct IncrementalFeasibility<S, E, Q> {
     iteration: u32,
 }
 
+/// Above this many vertex pairs, one-at-a-time strategies look at a sample of them.
+const MAX_CANDIDATE_PAIRS: usize = 2000;
+
 /// LP values within this (times |d|) of 0 do not imply an answer.
 const IMPLIED_MARGIN: f64 = 1e-7;
 
@@ -371,8 +374,25 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     fn candidates(&self, points: &[&[f64]], polytope: &Polytope) -> Vec<Candidate> {
         let factor = self.settings.sign.factor();
         let mut candidates = Vec::new();
-        for i in 0..points.len() {
-            for j in i + 1..points.len() {
+        // With many vertices, every pair against the current policy (the last point) plus a
+        // seeded sample of the other pairs, so an iteration stays quadratic, not cubic.
+        let n = points.len();
+        let mut pairs: Vec<(usize, usize)> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .collect();
+        if pairs.len() > MAX_CANDIDATE_PAIRS {
+            let mut rng = irle_common::SplitMix64::new(self.iteration as u64);
+            let (mut kept, others): (Vec<_>, Vec<_>) =
+                pairs.into_iter().partition(|(_, j)| *j == n - 1);
+            for _ in 0..MAX_CANDIDATE_PAIRS.saturating_sub(kept.len()) {
+                kept.push(others[rng.below(others.len())]);
+            }
+            kept.sort_unstable();
+            kept.dedup();
+            pairs = kept;
+        }
+        for (i, j) in pairs {
+            {
                 let (first, second) = (
                     &self.solutions[&bits(points[i])].mu,
                     &self.solutions[&bits(points[j])].mu,

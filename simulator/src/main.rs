@@ -39,11 +39,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("irle-simulator: {error:#}");
-            ExitCode::FAILURE
-        }
-    }
+    irle_common::cli::exit_code("irle-simulator", run(Cli::parse()))
 }

@@ -28,7 +28,15 @@ pub struct QuestionsArgs {
     side: usize,
 }
 
-const COMPARED: [&str; 4] = ["random", "volume-removal", "implied", "active"];
+/// The strategies compared on random MDPs; `implied` (all vertex pairs, as the paper) only
+/// while k is small, since its questions grow with the square of the vertex count.
+fn compared(k: usize) -> Vec<&'static str> {
+    if k <= 4 {
+        vec!["random", "volume-removal", "implied", "active"]
+    } else {
+        vec!["random", "volume-removal", "active"]
+    }
+}
 
 pub fn run(args: &QuestionsArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
@@ -99,7 +107,7 @@ fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
         args.side, args.seeds
     );
     let mut baseline = None;
-    for name in COMPARED {
+    for name in compared(k) {
         let (mut to_zero, mut to_stop, mut millis, mut questions) = (0.0, 0.0, 0.0, 0usize);
         for seed in 0..args.seeds {
             let mdp = gridworld(args.side, k, 0.9, 100 + seed)?;

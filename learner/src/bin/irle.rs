@@ -290,11 +290,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("irle: {error:#}");
-            ExitCode::FAILURE
-        }
-    }
+    irle_common::cli::exit_code("irle", run(Cli::parse()))
 }

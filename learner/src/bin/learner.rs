@@ -138,11 +138,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("irle-learner: {error:#}");
-            ExitCode::FAILURE
-        }
-    }
+    irle_common::cli::exit_code("irle-learner", run(Cli::parse()))
 }
