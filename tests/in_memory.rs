@@ -336,3 +336,36 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
         }
     }
 }
+
+/// With a shared answer pool per objective, every final policy is still optimal for its robot
+/// and no strategy needs more questions in all than without the pool.
+#[test]
+fn shared_answers_keep_policies_optimal_and_save_questions() {
+    let building = Building::embedded_default().unwrap();
+    for strategy in ["paper", "implied", "active"] {
+        let alone =
+            experiment::reproduce_in_process(&building, strategy, &FeasibilitySettings::default())
+                .unwrap();
+        let shared = experiment::reproduce_with_shared_answers(
+            &building,
+            strategy,
+            &FeasibilitySettings::default(),
+        )
+        .unwrap();
+        let total = |t: &Tables| t.learned.iter().flatten().map(|c| c.queries).sum::<usize>();
+        assert!(
+            total(&shared) <= total(&alone),
+            "{strategy}: {} shared vs {} alone",
+            total(&shared),
+            total(&alone)
+        );
+        for r in 0..shared.robots.len() {
+            for o in 0..shared.objectives.len() {
+                assert!(
+                    (shared.transfer[r][o][r] - shared.optimal[r][o]).abs() < 1e-9,
+                    "{strategy}: robot {r} objective {o}"
+                );
+            }
+        }
+    }
+}

@@ -59,6 +59,25 @@ pub fn learn_in_process(
     strategy_name: &str,
     settings: &FeasibilitySettings,
 ) -> Result<FeasibilityReport, Error> {
+    learn_with_prior(
+        building,
+        robot,
+        objective,
+        strategy_name,
+        settings,
+        Vec::new(),
+    )
+}
+
+/// One learning run in this process that starts from `prior` constraints (shared answers).
+pub fn learn_with_prior(
+    building: &Building,
+    robot: usize,
+    objective: usize,
+    strategy_name: &str,
+    settings: &FeasibilitySettings,
+    prior: Vec<crate::constraint::Constraint>,
+) -> Result<FeasibilityReport, Error> {
     let (_, mdp) = &building.robots()[robot];
     let (_, weights) = &building.objectives()[objective];
     let strategy = strategy::by_name(strategy_name)
@@ -69,7 +88,8 @@ pub fn learn_in_process(
         LocalEvaluator(LinearEvaluator::new(weights.clone())),
         strategy,
         settings.clone(),
-    );
+    )
+    .with_prior(prior);
     learner.run()
 }
 
@@ -102,11 +122,44 @@ pub fn reproduce_in_process(
     strategy_name: &str,
     settings: &FeasibilitySettings,
 ) -> Result<Tables, Error> {
+    reproduce_runs(building, strategy_name, settings, false)
+}
+
+/// As [`reproduce_in_process`], with one answer pool per objective: each learner starts from
+/// the answers the objective's evaluator gave the learners before it (robots in building order).
+pub fn reproduce_with_shared_answers(
+    building: &Building,
+    strategy_name: &str,
+    settings: &FeasibilitySettings,
+) -> Result<Tables, Error> {
+    reproduce_runs(building, strategy_name, settings, true)
+}
+
+fn reproduce_runs(
+    building: &Building,
+    strategy_name: &str,
+    settings: &FeasibilitySettings,
+    share: bool,
+) -> Result<Tables, Error> {
+    let mut pools: Vec<Vec<crate::constraint::Constraint>> =
+        vec![Vec::new(); building.objectives().len()];
     let mut learned = Vec::new();
     for robot in 0..building.robots().len() {
         let mut row = Vec::new();
         for objective in 0..building.objectives().len() {
-            let report = learn_in_process(building, robot, objective, strategy_name, settings)?;
+            let prior = if share {
+                pools[objective].clone()
+            } else {
+                Vec::new()
+            };
+            let report =
+                learn_with_prior(building, robot, objective, strategy_name, settings, prior)?;
+            if share {
+                pools[objective].extend(crate::feasibility::answer_constraints(
+                    &report.queries,
+                    settings.sign,
+                ));
+            }
             row.push(LearnedCell {
                 weights: report.weights.as_slice().to_vec(),
                 queries: report.queries.len(),

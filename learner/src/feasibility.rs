@@ -159,7 +159,31 @@ pub struct IncrementalFeasibility<S, E, Q> {
     certified: bool,
     /// Where each iteration started.
     history: Vec<IterationRecord>,
+    /// Constraints from answers given to other learners, entered in the first iteration.
+    prior: Vec<Constraint>,
     iteration: u32,
+}
+
+/// The constraints (u space) that a run's answers impose, for other learners of the same
+/// evaluator and features: a verdict depends only on the two feature expectations.
+pub fn answer_constraints(queries: &[Query], sign: WeightSign) -> Vec<Constraint> {
+    let factor = sign.factor();
+    queries
+        .iter()
+        .filter_map(|q| {
+            let difference: Vec<f64> = q
+                .first_mu
+                .iter()
+                .zip(&q.second_mu)
+                .map(|(a, b)| factor * (a - b))
+                .collect();
+            match q.verdict {
+                1 => Constraint::greater(difference, 0.0),
+                -1 => Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0),
+                _ => Constraint::equal(difference, 0.0),
+            }
+        })
+        .collect()
 }
 
 /// Above this many vertex pairs, one-at-a-time strategies look at a sample of them.
@@ -198,8 +222,15 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             regret_bounds: Vec::new(),
             certified: false,
             history: Vec::new(),
+            prior: Vec::new(),
             iteration: 0,
         }
+    }
+
+    /// Starts from answers other learners got from the same evaluator (see [`answer_constraints`]).
+    pub fn with_prior(mut self, constraints: Vec<Constraint>) -> Self {
+        self.prior = constraints;
+        self
     }
 
     /// The current polytope P_W, after the first iteration.
@@ -235,7 +266,16 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         let lis_span = tracing::info_span!("lis_solve", iteration = self.iteration).entered();
         let polytope = match self.polytope.take() {
             // The first iteration moves c0 into G, which makes P_W the simplex.
-            None => Polytope::simplex(self.dimension),
+            None => {
+                // Answers shared by other learners of the same evaluator are constraints too.
+                let mut simplex = Polytope::simplex(self.dimension);
+                for constraint in std::mem::take(&mut self.prior) {
+                    if !simplex.implies(&constraint) {
+                        simplex.cut(constraint)?;
+                    }
+                }
+                simplex
+            }
             Some(mut polytope) => {
                 if !self.pending.is_empty() {
                     let chosen = self.strategy.choose(&self.pending);

@@ -86,6 +86,28 @@ fn rescue() -> Result<()> {
             total as f64 / paper_total.max(1) as f64
         );
     }
+    println!(
+        "With a shared answer pool per objective (irle reproduce --in-process --share-answers):"
+    );
+    for name in strategy::STRATEGIES {
+        let tables = experiment::reproduce_with_shared_answers(
+            &building,
+            name,
+            &FeasibilitySettings::default(),
+        )?;
+        let counts: Vec<usize> = tables.learned.iter().flatten().map(|c| c.queries).collect();
+        let all_optimal = (0..tables.robots.len()).all(|r| {
+            (0..tables.objectives.len())
+                .all(|o| (tables.transfer[r][o][r] - tables.optimal[r][o]).abs() < 1e-9)
+        });
+        let total: usize = counts.iter().sum();
+        let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
+        println!(
+            "  {name:<15} total {total:>3} ({}) = {:.2}x paper alone; optimal: {all_optimal}",
+            shown.join(", "),
+            total as f64 / paper_total.max(1) as f64
+        );
+    }
     Ok(())
 }
 

@@ -43,6 +43,10 @@ enum Command {
         /// The sign of the objectives' weights: negative when every feature is undesirable.
         #[arg(long, value_enum, default_value_t = Sign::Negative)]
         sign: Sign,
+        /// Let the learners of one objective start from each other's answers (robots in
+        /// building order); in this build only with --in-process.
+        #[arg(long)]
+        share_answers: bool,
     },
     /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
     /// its own process (format: docs/experiment-format.md).
@@ -121,6 +125,7 @@ fn reproduce(
     building_path: Option<PathBuf>,
     strategy_name: String,
     sign: Sign,
+    share_answers: bool,
 ) -> Result<()> {
     let building = load_building(building_path.as_ref())?;
     if strategy::by_name(&strategy_name).is_none() {
@@ -145,8 +150,12 @@ fn reproduce(
             sign,
             ..FeasibilitySettings::default()
         };
-        let tables = experiment::reproduce_in_process(&building, &strategy_name, &settings)
-            .context("the experiment failed")?;
+        let tables = if share_answers {
+            experiment::reproduce_with_shared_answers(&building, &strategy_name, &settings)
+        } else {
+            experiment::reproduce_in_process(&building, &strategy_name, &settings)
+        }
+        .context("the experiment failed")?;
         drop(guard);
         (
             tables,
@@ -273,7 +282,21 @@ fn run(cli: Cli) -> Result<()> {
             building,
             strategy,
             sign,
-        } => reproduce(in_process, service, json, building, strategy, sign),
+            share_answers,
+        } => {
+            if share_answers && !in_process {
+                bail!("--share-answers works only with --in-process in this build");
+            }
+            reproduce(
+                in_process,
+                service,
+                json,
+                building,
+                strategy,
+                sign,
+                share_answers,
+            )
+        }
         Command::Experiment {
             file,
             service,
