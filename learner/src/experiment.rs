@@ -146,16 +146,12 @@ fn reproduce_runs(
     let mut learned = Vec::new();
     for robot in 0..building.robots().len() {
         let mut row = Vec::new();
-        for objective in 0..building.objectives().len() {
-            let prior = if share {
-                pools[objective].clone()
-            } else {
-                Vec::new()
-            };
+        for (objective, pool) in pools.iter_mut().enumerate() {
+            let prior = if share { pool.clone() } else { Vec::new() };
             let report =
                 learn_with_prior(building, robot, objective, strategy_name, settings, prior)?;
             if share {
-                pools[objective].extend(crate::feasibility::answer_constraints(
+                pool.extend(crate::feasibility::answer_constraints(
                     &report.queries,
                     settings.sign,
                 ));
