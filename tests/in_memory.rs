@@ -1,6 +1,7 @@
 //! The learner, simulator and evaluator libraries driven in one process.
 
 use irle_common::{SplitMix64, Weights};
+use irle_evaluator::LinearEvaluator;
 use irle_learner::FeasibilitySettings;
 use irle_learner::experiment::{self, Tables};
 use irle_simulator::{Building, ExactSolver};
@@ -162,7 +163,11 @@ fn an_inconsistent_evaluator_is_reported() {
         FeasibilitySettings::default(),
     );
     match learner.run() {
-        Err(irle_learner::Error::Inconsistent(_)) => {}
+        Err(irle_learner::Error::Inconsistent(message)) => {
+            // The report names the contradicting answers.
+            assert!(message.matches("question ").count() >= 1, "{message}");
+            assert!(message.contains("preferred to"), "{message}");
+        }
         other => panic!("expected an inconsistency report, got {other:?}"),
     }
 }
@@ -367,5 +372,56 @@ fn shared_answers_keep_policies_optimal_and_save_questions() {
                 );
             }
         }
+    }
+}
+
+/// An evaluator that changes its mind is stopped with the contradicting answers named.
+#[test]
+fn a_contradiction_names_the_answers_that_cause_it() {
+    use irle_common::Verdict;
+    use irle_learner::ports::{Evaluator, PolicySolution, PortError};
+    /// Answers as w1 would for 8 questions, then reverses every answer (a person changing their mind).
+    struct Liar(LinearEvaluator, usize);
+    impl Evaluator for Liar {
+        fn compare(
+            &mut self,
+            first: &PolicySolution,
+            second: &PolicySolution,
+        ) -> Result<Verdict, PortError> {
+            self.1 += 1;
+            let honest = self.0.verdict(&first.mu, &second.mu)?;
+            Ok(if self.1 > 8 {
+                honest.reversed()
+            } else {
+                honest
+            })
+        }
+    }
+    let building = Building::embedded_default().unwrap();
+    let w1 = building.objectives()[0].1.clone();
+    let learner = irle_learner::IncrementalFeasibility::new(
+        3,
+        irle_learner::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
+        Liar(LinearEvaluator::new(w1), 0),
+        irle_learner::strategy::PaperStrategy,
+        FeasibilitySettings::default(),
+    );
+    match learner.run() {
+        Err(irle_learner::Error::Inconsistent(message)) => {
+            let named: Vec<usize> = message
+                .match_indices("question ")
+                .filter_map(|(at, _)| message[at + 9..].split(' ').next()?.parse().ok())
+                .collect();
+            // The culprit is a reversed answer (after the 8th), alone or with honest ones.
+            assert!(
+                !named.is_empty() && named.iter().any(|q| *q > 8),
+                "{message}"
+            );
+        }
+        Ok(report) => panic!(
+            "reversed answer accepted: {} questions",
+            report.queries.len()
+        ),
+        Err(other) => panic!("unexpected {other:?}"),
     }
 }

@@ -280,7 +280,15 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 if !self.pending.is_empty() {
                     let chosen = self.strategy.choose(&self.pending);
                     let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
-                    polytope.cut(constraint)?;
+                    if let Err(error) = polytope.cut(constraint.clone()) {
+                        // The closure itself emptied: name the answers that cause it.
+                        if error == crate::polytope::LisError::Infeasible {
+                            let mut all = polytope.constraints().to_vec();
+                            all.push(constraint);
+                            return Err(self.contradiction(&all));
+                        }
+                        return Err(error.into());
+                    }
                 }
                 polytope
             }
@@ -527,15 +535,70 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     fn check_consistent(&self, polytope: &Polytope) -> Result<(), Error> {
         match lp::strict_margin(self.dimension, polytope.constraints()) {
             LpOutcome::Optimal { value, .. } if value > 1e-9 => Ok(()),
-            LpOutcome::Optimal { value, .. } => Err(Error::Inconsistent(format!(
-                "no weights satisfy every strict answer (best margin {value:.3e})"
-            ))),
-            LpOutcome::Infeasible => Err(Error::Inconsistent(
-                "the answers leave no weights at all".into(),
-            )),
+            LpOutcome::Optimal { .. } | LpOutcome::Infeasible => {
+                Err(self.contradiction(polytope.constraints()))
+            }
             // An unreliable LP must not stop a run the vertex enumeration says is fine.
             LpOutcome::Inconclusive(_) => Ok(()),
         }
+    }
+
+    /// The report for answers that admit no linear evaluator: a small set of them that already
+    /// contradict each other (a deletion filter: drop each answer the contradiction survives
+    /// without), named by question.
+    fn contradiction(&self, constraints: &[Constraint]) -> Error {
+        let n_base = self.dimension + 1;
+        let (base, answers) = constraints.split_at(n_base.min(constraints.len()));
+        let consistent = |set: &[Constraint]| {
+            let all: Vec<Constraint> = base.iter().chain(set).cloned().collect();
+            matches!(lp::strict_margin(self.dimension, &all), LpOutcome::Optimal { value, .. } if value > 1e-9)
+        };
+        let mut kept: Vec<Constraint> = answers.to_vec();
+        let mut index = 0;
+        while index < kept.len() {
+            let mut without = kept.clone();
+            without.remove(index);
+            if consistent(&without) {
+                index += 1;
+            } else {
+                kept = without;
+            }
+        }
+        let derived = answer_constraints(&self.queries, self.settings.sign);
+        let mut named: Vec<String> = Vec::new();
+        for constraint in &kept {
+            let same = |c: &Constraint| {
+                c.relation == constraint.relation
+                    && c.normal
+                        .iter()
+                        .zip(&constraint.normal)
+                        .all(|(a, b)| (a - b).abs() <= 1e-12)
+            };
+            if let Some(q) = derived.iter().position(same) {
+                let query = &self.queries[q];
+                let relation = match query.verdict {
+                    1 => "preferred to",
+                    -1 => "worse than",
+                    _ => "as good as",
+                };
+                named.push(format!(
+                    "question {} (iteration {}): {:?} {relation} {:?}",
+                    q + 1,
+                    query.iteration,
+                    query.first_mu,
+                    query.second_mu
+                ));
+            }
+        }
+        let sign = match self.settings.sign {
+            WeightSign::Negative => "every weight <= 0",
+            WeightSign::Positive => "every weight >= 0",
+        };
+        Error::Inconsistent(format!(
+            "no linear evaluator with {sign} gives these {} answers: {}",
+            named.len(),
+            named.join("; ")
+        ))
     }
 
     /// Solves every point not solved before, in one batch.
