@@ -425,3 +425,53 @@ fn a_contradiction_names_the_answers_that_cause_it() {
         Err(other) => panic!("unexpected {other:?}"),
     }
 }
+
+/// Tolerant mode: an evaluator that changes its mind is not stopped; the fewest answers that
+/// contradict the rest (least total violation) are overruled and counted, and the run ends
+/// with weights that fit every answer it kept.
+#[test]
+fn the_tolerant_mode_overrules_contradicting_answers_and_counts_them() {
+    use irle_common::Verdict;
+    use irle_learner::ports::{Evaluator, PolicySolution, PortError};
+    struct ChangesMind(LinearEvaluator, usize);
+    impl Evaluator for ChangesMind {
+        fn compare(
+            &mut self,
+            first: &PolicySolution,
+            second: &PolicySolution,
+        ) -> Result<Verdict, PortError> {
+            self.1 += 1;
+            let honest = self.0.verdict(&first.mu, &second.mu)?;
+            Ok(if self.1 > 8 {
+                honest.reversed()
+            } else {
+                honest
+            })
+        }
+    }
+    let building = Building::embedded_default().unwrap();
+    let w1 = building.objectives()[0].1.clone();
+    let settings = FeasibilitySettings {
+        tolerate: 100,
+        ..FeasibilitySettings::default()
+    };
+    let learner = irle_learner::IncrementalFeasibility::new(
+        3,
+        irle_learner::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
+        ChangesMind(LinearEvaluator::new(w1), 0),
+        irle_learner::strategy::PaperStrategy,
+        settings,
+    );
+    let report = learner.run().expect("tolerant mode goes on");
+    assert!(
+        report.overruled > 0 && report.overruled <= report.queries.len(),
+        "{} overruled of {}",
+        report.overruled,
+        report.queries.len()
+    );
+    let sum: f64 = report.weights.as_slice().iter().sum();
+    assert!(
+        (sum + 1.0).abs() < 1e-9,
+        "learned weights stay on the simplex"
+    );
+}

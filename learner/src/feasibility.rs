@@ -56,6 +56,9 @@ pub struct FeasibilitySettings {
     pub same_mu_tolerance: f64,
     /// A regret bound at most this (relative to max(1, |mu|)) certifies the current policy.
     pub certificate_tolerance: f64,
+    /// Answers the learner may overrule when they admit no linear evaluator (0: none; stop
+    /// and name them instead).
+    pub tolerate: usize,
 }
 
 impl Default for FeasibilitySettings {
@@ -65,6 +68,7 @@ impl Default for FeasibilitySettings {
             max_iterations: 500,
             same_mu_tolerance: 1e-12,
             certificate_tolerance: 1e-9,
+            tolerate: 0,
         }
     }
 }
@@ -120,6 +124,8 @@ pub struct FeasibilityReport {
     pub certified: bool,
     /// Where each iteration started: questions so far, regret bound, current policy's mu.
     pub history: Vec<IterationRecord>,
+    /// Answers overruled in tolerant mode.
+    pub overruled: usize,
 }
 
 /// The state at the start of one iteration, for plots and benchmarks.
@@ -161,6 +167,8 @@ pub struct IncrementalFeasibility<S, E, Q> {
     history: Vec<IterationRecord>,
     /// Constraints from answers given to other learners, entered in the first iteration.
     prior: Vec<Constraint>,
+    /// Answers overruled in tolerant mode, never entered again.
+    overruled: Vec<Constraint>,
     iteration: u32,
 }
 
@@ -223,6 +231,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             certified: false,
             history: Vec::new(),
             prior: Vec::new(),
+            overruled: Vec::new(),
             iteration: 0,
         }
     }
@@ -280,20 +289,25 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 if !self.pending.is_empty() {
                     let chosen = self.strategy.choose(&self.pending);
                     let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
-                    if let Err(error) = polytope.cut(constraint.clone()) {
-                        // The closure itself emptied: name the answers that cause it.
-                        if error == crate::polytope::LisError::Infeasible {
+                    match polytope.cut(constraint.clone()) {
+                        Ok(()) => polytope,
+                        // The closure itself emptied: overrule answers, or name them.
+                        Err(crate::polytope::LisError::Infeasible) => {
                             let mut all = polytope.constraints().to_vec();
                             all.push(constraint);
-                            return Err(self.contradiction(&all));
+                            self.settle(all)?
                         }
-                        return Err(error.into());
+                        Err(error) => return Err(error.into()),
                     }
+                } else {
+                    polytope
                 }
-                polytope
             }
         };
-        self.check_consistent(&polytope)?;
+        let polytope = match self.check_consistent(&polytope) {
+            Ok(()) => polytope,
+            Err(_) => self.settle(polytope.constraints().to_vec())?,
+        };
         drop(lis_span);
         self.pending.clear();
 
@@ -349,7 +363,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                     else {
                         continue;
                     };
-                    if !polytope.implies(&constraint) {
+                    if !polytope.implies(&constraint) && !self.is_overruled(&constraint) {
                         self.pending.push(constraint);
                     }
                 }
@@ -373,6 +387,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                         if let Some(constraint) =
                             self.constraint_for(first_mu, second_mu, verdict)?
                             && !polytope.implies(&constraint)
+                            && !self.is_overruled(&constraint)
                         {
                             self.pending.push(constraint);
                         }
@@ -528,6 +543,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             regret_bounds: self.regret_bounds.clone(),
             certified: self.certified,
             history: self.history.clone(),
+            overruled: self.overruled.len(),
         })
     }
 
@@ -541,6 +557,47 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             // An unreliable LP must not stop a run the vertex enumeration says is fine.
             LpOutcome::Inconclusive(_) => Ok(()),
         }
+    }
+
+    /// Answers that admit no linear evaluator: with `tolerate` to spare, overrule the fewest
+    /// (least total violation, by LP) and rebuild P_W from the rest; else name them.
+    fn settle(&mut self, constraints: Vec<Constraint>) -> Result<Polytope, Error> {
+        let n_base = (self.dimension + 1).min(constraints.len());
+        let (base, answers) = constraints.split_at(n_base);
+        let violated: Vec<usize> = match lp::least_violation(self.dimension, base, answers, 1e-6) {
+            LpOutcome::Optimal { point, .. } => (0..answers.len())
+                .filter(|i| point[self.dimension + i] > 1e-7)
+                .collect(),
+            _ => return Err(self.contradiction(&constraints)),
+        };
+        if violated.is_empty() || self.overruled.len() + violated.len() > self.settings.tolerate {
+            return Err(self.contradiction(&constraints));
+        }
+        for i in &violated {
+            self.overruled.push(answers[*i].clone());
+        }
+        let mut polytope = Polytope::simplex(self.dimension);
+        for (i, constraint) in answers.iter().enumerate() {
+            if !violated.contains(&i)
+                && !polytope.implies(constraint)
+                && polytope.cut(constraint.clone()).is_err()
+            {
+                return Err(self.contradiction(&constraints));
+            }
+        }
+        self.check_consistent(&polytope)?;
+        Ok(polytope)
+    }
+
+    /// Whether `constraint` repeats an overruled answer.
+    fn is_overruled(&self, constraint: &Constraint) -> bool {
+        self.overruled.iter().any(|o| {
+            o.relation == constraint.relation
+                && o.normal
+                    .iter()
+                    .zip(&constraint.normal)
+                    .all(|(a, b)| (a - b).abs() <= 1e-12)
+        })
     }
 
     /// The report for answers that admit no linear evaluator: a small set of them that already

@@ -177,6 +177,49 @@ fn margin_lp(dimension: usize, constraints: &[Constraint], margin: Margin) -> Lp
     }
 }
 
+/// The tolerant LP: weights meeting every `hard` constraint that violate the `soft` ones
+/// (answers) as little as possible in total,
+///
+/// ```text
+///   minimise   sum_i s_i
+///   subject to a_i . u - b_i + s_i >= margin,  s_i >= 0   for each soft a_i . u >= b_i
+///              (an equality enters as two such inequalities, with one s_i)
+///              the hard constraints.
+/// ```
+///
+/// The point holds u, then one s_i per soft constraint.
+pub fn least_violation(
+    dimension: usize,
+    hard: &[Constraint],
+    soft: &[Constraint],
+    margin: f64,
+) -> LpOutcome {
+    let n = dimension + soft.len();
+    let mut all = rows(hard, n, None);
+    for (i, c) in soft.iter().enumerate() {
+        let mut row: Vec<f64> = c.normal.iter().map(|a| -a).collect();
+        row.resize(n, 0.0);
+        row[dimension + i] = -1.0;
+        all.matrix.push(row.clone());
+        all.rhs.push(-c.offset - margin);
+        if c.is_equality() {
+            // a . u <= b + s as well.
+            let mut upper: Vec<f64> = c.normal.clone();
+            upper.resize(n, 0.0);
+            upper[dimension + i] = -1.0;
+            all.matrix.push(upper);
+            all.rhs.push(c.offset);
+        }
+        let mut nonnegative = vec![0.0; n];
+        nonnegative[dimension + i] = -1.0;
+        all.matrix.push(nonnegative);
+        all.rhs.push(0.0);
+    }
+    let mut objective = vec![0.0; n];
+    objective[dimension..].iter_mut().for_each(|o| *o = 1.0);
+    solve(&objective, all)
+}
+
 /// min and max of `direction . u` over the closure of the constraints.
 pub fn range(direction: &[f64], constraints: &[Constraint]) -> (LpOutcome, LpOutcome) {
     let n = direction.len();

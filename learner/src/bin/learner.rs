@@ -37,6 +37,10 @@ struct Cli {
     /// This learner's name in service names and questions (default: <robot>-<evaluator>).
     #[arg(long)]
     name: Option<String>,
+    /// Answers the learner may overrule when they admit no linear evaluator (a noisy or
+    /// changing evaluator); 0 stops and names the contradicting answers instead.
+    #[arg(long, default_value_t = 0)]
+    tolerate: usize,
     /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
     #[arg(long, default_value_t = 0.5)]
     linger: f64,
@@ -84,6 +88,7 @@ fn run(cli: Cli) -> Result<()> {
     )?;
     let settings = FeasibilitySettings {
         sign,
+        tolerate: cli.tolerate,
         ..FeasibilitySettings::default()
     };
     let mut learner =
