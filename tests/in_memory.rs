@@ -378,31 +378,12 @@ fn shared_answers_keep_policies_optimal_and_save_questions() {
 /// An evaluator that changes its mind is stopped with the contradicting answers named.
 #[test]
 fn a_contradiction_names_the_answers_that_cause_it() {
-    use irle_common::Verdict;
-    use irle_learner::ports::{Evaluator, PolicySolution, PortError};
-    /// Answers as w1 would for 8 questions, then reverses every answer (a person changing their mind).
-    struct Liar(LinearEvaluator, usize);
-    impl Evaluator for Liar {
-        fn compare(
-            &mut self,
-            first: &PolicySolution,
-            second: &PolicySolution,
-        ) -> Result<Verdict, PortError> {
-            self.1 += 1;
-            let honest = self.0.verdict(&first.mu, &second.mu)?;
-            Ok(if self.1 > 8 {
-                honest.reversed()
-            } else {
-                honest
-            })
-        }
-    }
     let building = Building::embedded_default().unwrap();
     let w1 = building.objectives()[0].1.clone();
     let learner = irle_learner::IncrementalFeasibility::new(
         3,
         irle_learner::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
-        Liar(LinearEvaluator::new(w1), 0),
+        ChangesMind(LinearEvaluator::new(w1), 0),
         irle_learner::strategy::PaperStrategy,
         FeasibilitySettings::default(),
     );
@@ -431,24 +412,6 @@ fn a_contradiction_names_the_answers_that_cause_it() {
 /// with weights that fit every answer it kept.
 #[test]
 fn the_tolerant_mode_overrules_contradicting_answers_and_counts_them() {
-    use irle_common::Verdict;
-    use irle_learner::ports::{Evaluator, PolicySolution, PortError};
-    struct ChangesMind(LinearEvaluator, usize);
-    impl Evaluator for ChangesMind {
-        fn compare(
-            &mut self,
-            first: &PolicySolution,
-            second: &PolicySolution,
-        ) -> Result<Verdict, PortError> {
-            self.1 += 1;
-            let honest = self.0.verdict(&first.mu, &second.mu)?;
-            Ok(if self.1 > 8 {
-                honest.reversed()
-            } else {
-                honest
-            })
-        }
-    }
     let building = Building::embedded_default().unwrap();
     let w1 = building.objectives()[0].1.clone();
     let settings = FeasibilitySettings {
@@ -474,4 +437,24 @@ fn the_tolerant_mode_overrules_contradicting_answers_and_counts_them() {
         (sum + 1.0).abs() < 1e-9,
         "learned weights stay on the simplex"
     );
+}
+
+/// Answers as its linear evaluator would for 8 questions, then reverses every answer (a person
+/// changing their mind).
+struct ChangesMind(LinearEvaluator, usize);
+
+impl irle_learner::ports::Evaluator for ChangesMind {
+    fn compare(
+        &mut self,
+        first: &irle_learner::ports::PolicySolution,
+        second: &irle_learner::ports::PolicySolution,
+    ) -> Result<irle_common::Verdict, irle_learner::ports::PortError> {
+        self.1 += 1;
+        let honest = self.0.verdict(&first.mu, &second.mu)?;
+        Ok(if self.1 > 8 {
+            honest.reversed()
+        } else {
+            honest
+        })
+    }
 }
