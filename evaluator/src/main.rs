@@ -13,7 +13,7 @@ use std::process::ExitCode;
 /// Serve an evaluator: given two feature expectations mu' and mu'', answer 1 (prefer mu'),
 /// 0 (indifferent) or -1 (prefer mu'').
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version)]
 struct Cli {
     #[command(flatten)]
     service: ServiceArgs,

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 /// Serve the RL-solver: (robot, w) -> (policy id, mu, Eval) for every robot of a building.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version)]
 struct Cli {
     #[command(flatten)]
     service: ServiceArgs,

@@ -13,7 +13,7 @@ use clap::{Parser, Subcommand};
 
 /// irle's benchmarks; each compares against a baseline measured in the same run.
 #[derive(Parser)]
-#[command(about)]
+#[command()]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -13,7 +13,7 @@ use std::process::ExitCode;
 /// Inverse Reinforcement Learning with Evaluation: learn reward weights from an evaluator's
 /// preferences between pairs of policies.
 #[derive(Parser)]
-#[command(version, about, long_about = None)]
+#[command(version)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

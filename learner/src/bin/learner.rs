@@ -15,7 +15,7 @@ use std::time::Duration;
 /// Learn one robot's reward weights from an evaluator's verdicts (the Incremental Feasibility
 /// Algorithm), asking the simulator for policies and the evaluator for preferences.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version)]
 struct Cli {
     #[command(flatten)]
     service: ServiceArgs,
