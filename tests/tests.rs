@@ -7,4 +7,5 @@ mod harness;
 mod in_memory;
 mod multi_process;
 mod python;
+mod robustness;
 mod tidy;

@@ -66,3 +66,42 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::LinearEvaluator;
+    use irle_common::wire::{VerdictQuestion, status};
+    use irle_common::{FeatureExpectations, Weights};
+
+    fn request(k: usize) -> VerdictRequest {
+        let mu = |v: f64| FeatureExpectations::new(vec![v; k]).unwrap();
+        let question = VerdictQuestion {
+            learner: "t".into(),
+            robot: "r".into(),
+            query_id: 9,
+            first: mu(1.0),
+            second: mu(2.0),
+            policy_ids: (0, 0),
+        };
+        VerdictRequest::new(&question).unwrap()
+    }
+
+    #[test]
+    fn a_feature_count_mismatch_is_refused_on_the_first_message() {
+        let mut judge = LinearEvaluator::new(Weights::new(vec![-1.0, 0.0, 0.0]).unwrap());
+        let response = answer(&mut judge, &request(4));
+        assert_eq!(
+            (response.status, response.query_id, response.n_features),
+            (status::BAD_LENGTH, 9, 3)
+        );
+        let good = answer(&mut judge, &request(3));
+        assert_eq!(good.status, status::OK);
+        let mut bad_version = request(3);
+        bad_version.version = 7;
+        assert_eq!(answer(&mut judge, &bad_version).status, status::BAD_VERSION);
+        let mut not_finite = request(3);
+        not_finite.first_mu[1] = f64::INFINITY;
+        assert_eq!(answer(&mut judge, &not_finite).status, status::NOT_FINITE);
+    }
+}

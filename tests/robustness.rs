@@ -1,0 +1,100 @@
+//! Malformed input never panics: property tests over the message decoders (every field
+//! arbitrary, NaN and infinities included) and over mutated building and MDP files.
+
+use irle_common::wire::{
+    MAX_FEATURES, MESSAGE_LEN, NAME_LEN, Progress, SolveRequest, SolveResponse, VerdictRequest,
+    VerdictResponse,
+};
+use proptest::prelude::*;
+
+fn floats() -> impl Strategy<Value = [f64; MAX_FEATURES]> {
+    proptest::collection::vec(any::<u64>().prop_map(f64::from_bits), MAX_FEATURES)
+        .prop_map(|v| v.try_into().unwrap_or([0.0; MAX_FEATURES]))
+}
+
+fn name() -> impl Strategy<Value = [u8; NAME_LEN]> {
+    proptest::collection::vec(any::<u8>(), NAME_LEN)
+        .prop_map(|v| v.try_into().unwrap_or([0; NAME_LEN]))
+}
+
+fn message() -> impl Strategy<Value = [u8; MESSAGE_LEN]> {
+    proptest::collection::vec(any::<u8>(), MESSAGE_LEN)
+        .prop_map(|v| v.try_into().unwrap_or([0; MESSAGE_LEN]))
+}
+
+/// A count that is sometimes valid and sometimes not.
+fn count() -> impl Strategy<Value = u32> {
+    prop_oneof![0u32..=70, any::<u32>()]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    #[test]
+    fn verdict_requests_decode_or_refuse(version in prop_oneof![Just(1u32), any::<u32>()], n in count(), ids in any::<[u64; 4]>(), learner in name(), robot in name(), first in floats(), second in floats()) {
+        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], learner, robot, first_mu: first, second_mu: second };
+        if let Ok(question) = request.decode() {
+            prop_assert_eq!(version, 1);
+            prop_assert_eq!(question.first.len(), n as usize);
+            prop_assert!(question.first.as_slice().iter().chain(question.second.as_slice()).all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn solve_messages_decode_or_refuse(version in prop_oneof![Just(1u32), any::<u32>()], n in count(), status in prop_oneof![Just(0i32), any::<i32>()], ids in any::<[u64; 3]>(), robot in name(), learner in name(), weights in floats(), eval in any::<u64>().prop_map(f64::from_bits), text in message()) {
+        let request = SolveRequest { version, n_features: n, request_id: ids[0], reply_to: ids[1], robot, learner, weights };
+        if let Ok((_, w)) = request.decode() {
+            prop_assert!(w.as_slice().iter().all(|v| v.is_finite()));
+        }
+        let response = SolveResponse { version, status, request_id: ids[0], policy_id: ids[2], eval, n_features: n, n_states: 1, policy_evaluations: 1, warm_started: 0, mu: weights, message: text };
+        if let Ok(answer) = response.decode() {
+            prop_assert!(answer.eval.is_finite() && status == 0);
+        }
+    }
+
+    #[test]
+    fn verdict_responses_and_progress_decode_or_refuse(version in prop_oneof![Just(1u32), any::<u32>()], status in prop_oneof![Just(0i32), any::<i32>()], verdict in prop_oneof![-1i32..=1, any::<i32>()], n in count(), state in prop_oneof![0u32..=2, any::<u32>()], learner in name(), weights in floats(), text in message()) {
+        let response = VerdictResponse { version, status, query_id: 1, verdict, n_features: n, message: text };
+        if response.decode().is_ok() {
+            prop_assert!(status == 0 && (-1..=1).contains(&verdict));
+        }
+        let progress = Progress { version, state, iteration: 1, n_vertices: 1, n_queries: 1, n_features: n, pair_visits: 1, learner, weights, message: text };
+        if let Ok(report) = progress.decode() {
+            prop_assert!(report.state <= 2 && report.weights.iter().all(|v| v.is_finite()));
+        }
+    }
+
+    #[test]
+    fn mutated_building_files_are_refused_or_loaded_never_panic(edits in proptest::collection::vec((any::<usize>(), any::<u8>(), 0u8..3), 1..6)) {
+        let mut text = irle_simulator::building::DEFAULT_BUILDING.as_bytes().to_vec();
+        for (at, byte, kind) in edits {
+            let at = at % text.len();
+            match kind {
+                0 => { text.remove(at); }
+                1 => text.insert(at, byte),
+                _ => text[at] = byte,
+            }
+        }
+        let text = String::from_utf8_lossy(&text);
+        if let Err(error) = irle_simulator::Building::from_toml_str("mutated.toml", &text) {
+            prop_assert!(error.to_string().starts_with("mutated.toml"), "{}", error);
+        }
+    }
+
+    #[test]
+    fn mutated_mdp_files_are_refused_or_loaded_never_panic(edits in proptest::collection::vec((any::<usize>(), any::<u8>(), 0u8..3), 1..6)) {
+        let mut text = include_str!("../docs/examples/two-states.toml").as_bytes().to_vec();
+        for (at, byte, kind) in edits {
+            let at = at % text.len();
+            match kind {
+                0 => { text.remove(at); }
+                1 => text.insert(at, byte),
+                _ => text[at] = byte,
+            }
+        }
+        let text = String::from_utf8_lossy(&text);
+        if let Err(error) = irle_simulator::Mdp::from_toml_str("mutated.toml", &text) {
+            prop_assert!(error.to_string().starts_with("mutated.toml"), "{}", error);
+        }
+    }
+}
