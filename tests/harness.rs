@@ -164,6 +164,14 @@ impl Processes {
         }
     }
 
+    /// Kills `label` with SIGKILL (a crash) and reaps it.
+    pub fn kill(&mut self, label: &str) {
+        if let Some((_, child)) = self.children.iter_mut().find(|(l, _)| l == label) {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+
     /// Every log, labelled, for a failure message.
     pub fn all_logs(&self) -> String {
         self.children

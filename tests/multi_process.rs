@@ -439,3 +439,145 @@ fn an_experiment_file_runs_its_learners_as_processes() {
         "1 simulator, 2 evaluators, 4 learners"
     );
 }
+
+/// A stdin evaluator whose script answers as w1 would, records every question it is shown,
+/// and stops answering (without closing) once `stop` is set.
+fn scripted_person(
+    evaluator: &mut std::process::Child,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<Vec<String>> {
+    let (mut to_evaluator, from_evaluator) = (
+        evaluator.stdin.take().unwrap(),
+        evaluator.stdout.take().unwrap(),
+    );
+    std::thread::spawn(move || {
+        let w1 = [-0.10, -0.15, -0.75];
+        let mut answered = Vec::new();
+        for line in BufReader::new(from_evaluator).lines() {
+            let Ok(line) = line else { break };
+            if stop.load(std::sync::atomic::Ordering::SeqCst) {
+                // Hold the question unanswered, like a person who walked away.
+                std::thread::sleep(Duration::from_secs(3600));
+            }
+            let question: serde_json::Value =
+                serde_json::from_str(&line).expect("one JSON line per question");
+            let value = |key: &str| -> f64 {
+                question[key]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .zip(w1)
+                    .map(|(m, w)| m.as_f64().unwrap() * w)
+                    .sum()
+            };
+            let margin = value("first") - value("second");
+            let answer = if margin.abs() < 1e-10 {
+                "="
+            } else if margin > 0.0 {
+                "1"
+            } else {
+                "2"
+            };
+            if writeln!(to_evaluator, "{answer}").is_err() {
+                break;
+            }
+            answered.push(format!("{}|{}", question["first"], question["second"]));
+        }
+        answered
+    })
+}
+
+#[test]
+fn a_killed_learner_resumes_from_its_state_without_asking_anything_twice() {
+    let experiment = unique("resume");
+    let mut processes = Processes::new("resume");
+    let state = processes.log_path("learner").with_extension("state");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    let stdin_evaluator = || {
+        let mut command = Command::new(binary("irle-evaluator"));
+        command
+            .args([
+                "--experiment",
+                &experiment,
+                "--stdin",
+                "--features",
+                "3",
+                "--name",
+                "person",
+            ])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped());
+        command
+    };
+    let durable_learner = |resume: bool| {
+        let mut command = learner(&experiment, "puller", "person", "puller-person");
+        command.arg("--state").arg(&state);
+        if resume {
+            command.arg("--resume");
+        }
+        command
+    };
+    // First session: the person answers until the state holds a few answers, then walks away.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let first_person = scripted_person(
+        processes.start("person-1", &mut stdin_evaluator()),
+        stop.clone(),
+    );
+    processes.start("learner", &mut durable_learner(false));
+    let started = std::time::Instant::now();
+    let saved = loop {
+        if let Ok(saved) = irle_learner::state::load(&state)
+            && saved.queries.len() >= 5
+        {
+            stop.store(true, std::sync::atomic::Ordering::SeqCst);
+            break saved.queries.len();
+        }
+        assert!(
+            started.elapsed() < TIMEOUT,
+            "no state saved:\n{}",
+            processes.all_logs()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    // Give the learner time to save an answer that was in flight, then kill it hard.
+    std::thread::sleep(Duration::from_millis(300));
+    processes.kill("learner");
+    processes.kill("person-1");
+    let in_state = irle_learner::state::load(&state).unwrap().queries.len();
+    assert!(in_state >= saved);
+    drop(first_person);
+    // Second session: a fresh person answers everything; the learner resumes.
+    let second_stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let second_person = scripted_person(
+        processes.start("person-2", &mut stdin_evaluator()),
+        second_stop,
+    );
+    processes.start("learner-2", &mut durable_learner(true));
+    let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+    processes.kill("person-2");
+    let asked_again = second_person.join().unwrap();
+    let recorded = irle_learner::state::load(&state).unwrap();
+    let first_session: Vec<String> = recorded.queries[..in_state]
+        .iter()
+        .map(|q| {
+            format!(
+                "{}|{}",
+                serde_json::json!(q.first_mu),
+                serde_json::json!(q.second_mu)
+            )
+        })
+        .collect();
+    for question in &asked_again {
+        assert!(
+            !first_session.contains(question),
+            "asked again after resuming: {question}"
+        );
+    }
+    assert_eq!(
+        in_state + asked_again.len(),
+        recorded.queries.len(),
+        "every answer is in the state exactly once"
+    );
+}

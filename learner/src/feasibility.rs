@@ -74,7 +74,7 @@ impl Default for FeasibilitySettings {
 }
 
 /// One question put to the evaluator, with everything needed to audit it.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct Query {
     /// The iteration that asked it (1-based).
     pub iteration: u32,
@@ -169,6 +169,12 @@ pub struct IncrementalFeasibility<S, E, Q> {
     prior: Vec<Constraint>,
     /// Answers overruled in tolerant mode, never entered again.
     overruled: Vec<Constraint>,
+    /// Answers of an earlier, interrupted run, by (mu', mu'') bit patterns.
+    recorded: HashMap<(Vec<u64>, Vec<u64>), Verdict>,
+    /// Called with every question so far after each new answer (durable state).
+    journal: Option<Journal>,
+    /// Answers of the current batch already saved but not yet recorded in `queries`.
+    pending_journal: Vec<Query>,
     iteration: u32,
 }
 
@@ -196,6 +202,9 @@ pub fn answer_constraints(queries: &[Query], sign: WeightSign) -> Vec<Constraint
 
 /// Above this many vertex pairs, one-at-a-time strategies look at a sample of them.
 const MAX_CANDIDATE_PAIRS: usize = 2000;
+
+/// A callback that makes the questions asked so far durable.
+pub type Journal = Box<dyn FnMut(&[Query]) -> Result<(), String>>;
 
 /// LP values within this (times |d|) of 0 do not imply an answer.
 const IMPLIED_MARGIN: f64 = 1e-7;
@@ -232,6 +241,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             history: Vec::new(),
             prior: Vec::new(),
             overruled: Vec::new(),
+            recorded: HashMap::new(),
+            journal: None,
+            pending_journal: Vec::new(),
             iteration: 0,
         }
     }
@@ -239,6 +251,29 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     /// Starts from answers other learners got from the same evaluator (see [`answer_constraints`]).
     pub fn with_prior(mut self, constraints: Vec<Constraint>) -> Self {
         self.prior = constraints;
+        self
+    }
+
+    /// Resumes from the questions an interrupted run recorded: the run replays the same path
+    /// (it is deterministic given the answers) and asks the evaluator only what is new.
+    pub fn with_recorded(mut self, queries: &[Query]) -> Result<Self, Error> {
+        for query in queries {
+            let verdict = Verdict::from_code(query.verdict as i64)?;
+            if query.first_mu.len() != self.dimension || query.second_mu.len() != self.dimension {
+                return Err(Error::Dimension {
+                    expected: self.dimension,
+                    actual: query.first_mu.len(),
+                });
+            }
+            self.recorded
+                .insert((bits(&query.first_mu), bits(&query.second_mu)), verdict);
+        }
+        Ok(self)
+    }
+
+    /// Calls `journal` with every question so far after each batch of new answers.
+    pub fn with_journal(mut self, journal: Journal) -> Self {
+        self.journal = Some(journal);
         self
     }
 
@@ -746,20 +781,101 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                     )
                 })
                 .collect();
-            let answers = self
-                .evaluator
-                .compare_many(&questions)
-                .map_err(Error::Evaluator)?;
-            if answers.len() != asked.len() {
+            // Answers recorded by an earlier, interrupted run are taken from the record: the
+            // evaluator is never asked the same question twice.
+            let recorded: Vec<Option<Verdict>> = asked_keys
+                .iter()
+                .map(|(a, b)| {
+                    self.recorded
+                        .get(&(a.clone(), b.clone()))
+                        .copied()
+                        .or_else(|| {
+                            self.recorded
+                                .get(&(b.clone(), a.clone()))
+                                .map(|v| v.reversed())
+                        })
+                })
+                .collect();
+            let fresh: Vec<(&PolicySolution, &PolicySolution)> = questions
+                .iter()
+                .zip(&recorded)
+                .filter(|(_, r)| r.is_none())
+                .map(|(q, _)| *q)
+                .collect();
+            // A durable learner asks one question at a time and saves each answer before the
+            // next question, so a crash loses no answer (a person answers one at a time anyway).
+            let mut fresh_answers = Vec::with_capacity(fresh.len());
+            if self.journal.is_some() {
+                // Recorded answers of this batch stay in the file while the new ones are added.
+                for ((i, j), verdict) in asked.iter().zip(&recorded) {
+                    if let Some(verdict) = verdict {
+                        let (first, second) = (
+                            &self.solutions[&bits(points[*i])],
+                            &self.solutions[&bits(points[*j])],
+                        );
+                        self.pending_journal.push(Query {
+                            iteration: self.iteration,
+                            first_weights: self.to_weights(points[*i])?.as_slice().to_vec(),
+                            second_weights: self.to_weights(points[*j])?.as_slice().to_vec(),
+                            first_mu: first.mu.as_slice().to_vec(),
+                            second_mu: second.mu.as_slice().to_vec(),
+                            verdict: verdict.code(),
+                        });
+                    }
+                }
+                for (index, question) in fresh.iter().enumerate() {
+                    fresh_answers.extend(
+                        self.evaluator
+                            .compare_many(std::slice::from_ref(question))
+                            .map_err(Error::Evaluator)?,
+                    );
+                    let (i, j) = asked
+                        .iter()
+                        .zip(&recorded)
+                        .filter(|(_, r)| r.is_none())
+                        .map(|(p, _)| *p)
+                        .nth(index)
+                        .unwrap_or((0, 0));
+                    let partial = Query {
+                        iteration: self.iteration,
+                        first_weights: self.to_weights(points[i])?.as_slice().to_vec(),
+                        second_weights: self.to_weights(points[j])?.as_slice().to_vec(),
+                        first_mu: question.0.mu.as_slice().to_vec(),
+                        second_mu: question.1.mu.as_slice().to_vec(),
+                        verdict: fresh_answers.last().map(|v| v.code()).unwrap_or(0),
+                    };
+                    let mut so_far = self.queries.clone();
+                    so_far.extend(self.pending_journal.iter().cloned());
+                    so_far.push(partial.clone());
+                    self.pending_journal.push(partial);
+                    if let Some(journal) = &mut self.journal {
+                        journal(&so_far).map_err(Error::Journal)?;
+                    }
+                }
+                self.pending_journal.clear();
+            } else if !fresh.is_empty() {
+                fresh_answers = self
+                    .evaluator
+                    .compare_many(&fresh)
+                    .map_err(Error::Evaluator)?;
+            }
+            let mut fresh_answers = fresh_answers.into_iter();
+            if fresh_answers.len() != fresh.len() {
                 return Err(Error::Evaluator(
                     format!(
                         "asked {} questions, got {} answers",
-                        asked.len(),
-                        answers.len()
+                        fresh.len(),
+                        fresh_answers.len()
                     )
                     .into(),
                 ));
             }
+            let answers: Vec<Verdict> = recorded
+                .iter()
+                .map(|r| r.or_else(|| fresh_answers.next()))
+                .collect::<Option<Vec<_>>>()
+                .ok_or_else(|| Error::Evaluator("an answer went missing".into()))?;
+            let asked_evaluator = !fresh.is_empty();
             for (((i, j), verdict), key_pair) in asked.iter().zip(answers).zip(asked_keys) {
                 let (first, second) = (
                     &self.solutions[&bits(points[*i])],
@@ -775,6 +891,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 };
                 self.queries.push(query);
                 self.answers.insert(key_pair, verdict);
+            }
+            if asked_evaluator && let Some(journal) = &mut self.journal {
+                journal(&self.queries).map_err(Error::Journal)?;
             }
         }
         Ok(pairs

@@ -21,6 +21,7 @@ pub mod paper;
 pub mod polytope;
 pub mod ports;
 pub mod reproduce;
+pub mod state;
 pub mod strategy;
 
 pub use feasibility::{
@@ -51,6 +52,9 @@ pub enum Error {
         "unknown strategy {0:?}; this build offers: paper, implied, active, volume-removal, random"
     )]
     UnknownStrategy(String),
+    /// The durable state could not be written.
+    #[error("cannot save the learner's state: {0}")]
+    Journal(String),
     /// A report was asked for before the first iteration.
     #[error("the run has not started")]
     NotStarted,

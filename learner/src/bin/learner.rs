@@ -6,6 +6,7 @@ use clap::Parser;
 use irle_common::cli::ServiceArgs;
 use irle_common::wire::{ProgressReport, progress_state};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
+use irle_learner::state::{LearnerState, STATE_VERSION};
 use irle_learner::{
     FeasibilitySettings, IncrementalFeasibility, StepOutcome, WeightSign, strategy,
 };
@@ -41,9 +42,63 @@ struct Cli {
     /// changing evaluator); 0 stops and names the contradicting answers instead.
     #[arg(long, default_value_t = 0)]
     tolerate: usize,
+    /// Save every question and answer to FILE (atomically, after each batch of answers), so an
+    /// interrupted learner can resume without asking anything twice.
+    #[arg(long, value_name = "FILE")]
+    state: Option<std::path::PathBuf>,
+    /// Continue the run saved in --state FILE: replay it, asking only what is new.
+    #[arg(long)]
+    resume: bool,
     /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
     #[arg(long, default_value_t = 0.5)]
     linger: f64,
+}
+
+/// Makes the learner durable: resumes from (or refuses to overwrite) the state file, and saves
+/// every new answer to it.
+fn durable<
+    S: irle_learner::ports::RlSolver,
+    E: irle_learner::ports::Evaluator,
+    Q: irle_learner::strategy::QueryStrategy,
+>(
+    learner: IncrementalFeasibility<S, E, Q>,
+    path: &std::path::Path,
+    resume: bool,
+    fresh: LearnerState,
+) -> Result<IncrementalFeasibility<S, E, Q>> {
+    let learner = if resume {
+        let saved = irle_learner::state::load(path)?;
+        if saved.setup() != fresh.setup() {
+            return Err(irle_learner::state::StateError::Mismatch {
+                path: path.to_path_buf(),
+                saved: saved.setup(),
+                current: fresh.setup(),
+            }
+            .into());
+        }
+        eprintln!(
+            "irle-learner: resuming with {} recorded answers from {}",
+            saved.queries.len(),
+            path.display()
+        );
+        learner.with_recorded(&saved.queries)?
+    } else {
+        if path.exists() {
+            anyhow::bail!(
+                "{} already holds a learner's state; pass --resume to continue it, or remove it",
+                path.display()
+            );
+        }
+        learner
+    };
+    let path = path.to_path_buf();
+    Ok(learner.with_journal(Box::new(move |queries| {
+        let state = LearnerState {
+            queries: queries.to_vec(),
+            ..fresh.clone()
+        };
+        irle_learner::state::save(&path, &state).map_err(|e| e.to_string())
+    })))
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -93,6 +148,24 @@ fn run(cli: Cli) -> Result<()> {
     };
     let mut learner =
         IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings);
+    if let Some(path) = &cli.state {
+        learner = durable(
+            learner,
+            path,
+            cli.resume,
+            LearnerState {
+                version: STATE_VERSION,
+                learner: name.clone(),
+                robot: cli.robot.clone(),
+                evaluator: cli.evaluator.clone(),
+                strategy: cli.strategy.clone(),
+                n_features: cli.features as u32,
+                queries: Vec::new(),
+            },
+        )?;
+    } else if cli.resume {
+        anyhow::bail!("--resume needs --state FILE");
+    }
 
     let report_of = |learner: &IncrementalFeasibility<_, _, _>,
                      state: u32,

@@ -1,0 +1,175 @@
+//! Durable learner state: every question asked and its answer, so an interrupted learner can
+//! resume without asking the evaluator anything twice.
+//!
+//! The file is bincode 2 (standard configuration) of [`LearnerState`], which starts with a
+//! format version. It is written atomically: a temporary file created owner-only (0600) is
+//! written, flushed to disk, and renamed over the old one, so a crash leaves either the old or the
+//! new state, never a torn one.
+
+use crate::feasibility::Query;
+use serde::{Deserialize, Serialize};
+use std::io::Write;
+use std::os::unix::fs::OpenOptionsExt;
+use std::path::{Path, PathBuf};
+
+/// The state file format this build writes and reads.
+pub const STATE_VERSION: u32 = 1;
+
+/// What a learner persists.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LearnerState {
+    /// [`STATE_VERSION`].
+    pub version: u32,
+    /// The learner's name.
+    pub learner: String,
+    /// Its robot.
+    pub robot: String,
+    /// The evaluator it asks.
+    pub evaluator: String,
+    /// Its strategy.
+    pub strategy: String,
+    /// Its number of features.
+    pub n_features: u32,
+    /// Every question asked so far, with its answer, in order.
+    pub queries: Vec<Query>,
+}
+
+/// Why a state file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum StateError {
+    /// Reading or writing failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The system's reason.
+        source: std::io::Error,
+    },
+    /// The file is not a state file of this format.
+    #[error("{path}: not a learner state file of version {STATE_VERSION}: {reason}")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The file belongs to another learner setup.
+    #[error("{path}: saved for {saved}, but this learner is {current}")]
+    Mismatch {
+        /// The file.
+        path: PathBuf,
+        /// The setup in the file.
+        saved: String,
+        /// This learner's setup.
+        current: String,
+    },
+}
+
+impl LearnerState {
+    /// A short description of the setup, for mismatch messages.
+    pub fn setup(&self) -> String {
+        format!(
+            "learner {} (robot {}, evaluator {}, strategy {}, {} features)",
+            self.learner, self.robot, self.evaluator, self.strategy, self.n_features
+        )
+    }
+}
+
+/// Writes `state` to `path` atomically, owner-only.
+pub fn save(path: &Path, state: &LearnerState) -> Result<(), StateError> {
+    let io = |source| StateError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let bytes = bincode::serde::encode_to_vec(state, bincode::config::standard()).map_err(|e| {
+        StateError::Format {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        }
+    })?;
+    let temporary = path.with_extension("tmp");
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&temporary)
+        .map_err(io)?;
+    file.write_all(&bytes).map_err(io)?;
+    file.sync_all().map_err(io)?;
+    std::fs::rename(&temporary, path).map_err(io)?;
+    if let Some(directory) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        // The rename is durable only once the directory is.
+        std::fs::File::open(directory)
+            .and_then(|d| d.sync_all())
+            .map_err(io)?;
+    }
+    Ok(())
+}
+
+/// Reads a state file written by [`save`].
+pub fn load(path: &Path) -> Result<LearnerState, StateError> {
+    let bytes = std::fs::read(path).map_err(|source| StateError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let format = |reason: String| StateError::Format {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let (state, used): (LearnerState, usize) =
+        bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
+            .map_err(|e| format(e.to_string()))?;
+    if used != bytes.len() {
+        return Err(format(format!("{} trailing bytes", bytes.len() - used)));
+    }
+    if state.version != STATE_VERSION {
+        return Err(format(format!("it is version {}", state.version)));
+    }
+    Ok(state)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> LearnerState {
+        let query = Query {
+            iteration: 1,
+            first_weights: vec![-1.0, 0.0],
+            second_weights: vec![0.0, -1.0],
+            first_mu: vec![1.0, 2.0],
+            second_mu: vec![2.0, 1.0],
+            verdict: -1,
+        };
+        LearnerState {
+            version: STATE_VERSION,
+            learner: "l".into(),
+            robot: "r".into(),
+            evaluator: "e".into(),
+            strategy: "paper".into(),
+            n_features: 2,
+            queries: vec![query],
+        }
+    }
+
+    #[test]
+    fn state_round_trips_owner_only_and_refuses_damage() {
+        let dir = std::env::temp_dir().join(format!("irle-state-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("learner.state");
+        save(&path, &state()).unwrap();
+        assert_eq!(load(&path).unwrap(), state());
+        use std::os::unix::fs::PermissionsExt;
+        assert_eq!(
+            std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,
+            0o600
+        );
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
+        assert!(matches!(load(&path), Err(StateError::Format { .. })));
+        std::fs::write(&path, b"garbage").unwrap();
+        assert!(matches!(load(&path), Err(StateError::Format { .. })));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
