@@ -137,6 +137,8 @@ pub struct IterationRecord {
     pub regret_bound: f64,
     /// The current policy's (optimal at the vertex average) feature expectations.
     pub current_mu: Vec<f64>,
+    /// The vertices of P_W (u space) at this iteration, for pictures of the consistent set.
+    pub vertices: Vec<Vec<f64>>,
 }
 
 /// The stateful learner: the polytope, the pending constraints H and the answer cache.
@@ -380,6 +382,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             questions: self.queries.len(),
             regret_bound: regret,
             current_mu: self.solutions[&bits(&average)].mu.as_slice().to_vec(),
+            vertices: points.iter().map(|p| p.to_vec()).collect(),
         });
         if self.strategy.certified_stop() && self.is_certified(regret, &average) {
             self.certified = true;

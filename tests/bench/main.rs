@@ -5,6 +5,7 @@
 
 mod ipc;
 mod lis;
+mod plots;
 mod questions;
 mod solver;
 

@@ -26,6 +26,9 @@ pub struct QuestionsArgs {
     /// Grid side of the random MDPs (|S| = side^2).
     #[arg(long, default_value_t = 15)]
     side: usize,
+    /// Write SVG pictures (regret bound per strategy, the consistent set on the simplex) here.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<std::path::PathBuf>,
 }
 
 /// The strategies compared on random MDPs; `implied` (all vertex pairs, as the paper) only
@@ -47,6 +50,9 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
         args.side
     );
     rescue()?;
+    if let Some(dir) = &args.plots {
+        pictures(dir)?;
+    }
     for k in &args.features {
         random_mdps(*k, args)?;
     }
@@ -177,5 +183,33 @@ fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
             millis / questions.max(1) as f64
         );
     }
+    Ok(())
+}
+
+/// Pictures of the puller learning w1 (the paper's longest run), one line per strategy.
+fn pictures(dir: &std::path::Path) -> Result<()> {
+    std::fs::create_dir_all(dir)?;
+    let building = Building::embedded_default()?;
+    let mut reports = Vec::new();
+    for name in strategy::STRATEGIES {
+        reports.push((
+            *name,
+            experiment::learn_in_process(&building, 1, 0, name, &FeasibilitySettings::default())?,
+        ));
+    }
+    let runs: Vec<(&str, &FeasibilityReport)> = reports.iter().map(|(n, r)| (*n, r)).collect();
+    crate::plots::regret_plot(
+        &dir.join("regret-puller-w1.svg"),
+        "puller, w1: regret bound over W against questions",
+        &runs,
+    )?;
+    for (name, report) in &reports {
+        crate::plots::simplex_plot(
+            &dir.join(format!("simplex-puller-w1-{name}.svg")),
+            &format!("puller, w1, {name}: consistent set on the simplex (walk, door, stair)"),
+            report,
+        )?;
+    }
+    println!("pictures written to {}", dir.display());
     Ok(())
 }
