@@ -581,3 +581,47 @@ fn a_killed_learner_resumes_from_its_state_without_asking_anything_twice() {
         "every answer is in the state exactly once"
     );
 }
+
+#[test]
+fn a_restarted_evaluator_answers_repeated_questions_from_its_log() {
+    let experiment = unique("log");
+    let mut processes = Processes::new("log");
+    let log = processes.log_path("answers").with_extension("log");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    let evaluator = |processes: &mut Processes, label: &str| {
+        processes.start(
+            label,
+            &mut server(
+                "irle-evaluator",
+                &experiment,
+                &["--objective", "w1", "--log", log.to_str().unwrap()],
+            ),
+        );
+    };
+    evaluator(&mut processes, "evaluator-1");
+    processes.start(
+        "learner-1",
+        &mut learner(&experiment, "crawler", "w1", "crawler-1"),
+    );
+    let (status, stdout) = processes.wait_exit("learner-1", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");
+    let size = std::fs::metadata(&log).unwrap().len();
+    assert!(size > 0);
+    // A crash, a restart on the same log, and the same learner asking everything again.
+    processes.kill("evaluator-1");
+    evaluator(&mut processes, "evaluator-2");
+    processes.wait_for_log("evaluator-2", "16 answers replayed", TIMEOUT);
+    processes.start(
+        "learner-2",
+        &mut learner(&experiment, "crawler", "w1", "crawler-2"),
+    );
+    let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");
+    assert_eq!(
+        std::fs::metadata(&log).unwrap().len(),
+        size,
+        "no question reached the judge again"
+    );
+}

@@ -124,3 +124,13 @@ impl<R: BufRead, W: Write> Judge for StreamJudge<R, W> {
         }
     }
 }
+
+impl Judge for Box<dyn Judge> {
+    fn n_features(&self) -> Option<usize> {
+        (**self).n_features()
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        (**self).judge(question)
+    }
+}

@@ -7,6 +7,7 @@
 pub mod ipc;
 pub mod judge;
 mod linear;
+pub mod log;
 
 pub use judge::{Judge, NoisyEvaluator, StreamJudge};
 pub use linear::{DEFAULT_INDIFFERENCE, LinearEvaluator};

@@ -44,6 +44,10 @@ struct Cli {
     /// With --stdin: the number of features to accept (default: any).
     #[arg(long)]
     features: Option<usize>,
+    /// Append every answer to FILE (checksummed) and, on restart, answer repeated questions
+    /// from it without asking again.
+    #[arg(long, value_name = "FILE")]
+    log: Option<PathBuf>,
 }
 
 fn parse_weights(text: &str) -> Result<Weights> {
@@ -107,6 +111,20 @@ fn run(cli: Cli) -> Result<()> {
             (name, Box::new(linear))
         }
     };
+    if let Some(path) = &cli.log {
+        let logged = irle_evaluator::log::LoggedJudge::open(judge, path)?;
+        eprintln!(
+            "irle-evaluator: {} answers replayed from {}{}",
+            logged.replayed,
+            path.display(),
+            if logged.dropped_torn_record {
+                "; a torn last record was dropped"
+            } else {
+                ""
+            }
+        );
+        judge = Box::new(logged);
+    }
     let name = cli.name.clone().unwrap_or(default_name);
     irle_common::cli::parse_experiment(&name)
         .map_err(anyhow::Error::msg)

@@ -1,0 +1,246 @@
+//! The evaluator's answer log: every answered question appended to a checksummed file, so a
+//! restarted evaluator answers a repeated question the same way without asking its judge (a
+//! person) again.
+//!
+//! Each record is `[u32 length][u64 FNV-1a checksum of the payload][payload]`, little-endian,
+//! the payload a bincode 2 (standard) [`AnsweredQuestion`]. On opening, records are replayed in
+//! order; a torn or damaged last record (a crash mid-append) is detected by its length or
+//! checksum, dropped, and cut off the file, never misread.
+
+use crate::Error;
+use crate::judge::Judge;
+use irle_common::Verdict;
+use irle_common::wire::VerdictQuestion;
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{Read, Write};
+use std::os::unix::fs::OpenOptionsExt;
+use std::path::Path;
+use std::time::Instant;
+
+/// One logged answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AnsweredQuestion {
+    /// The asking learner.
+    pub learner: String,
+    /// Its query id.
+    pub query_id: u64,
+    /// mu'.
+    pub first: Vec<f64>,
+    /// mu''.
+    pub second: Vec<f64>,
+    /// The verdict code, 1, 0 or -1.
+    pub verdict: i8,
+    /// How long the judge took, in microseconds.
+    pub micros: u64,
+}
+
+fn checksum(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |hash, b| {
+        (hash ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+fn key(first: &[f64], second: &[f64]) -> (Vec<u64>, Vec<u64>) {
+    (
+        first.iter().map(|v| v.to_bits()).collect(),
+        second.iter().map(|v| v.to_bits()).collect(),
+    )
+}
+
+/// A judge whose answers are logged and, for questions answered before, replayed.
+pub struct LoggedJudge<J: Judge> {
+    inner: J,
+    file: File,
+    /// Answers by (mu', mu''), from the log and this session.
+    known: HashMap<(Vec<u64>, Vec<u64>), Verdict>,
+    /// Records replayed from the log when it was opened.
+    pub replayed: usize,
+    /// Whether a torn last record was dropped when the log was opened.
+    pub dropped_torn_record: bool,
+}
+
+impl<J: Judge> LoggedJudge<J> {
+    /// Opens (or creates, owner-only) the log at `path`, replays it, and wraps `inner`.
+    pub fn open(inner: J, path: &Path) -> Result<Self, Error> {
+        let io = |e: std::io::Error| Error::Judge(format!("answer log {}: {e}", path.display()));
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .append(true)
+            .create(true)
+            .mode(0o600)
+            .open(path)
+            .map_err(io)?;
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes).map_err(io)?;
+        let (mut known, mut offset, mut replayed) = (HashMap::new(), 0usize, 0usize);
+        while let Some(header) = bytes.get(offset..offset + 12) {
+            let length = u32::from_le_bytes(header[0..4].try_into().unwrap_or([0; 4])) as usize;
+            let sum = u64::from_le_bytes(header[4..12].try_into().unwrap_or([0; 8]));
+            let Some(payload) = bytes.get(offset + 12..offset + 12 + length) else {
+                break;
+            };
+            if checksum(payload) != sum {
+                break;
+            }
+            let Ok((record, _)) = bincode::serde::decode_from_slice::<AnsweredQuestion, _>(
+                payload,
+                bincode::config::standard(),
+            ) else {
+                break;
+            };
+            let Ok(verdict) = Verdict::from_code(record.verdict as i64) else {
+                break;
+            };
+            known.insert(key(&record.first, &record.second), verdict);
+            replayed += 1;
+            offset += 12 + length;
+        }
+        let dropped_torn_record = offset < bytes.len();
+        if dropped_torn_record {
+            file.set_len(offset as u64).map_err(io)?;
+        }
+        Ok(Self {
+            inner,
+            file,
+            known,
+            replayed,
+            dropped_torn_record,
+        })
+    }
+
+    fn append(&mut self, record: &AnsweredQuestion) -> Result<(), Error> {
+        let payload = bincode::serde::encode_to_vec(record, bincode::config::standard())
+            .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
+        let mut frame = Vec::with_capacity(12 + payload.len());
+        frame.extend((payload.len() as u32).to_le_bytes());
+        frame.extend(checksum(&payload).to_le_bytes());
+        frame.extend(payload);
+        self.file
+            .write_all(&frame)
+            .and_then(|_| self.file.sync_data())
+            .map_err(|e| Error::Judge(format!("answer log: {e}")))
+    }
+}
+
+impl<J: Judge> Judge for LoggedJudge<J> {
+    fn n_features(&self) -> Option<usize> {
+        self.inner.n_features()
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        let (a, b) = key(question.first.as_slice(), question.second.as_slice());
+        if let Some(verdict) = self.known.get(&(a.clone(), b.clone())) {
+            return Ok(*verdict);
+        }
+        if let Some(verdict) = self.known.get(&(b.clone(), a.clone())) {
+            return Ok(verdict.reversed());
+        }
+        let started = Instant::now();
+        let verdict = self.inner.judge(question)?;
+        let record = AnsweredQuestion {
+            learner: question.learner.clone(),
+            query_id: question.query_id,
+            first: question.first.as_slice().to_vec(),
+            second: question.second.as_slice().to_vec(),
+            verdict: verdict.code(),
+            micros: started.elapsed().as_micros() as u64,
+        };
+        // The answer is durable before anyone is told it.
+        self.append(&record)?;
+        self.known.insert((a, b), verdict);
+        Ok(verdict)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::LinearEvaluator;
+    use irle_common::{FeatureExpectations, Weights};
+
+    /// Counts how often it is asked.
+    struct Counting(LinearEvaluator, usize);
+    impl Judge for Counting {
+        fn n_features(&self) -> Option<usize> {
+            Some(2)
+        }
+        fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+            self.1 += 1;
+            self.0.verdict(&question.first, &question.second)
+        }
+    }
+
+    fn question(id: u64, a: f64, b: f64) -> VerdictQuestion {
+        let mu = |v: f64| FeatureExpectations::new(vec![v, 1.0]).unwrap();
+        VerdictQuestion {
+            learner: "l".into(),
+            robot: "r".into(),
+            query_id: id,
+            first: mu(a),
+            second: mu(b),
+            policy_ids: (0, 0),
+        }
+    }
+
+    #[test]
+    fn answers_survive_a_restart_and_a_torn_record_is_dropped() {
+        let dir = std::env::temp_dir().join(format!("irle-log-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("answers.log");
+        let _ = std::fs::remove_file(&path);
+        let evaluator = || {
+            Counting(
+                LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
+                0,
+            )
+        };
+        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        for (id, (a, b)) in [(1.0, 2.0), (3.0, 1.0), (5.0, 4.0)].into_iter().enumerate() {
+            judge.judge(&question(id as u64, a, b)).unwrap();
+        }
+        assert_eq!(judge.inner.1, 3);
+        drop(judge);
+        // A crash in the middle of the next append leaves half a record.
+        let mut file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
+        file.write_all(&[40, 0, 0, 0, 1, 2, 3]).unwrap();
+        drop(file);
+        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        assert_eq!((judge.replayed, judge.dropped_torn_record), (3, true));
+        // Repeated questions, in either order, are answered from the log.
+        assert_eq!(
+            judge.judge(&question(9, 1.0, 2.0)).unwrap(),
+            Verdict::PreferSecond
+        );
+        assert_eq!(
+            judge.judge(&question(10, 1.0, 3.0)).unwrap(),
+            Verdict::PreferSecond
+        );
+        assert_eq!(
+            judge.judge(&question(12, 7.0, 8.0)).unwrap(),
+            Verdict::PreferSecond
+        );
+        assert_eq!(
+            judge.judge(&question(11, 2.0, 1.0)).unwrap(),
+            Verdict::PreferFirst
+        );
+        assert_eq!(judge.inner.1, 1, "only the new question reached the judge");
+        drop(judge);
+        let judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        assert_eq!(
+            (judge.replayed, judge.dropped_torn_record),
+            (4, false),
+            "the new answer was appended after the cut"
+        );
+        use std::os::unix::fs::PermissionsExt;
+        assert_eq!(
+            std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,
+            0o600
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
