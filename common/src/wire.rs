@@ -562,14 +562,14 @@ impl Routed for VerdictRequest {
 
 /// A stable 64-bit fingerprint of a policy (FNV-1a over its action indices, little-endian).
 pub fn policy_id(actions: &[u32]) -> u64 {
-    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
-    for action in actions {
-        for byte in action.to_le_bytes() {
-            hash ^= byte as u64;
-            hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    hash
+    fnv1a64(actions.iter().flat_map(|a| a.to_le_bytes()))
+}
+
+/// The 64-bit FNV-1a hash of a byte stream (fingerprints and log checksums; not cryptographic).
+pub fn fnv1a64(bytes: impl IntoIterator<Item = u8>) -> u64 {
+    bytes.into_iter().fold(0xcbf2_9ce4_8422_2325u64, |hash, b| {
+        (hash ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 #[cfg(test)]

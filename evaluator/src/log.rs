@@ -37,9 +37,7 @@ pub struct AnsweredQuestion {
 }
 
 fn checksum(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |hash, b| {
-        (hash ^ *b as u64).wrapping_mul(0x0000_0100_0000_01b3)
-    })
+    irle_common::wire::fnv1a64(bytes.iter().copied())
 }
 
 fn key(first: &[f64], second: &[f64]) -> (Vec<u64>, Vec<u64>) {
