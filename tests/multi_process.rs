@@ -306,42 +306,9 @@ fn the_stdin_evaluator_takes_verdicts_from_a_script() {
             .stdin(Stdio::piped())
             .stdout(Stdio::piped()),
     );
-    let (mut to_evaluator, from_evaluator) = (
-        evaluator.stdin.take().unwrap(),
-        evaluator.stdout.take().unwrap(),
-    );
     // The script answers as the paper's w1 evaluator would.
-    let script = std::thread::spawn(move || {
-        let w1 = [-0.10, -0.15, -0.75];
-        let mut answered = 0;
-        for line in BufReader::new(from_evaluator).lines() {
-            let Ok(line) = line else { break };
-            let question: serde_json::Value =
-                serde_json::from_str(&line).expect("each question is one JSON line");
-            let value = |key: &str| -> f64 {
-                question[key]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .zip(w1)
-                    .map(|(m, w)| m.as_f64().unwrap() * w)
-                    .sum()
-            };
-            let margin = value("first") - value("second");
-            let answer = if margin.abs() < 1e-10 {
-                "="
-            } else if margin > 0.0 {
-                "1"
-            } else {
-                "2"
-            };
-            if writeln!(to_evaluator, "{answer}").is_err() {
-                break;
-            }
-            answered += 1;
-        }
-        answered
-    });
+    let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let script = scripted_person(evaluator, never);
     processes.start(
         "learner",
         &mut learner(&experiment, "crawler", "person", "crawler-person"),
@@ -350,7 +317,7 @@ fn the_stdin_evaluator_takes_verdicts_from_a_script() {
     assert!(status.success(), "{}", processes.all_logs());
     check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");
     drop(processes);
-    assert!(script.join().unwrap() > 0);
+    assert!(!script.join().unwrap().is_empty());
 }
 
 #[test]

@@ -27,6 +27,23 @@ fn count() -> impl Strategy<Value = u32> {
     prop_oneof![0u32..=70, any::<u32>()]
 }
 
+/// `text` after byte edits (position, byte, 0 delete / 1 insert / 2 replace), as lossy UTF-8.
+fn mutate(text: &str, edits: &[(usize, u8, u8)]) -> String {
+    let mut bytes = text.as_bytes().to_vec();
+    for (at, byte, kind) in edits {
+        let at = at % bytes.len().max(1);
+        match kind {
+            0 if !bytes.is_empty() => {
+                bytes.remove(at);
+            }
+            1 => bytes.insert(at.min(bytes.len()), *byte),
+            _ if !bytes.is_empty() => bytes[at] = *byte,
+            _ => {}
+        }
+    }
+    String::from_utf8_lossy(&bytes).into_owned()
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(500))]
 
@@ -66,16 +83,7 @@ proptest! {
 
     #[test]
     fn mutated_building_files_are_refused_or_loaded_never_panic(edits in proptest::collection::vec((any::<usize>(), any::<u8>(), 0u8..3), 1..6)) {
-        let mut text = irle_simulator::building::DEFAULT_BUILDING.as_bytes().to_vec();
-        for (at, byte, kind) in edits {
-            let at = at % text.len();
-            match kind {
-                0 => { text.remove(at); }
-                1 => text.insert(at, byte),
-                _ => text[at] = byte,
-            }
-        }
-        let text = String::from_utf8_lossy(&text);
+        let text = mutate(irle_simulator::building::DEFAULT_BUILDING, &edits);
         if let Err(error) = irle_simulator::Building::from_toml_str("mutated.toml", &text) {
             prop_assert!(error.to_string().starts_with("mutated.toml"), "{}", error);
         }
@@ -83,16 +91,7 @@ proptest! {
 
     #[test]
     fn mutated_mdp_files_are_refused_or_loaded_never_panic(edits in proptest::collection::vec((any::<usize>(), any::<u8>(), 0u8..3), 1..6)) {
-        let mut text = include_str!("../docs/examples/two-states.toml").as_bytes().to_vec();
-        for (at, byte, kind) in edits {
-            let at = at % text.len();
-            match kind {
-                0 => { text.remove(at); }
-                1 => text.insert(at, byte),
-                _ => text[at] = byte,
-            }
-        }
-        let text = String::from_utf8_lossy(&text);
+        let text = mutate(include_str!("../docs/examples/two-states.toml"), &edits);
         if let Err(error) = irle_simulator::Mdp::from_toml_str("mutated.toml", &text) {
             prop_assert!(error.to_string().starts_with("mutated.toml"), "{}", error);
         }

@@ -812,41 +812,26 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 // Recorded answers of this batch stay in the file while the new ones are added.
                 for ((i, j), verdict) in asked.iter().zip(&recorded) {
                     if let Some(verdict) = verdict {
-                        let (first, second) = (
-                            &self.solutions[&bits(points[*i])],
-                            &self.solutions[&bits(points[*j])],
-                        );
-                        self.pending_journal.push(Query {
-                            iteration: self.iteration,
-                            first_weights: self.to_weights(points[*i])?.as_slice().to_vec(),
-                            second_weights: self.to_weights(points[*j])?.as_slice().to_vec(),
-                            first_mu: first.mu.as_slice().to_vec(),
-                            second_mu: second.mu.as_slice().to_vec(),
-                            verdict: verdict.code(),
-                        });
+                        let query = self.query(points[*i], points[*j], *verdict)?;
+                        self.pending_journal.push(query);
                     }
                 }
-                for (index, question) in fresh.iter().enumerate() {
-                    fresh_answers.extend(
-                        self.evaluator
-                            .compare_many(std::slice::from_ref(question))
-                            .map_err(Error::Evaluator)?,
-                    );
-                    let (i, j) = asked
-                        .iter()
-                        .zip(&recorded)
-                        .filter(|(_, r)| r.is_none())
-                        .map(|(p, _)| *p)
-                        .nth(index)
-                        .unwrap_or((0, 0));
-                    let partial = Query {
-                        iteration: self.iteration,
-                        first_weights: self.to_weights(points[i])?.as_slice().to_vec(),
-                        second_weights: self.to_weights(points[j])?.as_slice().to_vec(),
-                        first_mu: question.0.mu.as_slice().to_vec(),
-                        second_mu: question.1.mu.as_slice().to_vec(),
-                        verdict: fresh_answers.last().map(|v| v.code()).unwrap_or(0),
+                let fresh_pairs: Vec<(usize, usize)> = asked
+                    .iter()
+                    .zip(&recorded)
+                    .filter(|(_, r)| r.is_none())
+                    .map(|(p, _)| *p)
+                    .collect();
+                for (question, (i, j)) in fresh.iter().zip(fresh_pairs) {
+                    let answer = self
+                        .evaluator
+                        .compare_many(std::slice::from_ref(question))
+                        .map_err(Error::Evaluator)?;
+                    let Some(verdict) = answer.first().copied() else {
+                        return Err(Error::Evaluator("the evaluator returned no verdict".into()));
                     };
+                    fresh_answers.push(verdict);
+                    let partial = self.query(points[i], points[j], verdict)?;
                     let mut so_far = self.queries.clone();
                     so_far.extend(self.pending_journal.iter().cloned());
                     so_far.push(partial.clone());
@@ -880,18 +865,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 .ok_or_else(|| Error::Evaluator("an answer went missing".into()))?;
             let asked_evaluator = !fresh.is_empty();
             for (((i, j), verdict), key_pair) in asked.iter().zip(answers).zip(asked_keys) {
-                let (first, second) = (
-                    &self.solutions[&bits(points[*i])],
-                    &self.solutions[&bits(points[*j])],
-                );
-                let query = Query {
-                    iteration: self.iteration,
-                    first_weights: self.to_weights(points[*i])?.as_slice().to_vec(),
-                    second_weights: self.to_weights(points[*j])?.as_slice().to_vec(),
-                    first_mu: first.mu.as_slice().to_vec(),
-                    second_mu: second.mu.as_slice().to_vec(),
-                    verdict: verdict.code(),
-                };
+                let query = self.query(points[*i], points[*j], verdict)?;
                 self.queries.push(query);
                 self.answers.insert(key_pair, verdict);
             }
@@ -909,6 +883,18 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 }
             })
             .collect())
+    }
+
+    /// The record of the question comparing the policies of two solved points.
+    fn query(&self, first: &[f64], second: &[f64], verdict: Verdict) -> Result<Query, Error> {
+        Ok(Query {
+            iteration: self.iteration,
+            first_weights: self.to_weights(first)?.as_slice().to_vec(),
+            second_weights: self.to_weights(second)?.as_slice().to_vec(),
+            first_mu: self.solutions[&bits(first)].mu.as_slice().to_vec(),
+            second_mu: self.solutions[&bits(second)].mu.as_slice().to_vec(),
+            verdict: verdict.code(),
+        })
     }
 
     /// Whether two feature expectations are the same within the tolerance.
