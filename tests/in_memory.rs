@@ -458,3 +458,43 @@ impl irle_learner::ports::Evaluator for ChangesMind {
         })
     }
 }
+
+/// An evaluator that flips 10% of its answers (seeded): asking each question until one verdict
+/// leads by 3, with the tolerant mode on, every rescue scenario still ends with the evaluator's
+/// optimal policy, and the noise did reach the learner (some first answers were outvoted).
+#[test]
+fn majority_voting_and_the_tolerant_mode_recover_the_optimal_policy_from_noise() {
+    let building = Building::embedded_default().unwrap();
+    let optimal = irle_learner::experiment::optimal_evaluations(&building).unwrap();
+    let settings = FeasibilitySettings {
+        tolerate: 10,
+        ..FeasibilitySettings::default()
+    };
+    let mut outvoted = 0;
+    for (r, (robot, mdp)) in building.robots().iter().enumerate() {
+        for (o, (objective, weights)) in building.objectives().iter().enumerate() {
+            let judge = irle_evaluator::NoisyEvaluator {
+                inner: LinearEvaluator::new(weights.clone()),
+                noise: 0.1,
+                seed: 2026 + (r * 2 + o) as u64,
+            };
+            let run = irle_learner::experiment::learn_with_judge(
+                &building, r, "paper", &settings, judge, 3,
+            )
+            .unwrap();
+            let mu = ExactSolver::new(mdp).solve(&run.report.weights).unwrap().mu;
+            assert!(
+                (weights.evaluate(&mu) - optimal[r][o]).abs() < 1e-9,
+                "{robot} {objective}: {} vs optimal {}",
+                weights.evaluate(&mu),
+                optimal[r][o]
+            );
+            assert!(run.askings >= 3 * run.report.queries.len());
+            outvoted += run.outvoted;
+        }
+    }
+    assert!(
+        outvoted > 0,
+        "the noise never showed; the test tests nothing"
+    );
+}

@@ -2,8 +2,8 @@
 //! arbitrary, NaN and infinities included) and over mutated building and MDP files.
 
 use irle_common::wire::{
-    MAX_FEATURES, MESSAGE_LEN, NAME_LEN, Progress, SolveRequest, SolveResponse, VerdictRequest,
-    VerdictResponse,
+    MAX_FEATURES, MESSAGE_LEN, NAME_LEN, PROTOCOL_VERSION, Progress, SolveRequest, SolveResponse,
+    VerdictRequest, VerdictResponse,
 };
 use proptest::prelude::*;
 
@@ -48,17 +48,17 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(500))]
 
     #[test]
-    fn verdict_requests_decode_or_refuse(version in prop_oneof![Just(1u32), any::<u32>()], n in count(), ids in any::<[u64; 4]>(), learner in name(), robot in name(), first in floats(), second in floats()) {
-        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], learner, robot, first_mu: first, second_mu: second };
+    fn verdict_requests_decode_or_refuse(version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], n in count(), ids in any::<[u64; 4]>(), learner in name(), robot in name(), first in floats(), second in floats()) {
+        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], attempt: ids[0] as u32, reserved: 0, learner, robot, first_mu: first, second_mu: second };
         if let Ok(question) = request.decode() {
-            prop_assert_eq!(version, 1);
+            prop_assert_eq!(version, PROTOCOL_VERSION);
             prop_assert_eq!(question.first.len(), n as usize);
             prop_assert!(question.first.as_slice().iter().chain(question.second.as_slice()).all(|v| v.is_finite()));
         }
     }
 
     #[test]
-    fn solve_messages_decode_or_refuse(version in prop_oneof![Just(1u32), any::<u32>()], n in count(), status in prop_oneof![Just(0i32), any::<i32>()], ids in any::<[u64; 3]>(), robot in name(), learner in name(), weights in floats(), eval in any::<u64>().prop_map(f64::from_bits), text in message()) {
+    fn solve_messages_decode_or_refuse(version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], n in count(), status in prop_oneof![Just(0i32), any::<i32>()], ids in any::<[u64; 3]>(), robot in name(), learner in name(), weights in floats(), eval in any::<u64>().prop_map(f64::from_bits), text in message()) {
         let request = SolveRequest { version, n_features: n, request_id: ids[0], reply_to: ids[1], robot, learner, weights };
         if let Ok((_, w)) = request.decode() {
             prop_assert!(w.as_slice().iter().all(|v| v.is_finite()));
@@ -70,7 +70,7 @@ proptest! {
     }
 
     #[test]
-    fn verdict_responses_and_progress_decode_or_refuse(version in prop_oneof![Just(1u32), any::<u32>()], status in prop_oneof![Just(0i32), any::<i32>()], verdict in prop_oneof![-1i32..=1, any::<i32>()], n in count(), state in prop_oneof![0u32..=2, any::<u32>()], learner in name(), weights in floats(), text in message()) {
+    fn verdict_responses_and_progress_decode_or_refuse(version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], status in prop_oneof![Just(0i32), any::<i32>()], verdict in prop_oneof![-1i32..=1, any::<i32>()], n in count(), state in prop_oneof![0u32..=2, any::<u32>()], learner in name(), weights in floats(), text in message()) {
         let response = VerdictResponse { version, status, query_id: 1, verdict, n_features: n, message: text };
         if response.decode().is_ok() {
             prop_assert!(status == 0 && (-1..=1).contains(&verdict));

@@ -19,7 +19,7 @@ use crate::{FeatureExpectations, Verdict, Weights};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The protocol version every message carries; receivers refuse any other.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 /// The largest number of features a message can carry.
 pub const MAX_FEATURES: usize = 64;
 /// The size of name fields (robot, learner).
@@ -199,6 +199,11 @@ pub struct VerdictRequest {
     pub first_policy_id: u64,
     /// The policy id of mu'' (0 if unknown).
     pub second_policy_id: u64,
+    /// 0 for a question's first asking; n for its n-th repetition (majority voting against a
+    /// noisy evaluator). An answer log keys on (mu', mu'', attempt).
+    pub attempt: u32,
+    /// Zero; keeps the vectors 8-byte aligned.
+    pub reserved: u32,
     /// The asking learner's name, UTF-8, zero-padded (e.g. "crawler-w2").
     pub learner: [u8; NAME_LEN],
     /// The asking learner's robot, UTF-8, zero-padded, so an evaluator can show behaviour.
@@ -391,6 +396,8 @@ pub struct VerdictQuestion {
     pub second: FeatureExpectations,
     /// Policy ids of mu' and mu'' (0 if unknown).
     pub policy_ids: (u64, u64),
+    /// 0 for the first asking, n for the n-th repetition of the same pair.
+    pub attempt: u32,
 }
 
 impl VerdictRequest {
@@ -412,6 +419,8 @@ impl VerdictRequest {
             reply_to: 0,
             first_policy_id: question.policy_ids.0,
             second_policy_id: question.policy_ids.1,
+            attempt: question.attempt,
+            reserved: 0,
             learner: write_text(&question.learner),
             robot: write_text(&question.robot),
             first_mu: write_vector(question.first.as_slice()),
@@ -429,6 +438,7 @@ impl VerdictRequest {
             first: FeatureExpectations::new(self.first_mu[..n].to_vec())?,
             second: FeatureExpectations::new(self.second_mu[..n].to_vec())?,
             policy_ids: (self.first_policy_id, self.second_policy_id),
+            attempt: self.attempt,
         })
     }
 }
@@ -592,6 +602,7 @@ mod tests {
             first: mu(&[1.0, 2.0]),
             second: mu(&[2.0, 1.0]),
             policy_ids: (5, 6),
+            attempt: 2,
         };
         assert_eq!(
             VerdictRequest::new(&question).unwrap().decode().unwrap(),
@@ -645,7 +656,7 @@ mod tests {
         );
         assert_eq!(
             std::mem::size_of::<VerdictRequest>(),
-            40 + 2 * NAME_LEN + 16 * MAX_FEATURES
+            48 + 2 * NAME_LEN + 16 * MAX_FEATURES
         );
         assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
         assert_eq!(

@@ -18,7 +18,7 @@ import sys
 
 import iceoryx2 as iox2
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 MAX_FEATURES = 64
 NAME_LEN = 64
 MESSAGE_LEN = 192
@@ -37,6 +37,8 @@ class VerdictRequest(ctypes.Structure):
         ("reply_to", ctypes.c_uint64),
         ("first_policy_id", ctypes.c_uint64),
         ("second_policy_id", ctypes.c_uint64),
+        ("attempt", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
         ("learner", ctypes.c_uint8 * NAME_LEN),
         ("robot", ctypes.c_uint8 * NAME_LEN),
         ("first_mu", ctypes.c_double * MAX_FEATURES),
@@ -74,7 +76,7 @@ def answer(request: VerdictRequest, weights: list, indifference: float) -> Verdi
         return VerdictResponse(PROTOCOL_VERSION, status, request.query_id, 0, k, message)
 
     if request.version != PROTOCOL_VERSION:
-        return error(STATUS_BAD_VERSION, f"protocol version {request.version}, expected 1")
+        return error(STATUS_BAD_VERSION, f"protocol version {request.version}, expected {PROTOCOL_VERSION}")
     if request.n_features != k:
         return error(STATUS_BAD_LENGTH, f"this evaluator has {k} features, the question has {request.n_features}")
     margin = 0.0

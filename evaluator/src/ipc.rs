@@ -83,6 +83,7 @@ mod tests {
             first: mu(1.0),
             second: mu(2.0),
             policy_ids: (0, 0),
+            attempt: 0,
         };
         VerdictRequest::new(&question).unwrap()
     }

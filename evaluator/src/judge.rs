@@ -26,8 +26,9 @@ impl Judge for LinearEvaluator {
 
 /// A linear evaluator that answers wrongly with a given probability.
 ///
-/// Whether a question is flipped depends only on the seed and the question (learner, query id
-/// and both mu), never on arrival order, so runs repeat whatever the scheduling.
+/// Whether a question is flipped depends only on the seed and the question (both mu and the
+/// attempt), never on who asks or in what order, so runs repeat whatever the scheduling and a
+/// repeated asking (a higher attempt) is an independent draw.
 #[derive(Debug, Clone)]
 pub struct NoisyEvaluator {
     /// The honest evaluator underneath.
@@ -45,10 +46,7 @@ impl Judge for NoisyEvaluator {
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         let honest = self.inner.judge(question)?;
-        let mut key = self.seed ^ question.query_id.rotate_left(17);
-        for byte in question.learner.bytes() {
-            key = key.rotate_left(5) ^ byte as u64;
-        }
+        let mut key = self.seed ^ u64::from(question.attempt).rotate_left(17);
         for v in question
             .first
             .as_slice()

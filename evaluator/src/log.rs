@@ -30,6 +30,8 @@ pub struct AnsweredQuestion {
     pub first: Vec<f64>,
     /// mu''.
     pub second: Vec<f64>,
+    /// 0 for the first asking of this pair, n for its n-th repetition.
+    pub attempt: u32,
     /// The verdict code, 1, 0 or -1.
     pub verdict: i8,
     /// How long the judge took, in microseconds.
@@ -40,10 +42,17 @@ fn checksum(bytes: &[u8]) -> u64 {
     irle_common::wire::fnv1a64(bytes.iter().copied())
 }
 
-fn key(first: &[f64], second: &[f64]) -> (Vec<u64>, Vec<u64>) {
+/// The first bytes of every answer log; a file without them is not one (or is older).
+const MAGIC: &[u8; 8] = b"IRLELOG2";
+
+/// What identifies a question: both mu (bit patterns) and the attempt.
+type Key = (Vec<u64>, Vec<u64>, u32);
+
+fn key(first: &[f64], second: &[f64], attempt: u32) -> Key {
     (
         first.iter().map(|v| v.to_bits()).collect(),
         second.iter().map(|v| v.to_bits()).collect(),
+        attempt,
     )
 }
 
@@ -51,8 +60,8 @@ fn key(first: &[f64], second: &[f64]) -> (Vec<u64>, Vec<u64>) {
 pub struct LoggedJudge<J: Judge> {
     inner: J,
     file: File,
-    /// Answers by (mu', mu''), from the log and this session.
-    known: HashMap<(Vec<u64>, Vec<u64>), Verdict>,
+    /// Answers by (mu', mu'', attempt), from the log and this session.
+    known: HashMap<Key, Verdict>,
     /// Records replayed from the log when it was opened.
     pub replayed: usize,
     /// Whether a torn last record was dropped when the log was opened.
@@ -72,7 +81,23 @@ impl<J: Judge> LoggedJudge<J> {
             .map_err(io)?;
         let mut bytes = Vec::new();
         file.read_to_end(&mut bytes).map_err(io)?;
-        let (mut known, mut offset, mut replayed) = (HashMap::new(), 0usize, 0usize);
+        if bytes.len() < MAGIC.len() && MAGIC.starts_with(&bytes) {
+            // Empty, or a crash while the header was written: nothing was answered yet.
+            file.set_len(0).map_err(io)?;
+            bytes.clear();
+            file.write_all(MAGIC)
+                .and_then(|_| file.sync_data())
+                .map_err(io)?;
+            bytes.extend(MAGIC);
+        } else if !bytes.starts_with(MAGIC) {
+            return Err(Error::Judge(format!(
+                "{} is not an irle answer log of this version (it does not start with {:?}); \
+                 move it aside to start a new one",
+                path.display(),
+                String::from_utf8_lossy(MAGIC)
+            )));
+        }
+        let (mut known, mut offset, mut replayed) = (HashMap::new(), MAGIC.len(), 0usize);
         while let Some(header) = bytes.get(offset..offset + 12) {
             let length = u32::from_le_bytes(header[0..4].try_into().unwrap_or([0; 4])) as usize;
             let sum = u64::from_le_bytes(header[4..12].try_into().unwrap_or([0; 8]));
@@ -82,16 +107,28 @@ impl<J: Judge> LoggedJudge<J> {
             if checksum(payload) != sum {
                 break;
             }
-            let Ok((record, _)) = bincode::serde::decode_from_slice::<AnsweredQuestion, _>(
+            // A record with a good checksum that does not decode is not torn: refuse rather
+            // than cut answers off.
+            let record = bincode::serde::decode_from_slice::<AnsweredQuestion, _>(
                 payload,
                 bincode::config::standard(),
-            ) else {
-                break;
-            };
-            let Ok(verdict) = Verdict::from_code(record.verdict as i64) else {
-                break;
-            };
-            known.insert(key(&record.first, &record.second), verdict);
+            )
+            .map_err(|e| {
+                Error::Judge(format!(
+                    "answer log {}: record {}: {e}",
+                    path.display(),
+                    replayed + 1
+                ))
+            })?
+            .0;
+            let verdict = Verdict::from_code(record.verdict as i64).map_err(|e| {
+                Error::Judge(format!(
+                    "answer log {}: record {}: {e}",
+                    path.display(),
+                    replayed + 1
+                ))
+            })?;
+            known.insert(key(&record.first, &record.second, record.attempt), verdict);
             replayed += 1;
             offset += 12 + length;
         }
@@ -128,11 +165,15 @@ impl<J: Judge> Judge for LoggedJudge<J> {
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
-        let (a, b) = key(question.first.as_slice(), question.second.as_slice());
-        if let Some(verdict) = self.known.get(&(a.clone(), b.clone())) {
+        let (a, b, attempt) = key(
+            question.first.as_slice(),
+            question.second.as_slice(),
+            question.attempt,
+        );
+        if let Some(verdict) = self.known.get(&(a.clone(), b.clone(), attempt)) {
             return Ok(*verdict);
         }
-        if let Some(verdict) = self.known.get(&(b.clone(), a.clone())) {
+        if let Some(verdict) = self.known.get(&(b.clone(), a.clone(), attempt)) {
             return Ok(verdict.reversed());
         }
         let started = Instant::now();
@@ -142,12 +183,13 @@ impl<J: Judge> Judge for LoggedJudge<J> {
             query_id: question.query_id,
             first: question.first.as_slice().to_vec(),
             second: question.second.as_slice().to_vec(),
+            attempt,
             verdict: verdict.code(),
             micros: started.elapsed().as_micros() as u64,
         };
         // The answer is durable before anyone is told it.
         self.append(&record)?;
-        self.known.insert((a, b), verdict);
+        self.known.insert((a, b, attempt), verdict);
         Ok(verdict)
     }
 }
@@ -179,6 +221,7 @@ mod tests {
             first: mu(a),
             second: mu(b),
             policy_ids: (0, 0),
+            attempt: 0,
         }
     }
 

@@ -93,6 +93,49 @@ pub fn learn_with_prior(
     learner.run()
 }
 
+/// What a run against a judge with majority voting returned.
+#[derive(Debug, Clone)]
+pub struct VotedRun {
+    /// The learner's report (its questions are the distinct ones, with the winning verdicts).
+    pub report: FeasibilityReport,
+    /// Every question put to the judge, repetitions included.
+    pub askings: usize,
+    /// Questions whose first answer was outvoted.
+    pub outvoted: usize,
+}
+
+/// One learning run in this process against `judge` (noisy, logged, scripted), asking each
+/// question until one verdict leads by `lead` answers.
+pub fn learn_with_judge<J: irle_evaluator::Judge>(
+    building: &Building,
+    robot: usize,
+    strategy_name: &str,
+    settings: &FeasibilitySettings,
+    judge: J,
+    lead: u32,
+) -> Result<VotedRun, Error> {
+    let (name, mdp) = &building.robots()[robot];
+    let strategy = strategy::by_name(strategy_name)
+        .ok_or_else(|| Error::UnknownStrategy(strategy_name.to_string()))?;
+    let mut vote = crate::voting::MajorityVote::new(
+        crate::in_process::JudgeEvaluator::new(judge, name.as_str()),
+        lead,
+    );
+    let report = IncrementalFeasibility::new(
+        mdp.n_features(),
+        LocalSolver(ExactSolver::new(mdp)),
+        &mut vote,
+        strategy,
+        settings.clone(),
+    )
+    .run()?;
+    Ok(VotedRun {
+        report,
+        askings: vote.askings,
+        outvoted: vote.outvoted,
+    })
+}
+
 /// Table IV for learned weights: `transfer[learned_by][objective][evaluated_on]`.
 pub fn transfer_evaluations(
     building: &Building,

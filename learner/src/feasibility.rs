@@ -289,6 +289,11 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         &self.queries
     }
 
+    /// The evaluator port (e.g. to read a voting wrapper's counts).
+    pub fn evaluator(&self) -> &E {
+        &self.evaluator
+    }
+
     /// Iterations done so far.
     pub fn iteration(&self) -> u32 {
         self.iteration

@@ -2,9 +2,10 @@
 //! linear evaluator called directly (the `--in-process` mode and most tests).
 
 use crate::ports::{Evaluator, PolicySolution, PortError, RlSolver};
+use irle_common::wire::VerdictQuestion;
 use irle_common::wire::policy_id;
 use irle_common::{Verdict, Weights};
-use irle_evaluator::LinearEvaluator;
+use irle_evaluator::{Judge, LinearEvaluator};
 use irle_simulator::ExactSolver;
 
 /// The exact RL-solver of one robot, as a port.
@@ -31,5 +32,60 @@ impl Evaluator for LocalEvaluator {
         second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
         Ok(self.0.verdict(&first.mu, &second.mu)?)
+    }
+}
+
+/// Any evaluator judge (noisy, logged, scripted), as a port; questions carry its name.
+pub struct JudgeEvaluator<J: Judge> {
+    /// The judge asked.
+    pub judge: J,
+    /// The learner name put in each question.
+    pub learner: String,
+    next_query: u64,
+}
+
+impl<J: Judge> JudgeEvaluator<J> {
+    /// `judge`, asked on behalf of learner `learner`.
+    pub fn new(judge: J, learner: &str) -> Self {
+        Self {
+            judge,
+            learner: learner.to_string(),
+            next_query: 1,
+        }
+    }
+}
+
+impl<J: Judge> Evaluator for JudgeEvaluator<J> {
+    fn compare(
+        &mut self,
+        first: &PolicySolution,
+        second: &PolicySolution,
+    ) -> Result<Verdict, PortError> {
+        let mut verdicts = self.compare_attempt(&[(first, second)], 0)?;
+        verdicts
+            .pop()
+            .ok_or_else(|| "the judge returned no verdict".into())
+    }
+
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError> {
+        let mut verdicts = Vec::with_capacity(pairs.len());
+        for (first, second) in pairs {
+            let question = VerdictQuestion {
+                learner: self.learner.clone(),
+                robot: String::new(),
+                query_id: self.next_query,
+                first: first.mu.clone(),
+                second: second.mu.clone(),
+                policy_ids: (first.policy_id, second.policy_id),
+                attempt,
+            };
+            self.next_query += 1;
+            verdicts.push(self.judge.judge(&question)?);
+        }
+        Ok(verdicts)
     }
 }

@@ -143,6 +143,14 @@ impl Evaluator for RemoteEvaluator<'_> {
         &mut self,
         pairs: &[(&PolicySolution, &PolicySolution)],
     ) -> Result<Vec<Verdict>, PortError> {
+        self.compare_attempt(pairs, 0)
+    }
+
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError> {
         let first_id = self.next_query;
         let mut requests = Vec::with_capacity(pairs.len());
         for (i, (first, second)) in pairs.iter().enumerate() {
@@ -153,6 +161,7 @@ impl Evaluator for RemoteEvaluator<'_> {
                 first: first.mu.clone(),
                 second: second.mu.clone(),
                 policy_ids: (first.policy_id, second.policy_id),
+                attempt,
             };
             requests.push(VerdictRequest::new(&question)?);
         }

@@ -4,6 +4,7 @@
 //! - [`feasibility`]: the algorithm of Table I, generic over the ports and a [`strategy`];
 //! - [`polytope`]: the LIS-solver (exact vertex enumeration), over [`constraint`]s;
 //! - [`lp`]: the linear programs (Clarabel);
+//! - [`voting`]: majority voting over repeated questions, against a noisy evaluator;
 //! - [`in_process`]: the ports implemented by calling the simulator and evaluator directly;
 //! - [`experiment`]: the paper's experiment (Tables II-IV) and its report;
 //! - [`paper`]: the published tables, printed beside ours.
@@ -23,6 +24,7 @@ pub mod ports;
 pub mod reproduce;
 pub mod state;
 pub mod strategy;
+pub mod voting;
 
 pub use feasibility::{
     FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, Query, StepOutcome, WeightSign,

@@ -49,6 +49,18 @@ pub trait Evaluator {
             .map(|(first, second)| self.compare(first, second))
             .collect()
     }
+
+    /// Asks `pairs` again as repetition number `attempt` (majority voting; 0 is the first
+    /// asking). Transports pass the number on, so answer logs and seeded noise keep the
+    /// repetitions apart; the default just asks again.
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError> {
+        let _ = attempt;
+        self.compare_many(pairs)
+    }
 }
 
 impl<T: RlSolver + ?Sized> RlSolver for &mut T {
@@ -75,5 +87,13 @@ impl<T: Evaluator + ?Sized> Evaluator for &mut T {
         pairs: &[(&PolicySolution, &PolicySolution)],
     ) -> Result<Vec<Verdict>, PortError> {
         (**self).compare_many(pairs)
+    }
+
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError> {
+        (**self).compare_attempt(pairs, attempt)
     }
 }

@@ -75,6 +75,7 @@ fn question(rng: &mut SplitMix64, k: usize, query_id: u64) -> Result<VerdictQues
         first: mu(rng)?,
         second: mu(rng)?,
         policy_ids: (1, 2),
+        attempt: 0,
     })
 }
 

@@ -1,10 +1,11 @@
 //! `irle-bench`: the benchmarks. Each prints its figures and the command that reproduces them;
 //! the figures go into BENCHMARKS.md. Nothing here is asserted.
 //!
-//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|e2e>`
+//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|noise|e2e>`
 
 mod ipc;
 mod lis;
+mod noise;
 mod plots;
 mod questions;
 mod solver;
@@ -30,6 +31,8 @@ enum Command {
     Lis(lis::LisArgs),
     /// Questions per strategy: the six rescue scenarios and random MDPs.
     Questions(questions::QuestionsArgs),
+    /// A noisy evaluator: optimal policies recovered with and without majority voting.
+    Noise(noise::NoiseArgs),
     /// Wall time of `irle reproduce`, in-process and across processes, by stage.
     E2e,
     #[command(hide = true)]
@@ -48,6 +51,7 @@ fn main() -> Result<()> {
         Command::Solver(args) => solver::run(&args),
         Command::Lis(args) => lis::run(&args),
         Command::Questions(args) => questions::run(&args),
+        Command::Noise(args) => noise::run(&args),
         Command::E2e => e2e(),
         Command::IpcClient(args) => ipc::iceoryx2_client(&args),
         Command::UdsServer(args) => ipc::uds_server(&args),

@@ -7,6 +7,7 @@ use irle_common::cli::ServiceArgs;
 use irle_common::wire::{ProgressReport, progress_state};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
 use irle_learner::state::{LearnerState, STATE_VERSION};
+use irle_learner::voting::MajorityVote;
 use irle_learner::{
     FeasibilitySettings, IncrementalFeasibility, StepOutcome, WeightSign, strategy,
 };
@@ -42,6 +43,11 @@ struct Cli {
     /// changing evaluator); 0 stops and names the contradicting answers instead.
     #[arg(long, default_value_t = 0)]
     tolerate: usize,
+    /// Ask each question until one verdict leads the others by this many answers (majority
+    /// voting against an evaluator that errs now and then; 3 makes a 10%-noisy evaluator's
+    /// wrong verdict win about once in 700 questions). 1 asks once.
+    #[arg(long, default_value_t = 1, value_name = "LEAD", value_parser = clap::value_parser!(u32).range(1..=20))]
+    confirm: u32,
     /// Save every question and answer to FILE (atomically, after each batch of answers), so an
     /// interrupted learner can resume without asking anything twice.
     #[arg(long, value_name = "FILE")]
@@ -146,6 +152,7 @@ fn run(cli: Cli) -> Result<()> {
         tolerate: cli.tolerate,
         ..FeasibilitySettings::default()
     };
+    let evaluator = MajorityVote::new(evaluator, cli.confirm);
     let mut learner =
         IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings);
     if let Some(path) = &cli.state {
@@ -208,7 +215,7 @@ fn run(cli: Cli) -> Result<()> {
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
-        serde_json::json!({"learner": name, "state": if outcome.is_ok() { "done" } else { "failed" }, "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration})
+        serde_json::json!({"learner": name, "state": if outcome.is_ok() { "done" } else { "failed" }, "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration, "askings": learner.evaluator().askings, "outvoted": learner.evaluator().outvoted, "overruled": learner.report().map(|r| r.overruled).unwrap_or(0)})
     );
     // Stay briefly so a monitor that subscribed can read the final report.
     irle_common::ipc::pause(&node, Duration::from_secs_f64(cli.linger.max(0.0)));
