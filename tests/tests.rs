@@ -1,8 +1,9 @@
 //! irle's integration tests, in one binary: `in_memory` drives the libraries in this process,
 //! `cli` runs the `irle` binary as a user would, `multi_process` runs the product's processes
-//! over iceoryx2 (each test under its own experiment name).
+//! over iceoryx2 (each test under its own experiment name), `faults` crashes them mid-run.
 
 mod cli;
+mod faults;
 mod harness;
 mod in_memory;
 mod multi_process;

@@ -49,6 +49,11 @@ pub enum IpcError {
     /// SIGINT or SIGTERM arrived while waiting.
     #[error("interrupted by a termination signal while waiting for {0}")]
     Interrupted(String),
+    /// Another live process already serves (or publishes) this service.
+    #[error(
+        "{0} is already in use by another running process (another experiment of this name, or a second process with this name?)"
+    )]
+    InUse(String),
 }
 
 fn transport(operation: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
@@ -225,6 +230,10 @@ impl<
     /// Opens (or creates) the service `name` and its events, and becomes a server of it.
     pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
         let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+        node.try_cleanup_dead_nodes();
+        if factory.dynamic_config().number_of_servers() > 0 {
+            return Err(IpcError::InUse(name.to_string()));
+        }
         let server = try_ipc!(
             factory.server_builder().create(),
             "creating a server of {name}"
@@ -609,6 +618,10 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressPublisher<T> {
     /// Opens (or creates) the service `name` and becomes its publisher.
     pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
         let factory = open_publish_subscribe::<T>(node, name, limits)?;
+        node.try_cleanup_dead_nodes();
+        if factory.dynamic_config().number_of_publishers() > 0 {
+            return Err(IpcError::InUse(name.to_string()));
+        }
         let publisher = try_ipc!(
             factory.publisher_builder().create(),
             "creating a publisher of {name}"

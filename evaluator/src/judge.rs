@@ -67,6 +67,26 @@ impl Judge for NoisyEvaluator {
     }
 }
 
+/// A judge that takes a fixed time to think before each answer (a person's pace, for demos,
+/// benchmarks and fault tests).
+pub struct Paced<J: Judge> {
+    /// The judge that answers.
+    pub inner: J,
+    /// The pause before each answer.
+    pub think: std::time::Duration,
+}
+
+impl<J: Judge> Judge for Paced<J> {
+    fn n_features(&self) -> Option<usize> {
+        self.inner.n_features()
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        std::thread::sleep(self.think);
+        self.inner.judge(question)
+    }
+}
+
 /// A judge that shows each question on a writer (one JSON line) and reads the verdict from a
 /// reader: `1` (prefer the first), `-1` or `2` (prefer the second), `0` or `=` (indifferent).
 pub struct StreamJudge<R: BufRead, W: Write> {

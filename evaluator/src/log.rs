@@ -68,6 +68,56 @@ pub struct LoggedJudge<J: Judge> {
     pub dropped_torn_record: bool,
 }
 
+/// The whole records of a log's bytes (after the header) and where they end; a torn or damaged
+/// last record ends the list. A record with a good checksum that does not decode is an error,
+/// not a torn record: answers are never cut off because they were misread.
+fn parse_records(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<(Vec<(AnsweredQuestion, Verdict)>, usize), Error> {
+    let (mut records, mut offset) = (Vec::new(), MAGIC.len());
+    let bad = |n: usize, e: &dyn std::fmt::Display| {
+        Error::Judge(format!("answer log {}: record {n}: {e}", path.display()))
+    };
+    while let Some(header) = bytes.get(offset..offset + 12) {
+        let length = u32::from_le_bytes(header[0..4].try_into().unwrap_or([0; 4])) as usize;
+        let sum = u64::from_le_bytes(header[4..12].try_into().unwrap_or([0; 8]));
+        let Some(payload) = bytes.get(offset + 12..offset + 12 + length) else {
+            break;
+        };
+        if checksum(payload) != sum {
+            break;
+        }
+        let n = records.len() + 1;
+        let (record, _) = bincode::serde::decode_from_slice::<AnsweredQuestion, _>(
+            payload,
+            bincode::config::standard(),
+        )
+        .map_err(|e| bad(n, &e))?;
+        let verdict = Verdict::from_code(record.verdict as i64).map_err(|e| bad(n, &e))?;
+        records.push((record, verdict));
+        offset += 12 + length;
+    }
+    Ok((records, offset))
+}
+
+/// Every whole answer recorded in the log at `path`, in order (for audits and tests).
+pub fn read_log(path: &Path) -> Result<Vec<AnsweredQuestion>, Error> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| Error::Judge(format!("answer log {}: {e}", path.display())))?;
+    if !bytes.starts_with(MAGIC) {
+        return Err(Error::Judge(format!(
+            "{} is not an irle answer log of this version",
+            path.display()
+        )));
+    }
+    Ok(parse_records(&bytes, path)?
+        .0
+        .into_iter()
+        .map(|(record, _)| record)
+        .collect())
+}
+
 impl<J: Judge> LoggedJudge<J> {
     /// Opens (or creates, owner-only) the log at `path`, replays it, and wraps `inner`.
     pub fn open(inner: J, path: &Path) -> Result<Self, Error> {
@@ -97,41 +147,12 @@ impl<J: Judge> LoggedJudge<J> {
                 String::from_utf8_lossy(MAGIC)
             )));
         }
-        let (mut known, mut offset, mut replayed) = (HashMap::new(), MAGIC.len(), 0usize);
-        while let Some(header) = bytes.get(offset..offset + 12) {
-            let length = u32::from_le_bytes(header[0..4].try_into().unwrap_or([0; 4])) as usize;
-            let sum = u64::from_le_bytes(header[4..12].try_into().unwrap_or([0; 8]));
-            let Some(payload) = bytes.get(offset + 12..offset + 12 + length) else {
-                break;
-            };
-            if checksum(payload) != sum {
-                break;
-            }
-            // A record with a good checksum that does not decode is not torn: refuse rather
-            // than cut answers off.
-            let record = bincode::serde::decode_from_slice::<AnsweredQuestion, _>(
-                payload,
-                bincode::config::standard(),
-            )
-            .map_err(|e| {
-                Error::Judge(format!(
-                    "answer log {}: record {}: {e}",
-                    path.display(),
-                    replayed + 1
-                ))
-            })?
-            .0;
-            let verdict = Verdict::from_code(record.verdict as i64).map_err(|e| {
-                Error::Judge(format!(
-                    "answer log {}: record {}: {e}",
-                    path.display(),
-                    replayed + 1
-                ))
-            })?;
-            known.insert(key(&record.first, &record.second, record.attempt), verdict);
-            replayed += 1;
-            offset += 12 + length;
+        let (records, offset) = parse_records(&bytes, path)?;
+        let mut known = HashMap::new();
+        for (record, verdict) in &records {
+            known.insert(key(&record.first, &record.second, record.attempt), *verdict);
         }
+        let replayed = records.len();
         let dropped_torn_record = offset < bytes.len();
         if dropped_torn_record {
             file.set_len(offset as u64).map_err(io)?;

@@ -44,6 +44,10 @@ struct Cli {
     /// With --stdin: the number of features to accept (default: any).
     #[arg(long)]
     features: Option<usize>,
+    /// Think this many milliseconds before each new answer (a person's pace; answers replayed
+    /// from --log come at once).
+    #[arg(long, default_value_t = 0, value_name = "MS")]
+    think_ms: u64,
     /// Append every answer to FILE (checksummed) and, on restart, answer repeated questions
     /// from it without asking again.
     #[arg(long, value_name = "FILE")]
@@ -111,6 +115,12 @@ fn run(cli: Cli) -> Result<()> {
             (name, Box::new(linear))
         }
     };
+    if cli.think_ms > 0 {
+        judge = Box::new(irle_evaluator::judge::Paced {
+            inner: judge,
+            think: std::time::Duration::from_millis(cli.think_ms),
+        });
+    }
     if let Some(path) = &cli.log {
         let logged = irle_evaluator::log::LoggedJudge::open(judge, path)?;
         eprintln!(

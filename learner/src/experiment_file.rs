@@ -198,6 +198,7 @@ pub fn load(
         evaluators,
         learners,
         trace_dir,
+        durability: None,
     };
     Ok(ExperimentFile { building, plan })
 }

@@ -55,6 +55,32 @@ pub enum LaunchError {
     /// SIGINT or SIGTERM.
     #[error("interrupted by a termination signal")]
     Interrupted,
+    /// Another launcher runs an experiment of this name.
+    #[error(
+        "experiment {experiment:?} is already running (another irle holds {lock}); pick another --experiment or wait for it"
+    )]
+    InUse {
+        /// The experiment name.
+        experiment: String,
+        /// The lock file.
+        lock: PathBuf,
+    },
+    /// The state directory holds an unfinished run and --resume was not given.
+    #[error(
+        "{dir} holds the saved state of an unfinished run of this experiment; pass --resume to continue it, or remove the directory to start over"
+    )]
+    Unfinished {
+        /// The state directory.
+        dir: PathBuf,
+    },
+    /// The state directory or lock could not be used.
+    #[error("{path}: {source}")]
+    State {
+        /// The file or directory.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
 }
 
 /// A process that belongs to a run, for `--json`'s `processes`.
@@ -92,6 +118,91 @@ pub struct LearnerSpec {
     pub args: Vec<String>,
 }
 
+/// Where a launch keeps what survives a crash, and how hard it tries to finish.
+#[derive(Debug, Clone)]
+pub struct Durability {
+    /// Learners' state files and started evaluators' answer logs go here (owner-only).
+    pub state_dir: PathBuf,
+    /// Continue from what `state_dir` holds (without it, a non-empty `state_dir` is refused).
+    pub resume: bool,
+    /// Keep `state_dir` after a successful run (by default its files are removed).
+    pub keep: bool,
+    /// Restarts allowed per process that dies before the experiment is over.
+    pub max_restarts: u32,
+}
+
+impl Durability {
+    /// The state file of learner `name`.
+    pub fn learner_state(&self, name: &str) -> PathBuf {
+        self.state_dir.join(format!("learner-{name}.state"))
+    }
+
+    /// The answer log of evaluator `name`.
+    pub fn evaluator_log(&self, name: &str) -> PathBuf {
+        self.state_dir.join(format!("evaluator-{name}.log"))
+    }
+
+    /// The default state directory of `experiment`: `$XDG_STATE_HOME/irle/<experiment>`, else
+    /// `~/.local/state/irle/<experiment>`, else under the temporary directory.
+    pub fn default_dir(experiment: &str) -> PathBuf {
+        let base = std::env::var_os("XDG_STATE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(|| {
+                std::env::var_os("HOME")
+                    .filter(|v| !v.is_empty())
+                    .map(|home| PathBuf::from(home).join(".local/state"))
+            })
+            .unwrap_or_else(|| std::env::temp_dir().join(format!("irle-state-{}", uid())));
+        base.join("irle").join(experiment)
+    }
+}
+
+fn uid() -> u32 {
+    // SAFETY: getuid(2) cannot fail and has no preconditions.
+    unsafe { libc::getuid() }
+}
+
+/// An exclusive lock on an experiment name, held for the launch (released when the process ends,
+/// however it ends).
+pub struct ExperimentLock {
+    _file: std::fs::File,
+}
+
+impl ExperimentLock {
+    /// Takes the lock of `experiment`, or says who holds it.
+    pub fn acquire(experiment: &str) -> Result<Self, LaunchError> {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
+        let dir = std::env::temp_dir().join(format!("irle-locks-{}", uid()));
+        let state = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| LaunchError::State { path, source }
+        };
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(&dir)
+            .map_err(state(&dir))?;
+        let lock = dir.join(format!("{experiment}.lock"));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .mode(0o600)
+            .open(&lock)
+            .map_err(state(&lock))?;
+        // SAFETY: flock(2) on a descriptor this function owns.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            return Err(LaunchError::InUse {
+                experiment: experiment.to_string(),
+                lock,
+            });
+        }
+        Ok(Self { _file: file })
+    }
+}
+
 /// What to launch.
 #[derive(Debug, Clone)]
 pub struct LaunchPlan {
@@ -107,6 +218,8 @@ pub struct LaunchPlan {
     pub learners: Vec<LearnerSpec>,
     /// Where the children write their traces.
     pub trace_dir: PathBuf,
+    /// State files, answer logs and restarts; `None`: a crash of any process ends the launch.
+    pub durability: Option<Durability>,
 }
 
 /// The outcome of a launch: each learner's final report, in plan order, and the processes.
@@ -120,9 +233,18 @@ pub struct LaunchOutcome {
     pub traces: Vec<TracePart>,
 }
 
+/// One process the launcher started, with what it needs to start it again.
+struct Started {
+    info: ProcessInfo,
+    child: Child,
+    binary: PathBuf,
+    args: Vec<String>,
+    restarts: u32,
+}
+
 /// Children the launcher started; terminated (SIGTERM, then SIGKILL) when dropped.
 struct Children {
-    running: Vec<(ProcessInfo, Child)>,
+    running: Vec<Started>,
     /// Where each child writes its trace.
     trace_dir: PathBuf,
     /// The traces the children write, for merging.
@@ -130,6 +252,48 @@ struct Children {
 }
 
 impl Children {
+    /// Starts `binary` with `args` (and a trace file); it gets SIGTERM if the launcher dies.
+    fn start(
+        &mut self,
+        binary: &Path,
+        args: &[String],
+        info: &ProcessInfo,
+        restarts: u32,
+    ) -> Result<Child, LaunchError> {
+        use std::os::unix::process::CommandExt;
+        let suffix = if restarts == 0 {
+            String::new()
+        } else {
+            format!("-restart{restarts}")
+        };
+        let trace = self
+            .trace_dir
+            .join(format!("{}-{}{suffix}.json", info.role, info.name));
+        let mut command = Command::new(binary);
+        command
+            .args(args)
+            .arg("--trace")
+            .arg(&trace)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        // SAFETY: prctl(2) is async-signal-safe; the closure allocates nothing.
+        unsafe {
+            command.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let child = command.spawn().map_err(|source| LaunchError::Spawn {
+            binary: binary.to_path_buf(),
+            source,
+        })?;
+        self.traces.push(TracePart {
+            path: trace,
+            label: format!("{} {}{suffix}", info.role, info.name),
+        });
+        Ok(child)
+    }
+
     fn spawn(
         &mut self,
         binary: &Path,
@@ -137,30 +301,46 @@ impl Children {
         role: &str,
         name: &str,
     ) -> Result<usize, LaunchError> {
-        let trace = self.trace_dir.join(format!("{role}-{name}.json"));
-        let child = Command::new(binary)
-            .args(args)
-            .arg("--trace")
-            .arg(&trace)
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .spawn()
-            .map_err(|source| LaunchError::Spawn {
-                binary: binary.to_path_buf(),
-                source,
-            })?;
-        self.traces.push(TracePart {
-            path: trace,
-            label: format!("{role} {name}"),
-        });
-        let info = ProcessInfo {
+        let mut info = ProcessInfo {
             role: role.into(),
             name: name.into(),
-            pid: Some(child.id()),
+            pid: None,
             started: true,
         };
-        self.running.push((info, child));
+        let child = self.start(binary, args, &info, 0)?;
+        info.pid = Some(child.id());
+        self.running.push(Started {
+            info,
+            child,
+            binary: binary.to_path_buf(),
+            args: args.to_vec(),
+            restarts: 0,
+        });
         Ok(self.running.len() - 1)
+    }
+
+    /// Starts child `index` again (it has exited), with `extra` flags added.
+    fn restart(&mut self, index: usize, extra: &[String]) -> Result<(), LaunchError> {
+        let (binary, mut args, info, restarts) = {
+            let started = &self.running[index];
+            (
+                started.binary.clone(),
+                started.args.clone(),
+                started.info.clone(),
+                started.restarts + 1,
+            )
+        };
+        for flag in extra {
+            if !args.contains(flag) {
+                args.push(flag.clone());
+            }
+        }
+        let child = self.start(&binary, &args, &info, restarts)?;
+        let started = &mut self.running[index];
+        started.info.pid = Some(child.id());
+        started.child = child;
+        started.restarts = restarts;
+        Ok(())
     }
 
     /// Asks one child to finish and waits up to `grace` before killing it.
@@ -187,20 +367,65 @@ impl Children {
 impl Drop for Children {
     fn drop(&mut self) {
         // Learners first, then the services they use.
-        for (_, child) in self.running.iter_mut().rev() {
-            Self::stop(child, Duration::from_secs(3));
+        for started in self.running.iter_mut().rev() {
+            Self::stop(&mut started.child, Duration::from_secs(3));
         }
     }
 }
 
-/// Runs the plan: starts what is missing, waits for every learner's final report, stops
-/// everything it started.
+/// Prepares the state directory: created owner-only; refused if it holds an unfinished run
+/// and `resume` is off.
+fn prepare_state_dir(durability: &Durability) -> Result<(), LaunchError> {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = &durability.state_dir;
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .map_err(|source| LaunchError::State {
+            path: dir.clone(),
+            source,
+        })?;
+    let holds_state = std::fs::read_dir(dir)
+        .map_err(|source| LaunchError::State {
+            path: dir.clone(),
+            source,
+        })?
+        .flatten()
+        .any(|entry| {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            name.ends_with(".state") || name.ends_with(".log")
+        });
+    if holds_state && !durability.resume {
+        return Err(LaunchError::Unfinished { dir: dir.clone() });
+    }
+    Ok(())
+}
+
+/// Removes the state files and answer logs of a finished run (and the directory, if empty).
+fn remove_state(durability: &Durability, plan: &LaunchPlan) {
+    for learner in &plan.learners {
+        let _ = std::fs::remove_file(durability.learner_state(&learner.name));
+    }
+    for evaluator in &plan.evaluators {
+        let _ = std::fs::remove_file(durability.evaluator_log(&evaluator.name));
+    }
+    let _ = std::fs::remove_dir(&durability.state_dir);
+}
+
+/// Runs the plan: starts what is missing, waits for every learner's final report (restarting
+/// what dies, within the plan's durability), stops everything it started.
 pub fn launch(
     node: &IpcNode,
     plan: &LaunchPlan,
     mut on_progress: impl FnMut(&ProgressReport),
 ) -> Result<LaunchOutcome, LaunchError> {
     let experiment = &plan.service.experiment;
+    let _lock = ExperimentLock::acquire(experiment)?;
+    let durability = plan.durability.as_ref();
+    if let Some(durability) = durability {
+        prepare_state_dir(durability)?;
+    }
     let limits = plan.service.limits();
     let common_args = plan.service.to_args();
     let mut children = Children {
@@ -211,6 +436,7 @@ pub fn launch(
     let mut external = Vec::new();
     let with_common =
         |args: &[String]| -> Vec<String> { common_args.iter().chain(args).cloned().collect() };
+    let path_arg = |flag: &str, path: PathBuf| [flag.to_string(), path.display().to_string()];
 
     let mut services_started = Vec::new();
     if ipc::is_served::<SolveRequest, SolveResponse>(node, &services::solve(experiment), limits)? {
@@ -247,6 +473,9 @@ pub fn launch(
         } else {
             let mut args = with_common(&evaluator.args);
             args.extend(["--name".to_string(), evaluator.name.clone()]);
+            if let Some(durability) = durability {
+                args.extend(path_arg("--log", durability.evaluator_log(&evaluator.name)));
+            }
             services_started.push(children.spawn(
                 &plan.bin_dir.join("irle-evaluator"),
                 &args,
@@ -284,6 +513,14 @@ pub fn launch(
             ]
             .map(String::from),
         );
+        if let Some(durability) = durability {
+            let state = durability.learner_state(&learner.name);
+            let resume = durability.resume && state.exists();
+            args.extend(path_arg("--state", state));
+            if resume {
+                args.push("--resume".into());
+            }
+        }
         learner_index.push(children.spawn(
             &plan.bin_dir.join("irle-learner"),
             &args,
@@ -317,7 +554,7 @@ pub fn launch(
                 on_progress(&report);
                 match report.state {
                     progress_state::DONE => {
-                        let (_, child) = &mut children.running[learner_index[i]];
+                        let child = &mut children.running[learner_index[i]].child;
                         Children::stop(child, Duration::from_secs(3));
                         results[i] = Some(report);
                     }
@@ -332,35 +569,78 @@ pub fn launch(
             }
         }
         for (i, index) in learner_index.iter().enumerate() {
-            let (info, child) = &mut children.running[*index];
-            if results[i].is_none()
-                && let Ok(Some(status)) = child.try_wait()
-            {
-                return Err(LaunchError::Learner {
-                    learner: info.name.clone(),
-                    message: format!("exited ({status}) without a result"),
-                });
+            if results[i].is_some() {
+                continue;
+            }
+            let Ok(Some(status)) = children.running[*index].child.try_wait() else {
+                continue;
+            };
+            let name = &plan.learners[i].name;
+            let restarts = children.running[*index].restarts;
+            match durability {
+                Some(d) if restarts < d.max_restarts => {
+                    let state = d.learner_state(name);
+                    let resume = state.exists();
+                    eprintln!(
+                        "irle: learner {name} exited ({status}) without a result; restarting it{} (restart {} of {})",
+                        if resume { " from its saved state" } else { "" },
+                        restarts + 1,
+                        d.max_restarts
+                    );
+                    let extra: Vec<String> = if resume {
+                        vec!["--resume".into()]
+                    } else {
+                        Vec::new()
+                    };
+                    children.restart(*index, &extra)?;
+                }
+                _ => {
+                    return Err(LaunchError::Learner {
+                        learner: name.clone(),
+                        message: format!("exited ({status}) without a result"),
+                    });
+                }
             }
         }
         for index in &services_started {
-            let (info, child) = &mut children.running[*index];
-            if let Ok(Some(status)) = child.try_wait() {
-                return Err(LaunchError::Exited {
-                    role: info.role.clone(),
-                    name: info.name.clone(),
-                    status: status.to_string(),
-                });
+            let Ok(Some(status)) = children.running[*index].child.try_wait() else {
+                continue;
+            };
+            let Started { info, restarts, .. } = &children.running[*index];
+            match durability {
+                Some(d) if *restarts < d.max_restarts => {
+                    eprintln!(
+                        "irle: {} {} exited ({status}); restarting it (restart {} of {})",
+                        info.role,
+                        info.name,
+                        restarts + 1,
+                        d.max_restarts
+                    );
+                    children.restart(*index, &[])?;
+                }
+                _ => {
+                    return Err(LaunchError::Exited {
+                        role: info.role.clone(),
+                        name: info.name.clone(),
+                        status: status.to_string(),
+                    });
+                }
             }
         }
     }
     let mut processes: Vec<ProcessInfo> = children
         .running
         .iter()
-        .map(|(info, _)| info.clone())
+        .map(|started| started.info.clone())
         .collect();
     processes.extend(external);
     let traces = std::mem::take(&mut children.traces);
     drop(children);
+    if let Some(durability) = durability
+        && !durability.keep
+    {
+        remove_state(durability, plan);
+    }
     Ok(LaunchOutcome {
         results: results.into_iter().flatten().collect(),
         processes,

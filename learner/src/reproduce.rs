@@ -49,34 +49,77 @@ pub fn report_progress(report: &ProgressReport) {
     }
 }
 
+/// How the paper's experiment is run across processes, beyond the building.
+#[derive(Debug, Clone)]
+pub struct PaperOptions {
+    /// Every learner's query strategy.
+    pub strategy: String,
+    /// The sign of the objectives' weights.
+    pub sign: WeightSign,
+    /// The evaluators' probability of a wrong answer (0: honest).
+    pub noise: f64,
+    /// The seed of the evaluators' wrong answers.
+    pub noise_seed: u64,
+    /// Milliseconds each evaluator thinks before an answer.
+    pub think_ms: u64,
+    /// Each learner asks until one verdict leads by this many answers (1: once).
+    pub confirm: u32,
+    /// Answers each learner may overrule.
+    pub tolerate: usize,
+}
+
+impl Default for PaperOptions {
+    fn default() -> Self {
+        Self {
+            strategy: "paper".into(),
+            sign: WeightSign::Negative,
+            noise: 0.0,
+            noise_seed: 1,
+            think_ms: 0,
+            confirm: 1,
+            tolerate: 0,
+        }
+    }
+}
+
 /// The launch plan of the paper's experiment: 1 simulator, 1 evaluator per objective, 1 learner
 /// per (robot, objective).
 pub fn paper_plan(
     building: &Building,
     building_path: Option<&Path>,
     service: &ServiceArgs,
-    strategy: &str,
-    sign: WeightSign,
+    options: &PaperOptions,
     trace_dir: PathBuf,
 ) -> LaunchPlan {
     let building_args: Vec<String> = building_path
         .iter()
         .flat_map(|p| ["--building".to_string(), p.display().to_string()])
         .collect();
-    let sign = match sign {
+    let sign = match options.sign {
         WeightSign::Negative => "negative",
         WeightSign::Positive => "positive",
     };
     let evaluators = building
         .objectives()
         .iter()
-        .map(|(id, _)| EvaluatorSpec {
-            name: id.to_string(),
-            args: [
-                vec!["--objective".to_string(), id.to_string()],
-                building_args.clone(),
-            ]
-            .concat(),
+        .map(|(id, _)| {
+            let mut args = vec!["--objective".to_string(), id.to_string()];
+            args.extend(building_args.iter().cloned());
+            if options.noise > 0.0 {
+                args.extend([
+                    "--noise".to_string(),
+                    options.noise.to_string(),
+                    "--seed".to_string(),
+                    options.noise_seed.to_string(),
+                ]);
+            }
+            if options.think_ms > 0 {
+                args.extend(["--think-ms".to_string(), options.think_ms.to_string()]);
+            }
+            EvaluatorSpec {
+                name: id.to_string(),
+                args,
+            }
         })
         .collect();
     let n_features = building.robots()[0].1.n_features().to_string();
@@ -89,11 +132,15 @@ pub fn paper_plan(
                 evaluator: objective.to_string(),
                 args: [
                     "--strategy",
-                    strategy,
+                    &options.strategy,
                     "--sign",
                     sign,
                     "--features",
                     &n_features,
+                    "--confirm",
+                    &options.confirm.to_string(),
+                    "--tolerate",
+                    &options.tolerate.to_string(),
                 ]
                 .map(String::from)
                 .to_vec(),
@@ -107,6 +154,7 @@ pub fn paper_plan(
         evaluators,
         learners,
         trace_dir,
+        durability: None,
     }
 }
 

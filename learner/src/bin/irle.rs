@@ -47,6 +47,10 @@ enum Command {
         /// building order); in this build only with --in-process.
         #[arg(long)]
         share_answers: bool,
+        #[command(flatten)]
+        evaluators: EvaluatorArgs,
+        #[command(flatten)]
+        durability: DurabilityArgs,
     },
     /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
     /// its own process (format: docs/experiment-format.md).
@@ -58,6 +62,8 @@ enum Command {
         /// Also write the results as JSON to this file.
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
+        #[command(flatten)]
+        durability: DurabilityArgs,
     },
     /// Print one robot's preferred optimal policy, its feature expectations mu and Eval = <w, mu>.
     Solve {
@@ -77,6 +83,61 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// How the paper's evaluators answer and how the learners treat their answers (across
+/// processes only).
+#[derive(clap::Args)]
+struct EvaluatorArgs {
+    /// Each evaluator answers wrongly with this probability (seeded by --noise-seed).
+    #[arg(long, default_value_t = 0.0)]
+    noise: f64,
+    /// The seed of the evaluators' wrong answers.
+    #[arg(long, default_value_t = 1)]
+    noise_seed: u64,
+    /// Each evaluator thinks this many milliseconds before an answer (a person's pace).
+    #[arg(long, default_value_t = 0, value_name = "MS")]
+    think_ms: u64,
+    /// Learners ask each question until one verdict leads by LEAD answers (majority voting
+    /// against --noise); 1 asks once.
+    #[arg(long, default_value_t = 1, value_name = "LEAD", value_parser = clap::value_parser!(u32).range(1..=20))]
+    confirm: u32,
+    /// Answers each learner may overrule when they admit no linear evaluator.
+    #[arg(long, default_value_t = 0)]
+    tolerate: usize,
+}
+
+/// Where a multi-process run keeps what survives a crash.
+#[derive(clap::Args)]
+struct DurabilityArgs {
+    /// Keep learners' state files and evaluators' answer logs here (default:
+    /// $XDG_STATE_HOME/irle/<experiment>, else ~/.local/state/irle/<experiment>).
+    #[arg(long, value_name = "DIR")]
+    state_dir: Option<PathBuf>,
+    /// Continue the unfinished run saved in the state directory: no answered question is asked
+    /// again.
+    #[arg(long)]
+    resume: bool,
+    /// Keep the state directory (the answers) after a successful run; by default it is removed.
+    #[arg(long)]
+    keep_state: bool,
+    /// Restarts allowed per process (simulator, evaluator, learner) that dies mid-run.
+    #[arg(long, default_value_t = 3)]
+    max_restarts: u32,
+}
+
+impl DurabilityArgs {
+    fn durability(&self, experiment: &str) -> launcher::Durability {
+        launcher::Durability {
+            state_dir: self
+                .state_dir
+                .clone()
+                .unwrap_or_else(|| launcher::Durability::default_dir(experiment)),
+            resume: self.resume,
+            keep: self.keep_state,
+            max_restarts: self.max_restarts,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -118,7 +179,8 @@ fn print_latency(stages: &[StageLatency]) {
     print!("{}", telemetry::render_summary(stages));
 }
 
-fn reproduce(
+/// The flags of `irle reproduce`.
+struct ReproduceArgs {
     in_process: bool,
     service: ServiceArgs,
     json: Option<PathBuf>,
@@ -126,7 +188,45 @@ fn reproduce(
     strategy_name: String,
     sign: Sign,
     share_answers: bool,
-) -> Result<()> {
+    evaluators: EvaluatorArgs,
+    durability: DurabilityArgs,
+}
+
+fn reproduce(args: ReproduceArgs) -> Result<()> {
+    let ReproduceArgs {
+        in_process,
+        service,
+        json,
+        building_path,
+        strategy_name,
+        sign,
+        share_answers,
+        evaluators,
+        durability,
+    } = args;
+    if !(0.0..=1.0).contains(&evaluators.noise) {
+        bail!(
+            "--noise {} is not a probability in [0, 1]",
+            evaluators.noise
+        );
+    }
+    if in_process {
+        if share_answers && evaluators.noise > 0.0 {
+            bail!("--share-answers with --noise is not offered");
+        }
+        let multi_process_only = [
+            (evaluators.noise > 0.0, "--noise"),
+            (evaluators.think_ms > 0, "--think-ms"),
+            (evaluators.confirm > 1, "--confirm"),
+            (durability.resume, "--resume"),
+            (durability.state_dir.is_some(), "--state-dir"),
+        ];
+        if let Some((_, flag)) = multi_process_only.iter().find(|(given, _)| *given) {
+            bail!("{flag} applies to the multi-process run; drop --in-process to use it");
+        }
+    } else if share_answers {
+        bail!("--share-answers works only with --in-process in this build");
+    }
     let building = load_building(building_path.as_ref())?;
     if strategy::by_name(&strategy_name).is_none() {
         bail!(
@@ -148,6 +248,7 @@ fn reproduce(
         let guard = telemetry::init(Some(&part.path)).context("cannot open the trace file")?;
         let settings = FeasibilitySettings {
             sign,
+            tolerate: evaluators.tolerate,
             ..FeasibilitySettings::default()
         };
         let tables = if share_answers {
@@ -163,14 +264,23 @@ fn reproduce(
             reproduce::summarise(&[part], service.trace.as_deref())?,
         )
     } else {
-        let plan = reproduce::paper_plan(
+        let options = reproduce::PaperOptions {
+            strategy: strategy_name.clone(),
+            sign,
+            noise: evaluators.noise,
+            noise_seed: evaluators.noise_seed,
+            think_ms: evaluators.think_ms,
+            confirm: evaluators.confirm,
+            tolerate: evaluators.tolerate,
+        };
+        let mut plan = reproduce::paper_plan(
             &building,
             building_path.as_deref(),
             &service,
-            &strategy_name,
-            sign,
+            &options,
             trace_dir.0.clone(),
         );
+        plan.durability = Some(durability.durability(&service.experiment));
         let (tables, outcome) = reproduce::across_processes(&building, &plan)
             .context("the multi-process experiment failed")?;
         let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
@@ -189,7 +299,12 @@ fn reproduce(
     Ok(())
 }
 
-fn run_experiment(file: PathBuf, service: ServiceArgs, json: Option<PathBuf>) -> Result<()> {
+fn run_experiment(
+    file: PathBuf,
+    service: ServiceArgs,
+    json: Option<PathBuf>,
+    durability: DurabilityArgs,
+) -> Result<()> {
     let trace_dir =
         TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
     let loaded = irle_learner::experiment_file::load(
@@ -198,8 +313,10 @@ fn run_experiment(file: PathBuf, service: ServiceArgs, json: Option<PathBuf>) ->
         launcher::sibling_dir(),
         trace_dir.0.clone(),
     )?;
+    let mut plan = loaded.plan;
+    plan.durability = Some(durability.durability(&service.experiment));
     let node = irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
-    let outcome = launcher::launch(&node, &loaded.plan, reproduce::report_progress)
+    let outcome = launcher::launch(&node, &plan, reproduce::report_progress)
         .context("the experiment failed")?;
     let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
     println!(
@@ -207,7 +324,7 @@ fn run_experiment(file: PathBuf, service: ServiceArgs, json: Option<PathBuf>) ->
         "learner", "robot", "evaluator", "questions", "iterations"
     );
     let mut rows = Vec::new();
-    for (spec, report) in loaded.plan.learners.iter().zip(&outcome.results) {
+    for (spec, report) in plan.learners.iter().zip(&outcome.results) {
         let weights: Vec<String> = report.weights.iter().map(|w| format!("{w:.4}")).collect();
         println!(
             "{:<24} {:<10} {:<12} {:>9} {:>10}  ({})",
@@ -283,25 +400,25 @@ fn run(cli: Cli) -> Result<()> {
             strategy,
             sign,
             share_answers,
-        } => {
-            if share_answers && !in_process {
-                bail!("--share-answers works only with --in-process in this build");
-            }
-            reproduce(
-                in_process,
-                service,
-                json,
-                building,
-                strategy,
-                sign,
-                share_answers,
-            )
-        }
+            evaluators,
+            durability,
+        } => reproduce(ReproduceArgs {
+            in_process,
+            service,
+            json,
+            building_path: building,
+            strategy_name: strategy,
+            sign,
+            share_answers,
+            evaluators,
+            durability,
+        }),
         Command::Experiment {
             file,
             service,
             json,
-        } => run_experiment(file, service, json),
+            durability,
+        } => run_experiment(file, service, json, durability),
         Command::Solve {
             robot,
             weights,

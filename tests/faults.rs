@@ -1,0 +1,270 @@
+//! Crashes in the middle of `irle reproduce`: SIGKILL of the evaluator, the simulator, a
+//! learner, or the launcher itself, at seeded random moments. The final tables must equal an
+//! undisturbed run's, no question may reach an evaluator's judge twice (its answer log holds
+//! each question once, and exactly as many as the undisturbed run asks), and nothing may be
+//! left running.
+
+use crate::harness::{Processes, TempDir, binary, run_with_timeout, unique};
+use irle_common::SplitMix64;
+use std::collections::HashSet;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TIMEOUT: Duration = Duration::from_secs(180);
+
+/// Pids of running `binary` processes of `experiment` (found by their command lines).
+fn pids_of(binary: &str, experiment: &str) -> Vec<i32> {
+    let mut pids = Vec::new();
+    for entry in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(command) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = command
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let is_binary = args
+            .first()
+            .is_some_and(|a| Path::new(a).file_name().is_some_and(|f| f == binary));
+        let zombie = std::fs::read_to_string(entry.path().join("stat")).is_ok_and(|stat| {
+            stat.rsplit(')')
+                .next()
+                .is_some_and(|s| s.trim_start().starts_with('Z'))
+        });
+        if is_binary
+            && !zombie
+            && args
+                .windows(2)
+                .any(|w| w[0] == "--experiment" && w[1] == experiment)
+        {
+            pids.push(pid);
+        }
+    }
+    pids.sort();
+    pids
+}
+
+/// Waits until no irle process of `experiment` runs, at most `timeout`.
+fn wait_until_gone(experiment: &str, timeout: Duration) {
+    let started = Instant::now();
+    let left = || {
+        ["irle", "irle-simulator", "irle-evaluator", "irle-learner"]
+            .iter()
+            .flat_map(|b| {
+                pids_of(b, experiment)
+                    .into_iter()
+                    .map(move |p| format!("{b} {p}"))
+            })
+            .collect::<Vec<_>>()
+    };
+    while !left().is_empty() {
+        assert!(
+            started.elapsed() < timeout,
+            "still running after {timeout:?}: {:?}",
+            left()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn sigkill(pid: i32) {
+    // SAFETY: kill(2) on a pid just read from /proc; at worst it has exited already.
+    unsafe {
+        libc::kill(pid, libc::SIGKILL);
+    }
+}
+
+/// A question as the answer logs identify it: both mu (bit patterns) and the attempt.
+type Question = (Vec<u64>, Vec<u64>, u32);
+
+/// What a run left: its JSON and, per evaluator, the questions its judge answered.
+struct RunRecord {
+    json: serde_json::Value,
+    judged: Vec<Vec<Question>>,
+}
+
+/// Reads a finished run's JSON and answer logs, checking no question was judged twice.
+fn record_of(json: &Path, state_dir: &Path) -> RunRecord {
+    let json = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    let mut judged = Vec::new();
+    for objective in ["w1", "w2"] {
+        let log = state_dir.join(format!("evaluator-{objective}.log"));
+        let mut seen = HashSet::new();
+        let mut questions = Vec::new();
+        for record in irle_evaluator::log::read_log(&log).unwrap() {
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            let (a, b) = (bits(&record.first), bits(&record.second));
+            assert!(
+                !seen.contains(&(b.clone(), a.clone(), record.attempt))
+                    && seen.insert((a.clone(), b.clone(), record.attempt)),
+                "{objective}: question {} of {} was put to the judge twice",
+                record.query_id,
+                record.learner
+            );
+            questions.push((a, b, record.attempt));
+        }
+        questions.sort();
+        judged.push(questions);
+    }
+    RunRecord { json, judged }
+}
+
+/// The undisturbed multi-process run (once per test binary), checked against the in-process
+/// tables.
+fn undisturbed() -> &'static RunRecord {
+    static RECORD: std::sync::OnceLock<RunRecord> = std::sync::OnceLock::new();
+    RECORD.get_or_init(|| {
+        let experiment = unique("undisturbed");
+        let dir = TempDir::new(&experiment);
+        let (state_dir, json, single) = (
+            dir.0.join("state"),
+            dir.0.join("run.json"),
+            dir.0.join("single.json"),
+        );
+        let output = run_with_timeout(&mut reproduce(&experiment, &state_dir, &json), TIMEOUT);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let output = run_with_timeout(
+            Command::new(binary("irle"))
+                .args(["reproduce", "--in-process", "--json"])
+                .arg(&single),
+            TIMEOUT,
+        );
+        assert!(output.status.success());
+        let record = record_of(&json, &state_dir);
+        let single: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&single).unwrap()).unwrap();
+        for table in ["table2", "table3", "table4"] {
+            assert_eq!(record.json[table], single[table], "{table} differs");
+        }
+        record
+    })
+}
+
+/// The same tables as the undisturbed run, and the judges asked exactly its questions, each once.
+fn check_run(json: &Path, state_dir: &Path) {
+    let reference = undisturbed();
+    let run = record_of(json, state_dir);
+    for table in ["table2", "table3", "table4"] {
+        assert_eq!(run.json[table], reference.json[table], "{table} differs");
+    }
+    for (objective, (ours, theirs)) in ["w1", "w2"]
+        .iter()
+        .zip(run.judged.iter().zip(&reference.judged))
+    {
+        assert_eq!(
+            ours.len(),
+            theirs.len(),
+            "evaluator {objective}: {} questions judged, the undisturbed run judges {}",
+            ours.len(),
+            theirs.len()
+        );
+        assert!(
+            ours == theirs,
+            "evaluator {objective} was asked other questions"
+        );
+    }
+}
+
+fn reproduce(experiment: &str, state_dir: &Path, json: &Path) -> Command {
+    let mut command = Command::new(binary("irle"));
+    command
+        .args(["reproduce", "--experiment", experiment])
+        .args(["--think-ms", "30", "--keep-state", "--max-restarts", "10"])
+        .arg("--state-dir")
+        .arg(state_dir)
+        .arg("--json")
+        .arg(json)
+        .stdout(Stdio::null());
+    command
+}
+
+#[test]
+fn sigkills_of_the_evaluator_simulator_and_learners_change_nothing() {
+    let seed = 0x1a2b_3c4d;
+    let mut rng = SplitMix64::new(seed);
+    let experiment = unique("faults");
+    let dir = TempDir::new(&experiment);
+    let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
+    let mut processes = Processes::new("faults");
+    processes.start("irle", &mut reproduce(&experiment, &state_dir, &json));
+    let mut killed = Vec::new();
+    for target in [
+        "irle-evaluator",
+        "irle-simulator",
+        "irle-learner",
+        "irle-evaluator",
+        "irle-learner",
+    ] {
+        std::thread::sleep(Duration::from_millis(150 + rng.below(250) as u64));
+        let pids = pids_of(target, &experiment);
+        if pids.is_empty() {
+            continue;
+        }
+        let pid = pids[rng.below(pids.len())];
+        sigkill(pid);
+        killed.push(format!("{target} {pid}"));
+    }
+    let (status, _) = processes.wait_exit("irle", TIMEOUT);
+    let log = processes.log("irle");
+    assert!(
+        status.success(),
+        "seed {seed:#x}, killed {killed:?}:\n{log}"
+    );
+    assert!(
+        killed.len() >= 3 && log.matches("restarting it").count() >= 3,
+        "seed {seed:#x}: the run ended before the crashes (killed {killed:?}):\n{log}"
+    );
+    check_run(&json, &state_dir);
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}
+
+#[test]
+fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
+    let seed = 0x5eed_0002;
+    let mut rng = SplitMix64::new(seed);
+    let experiment = unique("relaunch");
+    let dir = TempDir::new(&experiment);
+    let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
+    let mut processes = Processes::new("relaunch");
+    processes.start("first", &mut reproduce(&experiment, &state_dir, &json));
+    std::thread::sleep(Duration::from_millis(400 + rng.below(600) as u64));
+    processes.kill("first");
+    // The launcher's children die with it (SIGTERM on the parent's death).
+    wait_until_gone(&experiment, Duration::from_secs(15));
+    let saved = std::fs::read_dir(&state_dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".state"))
+        .count();
+    assert!(saved > 0, "no learner state was saved before the crash");
+    assert!(
+        !json.exists(),
+        "the first run finished before it was killed"
+    );
+
+    let refused = run_with_timeout(&mut reproduce(&experiment, &state_dir, &json), TIMEOUT);
+    let message = String::from_utf8_lossy(&refused.stderr);
+    assert!(
+        !refused.status.success() && message.contains("--resume"),
+        "an unfinished run was not protected: {message}"
+    );
+    let resumed = run_with_timeout(
+        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+        TIMEOUT,
+    );
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    check_run(&json, &state_dir);
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}
