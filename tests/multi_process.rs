@@ -592,3 +592,97 @@ fn a_restarted_evaluator_answers_repeated_questions_from_its_log() {
         "no question reached the judge again"
     );
 }
+
+/// A second process under a name already served (an evaluator, a learner) is refused at
+/// start with a message naming the service; the first one is not disturbed.
+#[test]
+fn a_name_already_in_use_is_refused_at_start() {
+    let experiment = unique("in-use");
+    let mut processes = Processes::new("in-use");
+    processes.start(
+        "first",
+        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
+    );
+    processes.wait_for_log("first", "serving", TIMEOUT);
+    let second = run_with_timeout(
+        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
+        TIMEOUT,
+    );
+    let message = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        !second.status.success() && message.contains("already in use"),
+        "{message}"
+    );
+    // Two learners of one name: the second is refused while the first (waiting for an
+    // evaluator nobody serves yet) runs on.
+    processes.start(
+        "learner",
+        &mut learner(&experiment, "puller", "nobody", "twin"),
+    );
+    processes.wait_for_log("learner", "waiting for", TIMEOUT);
+    let twin = run_with_timeout(&mut learner(&experiment, "puller", "nobody", "twin"), TIMEOUT);
+    let message = String::from_utf8_lossy(&twin.stderr);
+    assert!(
+        !twin.status.success() && message.contains("already in use"),
+        "{message}"
+    );
+    assert!(
+        !processes.log("learner").contains("failed"),
+        "{}",
+        processes.all_logs()
+    );
+}
+
+/// Security: the shared memory an evaluator maps is owner-only (but for iceoryx2's global node
+/// counter, see RELIABILITY.md), and no irle process holds a network socket.
+#[test]
+fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
+    use std::os::unix::fs::PermissionsExt;
+    let experiment = unique("security");
+    let mut processes = Processes::new("security");
+    let evaluator = processes
+        .start(
+            "evaluator",
+            &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
+        )
+        .id();
+    processes.wait_for_log("evaluator", "serving", TIMEOUT);
+    let maps = std::fs::read_to_string(format!("/proc/{evaluator}/maps")).unwrap();
+    let shared: Vec<&str> = maps
+        .lines()
+        .filter_map(|line| line.split_whitespace().nth(5))
+        .filter(|path| path.starts_with("/dev/shm/"))
+        .collect();
+    assert!(!shared.is_empty(), "the evaluator maps no shared memory?");
+    for path in shared {
+        let mode = std::fs::metadata(path).unwrap().permissions().mode() & 0o777;
+        assert!(
+            mode & 0o077 == 0 || path.ends_with("global_mgmt"),
+            "{path} is mode {mode:o}"
+        );
+    }
+    let inet_inodes: std::collections::HashSet<String> = ["tcp", "tcp6", "udp", "udp6"]
+        .iter()
+        .flat_map(|table| {
+            std::fs::read_to_string(format!("/proc/net/{table}"))
+                .unwrap_or_default()
+                .lines()
+                .skip(1)
+                .filter_map(|line| line.split_whitespace().nth(9).map(String::from))
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    for entry in std::fs::read_dir(format!("/proc/{evaluator}/fd")).unwrap().flatten() {
+        let target = std::fs::read_link(entry.path()).unwrap_or_default();
+        let target = target.to_string_lossy();
+        if let Some(inode) = target
+            .strip_prefix("socket:[")
+            .and_then(|s| s.strip_suffix(']'))
+        {
+            assert!(
+                !inet_inodes.contains(inode),
+                "the evaluator holds a network socket ({target})"
+            );
+        }
+    }
+}
