@@ -268,3 +268,26 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
     check_run(&json, &state_dir);
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
+
+#[test]
+fn a_second_launcher_of_a_running_experiment_is_refused() {
+    let experiment = unique("twice");
+    let dir = TempDir::new(&experiment);
+    let mut processes = Processes::new("twice");
+    processes.start(
+        "first",
+        &mut reproduce(&experiment, &dir.0.join("state"), &dir.0.join("run.json")),
+    );
+    processes.wait_for_log("first", "serving", TIMEOUT);
+    let second = run_with_timeout(
+        &mut reproduce(&experiment, &dir.0.join("other"), &dir.0.join("other.json")),
+        TIMEOUT,
+    );
+    let message = String::from_utf8_lossy(&second.stderr);
+    assert!(
+        !second.status.success() && message.contains("is already running"),
+        "{message}"
+    );
+    let (status, _) = processes.wait_exit("first", TIMEOUT);
+    assert!(status.success(), "{}", processes.log("first"));
+}
