@@ -620,7 +620,10 @@ fn a_name_already_in_use_is_refused_at_start() {
         &mut learner(&experiment, "puller", "nobody", "twin"),
     );
     processes.wait_for_log("learner", "waiting for", TIMEOUT);
-    let twin = run_with_timeout(&mut learner(&experiment, "puller", "nobody", "twin"), TIMEOUT);
+    let twin = run_with_timeout(
+        &mut learner(&experiment, "puller", "nobody", "twin"),
+        TIMEOUT,
+    );
     let message = String::from_utf8_lossy(&twin.stderr);
     assert!(
         !twin.status.success() && message.contains("already in use"),
@@ -672,7 +675,10 @@ fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
                 .collect::<Vec<_>>()
         })
         .collect();
-    for entry in std::fs::read_dir(format!("/proc/{evaluator}/fd")).unwrap().flatten() {
+    for entry in std::fs::read_dir(format!("/proc/{evaluator}/fd"))
+        .unwrap()
+        .flatten()
+    {
         let target = std::fs::read_link(entry.path()).unwrap_or_default();
         let target = target.to_string_lossy();
         if let Some(inode) = target
