@@ -2,8 +2,8 @@
 //! arbitrary, NaN and infinities included) and over mutated building and MDP files.
 
 use irle_common::wire::{
-    MAX_FEATURES, MESSAGE_LEN, NAME_LEN, PROTOCOL_VERSION, Progress, SolveRequest, SolveResponse,
-    VerdictRequest, VerdictResponse,
+    MAX_FEATURES, MAX_SHOWN_STATES, MESSAGE_LEN, NAME_LEN, PROTOCOL_VERSION, Progress,
+    SolveRequest, SolveResponse, VerdictRequest, VerdictResponse,
 };
 use proptest::prelude::*;
 
@@ -49,10 +49,11 @@ proptest! {
 
     #[test]
     fn verdict_requests_decode_or_refuse(version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], n in count(), ids in any::<[u64; 4]>(), learner in name(), robot in name(), first in floats(), second in floats()) {
-        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], attempt: ids[0] as u32, reserved: 0, learner, robot, first_mu: first, second_mu: second };
+        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], attempt: ids[0] as u32, n_states: (ids[1] % 300) as u32, learner, robot, first_mu: first, second_mu: second, first_actions: [7; MAX_SHOWN_STATES], second_actions: [1; MAX_SHOWN_STATES] };
         if let Ok(question) = request.decode() {
             prop_assert_eq!(version, PROTOCOL_VERSION);
             prop_assert_eq!(question.first.len(), n as usize);
+            prop_assert!(question.actions.0.len() == question.actions.1.len() && question.actions.0.len() <= MAX_SHOWN_STATES);
             prop_assert!(question.first.as_slice().iter().chain(question.second.as_slice()).all(|v| v.is_finite()));
         }
     }
@@ -63,7 +64,7 @@ proptest! {
         if let Ok((_, w)) = request.decode() {
             prop_assert!(w.as_slice().iter().all(|v| v.is_finite()));
         }
-        let response = SolveResponse { version, status, request_id: ids[0], policy_id: ids[2], eval, n_features: n, n_states: 1, policy_evaluations: 1, warm_started: 0, mu: weights, message: text };
+        let response = SolveResponse { version, status, request_id: ids[0], policy_id: ids[2], eval, n_features: n, n_states: (ids[2] % 300) as u32, actions: [3; MAX_SHOWN_STATES], policy_evaluations: 1, warm_started: 0, mu: weights, message: text };
         if let Ok(answer) = response.decode() {
             prop_assert!(answer.eval.is_finite() && status == 0);
         }

@@ -19,7 +19,7 @@ use crate::{FeatureExpectations, Verdict, Weights};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The protocol version every message carries; receivers refuse any other.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 /// The largest number of features a message can carry.
 pub const MAX_FEATURES: usize = 64;
 /// The size of name fields (robot, learner).
@@ -118,6 +118,29 @@ fn check_header(version: u32, n_features: u32) -> Result<usize, WireError> {
     Ok(n_features as usize)
 }
 
+/// Policies of MDPs with at most this many states travel with their feature expectations (so
+/// an evaluator can show the behaviour); larger ones travel as their fingerprint only.
+pub const MAX_SHOWN_STATES: usize = 256;
+
+/// A policy's action indices in a fixed field, if it is small enough to show.
+fn write_actions(policy: &[u32]) -> [u16; MAX_SHOWN_STATES] {
+    let mut field = [0u16; MAX_SHOWN_STATES];
+    if policy.len() <= MAX_SHOWN_STATES && policy.iter().all(|a| *a < u16::MAX as u32) {
+        for (slot, action) in field.iter_mut().zip(policy) {
+            *slot = *action as u16;
+        }
+    }
+    field
+}
+
+/// The first `n_states` actions of a field; empty when the policy is not shown (0 or too many).
+fn read_actions(field: &[u16; MAX_SHOWN_STATES], n_states: u32) -> Vec<u16> {
+    if n_states as usize > MAX_SHOWN_STATES {
+        return Vec::new();
+    }
+    field[..n_states as usize].to_vec()
+}
+
 fn write_vector(values: &[f64]) -> [f64; MAX_FEATURES] {
     let mut field = [0.0; MAX_FEATURES];
     field[..values.len()].copy_from_slice(values);
@@ -180,6 +203,8 @@ pub struct SolveResponse {
     pub mu: [f64; MAX_FEATURES],
     /// Empty on success, else the error, UTF-8, zero-padded.
     pub message: [u8; MESSAGE_LEN],
+    /// The policy's action index per state, if `n_states` <= [`MAX_SHOWN_STATES`].
+    pub actions: [u16; MAX_SHOWN_STATES],
 }
 
 /// evaluator `verdict` request: which of mu' and mu'' do you prefer?
@@ -202,8 +227,9 @@ pub struct VerdictRequest {
     /// 0 for a question's first asking; n for its n-th repetition (majority voting against a
     /// noisy evaluator). An answer log keys on (mu', mu'', attempt).
     pub attempt: u32,
-    /// Zero; keeps the vectors 8-byte aligned.
-    pub reserved: u32,
+    /// The number of states of both behaviours in `first_actions`/`second_actions`; 0 when
+    /// they are not shown (unknown, or more than [`MAX_SHOWN_STATES`] states).
+    pub n_states: u32,
     /// The asking learner's name, UTF-8, zero-padded (e.g. "crawler-w2").
     pub learner: [u8; NAME_LEN],
     /// The asking learner's robot, UTF-8, zero-padded, so an evaluator can show behaviour.
@@ -212,6 +238,10 @@ pub struct VerdictRequest {
     pub first_mu: [f64; MAX_FEATURES],
     /// mu''.
     pub second_mu: [f64; MAX_FEATURES],
+    /// The action index per state of the policy of mu' (the first `n_states` entries).
+    pub first_actions: [u16; MAX_SHOWN_STATES],
+    /// The same for mu''.
+    pub second_actions: [u16; MAX_SHOWN_STATES],
 }
 
 /// evaluator `verdict` response.
@@ -306,19 +336,21 @@ pub struct SolveAnswer {
     pub mu: FeatureExpectations,
     /// Eval under the requested weights.
     pub eval: f64,
+    /// The policy's action per state; empty if the MDP is too large to show.
+    pub actions: Vec<u16>,
 }
 
 impl SolveResponse {
     /// A successful response.
     pub fn ok(
         request_id: u64,
-        policy_id: u64,
+        policy: &[u32],
         mu: &FeatureExpectations,
         eval: f64,
-        n_states: u32,
         policy_evaluations: u32,
         warm_started: bool,
     ) -> Self {
+        let (policy_id, n_states) = (policy_id(policy), policy.len() as u32);
         Self {
             version: PROTOCOL_VERSION,
             status: status::OK,
@@ -331,6 +363,7 @@ impl SolveResponse {
             warm_started: warm_started as u32,
             mu: write_vector(mu.as_slice()),
             message: [0; MESSAGE_LEN],
+            actions: write_actions(policy),
         }
     }
 
@@ -348,6 +381,7 @@ impl SolveResponse {
             warm_started: 0,
             mu: [0.0; MAX_FEATURES],
             message: write_text(message),
+            actions: [0; MAX_SHOWN_STATES],
         }
     }
 
@@ -377,6 +411,7 @@ impl SolveResponse {
             policy_id: self.policy_id,
             mu: FeatureExpectations::new(self.mu[..n].to_vec())?,
             eval: self.eval,
+            actions: read_actions(&self.actions, self.n_states),
         })
     }
 }
@@ -398,6 +433,8 @@ pub struct VerdictQuestion {
     pub policy_ids: (u64, u64),
     /// 0 for the first asking, n for the n-th repetition of the same pair.
     pub attempt: u32,
+    /// The behaviours (action index per state) of mu' and mu''; both empty when not shown.
+    pub actions: (Vec<u16>, Vec<u16>),
 }
 
 impl VerdictRequest {
@@ -412,6 +449,15 @@ impl VerdictRequest {
             }
             .into());
         }
+        let (first_actions, second_actions) = &question.actions;
+        let shown =
+            first_actions.len() == second_actions.len() && first_actions.len() <= MAX_SHOWN_STATES;
+        let n_states = if shown { first_actions.len() } else { 0 };
+        let field = |actions: &[u16]| {
+            let mut field = [0u16; MAX_SHOWN_STATES];
+            field[..n_states].copy_from_slice(&actions[..n_states]);
+            field
+        };
         Ok(Self {
             version: PROTOCOL_VERSION,
             n_features: n,
@@ -420,11 +466,13 @@ impl VerdictRequest {
             first_policy_id: question.policy_ids.0,
             second_policy_id: question.policy_ids.1,
             attempt: question.attempt,
-            reserved: 0,
+            n_states: n_states as u32,
             learner: write_text(&question.learner),
             robot: write_text(&question.robot),
             first_mu: write_vector(question.first.as_slice()),
             second_mu: write_vector(question.second.as_slice()),
+            first_actions: field(first_actions),
+            second_actions: field(second_actions),
         })
     }
 
@@ -439,6 +487,10 @@ impl VerdictRequest {
             second: FeatureExpectations::new(self.second_mu[..n].to_vec())?,
             policy_ids: (self.first_policy_id, self.second_policy_id),
             attempt: self.attempt,
+            actions: (
+                read_actions(&self.first_actions, self.n_states),
+                read_actions(&self.second_actions, self.n_states),
+            ),
         })
     }
 }
@@ -603,6 +655,7 @@ mod tests {
             second: mu(&[2.0, 1.0]),
             policy_ids: (5, 6),
             attempt: 2,
+            actions: (vec![0, 1, 2], vec![2, 1, 0]),
         };
         assert_eq!(
             VerdictRequest::new(&question).unwrap().decode().unwrap(),
@@ -652,11 +705,11 @@ mod tests {
         );
         assert_eq!(
             std::mem::size_of::<SolveResponse>(),
-            48 + 8 * MAX_FEATURES + MESSAGE_LEN
+            48 + 8 * MAX_FEATURES + MESSAGE_LEN + 2 * MAX_SHOWN_STATES
         );
         assert_eq!(
             std::mem::size_of::<VerdictRequest>(),
-            48 + 2 * NAME_LEN + 16 * MAX_FEATURES
+            48 + 2 * NAME_LEN + 16 * MAX_FEATURES + 4 * MAX_SHOWN_STATES
         );
         assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
         assert_eq!(

@@ -18,9 +18,10 @@ import sys
 
 import iceoryx2 as iox2
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 MAX_FEATURES = 64
 NAME_LEN = 64
+MAX_SHOWN_STATES = 256
 MESSAGE_LEN = 192
 STATUS_OK, STATUS_BAD_VERSION, STATUS_BAD_LENGTH, STATUS_NOT_FINITE = 0, 1, 2, 3
 # irle's service limits (irle_common::services::Limits); every process must use the same.
@@ -38,11 +39,13 @@ class VerdictRequest(ctypes.Structure):
         ("first_policy_id", ctypes.c_uint64),
         ("second_policy_id", ctypes.c_uint64),
         ("attempt", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("n_states", ctypes.c_uint32),
         ("learner", ctypes.c_uint8 * NAME_LEN),
         ("robot", ctypes.c_uint8 * NAME_LEN),
         ("first_mu", ctypes.c_double * MAX_FEATURES),
         ("second_mu", ctypes.c_double * MAX_FEATURES),
+        ("first_actions", ctypes.c_uint16 * MAX_SHOWN_STATES),
+        ("second_actions", ctypes.c_uint16 * MAX_SHOWN_STATES),
     ]
 
     @staticmethod

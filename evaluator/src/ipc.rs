@@ -84,6 +84,7 @@ mod tests {
             second: mu(2.0),
             policy_ids: (0, 0),
             attempt: 0,
+            actions: (Vec::new(), Vec::new()),
         };
         VerdictRequest::new(&question).unwrap()
     }

@@ -243,6 +243,7 @@ mod tests {
             second: mu(b),
             policy_ids: (0, 0),
             attempt: 0,
+            actions: (Vec::new(), Vec::new()),
         }
     }
 

@@ -14,8 +14,14 @@ pub struct LocalSolver<'m>(pub ExactSolver<'m>);
 impl RlSolver for LocalSolver<'_> {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
         let solution = self.0.solve(weights)?;
+        let shown = solution.policy.0.len() <= irle_common::wire::MAX_SHOWN_STATES;
         Ok(PolicySolution {
             policy_id: policy_id(&solution.policy.0),
+            actions: if shown {
+                solution.policy.0.iter().map(|a| *a as u16).collect()
+            } else {
+                Vec::new()
+            },
             mu: solution.mu,
             eval: solution.eval,
         })
@@ -82,6 +88,7 @@ impl<J: Judge> Evaluator for JudgeEvaluator<J> {
                 second: second.mu.clone(),
                 policy_ids: (first.policy_id, second.policy_id),
                 attempt,
+                actions: (first.actions.clone(), second.actions.clone()),
             };
             self.next_query += 1;
             verdicts.push(self.judge.judge(&question)?);

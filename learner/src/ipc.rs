@@ -83,6 +83,7 @@ impl RlSolver for RemoteSolver<'_> {
                     policy_id: answer.policy_id,
                     mu: answer.mu,
                     eval: answer.eval,
+                    actions: answer.actions,
                 })
             })
             .collect()
@@ -162,6 +163,7 @@ impl Evaluator for RemoteEvaluator<'_> {
                 second: second.mu.clone(),
                 policy_ids: (first.policy_id, second.policy_id),
                 attempt,
+                actions: (first.actions.clone(), second.actions.clone()),
             };
             requests.push(VerdictRequest::new(&question)?);
         }

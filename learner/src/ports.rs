@@ -17,6 +17,9 @@ pub struct PolicySolution {
     pub mu: FeatureExpectations,
     /// <w, mu> for the weights asked about.
     pub eval: f64,
+    /// The policy's action per state, for evaluators that show behaviour; empty if unknown or
+    /// too large to send (see `irle_common::wire::MAX_SHOWN_STATES`).
+    pub actions: Vec<u16>,
 }
 
 /// (pi, mu) = RL-solver(w): the preferred optimal policy for w and its feature expectations.

@@ -156,6 +156,7 @@ mod tests {
             policy_id: 1,
             mu: FeatureExpectations::new(vec![1.0]).unwrap(),
             eval: 0.0,
+            actions: Vec::new(),
         }
     }
 

@@ -91,6 +91,10 @@ pub struct RoomInfo {
     pub name: String,
     /// The room's floor.
     pub floor: i64,
+    /// Where the room's door leads (a room or EXIT), if it has one.
+    pub door_to: Option<String>,
+    /// The corridor moves that leave the room straight into EXIT (open exits).
+    pub open_exits: Vec<Move>,
 }
 
 impl Building {
@@ -431,9 +435,24 @@ impl Compiler<'_> {
         let rooms = raw
             .rooms
             .iter()
-            .map(|r| RoomInfo {
-                name: r.get_ref().name.clone(),
-                floor: r.get_ref().floor,
+            .map(|r| {
+                let name = r.get_ref().name.clone();
+                let door_to = raw.doors.iter().find_map(|d| {
+                    let [a, b] = &d.get_ref().rooms;
+                    (*a == name).then(|| b.clone()).or_else(|| (*b == name).then(|| a.clone()))
+                });
+                let open_exits = raw
+                    .exits
+                    .iter()
+                    .filter(|e| e.get_ref().room == name)
+                    .map(|e| e.get_ref().action)
+                    .collect();
+                RoomInfo {
+                    name,
+                    floor: r.get_ref().floor,
+                    door_to,
+                    open_exits,
+                }
             })
             .collect();
         Ok(Building {

@@ -5,7 +5,7 @@ use crate::building::Building;
 use crate::solver::ExactSolver;
 use irle_common::ipc::{IpcError, IpcNode, RpcServer, ServeEnd};
 use irle_common::services::{self, Limits};
-use irle_common::wire::{SolveRequest, SolveResponse, policy_id, status};
+use irle_common::wire::{SolveRequest, SolveResponse, status};
 use std::time::Duration;
 
 /// Serves `solve` for every robot of `building` until SIGINT/SIGTERM.
@@ -58,10 +58,9 @@ fn answer(solvers: &mut [(String, ExactSolver)], request: &SolveRequest) -> Solv
     match solver.solve(&weights) {
         Ok(solution) => SolveResponse::ok(
             request.request_id,
-            policy_id(&solution.policy.0),
+            &solution.policy.0,
             &solution.mu,
             solution.eval,
-            solution.policy.len() as u32,
             solution.stats.policy_evaluations,
             solution.stats.warm_started,
         ),

@@ -4,7 +4,8 @@
 //! - [`building`] reads building files (and the embedded default) and compiles them to MDPs;
 //! - [`mdp`] holds the general finite MDP and its file format;
 //! - [`solver`] is the exact RL-solver (policy iteration plus one linear solve for mu);
-//! - [`qlearning`] is the model-free RL-solver for black-box simulators, and Monte-Carlo rollouts.
+//! - [`qlearning`] is the model-free RL-solver for black-box simulators, and Monte-Carlo rollouts;
+//! - [`render`] shows a building robot's policy to a person, as text and as SVG.
 //!
 //! This crate knows nothing of evaluators, polytopes or transports.
 
@@ -14,6 +15,7 @@ pub mod gridworld;
 pub mod ipc;
 pub mod mdp;
 pub mod qlearning;
+pub mod render;
 pub mod solver;
 
 pub use building::Building;

@@ -76,6 +76,7 @@ fn question(rng: &mut SplitMix64, k: usize, query_id: u64) -> Result<VerdictQues
         second: mu(rng)?,
         policy_ids: (1, 2),
         attempt: 0,
+        actions: (Vec::new(), Vec::new()),
     })
 }
 

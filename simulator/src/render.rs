@@ -1,0 +1,351 @@
+//! Behaviours a person can look at: a building robot's policy drawn on the building (floors,
+//! rooms, doors, stairs, the action in each room) and its most likely path from a start room,
+//! as text for a terminal and as SVG for a page; and two feature-expectation vectors side by
+//! side, named by feature.
+
+use crate::building::{Building, EXIT};
+use crate::mdp::Mdp;
+use std::fmt::Write;
+
+/// A policy of one building robot, ready to show.
+pub struct Behaviour<'a> {
+    building: &'a Building,
+    mdp: &'a Mdp,
+    actions: &'a [u16],
+}
+
+/// Steps after which a path is cut off (a policy that wanders).
+const MAX_PATH: usize = 64;
+
+impl<'a> Behaviour<'a> {
+    /// The behaviour of `actions` (an action index per state of `mdp`), if they fit the MDP.
+    pub fn new(building: &'a Building, mdp: &'a Mdp, actions: &'a [u16]) -> Option<Self> {
+        let fits = actions.len() == mdp.n_states()
+            && actions.iter().all(|a| (*a as usize) < mdp.n_actions());
+        fits.then_some(Self {
+            building,
+            mdp,
+            actions,
+        })
+    }
+
+    /// The short sign of the action taken in `state`: `<` backward, `>` forward, `D` door.
+    fn sign(&self, state: usize) -> &'static str {
+        match self.mdp.action_names()[self.actions[state] as usize].as_str() {
+            "forward" => ">",
+            "backward" => "<",
+            "room-cross" => "D",
+            _ => "?",
+        }
+    }
+
+    fn state_of(&self, room: &str) -> Option<usize> {
+        self.mdp.state_names().iter().position(|n| n == room)
+    }
+
+    /// The most likely path from `start`: states visited until EXIT, a repeat, or a cut-off.
+    pub fn path(&self, start: usize) -> Vec<usize> {
+        let mut path = vec![start];
+        let mut state = start;
+        while self.mdp.state_names()[state] != EXIT && path.len() <= MAX_PATH {
+            let (next, probabilities) = self.mdp.successors(state, self.actions[state] as usize);
+            let Some(best) = (0..next.len()).max_by(|a, b| {
+                probabilities[*a]
+                    .total_cmp(&probabilities[*b])
+                    .then(b.cmp(a))
+            }) else {
+                break;
+            };
+            state = next[best] as usize;
+            let repeats = path.contains(&state);
+            path.push(state);
+            if repeats {
+                break;
+            }
+        }
+        path
+    }
+
+    /// The path from `start` in words, e.g. `7 > 8 > 9 D 6 ... EXIT (5 steps)`.
+    pub fn path_text(&self, start: usize) -> String {
+        let path = self.path(start);
+        let names = self.mdp.state_names();
+        let mut text = names[path[0]].clone();
+        for pair in path.windows(2) {
+            let _ = write!(text, " {} {}", self.sign(pair[0]), names[pair[1]]);
+        }
+        let steps = path.len() - 1;
+        let last = *path.last().unwrap_or(&start);
+        if names[last] == EXIT {
+            let _ = write!(text, "  ({steps} steps)");
+        } else {
+            text.push_str("  (never reaches EXIT: loops)");
+        }
+        text
+    }
+
+    /// The building as text, top floor first: each room with its action, `*` on the path
+    /// from `start`; then the doors, stairs and path.
+    pub fn text(&self, start: usize) -> String {
+        let path = self.path(start);
+        let mut floors: Vec<i64> = self.building.rooms().iter().map(|r| r.floor).collect();
+        floors.sort_unstable();
+        floors.dedup();
+        let mut out = String::new();
+        for floor in floors.iter().rev() {
+            let _ = write!(out, "  floor {floor:>2} |");
+            for room in self.building.rooms().iter().filter(|r| r.floor == *floor) {
+                let Some(state) = self.state_of(&room.name) else {
+                    continue;
+                };
+                let mark = if path.contains(&state) { "*" } else { " " };
+                let _ = write!(out, "{mark}{:>3} {:<1} |", room.name, self.sign(state));
+            }
+            out.push('\n');
+        }
+        let doors: Vec<String> = self
+            .building
+            .rooms()
+            .iter()
+            .filter_map(|r| {
+                let to = r.door_to.as_ref()?;
+                (to == EXIT || r.name < *to).then(|| format!("{}-{to}", r.name))
+            })
+            .collect();
+        let stairs: Vec<String> = self
+            .building
+            .rooms()
+            .windows(2)
+            .filter(|w| w[0].floor != w[1].floor)
+            .map(|w| format!("{}-{}", w[0].name, w[1].name))
+            .collect();
+        let _ = writeln!(
+            out,
+            "  doors {}   stairs {}   (< backward, > forward, D through the door)",
+            doors.join(" "),
+            stairs.join(" ")
+        );
+        let _ = writeln!(out, "  path  {}", self.path_text(start));
+        out
+    }
+
+    /// The building as an SVG drawing: floors as bands, rooms as boxes with their action,
+    /// doors dashed, the path from `start` as a line with a dot that moves along it.
+    pub fn svg(&self, start: usize, title: &str) -> String {
+        let rooms = self.building.rooms();
+        let mut floors: Vec<i64> = rooms.iter().map(|r| r.floor).collect();
+        floors.sort_unstable();
+        floors.dedup();
+        let per_floor = floors
+            .iter()
+            .map(|f| rooms.iter().filter(|r| r.floor == *f).count())
+            .max()
+            .unwrap_or(1);
+        let (box_w, box_h, gap, margin) = (56.0, 40.0, 12.0, 30.0);
+        let width = margin * 2.0 + per_floor as f64 * (box_w + gap) + box_w;
+        let height = margin * 2.0 + floors.len() as f64 * (box_h + 2.0 * gap) + 20.0;
+        let exit_at = (width - margin - box_w / 2.0, margin + 10.0 + box_h / 2.0);
+        // Room centres: top floor first, rooms left to right in corridor order.
+        let mut centre = vec![None; self.mdp.n_states()];
+        for (row, floor) in floors.iter().rev().enumerate() {
+            let y = margin + 20.0 + row as f64 * (box_h + 2.0 * gap) + box_h / 2.0;
+            for (column, room) in rooms.iter().filter(|r| r.floor == *floor).enumerate() {
+                if let Some(state) = self.state_of(&room.name) {
+                    let x = margin + 40.0 + column as f64 * (box_w + gap) + box_w / 2.0;
+                    centre[state] = Some((x, y));
+                }
+            }
+        }
+        if let Some(exit) = self.state_of(EXIT) {
+            centre[exit] = Some(exit_at);
+        }
+        let mut svg = String::new();
+        let _ = writeln!(
+            svg,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width:.0} {height:.0}" width="{width:.0}" height="{height:.0}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = writeln!(svg, "<title>{}</title>", escape(title));
+        let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        for (row, floor) in floors.iter().rev().enumerate() {
+            let y = margin + 20.0 + row as f64 * (box_h + 2.0 * gap);
+            let _ = writeln!(
+                svg,
+                r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#f2f2f2"/><text x="{:.1}" y="{:.1}" fill="#555">floor {floor}</text>"##,
+                margin,
+                y - gap / 2.0,
+                width - 2.0 * margin - box_w - gap,
+                box_h + gap,
+                margin + 2.0,
+                y + box_h / 2.0 + 4.0
+            );
+        }
+        // Doors (dashed) and stairs (between consecutive rooms on different floors).
+        for room in rooms {
+            let (Some(from), Some(to)) = (
+                self.state_of(&room.name).and_then(|s| centre[s]),
+                room.door_to
+                    .as_deref()
+                    .and_then(|t| self.state_of(t))
+                    .and_then(|s| centre[s]),
+            ) else {
+                continue;
+            };
+            let _ = writeln!(
+                svg,
+                r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#a0522d" stroke-dasharray="4 3"/>"##,
+                from.0, from.1, to.0, to.1
+            );
+        }
+        for pair in rooms.windows(2).filter(|w| w[0].floor != w[1].floor) {
+            if let (Some(a), Some(b)) = (
+                self.state_of(&pair[0].name).and_then(|s| centre[s]),
+                self.state_of(&pair[1].name).and_then(|s| centre[s]),
+            ) {
+                let _ = writeln!(
+                    svg,
+                    r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#4682b4" stroke-width="3" opacity="0.5"/>"##,
+                    a.0, a.1, b.0, b.1
+                );
+            }
+        }
+        let path = self.path(start);
+        for room in rooms {
+            let Some(state) = self.state_of(&room.name) else {
+                continue;
+            };
+            let Some((x, y)) = centre[state] else {
+                continue;
+            };
+            let fill = if path.contains(&state) { "#fff3b0" } else { "#ffffff" };
+            let _ = writeln!(
+                svg,
+                r##"<rect class="room" data-room="{}" x="{:.1}" y="{:.1}" width="{box_w}" height="{box_h}" rx="4" fill="{fill}" stroke="#333"/><text x="{:.1}" y="{:.1}">{}</text><text x="{:.1}" y="{:.1}" font-size="16" font-weight="bold">{}</text>"##,
+                escape(&room.name),
+                x - box_w / 2.0,
+                y - box_h / 2.0,
+                x - box_w / 2.0 + 4.0,
+                y - box_h / 2.0 + 13.0,
+                escape(&room.name),
+                x + 2.0,
+                y + 12.0,
+                escape(self.sign(state))
+            );
+        }
+        let _ = writeln!(
+            svg,
+            r##"<rect x="{:.1}" y="{:.1}" width="{box_w}" height="{box_h}" rx="4" fill="#d8f5d0" stroke="#2e7d32"/><text x="{:.1}" y="{:.1}">EXIT</text>"##,
+            exit_at.0 - box_w / 2.0,
+            exit_at.1 - box_h / 2.0,
+            exit_at.0 - 14.0,
+            exit_at.1 + 4.0
+        );
+        let points: Vec<String> = path
+            .iter()
+            .filter_map(|s| centre[*s])
+            .map(|(x, y)| format!("{x:.1} {y:.1}"))
+            .collect();
+        if points.len() > 1 {
+            let d = format!("M {}", points.join(" L "));
+            let _ = writeln!(
+                svg,
+                r##"<path class="path" d="{d}" fill="none" stroke="#c62828" stroke-width="2.5" opacity="0.8"/><circle r="6" fill="#c62828"><animateMotion dur="{}s" repeatCount="indefinite" path="{d}"/></circle>"##,
+                points.len().max(2)
+            );
+        }
+        let _ = writeln!(
+            svg,
+            r##"<text x="{margin}" y="{:.1}" fill="#333">{}</text>"##,
+            height - 8.0,
+            escape(&format!("path: {}", self.path_text(start)))
+        );
+        svg.push_str("</svg>\n");
+        svg
+    }
+}
+
+/// The first room (in corridor order) where two policies act differently: the start that
+/// shows their difference best; the first room if they agree everywhere.
+pub fn telling_start(building: &Building, mdp: &Mdp, first: &[u16], second: &[u16]) -> usize {
+    building
+        .rooms()
+        .iter()
+        .filter_map(|r| mdp.state_names().iter().position(|n| *n == r.name))
+        .find(|s| first.get(*s) != second.get(*s))
+        .or_else(|| {
+            building
+                .rooms()
+                .first()
+                .and_then(|r| mdp.state_names().iter().position(|n| *n == r.name))
+        })
+        .unwrap_or(0)
+}
+
+/// Two feature-expectation vectors side by side with their difference, one row per feature.
+pub fn feature_table(names: &[String], first: &[f64], second: &[f64]) -> String {
+    let mut out = format!(
+        "  {:<12} {:>12} {:>12} {:>12}\n",
+        "feature", "behaviour 1", "behaviour 2", "1 minus 2"
+    );
+    for (i, (a, b)) in first.iter().zip(second).enumerate() {
+        let name = names.get(i).map_or_else(|| format!("feature {}", i + 1), Clone::clone);
+        let _ = writeln!(out, "  {name:<12} {a:>12.4} {b:>12.4} {:>+12.4}", a - b);
+    }
+    out
+}
+
+/// Text made safe for SVG and HTML.
+pub fn escape(text: &str) -> String {
+    text.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ExactSolver;
+    use irle_common::Weights;
+
+    fn policy(building: &Building, robot: &str, w: [f64; 3]) -> Vec<u16> {
+        let mdp = building.robot(robot).unwrap();
+        let solution = ExactSolver::new(mdp)
+            .solve(&Weights::new(w.to_vec()).unwrap())
+            .unwrap();
+        solution.policy.0.iter().map(|a| *a as u16).collect()
+    }
+
+    #[test]
+    fn an_optimal_walker_leaves_the_building_and_the_drawings_say_so() {
+        let building = Building::embedded_default().unwrap();
+        let mdp = building.robot("walker").unwrap();
+        let actions = policy(&building, "walker", [-0.1, -0.15, -0.75]);
+        let behaviour = Behaviour::new(&building, mdp, &actions).unwrap();
+        let start = mdp.state_names().iter().position(|n| n == "7").unwrap();
+        let path = behaviour.path(start);
+        assert_eq!(mdp.state_names()[*path.last().unwrap()], EXIT, "{path:?}");
+        let text = behaviour.text(start);
+        assert!(text.contains("floor  2") && text.contains("floor  0"), "{text}");
+        assert!(text.contains("path  7 "), "{text}");
+        assert!(text.contains("steps)"), "{text}");
+        let svg = behaviour.svg(start, "walker <w1>");
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert_eq!(svg.matches(r#"class="room""#).count(), building.rooms().len());
+        assert!(svg.contains("animateMotion") && svg.contains("walker &lt;w1&gt;"));
+    }
+
+    #[test]
+    fn policies_that_do_not_fit_are_refused_and_differences_pick_the_start() {
+        let building = Building::embedded_default().unwrap();
+        let mdp = building.robot("puller").unwrap();
+        assert!(Behaviour::new(&building, mdp, &[0, 1]).is_none());
+        assert!(Behaviour::new(&building, mdp, &vec![9; mdp.n_states()]).is_none());
+        let a = vec![0u16; mdp.n_states()];
+        let mut b = a.clone();
+        let fifth = mdp.state_names().iter().position(|n| n == "5").unwrap();
+        b[fifth] = 1;
+        assert_eq!(telling_start(&building, mdp, &a, &b), fifth);
+        let table = feature_table(&["walk".into()], &[2.0], &[0.5]);
+        assert!(table.contains("walk") && table.contains("+1.5000"), "{table}");
+    }
+}
