@@ -5,6 +5,7 @@
 mod cli;
 mod faults;
 mod harness;
+mod human;
 mod in_memory;
 mod multi_process;
 mod python;

@@ -9,6 +9,7 @@
 
 use crate::services::{self, Limits};
 use crate::wire::Routed;
+use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -358,6 +359,80 @@ impl<
                 if !tick() {
                     return Ok(ServeEnd::Stopped);
                 }
+            }
+            let outcome = try_ipc!(
+                waitset.wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    tick_every
+                ),
+                "waiting on {}",
+                self.name
+            );
+            if matches!(
+                outcome,
+                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
+            ) {
+                return Ok(ServeEnd::Signal);
+            }
+            try_ipc!(
+                self.requests.try_wait(|_| {}),
+                "draining {}/requests",
+                self.name
+            );
+        }
+    }
+}
+
+impl<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+> RpcServer<Req, Resp>
+{
+    /// Answers one request at a time from a queue of every pending request, the next chosen
+    /// by `pick` (an index into the waiting requests), for a slow `handle` (a person) that
+    /// should see what waits. `handle` gets the request and the others still waiting; `None`
+    /// stops serving, leaving the request unanswered (its client asks again elsewhere).
+    pub fn serve_queued(
+        &self,
+        node: &IpcNode,
+        mut pick: impl FnMut(&[&Req]) -> usize,
+        mut handle: impl FnMut(&Req, &[&Req]) -> Option<Resp>,
+        tick_every: Duration,
+    ) -> Result<ServeEnd, IpcError> {
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let _requests_guard = try_ipc!(
+            waitset.attach_notification(&self.requests),
+            "attaching {}/requests",
+            self.name
+        );
+        let mut queue: Vec<ActiveRequest<Ipc, Req, (), Resp, ()>> = Vec::new();
+        let mut last_cleanup = Instant::now();
+        loop {
+            while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+                queue.push(active);
+            }
+            if !queue.is_empty() {
+                let waiting: Vec<&Req> = queue.iter().map(|a| a.payload()).collect();
+                let index = pick(&waiting).min(queue.len() - 1);
+                let active = queue.remove(index);
+                let others: Vec<&Req> = queue.iter().map(|a| a.payload()).collect();
+                let Some(response) = handle(active.payload(), &others) else {
+                    return Ok(ServeEnd::Stopped);
+                };
+                let token = active.payload().reply_to();
+                if let Err(error) = active.send_copy(response) {
+                    eprintln!(
+                        "irle: could not answer a request on {}: {error:?}",
+                        self.name
+                    );
+                }
+                self.wake(node, &[token])?;
+                continue;
+            }
+            if last_cleanup.elapsed() >= Duration::from_secs(30) {
+                last_cleanup = Instant::now();
+                node.try_cleanup_dead_nodes();
             }
             let outcome = try_ipc!(
                 waitset.wait_and_process_once_with_timeout(

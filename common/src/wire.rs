@@ -43,6 +43,8 @@ pub mod status {
     pub const FAILED: i32 = 5;
     /// A name field is not valid UTF-8 or not a valid identifier.
     pub const BAD_NAME: i32 = 6;
+    /// The evaluator stopped before answering (never sent; the question stays open).
+    pub const STOPPED: i32 = 7;
 }
 
 /// What can be wrong with a received message.
@@ -474,6 +476,12 @@ impl VerdictRequest {
             first_actions: field(first_actions),
             second_actions: field(second_actions),
         })
+    }
+
+    /// The asking learner's and robot's names, for queues and logs (`?` where not UTF-8).
+    pub fn names(&self) -> (String, String) {
+        let text = |field: &[u8]| read_text(field).unwrap_or("?").to_string();
+        (text(&self.learner), text(&self.robot))
     }
 
     /// The question, validated.

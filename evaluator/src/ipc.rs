@@ -1,6 +1,6 @@
 //! The evaluator's `verdict` service: validates each question and answers it with a judge.
 
-use crate::judge::Judge;
+use crate::judge::{Judge, Waiting};
 use irle_common::ipc::{IpcError, IpcNode, RpcServer, ServeEnd};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{VerdictRequest, VerdictResponse, status};
@@ -17,12 +17,38 @@ pub fn serve(
     let service = services::verdict(experiment, name);
     let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, limits)?;
     eprintln!("irle-evaluator: serving {service}");
+    if judge.interactive() {
+        // A person: one question at a time, learners taking turns, the queue on screen.
+        let mut queue = crate::queue::FairQueue::default();
+        let learner_of = |r: &VerdictRequest| {
+            let (learner, robot) = r.names();
+            Waiting { learner, robot }
+        };
+        return server.serve_queued(
+            node,
+            |waiting| {
+                let learners: Vec<String> = waiting.iter().map(|r| learner_of(r).learner).collect();
+                queue.pick(&learners.iter().map(String::as_str).collect::<Vec<_>>())
+            },
+            |request, others| {
+                judge.waiting(&others.iter().map(|r| learner_of(r)).collect::<Vec<_>>());
+                respond(judge, request)
+            },
+            Duration::from_secs(1),
+        );
+    }
     server.serve(
         node,
         |request| answer(judge, request),
         Duration::from_secs(1),
         || true,
     )
+}
+
+/// [`answer`], or `None` when the judge stopped before answering (the question stays open).
+pub fn respond(judge: &mut dyn Judge, request: &VerdictRequest) -> Option<VerdictResponse> {
+    let response = answer(judge, request);
+    (response.status != status::STOPPED).then_some(response)
 }
 
 /// One request's answer; every failure becomes an error response, logged.
@@ -57,6 +83,12 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
     .entered();
     match judge.judge(&question) {
         Ok(verdict) => VerdictResponse::ok(question.query_id, verdict, k),
+        Err(crate::Error::Stopped) => VerdictResponse::error(
+            question.query_id,
+            status::STOPPED,
+            k,
+            "the evaluator stopped",
+        ),
         Err(error) => {
             eprintln!(
                 "irle-evaluator: query {} from {}: {error}",

@@ -12,6 +12,26 @@ pub trait Judge {
     fn n_features(&self) -> Option<usize>;
     /// The verdict on `question`, or why there is none.
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error>;
+
+    /// Whether a person answers: the service then queues questions fairly and tells the
+    /// judge what waits (see [`Judge::waiting`]).
+    fn interactive(&self) -> bool {
+        false
+    }
+
+    /// The questions waiting behind the next one, by asking learner and robot.
+    fn waiting(&mut self, waiting: &[Waiting]) {
+        let _ = waiting;
+    }
+}
+
+/// A question in the queue behind the one being answered.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Waiting {
+    /// The asking learner.
+    pub learner: String,
+    /// Its robot.
+    pub robot: String,
 }
 
 impl Judge for LinearEvaluator {
@@ -81,6 +101,14 @@ impl<J: Judge> Judge for Paced<J> {
         self.inner.n_features()
     }
 
+    fn interactive(&self) -> bool {
+        self.inner.interactive()
+    }
+
+    fn waiting(&mut self, waiting: &[Waiting]) {
+        self.inner.waiting(waiting)
+    }
+
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         std::thread::sleep(self.think);
         self.inner.judge(question)
@@ -143,12 +171,20 @@ impl<R: BufRead, W: Write> Judge for StreamJudge<R, W> {
     }
 }
 
-impl Judge for Box<dyn Judge> {
+impl<'a> Judge for Box<dyn Judge + 'a> {
     fn n_features(&self) -> Option<usize> {
         (**self).n_features()
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         (**self).judge(question)
+    }
+
+    fn interactive(&self) -> bool {
+        (**self).interactive()
+    }
+
+    fn waiting(&mut self, waiting: &[Waiting]) {
+        (**self).waiting(waiting)
     }
 }

@@ -1,15 +1,18 @@
 //! Evaluators: given the feature expectations of two policies, say which one is preferred.
 //!
 //! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
-//! tolerance; [`judge`] has the noisy and the stdin/stdout judges, and [`ipc`] serves any judge
+//! tolerance; [`judge`] has the noisy and the stdin/stdout judges, [`human`] the terminal front end for a
+//! person, [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
 //! as the `verdict` service. An evaluator sees only feature expectations, never a learner's polytope.
 
+pub mod human;
 pub mod ipc;
 pub mod judge;
 mod linear;
 pub mod log;
+pub mod queue;
 
-pub use judge::{Judge, NoisyEvaluator, StreamJudge};
+pub use judge::{Judge, NoisyEvaluator, StreamJudge, Waiting};
 pub use linear::{DEFAULT_INDIFFERENCE, LinearEvaluator};
 
 /// Errors of an evaluator.
@@ -30,6 +33,10 @@ pub enum Error {
     /// A judge could not decide (a closed terminal, a broken pipe).
     #[error("{0}")]
     Judge(String),
+    /// The person asked to stop (a termination signal while a question was shown); the
+    /// question stays unanswered.
+    #[error("stopped before an answer")]
+    Stopped,
     /// An invalid shared value.
     #[error(transparent)]
     Common(#[from] irle_common::Error),

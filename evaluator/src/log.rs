@@ -185,6 +185,14 @@ impl<J: Judge> Judge for LoggedJudge<J> {
         self.inner.n_features()
     }
 
+    fn interactive(&self) -> bool {
+        self.inner.interactive()
+    }
+
+    fn waiting(&mut self, waiting: &[crate::judge::Waiting]) {
+        self.inner.waiting(waiting)
+    }
+
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         let (a, b, attempt) = key(
             question.first.as_slice(),

@@ -41,6 +41,11 @@ struct Cli {
     /// Ask on stdout and read each verdict from stdin (a person or any program can answer).
     #[arg(long, conflicts_with_all = ["weights", "objective"])]
     stdin: bool,
+    /// A person at this terminal answers: each question shows the asking learner, both
+    /// behaviours drawn on the building (--building) and the feature table; answer 1, 2, = or
+    /// ?. Questions from several learners queue up and take turns.
+    #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise"])]
+    human: bool,
     /// With --stdin: the number of features to accept (default: any).
     #[arg(long)]
     features: Option<usize>,
@@ -70,7 +75,21 @@ fn run(cli: Cli) -> Result<()> {
     if !(0.0..=1.0).contains(&cli.noise) {
         bail!("--noise {} is not a probability in [0, 1]", cli.noise);
     }
-    let (default_name, mut judge): (String, Box<dyn Judge>) = if cli.stdin {
+    let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
+    let (default_name, mut judge): (String, Box<dyn Judge + '_>) = if cli.human {
+        let building = match &cli.building {
+            Some(path) => Building::from_file(path)?,
+            None => Building::embedded_default()?,
+        };
+        let stop = Box::new(|| node.wait(std::time::Duration::ZERO).is_err());
+        let judge = irle_evaluator::human::HumanJudge::new(
+            irle_evaluator::human::stdin_lines(),
+            std::io::stdout(),
+            building,
+            stop,
+        );
+        ("human".into(), Box::new(judge))
+    } else if cli.stdin {
         let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
         ("stdin".into(), Box::new(judge))
     } else {
@@ -99,7 +118,7 @@ fn run(cli: Cli) -> Result<()> {
                 })?;
                 (objective.clone(), weights)
             }
-            _ => bail!("give the evaluator --weights, --objective or --stdin"),
+            _ => bail!("give the evaluator --weights, --objective, --stdin or --human"),
         };
         let linear = LinearEvaluator::new(weights).with_indifference(cli.indifference)?;
         if cli.noise > 0.0 {
@@ -141,7 +160,6 @@ fn run(cli: Cli) -> Result<()> {
         .context("invalid --name")?;
     let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
         .context("cannot open the trace file")?;
-    let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
     irle_evaluator::ipc::serve(
         &node,
         &cli.service.experiment,

@@ -439,7 +439,9 @@ impl Compiler<'_> {
                 let name = r.get_ref().name.clone();
                 let door_to = raw.doors.iter().find_map(|d| {
                     let [a, b] = &d.get_ref().rooms;
-                    (*a == name).then(|| b.clone()).or_else(|| (*b == name).then(|| a.clone()))
+                    (*a == name)
+                        .then(|| b.clone())
+                        .or_else(|| (*b == name).then(|| a.clone()))
                 });
                 let open_exits = raw
                     .exits

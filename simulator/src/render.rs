@@ -77,7 +77,8 @@ impl<'a> Behaviour<'a> {
         let steps = path.len() - 1;
         let last = *path.last().unwrap_or(&start);
         if names[last] == EXIT {
-            let _ = write!(text, "  ({steps} steps)");
+            let plural = if steps == 1 { "" } else { "s" };
+            let _ = write!(text, "  ({steps} step{plural})");
         } else {
             text.push_str("  (never reaches EXIT: loops)");
         }
@@ -216,7 +217,11 @@ impl<'a> Behaviour<'a> {
             let Some((x, y)) = centre[state] else {
                 continue;
             };
-            let fill = if path.contains(&state) { "#fff3b0" } else { "#ffffff" };
+            let fill = if path.contains(&state) {
+                "#fff3b0"
+            } else {
+                "#ffffff"
+            };
             let _ = writeln!(
                 svg,
                 r##"<rect class="room" data-room="{}" x="{:.1}" y="{:.1}" width="{box_w}" height="{box_h}" rx="4" fill="{fill}" stroke="#333"/><text x="{:.1}" y="{:.1}">{}</text><text x="{:.1}" y="{:.1}" font-size="16" font-weight="bold">{}</text>"##,
@@ -287,7 +292,9 @@ pub fn feature_table(names: &[String], first: &[f64], second: &[f64]) -> String 
         "feature", "behaviour 1", "behaviour 2", "1 minus 2"
     );
     for (i, (a, b)) in first.iter().zip(second).enumerate() {
-        let name = names.get(i).map_or_else(|| format!("feature {}", i + 1), Clone::clone);
+        let name = names
+            .get(i)
+            .map_or_else(|| format!("feature {}", i + 1), Clone::clone);
         let _ = writeln!(out, "  {name:<12} {a:>12.4} {b:>12.4} {:>+12.4}", a - b);
     }
     out
@@ -325,12 +332,18 @@ mod tests {
         let path = behaviour.path(start);
         assert_eq!(mdp.state_names()[*path.last().unwrap()], EXIT, "{path:?}");
         let text = behaviour.text(start);
-        assert!(text.contains("floor  2") && text.contains("floor  0"), "{text}");
+        assert!(
+            text.contains("floor  2") && text.contains("floor  0"),
+            "{text}"
+        );
         assert!(text.contains("path  7 "), "{text}");
-        assert!(text.contains("steps)"), "{text}");
+        assert!(text.contains(" step"), "{text}");
         let svg = behaviour.svg(start, "walker <w1>");
         assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-        assert_eq!(svg.matches(r#"class="room""#).count(), building.rooms().len());
+        assert_eq!(
+            svg.matches(r#"class="room""#).count(),
+            building.rooms().len()
+        );
         assert!(svg.contains("animateMotion") && svg.contains("walker &lt;w1&gt;"));
     }
 
@@ -346,6 +359,9 @@ mod tests {
         b[fifth] = 1;
         assert_eq!(telling_start(&building, mdp, &a, &b), fifth);
         let table = feature_table(&["walk".into()], &[2.0], &[0.5]);
-        assert!(table.contains("walk") && table.contains("+1.5000"), "{table}");
+        assert!(
+            table.contains("walk") && table.contains("+1.5000"),
+            "{table}"
+        );
     }
 }

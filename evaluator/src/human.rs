@@ -1,0 +1,282 @@
+//! A person at a terminal as the judge: each question shows who asks, both behaviours drawn
+//! on the building, and the feature table; the person answers `1`, `2`, `=` or `?` (help).
+//! It works on plain standard input and output, so a script can drive it too.
+
+use crate::Error;
+use crate::judge::{Judge, Waiting};
+use irle_common::Verdict;
+use irle_common::wire::VerdictQuestion;
+use irle_simulator::Building;
+use irle_simulator::render::{self, Behaviour};
+use std::io::Write;
+use std::sync::mpsc::{Receiver, RecvTimeoutError};
+use std::time::Duration;
+
+/// What the person sees after `?`.
+pub const HELP: &str = "\
+  Two behaviours of the same robot are shown: the action it takes in each room
+  (< backward, > forward, D through the room's door; * marks the rooms on its path from
+  the start room) and what it costs on average (the feature table; lower is less of it).
+  Answer which behaviour you prefer:
+    1   the first behaviour
+    2   the second behaviour
+    =   both are equally good
+    ?   this help
+";
+
+/// Waits on the person's answers, checking now and then whether to stop.
+const POLL: Duration = Duration::from_millis(200);
+
+/// A terminal front end for a person.
+pub struct HumanJudge<'a, W: Write> {
+    lines: Receiver<String>,
+    output: W,
+    building: Building,
+    n_features: usize,
+    waiting: Vec<Waiting>,
+    asked: usize,
+    stop: Box<dyn FnMut() -> bool + 'a>,
+}
+
+impl<'a, W: Write> HumanJudge<'a, W> {
+    /// A judge reading answer lines from `lines` (closed: the person left), writing to
+    /// `output`, drawing behaviours on `building`; `stop` is asked while waiting whether to
+    /// give up (a termination signal).
+    pub fn new(
+        lines: Receiver<String>,
+        output: W,
+        building: Building,
+        stop: Box<dyn FnMut() -> bool + 'a>,
+    ) -> Self {
+        let n_features = building.robots().first().map_or(0, |(_, m)| m.n_features());
+        Self {
+            lines,
+            output,
+            building,
+            n_features,
+            waiting: Vec::new(),
+            asked: 0,
+            stop,
+        }
+    }
+
+    /// The question as the person sees it.
+    pub fn show(&self, question: &VerdictQuestion) -> String {
+        let mut out = String::new();
+        let waiting = if self.waiting.is_empty() {
+            "no other question waiting".to_string()
+        } else {
+            let mut learners: Vec<&str> = self.waiting.iter().map(|w| w.learner.as_str()).collect();
+            learners.dedup();
+            format!(
+                "{} more waiting (from {})",
+                self.waiting.len(),
+                learners.join(", ")
+            )
+        };
+        out.push_str(&format!(
+            "\n=== Question {} from learner {} (robot {}); {waiting}\n",
+            self.asked + 1,
+            question.learner,
+            question.robot
+        ));
+        let (first, second) = &question.actions;
+        let mdp = self.building.robot(&question.robot).ok();
+        let shown = mdp.and_then(|mdp| {
+            let a = Behaviour::new(&self.building, mdp, first)?;
+            let b = Behaviour::new(&self.building, mdp, second)?;
+            Some((mdp, a, b))
+        });
+        match shown {
+            Some((mdp, a, b)) => {
+                let start = render::telling_start(&self.building, mdp, first, second);
+                out.push_str(&format!(
+                    "Behaviour 1 (from room {}):\n{}",
+                    mdp.state_names()[start],
+                    a.text(start)
+                ));
+                out.push_str(&format!(
+                    "Behaviour 2 (from room {}):\n{}",
+                    mdp.state_names()[start],
+                    b.text(start)
+                ));
+            }
+            None => out.push_str("(the behaviours cannot be drawn: unknown robot or policy)\n"),
+        }
+        let names: Vec<String> = mdp.map(|m| m.feature_names().to_vec()).unwrap_or_default();
+        out.push_str(&render::feature_table(
+            &names,
+            question.first.as_slice(),
+            question.second.as_slice(),
+        ));
+        out.push_str(&format!(
+            "  exact mu: {:?} vs {:?}\n",
+            question.first.as_slice(),
+            question.second.as_slice()
+        ));
+        out.push_str(
+            "Which do you prefer? 1 = behaviour 1, 2 = behaviour 2, = equally good, ? help\n> ",
+        );
+        out
+    }
+
+    /// The next answer line, or why there is none.
+    fn next_line(&mut self) -> Result<String, Error> {
+        loop {
+            match self.lines.recv_timeout(POLL) {
+                Ok(line) => return Ok(line),
+                Err(RecvTimeoutError::Timeout) if (self.stop)() => return Err(Error::Stopped),
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => {
+                    return Err(Error::Judge(
+                        "the person's input closed before an answer".into(),
+                    ));
+                }
+            }
+        }
+    }
+}
+
+/// Reads standard input line by line on a thread of its own, so a waiting judge can still
+/// notice a termination signal.
+pub fn stdin_lines() -> Receiver<String> {
+    let (sender, receiver) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in std::io::stdin().lines() {
+            let Ok(line) = line else { break };
+            if sender.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    receiver
+}
+
+impl<W: Write> Judge for HumanJudge<'_, W> {
+    fn n_features(&self) -> Option<usize> {
+        Some(self.n_features)
+    }
+
+    fn interactive(&self) -> bool {
+        true
+    }
+
+    fn waiting(&mut self, waiting: &[Waiting]) {
+        self.waiting = waiting.to_vec();
+    }
+
+    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        let io = |e: std::io::Error| Error::Judge(format!("terminal: {e}"));
+        let screen = self.show(question);
+        write!(self.output, "{screen}").map_err(io)?;
+        self.output.flush().map_err(io)?;
+        loop {
+            let line = self.next_line()?;
+            let verdict = match line.trim() {
+                "1" => Verdict::PreferFirst,
+                "2" => Verdict::PreferSecond,
+                "=" => Verdict::Indifferent,
+                "?" | "h" | "help" => {
+                    write!(self.output, "{HELP}> ").map_err(io)?;
+                    self.output.flush().map_err(io)?;
+                    continue;
+                }
+                other => {
+                    write!(
+                        self.output,
+                        "{other:?} is not an answer: type 1, 2, = or ? and press Enter\n> "
+                    )
+                    .map_err(io)?;
+                    self.output.flush().map_err(io)?;
+                    continue;
+                }
+            };
+            self.asked += 1;
+            writeln!(
+                self.output,
+                "answered: {}",
+                match verdict {
+                    Verdict::PreferFirst => "behaviour 1",
+                    Verdict::PreferSecond => "behaviour 2",
+                    Verdict::Indifferent => "equally good",
+                }
+            )
+            .map_err(io)?;
+            return Ok(verdict);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use irle_common::FeatureExpectations;
+
+    fn question(building: &Building) -> VerdictQuestion {
+        let mdp = building.robot("puller").unwrap();
+        let n = mdp.n_states();
+        VerdictQuestion {
+            learner: "puller-w1".into(),
+            robot: "puller".into(),
+            query_id: 1,
+            first: FeatureExpectations::new(vec![3.0, 0.5, 0.25]).unwrap(),
+            second: FeatureExpectations::new(vec![2.0, 1.0, 0.25]).unwrap(),
+            policy_ids: (1, 2),
+            attempt: 0,
+            actions: (vec![2; n], vec![0; n]),
+        }
+    }
+
+    #[test]
+    fn the_person_sees_both_behaviours_gets_help_and_is_asked_again_after_a_typo() {
+        let building = Building::embedded_default().unwrap();
+        let (sender, lines) = std::sync::mpsc::channel();
+        for line in ["?", "maybe", "2"] {
+            sender.send(line.to_string()).unwrap();
+        }
+        let mut screen = Vec::new();
+        let mut judge = HumanJudge::new(lines, &mut screen, building.clone(), Box::new(|| false));
+        judge.waiting(&[Waiting {
+            learner: "walker-w1".into(),
+            robot: "walker".into(),
+        }]);
+        assert_eq!(
+            judge.judge(&question(&building)).unwrap(),
+            Verdict::PreferSecond
+        );
+        drop(judge);
+        let screen = String::from_utf8(screen).unwrap();
+        for needle in [
+            "Question 1 from learner puller-w1 (robot puller)",
+            "1 more waiting (from walker-w1)",
+            "Behaviour 1",
+            "Behaviour 2",
+            "floor  1",
+            "walk",
+            "+1.0000",
+            "equally good",
+            "\"maybe\" is not an answer",
+            "answered: behaviour 2",
+        ] {
+            assert!(
+                screen.contains(needle),
+                "{needle:?} missing from:\n{screen}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_closed_input_or_a_stop_leaves_the_question_unanswered() {
+        let building = Building::embedded_default().unwrap();
+        let (sender, lines) = std::sync::mpsc::channel::<String>();
+        drop(sender);
+        let mut judge = HumanJudge::new(lines, Vec::new(), building.clone(), Box::new(|| false));
+        assert!(matches!(
+            judge.judge(&question(&building)),
+            Err(Error::Judge(_))
+        ));
+        let (_sender, lines) = std::sync::mpsc::channel::<String>();
+        let mut judge = HumanJudge::new(lines, Vec::new(), building.clone(), Box::new(|| true));
+        assert_eq!(judge.judge(&question(&building)), Err(Error::Stopped));
+    }
+}

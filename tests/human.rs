@@ -1,0 +1,145 @@
+//! A person as the evaluator: the terminal front end (`irle-evaluator --human`) driven by a
+//! script that reads the screen and answers as the paper's w1 evaluator would.
+
+use crate::harness::{Processes, binary, unique};
+use irle_learner::FeasibilitySettings;
+use irle_learner::experiment::learn_in_process;
+use irle_simulator::Building;
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const TIMEOUT: Duration = Duration::from_secs(120);
+const W1: [f64; 3] = [-0.10, -0.15, -0.75];
+
+/// Parses `[a, b, c]`.
+fn vector(text: &str) -> Vec<f64> {
+    text.trim()
+        .trim_start_matches('[')
+        .trim_end_matches(']')
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect()
+}
+
+/// Reads each screen, answers as w1 would; returns every screen it saw.
+fn w1_person(evaluator: &mut std::process::Child) -> std::thread::JoinHandle<Vec<String>> {
+    let (mut keyboard, screen) = (
+        evaluator.stdin.take().unwrap(),
+        evaluator.stdout.take().unwrap(),
+    );
+    std::thread::spawn(move || {
+        let mut screens = Vec::new();
+        let mut current = String::new();
+        let mut exact: Option<(Vec<f64>, Vec<f64>)> = None;
+        for line in BufReader::new(screen).lines() {
+            let Ok(line) = line else { break };
+            current.push_str(&line);
+            current.push('\n');
+            if let Some(rest) = line.trim().strip_prefix("exact mu: ") {
+                let (a, b) = rest.split_once(" vs ").unwrap();
+                exact = Some((vector(a), vector(b)));
+            }
+            if line.starts_with("Which do you prefer?") {
+                let (a, b) = exact.take().expect("the screen shows both mu");
+                let value = |mu: &[f64]| mu.iter().zip(W1).map(|(m, w)| m * w).sum::<f64>();
+                let margin = value(&a) - value(&b);
+                let answer = if margin.abs() < 1e-10 {
+                    "="
+                } else if margin > 0.0 {
+                    "1"
+                } else {
+                    "2"
+                };
+                if writeln!(keyboard, "{answer}").is_err() {
+                    break;
+                }
+                screens.push(std::mem::take(&mut current));
+            }
+        }
+        screens
+    })
+}
+
+fn learner(experiment: &str, robot: &str) -> Command {
+    let mut command = Command::new(binary("irle-learner"));
+    command
+        .args(["--experiment", experiment, "--robot", robot])
+        .args(["--evaluator", "human", "--name", &format!("{robot}-human")])
+        .args(["--linger", "0", "--wait-timeout", "60"])
+        .stdout(Stdio::piped());
+    command
+}
+
+/// Two learners ask one person concurrently; both end where the linear w1 evaluator leads.
+#[test]
+fn a_scripted_person_at_the_terminal_gives_the_linear_evaluators_result() {
+    let experiment = unique("human");
+    let mut processes = Processes::new("human");
+    processes.start(
+        "simulator",
+        Command::new(binary("irle-simulator"))
+            .args(["--experiment", &experiment])
+            .stdout(Stdio::null()),
+    );
+    let evaluator = processes.start(
+        "person",
+        Command::new(binary("irle-evaluator"))
+            .args(["--experiment", &experiment, "--human"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped()),
+    );
+    let person = w1_person(evaluator);
+    processes.start("puller", &mut learner(&experiment, "puller"));
+    processes.start("crawler", &mut learner(&experiment, "crawler"));
+    let building = Building::embedded_default().unwrap();
+    let mut questions = 0;
+    for (robot, r) in [("puller", 1), ("crawler", 2)] {
+        let (status, stdout) = processes.wait_exit(robot, TIMEOUT);
+        assert!(status.success(), "{}", processes.all_logs());
+        let result: serde_json::Value =
+            serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        let reference =
+            learn_in_process(&building, r, 0, "paper", &FeasibilitySettings::default()).unwrap();
+        let weights: Vec<f64> = result["weights"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w.as_f64().unwrap())
+            .collect();
+        for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
+            assert!(
+                (a - b).abs() < 1e-12,
+                "{robot}: {weights:?} vs {:?}",
+                reference.weights
+            );
+        }
+        assert_eq!(
+            result["queries"].as_u64().unwrap() as usize,
+            reference.queries.len()
+        );
+        questions += reference.queries.len();
+    }
+    processes.kill("person");
+    let screens = person.join().unwrap();
+    assert_eq!(
+        screens.len(),
+        questions,
+        "one screen per question of the two learners"
+    );
+    let first = &screens[0];
+    for needle in [
+        "Question 1 from learner",
+        "Behaviour 1",
+        "Behaviour 2",
+        "floor  2",
+        "walk",
+        "door",
+        "stair",
+    ] {
+        assert!(
+            first.contains(needle),
+            "{needle:?} not on the first screen:\n{first}"
+        );
+    }
+}
