@@ -39,13 +39,71 @@ pub fn summarise(
     )?))
 }
 
-/// A progress line for each learner that finishes.
-pub fn report_progress(report: &ProgressReport) {
-    if report.state == progress_state::DONE {
-        eprintln!(
-            "irle: {} converged: {} questions in {} iterations",
-            report.learner, report.n_queries, report.iteration
-        );
+/// The learners' progress for a person watching: on a terminal one live line per learner,
+/// redrawn in place; elsewhere (a log file, CI) a plain line per report.
+pub struct ProgressView {
+    learners: Vec<String>,
+    lines: Vec<String>,
+    terminal: bool,
+    drawn: bool,
+}
+
+impl ProgressView {
+    /// A view of `learners` on standard error (live if it is a terminal).
+    pub fn new(learners: Vec<String>) -> Self {
+        use std::io::IsTerminal;
+        let terminal = std::io::stderr().is_terminal();
+        Self::with_terminal(learners, terminal)
+    }
+
+    /// A view that is live (`terminal`) or plain, whatever standard error is.
+    pub fn with_terminal(learners: Vec<String>, terminal: bool) -> Self {
+        let lines = learners
+            .iter()
+            .map(|l| format!("{l:<16} waiting to start"))
+            .collect();
+        Self {
+            learners,
+            lines,
+            terminal,
+            drawn: false,
+        }
+    }
+
+    /// One learner's line for `report`.
+    pub fn line(report: &ProgressReport) -> String {
+        let state = match report.state {
+            progress_state::DONE => "done",
+            progress_state::FAILED => "FAILED",
+            _ => "learning",
+        };
+        format!(
+            "{:<16} {state:<9} iteration {:>3}  questions {:>4}  consistent-set vertices {:>3}",
+            report.learner, report.iteration, report.n_queries, report.n_vertices
+        )
+    }
+
+    /// Takes a report: redraws the block on a terminal, else prints its line.
+    pub fn update(&mut self, report: &ProgressReport) {
+        let line = Self::line(report);
+        if !self.terminal {
+            eprintln!("irle: {line}");
+            return;
+        }
+        if let Some(i) = self.learners.iter().position(|l| *l == report.learner) {
+            self.lines[i] = line;
+        }
+        let mut block = String::new();
+        if self.drawn {
+            block.push_str(&format!("\x1b[{}A", self.lines.len()));
+        }
+        for line in &self.lines {
+            block.push_str("\x1b[2K");
+            block.push_str(line);
+            block.push('\n');
+        }
+        eprint!("{block}");
+        self.drawn = true;
     }
 }
 
@@ -165,7 +223,8 @@ pub fn across_processes(
     plan: &LaunchPlan,
 ) -> Result<(Tables, LaunchOutcome), ReproduceError> {
     let node = irle_common::ipc::open_node("irle-launcher").map_err(LaunchError::from)?;
-    let outcome = launcher::launch(&node, plan, report_progress)?;
+    let mut view = ProgressView::new(plan.learners.iter().map(|l| l.name.clone()).collect());
+    let outcome = launcher::launch(&node, plan, |report| view.update(report))?;
     let n_objectives = building.objectives().len().max(1);
     let cells: Vec<LearnedCell> = outcome
         .results

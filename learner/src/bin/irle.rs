@@ -316,7 +316,9 @@ fn run_experiment(
     let mut plan = loaded.plan;
     plan.durability = Some(durability.durability(&service.experiment));
     let node = irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
-    let outcome = launcher::launch(&node, &plan, reproduce::report_progress)
+    let mut view =
+        reproduce::ProgressView::new(plan.learners.iter().map(|l| l.name.clone()).collect());
+    let outcome = launcher::launch(&node, &plan, |report| view.update(report))
         .context("the experiment failed")?;
     let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
     println!(
