@@ -164,6 +164,14 @@ impl Processes {
         }
     }
 
+    /// Whether `label` has exited (without waiting).
+    pub fn try_exit(&mut self, label: &str) -> std::io::Result<Option<std::process::ExitStatus>> {
+        match self.children.iter_mut().find(|(l, _)| l == label) {
+            Some((_, child)) => child.try_wait(),
+            None => Ok(None),
+        }
+    }
+
     /// Kills `label` with SIGKILL (a crash) and reaps it.
     pub fn kill(&mut self, label: &str) {
         if let Some((_, child)) = self.children.iter_mut().find(|(l, _)| l == label) {

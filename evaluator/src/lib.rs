@@ -1,8 +1,8 @@
 //! Evaluators: given the feature expectations of two policies, say which one is preferred.
 //!
 //! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
-//! tolerance; [`judge`] has the noisy and the stdin/stdout judges, [`human`] the terminal front end for a
-//! person, [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
+//! tolerance; [`judge`] has the noisy and the stdin/stdout judges, [`human`] and [`web`] the terminal and
+//! browser front ends for a person, [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
 //! as the `verdict` service. An evaluator sees only feature expectations, never a learner's polytope.
 
 pub mod human;
@@ -11,6 +11,7 @@ pub mod judge;
 mod linear;
 pub mod log;
 pub mod queue;
+pub mod web;
 
 pub use judge::{Judge, NoisyEvaluator, StreamJudge, Waiting};
 pub use linear::{DEFAULT_INDIFFERENCE, LinearEvaluator};

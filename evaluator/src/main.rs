@@ -46,6 +46,13 @@ struct Cli {
     /// ?. Questions from several learners queue up and take turns.
     #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise"])]
     human: bool,
+    /// A person in a browser answers: serve a page on 127.0.0.1 (only) showing both
+    /// behaviours, feature bars, answer buttons (keys 1, 2, =), the queue and the history.
+    #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise", "human"])]
+    web: bool,
+    /// The page's port with --web (0: any free port; the URL is printed).
+    #[arg(long, default_value_t = 8321, requires = "web")]
+    port: u16,
     /// With --stdin: the number of features to accept (default: any).
     #[arg(long)]
     features: Option<usize>,
@@ -89,6 +96,15 @@ fn run(cli: Cli) -> Result<()> {
             stop,
         );
         ("human".into(), Box::new(judge))
+    } else if cli.web {
+        let building = match &cli.building {
+            Some(path) => Building::from_file(path)?,
+            None => Building::embedded_default()?,
+        };
+        let stop = Box::new(|| node.wait(std::time::Duration::ZERO).is_err());
+        let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, stop)?;
+        eprintln!("irle-evaluator: answer in a browser at {}", judge.url());
+        ("web".into(), Box::new(judge))
     } else if cli.stdin {
         let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
         ("stdin".into(), Box::new(judge))

@@ -143,23 +143,32 @@ impl<'a> Behaviour<'a> {
             .max()
             .unwrap_or(1);
         let (box_w, box_h, gap, margin) = (56.0, 40.0, 12.0, 30.0);
-        let width = margin * 2.0 + per_floor as f64 * (box_w + gap) + box_w;
+        let width = margin * 2.0 + 54.0 + per_floor as f64 * (box_w + gap) + 20.0;
         let height = margin * 2.0 + floors.len() as f64 * (box_h + 2.0 * gap) + 20.0;
-        let exit_at = (width - margin - box_w / 2.0, margin + 10.0 + box_h / 2.0);
         // Room centres: top floor first, rooms left to right in corridor order.
         let mut centre = vec![None; self.mdp.n_states()];
         for (row, floor) in floors.iter().rev().enumerate() {
             let y = margin + 20.0 + row as f64 * (box_h + 2.0 * gap) + box_h / 2.0;
             for (column, room) in rooms.iter().filter(|r| r.floor == *floor).enumerate() {
                 if let Some(state) = self.state_of(&room.name) {
-                    let x = margin + 40.0 + column as f64 * (box_w + gap) + box_w / 2.0;
+                    let x = margin + 54.0 + column as f64 * (box_w + gap) + box_w / 2.0;
                     centre[state] = Some((x, y));
                 }
             }
         }
-        if let Some(exit) = self.state_of(EXIT) {
-            centre[exit] = Some(exit_at);
-        }
+        let exit = self.state_of(EXIT);
+        // Where a room's way out is drawn: a tab above it for a door to EXIT, at its side for
+        // an open exit.
+        let exit_point = |state: usize| -> Option<(f64, f64)> {
+            let (x, y) = centre[state]?;
+            Some(
+                match self.mdp.action_names()[self.actions[state] as usize].as_str() {
+                    "forward" => (x + box_w / 2.0 + 9.0, y),
+                    "backward" => (x - box_w / 2.0 - 9.0, y),
+                    _ => (x, y - box_h / 2.0 - 7.0),
+                },
+            )
+        };
         let mut svg = String::new();
         let _ = writeln!(
             svg,
@@ -174,13 +183,39 @@ impl<'a> Behaviour<'a> {
                 r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#f2f2f2"/><text x="{:.1}" y="{:.1}" fill="#555">floor {floor}</text>"##,
                 margin,
                 y - gap / 2.0,
-                width - 2.0 * margin - box_w - gap,
+                width - 2.0 * margin,
                 box_h + gap,
                 margin + 2.0,
                 y + box_h / 2.0 + 4.0
             );
         }
         // Doors (dashed) and stairs (between consecutive rooms on different floors).
+        for room in rooms {
+            let Some((x, y)) = self.state_of(&room.name).and_then(|s| centre[s]) else {
+                continue;
+            };
+            if room.door_to.as_deref() == Some(EXIT) {
+                let _ = writeln!(
+                    svg,
+                    r##"<rect x="{:.1}" y="{:.1}" width="22" height="8" fill="#66bb6a"><title>door to EXIT</title></rect>"##,
+                    x - 11.0,
+                    y - box_h / 2.0 - 9.0
+                );
+            }
+            for side in &room.open_exits {
+                let dx = if *side == crate::building::Move::Forward {
+                    box_w / 2.0 + 1.0
+                } else {
+                    -box_w / 2.0 - 9.0
+                };
+                let _ = writeln!(
+                    svg,
+                    r##"<rect x="{:.1}" y="{:.1}" width="8" height="22" fill="#66bb6a"><title>open exit</title></rect>"##,
+                    x + dx,
+                    y - 11.0
+                );
+            }
+        }
         for room in rooms {
             let (Some(from), Some(to)) = (
                 self.state_of(&room.name).and_then(|s| centre[s]),
@@ -236,17 +271,16 @@ impl<'a> Behaviour<'a> {
                 escape(self.sign(state))
             );
         }
-        let _ = writeln!(
-            svg,
-            r##"<rect x="{:.1}" y="{:.1}" width="{box_w}" height="{box_h}" rx="4" fill="#d8f5d0" stroke="#2e7d32"/><text x="{:.1}" y="{:.1}">EXIT</text>"##,
-            exit_at.0 - box_w / 2.0,
-            exit_at.1 - box_h / 2.0,
-            exit_at.0 - 14.0,
-            exit_at.1 + 4.0
-        );
         let points: Vec<String> = path
             .iter()
-            .filter_map(|s| centre[*s])
+            .enumerate()
+            .filter_map(|(i, s)| {
+                if Some(*s) == exit {
+                    exit_point(*path.get(i.wrapping_sub(1))?)
+                } else {
+                    centre[*s]
+                }
+            })
             .map(|(x, y)| format!("{x:.1} {y:.1}"))
             .collect();
         if points.len() > 1 {

@@ -1,0 +1,237 @@
+//! The browser evaluator (`irle-evaluator --web`) end to end in a real headless Chromium
+//! driven over WebDriver (Debian's `chromium` and `chromium-driver`): the test reads each
+//! question off the page, clicks the answer the paper's w1 evaluator would give, and checks the
+//! learner ends where the linear evaluator leads. Screenshots go to `target/screenshots/`.
+//!
+//! Without Chromium the test says so and passes, unless `IRLE_REQUIRE_BROWSER` is set (as
+//! `.ci/run` sets it), where a missing browser fails it.
+
+use crate::harness::{Processes, TempDir, binary, unique};
+use base64::Engine;
+use irle_learner::FeasibilitySettings;
+use irle_learner::experiment::learn_in_process;
+use irle_simulator::Building;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TIMEOUT: Duration = Duration::from_secs(120);
+const CHROMIUM: &str = "/usr/bin/chromium";
+const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
+const W1: [f64; 3] = [-0.10, -0.15, -0.75];
+/// The W3C WebDriver key of an element reference.
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+/// A WebDriver session, deleted on drop.
+struct Browser {
+    base: String,
+    session: String,
+}
+
+impl Browser {
+    fn post(&self, path: &str, body: Value) -> Value {
+        let url = format!("{}/session/{}{path}", self.base, self.session);
+        let mut response = ureq::post(&url)
+            .send_json(body)
+            .unwrap_or_else(|e| panic!("WebDriver POST {path}: {e}"));
+        response.body_mut().read_json::<Value>().unwrap()["value"].clone()
+    }
+
+    fn get(&self, path: &str) -> Value {
+        let url = format!("{}/session/{}{path}", self.base, self.session);
+        let mut response = ureq::get(&url)
+            .call()
+            .unwrap_or_else(|e| panic!("WebDriver GET {path}: {e}"));
+        response.body_mut().read_json::<Value>().unwrap()["value"].clone()
+    }
+
+    fn script(&self, source: &str) -> Value {
+        self.post("/execute/sync", json!({"script": source, "args": []}))
+    }
+
+    fn click(&self, css: &str) {
+        let element = self.post("/element", json!({"using": "css selector", "value": css}));
+        let id = element[ELEMENT]
+            .as_str()
+            .unwrap_or_else(|| panic!("no element {css}: {element}"))
+            .to_string();
+        self.post(&format!("/element/{id}/click"), json!({}));
+    }
+
+    fn screenshot(&self, path: &Path) {
+        let png = base64::engine::general_purpose::STANDARD
+            .decode(self.get("/screenshot").as_str().unwrap())
+            .unwrap();
+        std::fs::write(path, png).unwrap();
+    }
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = ureq::delete(&format!("{}/session/{}", self.base, self.session)).call();
+    }
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap()
+}
+
+/// Where screenshots go: `target/screenshots/`.
+fn screenshots() -> PathBuf {
+    let dir = binary("irle")
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .join("screenshots");
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+#[test]
+fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
+    if !Path::new(CHROMIUM).exists() || !Path::new(CHROMEDRIVER).exists() {
+        assert!(
+            std::env::var_os("IRLE_REQUIRE_BROWSER").is_none(),
+            "IRLE_REQUIRE_BROWSER is set but {CHROMIUM} or {CHROMEDRIVER} is missing"
+        );
+        eprintln!("skipped: install Debian's chromium and chromium-driver to run the browser test");
+        return;
+    }
+    let experiment = unique("web");
+    let mut processes = Processes::new("web");
+    processes.start(
+        "simulator",
+        Command::new(binary("irle-simulator"))
+            .args(["--experiment", &experiment])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args(["--experiment", &experiment, "--web", "--port", "0"])
+            .stdout(Stdio::null()),
+    );
+    processes.wait_for_log("evaluator", "answer in a browser at", TIMEOUT);
+    let page = processes
+        .log("evaluator")
+        .lines()
+        .find_map(|l| {
+            l.split("answer in a browser at ")
+                .nth(1)
+                .map(str::to_string)
+        })
+        .unwrap();
+    let driver_port = free_port();
+    processes.start(
+        "chromedriver",
+        Command::new(CHROMEDRIVER)
+            .arg(format!("--port={driver_port}"))
+            .stdout(Stdio::null()),
+    );
+    let base = format!("http://127.0.0.1:{driver_port}");
+    let started = Instant::now();
+    while ureq::get(&format!("{base}/status")).call().is_err() {
+        assert!(started.elapsed() < TIMEOUT, "chromedriver did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let profile = TempDir::new(&unique("chromium-profile"));
+    let capabilities = json!({"capabilities": {"alwaysMatch": {
+        "browserName": "chrome",
+        "goog:chromeOptions": {"binary": CHROMIUM, "args": [
+            "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+            "--disable-background-networking", "--disable-component-update", "--disable-sync",
+            "--window-size=1500,1000", format!("--user-data-dir={}", profile.0.display()),
+        ]}
+    }}});
+    let mut response = ureq::post(&format!("{base}/session"))
+        .send_json(capabilities)
+        .expect("chromium starts under chromedriver");
+    let session = response.body_mut().read_json::<Value>().unwrap()["value"]["sessionId"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let browser = Browser { base, session };
+    browser.post("/url", json!({"url": page}));
+    processes.start(
+        "learner",
+        Command::new(binary("irle-learner"))
+            .args([
+                "--experiment",
+                &experiment,
+                "--robot",
+                "puller",
+                "--evaluator",
+                "web",
+            ])
+            .args(["--linger", "0", "--wait-timeout", "60"])
+            .stdout(Stdio::piped()),
+    );
+    let shots = screenshots();
+    let (mut answered, mut last) = (0, None);
+    let started = Instant::now();
+    let stdout = loop {
+        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
+        let question = browser.script(
+            "const q = document.getElementById('question'); \
+             return q.hidden ? null : [q.dataset.serial, q.dataset.first, q.dataset.second];",
+        );
+        if let Some(q) = question.as_array()
+            && Some(q[0].clone()) != last
+        {
+            let mu = |v: &Value| -> Vec<f64> { serde_json::from_str(v.as_str().unwrap()).unwrap() };
+            let value = |m: &[f64]| m.iter().zip(W1).map(|(a, w)| a * w).sum::<f64>();
+            let margin = value(&mu(&q[1])) - value(&mu(&q[2]));
+            if answered == 0 {
+                browser.screenshot(&shots.join("web-evaluator-question.png"));
+            }
+            let button = if margin.abs() < 1e-10 {
+                "#answer-eq"
+            } else if margin > 0.0 {
+                "#answer-1"
+            } else {
+                "#answer-2"
+            };
+            browser.click(button);
+            last = Some(q[0].clone());
+            answered += 1;
+        }
+        if let Ok(Some(_)) = processes.try_exit("learner") {
+            break processes.wait_exit("learner", TIMEOUT).1;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    // The history shows every answer.
+    let started = Instant::now();
+    while browser.script("return document.querySelectorAll('#history tr').length;")
+        != json!(answered)
+    {
+        assert!(
+            started.elapsed() < TIMEOUT,
+            "the history never showed {answered} answers"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    browser.screenshot(&shots.join("web-evaluator-history.png"));
+    let result: Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let building = Building::embedded_default().unwrap();
+    let reference =
+        learn_in_process(&building, 1, 0, "paper", &FeasibilitySettings::default()).unwrap();
+    let weights: Vec<f64> = result["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_f64().unwrap())
+        .collect();
+    for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
+        assert!(
+            (a - b).abs() < 1e-12,
+            "{weights:?} vs {:?}",
+            reference.weights
+        );
+    }
+    assert_eq!(answered, reference.queries.len(), "one click per question");
+}
