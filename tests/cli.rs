@@ -155,3 +155,45 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
         assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
     }
 }
+
+/// `--plots DIR` writes each learner's pictures and Table IV's heat map; the multi-process run
+/// draws exactly what the in-process run draws (the runs are the same).
+#[test]
+fn reproduce_plots_the_same_pictures_in_process_and_across_processes() {
+    let dir = TempDir::new(&crate::harness::unique("plots"));
+    let (single, multi) = (dir.0.join("single"), dir.0.join("multi"));
+    let experiment = crate::harness::unique("plots");
+    for (args, out) in [
+        (vec!["reproduce", "--in-process", "--plots"], &single),
+        (
+            vec!["reproduce", "--experiment", &experiment, "--plots"],
+            &multi,
+        ),
+    ] {
+        let output = run_with_timeout(Command::new(binary("irle")).args(args).arg(out), TIMEOUT);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let mut names: Vec<String> = std::fs::read_dir(&single)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names.len(), 6 * 2 + 1, "{names:?}");
+    assert!(names.contains(&"table4-heat-map.svg".to_string()));
+    for name in &names {
+        let drawn = std::fs::read_to_string(single.join(name)).unwrap();
+        assert!(
+            drawn.starts_with("<svg") && drawn.trim_end().ends_with("</svg>"),
+            "{name}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(multi.join(name)).unwrap(),
+            drawn,
+            "{name} differs across processes"
+        );
+    }
+}

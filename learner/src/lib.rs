@@ -7,7 +7,8 @@
 //! - [`voting`]: majority voting over repeated questions, against a noisy evaluator;
 //! - [`in_process`]: the ports implemented by calling the simulator and evaluator directly;
 //! - [`experiment`]: the paper's experiment (Tables II-IV) and its report;
-//! - [`paper`]: the published tables, printed beside ours.
+//! - [`paper`]: the published tables, printed beside ours;
+//! - [`plots`]: SVG pictures of runs (`--plots DIR`).
 #![warn(missing_docs)]
 
 pub mod constraint;
@@ -19,6 +20,7 @@ pub mod ipc;
 pub mod launcher;
 pub mod lp;
 pub mod paper;
+pub mod plots;
 pub mod polytope;
 pub mod ports;
 pub mod reproduce;

@@ -124,6 +124,8 @@ pub struct PaperOptions {
     pub confirm: u32,
     /// Answers each learner may overrule.
     pub tolerate: usize,
+    /// Where learners write their pictures, if anywhere.
+    pub plots: Option<PathBuf>,
 }
 
 impl Default for PaperOptions {
@@ -136,6 +138,7 @@ impl Default for PaperOptions {
             think_ms: 0,
             confirm: 1,
             tolerate: 0,
+            plots: None,
         }
     }
 }
@@ -182,8 +185,17 @@ pub fn paper_plan(
         .collect();
     let n_features = building.robots()[0].1.n_features().to_string();
     let mut learners = Vec::new();
-    for (robot, _) in building.robots() {
+    for (robot, mdp) in building.robots() {
         for (objective, _) in building.objectives() {
+            let mut pictures = Vec::new();
+            if let Some(dir) = &options.plots {
+                pictures = vec![
+                    "--plots".to_string(),
+                    dir.display().to_string(),
+                    "--feature-names".to_string(),
+                    mdp.feature_names().join(","),
+                ];
+            }
             learners.push(LearnerSpec {
                 name: format!("{robot}-{objective}"),
                 robot: robot.to_string(),
@@ -201,7 +213,9 @@ pub fn paper_plan(
                     &options.tolerate.to_string(),
                 ]
                 .map(String::from)
-                .to_vec(),
+                .into_iter()
+                .chain(pictures)
+                .collect(),
             });
         }
     }

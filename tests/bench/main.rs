@@ -6,7 +6,6 @@
 mod ipc;
 mod lis;
 mod noise;
-mod plots;
 mod questions;
 mod solver;
 

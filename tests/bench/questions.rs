@@ -198,15 +198,16 @@ fn pictures(dir: &std::path::Path) -> Result<()> {
         ));
     }
     let runs: Vec<(&str, &FeasibilityReport)> = reports.iter().map(|(n, r)| (*n, r)).collect();
-    crate::plots::regret_plot(
+    irle_learner::plots::regret_plot(
         &dir.join("regret-puller-w1.svg"),
         "puller, w1: regret bound over W against questions",
         &runs,
     )?;
     for (name, report) in &reports {
-        crate::plots::simplex_plot(
+        irle_learner::plots::simplex_plot(
             &dir.join(format!("simplex-puller-w1-{name}.svg")),
             &format!("puller, w1, {name}: consistent set on the simplex (walk, door, stair)"),
+            &["walk".into(), "door".into(), "stair".into()],
             report,
         )?;
     }

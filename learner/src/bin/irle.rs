@@ -51,6 +51,10 @@ enum Command {
         evaluators: EvaluatorArgs,
         #[command(flatten)]
         durability: DurabilityArgs,
+        /// Write SVG pictures here: per learner the regret bound against questions and (k = 3)
+        /// the consistent set on the simplex after each iteration; Table IV as a heat map.
+        #[arg(long, value_name = "DIR")]
+        plots: Option<PathBuf>,
     },
     /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
     /// its own process (format: docs/experiment-format.md).
@@ -190,6 +194,7 @@ struct ReproduceArgs {
     share_answers: bool,
     evaluators: EvaluatorArgs,
     durability: DurabilityArgs,
+    plots: Option<PathBuf>,
 }
 
 fn reproduce(args: ReproduceArgs) -> Result<()> {
@@ -203,6 +208,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         share_answers,
         evaluators,
         durability,
+        plots,
     } = args;
     if !(0.0..=1.0).contains(&evaluators.noise) {
         bail!(
@@ -272,6 +278,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             think_ms: evaluators.think_ms,
             confirm: evaluators.confirm,
             tolerate: evaluators.tolerate,
+            plots: plots.clone(),
         };
         let mut plan = reproduce::paper_plan(
             &building,
@@ -286,6 +293,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
         (tables, Some(outcome.processes), stages)
     };
+    if let Some(dir) = &plots {
+        write_pictures(dir, &building, &tables)?;
+    }
     print!("{}", tables.render(building_path.is_none()));
     print_latency(&stages);
     if let Some(path) = json {
@@ -296,6 +306,34 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         document["latency"] = serde_json::to_value(stages)?;
         write_json(&path, &document)?;
     }
+    Ok(())
+}
+
+/// Table IV's heat map, and each learner's pictures when the reports are at hand (in process;
+/// across processes the learners write their own).
+fn write_pictures(
+    dir: &std::path::Path,
+    building: &Building,
+    tables: &experiment::Tables,
+) -> Result<()> {
+    let context = || format!("cannot write pictures to {}", dir.display());
+    std::fs::create_dir_all(dir).with_context(context)?;
+    for (r, (robot, mdp)) in building.robots().iter().enumerate() {
+        for (o, (objective, _)) in building.objectives().iter().enumerate() {
+            if let Some(report) = &tables.learned[r][o].report {
+                irle_learner::plots::learner_pictures(
+                    dir,
+                    &format!("{robot}-{objective}"),
+                    mdp.feature_names(),
+                    report,
+                )
+                .with_context(context)?;
+            }
+        }
+    }
+    irle_learner::plots::transfer_heat_map(&dir.join("table4-heat-map.svg"), tables)
+        .with_context(context)?;
+    eprintln!("irle: pictures written to {}", dir.display());
     Ok(())
 }
 
@@ -404,6 +442,7 @@ fn run(cli: Cli) -> Result<()> {
             share_answers,
             evaluators,
             durability,
+            plots,
         } => reproduce(ReproduceArgs {
             in_process,
             service,
@@ -414,6 +453,7 @@ fn run(cli: Cli) -> Result<()> {
             share_answers,
             evaluators,
             durability,
+            plots,
         }),
         Command::Experiment {
             file,

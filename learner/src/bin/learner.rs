@@ -55,6 +55,13 @@ struct Cli {
     /// Continue the run saved in --state FILE: replay it, asking only what is new.
     #[arg(long)]
     resume: bool,
+    /// Write SVG pictures of the run here when it converges: the regret bound against questions
+    /// and, for 3 features, the consistent set on the weight simplex after each iteration.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<std::path::PathBuf>,
+    /// Feature names for the pictures, comma-separated (default: f1, f2, ...).
+    #[arg(long, value_delimiter = ',')]
+    feature_names: Vec<String>,
     /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
     #[arg(long, default_value_t = 0.5)]
     linger: f64,
@@ -206,6 +213,16 @@ fn run(cli: Cli) -> Result<()> {
             Err(error) => break Err(error),
         }
     };
+    if let (Ok(()), Some(dir)) = (&outcome, &cli.plots) {
+        let names: Vec<String> = if cli.feature_names.len() == cli.features {
+            cli.feature_names.clone()
+        } else {
+            (1..=cli.features).map(|i| format!("f{i}")).collect()
+        };
+        let report = learner.report()?;
+        irle_learner::plots::learner_pictures(dir, &name, &names, &report)
+            .with_context(|| format!("cannot write pictures to {}", dir.display()))?;
+    }
     let final_report = match &outcome {
         Ok(()) => report_of(&learner, progress_state::DONE, String::new()),
         Err(error) => report_of(&learner, progress_state::FAILED, error.to_string()),

@@ -1,9 +1,12 @@
-//! SVG pictures for the questions benchmark: the regret bound against questions per strategy,
-//! and, for k = 3, the consistent set on the weight simplex after each iteration.
+//! SVG pictures of learning runs (`--plots DIR`, and the questions benchmark): the regret bound
+//! against questions, for k = 3 the consistent set on the weight simplex after each iteration
+//! (its vertices are the policies compared), and the Table IV transfer matrix as a heat map.
 //!
-//! Plain SVG text: two kinds of picture do not justify a plotting dependency in the benchmarks.
+//! Plain SVG text rather than a plotting crate: plotters, the one that fits, needs a font
+//! library (font-kit with fontconfig, or an embedded TTF through ab_glyph) only to measure axis
+//! labels; these three pictures need lines, polygons and text, which SVG viewers lay out.
 
-use irle_learner::FeasibilityReport;
+use crate::FeasibilityReport;
 use std::fmt::Write;
 use std::path::Path;
 
@@ -91,7 +94,12 @@ pub fn regret_plot(
 }
 
 /// The consistent set on the simplex (u space, k = 3) after each iteration, one panel each.
-pub fn simplex_plot(path: &Path, title: &str, report: &FeasibilityReport) -> std::io::Result<()> {
+pub fn simplex_plot(
+    path: &Path,
+    title: &str,
+    features: &[String],
+    report: &FeasibilityReport,
+) -> std::io::Result<()> {
     let panels = report.history.len().max(1);
     let columns = panels.min(5);
     let rows = panels.div_ceil(columns);
@@ -134,7 +142,7 @@ pub fn simplex_plot(path: &Path, title: &str, report: &FeasibilityReport) -> std
             "<polygon points='{}' fill='none' stroke='#999'/>",
             triangle.join(" ")
         );
-        for ((cx, cy), label) in corner.iter().zip(["walk", "door", "stair"]) {
+        for ((cx, cy), label) in corner.iter().zip(features) {
             let _ = writeln!(
                 svg,
                 "<text x='{:.1}' y='{:.1}' fill='#666' font-size='9' text-anchor='middle'>{label}</text>",
@@ -181,4 +189,93 @@ pub fn simplex_plot(path: &Path, title: &str, report: &FeasibilityReport) -> std
     }
     svg.push_str("</svg>\n");
     std::fs::write(path, svg)
+}
+
+/// Table IV as a heat map: one row per learner (robot, objective), one column per robot the
+/// learned weights are used on; each cell is Eval, coloured by how far it falls short of that
+/// robot's optimum (green: optimal, red: 50% worse or more).
+pub fn transfer_heat_map(path: &Path, tables: &crate::experiment::Tables) -> std::io::Result<()> {
+    let (cell_w, cell_h, left, top) = (110.0, 34.0, 130.0, 60.0);
+    let rows: Vec<(usize, usize)> = (0..tables.robots.len())
+        .flat_map(|r| (0..tables.objectives.len()).map(move |o| (r, o)))
+        .collect();
+    let width = left + cell_w * tables.robots.len() as f64 + 20.0;
+    let height = top + cell_h * rows.len() as f64 + 40.0;
+    let mut svg = format!(
+        "<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' font-family='sans-serif' font-size='12'>\n<rect width='100%' height='100%' fill='white'/>\n"
+    );
+    let _ = writeln!(
+        svg,
+        "<text x='{}' y='20' text-anchor='middle' font-size='14'>Table IV: Eval of the policy each robot gets from learned weights</text>",
+        width / 2.0
+    );
+    for (e, robot) in tables.robots.iter().enumerate() {
+        let _ = writeln!(
+            svg,
+            "<text x='{:.1}' y='{:.1}' text-anchor='middle'>on {robot}</text>",
+            left + cell_w * (e as f64 + 0.5),
+            top - 10.0
+        );
+    }
+    for (row, (r, o)) in rows.iter().enumerate() {
+        let y = top + cell_h * row as f64;
+        let _ = writeln!(
+            svg,
+            "<text x='{:.1}' y='{:.1}' text-anchor='end'>{} {}</text>",
+            left - 8.0,
+            y + cell_h / 2.0 + 4.0,
+            tables.robots[*r],
+            tables.objectives[*o]
+        );
+        for e in 0..tables.robots.len() {
+            let value = tables.transfer[*r][*o][e];
+            let optimum = tables.optimal[e][*o];
+            // Evals are costs (negative): the shortfall relative to the optimum, in [0, 1].
+            let shortfall = ((optimum - value) / optimum.abs().max(1e-12)).clamp(0.0, 0.5) / 0.5;
+            let (red, green) = (
+                (80.0 + 175.0 * shortfall) as u8,
+                (200.0 - 120.0 * shortfall) as u8,
+            );
+            let _ = writeln!(
+                svg,
+                "<rect x='{:.1}' y='{y:.1}' width='{cell_w}' height='{cell_h}' fill='rgb({red},{green},90)' stroke='white'/><text x='{:.1}' y='{:.1}' text-anchor='middle' fill='white' font-weight='bold'>{value:.3}</text>",
+                left + cell_w * e as f64,
+                left + cell_w * (e as f64 + 0.5),
+                y + cell_h / 2.0 + 4.0
+            );
+        }
+    }
+    let _ = writeln!(
+        svg,
+        "<text x='{left}' y='{:.1}' fill='#555'>green: the robot's optimal Eval; red: 50% or more below it</text>",
+        height - 12.0
+    );
+    svg.push_str("</svg>\n");
+    std::fs::write(path, svg)
+}
+
+/// The pictures of one learner's run: `<name>-regret.svg` and, for k = 3, `<name>-simplex.svg`.
+pub fn learner_pictures(
+    dir: &Path,
+    name: &str,
+    features: &[String],
+    report: &FeasibilityReport,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    regret_plot(
+        &dir.join(format!("{name}-regret.svg")),
+        &format!("{name}: regret bound of the current policy against questions"),
+        &[(name, report)],
+    )?;
+    if features.len() == 3 {
+        simplex_plot(
+            &dir.join(format!("{name}-simplex.svg")),
+            &format!(
+                "{name}: the consistent weights after each iteration (dots: vertices, whose policies are compared)"
+            ),
+            features,
+            report,
+        )?;
+    }
+    Ok(())
 }
