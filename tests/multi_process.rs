@@ -692,3 +692,60 @@ fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
         }
     }
 }
+
+/// The shared answer pool across processes: each robot's learner starts from the answers its
+/// evaluator gave the robots before it; the tables equal the in-process pool's, with fewer
+/// questions than without the pool.
+#[test]
+fn shared_answers_across_processes_equal_the_in_process_pool() {
+    let dir = TempDir::new(&unique("shared"));
+    let experiment = unique("shared");
+    let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
+    let common = ["--share-answers", "--strategy", "active", "--json"];
+    for (path, extra) in [
+        (&multi, vec!["--experiment", experiment.as_str()]),
+        (&single, vec!["--in-process"]),
+    ] {
+        let output = run_with_timeout(
+            Command::new(binary("irle"))
+                .arg("reproduce")
+                .args(extra)
+                .args(common)
+                .arg(path),
+            TIMEOUT,
+        );
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let read = |path: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let (multi, single) = (read(&multi), read(&single));
+    for table in ["table2", "table3", "table4"] {
+        assert_eq!(multi[table], single[table], "{table} differs");
+    }
+    let questions = |json: &serde_json::Value| -> u64 {
+        json["table3"]
+            .as_object()
+            .unwrap()
+            .values()
+            .flat_map(|r| r.as_object().unwrap().values())
+            .map(|c| c["queries"].as_u64().unwrap())
+            .sum()
+    };
+    let alone = irle_learner::experiment::reproduce_in_process(
+        &Building::embedded_default().unwrap(),
+        "active",
+        &FeasibilitySettings::default(),
+    )
+    .unwrap();
+    let without: usize = alone.learned.iter().flatten().map(|c| c.queries).sum();
+    assert!(
+        (questions(&multi) as usize) < without,
+        "{} questions with the pool, {without} without",
+        questions(&multi)
+    );
+}

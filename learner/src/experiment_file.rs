@@ -184,6 +184,7 @@ pub fn load(
                 "--features".into(),
                 n_features.clone(),
             ],
+            after: Vec::new(),
         });
     }
     if learners.is_empty() {

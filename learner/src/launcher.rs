@@ -73,6 +73,9 @@ pub enum LaunchError {
         /// The state directory.
         dir: PathBuf,
     },
+    /// A learner waits for one the plan does not have, or sharing without a state directory.
+    #[error("bad launch plan: {0}")]
+    Plan(String),
     /// The state directory or lock could not be used.
     #[error("{path}: {source}")]
     State {
@@ -116,6 +119,9 @@ pub struct LearnerSpec {
     pub evaluator: String,
     /// Extra `irle-learner` flags (strategy, sign, features).
     pub args: Vec<String>,
+    /// Learners whose answers this one starts from (a shared answer pool), in order: it starts
+    /// when they have finished, with their saved answers as prior constraints.
+    pub after: Vec<String>,
 }
 
 /// Where a launch keeps what survives a crash, and how hard it tries to finish.
@@ -497,8 +503,22 @@ pub fn launch(
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let mut learner_index = Vec::new();
     for learner in &plan.learners {
+        for earlier in &learner.after {
+            if !plan.learners.iter().any(|l| l.name == *earlier) {
+                return Err(LaunchError::Plan(format!(
+                    "learner {} starts from the answers of {earlier}, which the plan does not have",
+                    learner.name
+                )));
+            }
+        }
+        if !learner.after.is_empty() && durability.is_none() {
+            return Err(LaunchError::Plan(
+                "sharing answers between learners needs a state directory".into(),
+            ));
+        }
+    }
+    let learner_args = |learner: &LearnerSpec| -> Vec<String> {
         let mut args = with_common(&learner.args);
         args.extend(
             [
@@ -520,14 +540,14 @@ pub fn launch(
             if resume {
                 args.push("--resume".into());
             }
+            for earlier in &learner.after {
+                args.extend(path_arg("--prior", durability.learner_state(earlier)));
+            }
         }
-        learner_index.push(children.spawn(
-            &plan.bin_dir.join("irle-learner"),
-            &args,
-            "learner",
-            &learner.name,
-        )?);
-    }
+        args
+    };
+    // A learner starts once every learner it starts from has finished.
+    let mut learner_index: Vec<Option<usize>> = vec![None; plan.learners.len()];
 
     let timeout = plan.service.wait().timeout;
     let started = Instant::now();
@@ -535,6 +555,22 @@ pub fn launch(
     while results.iter().any(Option::is_none) {
         if started.elapsed() > timeout {
             return Err(LaunchError::Timeout(timeout));
+        }
+        for (i, learner) in plan.learners.iter().enumerate() {
+            let ready = learner.after.iter().all(|earlier| {
+                plan.learners
+                    .iter()
+                    .position(|l| l.name == *earlier)
+                    .is_some_and(|j| results[j].is_some())
+            });
+            if learner_index[i].is_none() && ready {
+                learner_index[i] = Some(children.spawn(
+                    &plan.bin_dir.join("irle-learner"),
+                    &learner_args(learner),
+                    "learner",
+                    &learner.name,
+                )?);
+            }
         }
         if !ipc::pause(node, Duration::from_millis(20)) {
             return Err(LaunchError::Interrupted);
@@ -554,8 +590,12 @@ pub fn launch(
                 on_progress(&report);
                 match report.state {
                     progress_state::DONE => {
-                        let child = &mut children.running[learner_index[i]].child;
-                        Children::stop(child, Duration::from_secs(3));
+                        if let Some(index) = learner_index[i] {
+                            Children::stop(
+                                &mut children.running[index].child,
+                                Duration::from_secs(3),
+                            );
+                        }
                         results[i] = Some(report);
                     }
                     progress_state::FAILED => {
@@ -569,6 +609,7 @@ pub fn launch(
             }
         }
         for (i, index) in learner_index.iter().enumerate() {
+            let Some(index) = index else { continue };
             if results[i].is_some() {
                 continue;
             }

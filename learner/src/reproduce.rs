@@ -126,6 +126,9 @@ pub struct PaperOptions {
     pub tolerate: usize,
     /// Where learners write their pictures, if anywhere.
     pub plots: Option<PathBuf>,
+    /// Each learner starts from the answers its objective's evaluator gave the learners of
+    /// the robots before it (in building order), which then run first.
+    pub share_answers: bool,
 }
 
 impl Default for PaperOptions {
@@ -139,6 +142,7 @@ impl Default for PaperOptions {
             confirm: 1,
             tolerate: 0,
             plots: None,
+            share_answers: false,
         }
     }
 }
@@ -185,8 +189,16 @@ pub fn paper_plan(
         .collect();
     let n_features = building.robots()[0].1.n_features().to_string();
     let mut learners = Vec::new();
-    for (robot, mdp) in building.robots() {
+    for (r, (robot, mdp)) in building.robots().iter().enumerate() {
         for (objective, _) in building.objectives() {
+            let after = if options.share_answers {
+                building.robots()[..r]
+                    .iter()
+                    .map(|(earlier, _)| format!("{earlier}-{objective}"))
+                    .collect()
+            } else {
+                Vec::new()
+            };
             let mut pictures = Vec::new();
             if let Some(dir) = &options.plots {
                 pictures = vec![
@@ -216,6 +228,7 @@ pub fn paper_plan(
                 .into_iter()
                 .chain(pictures)
                 .collect(),
+                after,
             });
         }
     }

@@ -43,8 +43,9 @@ enum Command {
         /// The sign of the objectives' weights: negative when every feature is undesirable.
         #[arg(long, value_enum, default_value_t = Sign::Negative)]
         sign: Sign,
-        /// Let the learners of one objective start from each other's answers (robots in
-        /// building order); in this build only with --in-process.
+        /// Let the learners of one objective start from each other's answers: each robot's
+        /// learner starts from the answers its evaluator gave the robots before it (building
+        /// order), which therefore run first.
         #[arg(long)]
         share_answers: bool,
         #[command(flatten)]
@@ -230,8 +231,6 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         if let Some((_, flag)) = multi_process_only.iter().find(|(given, _)| *given) {
             bail!("{flag} applies to the multi-process run; drop --in-process to use it");
         }
-    } else if share_answers {
-        bail!("--share-answers works only with --in-process in this build");
     }
     let building = load_building(building_path.as_ref())?;
     if strategy::by_name(&strategy_name).is_none() {
@@ -279,6 +278,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             confirm: evaluators.confirm,
             tolerate: evaluators.tolerate,
             plots: plots.clone(),
+            share_answers,
         };
         let mut plan = reproduce::paper_plan(
             &building,

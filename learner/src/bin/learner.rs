@@ -52,6 +52,10 @@ struct Cli {
     /// interrupted learner can resume without asking anything twice.
     #[arg(long, value_name = "FILE")]
     state: Option<std::path::PathBuf>,
+    /// Start from the answers saved in another finished learner's state FILE (same evaluator
+    /// and features): a shared answer pool. Repeatable; applied in the order given.
+    #[arg(long, value_name = "FILE")]
+    prior: Vec<std::path::PathBuf>,
     /// Continue the run saved in --state FILE: replay it, asking only what is new.
     #[arg(long)]
     resume: bool,
@@ -160,8 +164,33 @@ fn run(cli: Cli) -> Result<()> {
         ..FeasibilitySettings::default()
     };
     let evaluator = MajorityVote::new(evaluator, cli.confirm);
+    let mut prior = Vec::new();
+    for path in &cli.prior {
+        let saved = irle_learner::state::load(path)?;
+        if saved.evaluator != cli.evaluator || saved.n_features as usize != cli.features {
+            anyhow::bail!(
+                "{} holds answers of evaluator {:?} with {} features; this learner asks {:?} with {}",
+                path.display(),
+                saved.evaluator,
+                saved.n_features,
+                cli.evaluator,
+                cli.features
+            );
+        }
+        prior.extend(irle_learner::feasibility::answer_constraints(
+            &saved.queries,
+            sign,
+        ));
+    }
+    if !cli.prior.is_empty() {
+        eprintln!(
+            "irle-learner: {name} starts from {} shared answers",
+            prior.len()
+        );
+    }
     let mut learner =
-        IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings);
+        IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings)
+            .with_prior(prior);
     if let Some(path) = &cli.state {
         learner = durable(
             learner,
