@@ -6,7 +6,7 @@
 //! Without Chromium the test says so and passes, unless `IRLE_REQUIRE_BROWSER` is set (as
 //! `.ci/run` sets it), where a missing browser fails it.
 
-use crate::harness::{Processes, TempDir, binary, unique};
+use crate::harness::{Processes, TempDir, binary, free_port, unique};
 use base64::Engine;
 use irle_learner::FeasibilitySettings;
 use irle_learner::experiment::learn_in_process;
@@ -71,13 +71,6 @@ impl Drop for Browser {
     fn drop(&mut self) {
         let _ = ureq::delete(&format!("{}/session/{}", self.base, self.session)).call();
     }
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap()
 }
 
 /// Where screenshots go: `target/screenshots/`.

@@ -23,6 +23,22 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
+/// A workspace binary that only some builds have (behind a cargo feature): its path, or `None`
+/// when it is missing, unless the environment variable `require` is set, where it must exist.
+pub fn binary_if_built(name: &str, require: &str) -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let path = exe.parent()?.parent()?.join(name);
+    if path.exists() {
+        return Some(path);
+    }
+    assert!(
+        require.is_empty() || std::env::var_os(require).is_none(),
+        "{require} is set but {} is missing",
+        path.display()
+    );
+    None
+}
+
 /// Runs a command to completion, killing it if it takes longer than `timeout`.
 pub fn run_with_timeout(command: &mut Command, timeout: Duration) -> Output {
     let mut child = command
@@ -51,6 +67,14 @@ pub fn run_with_timeout(command: &mut Command, timeout: Duration) -> Output {
             None => std::thread::sleep(Duration::from_millis(20)),
         }
     }
+}
+
+/// A TCP port on 127.0.0.1 free a moment ago.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("the loopback interface has a free port")
 }
 
 /// A fresh directory under the system temp dir, unique to this test, removed on drop.
@@ -169,6 +193,18 @@ impl Processes {
         match self.children.iter_mut().find(|(l, _)| l == label) {
             Some((_, child)) => child.try_wait(),
             None => Ok(None),
+        }
+    }
+
+    /// Sends `signal` to `label` (e.g. SIGSTOP, SIGCONT).
+    pub fn signal(&mut self, label: &str, signal: i32) {
+        if let Some((_, child)) = self.children.iter_mut().find(|(l, _)| l == label)
+            && let Ok(None) = child.try_wait()
+        {
+            // SAFETY: kill(2) on a child this test spawned and has not reaped.
+            unsafe {
+                libc::kill(child.id() as libc::pid_t, signal);
+            }
         }
     }
 

@@ -16,6 +16,8 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
+/// The marker of types iceoryx2 may share between processes (irle's messages are).
+pub use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 use std::fmt::Debug;
@@ -389,6 +391,85 @@ impl<
     Resp: Debug + ZeroCopySend + Copy + 'static,
 > RpcServer<Req, Resp>
 {
+    /// Serves requests whose answers come later (a bridge to another host), many in flight:
+    /// `begin` starts work on each request as it arrives; `progress` is polled for every
+    /// pending one and returns its response once there is one.
+    pub fn serve_deferred<T>(
+        &self,
+        node: &IpcNode,
+        mut begin: impl FnMut(&Req) -> T,
+        mut progress: impl FnMut(&mut T) -> Option<Resp>,
+        tick_every: Duration,
+    ) -> Result<ServeEnd, IpcError> {
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let _requests_guard = try_ipc!(
+            waitset.attach_notification(&self.requests),
+            "attaching {}/requests",
+            self.name
+        );
+        let mut pending: Vec<(ActiveRequest<Ipc, Req, (), Resp, ()>, T)> = Vec::new();
+        let mut last_cleanup = Instant::now();
+        loop {
+            while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+                let work = begin(active.payload());
+                pending.push((active, work));
+            }
+            let mut wake = Vec::new();
+            let mut index = 0;
+            while index < pending.len() {
+                let Some(response) = progress(&mut pending[index].1) else {
+                    index += 1;
+                    continue;
+                };
+                let (active, _) = pending.swap_remove(index);
+                let token = active.payload().reply_to();
+                if let Err(error) = active.send_copy(response) {
+                    eprintln!(
+                        "irle: could not answer a request on {}: {error:?}",
+                        self.name
+                    );
+                }
+                if !wake.contains(&token) {
+                    wake.push(token);
+                }
+            }
+            if !wake.is_empty() {
+                self.wake(node, &wake)?;
+            }
+            if last_cleanup.elapsed() >= Duration::from_secs(30) {
+                last_cleanup = Instant::now();
+                node.try_cleanup_dead_nodes();
+            }
+            if !pending.is_empty() {
+                // Answers arrive from elsewhere: poll, briefly asleep, and watch for signals.
+                if node.wait(Duration::from_micros(200)).is_err() {
+                    return Ok(ServeEnd::Signal);
+                }
+                continue;
+            }
+            let outcome = try_ipc!(
+                waitset.wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    tick_every
+                ),
+                "waiting on {}",
+                self.name
+            );
+            if matches!(
+                outcome,
+                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
+            ) {
+                return Ok(ServeEnd::Signal);
+            }
+            try_ipc!(
+                self.requests.try_wait(|_| {}),
+                "draining {}/requests",
+                self.name
+            );
+        }
+    }
+
     /// Answers one request at a time from a queue of every pending request, the next chosen
     /// by `pick` (an index into the waiting requests), for a slow `handle` (a person) that
     /// should see what waits. `handle` gets the request and the others still waiting; `None`

@@ -635,6 +635,50 @@ pub fn policy_id(actions: &[u32]) -> u64 {
     fnv1a64(actions.iter().flat_map(|a| a.to_le_bytes()))
 }
 
+/// The five message types: fixed `#[repr(C)]` layouts without padding whose fields are plain
+/// integers, floats and byte arrays, so every bit pattern is a value (validity is checked by
+/// `decode`, not by the type).
+pub trait Message: Copy + sealed::Sealed {}
+
+mod sealed {
+    /// Only irle's messages are [`super::Message`]s.
+    pub trait Sealed {}
+}
+
+macro_rules! messages {
+    ($($t:ty),*) => {$(
+        impl sealed::Sealed for $t {}
+        impl Message for $t {}
+    )*};
+}
+messages!(
+    SolveRequest,
+    SolveResponse,
+    VerdictRequest,
+    VerdictResponse,
+    Progress
+);
+
+/// A message's bytes, to carry it beyond shared memory (a bridge between hosts).
+pub fn message_bytes<T: Message>(message: &T) -> &[u8] {
+    // SAFETY: `T` is one of irle's `#[repr(C)]` messages, which have no padding (see the
+    // layout test), so all `size_of::<T>()` bytes are initialised.
+    unsafe {
+        std::slice::from_raw_parts((message as *const T).cast::<u8>(), std::mem::size_of::<T>())
+    }
+}
+
+/// A message from bytes received from elsewhere: exactly its size, else `None`. The fields
+/// still need `decode`'s checks.
+pub fn message_from_bytes<T: Message>(bytes: &[u8]) -> Option<T> {
+    if bytes.len() != std::mem::size_of::<T>() {
+        return None;
+    }
+    // SAFETY: the length matches, the read is unaligned-safe, and every bit pattern is a valid
+    // `T` (its fields are integers, floats and byte arrays).
+    Some(unsafe { std::ptr::read_unaligned(bytes.as_ptr().cast::<T>()) })
+}
+
 /// The 64-bit FNV-1a hash of a byte stream (fingerprints and log checksums; not cryptographic).
 pub fn fnv1a64(bytes: impl IntoIterator<Item = u8>) -> u64 {
     bytes.into_iter().fold(0xcbf2_9ce4_8422_2325u64, |hash, b| {

@@ -1,0 +1,162 @@
+//! Beyond one host: `irle-bridge` carries an evaluator's `verdict` service over zenoh between
+//! two "hosts" on loopback (each its own experiment namespace in iceoryx2, joined by one zenoh
+//! link). Learners on host A reach their optimal policy through it, also when the evaluator's
+//! bridge is killed and restarted, and when it is stopped for longer than the lease; the
+//! evaluator's answer log shows no question reached it twice.
+//!
+//! The bridge is built with `--features irle-learner/bridge`; without it the test says so and
+//! passes, unless `IRLE_REQUIRE_BRIDGE` is set (as `.ci/run` sets it).
+
+use crate::harness::{Processes, TempDir, binary, binary_if_built, free_port, unique};
+use irle_learner::FeasibilitySettings;
+use irle_learner::experiment::learn_in_process;
+use irle_simulator::Building;
+use std::collections::HashSet;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const TIMEOUT: Duration = Duration::from_secs(120);
+
+fn log_records(path: &std::path::Path) -> usize {
+    irle_evaluator::log::read_log(path).map_or(0, |r| r.len())
+}
+
+fn wait_for_records(path: &std::path::Path, at_least: usize, processes: &Processes) {
+    let started = Instant::now();
+    while log_records(path) < at_least {
+        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
+    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
+        eprintln!("skipped: build with --features irle-learner/bridge to test irle-bridge");
+        return;
+    };
+    let (host_a, host_b, network) = (unique("host-a"), unique("host-b"), unique("net"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let dir = TempDir::new(&unique("bridge"));
+    let log = dir.0.join("answers.log");
+    let mut processes = Processes::new("bridge");
+    // Host B: the evaluator and its bridge, listening.
+    processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args([
+                "--experiment",
+                &host_b,
+                "--objective",
+                "w1",
+                "--think-ms",
+                "15",
+                "--log",
+            ])
+            .arg(&log)
+            .stdout(Stdio::null()),
+    );
+    let export = |processes: &mut Processes, label: &str| {
+        processes.start(
+            label,
+            Command::new(&bridge)
+                .args(["export", "--experiment", &host_b, "--network", &network])
+                .args(["--evaluator", "w1", "--listen", &endpoint])
+                .stdout(Stdio::null()),
+        );
+    };
+    export(&mut processes, "export-1");
+    // Host A: the simulator, the bridge connecting to B, and two learners.
+    processes.start(
+        "simulator",
+        Command::new(binary("irle-simulator"))
+            .args(["--experiment", &host_a])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "import",
+        Command::new(&bridge)
+            .args(["import", "--experiment", &host_a, "--network", &network])
+            .args([
+                "--evaluator",
+                "w1",
+                "--connect",
+                &endpoint,
+                "--answer-timeout",
+                "2",
+            ])
+            .stdout(Stdio::null()),
+    );
+    for robot in ["puller", "crawler"] {
+        processes.start(
+            robot,
+            Command::new(binary("irle-learner"))
+                .args([
+                    "--experiment",
+                    &host_a,
+                    "--robot",
+                    robot,
+                    "--evaluator",
+                    "w1",
+                ])
+                .args(["--name", robot, "--linger", "0", "--wait-timeout", "90"])
+                .stdout(Stdio::piped()),
+        );
+    }
+    // A crash of B's bridge, a restart, then a stop longer than the lease.
+    wait_for_records(&log, 5, &processes);
+    processes.kill("export-1");
+    std::thread::sleep(Duration::from_millis(300));
+    export(&mut processes, "export-2");
+    let before_stop = log_records(&log);
+    wait_for_records(&log, before_stop + 5, &processes);
+    processes.signal("export-2", libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(4));
+    processes.signal("export-2", libc::SIGCONT);
+
+    let building = Building::embedded_default().unwrap();
+    let mut asked = 0;
+    for (robot, r) in [("puller", 1), ("crawler", 2)] {
+        let (status, stdout) = processes.wait_exit(robot, TIMEOUT);
+        assert!(status.success(), "{}", processes.all_logs());
+        let result: serde_json::Value =
+            serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+        let reference =
+            learn_in_process(&building, r, 0, "paper", &FeasibilitySettings::default()).unwrap();
+        let weights: Vec<f64> = result["weights"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|w| w.as_f64().unwrap())
+            .collect();
+        for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
+            assert!(
+                (a - b).abs() < 1e-12,
+                "{robot}: {weights:?} vs {:?}",
+                reference.weights
+            );
+        }
+        asked += reference.queries.len();
+    }
+    let records = irle_evaluator::log::read_log(&log).unwrap();
+    let mut seen = HashSet::new();
+    for record in &records {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert!(
+            seen.insert((bits(&record.first), bits(&record.second), record.attempt)),
+            "question {} of {} reached the evaluator twice",
+            record.query_id,
+            record.learner
+        );
+    }
+    assert!(
+        records.len() <= asked,
+        "{} answers for {asked} questions",
+        records.len()
+    );
+    let said = processes.log("import");
+    assert!(
+        said.contains("unavailable") || said.contains("hung"),
+        "the importing bridge never reported the faults:\n{said}"
+    );
+}
