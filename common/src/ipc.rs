@@ -409,6 +409,7 @@ impl<
         );
         let mut pending: Vec<(ActiveRequest<Ipc, Req, (), Resp, ()>, T)> = Vec::new();
         let mut last_cleanup = Instant::now();
+        let mut idle_polls = 0usize;
         loop {
             while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
                 let work = begin(active.payload());
@@ -441,12 +442,25 @@ impl<
                 node.try_cleanup_dead_nodes();
             }
             if !pending.is_empty() {
-                // Answers arrive from elsewhere: poll, briefly asleep, and watch for signals.
-                if node.wait(Duration::from_micros(200)).is_err() {
+                // Answers arrive from elsewhere: poll, yielding at first, then asleep for longer
+                // the longer nothing comes (a person may take minutes), watching for signals.
+                idle_polls = if wake.is_empty() { idle_polls + 1 } else { 0 };
+                let nap = match idle_polls {
+                    0..=300 => Duration::ZERO,
+                    301..=3000 => Duration::from_micros(50),
+                    _ => Duration::from_millis(1),
+                };
+                if nap.is_zero() {
+                    std::thread::yield_now();
+                    if idle_polls % 64 == 0 && node.wait(Duration::ZERO).is_err() {
+                        return Ok(ServeEnd::Signal);
+                    }
+                } else if node.wait(nap).is_err() {
                     return Ok(ServeEnd::Signal);
                 }
                 continue;
             }
+            idle_polls = 0;
             let outcome = try_ipc!(
                 waitset.wait_and_process_once_with_timeout(
                     |_| CallbackProgression::Continue,

@@ -15,6 +15,8 @@
 //! of `--lease` seconds. Messages travel as their fixed `#[repr(C)]` bytes and are validated on
 //! receipt like any other.
 
+mod bench;
+
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Parser, Subcommand};
 use irle_common::cli::ServiceArgs;
@@ -46,6 +48,11 @@ enum Mode {
     Export(BridgeArgs),
     /// On the host that has the learners: serve the service here, forwarding each request.
     Import(BridgeArgs),
+    /// Measure the bridge against plain zenoh in the same run (latency; throughput across a
+    /// delayed link) and print the figures.
+    Bench(bench::BenchArgs),
+    #[command(hide = true)]
+    Echo(bench::EchoArgs),
 }
 
 #[derive(clap::Args)]
@@ -336,6 +343,8 @@ fn run(cli: Cli) -> Result<()> {
     let (exporting, args) = match &cli.mode {
         Mode::Export(args) => (true, args),
         Mode::Import(args) => (false, args),
+        Mode::Bench(args) => return bench::run(args),
+        Mode::Echo(args) => return bench::echo(args),
     };
     let experiment = &args.service.experiment;
     let network = match &args.network {

@@ -1,0 +1,356 @@
+//! `irle-bridge bench`: what the bridge costs, measured against plain zenoh in the same run.
+//!
+//! 1. Latency: a verdict round trip from an iceoryx2 client through `import`, zenoh (loopback
+//!    TCP), `export` and a linear evaluator, against a raw zenoh get/reply of the same sizes
+//!    between two processes (`irle-bridge echo`).
+//! 2. Throughput across a link with `--delay-ms` added each way by a userspace TCP relay
+//!    (netem is missing on this kernel): verdicts per second with one request in flight (the
+//!    baseline) and with `--clients` x 16 in flight.
+
+use anyhow::{Context, Result, anyhow};
+use irle_common::FeatureExpectations;
+use irle_common::ipc::{self, RpcClient, WaitSettings};
+use irle_common::services::{self, Limits};
+use irle_common::wire::{VerdictQuestion, VerdictRequest, VerdictResponse};
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+use zenoh::Wait;
+
+/// Flags of `irle-bridge bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// Round trips per latency measurement.
+    #[arg(long, default_value_t = 2000)]
+    requests: usize,
+    /// Milliseconds the relay adds in each direction for the throughput run.
+    #[arg(long, default_value_t = 5)]
+    delay_ms: u64,
+    /// Clients sending 16 requests at a time each, for the throughput run.
+    #[arg(long, default_value_t = 8)]
+    clients: usize,
+    /// Seconds per throughput measurement.
+    #[arg(long, default_value_t = 3.0)]
+    seconds: f64,
+}
+
+/// Flags of the hidden `irle-bridge echo`.
+#[derive(clap::Args)]
+pub struct EchoArgs {
+    /// The endpoint to listen on.
+    #[arg(long)]
+    listen: String,
+}
+
+const ECHO_KEY: &str = "irle-bench/echo";
+
+fn session(listen: &[String], connect: &[String]) -> Result<zenoh::Session> {
+    let list = |e: &[String]| serde_json::to_string(e).unwrap_or_default();
+    let mut config = zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", list(listen)),
+        ("connect/endpoints", list(connect)),
+        ("scouting/multicast/enabled", "false".into()),
+        ("scouting/gossip/enabled", "false".into()),
+    ] {
+        config
+            .insert_json5(key, &value)
+            .map_err(|e| anyhow!("{key}: {e}"))?;
+    }
+    zenoh::open(config)
+        .wait()
+        .map_err(|e| anyhow!("zenoh: {e}"))
+}
+
+/// Replies to every echo query with a verdict-response-sized payload, until killed.
+pub fn echo(args: &EchoArgs) -> Result<()> {
+    let session = session(std::slice::from_ref(&args.listen), &[])?;
+    let queryable = session
+        .declare_queryable(ECHO_KEY)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let reply = vec![0u8; std::mem::size_of::<VerdictResponse>()];
+    while let Ok(query) = queryable.recv() {
+        let _ = query.reply(ECHO_KEY, reply.clone()).wait();
+    }
+    Ok(())
+}
+
+/// Children killed on drop.
+struct Started(Vec<Child>);
+
+impl Drop for Started {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+fn free_port() -> Result<u16> {
+    Ok(TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+fn question(id: u64) -> Result<VerdictRequest> {
+    let mu = |v: f64| FeatureExpectations::new(vec![v, 1.0, 2.0]).map_err(|e| anyhow!("{e}"));
+    Ok(VerdictRequest::new(&VerdictQuestion {
+        learner: "bench".into(),
+        robot: "bench".into(),
+        query_id: id,
+        first: mu(id as f64)?,
+        second: mu(id as f64 + 0.5)?,
+        policy_ids: (0, 0),
+        attempt: 0,
+        actions: (Vec::new(), Vec::new()),
+    })?)
+}
+
+/// A relay from 127.0.0.1:`port` to 127.0.0.1:`target` adding `delay` each way.
+fn relay(port: u16, target: u16, delay: Duration) -> Result<()> {
+    let listener = TcpListener::bind(("127.0.0.1", port))?;
+    std::thread::spawn(move || {
+        for inbound in listener.incoming().flatten() {
+            let Ok(outbound) = TcpStream::connect(("127.0.0.1", target)) else {
+                continue;
+            };
+            let _ = inbound.set_nodelay(true);
+            let _ = outbound.set_nodelay(true);
+            for (from, to) in [
+                (inbound.try_clone(), outbound.try_clone()),
+                (outbound.try_clone(), inbound.try_clone()),
+            ] {
+                let (Ok(mut from), Ok(mut to)) = (from, to) else {
+                    continue;
+                };
+                let (sender, receiver) = std::sync::mpsc::channel::<(Instant, Vec<u8>)>();
+                std::thread::spawn(move || {
+                    let mut buffer = vec![0u8; 65536];
+                    while let Ok(n) = from.read(&mut buffer) {
+                        if n == 0
+                            || sender
+                                .send((Instant::now() + delay, buffer[..n].to_vec()))
+                                .is_err()
+                        {
+                            break;
+                        }
+                    }
+                });
+                std::thread::spawn(move || {
+                    for (due, bytes) in receiver {
+                        let now = Instant::now();
+                        if due > now {
+                            std::thread::sleep(due - now);
+                        }
+                        if to.write_all(&bytes).is_err() {
+                            break;
+                        }
+                    }
+                });
+            }
+        }
+    });
+    Ok(())
+}
+
+/// Starts an evaluator on `host_b`, its exporting bridge on `listen`, and an importing bridge
+/// on `host_a` connecting to `connect`.
+fn bridged_evaluator(
+    started: &mut Started,
+    host_a: &str,
+    host_b: &str,
+    listen: u16,
+    connect: u16,
+) -> Result<()> {
+    let dir = irle_learner::launcher::sibling_dir();
+    let quiet = |command: &mut Command| {
+        command.stdout(Stdio::null()).stderr(Stdio::null());
+    };
+    let mut evaluator = Command::new(dir.join("irle-evaluator"));
+    evaluator.args(["--experiment", host_b, "--objective", "w1", "--name", "w1"]);
+    quiet(&mut evaluator);
+    started.0.push(evaluator.spawn().context("irle-evaluator")?);
+    let mut export = Command::new(dir.join("irle-bridge"));
+    export.args([
+        "export",
+        "--experiment",
+        host_b,
+        "--network",
+        host_b,
+        "--evaluator",
+        "w1",
+    ]);
+    export.args(["--listen", &format!("tcp/127.0.0.1:{listen}")]);
+    quiet(&mut export);
+    started.0.push(export.spawn()?);
+    let mut import = Command::new(dir.join("irle-bridge"));
+    import.args([
+        "import",
+        "--experiment",
+        host_a,
+        "--network",
+        host_b,
+        "--evaluator",
+        "w1",
+    ]);
+    import.args(["--connect", &format!("tcp/127.0.0.1:{connect}")]);
+    quiet(&mut import);
+    started.0.push(import.spawn()?);
+    Ok(())
+}
+
+pub fn run(args: &BenchArgs) -> Result<()> {
+    println!(
+        "command: target/release/irle-bridge bench --requests {} --delay-ms {} --clients {} --seconds {}",
+        args.requests, args.delay_ms, args.clients, args.seconds
+    );
+    let mut started = Started(Vec::new());
+    let limits = Limits::default();
+    let wait = WaitSettings {
+        timeout: Duration::from_secs(60),
+        ..WaitSettings::default()
+    };
+    let tag = std::process::id();
+
+    // 1. Raw zenoh get/reply between two processes.
+    let echo_port = free_port()?;
+    let exe = std::env::current_exe()?;
+    started.0.push(
+        Command::new(&exe)
+            .args(["echo", "--listen", &format!("tcp/127.0.0.1:{echo_port}")])
+            .stdout(Stdio::null())
+            .spawn()?,
+    );
+    let client = session(&[], &[format!("tcp/127.0.0.1:{echo_port}")])?;
+    let payload = vec![1u8; std::mem::size_of::<VerdictRequest>()];
+    let get = |timeout: Duration| -> Result<bool> {
+        let replies = client
+            .get(ECHO_KEY)
+            .payload(payload.clone())
+            .timeout(timeout)
+            .wait()
+            .map_err(|e| anyhow!("{e}"))?;
+        Ok(matches!(replies.recv(), Ok(reply) if reply.result().is_ok()))
+    };
+    let started_at = Instant::now();
+    while !get(Duration::from_secs(1))? {
+        anyhow::ensure!(
+            started_at.elapsed() < Duration::from_secs(30),
+            "the echo process does not answer"
+        );
+    }
+    let mut raw = Vec::with_capacity(args.requests);
+    for _ in 0..args.requests {
+        let t = Instant::now();
+        anyhow::ensure!(get(Duration::from_secs(5))?, "an echo went unanswered");
+        raw.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    raw.sort_by(f64::total_cmp);
+
+    // 2. The same round trip through the two bridges to an evaluator.
+    let (host_a, host_b) = (format!("bench-a-{tag}"), format!("bench-b-{tag}"));
+    let port = free_port()?;
+    bridged_evaluator(&mut started, &host_a, &host_b, port, port)?;
+    let node = ipc::open_node("irle-bridge-bench")?;
+    let verdicts = RpcClient::<VerdictRequest, VerdictResponse>::create(
+        &node,
+        &services::verdict(&host_a, "w1"),
+        "evaluator \"w1\" (bridged)",
+        limits,
+    )?;
+    verdicts.call(&node, question(0)?, &wait)?;
+    let mut bridged = Vec::with_capacity(args.requests);
+    for i in 0..args.requests {
+        let t = Instant::now();
+        verdicts.call(&node, question(1 + i as u64)?, &wait)?;
+        bridged.push(t.elapsed().as_secs_f64() * 1e6);
+    }
+    bridged.sort_by(f64::total_cmp);
+    println!(
+        "\nverdict round trip on loopback, {} requests, one in flight (microseconds)",
+        args.requests
+    );
+    println!("{:<34} {:>9} {:>9} {:>9}", "path", "p50", "p90", "p99");
+    for (label, samples) in [
+        ("raw zenoh get/reply (baseline)", &raw),
+        ("iceoryx2 -> bridges -> evaluator", &bridged),
+    ] {
+        println!(
+            "{label:<34} {:>9.1} {:>9.1} {:>9.1}",
+            percentile(samples, 0.5),
+            percentile(samples, 0.9),
+            percentile(samples, 0.99)
+        );
+    }
+    println!(
+        "bridge / raw at p50: {:.2}x (the bridge adds {:.0} us: two iceoryx2 hops and the evaluator)",
+        percentile(&bridged, 0.5) / percentile(&raw, 0.5),
+        percentile(&bridged, 0.5) - percentile(&raw, 0.5)
+    );
+
+    // 3. Throughput across a delayed link.
+    let (host_c, host_d) = (format!("bench-c-{tag}"), format!("bench-d-{tag}"));
+    let (relay_port, export_port) = (free_port()?, free_port()?);
+    relay(
+        relay_port,
+        export_port,
+        Duration::from_millis(args.delay_ms),
+    )?;
+    bridged_evaluator(&mut started, &host_c, &host_d, export_port, relay_port)?;
+    let service = services::verdict(&host_c, "w1");
+    let delayed =
+        RpcClient::<VerdictRequest, VerdictResponse>::create(&node, &service, "bridged", limits)?;
+    delayed.call(&node, question(0)?, &wait)?;
+    let seconds = Duration::from_secs_f64(args.seconds);
+    let (t, mut one) = (Instant::now(), 0u64);
+    while t.elapsed() < seconds {
+        delayed.call(&node, question(10_000_000 + one)?, &wait)?;
+        one += 1;
+    }
+    let sequential = one as f64 / t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let workers: Vec<_> = (0..args.clients)
+        .map(|c| {
+            let service = service.clone();
+            std::thread::spawn(move || -> Result<u64> {
+                let node = ipc::open_node(&format!("irle-bridge-bench-{c}"))?;
+                let client = RpcClient::<VerdictRequest, VerdictResponse>::create(
+                    &node, &service, "bridged", limits,
+                )?;
+                let mut done = 0u64;
+                let mut next = 100_000_000 * (c as u64 + 1);
+                while t.elapsed() < seconds {
+                    let batch: Vec<VerdictRequest> =
+                        (0..16).map(|i| question(next + i)).collect::<Result<_>>()?;
+                    next += 16;
+                    done += client.call_many(&node, &batch, &wait)?.len() as u64;
+                }
+                Ok(done)
+            })
+        })
+        .collect();
+    let mut total = 0;
+    for worker in workers {
+        total += worker
+            .join()
+            .map_err(|_| anyhow!("a client thread panicked"))??;
+    }
+    let parallel = total as f64 / t.elapsed().as_secs_f64();
+    println!(
+        "\nverdicts per second across the bridges with {} ms added each way by a relay",
+        args.delay_ms
+    );
+    println!("one request in flight (baseline): {sequential:>8.0}/s");
+    println!(
+        "{} clients x 16 in flight:       {parallel:>8.0}/s  ({:.1}x)",
+        args.clients,
+        parallel / sequential.max(1e-9)
+    );
+    Ok(())
+}
