@@ -160,3 +160,79 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
         "the importing bridge never reported the faults:\n{said}"
     );
 }
+
+/// The paper's experiment with both evaluators on host B and the learners and the simulator on
+/// host A (`irle reproduce --remote-evaluator`): the same tables as one host.
+#[test]
+fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
+    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
+        eprintln!("skipped: build with --features irle-learner/bridge to test irle-bridge");
+        return;
+    };
+    let (host_a, host_b) = (unique("paper-a"), unique("paper-b"));
+    let dir = TempDir::new(&unique("remote-paper"));
+    let mut processes = Processes::new("remote-paper");
+    let mut remotes = Vec::new();
+    for objective in ["w1", "w2"] {
+        processes.start(
+            &format!("evaluator-{objective}"),
+            Command::new(binary("irle-evaluator"))
+                .args(["--experiment", &host_b, "--objective", objective])
+                .stdout(Stdio::null()),
+        );
+        let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        processes.start(
+            &format!("export-{objective}"),
+            Command::new(&bridge)
+                .args(["export", "--experiment", &host_b, "--evaluator", objective])
+                .args(["--listen", &endpoint])
+                .stdout(Stdio::null()),
+        );
+        remotes.push(format!("{objective}={endpoint}"));
+    }
+    let (remote, local) = (dir.0.join("remote.json"), dir.0.join("local.json"));
+    let mut command = Command::new(binary("irle"));
+    command
+        .args([
+            "reproduce",
+            "--experiment",
+            &host_a,
+            "--remote-network",
+            &host_b,
+        ])
+        .args(
+            remotes
+                .iter()
+                .flat_map(|r| ["--remote-evaluator", r.as_str()]),
+        )
+        .arg("--json")
+        .arg(&remote);
+    let output = crate::harness::run_with_timeout(&mut command, TIMEOUT);
+    assert!(
+        output.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stderr),
+        processes.all_logs()
+    );
+    let output = crate::harness::run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["reproduce", "--in-process", "--json"])
+            .arg(&local),
+        TIMEOUT,
+    );
+    assert!(output.status.success());
+    let read = |path: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let (remote, local) = (read(&remote), read(&local));
+    for table in ["table2", "table3", "table4"] {
+        assert_eq!(remote[table], local[table], "{table} differs");
+    }
+    let bridges = remote["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["role"] == "bridge")
+        .count();
+    assert_eq!(bridges, 2, "{}", remote["processes"]);
+}

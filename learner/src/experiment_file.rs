@@ -200,6 +200,7 @@ pub fn load(
         learners,
         trace_dir,
         durability: None,
+        remote_evaluators: Vec::new(),
     };
     Ok(ExperimentFile { building, plan })
 }

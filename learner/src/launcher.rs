@@ -226,6 +226,19 @@ pub struct LaunchPlan {
     pub trace_dir: PathBuf,
     /// State files, answer logs and restarts; `None`: a crash of any process ends the launch.
     pub durability: Option<Durability>,
+    /// Evaluators on other hosts, reached through `irle-bridge import` processes started first.
+    pub remote_evaluators: Vec<RemoteEvaluatorSpec>,
+}
+
+/// An evaluator served on another host, reached over zenoh.
+#[derive(Debug, Clone)]
+pub struct RemoteEvaluatorSpec {
+    /// The evaluator's name.
+    pub name: String,
+    /// The zenoh endpoint of its exporting bridge (e.g. tcp/10.0.0.2:17447).
+    pub endpoint: String,
+    /// The experiment's name on the network.
+    pub network: String,
 }
 
 /// The outcome of a launch: each learner's final report, in plan order, and the processes.
@@ -445,6 +458,50 @@ pub fn launch(
     let path_arg = |flag: &str, path: PathBuf| [flag.to_string(), path.display().to_string()];
 
     let mut services_started = Vec::new();
+    for remote in &plan.remote_evaluators {
+        let binary = plan.bin_dir.join("irle-bridge");
+        if !binary.exists() {
+            return Err(LaunchError::Plan(format!(
+                "a remote evaluator needs {}: build it with `cargo build --release --workspace --features irle-learner/bridge`",
+                binary.display()
+            )));
+        }
+        let mut args = vec!["import".to_string()];
+        args.extend(with_common(&[]));
+        args.extend(
+            [
+                "--network",
+                &remote.network,
+                "--evaluator",
+                &remote.name,
+                "--connect",
+                &remote.endpoint,
+            ]
+            .map(String::from),
+        );
+        let index = children.spawn(&binary, &args, "bridge", &remote.name)?;
+        services_started.push(index);
+        let service = services::verdict(experiment, &remote.name);
+        let waiting = Instant::now();
+        while !ipc::is_served::<VerdictRequest, VerdictResponse>(node, &service, limits)? {
+            if let Ok(Some(status)) = children.running[index].child.try_wait() {
+                return Err(LaunchError::Exited {
+                    role: "bridge".into(),
+                    name: remote.name.clone(),
+                    status: status.to_string(),
+                });
+            }
+            if waiting.elapsed() > Duration::from_secs(30)
+                || !ipc::pause(node, Duration::from_millis(20))
+            {
+                return Err(LaunchError::Timeout(waiting.elapsed()));
+            }
+        }
+        eprintln!(
+            "irle: evaluator {:?} is on another host, reached through {}",
+            remote.name, remote.endpoint
+        );
+    }
     if ipc::is_served::<SolveRequest, SolveResponse>(node, &services::solve(experiment), limits)? {
         external.push(ProcessInfo {
             role: "simulator".into(),

@@ -240,6 +240,7 @@ pub fn paper_plan(
         learners,
         trace_dir,
         durability: None,
+        remote_evaluators: Vec::new(),
     }
 }
 

@@ -52,6 +52,13 @@ enum Command {
         evaluators: EvaluatorArgs,
         #[command(flatten)]
         durability: DurabilityArgs,
+        /// Use evaluator NAME on another host, reached through its `irle-bridge export` at
+        /// ENDPOINT (e.g. w1=tcp/10.0.0.2:17447); repeatable. Needs the bridge build.
+        #[arg(long, value_name = "NAME=ENDPOINT", value_parser = parse_remote)]
+        remote_evaluator: Vec<(String, String)>,
+        /// The experiment's name on the network, if the other host names it differently.
+        #[arg(long, value_name = "NAME")]
+        remote_network: Option<String>,
         /// Write SVG pictures here: per learner the regret bound against questions and (k = 3)
         /// the consistent set on the simplex after each iteration; Table IV as a heat map.
         #[arg(long, value_name = "DIR")]
@@ -151,6 +158,20 @@ enum Sign {
     Positive,
 }
 
+/// Parses `NAME=ENDPOINT`.
+fn parse_remote(text: &str) -> Result<(String, String), String> {
+    let (name, endpoint) = text
+        .split_once('=')
+        .ok_or_else(|| format!("{text:?} is not NAME=ENDPOINT (e.g. w1=tcp/10.0.0.2:17447)"))?;
+    irle_common::cli::parse_experiment(name)?;
+    if !endpoint.contains('/') {
+        return Err(format!(
+            "{endpoint:?} is not a zenoh endpoint such as tcp/10.0.0.2:17447"
+        ));
+    }
+    Ok((name.to_string(), endpoint.to_string()))
+}
+
 /// Weights as typed on the command line, before validation.
 #[derive(Clone)]
 struct WeightList(Vec<f64>);
@@ -196,6 +217,8 @@ struct ReproduceArgs {
     evaluators: EvaluatorArgs,
     durability: DurabilityArgs,
     plots: Option<PathBuf>,
+    remote_evaluator: Vec<(String, String)>,
+    remote_network: Option<String>,
 }
 
 fn reproduce(args: ReproduceArgs) -> Result<()> {
@@ -210,7 +233,12 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         evaluators,
         durability,
         plots,
+        remote_evaluator,
+        remote_network,
     } = args;
+    if in_process && !remote_evaluator.is_empty() {
+        bail!("--remote-evaluator applies to the multi-process run; drop --in-process to use it");
+    }
     if !(0.0..=1.0).contains(&evaluators.noise) {
         bail!(
             "--noise {} is not a probability in [0, 1]",
@@ -288,6 +316,16 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             trace_dir.0.clone(),
         );
         plan.durability = Some(durability.durability(&service.experiment));
+        plan.remote_evaluators = remote_evaluator
+            .iter()
+            .map(|(name, endpoint)| launcher::RemoteEvaluatorSpec {
+                name: name.clone(),
+                endpoint: endpoint.clone(),
+                network: remote_network
+                    .clone()
+                    .unwrap_or_else(|| service.experiment.clone()),
+            })
+            .collect();
         let (tables, outcome) = reproduce::across_processes(&building, &plan)
             .context("the multi-process experiment failed")?;
         let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
@@ -443,6 +481,8 @@ fn run(cli: Cli) -> Result<()> {
             evaluators,
             durability,
             plots,
+            remote_evaluator,
+            remote_network,
         } => reproduce(ReproduceArgs {
             in_process,
             service,
@@ -454,6 +494,8 @@ fn run(cli: Cli) -> Result<()> {
             evaluators,
             durability,
             plots,
+            remote_evaluator,
+            remote_network,
         }),
         Command::Experiment {
             file,
