@@ -236,3 +236,150 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
         .count();
     assert_eq!(bridges, 2, "{}", remote["processes"]);
 }
+
+/// Two network namespaces joined by a veth pair, removed on drop.
+struct TwoHosts {
+    names: [String; 2],
+}
+
+impl TwoHosts {
+    /// Hosts A and B at 10.200.<subnet>.1 and .2, or why they cannot be made here.
+    fn create(subnet: u8) -> Result<Self, String> {
+        let id = std::process::id() % 100_000;
+        let names = [format!("irle-a-{id}"), format!("irle-b-{id}")];
+        let ip = |args: &[&str]| -> Result<(), String> {
+            let output = Command::new("ip")
+                .args(args)
+                .output()
+                .map_err(|e| format!("ip: {e}"))?;
+            if output.status.success() {
+                Ok(())
+            } else {
+                Err(format!(
+                    "ip {}: {}",
+                    args.join(" "),
+                    String::from_utf8_lossy(&output.stderr).trim()
+                ))
+            }
+        };
+        ip(&["netns", "add", &names[0]])?;
+        let hosts = Self { names };
+        ip(&["netns", "add", &hosts.names[1]])?;
+        let (va, vb) = (format!("ia{id}"), format!("ib{id}"));
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb])?;
+        for (host, link, address) in [(&hosts.names[0], &va, 1), (&hosts.names[1], &vb, 2)] {
+            ip(&["link", "set", link, "netns", host])?;
+            ip(&[
+                "-n",
+                host,
+                "addr",
+                "add",
+                &format!("10.200.{subnet}.{address}/30"),
+                "dev",
+                link,
+            ])?;
+            ip(&["-n", host, "link", "set", link, "up"])?;
+            ip(&["-n", host, "link", "set", "lo", "up"])?;
+        }
+        Ok(hosts)
+    }
+
+    /// `program` to run inside host `index` (0: A, 1: B).
+    fn command(&self, index: usize, program: &std::path::Path) -> Command {
+        let mut command = Command::new("ip");
+        command
+            .args(["netns", "exec", &self.names[index]])
+            .arg(program);
+        command
+    }
+}
+
+impl Drop for TwoHosts {
+    fn drop(&mut self) {
+        for name in &self.names {
+            let _ = Command::new("ip").args(["netns", "del", name]).output();
+        }
+    }
+}
+
+/// The paper's experiment with both evaluators' bridges on host B and the learners, the
+/// simulator and their bridges on host A, two network namespaces joined by a veth pair: the
+/// one-host tables. Where namespaces cannot be made (no root, no `ip`), the test says so and
+/// passes; the loopback tests above cover the same path.
+#[test]
+fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables() {
+    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
+        eprintln!("skipped: build with --features irle-learner/bridge to test irle-bridge");
+        return;
+    };
+    let subnet = (std::process::id() % 250) as u8;
+    let hosts = match TwoHosts::create(subnet) {
+        Ok(hosts) => hosts,
+        Err(why) => {
+            eprintln!("skipped: cannot make two network namespaces here ({why})");
+            return;
+        }
+    };
+    let (host_a, host_b) = (unique("netns-a"), unique("netns-b"));
+    let dir = TempDir::new(&unique("netns"));
+    let mut processes = Processes::new("netns");
+    let mut remotes = Vec::new();
+    for (i, objective) in ["w1", "w2"].into_iter().enumerate() {
+        processes.start(
+            &format!("evaluator-{objective}"),
+            Command::new(binary("irle-evaluator"))
+                .args(["--experiment", &host_b, "--objective", objective])
+                .stdout(Stdio::null()),
+        );
+        let endpoint = format!("tcp/10.200.{subnet}.2:{}", 17447 + i);
+        processes.start(
+            &format!("export-{objective}"),
+            hosts
+                .command(1, &bridge)
+                .args(["export", "--experiment", &host_b, "--evaluator", objective])
+                .args(["--listen", &endpoint])
+                .stdout(Stdio::null()),
+        );
+        remotes.push(format!("{objective}={endpoint}"));
+    }
+    let (remote, local) = (dir.0.join("remote.json"), dir.0.join("local.json"));
+    let mut command = hosts.command(0, &binary("irle"));
+    command
+        .args([
+            "reproduce",
+            "--experiment",
+            &host_a,
+            "--remote-network",
+            &host_b,
+        ])
+        .args(
+            remotes
+                .iter()
+                .flat_map(|r| ["--remote-evaluator", r.as_str()]),
+        )
+        .arg("--json")
+        .arg(&remote);
+    let output = crate::harness::run_with_timeout(&mut command, TIMEOUT);
+    assert!(
+        output.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stderr),
+        processes.all_logs()
+    );
+    let output = crate::harness::run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["reproduce", "--in-process", "--json"])
+            .arg(&local),
+        TIMEOUT,
+    );
+    assert!(output.status.success());
+    let read = |path: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    let (remote, local) = (read(&remote), read(&local));
+    for table in ["table2", "table3", "table4"] {
+        assert_eq!(remote[table], local[table], "{table} differs");
+    }
+    drop(processes);
+    drop(hosts);
+}
