@@ -1,5 +1,5 @@
-//! Beyond one host: `irle-bridge` carries an evaluator's `verdict` service over zenoh between
-//! two "hosts" on loopback (each its own experiment namespace in iceoryx2, joined by one zenoh
+//! Beyond one host: `irle-bridge` carries an evaluator's `verdict` service and the simulator's
+//! `solve` service over zenoh between two "hosts" on loopback (each its own experiment namespace in iceoryx2, joined by one zenoh
 //! link). Learners on host A reach their optimal policy through it, also when the evaluator's
 //! bridge is killed and restarted, and when it is stopped for longer than the lease; the
 //! evaluator's answer log shows no question reached it twice.
@@ -66,11 +66,41 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
         );
     };
     export(&mut processes, "export-1");
-    // Host A: the simulator, the bridge connecting to B, and two learners.
+    // The simulator too lives on B, behind a bridge of its own.
+    let simulator_endpoint = format!("tcp/127.0.0.1:{}", free_port());
     processes.start(
         "simulator",
         Command::new(binary("irle-simulator"))
-            .args(["--experiment", &host_a])
+            .args(["--experiment", &host_b])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "export-simulator",
+        Command::new(&bridge)
+            .args([
+                "export",
+                "--experiment",
+                &host_b,
+                "--network",
+                &network,
+                "--simulator",
+            ])
+            .args(["--listen", &simulator_endpoint])
+            .stdout(Stdio::null()),
+    );
+    // Host A: the bridges connecting to B, and two learners.
+    processes.start(
+        "import-simulator",
+        Command::new(&bridge)
+            .args([
+                "import",
+                "--experiment",
+                &host_a,
+                "--network",
+                &network,
+                "--simulator",
+            ])
+            .args(["--connect", &simulator_endpoint])
             .stdout(Stdio::null()),
     );
     processes.start(
