@@ -5,6 +5,7 @@
 //! - [`polytope`]: the LIS-solver (exact vertex enumeration), over [`constraint`]s;
 //! - [`lp`]: the linear programs (Clarabel);
 //! - [`voting`]: majority voting over repeated questions, against a noisy evaluator;
+//! - [`sampled`]: the vertex-free learner for many features (LPs and samples of W);
 //! - [`in_process`]: the ports implemented by calling the simulator and evaluator directly;
 //! - [`experiment`]: the paper's experiment (Tables II-IV) and its report;
 //! - [`paper`]: the published tables, printed beside ours;
@@ -24,6 +25,7 @@ pub mod plots;
 pub mod polytope;
 pub mod ports;
 pub mod reproduce;
+pub mod sampled;
 pub mod state;
 pub mod strategy;
 pub mod voting;

@@ -1,8 +1,9 @@
 //! `irle-bench`: the benchmarks. Each prints its figures and the command that reproduces them;
 //! the figures go into BENCHMARKS.md. Nothing here is asserted.
 //!
-//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|noise|e2e>`
+//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|features|noise|e2e>`
 
+mod features;
 mod ipc;
 mod lis;
 mod noise;
@@ -30,6 +31,8 @@ enum Command {
     Lis(lis::LisArgs),
     /// Questions per strategy: the six rescue scenarios and random MDPs.
     Questions(questions::QuestionsArgs),
+    /// Many features (k up to 16) without vertices: questions per rule on random MDPs.
+    Features(features::FeaturesArgs),
     /// A noisy evaluator: optimal policies recovered with and without majority voting.
     Noise(noise::NoiseArgs),
     /// Wall time of `irle reproduce`, in-process and across processes, by stage.
@@ -50,6 +53,7 @@ fn main() -> Result<()> {
         Command::Solver(args) => solver::run(&args),
         Command::Lis(args) => lis::run(&args),
         Command::Questions(args) => questions::run(&args),
+        Command::Features(args) => features::run(&args),
         Command::Noise(args) => noise::run(&args),
         Command::E2e => e2e(),
         Command::IpcClient(args) => ipc::iceoryx2_client(&args),
