@@ -206,6 +206,9 @@ pub enum ServeEnd {
     Stopped,
 }
 
+/// A received request not yet answered.
+type Active<Req, Resp> = ActiveRequest<Ipc, Req, (), Resp, ()>;
+
 /// The server side of a request-response service with its wake-up events.
 pub struct RpcServer<
     Req: Debug + ZeroCopySend + Copy + Routed + 'static,
@@ -407,7 +410,7 @@ impl<
             "attaching {}/requests",
             self.name
         );
-        let mut pending: Vec<(ActiveRequest<Ipc, Req, (), Resp, ()>, T)> = Vec::new();
+        let mut pending: Vec<(Active<Req, Resp>, T)> = Vec::new();
         let mut last_cleanup = Instant::now();
         let mut idle_polls = 0usize;
         loop {
@@ -452,7 +455,7 @@ impl<
                 };
                 if nap.is_zero() {
                     std::thread::yield_now();
-                    if idle_polls % 64 == 0 && node.wait(Duration::ZERO).is_err() {
+                    if idle_polls.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
                         return Ok(ServeEnd::Signal);
                     }
                 } else if node.wait(nap).is_err() {
@@ -501,7 +504,7 @@ impl<
             "attaching {}/requests",
             self.name
         );
-        let mut queue: Vec<ActiveRequest<Ipc, Req, (), Resp, ()>> = Vec::new();
+        let mut queue: Vec<Active<Req, Resp>> = Vec::new();
         let mut last_cleanup = Instant::now();
         loop {
             while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
