@@ -413,3 +413,91 @@ fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables
     drop(processes);
     drop(hosts);
 }
+
+/// An experiment file places an evaluator on another host (`remote = "tcp/..."`): the launcher
+/// reaches it through a bridge, and the learner ends where the local evaluator leads.
+#[test]
+fn an_experiment_file_places_an_evaluator_on_another_host() {
+    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
+        eprintln!("skipped: build with --features irle-learner/bridge to test irle-bridge");
+        return;
+    };
+    let (host_a, host_b) = (unique("file-a"), unique("file-b"));
+    let dir = TempDir::new(&unique("remote-file"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut processes = Processes::new("remote-file");
+    processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args([
+                "--experiment",
+                &host_b,
+                "--objective",
+                "w1",
+                "--name",
+                "far",
+            ])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "export",
+        Command::new(&bridge)
+            .args([
+                "export",
+                "--experiment",
+                &host_b,
+                "--evaluator",
+                "far",
+                "--listen",
+                &endpoint,
+            ])
+            .stdout(Stdio::null()),
+    );
+    let file = dir.0.join("placed.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[[evaluators]]\nname = \"far\"\nremote = \"{endpoint}\"\nnetwork = \"{host_b}\"\n\n\
+             [[learners]]\nrobot = \"crawler\"\nevaluator = \"far\"\n"
+        ),
+    )
+    .unwrap();
+    let json = dir.0.join("out.json");
+    let output = crate::harness::run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["experiment"])
+            .arg(&file)
+            .args(["--experiment", &host_a, "--json"])
+            .arg(&json),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&output.stderr),
+        processes.all_logs()
+    );
+    let document: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let weights: Vec<f64> = document["learners"][0]["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_f64().unwrap())
+        .collect();
+    let reference = learn_in_process(
+        &Building::embedded_default().unwrap(),
+        2,
+        0,
+        "paper",
+        &FeasibilitySettings::default(),
+    )
+    .unwrap();
+    for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
+        assert!(
+            (a - b).abs() < 1e-12,
+            "{weights:?} vs {:?}",
+            reference.weights
+        );
+    }
+}

@@ -8,6 +8,11 @@
 //! objective = "w1"                     # a building objective, or: weights = [-0.2, -0.2, -0.6]
 //! # indifference = 1e-10, noise = 0.1, seed = 7 (optional)
 //!
+//! [[evaluators]]
+//! name = "person"                      # served on another host, through its bridge:
+//! remote = "tcp/10.0.0.2:17447"        # `irle-bridge export --evaluator person --listen ...`
+//! # network = "mine" (the experiment's name there, if different)
+//!
 //! [[learners]]
 //! robot = "crawler"
 //! evaluator = "careful"
@@ -51,6 +56,8 @@ struct RawEvaluator {
     indifference: Option<f64>,
     noise: Option<f64>,
     seed: Option<u64>,
+    remote: Option<String>,
+    network: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -97,9 +104,42 @@ pub fn load(
         .collect();
 
     let mut evaluators = Vec::new();
+    let mut remote_evaluators = Vec::new();
     for e in &raw.evaluators {
         irle_common::cli::parse_experiment(&e.name)
             .map_err(|m| fail(format!("evaluator name: {m}")))?;
+        if let Some(endpoint) = &e.remote {
+            let local_only = [
+                e.objective.is_some(),
+                e.weights.is_some(),
+                e.indifference.is_some(),
+                e.noise.is_some(),
+                e.seed.is_some(),
+            ];
+            if local_only.iter().any(|given| *given) {
+                return Err(fail(format!(
+                    "evaluator {:?} is remote: its objective, weights and noise are set on its own host",
+                    e.name
+                )));
+            }
+            if !endpoint.contains('/') {
+                return Err(fail(format!(
+                    "evaluator {:?}: remote {endpoint:?} is not a zenoh endpoint such as tcp/10.0.0.2:17447",
+                    e.name
+                )));
+            }
+            let network = match &e.network {
+                Some(n) => irle_common::cli::parse_experiment(n)
+                    .map_err(|m| fail(format!("evaluator {:?} network: {m}", e.name)))?,
+                None => service.experiment.clone(),
+            };
+            remote_evaluators.push(crate::launcher::RemoteEvaluatorSpec {
+                name: e.name.clone(),
+                endpoint: endpoint.clone(),
+                network,
+            });
+            continue;
+        }
         let mut args = match (&e.objective, &e.weights) {
             (Some(objective), None) => {
                 if !building
@@ -200,7 +240,7 @@ pub fn load(
         learners,
         trace_dir,
         durability: None,
-        remote_evaluators: Vec::new(),
+        remote_evaluators,
     };
     Ok(ExperimentFile { building, plan })
 }
