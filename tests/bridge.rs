@@ -191,8 +191,8 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
     );
 }
 
-/// The paper's experiment with both evaluators on host B and the learners and the simulator on
-/// host A (`irle reproduce --remote-evaluator`): the same tables as one host.
+/// The paper's experiment with both evaluators and the simulator on host B and the learners on
+/// host A (`irle reproduce --remote-evaluator --remote-simulator`): the same tables as one host.
 #[test]
 fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
     let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
@@ -220,6 +220,27 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
         );
         remotes.push(format!("{objective}={endpoint}"));
     }
+    // The simulator is on B too.
+    processes.start(
+        "simulator",
+        Command::new(binary("irle-simulator"))
+            .args(["--experiment", &host_b])
+            .stdout(Stdio::null()),
+    );
+    let simulator = format!("tcp/127.0.0.1:{}", free_port());
+    processes.start(
+        "export-simulator",
+        Command::new(&bridge)
+            .args([
+                "export",
+                "--experiment",
+                &host_b,
+                "--simulator",
+                "--listen",
+                &simulator,
+            ])
+            .stdout(Stdio::null()),
+    );
     let (remote, local) = (dir.0.join("remote.json"), dir.0.join("local.json"));
     let mut command = Command::new(binary("irle"));
     command
@@ -230,6 +251,7 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
             "--remote-network",
             &host_b,
         ])
+        .args(["--remote-simulator", &simulator])
         .args(
             remotes
                 .iter()
@@ -264,7 +286,7 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
         .iter()
         .filter(|p| p["role"] == "bridge")
         .count();
-    assert_eq!(bridges, 2, "{}", remote["processes"]);
+    assert_eq!(bridges, 3, "{}", remote["processes"]);
 }
 
 /// Two network namespaces joined by a veth pair, removed on drop.

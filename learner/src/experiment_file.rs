@@ -133,7 +133,7 @@ pub fn load(
                     .map_err(|m| fail(format!("evaluator {:?} network: {m}", e.name)))?,
                 None => service.experiment.clone(),
             };
-            remote_evaluators.push(crate::launcher::RemoteEvaluatorSpec {
+            remote_evaluators.push(crate::launcher::RemoteService {
                 name: e.name.clone(),
                 endpoint: endpoint.clone(),
                 network,
@@ -241,6 +241,7 @@ pub fn load(
         trace_dir,
         durability: None,
         remote_evaluators,
+        remote_simulator: None,
     };
     Ok(ExperimentFile { building, plan })
 }

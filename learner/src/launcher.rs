@@ -227,13 +227,15 @@ pub struct LaunchPlan {
     /// State files, answer logs and restarts; `None`: a crash of any process ends the launch.
     pub durability: Option<Durability>,
     /// Evaluators on other hosts, reached through `irle-bridge import` processes started first.
-    pub remote_evaluators: Vec<RemoteEvaluatorSpec>,
+    pub remote_evaluators: Vec<RemoteService>,
+    /// The simulator on another host, likewise (its `name` is unused).
+    pub remote_simulator: Option<RemoteService>,
 }
 
-/// An evaluator served on another host, reached over zenoh.
+/// A service (an evaluator, the simulator) served on another host, reached over zenoh.
 #[derive(Debug, Clone)]
-pub struct RemoteEvaluatorSpec {
-    /// The evaluator's name.
+pub struct RemoteService {
+    /// The evaluator's name (unused for the simulator).
     pub name: String,
     /// The zenoh endpoint of its exporting bridge (e.g. tcp/10.0.0.2:17447).
     pub endpoint: String,
@@ -458,36 +460,51 @@ pub fn launch(
     let path_arg = |flag: &str, path: PathBuf| [flag.to_string(), path.display().to_string()];
 
     let mut services_started = Vec::new();
-    for remote in &plan.remote_evaluators {
+    let remotes = plan
+        .remote_evaluators
+        .iter()
+        .map(|r| (Some(r), r))
+        .chain(plan.remote_simulator.iter().map(|r| (None, r)));
+    for (evaluator, remote) in remotes {
         let binary = plan.bin_dir.join("irle-bridge");
         if !binary.exists() {
             return Err(LaunchError::Plan(format!(
-                "a remote evaluator needs {}: build it with `cargo build --release --workspace --features irle-learner/bridge`",
+                "a remote service needs {}: build it with `cargo build --release --workspace --features irle-learner/bridge`",
                 binary.display()
             )));
         }
         let mut args = vec!["import".to_string()];
         args.extend(with_common(&[]));
         args.extend(
-            [
-                "--network",
-                &remote.network,
-                "--evaluator",
-                &remote.name,
-                "--connect",
-                &remote.endpoint,
-            ]
-            .map(String::from),
+            ["--network", &remote.network, "--connect", &remote.endpoint].map(String::from),
         );
-        let index = children.spawn(&binary, &args, "bridge", &remote.name)?;
+        let (name, served) = match evaluator {
+            Some(e) => {
+                args.extend(["--evaluator".to_string(), e.name.clone()]);
+                (e.name.clone(), services::verdict(experiment, &e.name))
+            }
+            None => {
+                args.push("--simulator".into());
+                ("simulator".to_string(), services::solve(experiment))
+            }
+        };
+        let index = children.spawn(&binary, &args, "bridge", &name)?;
         services_started.push(index);
-        let service = services::verdict(experiment, &remote.name);
         let waiting = Instant::now();
-        while !ipc::is_served::<VerdictRequest, VerdictResponse>(node, &service, limits)? {
+        loop {
+            let up = match evaluator {
+                Some(_) => {
+                    ipc::is_served::<VerdictRequest, VerdictResponse>(node, &served, limits)?
+                }
+                None => ipc::is_served::<SolveRequest, SolveResponse>(node, &served, limits)?,
+            };
+            if up {
+                break;
+            }
             if let Ok(Some(status)) = children.running[index].child.try_wait() {
                 return Err(LaunchError::Exited {
                     role: "bridge".into(),
-                    name: remote.name.clone(),
+                    name,
                     status: status.to_string(),
                 });
             }
@@ -498,8 +515,13 @@ pub fn launch(
             }
         }
         eprintln!(
-            "irle: evaluator {:?} is on another host, reached through {}",
-            remote.name, remote.endpoint
+            "irle: {} is on another host, reached through {}",
+            if evaluator.is_some() {
+                format!("evaluator {name:?}")
+            } else {
+                "the simulator".into()
+            },
+            remote.endpoint
         );
     }
     if ipc::is_served::<SolveRequest, SolveResponse>(node, &services::solve(experiment), limits)? {

@@ -241,6 +241,7 @@ pub fn paper_plan(
         trace_dir,
         durability: None,
         remote_evaluators: Vec::new(),
+        remote_simulator: None,
     }
 }
 

@@ -56,6 +56,10 @@ enum Command {
         /// ENDPOINT (e.g. w1=tcp/10.0.0.2:17447); repeatable. Needs the bridge build.
         #[arg(long, value_name = "NAME=ENDPOINT", value_parser = parse_remote)]
         remote_evaluator: Vec<(String, String)>,
+        /// Use the simulator on another host, reached through its `irle-bridge export
+        /// --simulator` at ENDPOINT. Needs the bridge build.
+        #[arg(long, value_name = "ENDPOINT")]
+        remote_simulator: Option<String>,
         /// The experiment's name on the network, if the other host names it differently.
         #[arg(long, value_name = "NAME")]
         remote_network: Option<String>,
@@ -218,6 +222,7 @@ struct ReproduceArgs {
     durability: DurabilityArgs,
     plots: Option<PathBuf>,
     remote_evaluator: Vec<(String, String)>,
+    remote_simulator: Option<String>,
     remote_network: Option<String>,
 }
 
@@ -234,9 +239,10 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         durability,
         plots,
         remote_evaluator,
+        remote_simulator,
         remote_network,
     } = args;
-    if in_process && !remote_evaluator.is_empty() {
+    if in_process && (!remote_evaluator.is_empty() || remote_simulator.is_some()) {
         bail!("--remote-evaluator applies to the multi-process run; drop --in-process to use it");
     }
     if !(0.0..=1.0).contains(&evaluators.noise) {
@@ -318,7 +324,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         plan.durability = Some(durability.durability(&service.experiment));
         plan.remote_evaluators = remote_evaluator
             .iter()
-            .map(|(name, endpoint)| launcher::RemoteEvaluatorSpec {
+            .map(|(name, endpoint)| launcher::RemoteService {
                 name: name.clone(),
                 endpoint: endpoint.clone(),
                 network: remote_network
@@ -326,6 +332,13 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
                     .unwrap_or_else(|| service.experiment.clone()),
             })
             .collect();
+        plan.remote_simulator = remote_simulator.map(|endpoint| launcher::RemoteService {
+            name: "simulator".into(),
+            endpoint,
+            network: remote_network
+                .clone()
+                .unwrap_or_else(|| service.experiment.clone()),
+        });
         let (tables, outcome) = reproduce::across_processes(&building, &plan)
             .context("the multi-process experiment failed")?;
         let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
@@ -482,6 +495,7 @@ fn run(cli: Cli) -> Result<()> {
             durability,
             plots,
             remote_evaluator,
+            remote_simulator,
             remote_network,
         } => reproduce(ReproduceArgs {
             in_process,
@@ -495,6 +509,7 @@ fn run(cli: Cli) -> Result<()> {
             durability,
             plots,
             remote_evaluator,
+            remote_simulator,
             remote_network,
         }),
         Command::Experiment {
