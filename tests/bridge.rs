@@ -7,10 +7,10 @@
 //! The bridge is built with `--features irle-learner/bridge`; without it the test says so and
 //! passes, unless `IRLE_REQUIRE_BRIDGE` is set (as `.ci/run` sets it).
 
-use crate::harness::{Processes, TempDir, binary, binary_if_built, free_port, unique};
-use irle_learner::FeasibilitySettings;
-use irle_learner::experiment::learn_in_process;
-use irle_simulator::Building;
+use crate::harness::{
+    Processes, TempDir, binary, binary_if_built, check_learner_matches_in_process, free_port,
+    in_process_result, learner_result, unique,
+};
 use std::collections::HashSet;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -144,29 +144,12 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
     std::thread::sleep(Duration::from_secs(4));
     processes.signal("export-2", libc::SIGCONT);
 
-    let building = Building::embedded_default().unwrap();
     let mut asked = 0;
-    for (robot, r) in [("puller", 1), ("crawler", 2)] {
+    for robot in ["puller", "crawler"] {
         let (status, stdout) = processes.wait_exit(robot, TIMEOUT);
         assert!(status.success(), "{}", processes.all_logs());
-        let result: serde_json::Value =
-            serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
-        let reference =
-            learn_in_process(&building, r, 0, "paper", &FeasibilitySettings::default()).unwrap();
-        let weights: Vec<f64> = result["weights"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|w| w.as_f64().unwrap())
-            .collect();
-        for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
-            assert!(
-                (a - b).abs() < 1e-12,
-                "{robot}: {weights:?} vs {:?}",
-                reference.weights
-            );
-        }
-        asked += reference.queries.len();
+        check_learner_matches_in_process(&learner_result(&stdout), robot, "w1");
+        asked += in_process_result(robot, "w1").1;
     }
     let records = irle_evaluator::log::read_log(&log).unwrap();
     let mut seen = HashSet::new();
@@ -241,7 +224,6 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
             ])
             .stdout(Stdio::null()),
     );
-    let (remote, local) = (dir.0.join("remote.json"), dir.0.join("local.json"));
     let mut command = Command::new(binary("irle"));
     command
         .args([
@@ -256,10 +238,26 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
             remotes
                 .iter()
                 .flat_map(|r| ["--remote-evaluator", r.as_str()]),
-        )
-        .arg("--json")
-        .arg(&remote);
-    let output = crate::harness::run_with_timeout(&mut command, TIMEOUT);
+        );
+    let remote = equals_one_host(command, &dir.0, &processes);
+    let bridges = remote["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["role"] == "bridge")
+        .count();
+    assert_eq!(bridges, 3, "{}", remote["processes"]);
+}
+
+/// Runs `command` (an `irle reproduce` with remote services, given `--json` here) and checks its
+/// tables equal the one-host in-process run's; returns its JSON.
+fn equals_one_host(
+    mut command: Command,
+    dir: &std::path::Path,
+    processes: &Processes,
+) -> serde_json::Value {
+    let (remote, local) = (dir.join("remote.json"), dir.join("local.json"));
+    let output = crate::harness::run_with_timeout(command.arg("--json").arg(&remote), TIMEOUT);
     assert!(
         output.status.success(),
         "{}\n{}",
@@ -280,13 +278,7 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
     for table in ["table2", "table3", "table4"] {
         assert_eq!(remote[table], local[table], "{table} differs");
     }
-    let bridges = remote["processes"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|p| p["role"] == "bridge")
-        .count();
-    assert_eq!(bridges, 3, "{}", remote["processes"]);
+    remote
 }
 
 /// Two network namespaces joined by a veth pair, removed on drop.
@@ -394,7 +386,6 @@ fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables
         );
         remotes.push(format!("{objective}={endpoint}"));
     }
-    let (remote, local) = (dir.0.join("remote.json"), dir.0.join("local.json"));
     let mut command = hosts.command(0, &binary("irle"));
     command
         .args([
@@ -408,30 +399,8 @@ fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables
             remotes
                 .iter()
                 .flat_map(|r| ["--remote-evaluator", r.as_str()]),
-        )
-        .arg("--json")
-        .arg(&remote);
-    let output = crate::harness::run_with_timeout(&mut command, TIMEOUT);
-    assert!(
-        output.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&output.stderr),
-        processes.all_logs()
-    );
-    let output = crate::harness::run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["reproduce", "--in-process", "--json"])
-            .arg(&local),
-        TIMEOUT,
-    );
-    assert!(output.status.success());
-    let read = |path: &std::path::Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-    };
-    let (remote, local) = (read(&remote), read(&local));
-    for table in ["table2", "table3", "table4"] {
-        assert_eq!(remote[table], local[table], "{table} differs");
-    }
+        );
+    equals_one_host(command, &dir.0, &processes);
     drop(processes);
     drop(hosts);
 }
@@ -501,25 +470,7 @@ fn an_experiment_file_places_an_evaluator_on_another_host() {
     );
     let document: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let weights: Vec<f64> = document["learners"][0]["weights"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_f64().unwrap())
-        .collect();
-    let reference = learn_in_process(
-        &Building::embedded_default().unwrap(),
-        2,
-        0,
-        "paper",
-        &FeasibilitySettings::default(),
-    )
-    .unwrap();
-    for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
-        assert!(
-            (a - b).abs() < 1e-12,
-            "{weights:?} vs {:?}",
-            reference.weights
-        );
-    }
+    let mut result = document["learners"][0].clone();
+    result["state"] = "done".into();
+    check_learner_matches_in_process(&result, "crawler", "w1");
 }

@@ -6,11 +6,11 @@
 //! Without Chromium the test says so and passes, unless `IRLE_REQUIRE_BROWSER` is set (as
 //! `.ci/run` sets it), where a missing browser fails it.
 
-use crate::harness::{Processes, TempDir, binary, free_port, unique};
+use crate::harness::{
+    Processes, TempDir, binary, check_learner_matches_in_process, free_port, in_process_result,
+    learner_result, unique,
+};
 use base64::Engine;
-use irle_learner::FeasibilitySettings;
-use irle_learner::experiment::learn_in_process;
-use irle_simulator::Building;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -209,22 +209,10 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
         std::thread::sleep(Duration::from_millis(50));
     }
     browser.screenshot(&shots.join("web-evaluator-history.png"));
-    let result: Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
-    let building = Building::embedded_default().unwrap();
-    let reference =
-        learn_in_process(&building, 1, 0, "paper", &FeasibilitySettings::default()).unwrap();
-    let weights: Vec<f64> = result["weights"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|w| w.as_f64().unwrap())
-        .collect();
-    for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
-        assert!(
-            (a - b).abs() < 1e-12,
-            "{weights:?} vs {:?}",
-            reference.weights
-        );
-    }
-    assert_eq!(answered, reference.queries.len(), "one click per question");
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+    assert_eq!(
+        answered,
+        in_process_result("puller", "w1").1,
+        "one click per question"
+    );
 }

@@ -248,3 +248,54 @@ impl Drop for Processes {
         }
     }
 }
+
+/// The JSON line an `irle-learner` prints last.
+pub fn learner_result(stdout: &str) -> serde_json::Value {
+    serde_json::from_str(stdout.lines().last().unwrap_or(""))
+        .unwrap_or_else(|e| panic!("learner printed no result ({e}): {stdout:?}"))
+}
+
+/// What the same learner computes in one process.
+pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
+    let building = irle_simulator::Building::embedded_default().unwrap();
+    let r = building
+        .robots()
+        .iter()
+        .position(|(id, _)| id.as_str() == robot)
+        .unwrap();
+    let o = building
+        .objectives()
+        .iter()
+        .position(|(id, _)| id.as_str() == objective)
+        .unwrap();
+    let report = irle_learner::experiment::learn_in_process(
+        &building,
+        r,
+        o,
+        "paper",
+        &irle_learner::FeasibilitySettings::default(),
+    )
+    .unwrap();
+    (report.weights.as_slice().to_vec(), report.queries.len())
+}
+
+/// A learner's result equals the in-process run of the same robot and objective (paper strategy).
+pub fn check_learner_matches_in_process(result: &serde_json::Value, robot: &str, objective: &str) {
+    let (weights, queries) = in_process_result(robot, objective);
+    assert_eq!(result["state"], "done", "{result}");
+    let got: Vec<f64> = result["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(
+        got, weights,
+        "{robot} {objective}: weights differ from the in-process run"
+    );
+    assert_eq!(
+        result["queries"].as_u64(),
+        Some(queries as u64),
+        "{robot} {objective}"
+    );
+}

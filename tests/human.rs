@@ -1,10 +1,9 @@
 //! A person as the evaluator: the terminal front end (`irle-evaluator --human`) driven by a
 //! script that reads the screen and answers as the paper's w1 evaluator would.
 
-use crate::harness::{Processes, binary, unique};
-use irle_learner::FeasibilitySettings;
-use irle_learner::experiment::learn_in_process;
-use irle_simulator::Building;
+use crate::harness::{
+    Processes, binary, check_learner_matches_in_process, in_process_result, learner_result, unique,
+};
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -92,33 +91,12 @@ fn a_scripted_person_at_the_terminal_gives_the_linear_evaluators_result() {
     let person = w1_person(evaluator);
     processes.start("puller", &mut learner(&experiment, "puller"));
     processes.start("crawler", &mut learner(&experiment, "crawler"));
-    let building = Building::embedded_default().unwrap();
     let mut questions = 0;
-    for (robot, r) in [("puller", 1), ("crawler", 2)] {
+    for robot in ["puller", "crawler"] {
         let (status, stdout) = processes.wait_exit(robot, TIMEOUT);
         assert!(status.success(), "{}", processes.all_logs());
-        let result: serde_json::Value =
-            serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
-        let reference =
-            learn_in_process(&building, r, 0, "paper", &FeasibilitySettings::default()).unwrap();
-        let weights: Vec<f64> = result["weights"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|w| w.as_f64().unwrap())
-            .collect();
-        for (a, b) in weights.iter().zip(reference.weights.as_slice()) {
-            assert!(
-                (a - b).abs() < 1e-12,
-                "{robot}: {weights:?} vs {:?}",
-                reference.weights
-            );
-        }
-        assert_eq!(
-            result["queries"].as_u64().unwrap() as usize,
-            reference.queries.len()
-        );
-        questions += reference.queries.len();
+        check_learner_matches_in_process(&learner_result(&stdout), robot, "w1");
+        questions += in_process_result(robot, "w1").1;
     }
     processes.kill("person");
     let screens = person.join().unwrap();

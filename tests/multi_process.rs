@@ -1,58 +1,17 @@
 //! The product as users run it: separate processes over iceoryx2.
 //! Every test has its own experiment name, so tests run in parallel without crossing.
 
-use crate::harness::{Processes, TempDir, binary, run_with_timeout, unique};
+use crate::harness::{
+    Processes, TempDir, binary, check_learner_matches_in_process, learner_result, run_with_timeout,
+    unique,
+};
 use irle_learner::FeasibilitySettings;
-use irle_learner::experiment::learn_in_process;
 use irle_simulator::{Building, ExactSolver};
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 const TIMEOUT: Duration = Duration::from_secs(120);
-
-fn learner_result(stdout: &str) -> serde_json::Value {
-    serde_json::from_str(stdout.lines().last().unwrap_or(""))
-        .unwrap_or_else(|e| panic!("learner printed no result ({e}): {stdout:?}"))
-}
-
-/// What the same learner computes in one process.
-fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
-    let building = Building::embedded_default().unwrap();
-    let r = building
-        .robots()
-        .iter()
-        .position(|(id, _)| id.as_str() == robot)
-        .unwrap();
-    let o = building
-        .objectives()
-        .iter()
-        .position(|(id, _)| id.as_str() == objective)
-        .unwrap();
-    let report =
-        learn_in_process(&building, r, o, "paper", &FeasibilitySettings::default()).unwrap();
-    (report.weights.as_slice().to_vec(), report.queries.len())
-}
-
-fn check_learner_matches_in_process(result: &serde_json::Value, robot: &str, objective: &str) {
-    let (weights, queries) = in_process_result(robot, objective);
-    assert_eq!(result["state"], "done", "{result}");
-    let got: Vec<f64> = result["weights"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_f64().unwrap())
-        .collect();
-    assert_eq!(
-        got, weights,
-        "{robot} {objective}: weights differ from the in-process run"
-    );
-    assert_eq!(
-        result["queries"].as_u64(),
-        Some(queries as u64),
-        "{robot} {objective}"
-    );
-}
 
 fn learner(experiment: &str, robot: &str, evaluator: &str, name: &str) -> Command {
     let mut command = Command::new(binary("irle-learner"));
