@@ -297,6 +297,35 @@ impl<
         Ok(())
     }
 
+    /// Blocks until a request is announced or `tick_every` passes; false on SIGINT/SIGTERM.
+    fn await_requests(
+        &self,
+        waitset: &WaitSet<Ipc>,
+        tick_every: Duration,
+    ) -> Result<bool, IpcError> {
+        let outcome = try_ipc!(
+            waitset.wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                tick_every
+            ),
+            "waiting on {}",
+            self.name
+        );
+        if matches!(
+            outcome,
+            iceoryx2::waitset::WaitSetRunResult::TerminationRequest
+                | iceoryx2::waitset::WaitSetRunResult::Interrupt
+        ) {
+            return Ok(false);
+        }
+        try_ipc!(
+            self.requests.try_wait(|_| {}),
+            "draining {}/requests",
+            self.name
+        );
+        Ok(true)
+    }
+
     /// The same server, polling `spin` for the next request after answering before it blocks.
     pub fn with_spin(mut self, spin: Duration) -> Self {
         self.spin = spin;
@@ -365,26 +394,9 @@ impl<
                     return Ok(ServeEnd::Stopped);
                 }
             }
-            let outcome = try_ipc!(
-                waitset.wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
-                    tick_every
-                ),
-                "waiting on {}",
-                self.name
-            );
-            if matches!(
-                outcome,
-                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
-            ) {
+            if !self.await_requests(&waitset, tick_every)? {
                 return Ok(ServeEnd::Signal);
             }
-            try_ipc!(
-                self.requests.try_wait(|_| {}),
-                "draining {}/requests",
-                self.name
-            );
         }
     }
 }
@@ -464,26 +476,9 @@ impl<
                 continue;
             }
             idle_polls = 0;
-            let outcome = try_ipc!(
-                waitset.wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
-                    tick_every
-                ),
-                "waiting on {}",
-                self.name
-            );
-            if matches!(
-                outcome,
-                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
-            ) {
+            if !self.await_requests(&waitset, tick_every)? {
                 return Ok(ServeEnd::Signal);
             }
-            try_ipc!(
-                self.requests.try_wait(|_| {}),
-                "draining {}/requests",
-                self.name
-            );
         }
     }
 
@@ -532,26 +527,9 @@ impl<
                 last_cleanup = Instant::now();
                 node.try_cleanup_dead_nodes();
             }
-            let outcome = try_ipc!(
-                waitset.wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
-                    tick_every
-                ),
-                "waiting on {}",
-                self.name
-            );
-            if matches!(
-                outcome,
-                iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-                    | iceoryx2::waitset::WaitSetRunResult::Interrupt
-            ) {
+            if !self.await_requests(&waitset, tick_every)? {
                 return Ok(ServeEnd::Signal);
             }
-            try_ipc!(
-                self.requests.try_wait(|_| {}),
-                "draining {}/requests",
-                self.name
-            );
         }
     }
 }
