@@ -304,10 +304,8 @@ impl<
         tick_every: Duration,
     ) -> Result<bool, IpcError> {
         let outcome = try_ipc!(
-            waitset.wait_and_process_once_with_timeout(
-                |_| CallbackProgression::Continue,
-                tick_every
-            ),
+            waitset
+                .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, tick_every),
             "waiting on {}",
             self.name
         );

@@ -13,6 +13,7 @@ use irle_common::wire::VerdictQuestion;
 use irle_simulator::Building;
 use irle_simulator::render::{self, Behaviour};
 use serde::Serialize;
+use std::io::Read;
 use std::net::SocketAddr;
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::time::Duration;
@@ -277,8 +278,6 @@ fn respond(shared: &Shared, mut request: tiny_http::Request, address: SocketAddr
         _ => reply(request, 404, "text/plain", "not found\n".into()),
     }
 }
-
-use std::io::Read;
 
 /// `{"serial": n, "answer": "1" | "2" | "="}`.
 fn parse_answer(body: &str) -> Result<(u64, Verdict), String> {
