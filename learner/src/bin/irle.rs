@@ -22,52 +22,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Reproduce the paper's experiment (Tables II, III and IV) and print it beside the paper's values.
-    Reproduce {
-        /// Run every learner, the simulator and the evaluators inside this process instead of
-        /// as 1 simulator, 1 evaluator per objective and 1 learner per (robot, objective).
-        #[arg(long)]
-        in_process: bool,
-        #[command(flatten)]
-        service: ServiceArgs,
-        /// Also write the tables (and processes, latency) as JSON to this file.
-        #[arg(long, value_name = "FILE")]
-        json: Option<PathBuf>,
-        /// A building file to use instead of the embedded default (see docs/building-format.md).
-        #[arg(long, value_name = "FILE")]
-        building: Option<PathBuf>,
-        /// The query strategy of every learner: paper (Table I), implied (skip answers W already
-        /// implies), active (one question at a time, certified stop), volume-removal (the
-        /// sampling baseline of the literature), random (random informative pairs).
-        #[arg(long, default_value = "paper")]
-        strategy: String,
-        /// The sign of the objectives' weights: negative when every feature is undesirable.
-        #[arg(long, value_enum, default_value_t = Sign::Negative)]
-        sign: Sign,
-        /// Let the learners of one objective start from each other's answers: each robot's
-        /// learner starts from the answers its evaluator gave the robots before it (building
-        /// order), which therefore run first.
-        #[arg(long)]
-        share_answers: bool,
-        #[command(flatten)]
-        evaluators: EvaluatorArgs,
-        #[command(flatten)]
-        durability: DurabilityArgs,
-        /// Use evaluator NAME on another host, reached through its `irle-bridge export` at
-        /// ENDPOINT (e.g. w1=tcp/10.0.0.2:17447); repeatable. Needs the bridge build.
-        #[arg(long, value_name = "NAME=ENDPOINT", value_parser = parse_remote)]
-        remote_evaluator: Vec<(String, String)>,
-        /// Use the simulator on another host, reached through its `irle-bridge export
-        /// --simulator` at ENDPOINT. Needs the bridge build.
-        #[arg(long, value_name = "ENDPOINT")]
-        remote_simulator: Option<String>,
-        /// The experiment's name on the network, if the other host names it differently.
-        #[arg(long, value_name = "NAME")]
-        remote_network: Option<String>,
-        /// Write SVG pictures here: per learner the regret bound against questions and (k = 3)
-        /// the consistent set on the simplex after each iteration; Table IV as a heat map.
-        #[arg(long, value_name = "DIR")]
-        plots: Option<PathBuf>,
-    },
+    Reproduce(ReproduceArgs),
     /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
     /// its own process (format: docs/experiment-format.md).
     Experiment {
@@ -210,20 +165,52 @@ fn print_latency(stages: &[StageLatency]) {
 }
 
 /// The flags of `irle reproduce`.
+#[derive(clap::Args)]
 struct ReproduceArgs {
+    /// Run every learner, the simulator and the evaluators inside this process instead of
+    /// as 1 simulator, 1 evaluator per objective and 1 learner per (robot, objective).
+    #[arg(long)]
     in_process: bool,
+    #[command(flatten)]
     service: ServiceArgs,
+    /// Also write the tables (and processes, latency) as JSON to this file.
+    #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
-    building_path: Option<PathBuf>,
-    strategy_name: String,
+    /// A building file to use instead of the embedded default (see docs/building-format.md).
+    #[arg(long, value_name = "FILE")]
+    building: Option<PathBuf>,
+    /// The query strategy of every learner: paper (Table I), implied (skip answers W already
+    /// implies), active (one question at a time, certified stop), volume-removal (the
+    /// sampling baseline of the literature), random (random informative pairs).
+    #[arg(long, default_value = "paper")]
+    strategy: String,
+    /// The sign of the objectives' weights: negative when every feature is undesirable.
+    #[arg(long, value_enum, default_value_t = Sign::Negative)]
     sign: Sign,
+    /// Let the learners of one objective start from each other's answers: each robot's
+    /// learner starts from the answers its evaluator gave the robots before it (building
+    /// order), which therefore run first.
+    #[arg(long)]
     share_answers: bool,
+    #[command(flatten)]
     evaluators: EvaluatorArgs,
+    #[command(flatten)]
     durability: DurabilityArgs,
-    plots: Option<PathBuf>,
+    /// Use evaluator NAME on another host, reached through its `irle-bridge export` at
+    /// ENDPOINT (e.g. w1=tcp/10.0.0.2:17447); repeatable. Needs the bridge build.
+    #[arg(long, value_name = "NAME=ENDPOINT", value_parser = parse_remote)]
     remote_evaluator: Vec<(String, String)>,
+    /// Use the simulator on another host, reached through its `irle-bridge export
+    /// --simulator` at ENDPOINT. Needs the bridge build.
+    #[arg(long, value_name = "ENDPOINT")]
     remote_simulator: Option<String>,
+    /// The experiment's name on the network, if the other host names it differently.
+    #[arg(long, value_name = "NAME")]
     remote_network: Option<String>,
+    /// Write SVG pictures here: per learner the regret bound against questions and (k = 3)
+    /// the consistent set on the simplex after each iteration; Table IV as a heat map.
+    #[arg(long, value_name = "DIR")]
+    plots: Option<PathBuf>,
 }
 
 fn reproduce(args: ReproduceArgs) -> Result<()> {
@@ -231,8 +218,8 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         in_process,
         service,
         json,
-        building_path,
-        strategy_name,
+        building: building_path,
+        strategy: strategy_name,
         sign,
         share_answers,
         evaluators,
@@ -483,35 +470,7 @@ fn solve(
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Reproduce {
-            in_process,
-            service,
-            json,
-            building,
-            strategy,
-            sign,
-            share_answers,
-            evaluators,
-            durability,
-            plots,
-            remote_evaluator,
-            remote_simulator,
-            remote_network,
-        } => reproduce(ReproduceArgs {
-            in_process,
-            service,
-            json,
-            building_path: building,
-            strategy_name: strategy,
-            sign,
-            share_answers,
-            evaluators,
-            durability,
-            plots,
-            remote_evaluator,
-            remote_simulator,
-            remote_network,
-        }),
+        Command::Reproduce(args) => reproduce(args),
         Command::Experiment {
             file,
             service,
