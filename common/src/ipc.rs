@@ -540,6 +540,8 @@ pub struct RpcClient<
     name: String,
     /// Who answers, in words, for messages ("evaluator w1").
     peer: String,
+    /// Who waits, in words, at the start of messages ("irle-learner crawler-w1").
+    label: String,
     factory: Factory<Req, Resp>,
     client: Client<Ipc, Req, (), Resp, ()>,
     requests: Notifier<Ipc>,
@@ -584,6 +586,7 @@ impl<
         Ok(Self {
             name: name.to_string(),
             peer: peer.to_string(),
+            label: "irle".to_string(),
             factory,
             client,
             requests,
@@ -591,6 +594,12 @@ impl<
             token,
             _responses_service: responses_service,
         })
+    }
+
+    /// The same client, its messages starting with `label` (e.g. "irle-learner crawler-w1").
+    pub fn with_label(mut self, label: &str) -> Self {
+        self.label = label.to_string();
+        self
     }
 
     /// Sends `request` and waits for its response; see [`RpcClient::call_many`].
@@ -632,7 +641,8 @@ impl<
             if reported.elapsed() >= settings.report_every {
                 *reported = Instant::now();
                 eprintln!(
-                    "irle: still waiting for {what} after {:.0} s ({})",
+                    "{}: still waiting for {what} after {:.0} s ({})",
+                    self.label,
                     started.elapsed().as_secs_f64(),
                     self.name
                 );
@@ -653,7 +663,10 @@ impl<
             if self.factory.dynamic_config().number_of_servers() == 0 {
                 let _span = tracing::info_span!("waiting_for_server", service = self.name.as_str())
                     .entered();
-                eprintln!("irle: waiting for {} to appear ({})", self.peer, self.name);
+                eprintln!(
+                    "{}: waiting for {} to appear ({})",
+                    self.label, self.peer, self.name
+                );
                 while self.factory.dynamic_config().number_of_servers() == 0 {
                     node.try_cleanup_dead_nodes();
                     wait(&format!("{} to appear", self.peer), &mut reported)?;
@@ -705,8 +718,8 @@ impl<
                 }
                 if lost || self.factory.dynamic_config().number_of_servers() == 0 {
                     eprintln!(
-                        "irle: {} went away before answering; asking again when it is back",
-                        self.peer
+                        "{}: {} went away before answering; asking again when it is back",
+                        self.label, self.peer
                     );
                     break;
                 }

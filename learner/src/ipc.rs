@@ -31,7 +31,8 @@ impl<'n> RemoteSolver<'n> {
         wait: WaitSettings,
     ) -> Result<Self, IpcError> {
         let client =
-            RpcClient::create(node, &services::solve(experiment), "the simulator", limits)?;
+            RpcClient::create(node, &services::solve(experiment), "the simulator", limits)?
+                .with_label(&format!("irle-learner {learner}"));
         Ok(Self {
             node,
             client,
@@ -116,7 +117,8 @@ impl<'n> RemoteEvaluator<'n> {
             &services::verdict(experiment, evaluator),
             &format!("evaluator {evaluator:?}"),
             limits,
-        )?;
+        )?
+        .with_label(&format!("irle-learner {learner}"));
         Ok(Self {
             node,
             client,

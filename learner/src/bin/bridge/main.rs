@@ -163,7 +163,8 @@ where
     Resp: Message + Debug + ipc::ZeroCopySend + 'static,
 {
     let session = open_session(args)?;
-    let client = RpcClient::<Req, Resp>::create(node, local, peer, args.service.limits())?;
+    let client = RpcClient::<Req, Resp>::create(node, local, peer, args.service.limits())?
+        .with_label("irle-bridge");
     let queryable = session
         .declare_queryable(key)
         .wait()
