@@ -37,10 +37,38 @@ pub enum WeightSign {
 }
 
 impl WeightSign {
-    fn factor(self) -> f64 {
+    /// w = factor * u.
+    pub fn factor(self) -> f64 {
         match self {
             WeightSign::Positive => 1.0,
             WeightSign::Negative => -1.0,
+        }
+    }
+
+    /// The u-space normal of the hyperplane where mu' and mu'' are worth the same.
+    pub fn difference(self, first: &[f64], second: &[f64]) -> Vec<f64> {
+        let factor = self.factor();
+        first
+            .iter()
+            .zip(second)
+            .map(|(a, b)| factor * (a - b))
+            .collect()
+    }
+
+    /// The constraint a verdict on (mu', mu'') puts on u; `None` if the two are the same.
+    pub fn verdict_constraint(
+        self,
+        first: &[f64],
+        second: &[f64],
+        verdict: Verdict,
+    ) -> Option<Constraint> {
+        let difference = self.difference(first, second);
+        match verdict {
+            Verdict::PreferFirst => Constraint::greater(difference, 0.0),
+            Verdict::PreferSecond => {
+                Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0)
+            }
+            Verdict::Indifferent => Constraint::equal(difference, 0.0),
         }
     }
 }
@@ -183,21 +211,11 @@ pub struct IncrementalFeasibility<S, E, Q> {
 /// The constraints (u space) that a run's answers impose, for other learners of the same
 /// evaluator and features: a verdict depends only on the two feature expectations.
 pub fn answer_constraints(queries: &[Query], sign: WeightSign) -> Vec<Constraint> {
-    let factor = sign.factor();
     queries
         .iter()
         .filter_map(|q| {
-            let difference: Vec<f64> = q
-                .first_mu
-                .iter()
-                .zip(&q.second_mu)
-                .map(|(a, b)| factor * (a - b))
-                .collect();
-            match q.verdict {
-                1 => Constraint::greater(difference, 0.0),
-                -1 => Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0),
-                _ => Constraint::equal(difference, 0.0),
-            }
+            let verdict = Verdict::from_code(q.verdict as i64).unwrap_or(Verdict::Indifferent);
+            sign.verdict_constraint(&q.first_mu, &q.second_mu, verdict)
         })
         .collect()
 }
@@ -478,7 +496,6 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     /// Vertex pairs whose answer is not known yet: different mu, and W on both sides of the
     /// answer's hyperplane.
     fn candidates(&self, points: &[&[f64]], polytope: &Polytope) -> Vec<Candidate> {
-        let factor = self.settings.sign.factor();
         let mut candidates = Vec::new();
         // With many vertices, every pair against the current policy (the last point) plus a
         // seeded sample of the other pairs, so an iteration stays quadratic, not cubic.
@@ -506,12 +523,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 if self.same_mu(first, second) {
                     continue;
                 }
-                let normal: Vec<f64> = first
-                    .as_slice()
-                    .iter()
-                    .zip(second.as_slice())
-                    .map(|(a, b)| factor * (a - b))
-                    .collect();
+                let normal = self
+                    .settings
+                    .sign
+                    .difference(first.as_slice(), second.as_slice());
                 let Some(unit) = Constraint::at_least(normal.clone(), 0.0) else {
                     continue;
                 };
@@ -760,14 +775,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 .iter()
                 .any(|(x, y)| (*x == a && *y == b) || (*x == b && *y == a));
             if !known && !queued && self.strategy.skip_implied() {
-                let factor = self.settings.sign.factor();
-                let normal: Vec<f64> = first
-                    .mu
-                    .as_slice()
-                    .iter()
-                    .zip(second.mu.as_slice())
-                    .map(|(a, b)| factor * (a - b))
-                    .collect();
+                let normal = self
+                    .settings
+                    .sign
+                    .difference(first.mu.as_slice(), second.mu.as_slice());
                 if self.implied_verdict(&normal, polytope).is_some() {
                     // Its constraint would be implied too, so the answer changes nothing.
                     self.implied_skips += 1;

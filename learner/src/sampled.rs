@@ -20,7 +20,7 @@ use crate::constraint::{Constraint, Relation};
 use crate::lp::{self, LpOutcome};
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
 use crate::{Error, WeightSign};
-use irle_common::{SplitMix64, Verdict, Weights, dot};
+use irle_common::{SplitMix64, Weights, dot};
 
 /// How the next question is chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -95,10 +95,7 @@ pub fn learn<S: RlSolver, E: Evaluator>(
     rule: SampledRule,
     settings: &SampledSettings,
 ) -> Result<SampledReport, Error> {
-    let factor = match settings.sign {
-        WeightSign::Negative => -1.0,
-        WeightSign::Positive => 1.0,
-    };
+    let (sign, factor) = (settings.sign, settings.sign.factor());
     let to_w = |u: &[f64]| Weights::new(u.iter().map(|x| factor * x).collect());
     let mut rng = SplitMix64::new(settings.seed);
     let mut constraints = Constraint::simplex(k);
@@ -140,13 +137,7 @@ pub fn learn<S: RlSolver, E: Evaluator>(
                     continue;
                 }
                 // The most this candidate could gain over the current policy somewhere in W.
-                let direction: Vec<f64> = solution
-                    .mu
-                    .as_slice()
-                    .iter()
-                    .zip(current.mu.as_slice())
-                    .map(|(a, b)| factor * (a - b))
-                    .collect();
+                let direction = sign.difference(solution.mu.as_slice(), current.mu.as_slice());
                 gains.push(match lp::range(&direction, &constraints).1 {
                     LpOutcome::Optimal { value, .. } => value,
                     _ => 0.0,
@@ -198,12 +189,8 @@ pub fn learn<S: RlSolver, E: Evaluator>(
         let mut pool: Vec<&PolicySolution> = vec![&current];
         pool.extend(candidates.iter().take(12).map(|(c, _)| c));
         let samples: Vec<&Vec<f64>> = candidates.iter().map(|(_, p)| p).collect();
-        let normal = |a: &PolicySolution, b: &PolicySolution| -> Vec<f64> {
-            a.mu.as_slice()
-                .iter()
-                .zip(b.mu.as_slice())
-                .map(|(x, y)| factor * (x - y))
-                .collect()
+        let normal = |a: &PolicySolution, b: &PolicySolution| {
+            sign.difference(a.mu.as_slice(), b.mu.as_slice())
         };
         let mut splitting = Vec::new();
         for i in 0..pool.len() {
@@ -252,21 +239,11 @@ pub fn learn<S: RlSolver, E: Evaluator>(
             .compare(&first, &second)
             .map_err(Error::Evaluator)?;
         questions += 1;
-        let difference: Vec<f64> = first
-            .mu
-            .as_slice()
-            .iter()
-            .zip(second.mu.as_slice())
-            .map(|(a, b)| factor * (a - b))
-            .collect();
-        let constraint = match verdict {
-            Verdict::PreferFirst => Constraint::greater(difference, 0.0),
-            Verdict::PreferSecond => {
-                Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0)
-            }
-            Verdict::Indifferent => Constraint::equal(difference, 0.0),
-        };
-        constraints.extend(constraint);
+        constraints.extend(sign.verdict_constraint(
+            first.mu.as_slice(),
+            second.mu.as_slice(),
+            verdict,
+        ));
     }
 }
 
