@@ -1,7 +1,7 @@
 //! The learner's ports implemented in one process: the simulator's exact solver and the
 //! linear evaluator called directly (the `--in-process` mode and most tests).
 
-use crate::ports::{Evaluator, PolicySolution, PortError, RlSolver};
+use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
 use irle_common::wire::VerdictQuestion;
 use irle_common::wire::policy_id;
 use irle_common::{Verdict, Weights};
@@ -13,9 +13,31 @@ pub struct LocalSolver<'m>(pub ExactSolver<'m>);
 
 impl RlSolver for LocalSolver<'_> {
     fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
+        Ok(self.solve_full(weights)?.0)
+    }
+
+    fn optimality_check(
+        &mut self,
+        weights: &Weights,
+    ) -> Result<Option<OptimalityCheck>, PortError> {
+        let (solution, policy) = self.solve_full(weights)?;
+        let advantages = self.0.advantage_features(&policy)?;
+        Ok(Some(OptimalityCheck {
+            solution,
+            advantages,
+        }))
+    }
+}
+
+impl LocalSolver<'_> {
+    /// The port's answer for `weights` and the whole policy behind it.
+    fn solve_full(
+        &mut self,
+        weights: &Weights,
+    ) -> Result<(PolicySolution, Vec<u32>), irle_simulator::Error> {
         let solution = self.0.solve(weights)?;
         let shown = solution.policy.0.len() <= irle_common::wire::MAX_SHOWN_STATES;
-        Ok(PolicySolution {
+        let port = PolicySolution {
             policy_id: policy_id(&solution.policy.0),
             actions: if shown {
                 solution.policy.0.iter().map(|a| *a as u16).collect()
@@ -24,7 +46,8 @@ impl RlSolver for LocalSolver<'_> {
             },
             mu: solution.mu,
             eval: solution.eval,
-        })
+        };
+        Ok((port, solution.policy.0))
     }
 }
 

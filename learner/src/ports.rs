@@ -31,6 +31,26 @@ pub trait RlSolver {
     fn solve_many(&mut self, weights: &[Weights]) -> Result<Vec<PolicySolution>, PortError> {
         weights.iter().map(|w| self.solve(w)).collect()
     }
+
+    /// The preferred optimal policy for `weights` with its advantage features, if this port can
+    /// compute them (ports over IPC do not carry them and return `None`).
+    fn optimality_check(
+        &mut self,
+        _weights: &Weights,
+    ) -> Result<Option<OptimalityCheck>, PortError> {
+        Ok(None)
+    }
+}
+
+/// A policy with what certifies it optimal: it is optimal for w iff no <w, g> of its
+/// `advantages` is positive (g per state and other action; see
+/// `irle_simulator::ExactSolver::advantage_features`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OptimalityCheck {
+    /// The policy.
+    pub solution: PolicySolution,
+    /// Its advantage features.
+    pub advantages: Vec<Vec<f64>>,
 }
 
 /// f_e(mu', mu''): which of two policies, by their feature expectations, the evaluator prefers.
@@ -73,6 +93,13 @@ impl<T: RlSolver + ?Sized> RlSolver for &mut T {
 
     fn solve_many(&mut self, weights: &[Weights]) -> Result<Vec<PolicySolution>, PortError> {
         (**self).solve_many(weights)
+    }
+
+    fn optimality_check(
+        &mut self,
+        weights: &Weights,
+    ) -> Result<Option<OptimalityCheck>, PortError> {
+        (**self).optimality_check(weights)
     }
 }
 

@@ -12,9 +12,12 @@
 //! - `random`: two random distinct sampled policies.
 //!
 //! Stop (the same for every rule): no candidate can beat pi_c anywhere in W by more than the
-//! tolerance. This is a *sampled* stop, not the exact certificate of the vertex-based learner:
-//! a policy no sample found could still beat pi_c in a sliver of W. Benchmarks therefore also
-//! report the true regret against the hidden weights.
+//! tolerance, and then, when the solver gives pi_c's advantage features (in process), the exact
+//! certificate of Theorem 1's condition: pi_c is optimal for every w in W iff no advantage
+//! <w, g(s, a)> is positive on W, one LP per state and other action; a point of W where one is
+//! positive yields the rival to ask about next. Ports that cannot give advantage features (IPC)
+//! get a *sampled* stop instead, after looking harder (more samples, vertices of W by LP): a
+//! policy no sample found could still beat pi_c in a sliver of W.
 
 use crate::constraint::{Constraint, Relation};
 use crate::lp::{self, LpOutcome};
@@ -83,8 +86,11 @@ pub struct SampledReport {
     pub questions: usize,
     /// The current policy's mu at the start of each round, with the questions asked before it.
     pub history: Vec<(usize, Vec<f64>)>,
-    /// Whether the sampled stop was reached (else `max_questions` ran out).
+    /// Whether the run stopped (else `max_questions` ran out).
     pub stopped: bool,
+    /// Whether the stop was certified exactly (the solver gave advantage features and no
+    /// advantage is positive in W); else it was a sampled stop.
+    pub certified: bool,
 }
 
 /// Learns with `rule` from `k` features.
@@ -95,8 +101,8 @@ pub fn learn<S: RlSolver, E: Evaluator>(
     rule: SampledRule,
     settings: &SampledSettings,
 ) -> Result<SampledReport, Error> {
-    let (sign, factor) = (settings.sign, settings.sign.factor());
-    let to_w = |u: &[f64]| Weights::new(u.iter().map(|x| factor * x).collect());
+    let sign = settings.sign;
+    let to_w = |u: &[f64]| Weights::new(u.iter().map(|x| sign.factor() * x).collect());
     let mut rng = SplitMix64::new(settings.seed);
     let mut constraints = Constraint::simplex(k);
     let mut history = Vec::new();
@@ -110,140 +116,273 @@ pub fn learn<S: RlSolver, E: Evaluator>(
                 ));
             }
         };
-        let current = solver.solve(&to_w(&centre)?).map_err(Error::Solver)?;
-        check_dimension(&current, k)?;
-        history.push((questions, current.mu.as_slice().to_vec()));
-        let scale = current
-            .mu
-            .as_slice()
-            .iter()
-            .fold(1.0f64, |m, v| m.max(v.abs()));
-        let same = |a: &PolicySolution, b: &PolicySolution| {
-            a.mu.as_slice()
-                .iter()
-                .zip(b.mu.as_slice())
-                .all(|(x, y)| (x - y).abs() <= 1e-12 * scale)
-        };
-        let mut candidates: Vec<(PolicySolution, Vec<f64>)> = Vec::new();
-        let mut gains: Vec<f64> = Vec::new();
-        let mut points = hit_and_run(&constraints, &centre, settings, &mut rng);
-        let mut confirming = false;
-        loop {
-            let weights: Vec<Weights> = points.iter().map(|p| to_w(p)).collect::<Result<_, _>>()?;
-            let solved = solver.solve_many(&weights).map_err(Error::Solver)?;
-            for (solution, point) in solved.into_iter().zip(points) {
-                check_dimension(&solution, k)?;
-                if same(&solution, &current) || candidates.iter().any(|(c, _)| same(c, &solution)) {
-                    continue;
-                }
-                // The most this candidate could gain over the current policy somewhere in W.
-                let direction = sign.difference(solution.mu.as_slice(), current.mu.as_slice());
-                gains.push(match lp::range(&direction, &constraints).1 {
-                    LpOutcome::Optimal { value, .. } => value,
-                    _ => 0.0,
-                });
-                candidates.push((solution, point));
-            }
-            let strongest = gains.iter().copied().fold(0.0f64, f64::max);
-            if strongest > settings.tolerance * scale || confirming {
-                break;
-            }
-            // Before stopping, look harder: more samples, and vertices of W (LPs in random
-            // directions), where regret is largest.
-            confirming = true;
-            points = hit_and_run(
-                &constraints,
-                &centre,
-                &SampledSettings {
-                    samples: settings.samples * 4,
-                    ..settings.clone()
-                },
-                &mut rng,
-            );
-            for _ in 0..2 * k {
-                let direction: Vec<f64> = (0..k).map(|_| gaussian(&mut rng)).collect();
-                if let LpOutcome::Optimal { point, .. } = lp::range(&direction, &constraints).1 {
-                    points.push(point[..k].to_vec());
+        // The current policy (index 0) is the centre's; the candidates are the samples'.
+        let mut round = Round::new(k);
+        round.add(solver.solve(&to_w(&centre)?).map_err(Error::Solver)?, None)?;
+        history.push((questions, round.policies[0].mu.as_slice().to_vec()));
+        let points = hit_and_run(&constraints, &centre, settings.samples, settings, &mut rng);
+        round.solve(&mut solver, &to_w, points)?;
+        let tolerance = settings.tolerance * round.scale(0);
+        let mut gains = round.gains(&constraints, sign, 1);
+        let mut certified = false;
+        if gains.iter().all(|g| *g <= tolerance) {
+            let known = round.policies.len();
+            match certificate(&mut solver, &to_w(&centre)?, &round, &constraints, settings)? {
+                Some(Certificate::Optimal) => certified = true,
+                Some(Certificate::Witness(point)) => round.solve(&mut solver, &to_w, vec![point])?,
+                None => {
+                    let points = look_harder(&constraints, &centre, settings, &mut rng);
+                    round.solve(&mut solver, &to_w, points)?;
                 }
             }
+            gains.extend(round.gains(&constraints, sign, known));
         }
         let best_gain = gains.iter().copied().fold(0.0f64, f64::max);
-        if best_gain <= settings.tolerance * scale {
+        if certified || best_gain <= tolerance || questions >= settings.max_questions {
             return Ok(SampledReport {
                 weights: to_w(&centre)?,
                 questions,
                 history,
-                stopped: true,
+                stopped: certified || best_gain <= tolerance,
+                certified,
             });
         }
-        if questions >= settings.max_questions {
-            return Ok(SampledReport {
-                weights: to_w(&centre)?,
-                questions,
-                history,
-                stopped: false,
-            });
-        }
-        // Pairs among the current policy and up to 12 candidates, with the share of samples
-        // on the first policy's side of their hyperplane.
-        let mut pool: Vec<&PolicySolution> = vec![&current];
-        pool.extend(candidates.iter().take(12).map(|(c, _)| c));
-        let samples: Vec<&Vec<f64>> = candidates.iter().map(|(_, p)| p).collect();
-        let normal = |a: &PolicySolution, b: &PolicySolution| {
-            sign.difference(a.mu.as_slice(), b.mu.as_slice())
-        };
-        let mut splitting = Vec::new();
-        for i in 0..pool.len() {
-            for j in i + 1..pool.len() {
-                let d = normal(pool[i], pool[j]);
-                let ahead = samples.iter().filter(|p| dot(&d, p) > 0.0).count();
-                let share = ahead as f64 / samples.len().max(1) as f64;
-                let distance = dot(&d, &centre).abs() / dot(&d, &d).sqrt().max(1e-300);
-                if share > 0.0 && share < 1.0 {
-                    splitting.push((i, j, share, distance));
-                }
-            }
-        }
-        let strongest = (0..gains.len())
+        // The candidate with most to gain: the question of last resort.
+        let strongest = 1 + (0..gains.len())
             .max_by(|a, b| gains[*a].total_cmp(&gains[*b]).then(b.cmp(a)))
             .unwrap_or(0);
-        let fallback = (current.clone(), candidates[strongest].0.clone());
-        let (first, second) = match rule {
-            // The hyperplane nearest W's centre among those that split the samples: an answer
-            // either way removes about half of W.
-            SampledRule::Active => splitting
-                .iter()
-                .min_by(|a, b| a.3.total_cmp(&b.3))
-                .map_or(fallback, |(i, j, _, _)| {
-                    (pool[*i].clone(), pool[*j].clone())
-                }),
-            // The pair whose worse answer removes most samples.
-            SampledRule::VolumeRemoval => splitting
-                .iter()
-                .max_by(|a, b| a.2.min(1.0 - a.2).total_cmp(&b.2.min(1.0 - b.2)))
-                .map_or(fallback, |(i, j, _, _)| {
-                    (pool[*i].clone(), pool[*j].clone())
-                }),
-            SampledRule::Random => {
-                let mut pool: Vec<&PolicySolution> = vec![&current];
-                pool.extend(candidates.iter().map(|(c, _)| c));
-                let i = rng.below(pool.len());
-                let mut j = rng.below(pool.len() - 1);
-                if j >= i {
-                    j += 1;
-                }
-                (pool[i].clone(), pool[j].clone())
-            }
-        };
-        let verdict = evaluator
-            .compare(&first, &second)
-            .map_err(Error::Evaluator)?;
+        let (first, second) = round.choose(rule, strongest, &centre, sign, &mut rng);
+        let (first, second) = (&round.policies[first], &round.policies[second]);
+        let verdict = evaluator.compare(first, second).map_err(Error::Evaluator)?;
         questions += 1;
         constraints.extend(sign.verdict_constraint(
             first.mu.as_slice(),
             second.mu.as_slice(),
             verdict,
         ));
+    }
+}
+
+/// Whether a policy is optimal for every weight vector of W.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Certificate {
+    /// No advantage is positive anywhere in W: the policy is optimal for every w in W.
+    Optimal,
+    /// A point of W (in the learner's u coordinates) where the policy is not optimal.
+    Witness(Vec<f64>),
+}
+
+/// Checks the `advantages` (in w coordinates, as `OptimalityCheck` has them) over the closure
+/// of W: first at `points` of W, then by one LP each; `None` if an LP fails.
+pub fn certify(
+    advantages: &[Vec<f64>],
+    constraints: &[Constraint],
+    points: &[Vec<f64>],
+    sign: WeightSign,
+    tolerance: f64,
+) -> Option<Certificate> {
+    let directions: Vec<Vec<f64>> = advantages
+        .iter()
+        .map(|g| g.iter().map(|x| sign.factor() * x).collect())
+        .collect();
+    for point in points {
+        if directions.iter().any(|d| dot(d, point) > tolerance) {
+            return Some(Certificate::Witness(point.clone()));
+        }
+    }
+    for direction in &directions {
+        match lp::range(direction, constraints).1 {
+            LpOutcome::Optimal { value, point } if value > tolerance => {
+                return Some(Certificate::Witness(point[..direction.len()].to_vec()));
+            }
+            LpOutcome::Optimal { .. } => {}
+            _ => return None,
+        }
+    }
+    Some(Certificate::Optimal)
+}
+
+/// The exact certificate of the round's current policy, if the solver can give one for it.
+fn certificate<S: RlSolver>(
+    solver: &mut S,
+    centre: &Weights,
+    round: &Round,
+    constraints: &[Constraint],
+    settings: &SampledSettings,
+) -> Result<Option<Certificate>, Error> {
+    let Some(check) = solver.optimality_check(centre).map_err(Error::Solver)? else {
+        return Ok(None);
+    };
+    if round.index_of(&check.solution) != Some(0) {
+        return Ok(None);
+    }
+    let tolerance = settings.tolerance * round.scale(0);
+    Ok(certify(
+        &check.advantages,
+        constraints,
+        &round.points,
+        settings.sign,
+        tolerance,
+    ))
+}
+
+/// Without a certificate, points where a rival is likeliest before a sampled stop: 4x the
+/// samples, and vertices of W (LPs in random directions), where regret is largest.
+fn look_harder(
+    constraints: &[Constraint],
+    centre: &[f64],
+    settings: &SampledSettings,
+    rng: &mut SplitMix64,
+) -> Vec<Vec<f64>> {
+    let k = centre.len();
+    let mut points = hit_and_run(constraints, centre, settings.samples * 4, settings, rng);
+    for _ in 0..2 * k {
+        let direction: Vec<f64> = (0..k).map(|_| gaussian(rng)).collect();
+        if let LpOutcome::Optimal { point, .. } = lp::range(&direction, constraints).1 {
+            points.push(point[..k].to_vec());
+        }
+    }
+    points
+}
+
+/// The distinct policies of one round (the current policy first) and the samples of W with
+/// the policy each is optimal at.
+struct Round {
+    k: usize,
+    policies: Vec<PolicySolution>,
+    points: Vec<Vec<f64>>,
+    labels: Vec<usize>,
+}
+
+impl Round {
+    fn new(k: usize) -> Self {
+        Self {
+            k,
+            policies: Vec::new(),
+            points: Vec::new(),
+            labels: Vec::new(),
+        }
+    }
+
+    /// The index of the policy with `policy`'s feature expectations, if the round has it.
+    fn index_of(&self, policy: &PolicySolution) -> Option<usize> {
+        let scale = policy
+            .mu
+            .as_slice()
+            .iter()
+            .fold(1.0f64, |m, v| m.max(v.abs()));
+        self.policies.iter().position(|known| {
+            known
+                .mu
+                .as_slice()
+                .iter()
+                .zip(policy.mu.as_slice())
+                .all(|(x, y)| (x - y).abs() <= 1e-12 * scale)
+        })
+    }
+
+    /// Adds `policy` (optimal at `point`, if given) unless the round has it.
+    fn add(&mut self, policy: PolicySolution, point: Option<Vec<f64>>) -> Result<(), Error> {
+        check_dimension(&policy, self.k)?;
+        let index = self.index_of(&policy).unwrap_or_else(|| {
+            self.policies.push(policy);
+            self.policies.len() - 1
+        });
+        if let Some(point) = point {
+            self.points.push(point);
+            self.labels.push(index);
+        }
+        Ok(())
+    }
+
+    /// Solves at `points` (in u coordinates) and adds what they are optimal at.
+    fn solve<S: RlSolver>(
+        &mut self,
+        solver: &mut S,
+        to_w: &impl Fn(&[f64]) -> Result<Weights, irle_common::Error>,
+        points: Vec<Vec<f64>>,
+    ) -> Result<(), Error> {
+        let weights: Vec<Weights> = points.iter().map(|p| to_w(p)).collect::<Result<_, _>>()?;
+        let solved = solver.solve_many(&weights).map_err(Error::Solver)?;
+        for (solution, point) in solved.into_iter().zip(points) {
+            self.add(solution, Some(point))?;
+        }
+        Ok(())
+    }
+
+    /// max(1, |mu|) of policy `i`: the scale of its tolerances.
+    fn scale(&self, i: usize) -> f64 {
+        self.policies[i]
+            .mu
+            .as_slice()
+            .iter()
+            .fold(1.0f64, |m, v| m.max(v.abs()))
+    }
+
+    /// The most each policy from index `from` on could gain over the current policy somewhere
+    /// in W (an LP each).
+    fn gains(&self, constraints: &[Constraint], sign: WeightSign, from: usize) -> Vec<f64> {
+        let current = self.policies[0].mu.as_slice();
+        self.policies[from.max(1)..]
+            .iter()
+            .map(|policy| {
+                let direction = sign.difference(policy.mu.as_slice(), current);
+                match lp::range(&direction, constraints).1 {
+                    LpOutcome::Optimal { value, .. } => value,
+                    _ => 0.0,
+                }
+            })
+            .collect()
+    }
+
+    /// The next question by `rule`, as two policy indices; `strongest` is asked against the
+    /// current policy when no pair splits the samples.
+    fn choose(
+        &self,
+        rule: SampledRule,
+        strongest: usize,
+        centre: &[f64],
+        sign: WeightSign,
+        rng: &mut SplitMix64,
+    ) -> (usize, usize) {
+        if rule == SampledRule::Random {
+            let n = self.policies.len();
+            let i = rng.below(n);
+            let j = (i + 1 + rng.below(n - 1)) % n;
+            return (i, j);
+        }
+        // Pairs among the current policy and up to 12 other policies (the most sampled), with
+        // the smaller share of samples on either side of their hyperplane and its distance
+        // from the centre.
+        let mut counts = vec![0usize; self.policies.len()];
+        self.labels.iter().for_each(|l| counts[*l] += 1);
+        let mut pool: Vec<usize> = (1..self.policies.len()).collect();
+        pool.sort_by(|a, b| counts[*b].cmp(&counts[*a]).then(a.cmp(b)));
+        pool.truncate(12);
+        pool.insert(0, 0);
+        let mut splitting = Vec::new();
+        for (a, i) in pool.iter().enumerate() {
+            for j in &pool[a + 1..] {
+                let d = sign.difference(
+                    self.policies[*i].mu.as_slice(),
+                    self.policies[*j].mu.as_slice(),
+                );
+                let ahead = self.points.iter().filter(|p| dot(&d, p) > 0.0).count();
+                if ahead == 0 || ahead == self.points.len() {
+                    continue;
+                }
+                let share = ahead as f64 / self.points.len() as f64;
+                let distance = dot(&d, centre).abs() / dot(&d, &d).sqrt().max(1e-300);
+                splitting.push((*i, *j, share.min(1.0 - share), distance));
+            }
+        }
+        let chosen = match rule {
+            // The hyperplane nearest W's centre: an answer either way removes about half of W.
+            SampledRule::Active => splitting.iter().min_by(|a, b| a.3.total_cmp(&b.3)),
+            // The pair whose worse answer removes most samples.
+            _ => splitting.iter().max_by(|a, b| a.2.total_cmp(&b.2)),
+        };
+        chosen.map_or((0, strongest), |(i, j, _, _)| (*i, *j))
     }
 }
 
@@ -263,11 +402,12 @@ fn check_dimension(solution: &PolicySolution, k: usize) -> Result<(), Error> {
     Ok(())
 }
 
-/// `settings.samples` points of the closure of W by hit-and-run from the interior point `start`,
+/// `samples` points of the closure of W by hit-and-run from the interior point `start`,
 /// moving only within the equalities' subspace.
 fn hit_and_run(
     constraints: &[Constraint],
     start: &[f64],
+    samples: usize,
     settings: &SampledSettings,
     rng: &mut SplitMix64,
 ) -> Vec<Vec<f64>> {
@@ -286,8 +426,8 @@ fn hit_and_run(
         }
     }
     let mut x = start.to_vec();
-    let mut points = Vec::with_capacity(settings.samples);
-    for _ in 0..settings.samples * settings.thinning {
+    let mut points = Vec::with_capacity(samples);
+    for _ in 0..samples * settings.thinning {
         let mut d: Vec<f64> = (0..k).map(|_| gaussian(rng)).collect();
         for q in &basis {
             let along = dot(&d, q);

@@ -234,6 +234,42 @@ impl<'m> ExactSolver<'m> {
         Ok(FeatureExpectations::new(mu)?)
     }
 
+    /// For every state s and every action a other than `policy`'s, the vector g with <w, g> the
+    /// advantage Q(s, a) - V(s) under reward <w, phi>: `policy` is optimal for w iff no <w, g> > 0.
+    pub fn advantage_features(&self, policy: &[u32]) -> Result<Vec<Vec<f64>>, Error> {
+        let mdp = self.mdp;
+        let (n, m, k, gamma) = (mdp.n_states(), mdp.n_actions(), mdp.n_features(), mdp.gamma());
+        if policy.len() != n || policy.iter().any(|a| *a as usize >= m) {
+            return Err(Error::Numerical(format!(
+                "a policy of {} actions below {m} was expected, for {n} states",
+                policy.len()
+            )));
+        }
+        // psi[j][s]: the expected discounted sum of feature j from state s under the policy.
+        let mut psi = Vec::with_capacity(k);
+        for j in 0..k {
+            let column: Vec<f64> = (0..n * m)
+                .map(|row| mdp.features(row / m, row % m)[j])
+                .collect();
+            let guess = vec![0.0; n];
+            psi.push(self.evaluate(policy, &column, &guess, self.settings.linear_tolerance)?);
+        }
+        let mut advantages = Vec::with_capacity(n * (m - 1));
+        for (s, own) in policy.iter().enumerate() {
+            for a in (0..m).filter(|a| *a != *own as usize) {
+                let (next, p) = mdp.successors(s, a);
+                let g = (0..k)
+                    .map(|j| {
+                        let ahead: f64 = next.iter().zip(p).map(|(t, p)| p * psi[j][*t as usize]).sum();
+                        mdp.features(s, a)[j] + gamma * ahead - psi[j][s]
+                    })
+                    .collect();
+                advantages.push(g);
+            }
+        }
+        Ok(advantages)
+    }
+
     /// V_pi: solves (I - gamma T_pi) V = r_pi.
     fn evaluate(
         &self,

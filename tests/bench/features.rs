@@ -1,15 +1,16 @@
 //! Many features without vertices (`learner::sampled`): random gridworld MDPs with a hidden
 //! random linear evaluator, k = 4 to 16, 20 seeds; questions until the current policy has zero
-//! true regret and until the sampled stop, per rule. Baseline in the same run: random pairs.
+//! true regret and until the stop, per rule. Baseline in the same run: random pairs.
 
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights, dot};
 use irle_evaluator::LinearEvaluator;
 use irle_learner::WeightSign;
 use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+use irle_learner::ports::{PolicySolution, PortError, RlSolver};
 use irle_learner::sampled::{self, SampledRule, SampledSettings};
-use irle_simulator::ExactSolver;
 use irle_simulator::gridworld::gridworld;
+use irle_simulator::{ExactSolver, SolverSettings};
 use std::time::Instant;
 
 /// Flags of `irle-bench features`.
@@ -22,24 +23,59 @@ pub struct FeaturesArgs {
     #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 12, 16])]
     features: Vec<usize>,
     /// Grid side (|S| = side^2).
-    #[arg(long, default_value_t = 15)]
+    #[arg(long, default_value_t = 17)]
     side: usize,
+    /// How runs stop: `certified` (the exact certificate from the advantage features the
+    /// in-process solver gives) or `sampled` (what a port over IPC gets).
+    #[arg(long, default_value = "certified", value_parser = ["certified", "sampled"])]
+    stop: String,
+    /// Models with more states than this are solved by sparse iteration (0: always; dense
+    /// LU at 289 states is about 12x slower for these gridworlds).
+    #[arg(long, default_value_t = 0)]
+    dense_limit: usize,
+}
+
+/// A solver port that hides the advantage features, as a port over IPC does.
+struct WithoutCertificate<S>(S);
+
+impl<S: RlSolver> RlSolver for WithoutCertificate<S> {
+    fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
+        self.0.solve(weights)
+    }
+}
+
+/// What one rule's runs add up to at one k.
+#[derive(Default)]
+struct Totals {
+    to_zero: f64,
+    to_stop: f64,
+    millis: f64,
+    stopped: usize,
+    certified: usize,
+    optimal: usize,
 }
 
 pub fn run(args: &FeaturesArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- features --seeds {} --features {} --side {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- features --seeds {} --features {} --side {} --stop {} --dense-limit {}",
         args.seeds,
         features.join(","),
-        args.side
+        args.side,
+        args.stop,
+        args.dense_limit
     );
+    let solver_settings = SolverSettings {
+        dense_limit: args.dense_limit,
+        ..SolverSettings::default()
+    };
     for k in &args.features {
         println!(
-            "\nk = {k}, {0}x{0} gridworlds ({1} states), {2} seeds: mean questions to zero true regret / to the sampled stop",
+            "\nk = {k}, {0}x{0} gridworlds ({1} states), {2} seeds: mean questions to zero true regret / to the {3} stop",
             args.side,
             args.side * args.side,
-            args.seeds
+            args.seeds,
+            args.stop
         );
         let mut random_zero = None;
         for rule in [
@@ -47,65 +83,83 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
             SampledRule::VolumeRemoval,
             SampledRule::Active,
         ] {
-            let (mut to_zero, mut to_stop, mut millis, mut optimal, mut stopped) =
-                (0.0, 0.0, 0.0, 0, 0);
+            let mut totals = Totals::default();
             for seed in 0..args.seeds {
-                let mdp = gridworld(args.side, *k, 0.9, 100 + seed)?;
-                let mut rng = SplitMix64::new(seed);
-                let raw: Vec<f64> = (0..*k).map(|_| rng.next_f64()).collect();
-                let total: f64 = raw.iter().sum();
-                let hidden = Weights::new(raw.iter().map(|w| w / total).collect())?;
-                let best = ExactSolver::new(&mdp).solve(&hidden)?.eval;
-                let settings = SampledSettings {
-                    sign: WeightSign::Positive,
-                    seed,
-                    ..SampledSettings::default()
-                };
-                let started = Instant::now();
-                let report = sampled::learn(
-                    *k,
-                    LocalSolver(ExactSolver::new(&mdp)),
-                    LocalEvaluator(LinearEvaluator::new(hidden.clone())),
-                    rule,
-                    &settings,
-                )?;
-                millis += started.elapsed().as_secs_f64() * 1000.0 / report.questions.max(1) as f64;
-                let tolerance = 1e-9 * best.abs().max(1.0);
-                let zero = report
-                    .history
-                    .iter()
-                    .find(|(_, mu)| best - dot(hidden.as_slice(), mu) <= tolerance)
-                    .map_or(report.questions, |(q, _)| *q);
-                to_zero += zero as f64;
-                to_stop += report.questions as f64;
-                stopped += usize::from(report.stopped);
-                let last = report
-                    .history
-                    .last()
-                    .map(|(_, mu)| dot(hidden.as_slice(), mu));
-                optimal += usize::from(last.is_some_and(|v| best - v <= tolerance));
+                one_run(args, *k, seed, rule, &solver_settings, &mut totals)?;
             }
             let n = args.seeds as f64;
             let ratio = match random_zero {
                 None => {
-                    random_zero = Some(to_zero / n);
+                    random_zero = Some(totals.to_zero / n);
                     "baseline".to_string()
                 }
                 Some(r) => format!(
                     "{:.2}x fewer to zero regret than random",
-                    r / (to_zero / n).max(1e-9)
+                    r / (totals.to_zero / n).max(1e-9)
                 ),
             };
             println!(
-                "  {:<15} {:>6.1} / {:>6.1}  {:>7.1} ms/question  stopped {stopped}/{}  optimal at the stop {optimal}/{}  ({ratio})",
+                "  {:<15} {:>6.1} / {:>6.1}  {:>7.1} ms/question  stopped {}/{}  certified {}/{}  optimal at the stop {}/{}  ({ratio})",
                 rule.name(),
-                to_zero / n,
-                to_stop / n,
-                millis / n,
+                totals.to_zero / n,
+                totals.to_stop / n,
+                totals.millis / n,
+                totals.stopped,
                 args.seeds,
+                totals.certified,
+                args.seeds,
+                totals.optimal,
                 args.seeds
             );
         }
     }
+    Ok(())
+}
+
+fn one_run(
+    args: &FeaturesArgs,
+    k: usize,
+    seed: u64,
+    rule: SampledRule,
+    solver_settings: &SolverSettings,
+    totals: &mut Totals,
+) -> Result<()> {
+    let mdp = gridworld(args.side, k, 0.9, 100 + seed)?;
+    let mut rng = SplitMix64::new(seed);
+    let raw: Vec<f64> = (0..k).map(|_| rng.next_f64()).collect();
+    let total: f64 = raw.iter().sum();
+    let hidden = Weights::new(raw.iter().map(|w| w / total).collect())?;
+    let best = ExactSolver::with_settings(&mdp, solver_settings.clone())
+        .solve(&hidden)?
+        .eval;
+    let settings = SampledSettings {
+        sign: WeightSign::Positive,
+        seed,
+        ..SampledSettings::default()
+    };
+    let solver = LocalSolver(ExactSolver::with_settings(&mdp, solver_settings.clone()));
+    let evaluator = LocalEvaluator(LinearEvaluator::new(hidden.clone()));
+    let started = Instant::now();
+    let report = if args.stop == "sampled" {
+        sampled::learn(k, WithoutCertificate(solver), evaluator, rule, &settings)?
+    } else {
+        sampled::learn(k, solver, evaluator, rule, &settings)?
+    };
+    totals.millis += started.elapsed().as_secs_f64() * 1000.0 / report.questions.max(1) as f64;
+    let tolerance = 1e-9 * best.abs().max(1.0);
+    let zero = report
+        .history
+        .iter()
+        .find(|(_, mu)| best - dot(hidden.as_slice(), mu) <= tolerance)
+        .map_or(report.questions, |(q, _)| *q);
+    totals.to_zero += zero as f64;
+    totals.to_stop += report.questions as f64;
+    totals.stopped += usize::from(report.stopped);
+    totals.certified += usize::from(report.certified);
+    let last = report
+        .history
+        .last()
+        .map(|(_, mu)| dot(hidden.as_slice(), mu));
+    totals.optimal += usize::from(last.is_some_and(|v| best - v <= tolerance));
     Ok(())
 }
