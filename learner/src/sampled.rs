@@ -129,7 +129,9 @@ pub fn learn<S: RlSolver, E: Evaluator>(
             let known = round.policies.len();
             match certificate(&mut solver, &to_w(&centre)?, &round, &constraints, settings)? {
                 Some(Certificate::Optimal) => certified = true,
-                Some(Certificate::Witness(point)) => round.solve(&mut solver, &to_w, vec![point])?,
+                Some(Certificate::Witness(point)) => {
+                    round.solve(&mut solver, &to_w, vec![point])?
+                }
                 None => {
                     let points = look_harder(&constraints, &centre, settings, &mut rng);
                     round.solve(&mut solver, &to_w, points)?;
@@ -148,9 +150,10 @@ pub fn learn<S: RlSolver, E: Evaluator>(
             });
         }
         // The candidate with most to gain: the question of last resort.
-        let strongest = 1 + (0..gains.len())
-            .max_by(|a, b| gains[*a].total_cmp(&gains[*b]).then(b.cmp(a)))
-            .unwrap_or(0);
+        let strongest = 1
+            + (0..gains.len())
+                .max_by(|a, b| gains[*a].total_cmp(&gains[*b]).then(b.cmp(a)))
+                .unwrap_or(0);
         let (first, second) = round.choose(rule, strongest, &centre, sign, &mut rng);
         let (first, second) = (&round.policies[first], &round.policies[second]);
         let verdict = evaluator.compare(first, second).map_err(Error::Evaluator)?;
@@ -500,6 +503,10 @@ mod tests {
                 )
                 .unwrap();
                 assert!(report.stopped, "{rule:?} seed {seed}: no stop");
+                assert!(
+                    report.certified,
+                    "{rule:?} seed {seed}: a sampled stop in process"
+                );
                 let eval = ExactSolver::new(&mdp).solve(&report.weights).unwrap();
                 let value = dot(hidden.as_slice(), eval.mu.as_slice());
                 assert!(
@@ -509,5 +516,72 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// On a 4-state gridworld (256 deterministic policies), the certificate of the centre's
+    /// policy agrees with the exhaustive check (every policy at every vertex of W, where regret
+    /// is largest) at every step of a run of random answers, and a witness is a point of W
+    /// where some policy beats it.
+    #[test]
+    fn the_certificate_agrees_with_an_exhaustive_check_on_a_small_mdp() {
+        use crate::polytope::Polytope;
+        let (k, sign) = (3, WeightSign::Positive);
+        let (mut certified, mut refuted) = (0, 0);
+        for seed in 0..6 {
+            let mdp = gridworld(2, k, 0.9, 7 + seed).unwrap();
+            let solver = ExactSolver::new(&mdp);
+            let all: Vec<Vec<f64>> = (0..256u32)
+                .map(|code| {
+                    let policy: Vec<u32> = (0..4).map(|s| (code >> (2 * s)) & 3).collect();
+                    solver
+                        .feature_expectations(&policy)
+                        .unwrap()
+                        .as_slice()
+                        .to_vec()
+                })
+                .collect();
+            let mut rng = SplitMix64::new(seed);
+            let hidden: Vec<f64> = (0..k).map(|_| rng.next_f64()).collect();
+            let mut constraints = Constraint::simplex(k);
+            for _ in 0..40 {
+                let centre = match lp::chebyshev_center(k, &constraints) {
+                    LpOutcome::Optimal { point, .. } => point[..k].to_vec(),
+                    other => panic!("no centre: {other:?}"),
+                };
+                let mut port = LocalSolver(ExactSolver::new(&mdp));
+                let check = port
+                    .optimality_check(&Weights::new(centre.clone()).unwrap())
+                    .unwrap()
+                    .unwrap();
+                let current = check.solution.mu.as_slice().to_vec();
+                let beats = |point: &[f64]| {
+                    all.iter()
+                        .any(|mu| dot(point, mu) - dot(point, &current) > 1e-9)
+                };
+                let vertices = Polytope::from_constraints(k, &constraints).unwrap();
+                let exhaustive = vertices.vertices().iter().any(|v| beats(&v.point));
+                match certify(&check.advantages, &constraints, &[], sign, 1e-10).unwrap() {
+                    Certificate::Optimal => {
+                        assert!(!exhaustive, "seed {seed}: certified, but a policy beats it");
+                        certified += 1;
+                    }
+                    Certificate::Witness(point) => {
+                        assert!(exhaustive, "seed {seed}: refuted, but no policy beats it");
+                        assert!(beats(&point), "seed {seed}: the witness shows nothing");
+                        refuted += 1;
+                    }
+                }
+                // A random pair of policies, answered by the hidden linear evaluator.
+                let (a, b) = (&all[rng.below(256)], &all[rng.below(256)]);
+                let judge = LinearEvaluator::new(Weights::new(hidden.clone()).unwrap());
+                let mu = |v: &Vec<f64>| irle_common::FeatureExpectations::new(v.clone()).unwrap();
+                let verdict = judge.verdict(&mu(a), &mu(b)).unwrap();
+                constraints.extend(sign.verdict_constraint(a, b, verdict));
+            }
+        }
+        assert!(
+            certified > 0 && refuted > 0,
+            "{certified} certified, {refuted} refuted"
+        );
     }
 }

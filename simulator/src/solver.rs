@@ -207,26 +207,8 @@ impl<'m> ExactSolver<'m> {
     /// Exact feature expectations of any policy: mu = Phi_pi^T d, (I - gamma T_pi)^T d = p0.
     pub fn feature_expectations(&self, policy: &[u32]) -> Result<FeatureExpectations, Error> {
         let mdp = self.mdp;
-        let (n, k) = (mdp.n_states(), mdp.n_features());
-        let occupancy = if n <= self.settings.dense_limit {
-            let matrix = self.dense_system(policy).transpose();
-            let rhs = nalgebra::DVector::from_column_slice(mdp.initial());
-            let solution = matrix
-                .lu()
-                .solve(&rhs)
-                .ok_or_else(|| Error::Numerical("singular system (I - gamma T)^T".into()))?;
-            solution.as_slice().to_vec()
-        } else {
-            let system = PolicyMatrix::transposed(mdp, policy);
-            bicgstab(
-                |x, y| system.apply(x, y),
-                mdp.initial(),
-                &[],
-                self.settings.linear_tolerance,
-            )?
-        };
-        let mut mu = vec![0.0; k];
-        for (s, d) in occupancy.iter().enumerate() {
+        let mut mu = vec![0.0; mdp.n_features()];
+        for (s, d) in self.occupancy(policy)?.iter().enumerate() {
             for (total, phi) in mu.iter_mut().zip(mdp.features(s, policy[s] as usize)) {
                 *total += d * phi;
             }
@@ -234,11 +216,42 @@ impl<'m> ExactSolver<'m> {
         Ok(FeatureExpectations::new(mu)?)
     }
 
-    /// For every state s and every action a other than `policy`'s, the vector g with <w, g> the
-    /// advantage Q(s, a) - V(s) under reward <w, phi>: `policy` is optimal for w iff no <w, g> > 0.
+    /// The policy's discounted state occupancy d from the start distribution p0:
+    /// (I - gamma T_pi)^T d = p0.
+    fn occupancy(&self, policy: &[u32]) -> Result<Vec<f64>, Error> {
+        let mdp = self.mdp;
+        if mdp.n_states() <= self.settings.dense_limit {
+            let matrix = self.dense_system(policy).transpose();
+            let rhs = nalgebra::DVector::from_column_slice(mdp.initial());
+            let solution = matrix
+                .lu()
+                .solve(&rhs)
+                .ok_or_else(|| Error::Numerical("singular system (I - gamma T)^T".into()))?;
+            Ok(solution.as_slice().to_vec())
+        } else {
+            let system = PolicyMatrix::transposed(mdp, policy);
+            bicgstab(
+                |x, y| system.apply(x, y),
+                mdp.initial(),
+                &[],
+                self.settings.linear_tolerance,
+            )
+        }
+    }
+
+    /// For every state s and every action a other than `policy`'s, a vector g with <w, g> > 0
+    /// iff `policy` gains from taking a at s under reward <w, phi>: so `policy` is optimal for
+    /// w iff no <w, g> is positive. g is the advantage Q(s, a) - V(s) in feature terms, scaled
+    /// by the policy's occupancy of s (the rate at which the start value grows as the policy
+    /// shifts to a at s, comparable with differences of mu) where s is reached, unscaled where not.
     pub fn advantage_features(&self, policy: &[u32]) -> Result<Vec<Vec<f64>>, Error> {
         let mdp = self.mdp;
-        let (n, m, k, gamma) = (mdp.n_states(), mdp.n_actions(), mdp.n_features(), mdp.gamma());
+        let (n, m, k, gamma) = (
+            mdp.n_states(),
+            mdp.n_actions(),
+            mdp.n_features(),
+            mdp.gamma(),
+        );
         if policy.len() != n || policy.iter().any(|a| *a as usize >= m) {
             return Err(Error::Numerical(format!(
                 "a policy of {} actions below {m} was expected, for {n} states",
@@ -254,14 +267,24 @@ impl<'m> ExactSolver<'m> {
             let guess = vec![0.0; n];
             psi.push(self.evaluate(policy, &column, &guess, self.settings.linear_tolerance)?);
         }
+        let occupancy = self.occupancy(policy)?;
         let mut advantages = Vec::with_capacity(n * (m - 1));
         for (s, own) in policy.iter().enumerate() {
+            let scale = if occupancy[s] > 0.0 {
+                occupancy[s]
+            } else {
+                1.0
+            };
             for a in (0..m).filter(|a| *a != *own as usize) {
                 let (next, p) = mdp.successors(s, a);
                 let g = (0..k)
                     .map(|j| {
-                        let ahead: f64 = next.iter().zip(p).map(|(t, p)| p * psi[j][*t as usize]).sum();
-                        mdp.features(s, a)[j] + gamma * ahead - psi[j][s]
+                        let ahead: f64 = next
+                            .iter()
+                            .zip(p)
+                            .map(|(t, p)| p * psi[j][*t as usize])
+                            .sum();
+                        scale * (mdp.features(s, a)[j] + gamma * ahead - psi[j][s])
                     })
                     .collect();
                 advantages.push(g);
