@@ -147,8 +147,58 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
             "unknown strategy \"psychic\"",
         ),
     ];
-    for (args, expected) in cases {
-        let output = run_with_timeout(Command::new(binary("irle")).args(&args), TIMEOUT);
+    let program = |args: &[&str]| -> (String, Vec<String>) {
+        (
+            args[0].to_string(),
+            args[1..].iter().map(|a| a.to_string()).collect(),
+        )
+    };
+    let mut cases: Vec<((String, Vec<String>), &str)> = cases
+        .into_iter()
+        .map(|(args, expected)| (("irle".to_string(), args), expected))
+        .collect();
+    let missing = dir.0.join("missing.toml");
+    let model = format!("grid={}", missing.display());
+    cases.extend([
+        (
+            program(&[
+                "irle-learner",
+                "--robot",
+                "r",
+                "--evaluator",
+                "e",
+                "--learner",
+                "samples",
+            ]),
+            "\"paper\" needs the vertex list",
+        ),
+        (
+            program(&[
+                "irle-learner",
+                "--robot",
+                "r",
+                "--evaluator",
+                "e",
+                "--strategy",
+                "active",
+                "--features",
+                "12",
+                "--state",
+                "s.bin",
+            ]),
+            "does not support --state",
+        ),
+        (
+            program(&["irle-simulator", "--mdp", "grid"]),
+            "is not NAME=FILE",
+        ),
+        (
+            program(&["irle-simulator", "--mdp", &model]),
+            "missing.toml",
+        ),
+    ]);
+    for ((program, args), expected) in cases {
+        let output = run_with_timeout(Command::new(binary(&program)).args(&args), TIMEOUT);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(!output.status.success(), "{args:?} succeeded");
         assert!(stderr.contains(expected), "{args:?}: {stderr}");

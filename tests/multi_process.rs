@@ -708,3 +708,97 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
         questions(&multi)
     );
 }
+
+/// Many features across processes: a gridworld with 10 features saved as an MDP file and served
+/// by `irle-simulator --mdp`, an evaluator with 10 hidden weights, and two learners
+/// (`--strategy active` and `volume-removal`; above 8 features `--learner auto` is vertex-free).
+/// Each result equals the in-process vertex-free run with the same seed and the same (sampled)
+/// stop, and its policy is optimal for the hidden weights.
+#[test]
+fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
+    use irle_common::{Weights, dot};
+    use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+    use irle_learner::ports::WithoutCertificate;
+    use irle_learner::sampled::{self, SampledRule, SampledSettings};
+    let (experiment, dir, k) = (unique("many"), TempDir::new("many"), 10);
+    let path = dir.0.join("grid.toml");
+    let grid = irle_simulator::gridworld::gridworld(6, k, 0.9, 3).unwrap();
+    std::fs::write(&path, grid.to_toml()).unwrap();
+    let mdp = irle_simulator::Mdp::from_file(&path).unwrap();
+    let raw: Vec<f64> = (1..=k).map(|i| (i as f64 * 0.618).fract() + 0.05).collect();
+    let hidden: Vec<f64> = raw.iter().map(|w| w / raw.iter().sum::<f64>()).collect();
+    let weights: Vec<String> = hidden.iter().map(|w| format!("{w:?}")).collect();
+    let mut processes = Processes::new("many");
+    let model = format!("grid={}", path.display());
+    processes.start(
+        "simulator",
+        &mut server("irle-simulator", &experiment, &["--mdp", &model]),
+    );
+    let weights = weights.join(",");
+    processes.start(
+        "evaluator",
+        &mut server(
+            "irle-evaluator",
+            &experiment,
+            &["--name", "hidden", "--weights", &weights],
+        ),
+    );
+    let rules = [SampledRule::Active, SampledRule::VolumeRemoval];
+    for rule in rules {
+        let name = format!("grid-{}", rule.name());
+        processes.start(
+            &name,
+            learner(&experiment, "grid", "hidden", &name).args([
+                "--strategy",
+                rule.name(),
+                "--features",
+                "10",
+                "--sign",
+                "positive",
+                "--seed",
+                "7",
+            ]),
+        );
+    }
+    let best = ExactSolver::new(&mdp)
+        .solve(&Weights::new(hidden.clone()).unwrap())
+        .unwrap()
+        .eval;
+    for rule in rules {
+        let (status, stdout) = processes.wait_exit(&format!("grid-{}", rule.name()), TIMEOUT);
+        assert!(status.success(), "{}", processes.all_logs());
+        let result = learner_result(&stdout);
+        assert_eq!(result["vertex_free"], true, "{result}");
+        let settings = SampledSettings {
+            sign: irle_learner::WeightSign::Positive,
+            seed: 7,
+            ..SampledSettings::default()
+        };
+        let alone = sampled::learn(
+            k,
+            WithoutCertificate(LocalSolver(ExactSolver::new(&mdp))),
+            LocalEvaluator(irle_evaluator::LinearEvaluator::new(
+                Weights::new(hidden.clone()).unwrap(),
+            )),
+            rule,
+            &settings,
+        )
+        .unwrap();
+        let got: Vec<f64> = result["weights"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(got, alone.weights.as_slice(), "{rule:?}: {result}");
+        assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+        let learned = ExactSolver::new(&mdp)
+            .solve(&Weights::new(got).unwrap())
+            .unwrap();
+        let regret = best - dot(&hidden, learned.mu.as_slice());
+        assert!(
+            regret <= 1e-9 * best.abs().max(1.0),
+            "{rule:?}: regret {regret}"
+        );
+    }
+}

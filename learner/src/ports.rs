@@ -127,3 +127,17 @@ impl<T: Evaluator + ?Sized> Evaluator for &mut T {
         (**self).compare_attempt(pairs, attempt)
     }
 }
+
+/// A solver port that withholds advantage features, as ports over IPC do: runs in process
+/// then take the same path (a sampled stop) as across processes.
+pub struct WithoutCertificate<S>(pub S);
+
+impl<S: RlSolver> RlSolver for WithoutCertificate<S> {
+    fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
+        self.0.solve(weights)
+    }
+
+    fn solve_many(&mut self, weights: &[Weights]) -> Result<Vec<PolicySolution>, PortError> {
+        self.0.solve_many(weights)
+    }
+}

@@ -37,6 +37,13 @@ pub enum SampledRule {
 }
 
 impl SampledRule {
+    /// The rule of a `--strategy` name, if it has one.
+    pub fn by_name(name: &str) -> Option<Self> {
+        [Self::Active, Self::VolumeRemoval, Self::Random]
+            .into_iter()
+            .find(|rule| rule.name() == name)
+    }
+
     /// The rule's name in output.
     pub fn name(self) -> &'static str {
         match self {
@@ -96,15 +103,45 @@ pub struct SampledReport {
 /// Learns with `rule` from `k` features.
 pub fn learn<S: RlSolver, E: Evaluator>(
     k: usize,
+    solver: S,
+    evaluator: E,
+    rule: SampledRule,
+    settings: &SampledSettings,
+) -> Result<SampledReport, Error> {
+    learn_observed(
+        k,
+        solver,
+        evaluator,
+        rule,
+        settings,
+        Vec::new(),
+        &mut |_, _| {},
+    )
+}
+
+/// Learns with `rule` from `k` features, starting from the `prior` constraints on u (answers
+/// shared by other learners), and calls `observe` with the questions asked so far and W's
+/// centre (in w coordinates) at the start of every round.
+pub fn learn_observed<S: RlSolver, E: Evaluator>(
+    k: usize,
     mut solver: S,
     mut evaluator: E,
     rule: SampledRule,
     settings: &SampledSettings,
+    prior: Vec<Constraint>,
+    observe: &mut dyn FnMut(usize, &Weights),
 ) -> Result<SampledReport, Error> {
     let sign = settings.sign;
     let to_w = |u: &[f64]| Weights::new(u.iter().map(|x| sign.factor() * x).collect());
     let mut rng = SplitMix64::new(settings.seed);
     let mut constraints = Constraint::simplex(k);
+    if let Some(wrong) = prior.iter().find(|c| c.normal.len() != k) {
+        return Err(Error::Dimension {
+            expected: k,
+            actual: wrong.normal.len(),
+        });
+    }
+    constraints.extend(prior);
     let mut history = Vec::new();
     let mut questions = 0;
     loop {
@@ -116,6 +153,7 @@ pub fn learn<S: RlSolver, E: Evaluator>(
                 ));
             }
         };
+        observe(questions, &to_w(&centre)?);
         // The current policy (index 0) is the centre's; the candidates are the samples'.
         let mut round = Round::new(k);
         round.add(solver.solve(&to_w(&centre)?).map_err(Error::Solver)?, None)?;

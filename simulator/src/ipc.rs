@@ -1,26 +1,25 @@
 //! The simulator's `solve` service: answers (robot, w) with the preferred optimal policy's id,
-//! mu and Eval, for every robot of a building.
+//! mu and Eval, for every robot of a building (or every named MDP file).
 
-use crate::building::Building;
+use crate::mdp::Mdp;
 use crate::solver::ExactSolver;
 use irle_common::ipc::{IpcError, IpcNode, RpcServer, ServeEnd};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{SolveRequest, SolveResponse, status};
 use std::time::Duration;
 
-/// Serves `solve` for every robot of `building` until SIGINT/SIGTERM.
+/// Serves `solve` for every named model (a building's robots, or MDP files) until SIGINT/SIGTERM.
 pub fn serve(
     node: &IpcNode,
     experiment: &str,
-    building: &Building,
+    robots: &[(String, &Mdp)],
     limits: Limits,
 ) -> Result<ServeEnd, IpcError> {
     let name = services::solve(experiment);
     let server = RpcServer::<SolveRequest, SolveResponse>::create(node, &name, limits)?;
-    let mut solvers: Vec<(String, ExactSolver)> = building
-        .robots()
+    let mut solvers: Vec<(String, ExactSolver)> = robots
         .iter()
-        .map(|(id, mdp)| (id.to_string(), ExactSolver::new(mdp)))
+        .map(|(id, mdp)| (id.clone(), ExactSolver::new(mdp)))
         .collect();
     eprintln!("irle-simulator: serving {} robots on {name}", solvers.len());
     server.serve(

@@ -1,10 +1,10 @@
-//! `irle-simulator`: serves the `solve` service for every robot of a building.
+//! `irle-simulator`: serves the `solve` service for every robot of a building, or for MDP files.
 //! It parses the command line and hands off to `irle_simulator::ipc::serve`.
 
 use anyhow::{Context, Result};
 use clap::Parser;
 use irle_common::cli::ServiceArgs;
-use irle_simulator::Building;
+use irle_simulator::{Building, Mdp};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -15,22 +15,52 @@ struct Cli {
     #[command(flatten)]
     service: ServiceArgs,
     /// A building file to serve instead of the embedded default.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "mdp")]
     building: Option<PathBuf>,
+    /// Serve the general MDP FILE (docs/mdp-format.md) as the robot NAME instead of a
+    /// building's robots; repeatable. Any number of features up to 64.
+    #[arg(long, value_name = "NAME=FILE", value_parser = parse_model)]
+    mdp: Vec<(String, PathBuf)>,
+}
+
+/// NAME=FILE of --mdp.
+fn parse_model(text: &str) -> Result<(String, PathBuf), String> {
+    let (name, path) = text
+        .split_once('=')
+        .ok_or_else(|| format!("{text:?} is not NAME=FILE"))?;
+    irle_common::RobotId::new(name).map_err(|e| format!("robot name {name:?}: {e}"))?;
+    Ok((name.to_string(), PathBuf::from(path)))
 }
 
 fn run(cli: Cli) -> Result<()> {
-    let building = match &cli.building {
-        Some(path) => Building::from_file(path)?,
-        None => Building::embedded_default()?,
+    let models: Vec<(String, Mdp)> = if cli.mdp.is_empty() {
+        let building = match &cli.building {
+            Some(path) => Building::from_file(path)?,
+            None => Building::embedded_default()?,
+        };
+        building
+            .robots()
+            .iter()
+            .map(|(id, mdp)| (id.to_string(), mdp.clone()))
+            .collect()
+    } else {
+        let mut models = Vec::new();
+        for (name, path) in &cli.mdp {
+            if models.iter().any(|(known, _)| known == name) {
+                anyhow::bail!("--mdp names the robot {name:?} twice");
+            }
+            models.push((name.clone(), Mdp::from_file(path)?));
+        }
+        models
     };
+    let robots: Vec<(String, &Mdp)> = models.iter().map(|(n, m)| (n.clone(), m)).collect();
     let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
         .context("cannot open the trace file")?;
     let node = irle_common::ipc::open_node("irle-simulator").context("cannot join iceoryx2")?;
     irle_simulator::ipc::serve(
         &node,
         &cli.service.experiment,
-        &building,
+        &robots,
         cli.service.limits(),
     )
     .context("serving solve")?;

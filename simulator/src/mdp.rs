@@ -153,6 +153,55 @@ impl Mdp {
         Self::from_toml_str(&path.display().to_string(), &text)
     }
 
+    /// The MDP as TOML in the documented format (floats written to round-trip exactly), so a
+    /// model built in code can be saved and served with `irle-simulator --mdp`.
+    pub fn to_toml(&self) -> String {
+        use std::fmt::Write;
+        let string = |name: &String| toml::Value::String(name.clone()).to_string();
+        let quoted = |names: &[String]| {
+            let items: Vec<String> = names.iter().map(string).collect();
+            format!("[{}]", items.join(", "))
+        };
+        let map = |entries: &mut dyn Iterator<Item = (usize, f64)>| {
+            let items: Vec<String> = entries
+                .map(|(s, p)| format!("{} = {p:?}", string(&self.state_names[s])))
+                .collect();
+            format!("{{ {} }}", items.join(", "))
+        };
+        let mut text = String::new();
+        let _ = writeln!(text, "gamma = {:?}", self.gamma);
+        let _ = writeln!(text, "states = {}", quoted(&self.state_names));
+        let _ = writeln!(text, "actions = {}", quoted(&self.action_names));
+        let _ = writeln!(text, "features = {}", quoted(&self.feature_names));
+        let mut initial = self
+            .initial
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|(_, p)| *p > 0.0);
+        let _ = writeln!(text, "initial = {}", map(&mut initial));
+        for state in 0..self.n_states() {
+            for action in 0..self.n_actions() {
+                let (next, p) = self.successors(state, action);
+                let phi: Vec<String> = self
+                    .features(state, action)
+                    .iter()
+                    .map(|v| format!("{v:?}"))
+                    .collect();
+                let mut successors = next.iter().map(|t| *t as usize).zip(p.iter().copied());
+                let _ = writeln!(
+                    text,
+                    "\n[[transitions]]\nstate = {}\naction = {}\nfeatures = [{}]\nnext = {}",
+                    string(&self.state_names[state]),
+                    string(&self.action_names[action]),
+                    phi.join(", "),
+                    map(&mut successors)
+                );
+            }
+        }
+        text
+    }
+
     /// Parses an MDP from TOML text; `file` names it in error messages.
     pub fn from_toml_str(file: &str, text: &str) -> Result<Self, Error> {
         let raw: RawMdp = toml::from_str(text).map_err(|e| from_toml(file, text, e))?;
@@ -375,6 +424,32 @@ mod tests {
             .unwrap()
             .0
             + 1
+    }
+
+    /// A model written with `to_toml` loads back identical, names with quotes included.
+    #[test]
+    fn to_toml_round_trips_exactly() {
+        let mut mdp = crate::gridworld::gridworld(3, 4, 0.9, 5).unwrap();
+        mdp.state_names[0] = "the \"first\" room".into();
+        let back = Mdp::from_toml_str("written.toml", &mdp.to_toml()).unwrap();
+        assert_eq!(back.gamma, mdp.gamma);
+        assert_eq!(back.state_names, mdp.state_names);
+        assert_eq!(back.action_names, mdp.action_names);
+        assert_eq!(back.feature_names, mdp.feature_names);
+        assert_eq!(back.initial, mdp.initial);
+        for s in 0..mdp.n_states() {
+            for a in 0..mdp.n_actions() {
+                // Files store successors in state order; the builder keeps them as pushed.
+                let sorted = |(next, p): (&[u32], &[f64])| {
+                    let mut pairs: Vec<(u32, f64)> =
+                        next.iter().copied().zip(p.iter().copied()).collect();
+                    pairs.sort_by_key(|(t, _)| *t);
+                    pairs
+                };
+                assert_eq!(sorted(back.successors(s, a)), sorted(mdp.successors(s, a)));
+                assert_eq!(back.features(s, a), mdp.features(s, a));
+            }
+        }
     }
 
     #[test]

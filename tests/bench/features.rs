@@ -7,7 +7,7 @@ use irle_common::{SplitMix64, Weights, dot};
 use irle_evaluator::LinearEvaluator;
 use irle_learner::WeightSign;
 use irle_learner::in_process::{LocalEvaluator, LocalSolver};
-use irle_learner::ports::{PolicySolution, PortError, RlSolver};
+use irle_learner::ports::WithoutCertificate;
 use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_simulator::gridworld::gridworld;
 use irle_simulator::{ExactSolver, SolverSettings};
@@ -33,15 +33,6 @@ pub struct FeaturesArgs {
     /// LU at 289 states is about 12x slower for these gridworlds).
     #[arg(long, default_value_t = 0)]
     dense_limit: usize,
-}
-
-/// A solver port that hides the advantage features, as a port over IPC does.
-struct WithoutCertificate<S>(S);
-
-impl<S: RlSolver> RlSolver for WithoutCertificate<S> {
-    fn solve(&mut self, weights: &Weights) -> Result<PolicySolution, PortError> {
-        self.0.solve(weights)
-    }
 }
 
 /// What one rule's runs add up to at one k.

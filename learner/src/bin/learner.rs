@@ -6,6 +6,7 @@ use clap::Parser;
 use irle_common::cli::ServiceArgs;
 use irle_common::wire::{ProgressReport, progress_state};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
+use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_learner::state::{LearnerState, STATE_VERSION};
 use irle_learner::voting::MajorityVote;
 use irle_learner::{
@@ -30,6 +31,15 @@ struct Cli {
     /// The query strategy: paper, implied, active, volume-removal or random.
     #[arg(long, default_value = "paper")]
     strategy: String,
+    /// Which learner runs the strategy: `vertices` (the Incremental Feasibility Algorithm over
+    /// W's vertex list: an exact certificate, durable state), `samples` (vertex-free, for many
+    /// features: LPs and hit-and-run samples of W, a sampled stop; active, volume-removal or
+    /// random) or `auto` (samples above 8 features for those strategies, else vertices).
+    #[arg(long, default_value = "auto", value_parser = ["auto", "vertices", "samples"])]
+    learner: String,
+    /// The seed of the vertex-free learner's samples.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
     /// The number of features.
     #[arg(long, default_value_t = 3)]
     features: usize,
@@ -133,11 +143,8 @@ fn run(cli: Cli) -> Result<()> {
             strategy::STRATEGIES.join(", ")
         )
     })?;
-    let sign = if cli.sign == "positive" {
-        WeightSign::Positive
-    } else {
-        WeightSign::Negative
-    };
+    let sign = settings_sign(&cli);
+    let vertex_free = vertex_free_rule(&cli)?;
     let (experiment, limits, wait) = (
         &cli.service.experiment,
         cli.service.limits(),
@@ -186,6 +193,11 @@ fn run(cli: Cli) -> Result<()> {
         eprintln!(
             "irle-learner: {name} starts from {} shared answers",
             prior.len()
+        );
+    }
+    if let Some(rule) = vertex_free {
+        return run_vertex_free(
+            &cli, &name, rule, solver, evaluator, &progress, prior, &node,
         );
     }
     let mut learner =
@@ -266,6 +278,126 @@ fn run(cli: Cli) -> Result<()> {
     // Stay briefly so a monitor that subscribed can read the final report.
     irle_common::ipc::pause(&node, Duration::from_secs_f64(cli.linger.max(0.0)));
     outcome.with_context(|| format!("learner {name} failed"))
+}
+
+/// The sign of `--sign`.
+fn settings_sign(cli: &Cli) -> WeightSign {
+    if cli.sign == "positive" {
+        WeightSign::Positive
+    } else {
+        WeightSign::Negative
+    }
+}
+
+/// `--learner auto` runs the vertex-free learner above this many features.
+const VERTEX_FREE_ABOVE: usize = 8;
+
+/// The rule of the vertex-free learner if `--learner` (and the feature count) ask for it;
+/// refuses flags it does not support.
+fn vertex_free_rule(cli: &Cli) -> Result<Option<SampledRule>> {
+    let rule = SampledRule::by_name(&cli.strategy);
+    let wanted = match cli.learner.as_str() {
+        "samples" => true,
+        "vertices" => false,
+        _ => cli.features > VERTEX_FREE_ABOVE && rule.is_some(),
+    };
+    if !wanted {
+        return Ok(None);
+    }
+    let rule = rule.with_context(|| {
+        format!(
+            "the vertex-free learner runs active, volume-removal or random; {:?} needs the \
+             vertex list (--learner vertices)",
+            cli.strategy
+        )
+    })?;
+    if cli.state.is_some() || cli.resume || cli.plots.is_some() || cli.tolerate > 0 {
+        anyhow::bail!(
+            "the vertex-free learner (--learner samples, or auto above {VERTEX_FREE_ABOVE} \
+             features) does not support --state, --resume, --plots or --tolerate"
+        );
+    }
+    Ok(Some(rule))
+}
+
+/// The vertex-free learner (`learner::sampled`) over the same ports and progress service.
+#[allow(clippy::too_many_arguments)]
+fn run_vertex_free(
+    cli: &Cli,
+    name: &str,
+    rule: SampledRule,
+    solver: RemoteSolver,
+    mut evaluator: MajorityVote<RemoteEvaluator>,
+    progress: &ProgressSender,
+    prior: Vec<irle_learner::constraint::Constraint>,
+    node: &irle_common::ipc::IpcNode,
+) -> Result<()> {
+    let settings = SampledSettings {
+        sign: settings_sign(cli),
+        seed: cli.seed,
+        ..SampledSettings::default()
+    };
+    let report = |state, iteration, questions, weights: &[f64], message: String| ProgressReport {
+        learner: name.to_string(),
+        state,
+        iteration,
+        n_vertices: 0,
+        n_queries: questions as u32,
+        pair_visits: 0,
+        weights: weights.to_vec(),
+        message,
+    };
+    let (mut rounds, mut latest, mut unsent) = (0u32, (0, vec![0.0; cli.features]), None);
+    let outcome = sampled::learn_observed(
+        cli.features,
+        solver,
+        &mut evaluator,
+        rule,
+        &settings,
+        prior,
+        &mut |questions, weights| {
+            rounds += 1;
+            latest = (questions, weights.as_slice().to_vec());
+            let sent = progress.send(&report(
+                progress_state::RUNNING,
+                rounds,
+                questions,
+                weights.as_slice(),
+                String::new(),
+            ));
+            if let Err(error) = sent {
+                unsent.get_or_insert(error);
+            }
+        },
+    );
+    if let Some(error) = unsent {
+        return Err(anyhow::Error::from_boxed(error).context("cannot publish progress"));
+    }
+    let (questions, weights) = match &outcome {
+        Ok(done) => (done.questions, done.weights.as_slice().to_vec()),
+        Err(_) => latest,
+    };
+    let (state, message) = match &outcome {
+        Ok(done) if done.stopped => (progress_state::DONE, String::new()),
+        Ok(_) => (
+            progress_state::FAILED,
+            format!("no stop within {} questions", settings.max_questions),
+        ),
+        Err(error) => (progress_state::FAILED, error.to_string()),
+    };
+    progress
+        .send(&report(state, rounds, questions, &weights, message.clone()))
+        .map_err(anyhow::Error::from_boxed)?;
+    println!(
+        "{}",
+        serde_json::json!({"learner": name, "state": if state == progress_state::DONE { "done" } else { "failed" }, "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.askings, "outvoted": evaluator.outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
+    );
+    irle_common::ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
+    let report = outcome.with_context(|| format!("learner {name} failed"))?;
+    if !report.stopped {
+        anyhow::bail!("learner {name}: {message}");
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
