@@ -38,6 +38,7 @@ pub struct FeaturesArgs {
 /// What one rule's runs add up to at one k.
 #[derive(Default)]
 struct Totals {
+    to_small: f64,
     to_zero: f64,
     to_stop: f64,
     millis: f64,
@@ -62,7 +63,7 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
     };
     for k in &args.features {
         println!(
-            "\nk = {k}, {0}x{0} gridworlds ({1} states), {2} seeds: mean questions to zero true regret / to the {3} stop",
+            "\nk = {k}, {0}x{0} gridworlds ({1} states), {2} seeds: mean questions to regret below 0.1% / to zero true regret / to the {3} stop",
             args.side,
             args.side * args.side,
             args.seeds,
@@ -90,8 +91,9 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
                 ),
             };
             println!(
-                "  {:<15} {:>6.1} / {:>6.1}  {:>7.1} ms/question  stopped {}/{}  certified {}/{}  optimal at the stop {}/{}  ({ratio})",
+                "  {:<15} {:>6.1} / {:>6.1} / {:>6.1}  {:>7.1} ms/question  stopped {}/{}  certified {}/{}  optimal at the stop {}/{}  ({ratio})",
                 rule.name(),
+                totals.to_small / n,
                 totals.to_zero / n,
                 totals.to_stop / n,
                 totals.millis / n,
@@ -138,11 +140,15 @@ fn one_run(
     };
     totals.millis += started.elapsed().as_secs_f64() * 1000.0 / report.questions.max(1) as f64;
     let tolerance = 1e-9 * best.abs().max(1.0);
-    let zero = report
-        .history
-        .iter()
-        .find(|(_, mu)| best - dot(hidden.as_slice(), mu) <= tolerance)
-        .map_or(report.questions, |(q, _)| *q);
+    let first_within = |tolerance: f64| {
+        report
+            .history
+            .iter()
+            .find(|(_, mu)| best - dot(hidden.as_slice(), mu) <= tolerance)
+            .map_or(report.questions, |(q, _)| *q)
+    };
+    let zero = first_within(tolerance);
+    totals.to_small += first_within(1e-3 * best.abs()) as f64;
     totals.to_zero += zero as f64;
     totals.to_stop += report.questions as f64;
     totals.stopped += usize::from(report.stopped);
