@@ -712,13 +712,13 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
 /// Many features across processes: a gridworld with 10 features saved as an MDP file and served
 /// by `irle-simulator --mdp`, an evaluator with 10 hidden weights, and two learners
 /// (`--strategy active` and `volume-removal`; above 8 features `--learner auto` is vertex-free).
-/// Each result equals the in-process vertex-free run with the same seed and the same (sampled)
-/// stop, and its policy is optimal for the hidden weights.
+/// Each result equals the in-process vertex-free run with the same seed, its stop certified
+/// exactly from the advantage pages the simulator serves, and its policy is optimal for the
+/// hidden weights.
 #[test]
 fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
     use irle_common::{Weights, dot};
     use irle_learner::in_process::{LocalEvaluator, LocalSolver};
-    use irle_learner::ports::WithoutCertificate;
     use irle_learner::sampled::{self, SampledRule, SampledSettings};
     let (experiment, dir, k) = (unique("many"), TempDir::new("many"), 10);
     let path = dir.0.join("grid.toml");
@@ -769,6 +769,7 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
         assert!(status.success(), "{}", processes.all_logs());
         let result = learner_result(&stdout);
         assert_eq!(result["vertex_free"], true, "{result}");
+        assert_eq!(result["certified"], true, "{result}");
         let settings = SampledSettings {
             sign: irle_learner::WeightSign::Positive,
             seed: 7,
@@ -776,7 +777,7 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
         };
         let alone = sampled::learn(
             k,
-            WithoutCertificate(LocalSolver(ExactSolver::new(&mdp))),
+            LocalSolver(ExactSolver::new(&mdp)),
             LocalEvaluator(irle_evaluator::LinearEvaluator::new(
                 Weights::new(hidden.clone()).unwrap(),
             )),

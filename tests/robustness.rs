@@ -2,8 +2,8 @@
 //! arbitrary, NaN and infinities included) and over mutated building and MDP files.
 
 use irle_common::wire::{
-    MAX_FEATURES, MAX_SHOWN_STATES, MESSAGE_LEN, NAME_LEN, PROTOCOL_VERSION, Progress,
-    SolveRequest, SolveResponse, VerdictRequest, VerdictResponse,
+    ADVANTAGES_PER_PAGE, AdvantageResponse, MAX_FEATURES, MAX_SHOWN_STATES, MESSAGE_LEN, NAME_LEN,
+    PROTOCOL_VERSION, Progress, SolveRequest, SolveResponse, VerdictRequest, VerdictResponse,
 };
 use proptest::prelude::*;
 
@@ -67,6 +67,20 @@ proptest! {
         let response = SolveResponse { version, status, request_id: ids[0], policy_id: ids[2], eval, n_features: n, n_states: (ids[2] % 300) as u32, actions: [3; MAX_SHOWN_STATES], policy_evaluations: 1, warm_started: 0, mu: weights, message: text };
         if let Ok(answer) = response.decode() {
             prop_assert!(answer.eval.is_finite() && status == 0);
+        }
+    }
+
+    #[test]
+    fn advantage_pages_decode_or_refuse(n in 1u32..=MAX_FEATURES as u32, header in any::<[u32; 3]>(), small in 0u32..=40, values in proptest::collection::vec(prop_oneof![-1e3f64..1e3, any::<u64>().prop_map(f64::from_bits)], ADVANTAGES_PER_PAGE * MAX_FEATURES)) {
+        let mu = irle_common::FeatureExpectations::new(vec![0.5; n as usize]).unwrap();
+        let solve = SolveResponse::ok(1, &[0, 1], &mu, 0.0, 1, false);
+        let (first, count, total) = (header[0] % 64, small.min(header[1]), header[2] % 128);
+        let mut page = AdvantageResponse::ok(solve, total as usize, first as usize, &[]);
+        page.count = count;
+        page.values.copy_from_slice(&values);
+        if let Ok(decoded) = page.decode() {
+            prop_assert!(decoded.first + decoded.advantages.len() <= decoded.total);
+            prop_assert!(decoded.advantages.iter().all(|g| g.len() == n as usize && g.iter().all(|v| v.is_finite())));
         }
     }
 

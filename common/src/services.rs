@@ -12,6 +12,11 @@ pub fn solve(experiment: &str) -> String {
     format!("{ROOT}/{experiment}/simulator/solve")
 }
 
+/// The simulator's `advantages` request-response service (pages of advantage features).
+pub fn advantages(experiment: &str) -> String {
+    format!("{ROOT}/{experiment}/simulator/advantages")
+}
+
 /// The `verdict` request-response service of the evaluator called `evaluator`.
 pub fn verdict(experiment: &str, evaluator: &str) -> String {
     format!("{ROOT}/{experiment}/evaluator/{evaluator}/verdict")

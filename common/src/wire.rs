@@ -69,6 +69,18 @@ pub enum WireError {
     /// A verdict code outside {-1, 0, 1}.
     #[error("verdict code {0} is not one of -1, 0, 1")]
     Verdict(i32),
+    /// A page of advantage features that does not fit its own header.
+    #[error(
+        "advantage page of {count} from {first} does not fit {total} advantages (at most {ADVANTAGES_PER_PAGE} a page)"
+    )]
+    Page {
+        /// The page's first index.
+        first: u32,
+        /// Advantages in the page.
+        count: u32,
+        /// Advantages in all.
+        total: u32,
+    },
     /// The peer answered with an error status.
     #[error("peer reported error {status}: {message}")]
     Remote {
@@ -84,7 +96,7 @@ impl WireError {
     pub fn status(&self) -> i32 {
         match self {
             WireError::Version { .. } => status::BAD_VERSION,
-            WireError::Length(_) => status::BAD_LENGTH,
+            WireError::Length(_) | WireError::Page { .. } => status::BAD_LENGTH,
             WireError::Value(crate::Error::NonFinite { .. }) => status::NOT_FINITE,
             WireError::Value(crate::Error::LengthMismatch { .. }) => status::BAD_LENGTH,
             WireError::Name | WireError::Value(crate::Error::BadIdentifier(_)) => status::BAD_NAME,
@@ -207,6 +219,44 @@ pub struct SolveResponse {
     pub message: [u8; MESSAGE_LEN],
     /// The policy's action index per state, if `n_states` <= [`MAX_SHOWN_STATES`].
     pub actions: [u16; MAX_SHOWN_STATES],
+}
+
+/// Advantage features per [`AdvantageResponse`].
+pub const ADVANTAGES_PER_PAGE: usize = 32;
+
+/// simulator `advantages` request: a page of the advantage features of the preferred optimal
+/// policy of `solve.robot` for `solve.weights` (what certifies that policy optimal over a set
+/// of weights), starting at advantage `first`.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleAdvantageRequest")]
+pub struct AdvantageRequest {
+    /// The robot, the weights and the routing, as for `solve`.
+    pub solve: SolveRequest,
+    /// The index of the page's first advantage.
+    pub first: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+/// simulator `advantages` response: the policy (as `solve` answers it) and one page of its
+/// advantage features, `count` vectors of `solve.n_features` values each, packed.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[repr(C)]
+#[type_name("IrleAdvantageResponse")]
+pub struct AdvantageResponse {
+    /// The policy, or the error.
+    pub solve: SolveResponse,
+    /// Advantages in all (states x other actions).
+    pub total: u32,
+    /// The index of the page's first advantage.
+    pub first: u32,
+    /// Advantages in this page.
+    pub count: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// The page's advantage vectors, packed.
+    pub values: [f64; ADVANTAGES_PER_PAGE * MAX_FEATURES],
 }
 
 /// evaluator `verdict` request: which of mu' and mu'' do you prefer?
@@ -418,6 +468,95 @@ impl SolveResponse {
     }
 }
 
+impl AdvantageRequest {
+    /// A request for the page of advantages from `first`.
+    pub fn new(solve: SolveRequest, first: usize) -> Self {
+        Self {
+            solve,
+            first: first.min(u32::MAX as usize) as u32,
+            reserved: 0,
+        }
+    }
+}
+
+/// A page of advantage features as the learner uses it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdvantagePage {
+    /// The policy.
+    pub answer: SolveAnswer,
+    /// Advantages in all.
+    pub total: usize,
+    /// The page's first index.
+    pub first: usize,
+    /// The page's advantage vectors.
+    pub advantages: Vec<Vec<f64>>,
+}
+
+impl AdvantageResponse {
+    /// A successful page: `advantages` from index `first` of `total`, of the policy `solve`.
+    pub fn ok(solve: SolveResponse, total: usize, first: usize, advantages: &[Vec<f64>]) -> Self {
+        let k = solve.n_features as usize;
+        let count = advantages.len().min(ADVANTAGES_PER_PAGE);
+        let mut values = [0.0; ADVANTAGES_PER_PAGE * MAX_FEATURES];
+        for (i, g) in advantages[..count].iter().enumerate() {
+            values[i * k..i * k + k.min(g.len())].copy_from_slice(&g[..k.min(g.len())]);
+        }
+        Self {
+            solve,
+            total: total as u32,
+            first: first as u32,
+            count: count as u32,
+            reserved: 0,
+            values,
+        }
+    }
+
+    /// An error response.
+    pub fn error(request_id: u64, status: i32, message: &str) -> Self {
+        Self {
+            solve: SolveResponse::error(request_id, status, message),
+            total: 0,
+            first: 0,
+            count: 0,
+            reserved: 0,
+            values: [0.0; ADVANTAGES_PER_PAGE * MAX_FEATURES],
+        }
+    }
+
+    /// The page, validated: the policy as `solve` checks it, the page within its header, every
+    /// value finite.
+    pub fn decode(&self) -> Result<AdvantagePage, WireError> {
+        let answer = self.solve.decode()?;
+        let k = answer.mu.len();
+        let (first, count, total) = (self.first, self.count, self.total);
+        if count as usize > ADVANTAGES_PER_PAGE || first as u64 + count as u64 > total as u64 {
+            return Err(WireError::Page {
+                first,
+                count,
+                total,
+            });
+        }
+        let mut advantages = Vec::with_capacity(count as usize);
+        for (i, g) in self.values[..count as usize * k].chunks(k).enumerate() {
+            if let Some(j) = g.iter().position(|v| !v.is_finite()) {
+                return Err(crate::Error::NonFinite {
+                    what: "advantage feature",
+                    index: i * k + j,
+                    value: g[j],
+                }
+                .into());
+            }
+            advantages.push(g.to_vec());
+        }
+        Ok(AdvantagePage {
+            answer,
+            total: total as usize,
+            first: first as usize,
+            advantages,
+        })
+    }
+}
+
 /// A verdict request as the evaluator uses it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VerdictQuestion {
@@ -621,6 +760,15 @@ impl Routed for SolveRequest {
     }
 }
 
+impl Routed for AdvantageRequest {
+    fn reply_to(&self) -> u64 {
+        self.solve.reply_to
+    }
+    fn set_reply_to(&mut self, token: u64) {
+        self.solve.reply_to = token;
+    }
+}
+
 impl Routed for VerdictRequest {
     fn reply_to(&self) -> u64 {
         self.reply_to
@@ -635,7 +783,7 @@ pub fn policy_id(actions: &[u32]) -> u64 {
     fnv1a64(actions.iter().flat_map(|a| a.to_le_bytes()))
 }
 
-/// The five message types: fixed `#[repr(C)]` layouts without padding whose fields are plain
+/// The seven message types: fixed `#[repr(C)]` layouts without padding whose fields are plain
 /// integers, floats and byte arrays, so every bit pattern is a value (validity is checked by
 /// `decode`, not by the type).
 pub trait Message: Copy + sealed::Sealed {}
@@ -654,6 +802,8 @@ macro_rules! messages {
 messages!(
     SolveRequest,
     SolveResponse,
+    AdvantageRequest,
+    AdvantageResponse,
     VerdictRequest,
     VerdictResponse,
     Progress
@@ -748,6 +898,40 @@ mod tests {
         assert_eq!(read_text(&write_text::<2>("hé")).unwrap(), "h");
     }
 
+    /// A page of advantages decodes to what was sent; a page past its total or a non-finite
+    /// value is refused.
+    #[test]
+    fn advantage_pages_round_trip_and_are_validated() {
+        let solved = SolveResponse::ok(3, &[0, 1, 2], &mu(&[1.0, 2.0]), -1.0, 1, false);
+        let advantages = vec![vec![0.5, -0.25], vec![-1.0, 0.0]];
+        let page = AdvantageResponse::ok(solved, 10, 8, &advantages);
+        let decoded = page.decode().unwrap();
+        assert_eq!((decoded.total, decoded.first), (10, 8));
+        assert_eq!(decoded.advantages, advantages);
+        assert_eq!(decoded.answer.mu, mu(&[1.0, 2.0]));
+        let mut past = page;
+        past.first = 9;
+        assert!(matches!(past.decode(), Err(WireError::Page { .. })));
+        let mut too_many = page;
+        too_many.count = ADVANTAGES_PER_PAGE as u32 + 1;
+        too_many.total = u32::MAX;
+        assert!(matches!(too_many.decode(), Err(WireError::Page { .. })));
+        let mut not_finite = page;
+        not_finite.values[3] = f64::NAN;
+        assert!(matches!(not_finite.decode(), Err(WireError::Value(_))));
+        let error = AdvantageResponse::error(3, status::UNKNOWN_ROBOT, "no such robot");
+        assert!(matches!(
+            error.decode(),
+            Err(WireError::Remote { status: 4, .. })
+        ));
+        let mut request = AdvantageRequest::new(
+            SolveRequest::new(3, "l", "r", &Weights::new(vec![1.0, 0.0]).unwrap()).unwrap(),
+            32,
+        );
+        request.set_reply_to(9);
+        assert_eq!((request.reply_to(), request.first), (9, 32));
+    }
+
     #[test]
     fn layouts_have_no_hidden_padding() {
         // The sizes other languages must reproduce (see docs/protocol.md).
@@ -764,6 +948,14 @@ mod tests {
             48 + 2 * NAME_LEN + 16 * MAX_FEATURES + 4 * MAX_SHOWN_STATES
         );
         assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
+        assert_eq!(
+            std::mem::size_of::<AdvantageRequest>(),
+            std::mem::size_of::<SolveRequest>() + 8
+        );
+        assert_eq!(
+            std::mem::size_of::<AdvantageResponse>(),
+            std::mem::size_of::<SolveResponse>() + 16 + 8 * ADVANTAGES_PER_PAGE * MAX_FEATURES
+        );
         assert_eq!(
             std::mem::size_of::<Progress>(),
             32 + NAME_LEN + 8 * MAX_FEATURES + MESSAGE_LEN

@@ -1,19 +1,23 @@
-//! The learner's ports over iceoryx2: the simulator's `solve` and an evaluator's `verdict`
-//! services as [`RlSolver`] and [`Evaluator`], and the `progress` publisher.
+//! The learner's ports over iceoryx2: the simulator's `solve` (and `advantages`) and an
+//! evaluator's `verdict` services as [`RlSolver`] and [`Evaluator`], and the `progress` publisher.
 
-use crate::ports::{Evaluator, PolicySolution, PortError, RlSolver};
-use irle_common::ipc::{IpcError, IpcNode, ProgressPublisher, RpcClient, WaitSettings};
+use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
+use irle_common::ipc::{IpcError, IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
-    Progress, ProgressReport, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest,
-    VerdictResponse,
+    ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, Progress, ProgressReport,
+    SolveAnswer, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
 };
 use irle_common::{Verdict, Weights};
 
-/// The simulator's `solve` service for one robot.
+/// The simulator's `solve` service for one robot (and its `advantages` service, if served).
 pub struct RemoteSolver<'n> {
     node: &'n IpcNode,
     client: RpcClient<SolveRequest, SolveResponse>,
+    /// `None` until first needed; then the client, or `None` if the simulator does not serve it.
+    advantages: Option<Option<RpcClient<AdvantageRequest, AdvantageResponse>>>,
+    experiment: String,
+    limits: Limits,
     learner: String,
     robot: String,
     wait: WaitSettings,
@@ -36,6 +40,9 @@ impl<'n> RemoteSolver<'n> {
         Ok(Self {
             node,
             client,
+            advantages: None,
+            experiment: experiment.to_string(),
+            limits,
             learner: learner.to_string(),
             robot: robot.to_string(),
             wait,
@@ -79,15 +86,85 @@ impl RlSolver for RemoteSolver<'_> {
                     )
                     .into());
                 }
-                let answer = response.decode()?;
-                Ok(PolicySolution {
-                    policy_id: answer.policy_id,
-                    mu: answer.mu,
-                    eval: answer.eval,
-                    actions: answer.actions,
-                })
+                Ok(solution_of(response.decode()?))
             })
             .collect()
+    }
+
+    fn optimality_check(
+        &mut self,
+        weights: &Weights,
+    ) -> Result<Option<OptimalityCheck>, PortError> {
+        if self.advantages.is_none() {
+            let name = services::advantages(&self.experiment);
+            let served =
+                is_served::<AdvantageRequest, AdvantageResponse>(self.node, &name, self.limits)?;
+            self.advantages = Some(if served {
+                Some(
+                    RpcClient::create(self.node, &name, "the simulator", self.limits)?
+                        .with_label(&format!("irle-learner {}", self.learner)),
+                )
+            } else {
+                None
+            });
+        }
+        let Some(Some(client)) = &self.advantages else {
+            return Ok(None);
+        };
+        let _span =
+            tracing::info_span!("advantages_request", learner = self.learner.as_str()).entered();
+        let request = |id: u64, first: usize| -> Result<AdvantageRequest, PortError> {
+            let solve = SolveRequest::new(id, &self.learner, &self.robot, weights)?;
+            Ok(AdvantageRequest::new(solve, first))
+        };
+        let id = self.next_request;
+        let first = client
+            .call(self.node, request(id, 0)?, &self.wait)?
+            .decode()?;
+        let pages: Vec<AdvantageRequest> = (1..first.total.div_ceil(ADVANTAGES_PER_PAGE))
+            .map(|page| request(id + page as u64, page * ADVANTAGES_PER_PAGE))
+            .collect::<Result<_, _>>()?;
+        self.next_request += 1 + pages.len() as u64;
+        let mut advantages = first.advantages;
+        for (request, response) in pages
+            .iter()
+            .zip(client.call_many(self.node, &pages, &self.wait)?)
+        {
+            if response.solve.request_id != request.solve.request_id {
+                return Err(format!(
+                    "the simulator answered request {} to request {}",
+                    response.solve.request_id, request.solve.request_id
+                )
+                .into());
+            }
+            let page = response.decode()?;
+            if page.answer.policy_id != first.answer.policy_id || page.total != first.total {
+                return Err("the simulator's pages of advantages are of different policies".into());
+            }
+            advantages.extend(page.advantages);
+        }
+        if advantages.len() != first.total {
+            return Err(format!(
+                "the simulator sent {} of {} advantages",
+                advantages.len(),
+                first.total
+            )
+            .into());
+        }
+        Ok(Some(OptimalityCheck {
+            solution: solution_of(first.answer),
+            advantages,
+        }))
+    }
+}
+
+/// The port's form of a `solve` answer.
+fn solution_of(answer: SolveAnswer) -> PolicySolution {
+    PolicySolution {
+        policy_id: answer.policy_id,
+        mu: answer.mu,
+        eval: answer.eval,
+        actions: answer.actions,
     }
 }
 

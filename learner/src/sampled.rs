@@ -556,6 +556,32 @@ mod tests {
         }
     }
 
+    /// Without advantage features (a port that withholds them, as a simulator without the
+    /// advantages service does), runs stop on the sampled check, uncertified, still optimal here.
+    #[test]
+    fn without_advantage_features_the_stop_is_sampled() {
+        let (k, seed) = (4, 3);
+        let mdp = gridworld(6, k, 0.9, 40 + seed).unwrap();
+        let hidden = Weights::new(vec![0.1, 0.2, 0.3, 0.4]).unwrap();
+        let best = ExactSolver::new(&mdp).solve(&hidden).unwrap().eval;
+        let settings = SampledSettings {
+            sign: WeightSign::Positive,
+            seed,
+            ..SampledSettings::default()
+        };
+        let report = learn(
+            k,
+            crate::ports::WithoutCertificate(LocalSolver(ExactSolver::new(&mdp))),
+            LocalEvaluator(LinearEvaluator::new(hidden.clone())),
+            SampledRule::Active,
+            &settings,
+        )
+        .unwrap();
+        assert!(report.stopped && !report.certified, "{report:?}");
+        let eval = ExactSolver::new(&mdp).solve(&report.weights).unwrap();
+        assert!(best - dot(hidden.as_slice(), eval.mu.as_slice()) <= 1e-7 * best.abs().max(1.0));
+    }
+
     /// On a 4-state gridworld (256 deterministic policies), the certificate of the centre's
     /// policy agrees with the exhaustive check (every policy at every vertex of W, where regret
     /// is largest) at every step of a run of random answers, and a witness is a point of W

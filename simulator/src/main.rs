@@ -7,6 +7,7 @@ use irle_common::cli::ServiceArgs;
 use irle_simulator::{Building, Mdp};
 use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Serve the RL-solver: (robot, w) -> (policy id, mu, Eval) for every robot of a building.
 #[derive(Parser)]
@@ -56,14 +57,34 @@ fn run(cli: Cli) -> Result<()> {
     let robots: Vec<(String, &Mdp)> = models.iter().map(|(n, m)| (n.clone(), m)).collect();
     let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
         .context("cannot open the trace file")?;
-    let node = irle_common::ipc::open_node("irle-simulator").context("cannot join iceoryx2")?;
-    irle_simulator::ipc::serve(
-        &node,
-        &cli.service.experiment,
-        &robots,
-        cli.service.limits(),
-    )
-    .context("serving solve")?;
+    let (experiment, limits) = (&cli.service.experiment, cli.service.limits());
+    // `solve` here, `advantages` beside it; when one ends (a signal, an error) both stop.
+    let stop = AtomicBool::new(false);
+    let (solve, advantages) = std::thread::scope(|scope| {
+        let advantages = scope.spawn(|| {
+            let served = irle_common::ipc::open_node("irle-simulator-advantages")
+                .context("cannot join iceoryx2")
+                .and_then(|node| {
+                    irle_simulator::ipc::serve_advantages(&node, experiment, &robots, limits, &stop)
+                        .context("serving advantages")
+                });
+            stop.store(true, Ordering::Relaxed);
+            served
+        });
+        let solve = irle_common::ipc::open_node("irle-simulator")
+            .context("cannot join iceoryx2")
+            .and_then(|node| {
+                irle_simulator::ipc::serve(&node, experiment, &robots, limits, &stop)
+                    .context("serving solve")
+            });
+        stop.store(true, Ordering::Relaxed);
+        let advantages = advantages
+            .join()
+            .unwrap_or_else(|_| Err(anyhow::anyhow!("the advantages service panicked")));
+        (solve, advantages)
+    });
+    solve?;
+    advantages?;
     eprintln!("irle-simulator: stopped");
     Ok(())
 }

@@ -33,8 +33,9 @@ struct Cli {
     strategy: String,
     /// Which learner runs the strategy: `vertices` (the Incremental Feasibility Algorithm over
     /// W's vertex list: an exact certificate, durable state), `samples` (vertex-free, for many
-    /// features: LPs and hit-and-run samples of W, a sampled stop; active, volume-removal or
-    /// random) or `auto` (samples above 8 features for those strategies, else vertices).
+    /// features: LPs and hit-and-run samples of W; the exact certificate from the simulator's
+    /// advantages service, or a sampled stop without it; active, volume-removal or random) or
+    /// `auto` (samples above 8 features for those strategies, else vertices).
     #[arg(long, default_value = "auto", value_parser = ["auto", "vertices", "samples"])]
     learner: String,
     /// The seed of the vertex-free learner's samples.
