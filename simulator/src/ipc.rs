@@ -50,7 +50,7 @@ pub fn serve_advantages(
     let server = RpcServer::<AdvantageRequest, AdvantageResponse>::create(node, &name, limits)?;
     let mut models = Models::new(robots);
     // The last few policies' advantages, so the pages of one policy are computed once.
-    let mut recent: Vec<(String, Vec<u64>, SolveResponse, Vec<Vec<f64>>)> = Vec::new();
+    let mut recent: Vec<Computed> = Vec::new();
     server.serve(
         node,
         |request| {
@@ -103,6 +103,9 @@ pub fn serve_advantages(
         || !stop.load(Ordering::Relaxed),
     )
 }
+
+/// A computed policy's advantages: (robot, the weights' bits, its `solve` answer, advantages).
+type Computed = (String, Vec<u64>, SolveResponse, Vec<Vec<f64>>);
 
 /// One warm-started solver per named model.
 struct Models<'m> {
