@@ -183,10 +183,10 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
                 "active",
                 "--features",
                 "12",
-                "--state",
-                "s.bin",
+                "--plots",
+                "pictures",
             ]),
-            "does not support --state",
+            "does not support --plots",
         ),
         (
             program(&["irle-simulator", "--mdp", "grid"]),

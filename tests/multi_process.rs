@@ -709,6 +709,73 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
     );
 }
 
+/// A 36-state gridworld with 10 features saved as an MDP file in `dir`, and 10 hidden positive
+/// weights: (the file, the model as loaded from it, the weights, the weights as a flag).
+fn many_feature_model(
+    dir: &TempDir,
+) -> (std::path::PathBuf, irle_simulator::Mdp, Vec<f64>, String) {
+    let path = dir.0.join("grid.toml");
+    let grid = irle_simulator::gridworld::gridworld(6, 10, 0.9, 3).unwrap();
+    std::fs::write(&path, grid.to_toml()).unwrap();
+    let mdp = irle_simulator::Mdp::from_file(&path).unwrap();
+    let raw: Vec<f64> = (1..=10)
+        .map(|i| (i as f64 * 0.618).fract() + 0.05)
+        .collect();
+    let hidden: Vec<f64> = raw.iter().map(|w| w / raw.iter().sum::<f64>()).collect();
+    let flag: Vec<String> = hidden.iter().map(|w| format!("{w:?}")).collect();
+    (path, mdp, hidden, flag.join(","))
+}
+
+/// A vertex-free learner of `many_feature_model` with `rule` (10 features, so `--learner auto`
+/// is vertex-free).
+fn many_feature_learner(experiment: &str, rule: &str) -> Command {
+    let mut command = learner(experiment, "grid", "hidden", &format!("grid-{rule}"));
+    command.args([
+        "--strategy",
+        rule,
+        "--features",
+        "10",
+        "--sign",
+        "positive",
+        "--seed",
+        "7",
+    ]);
+    command
+}
+
+/// The in-process vertex-free run (active or volume removal) the processes must reproduce.
+fn many_feature_run(
+    mdp: &irle_simulator::Mdp,
+    hidden: &[f64],
+    rule: irle_learner::sampled::SampledRule,
+) -> irle_learner::sampled::SampledReport {
+    use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+    let settings = irle_learner::sampled::SampledSettings {
+        sign: irle_learner::WeightSign::Positive,
+        seed: 7,
+        ..Default::default()
+    };
+    let hidden = irle_common::Weights::new(hidden.to_vec()).unwrap();
+    irle_learner::sampled::learn(
+        10,
+        LocalSolver(ExactSolver::new(mdp)),
+        LocalEvaluator(irle_evaluator::LinearEvaluator::new(hidden)),
+        rule,
+        &settings,
+    )
+    .unwrap()
+}
+
+/// The learned weights of a learner's result line.
+fn result_weights(result: &serde_json::Value) -> Vec<f64> {
+    result["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect()
+}
+
 /// Many features across processes: a gridworld with 10 features saved as an MDP file and served
 /// by `irle-simulator --mdp`, an evaluator with 10 hidden weights, and two learners
 /// (`--strategy active` and `volume-removal`; above 8 features `--learner auto` is vertex-free).
@@ -718,23 +785,15 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
 #[test]
 fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
     use irle_common::{Weights, dot};
-    use irle_learner::in_process::{LocalEvaluator, LocalSolver};
-    use irle_learner::sampled::{self, SampledRule, SampledSettings};
-    let (experiment, dir, k) = (unique("many"), TempDir::new("many"), 10);
-    let path = dir.0.join("grid.toml");
-    let grid = irle_simulator::gridworld::gridworld(6, k, 0.9, 3).unwrap();
-    std::fs::write(&path, grid.to_toml()).unwrap();
-    let mdp = irle_simulator::Mdp::from_file(&path).unwrap();
-    let raw: Vec<f64> = (1..=k).map(|i| (i as f64 * 0.618).fract() + 0.05).collect();
-    let hidden: Vec<f64> = raw.iter().map(|w| w / raw.iter().sum::<f64>()).collect();
-    let weights: Vec<String> = hidden.iter().map(|w| format!("{w:?}")).collect();
+    use irle_learner::sampled::SampledRule;
+    let (experiment, dir) = (unique("many"), TempDir::new("many"));
+    let (path, mdp, hidden, weights) = many_feature_model(&dir);
     let mut processes = Processes::new("many");
     let model = format!("grid={}", path.display());
     processes.start(
         "simulator",
         &mut server("irle-simulator", &experiment, &["--mdp", &model]),
     );
-    let weights = weights.join(",");
     processes.start(
         "evaluator",
         &mut server(
@@ -746,19 +805,7 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
     let rules = [SampledRule::Active, SampledRule::VolumeRemoval];
     for rule in rules {
         let name = format!("grid-{}", rule.name());
-        processes.start(
-            &name,
-            learner(&experiment, "grid", "hidden", &name).args([
-                "--strategy",
-                rule.name(),
-                "--features",
-                "10",
-                "--sign",
-                "positive",
-                "--seed",
-                "7",
-            ]),
-        );
+        processes.start(&name, &mut many_feature_learner(&experiment, rule.name()));
     }
     let best = ExactSolver::new(&mdp)
         .solve(&Weights::new(hidden.clone()).unwrap())
@@ -770,27 +817,8 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
         let result = learner_result(&stdout);
         assert_eq!(result["vertex_free"], true, "{result}");
         assert_eq!(result["certified"], true, "{result}");
-        let settings = SampledSettings {
-            sign: irle_learner::WeightSign::Positive,
-            seed: 7,
-            ..SampledSettings::default()
-        };
-        let alone = sampled::learn(
-            k,
-            LocalSolver(ExactSolver::new(&mdp)),
-            LocalEvaluator(irle_evaluator::LinearEvaluator::new(
-                Weights::new(hidden.clone()).unwrap(),
-            )),
-            rule,
-            &settings,
-        )
-        .unwrap();
-        let got: Vec<f64> = result["weights"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let alone = many_feature_run(&mdp, &hidden, rule);
+        let got = result_weights(&result);
         assert_eq!(got, alone.weights.as_slice(), "{rule:?}: {result}");
         assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
         let learned = ExactSolver::new(&mdp)
@@ -802,4 +830,90 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
             "{rule:?}: regret {regret}"
         );
     }
+}
+
+/// A vertex-free learner killed mid-run resumes from its state (`--state`, `--resume`): the
+/// second session's evaluator is asked none of the first session's questions, every answer is
+/// in the state exactly once, and the result equals the undisturbed in-process run.
+#[test]
+fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
+    let (experiment, dir) = (unique("many-resume"), TempDir::new("many-resume"));
+    let (path, mdp, hidden, weights) = many_feature_model(&dir);
+    let mut processes = Processes::new("many-resume");
+    let state = dir.0.join("learner.state");
+    let logs = [dir.0.join("answers-1.log"), dir.0.join("answers-2.log")];
+    let model = format!("grid={}", path.display());
+    processes.start(
+        "simulator",
+        &mut server("irle-simulator", &experiment, &["--mdp", &model]),
+    );
+    let evaluator = |log: &std::path::Path, think: &str| {
+        let args = [
+            "--name",
+            "hidden",
+            "--weights",
+            &weights,
+            "--think-ms",
+            think,
+            "--log",
+        ];
+        let mut command = server("irle-evaluator", &experiment, &args);
+        command.arg(log);
+        command
+    };
+    let durable = |resume: bool| {
+        let mut command = many_feature_learner(&experiment, "active");
+        command.arg("--state").arg(&state);
+        if resume {
+            command.arg("--resume");
+        }
+        command
+    };
+    processes.start("evaluator-1", &mut evaluator(&logs[0], "20"));
+    processes.start("learner-1", &mut durable(false));
+    let started = std::time::Instant::now();
+    while irle_learner::state::load(&state).map_or(0, |s| s.queries.len()) < 5 {
+        assert!(
+            started.elapsed() < TIMEOUT,
+            "no state saved:\n{}",
+            processes.all_logs()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // Freeze the evaluator, let an answer in flight be saved, then kill both hard.
+    processes.signal("evaluator-1", libc::SIGSTOP);
+    std::thread::sleep(Duration::from_millis(300));
+    processes.kill("learner-1");
+    processes.kill("evaluator-1");
+    let in_state = irle_learner::state::load(&state).unwrap().queries.len();
+    processes.start("evaluator-2", &mut evaluator(&logs[1], "0"));
+    processes.start("learner-2", &mut durable(true));
+    let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = learner_result(&stdout);
+    let alone = many_feature_run(&mdp, &hidden, irle_learner::sampled::SampledRule::Active);
+    assert_eq!(
+        result_weights(&result),
+        alone.weights.as_slice(),
+        "{result}"
+    );
+    assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+    let asked = |log: &std::path::Path| -> Vec<(Vec<f64>, Vec<f64>)> {
+        irle_evaluator::log::read_log(log)
+            .unwrap()
+            .into_iter()
+            .map(|q| (q.first, q.second))
+            .collect()
+    };
+    let (first, second) = (asked(&logs[0]), asked(&logs[1]));
+    assert!(first.len() >= in_state && in_state >= 5);
+    assert!(
+        second.iter().all(|q| !first.contains(q)),
+        "a question was asked again"
+    );
+    assert_eq!(
+        first.len() + second.len(),
+        irle_learner::state::load(&state).unwrap().queries.len(),
+        "every answer is in the state exactly once"
+    );
 }

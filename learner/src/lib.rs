@@ -24,6 +24,7 @@ pub mod paper;
 pub mod plots;
 pub mod polytope;
 pub mod ports;
+pub mod replay;
 pub mod reproduce;
 pub mod sampled;
 pub mod state;

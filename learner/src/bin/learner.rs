@@ -5,7 +5,9 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use irle_common::cli::ServiceArgs;
 use irle_common::wire::{ProgressReport, progress_state};
+use irle_learner::feasibility::{Journal, Query};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
+use irle_learner::replay::Replayed;
 use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_learner::state::{LearnerState, STATE_VERSION};
 use irle_learner::voting::MajorityVote;
@@ -82,19 +84,14 @@ struct Cli {
     linger: f64,
 }
 
-/// Makes the learner durable: resumes from (or refuses to overwrite) the state file, and saves
-/// every new answer to it.
-fn durable<
-    S: irle_learner::ports::RlSolver,
-    E: irle_learner::ports::Evaluator,
-    Q: irle_learner::strategy::QueryStrategy,
->(
-    learner: IncrementalFeasibility<S, E, Q>,
+/// The answers recorded in the state file to resume from (none for a fresh run, which must not
+/// overwrite a state), and the journal that saves every new answer there.
+fn durability(
     path: &std::path::Path,
     resume: bool,
     fresh: LearnerState,
-) -> Result<IncrementalFeasibility<S, E, Q>> {
-    let learner = if resume {
+) -> Result<(Vec<Query>, Journal)> {
+    let recorded = if resume {
         let saved = irle_learner::state::load(path)?;
         if saved.setup() != fresh.setup() {
             return Err(irle_learner::state::StateError::Mismatch {
@@ -109,7 +106,7 @@ fn durable<
             saved.queries.len(),
             path.display()
         );
-        learner.with_recorded(&saved.queries)?
+        saved.queries
     } else {
         if path.exists() {
             anyhow::bail!(
@@ -117,16 +114,30 @@ fn durable<
                 path.display()
             );
         }
-        learner
+        Vec::new()
     };
     let path = path.to_path_buf();
-    Ok(learner.with_journal(Box::new(move |queries| {
+    let journal: Journal = Box::new(move |queries| {
         let state = LearnerState {
             queries: queries.to_vec(),
             ..fresh.clone()
         };
         irle_learner::state::save(&path, &state).map_err(|e| e.to_string())
-    })))
+    });
+    Ok((recorded, journal))
+}
+
+/// What the learner's state file (`--state`) records about its setup.
+fn fresh_state(cli: &Cli, name: &str) -> LearnerState {
+    LearnerState {
+        version: STATE_VERSION,
+        learner: name.to_string(),
+        robot: cli.robot.clone(),
+        evaluator: cli.evaluator.clone(),
+        strategy: cli.strategy.clone(),
+        n_features: cli.features as u32,
+        queries: Vec::new(),
+    }
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -146,6 +157,9 @@ fn run(cli: Cli) -> Result<()> {
     })?;
     let sign = settings_sign(&cli);
     let vertex_free = vertex_free_rule(&cli)?;
+    if cli.resume && cli.state.is_none() {
+        anyhow::bail!("--resume needs --state FILE");
+    }
     let (experiment, limits, wait) = (
         &cli.service.experiment,
         cli.service.limits(),
@@ -205,22 +219,8 @@ fn run(cli: Cli) -> Result<()> {
         IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings)
             .with_prior(prior);
     if let Some(path) = &cli.state {
-        learner = durable(
-            learner,
-            path,
-            cli.resume,
-            LearnerState {
-                version: STATE_VERSION,
-                learner: name.clone(),
-                robot: cli.robot.clone(),
-                evaluator: cli.evaluator.clone(),
-                strategy: cli.strategy.clone(),
-                n_features: cli.features as u32,
-                queries: Vec::new(),
-            },
-        )?;
-    } else if cli.resume {
-        anyhow::bail!("--resume needs --state FILE");
+        let (recorded, journal) = durability(path, cli.resume, fresh_state(&cli, &name))?;
+        learner = learner.with_recorded(&recorded)?.with_journal(journal);
     }
 
     let report_of = |learner: &IncrementalFeasibility<_, _, _>,
@@ -312,10 +312,10 @@ fn vertex_free_rule(cli: &Cli) -> Result<Option<SampledRule>> {
             cli.strategy
         )
     })?;
-    if cli.state.is_some() || cli.resume || cli.plots.is_some() || cli.tolerate > 0 {
+    if cli.plots.is_some() || cli.tolerate > 0 {
         anyhow::bail!(
             "the vertex-free learner (--learner samples, or auto above {VERTEX_FREE_ABOVE} \
-             features) does not support --state, --resume, --plots or --tolerate"
+             features) does not support --plots or --tolerate"
         );
     }
     Ok(Some(rule))
@@ -328,11 +328,20 @@ fn run_vertex_free(
     name: &str,
     rule: SampledRule,
     solver: RemoteSolver,
-    mut evaluator: MajorityVote<RemoteEvaluator>,
+    evaluator: MajorityVote<RemoteEvaluator>,
     progress: &ProgressSender,
     prior: Vec<irle_learner::constraint::Constraint>,
     node: &irle_common::ipc::IpcNode,
 ) -> Result<()> {
+    // Durable by replay: the learner is deterministic, so answering its recorded questions
+    // from the state file brings it back to where it was, asking nothing twice.
+    let mut evaluator = match &cli.state {
+        Some(path) => {
+            let (recorded, journal) = durability(path, cli.resume, fresh_state(cli, name))?;
+            Replayed::new(evaluator, recorded, Some(journal))
+        }
+        None => Replayed::new(evaluator, Vec::new(), None),
+    };
     let settings = SampledSettings {
         sign: settings_sign(cli),
         seed: cli.seed,
@@ -391,7 +400,7 @@ fn run_vertex_free(
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
-        serde_json::json!({"learner": name, "state": if state == progress_state::DONE { "done" } else { "failed" }, "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.askings, "outvoted": evaluator.outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
+        serde_json::json!({"learner": name, "state": if state == progress_state::DONE { "done" } else { "failed" }, "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.inner().askings, "outvoted": evaluator.inner().outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
     );
     irle_common::ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
     let report = outcome.with_context(|| format!("learner {name} failed"))?;

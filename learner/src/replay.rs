@@ -1,0 +1,141 @@
+//! Durability for a learner that does not journal itself (the vertex-free learner): an
+//! evaluator port that answers a resumed run's questions from its record, in order, and asks
+//! and journals only what is new. A deterministic learner resumed through it asks the
+//! evaluator nothing twice.
+
+use crate::feasibility::{Journal, Query};
+use crate::ports::{Evaluator, PolicySolution, PortError};
+use irle_common::Verdict;
+
+/// An evaluator port that replays recorded answers before asking its inner evaluator.
+pub struct Replayed<E> {
+    inner: E,
+    recorded: Vec<Query>,
+    queries: Vec<Query>,
+    journal: Option<Journal>,
+}
+
+impl<E: Evaluator> Replayed<E> {
+    /// Replays `recorded`, then asks `inner`, saving every question with `journal`.
+    pub fn new(inner: E, recorded: Vec<Query>, journal: Option<Journal>) -> Self {
+        Self {
+            inner,
+            recorded,
+            queries: Vec::new(),
+            journal,
+        }
+    }
+
+    /// The inner evaluator.
+    pub fn inner(&self) -> &E {
+        &self.inner
+    }
+
+    /// Every question so far, replayed ones included, in order.
+    pub fn queries(&self) -> &[Query] {
+        &self.queries
+    }
+}
+
+impl<E: Evaluator> Evaluator for Replayed<E> {
+    fn compare(
+        &mut self,
+        first: &PolicySolution,
+        second: &PolicySolution,
+    ) -> Result<Verdict, PortError> {
+        let index = self.queries.len();
+        let (first_mu, second_mu) = (first.mu.as_slice(), second.mu.as_slice());
+        let verdict = match self.recorded.get(index) {
+            Some(recorded) if recorded.first_mu == first_mu && recorded.second_mu == second_mu => {
+                Verdict::from_code(recorded.verdict as i64)?
+            }
+            Some(_) => {
+                return Err(format!(
+                    "the resumed run's question {} differs from the recorded one (other \
+                     settings, seed or model than the recorded run?)",
+                    index + 1
+                )
+                .into());
+            }
+            None => self.inner.compare(first, second)?,
+        };
+        self.queries.push(Query {
+            iteration: index as u32 + 1,
+            first_weights: Vec::new(),
+            second_weights: Vec::new(),
+            first_mu: first_mu.to_vec(),
+            second_mu: second_mu.to_vec(),
+            verdict: verdict.code(),
+        });
+        if index >= self.recorded.len()
+            && let Some(journal) = &mut self.journal
+        {
+            journal(&self.queries)?;
+        }
+        Ok(verdict)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use irle_common::FeatureExpectations;
+
+    fn policy(mu: &[f64]) -> PolicySolution {
+        PolicySolution {
+            policy_id: 0,
+            mu: FeatureExpectations::new(mu.to_vec()).unwrap(),
+            eval: 0.0,
+            actions: Vec::new(),
+        }
+    }
+
+    /// Counts the questions that reach it; prefers the larger first component.
+    struct Counting(usize);
+
+    impl Evaluator for Counting {
+        fn compare(
+            &mut self,
+            first: &PolicySolution,
+            second: &PolicySolution,
+        ) -> Result<Verdict, PortError> {
+            self.0 += 1;
+            let d = first.mu.as_slice()[0] - second.mu.as_slice()[0];
+            Ok(if d > 0.0 {
+                Verdict::PreferFirst
+            } else {
+                Verdict::PreferSecond
+            })
+        }
+    }
+
+    /// Recorded answers are replayed (even when the evaluator would now say otherwise), new
+    /// questions are asked and journalled, and a question that differs from the record is an
+    /// error, not a silent re-ask.
+    #[test]
+    fn replays_the_record_then_asks_and_refuses_a_diverging_run() {
+        let saved = std::rc::Rc::new(std::cell::RefCell::new(0usize));
+        let seen = saved.clone();
+        let journal: Journal = Box::new(move |queries| {
+            *seen.borrow_mut() = queries.len();
+            Ok(())
+        });
+        let (a, b, c) = (
+            policy(&[1.0, 0.0]),
+            policy(&[0.0, 1.0]),
+            policy(&[0.5, 0.5]),
+        );
+        let mut first = Replayed::new(Counting(0), Vec::new(), None);
+        first.compare(&a, &b).unwrap();
+        let mut record = first.queries().to_vec();
+        record[0].verdict = -1;
+        let mut resumed = Replayed::new(Counting(0), record.clone(), Some(journal));
+        assert_eq!(resumed.compare(&a, &b).unwrap(), Verdict::PreferSecond);
+        assert_eq!((resumed.inner().0, *saved.borrow()), (0, 0));
+        assert_eq!(resumed.compare(&a, &c).unwrap(), Verdict::PreferFirst);
+        assert_eq!((resumed.inner().0, *saved.borrow()), (1, 2));
+        let mut diverging = Replayed::new(Counting(0), record, None);
+        assert!(diverging.compare(&b, &c).is_err());
+        assert_eq!(diverging.inner().0, 0);
+    }
+}
