@@ -743,21 +743,23 @@ fn many_feature_learner(experiment: &str, rule: &str) -> Command {
     command
 }
 
-/// The in-process vertex-free run (active or volume removal) the processes must reproduce.
+/// The in-process vertex-free run (active or volume removal, samples seeded by `seed`) the
+/// processes must reproduce.
 fn many_feature_run(
     mdp: &irle_simulator::Mdp,
     hidden: &[f64],
     rule: irle_learner::sampled::SampledRule,
+    seed: u64,
 ) -> irle_learner::sampled::SampledReport {
     use irle_learner::in_process::{LocalEvaluator, LocalSolver};
     let settings = irle_learner::sampled::SampledSettings {
         sign: irle_learner::WeightSign::Positive,
-        seed: 7,
+        seed,
         ..Default::default()
     };
     let hidden = irle_common::Weights::new(hidden.to_vec()).unwrap();
     irle_learner::sampled::learn(
-        10,
+        hidden.len(),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(irle_evaluator::LinearEvaluator::new(hidden)),
         rule,
@@ -817,7 +819,7 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
         let result = learner_result(&stdout);
         assert_eq!(result["vertex_free"], true, "{result}");
         assert_eq!(result["certified"], true, "{result}");
-        let alone = many_feature_run(&mdp, &hidden, rule);
+        let alone = many_feature_run(&mdp, &hidden, rule, 7);
         let got = result_weights(&result);
         assert_eq!(got, alone.weights.as_slice(), "{rule:?}: {result}");
         assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
@@ -891,7 +893,7 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
     let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     let result = learner_result(&stdout);
-    let alone = many_feature_run(&mdp, &hidden, irle_learner::sampled::SampledRule::Active);
+    let alone = many_feature_run(&mdp, &hidden, irle_learner::sampled::SampledRule::Active, 7);
     assert_eq!(
         result_weights(&result),
         alone.weights.as_slice(),
@@ -916,4 +918,48 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
         irle_learner::state::load(&state).unwrap().queries.len(),
         "every answer is in the state exactly once"
     );
+}
+
+/// The documented many-feature experiment file (`[[models]]`, `sign`) runs through the
+/// launcher: its two vertex-free learners end where the in-process runs of the same model,
+/// weights and (default) seed end.
+#[test]
+fn the_many_features_example_runs_through_the_launcher() {
+    use irle_learner::sampled::SampledRule;
+    let experiment = unique("many-file");
+    let dir = TempDir::new(&unique("many-file"));
+    let json = dir.0.join("out.json");
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/examples");
+    let file = format!("{examples}/many-features.toml");
+    let output = run_with_timeout(
+        Command::new(binary("irle"))
+            .args(["experiment", &file, "--experiment", &experiment, "--json"])
+            .arg(&json),
+        TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    let document: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let example: toml::Value = toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    let hidden: Vec<f64> = example["evaluators"][0]["weights"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_float().unwrap())
+        .collect();
+    let mdp = irle_simulator::Mdp::from_file(std::path::Path::new(&format!(
+        "{examples}/grid-10-features.toml"
+    )))
+    .unwrap();
+    let learners = document["learners"].as_array().unwrap();
+    for (result, rule) in learners
+        .iter()
+        .zip([SampledRule::Active, SampledRule::VolumeRemoval])
+    {
+        let alone = many_feature_run(&mdp, &hidden, rule, 1);
+        assert_eq!(result_weights(result), alone.weights.as_slice(), "{result}");
+        assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+    }
+    assert_eq!(learners.len(), 2);
 }

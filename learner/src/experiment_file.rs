@@ -19,12 +19,14 @@
 //! # strategy = "paper", name = "crawler-careful" (optional)
 //! ```
 //!
+//! Instead of a building, `[[models]]` (name, file) serve general MDP files as robots, with any
+//! number of features; `sign = "positive"` says the weights are positive (default negative).
 //! Relative paths are relative to the experiment file.
 
 use crate::launcher::{EvaluatorSpec, LaunchPlan, LearnerSpec};
 use crate::strategy;
 use irle_common::cli::ServiceArgs;
-use irle_simulator::Building;
+use irle_simulator::{Building, Mdp};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -42,6 +44,9 @@ pub struct ExperimentFileError {
 #[serde(deny_unknown_fields)]
 struct RawExperiment {
     building: Option<PathBuf>,
+    #[serde(default)]
+    models: Vec<RawModel>,
+    sign: Option<String>,
     #[serde(default)]
     evaluators: Vec<RawEvaluator>,
     learners: Vec<RawLearner>,
@@ -62,6 +67,13 @@ struct RawEvaluator {
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawModel {
+    name: String,
+    file: PathBuf,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawLearner {
     robot: String,
     evaluator: String,
@@ -69,10 +81,8 @@ struct RawLearner {
     name: Option<String>,
 }
 
-/// A parsed, checked experiment: the building and the launch plan.
+/// A parsed, checked experiment: the launch plan.
 pub struct ExperimentFile {
-    /// The building the learners use.
-    pub building: Building,
     /// What to start.
     pub plan: LaunchPlan,
 }
@@ -92,16 +102,53 @@ pub fn load(
     let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
     let raw: RawExperiment = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
     let base = path.parent().unwrap_or(Path::new("."));
-    let building_path = raw.building.as_ref().map(|p| base.join(p));
-    let building = match &building_path {
-        Some(p) => Building::from_file(p),
-        None => Building::embedded_default(),
-    }
-    .map_err(|e| fail(e.to_string()))?;
-    let building_args: Vec<String> = building_path
-        .iter()
-        .flat_map(|p| ["--building".to_string(), p.display().to_string()])
-        .collect();
+    let (building, building_args, models) = if raw.models.is_empty() {
+        let building_path = raw.building.as_ref().map(|p| base.join(p));
+        let building = match &building_path {
+            Some(p) => Building::from_file(p),
+            None => Building::embedded_default(),
+        }
+        .map_err(|e| fail(e.to_string()))?;
+        let args: Vec<String> = building_path
+            .iter()
+            .flat_map(|p| ["--building".to_string(), p.display().to_string()])
+            .collect();
+        let models: Vec<(String, usize)> = building
+            .robots()
+            .iter()
+            .map(|(id, mdp)| (id.to_string(), mdp.n_features()))
+            .collect();
+        (Some(building), args, models)
+    } else {
+        if raw.building.is_some() {
+            return Err(fail("give a building or [[models]], not both".into()));
+        }
+        let (mut args, mut models) = (Vec::new(), Vec::new());
+        for model in &raw.models {
+            irle_common::RobotId::new(&model.name)
+                .map_err(|e| fail(format!("model name {:?}: {e}", model.name)))?;
+            if models.iter().any(|(name, _)| *name == model.name) {
+                return Err(fail(format!("two models are called {:?}", model.name)));
+            }
+            let file = base.join(&model.file);
+            let mdp = Mdp::from_file(&file).map_err(|e| fail(e.to_string()))?;
+            models.push((model.name.clone(), mdp.n_features()));
+            args.extend([
+                "--mdp".to_string(),
+                format!("{}={}", model.name, file.display()),
+            ]);
+        }
+        (None, args, models)
+    };
+    let sign = match raw.sign.as_deref() {
+        None | Some("negative") => "negative",
+        Some("positive") => "positive",
+        Some(other) => {
+            return Err(fail(format!(
+                "sign {other:?} is neither \"positive\" nor \"negative\""
+            )));
+        }
+    };
 
     let mut evaluators = Vec::new();
     let mut remote_evaluators = Vec::new();
@@ -142,6 +189,12 @@ pub fn load(
         }
         let mut args = match (&e.objective, &e.weights) {
             (Some(objective), None) => {
+                let Some(building) = &building else {
+                    return Err(fail(format!(
+                        "evaluator {:?}: objectives belong to a building; give weights",
+                        e.name
+                    )));
+                };
                 if !building
                     .objectives()
                     .iter()
@@ -159,13 +212,19 @@ pub fn load(
                 .concat()
             }
             (None, Some(weights)) => {
-                let k = building.robots()[0].1.n_features();
-                if weights.len() != k {
-                    return Err(fail(format!(
-                        "evaluator {:?} has {} weights for {k} features",
-                        e.name,
-                        weights.len()
-                    )));
+                // Every robot its learners learn for must have as many features.
+                let asked_by = raw.learners.iter().filter(|l| l.evaluator == e.name);
+                for robot in asked_by.map(|l| &l.robot) {
+                    let k = models.iter().find(|(name, _)| name == robot).map(|m| m.1);
+                    if let Some(k) = k
+                        && weights.len() != k
+                    {
+                        return Err(fail(format!(
+                            "evaluator {:?} has {} weights for the {k} features of {robot:?}",
+                            e.name,
+                            weights.len()
+                        )));
+                    }
                 }
                 let joined: Vec<String> = weights.iter().map(|w| w.to_string()).collect();
                 vec![format!("--weights={}", joined.join(","))]
@@ -192,10 +251,16 @@ pub fn load(
         });
     }
 
-    let n_features = building.robots()[0].1.n_features().to_string();
     let mut learners: Vec<LearnerSpec> = Vec::new();
     for l in &raw.learners {
-        building.robot(&l.robot).map_err(|e| fail(e.to_string()))?;
+        let Some((_, n_features)) = models.iter().find(|(name, _)| *name == l.robot) else {
+            let known: Vec<&str> = models.iter().map(|(name, _)| name.as_str()).collect();
+            return Err(fail(format!(
+                "unknown robot {:?}; the experiment has {}",
+                l.robot,
+                known.join(", ")
+            )));
+        };
         let strategy_name = l.strategy.clone().unwrap_or_else(|| "paper".into());
         if strategy::by_name(&strategy_name).is_none() {
             return Err(fail(format!(
@@ -222,7 +287,9 @@ pub fn load(
                 "--strategy".into(),
                 strategy_name,
                 "--features".into(),
-                n_features.clone(),
+                n_features.to_string(),
+                "--sign".into(),
+                sign.into(),
             ],
             after: Vec::new(),
         });
@@ -243,5 +310,5 @@ pub fn load(
         remote_evaluators,
         remote_simulator: None,
     };
-    Ok(ExperimentFile { building, plan })
+    Ok(ExperimentFile { plan })
 }

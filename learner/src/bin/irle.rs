@@ -54,6 +54,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Print a random gridworld as an MDP file (docs/mdp-format.md), to try many features:
+    /// side x side states, actions up/down/left/right (0.7 where meant, 0.1 each other way),
+    /// seeded random features in [0, 1) per (state, action), a uniform start, gamma 0.9.
+    Gridworld {
+        /// States per side.
+        #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u64).range(1..=1000))]
+        side: u64,
+        /// Features.
+        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=64))]
+        features: u64,
+        /// The seed of the features.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
 }
 
 /// How the paper's evaluators answer and how the learners treat their answers (across
@@ -484,6 +498,16 @@ fn run(cli: Cli) -> Result<()> {
             mdp,
             json,
         } => solve(robot, weights, building, mdp, json),
+        Command::Gridworld {
+            side,
+            features,
+            seed,
+        } => {
+            let mdp =
+                irle_simulator::gridworld::gridworld(side as usize, features as usize, 0.9, seed)?;
+            print!("{}", mdp.to_toml());
+            Ok(())
+        }
     }
 }
 
