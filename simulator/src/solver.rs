@@ -23,7 +23,8 @@ pub struct SolverSettings {
     pub tie_tolerance: f64,
     /// Policy-iteration rounds before giving up.
     pub max_iterations: usize,
-    /// Models with at most this many states are solved densely.
+    /// Models with at most this many states are solved densely (LU); above it sparse iteration
+    /// is faster (about 2x at 100 states, 12x at 289, on 4-successor gridworlds).
     pub dense_limit: usize,
     /// Relative residual at which the iterative linear solver stops (exact evaluations).
     pub linear_tolerance: f64,
@@ -36,7 +37,7 @@ impl Default for SolverSettings {
         Self {
             tie_tolerance: 1e-9,
             max_iterations: 1000,
-            dense_limit: 300,
+            dense_limit: 64,
             linear_tolerance: 1e-13,
             rough_tolerance: 1e-6,
         }
