@@ -34,7 +34,7 @@ struct Cli {
     #[arg(long, default_value = "paper")]
     strategy: String,
     /// Which learner runs the strategy: `vertices` (the Incremental Feasibility Algorithm over
-    /// W's vertex list: an exact certificate, durable state), `samples` (vertex-free, for many
+    /// W's vertex list: an exact regret bound every iteration), `samples` (vertex-free, for many
     /// features: LPs and hit-and-run samples of W; the exact certificate from the simulator's
     /// advantages service, or a sampled stop without it; active, volume-removal or random) or
     /// `auto` (samples above 8 features for those strategies, else vertices).
