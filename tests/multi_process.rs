@@ -332,28 +332,29 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     );
 }
 
-#[test]
-fn an_experiment_file_runs_its_learners_as_processes() {
-    let experiment = unique("file");
-    let dir = TempDir::new(&unique("experiment-file"));
+/// `irle experiment FILE --json` under a unique experiment name (from `label`): the JSON document.
+fn run_experiment_file(file: &str, label: &str) -> serde_json::Value {
+    let experiment = unique(label);
+    let dir = TempDir::new(&unique(label));
     let json = dir.0.join("out.json");
-    let file = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../docs/examples/experiment.toml"
-    );
     let output = run_with_timeout(
         Command::new(binary("irle"))
             .args(["experiment", file, "--experiment", &experiment, "--json"])
             .arg(&json),
         TIMEOUT,
     );
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+}
+
+#[test]
+fn an_experiment_file_runs_its_learners_as_processes() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/examples/experiment.toml"
     );
-    let document: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let document = run_experiment_file(file, "file");
     let learners = document["learners"].as_array().unwrap();
     assert_eq!(learners.len(), 4);
     let mut careful = learners[0].clone();
@@ -926,21 +927,9 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
 #[test]
 fn the_many_features_example_runs_through_the_launcher() {
     use irle_learner::sampled::SampledRule;
-    let experiment = unique("many-file");
-    let dir = TempDir::new(&unique("many-file"));
-    let json = dir.0.join("out.json");
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/examples");
     let file = format!("{examples}/many-features.toml");
-    let output = run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["experiment", &file, "--experiment", &experiment, "--json"])
-            .arg(&json),
-        TIMEOUT,
-    );
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(output.status.success(), "{stderr}");
-    let document: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let document = run_experiment_file(&file, "many-file");
     let example: toml::Value = toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
     let hidden: Vec<f64> = example["evaluators"][0]["weights"]
         .as_array()
