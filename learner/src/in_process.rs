@@ -1,7 +1,9 @@
 //! The learner's ports implemented in one process: the simulator's exact solver and the
 //! linear evaluator called directly (the `--in-process` mode and most tests).
 
-use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
+use crate::ports::{
+    Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
+};
 use irle_common::wire::VerdictQuestion;
 use irle_common::wire::policy_id;
 use irle_common::{Verdict, Weights};
@@ -90,10 +92,7 @@ impl<J: Judge> Evaluator for JudgeEvaluator<J> {
         first: &PolicySolution,
         second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
-        let mut verdicts = self.compare_attempt(&[(first, second)], 0)?;
-        verdicts
-            .pop()
-            .ok_or_else(|| "the judge returned no verdict".into())
+        single_verdict(self.compare_attempt(&[(first, second)], 0)?)
     }
 
     fn compare_attempt(

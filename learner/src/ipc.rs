@@ -1,7 +1,9 @@
 //! The learner's ports over iceoryx2: the simulator's `solve` (and `advantages`) and an
 //! evaluator's `verdict` services as [`RlSolver`] and [`Evaluator`], and the `progress` publisher.
 
-use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
+use crate::ports::{
+    Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
+};
 use irle_common::ipc::{IpcError, IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
@@ -213,10 +215,7 @@ impl Evaluator for RemoteEvaluator<'_> {
         first: &PolicySolution,
         second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
-        let mut verdicts = self.compare_many(&[(first, second)])?;
-        verdicts
-            .pop()
-            .ok_or_else(|| "the evaluator returned no verdict".into())
+        single_verdict(self.compare_many(&[(first, second)])?)
     }
 
     fn compare_many(

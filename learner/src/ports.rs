@@ -53,6 +53,14 @@ pub struct OptimalityCheck {
     pub advantages: Vec<Vec<f64>>,
 }
 
+/// The verdict of a one-pair batch: what a port whose `compare` is its `compare_many` returns.
+pub fn single_verdict(mut verdicts: Vec<Verdict>) -> Result<Verdict, PortError> {
+    match (verdicts.pop(), verdicts.is_empty()) {
+        (Some(verdict), true) => Ok(verdict),
+        _ => Err("the evaluator did not return one verdict for one question".into()),
+    }
+}
+
 /// f_e(mu', mu''): which of two policies, by their feature expectations, the evaluator prefers.
 pub trait Evaluator {
     /// Compares `first` (mu') with `second` (mu'').

@@ -6,7 +6,7 @@
 //! verdict wins with probability about (p / (1 - p))^m (1.4e-3 for p = 0.1, m = 3), at about
 //! m / (1 - 2p) askings per question.
 
-use crate::ports::{Evaluator, PolicySolution, PortError};
+use crate::ports::{Evaluator, PolicySolution, PortError, single_verdict};
 use irle_common::Verdict;
 
 /// Askings of one question after which the most frequent verdict is taken, lead or not.
@@ -75,10 +75,7 @@ impl<E: Evaluator> Evaluator for MajorityVote<E> {
         first: &PolicySolution,
         second: &PolicySolution,
     ) -> Result<Verdict, PortError> {
-        let mut verdicts = self.compare_many(&[(first, second)])?;
-        verdicts
-            .pop()
-            .ok_or_else(|| "the evaluator returned no verdict".into())
+        single_verdict(self.compare_many(&[(first, second)])?)
     }
 
     fn compare_many(
