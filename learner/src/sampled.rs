@@ -226,12 +226,22 @@ pub fn certify(
         .iter()
         .map(|g| g.iter().map(|x| sign.factor() * x).collect())
         .collect();
-    for point in points {
-        if directions.iter().any(|d| dot(d, point) > tolerance) {
-            return Some(Certificate::Witness(point.clone()));
+    // The largest value of each advantage at the points; the LPs then go from the advantages
+    // nearest to positive there, where a witness is likeliest, so a refuted policy costs few.
+    let mut nearest: Vec<(f64, usize)> = Vec::with_capacity(directions.len());
+    for (i, direction) in directions.iter().enumerate() {
+        let mut best = f64::NEG_INFINITY;
+        for point in points {
+            let value = dot(direction, point);
+            if value > tolerance {
+                return Some(Certificate::Witness(point.clone()));
+            }
+            best = best.max(value);
         }
+        nearest.push((best, i));
     }
-    for direction in &directions {
+    nearest.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    for direction in nearest.iter().map(|(_, i)| &directions[*i]) {
         match lp::range(direction, constraints).1 {
             LpOutcome::Optimal { value, point } if value > tolerance => {
                 return Some(Certificate::Witness(point[..direction.len()].to_vec()));

@@ -149,6 +149,12 @@ fn one_run(
     };
     let zero = first_within(tolerance);
     totals.to_small += first_within(1e-3 * best.abs()) as f64;
+    // Progress on stderr: one line per run (a k = 16 run takes minutes).
+    eprintln!(
+        "  k {k} {} seed {seed}: zero regret after {zero}, stop after {} questions",
+        rule.name(),
+        report.questions
+    );
     totals.to_zero += zero as f64;
     totals.to_stop += report.questions as f64;
     totals.stopped += usize::from(report.stopped);
