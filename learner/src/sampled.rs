@@ -165,17 +165,25 @@ pub fn learn_observed<S: RlSolver, E: Evaluator>(
         let mut certified = false;
         if gains.iter().all(|g| *g <= tolerance) {
             let known = round.policies.len();
-            match certificate(&mut solver, &to_w(&centre)?, &round, &constraints, settings)? {
+            let certificate = certificate(
+                &mut solver,
+                &to_w,
+                &centre,
+                &mut round,
+                &mut gains,
+                &constraints,
+                settings,
+            )?;
+            match certificate {
                 Some(Certificate::Optimal) => certified = true,
-                Some(Certificate::Witness(point)) => {
-                    round.solve(&mut solver, &to_w, vec![point])?
-                }
+                // The witness's rival is in the round, its gain in `gains`.
+                Some(Certificate::Witness(_)) => {}
                 None => {
                     let points = look_harder(&constraints, &centre, settings, &mut rng);
                     round.solve(&mut solver, &to_w, points)?;
+                    gains.extend(round.gains(&constraints, sign, known));
                 }
             }
-            gains.extend(round.gains(&constraints, sign, known));
         }
         let best_gain = gains.iter().copied().fold(0.0f64, f64::max);
         if certified || best_gain <= tolerance || questions >= settings.max_questions {
@@ -253,28 +261,42 @@ pub fn certify(
     Some(Certificate::Optimal)
 }
 
-/// The exact certificate of the round's current policy, if the solver can give one for it.
+/// The exact certificate of the round's current policy, if the solver can give one for it. A
+/// witness's policy joins the round (its gain joins `gains`); a witness whose policy gains no
+/// more than the tolerance anywhere in W is a near-tie, so the advantages it shows positive are
+/// set aside and the check goes on: the certificate holds to the tolerance of the gains.
 fn certificate<S: RlSolver>(
     solver: &mut S,
-    centre: &Weights,
-    round: &Round,
+    to_w: &impl Fn(&[f64]) -> Result<Weights, irle_common::Error>,
+    centre: &[f64],
+    round: &mut Round,
+    gains: &mut Vec<f64>,
     constraints: &[Constraint],
     settings: &SampledSettings,
 ) -> Result<Option<Certificate>, Error> {
-    let Some(check) = solver.optimality_check(centre).map_err(Error::Solver)? else {
+    let check = solver
+        .optimality_check(&to_w(centre)?)
+        .map_err(Error::Solver)?;
+    let Some(check) = check.filter(|check| round.index_of(&check.solution) == Some(0)) else {
         return Ok(None);
     };
-    if round.index_of(&check.solution) != Some(0) {
-        return Ok(None);
+    let (sign, tolerance) = (settings.sign, settings.tolerance * round.scale(0));
+    let mut open = check.advantages;
+    loop {
+        let point = match certify(&open, constraints, &round.points, sign, tolerance) {
+            Some(Certificate::Witness(point)) => point,
+            decided => return Ok(decided),
+        };
+        let known = round.policies.len();
+        round.solve(solver, to_w, vec![point.clone()])?;
+        let new = round.gains(constraints, sign, known);
+        let gainful = new.iter().any(|g| *g > tolerance);
+        gains.extend(new);
+        if gainful {
+            return Ok(Some(Certificate::Witness(point)));
+        }
+        open.retain(|g| sign.factor() * dot(g, &point) <= tolerance);
     }
-    let tolerance = settings.tolerance * round.scale(0);
-    Ok(certify(
-        &check.advantages,
-        constraints,
-        &round.points,
-        settings.sign,
-        tolerance,
-    ))
 }
 
 /// Without a certificate, points where a rival is likeliest before a sampled stop: 4x the
