@@ -164,7 +164,6 @@ pub fn learn_observed<S: RlSolver, E: Evaluator>(
         let mut gains = round.gains(&constraints, sign, 1);
         let mut certified = false;
         if gains.iter().all(|g| *g <= tolerance) {
-            let known = round.policies.len();
             let certificate = certificate(
                 &mut solver,
                 &to_w,
@@ -179,6 +178,7 @@ pub fn learn_observed<S: RlSolver, E: Evaluator>(
                 // The witness's rival is in the round, its gain in `gains`.
                 Some(Certificate::Witness(_)) => {}
                 None => {
+                    let known = round.policies.len();
                     let points = look_harder(&constraints, &centre, settings, &mut rng);
                     round.solve(&mut solver, &to_w, points)?;
                     gains.extend(round.gains(&constraints, sign, known));
