@@ -29,7 +29,7 @@ pub fn serve(
     eprintln!("irle-simulator: serving {} robots on {name}", robots.len());
     server.serve(
         node,
-        |request| match models.solve(request) {
+        |request| match decode(request).and_then(|(robot, w)| models.solve(request, &robot, &w)) {
             Ok((_, solution)) => respond(request.request_id, &solution),
             Err((code, message)) => SolveResponse::error(request.request_id, code, &message),
         },
@@ -68,7 +68,7 @@ pub fn serve_advantages(
             let index = match known {
                 Some(index) => index,
                 None => {
-                    let (solver, solution) = match models.solve(&request.solve) {
+                    let (solver, solution) = match models.solve(&request.solve, &robot, &weights) {
                         Ok(solved) => solved,
                         Err(refused) => return fail(refused),
                     };
@@ -122,17 +122,19 @@ impl<'m> Models<'m> {
         }
     }
 
-    /// The request's robot's solver and its solution; a refusal as (status, message), logged.
+    /// The solver of `robot` (decoded from `request`) and its solution for `weights`; a refusal
+    /// as (status, message), logged.
     fn solve(
         &mut self,
         request: &SolveRequest,
+        robot: &str,
+        weights: &Weights,
     ) -> Result<(&mut ExactSolver<'m>, Solution), (i32, String)> {
         let learner = irle_common::wire::read_text(&request.learner).unwrap_or("?");
         let _span =
             tracing::info_span!("simulator_solve", learner, request_id = request.request_id)
                 .entered();
-        let (robot, weights) = decode(request)?;
-        let Some(index) = self.solvers.iter().position(|(name, _)| *name == robot) else {
+        let Some(index) = self.solvers.iter().position(|(name, _)| name == robot) else {
             let known: Vec<&str> = self.solvers.iter().map(|(n, _)| n.as_str()).collect();
             let message = format!(
                 "unknown robot {robot:?}; this simulator serves {}",
@@ -142,7 +144,7 @@ impl<'m> Models<'m> {
             return Err((status::UNKNOWN_ROBOT, message));
         };
         let solver = &mut self.solvers[index].1;
-        match solver.solve(&weights) {
+        match solver.solve(weights) {
             Ok(solution) => Ok((solver, solution)),
             Err(error) => {
                 let code = if matches!(error, crate::Error::WeightsLength { .. }) {
