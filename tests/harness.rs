@@ -268,11 +268,11 @@ pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
         .iter()
         .position(|(id, _)| id.as_str() == objective)
         .unwrap();
-    let report = irle_learner::experiment::learn_in_process(
+    let report = irle_launcher::experiment::learn_in_process(
         &building,
         r,
         o,
-        "paper",
+        irle_learner::strategy::Strategy::Paper,
         &irle_learner::FeasibilitySettings::default(),
     )
     .unwrap();

@@ -3,13 +3,14 @@
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
 use irle_learner::FeasibilitySettings;
-use irle_learner::experiment::{self, Tables};
+use irle_launcher::experiment::{self, Tables};
+use irle_learner::strategy::Strategy;
 use irle_simulator::{Building, ExactSolver};
 
 fn default_tables() -> (Building, Tables) {
     let building = Building::embedded_default().unwrap();
     let tables =
-        experiment::reproduce_in_process(&building, "paper", &FeasibilitySettings::default())
+        experiment::reproduce_in_process(&building, Strategy::Paper, &FeasibilitySettings::default())
             .unwrap();
     (building, tables)
 }
@@ -65,13 +66,13 @@ fn tables_two_and_four_match_the_paper() {
     let (_, tables) = default_tables();
     for (r, robot) in tables.robots.iter().enumerate() {
         for (o, objective) in tables.objectives.iter().enumerate() {
-            let published = irle_learner::paper::table2(robot, objective).unwrap();
+            let published = irle_launcher::paper::table2(robot, objective).unwrap();
             assert!(
                 (tables.optimal[r][o] - published).abs() < 5e-4 + 1e-12,
                 "II {robot} {objective}"
             );
             for (e, on) in tables.robots.iter().enumerate() {
-                let published = irle_learner::paper::table4(robot, objective, on).unwrap();
+                let published = irle_launcher::paper::table4(robot, objective, on).unwrap();
                 assert!(
                     (tables.transfer[r][o][e] - published).abs() < 5e-4 + 1e-12,
                     "IV {robot} {objective} on {on}: {}",
@@ -90,7 +91,7 @@ fn table_three_is_near_the_paper_and_no_question_is_repeated() {
         for (o, objective) in tables.objectives.iter().enumerate() {
             let cell = &tables.learned[r][o];
             let report = cell.report.as_ref().unwrap();
-            let (published, queries) = irle_learner::paper::table3(robot, objective).unwrap();
+            let (published, queries) = irle_launcher::paper::table3(robot, objective).unwrap();
             for (ours, theirs) in cell.weights.iter().zip(published) {
                 assert!(
                     (ours - theirs).abs() < 0.03,
@@ -157,7 +158,7 @@ fn an_inconsistent_evaluator_is_reported() {
     let mdp = building.robot("puller").unwrap();
     let learner = irle_learner::IncrementalFeasibility::new(
         3,
-        irle_learner::in_process::LocalSolver(ExactSolver::new(mdp)),
+        irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp)),
         Contrarian(0),
         irle_learner::strategy::PaperStrategy,
         FeasibilitySettings::default(),
@@ -177,11 +178,11 @@ fn an_inconsistent_evaluator_is_reported() {
 #[test]
 fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
     let building = Building::embedded_default().unwrap();
-    let optimal = irle_learner::experiment::optimal_evaluations(&building).unwrap();
-    for strategy in irle_learner::strategy::STRATEGIES {
+    let optimal = irle_launcher::experiment::optimal_evaluations(&building).unwrap();
+    for strategy in Strategy::ALL {
         for (r, (robot, mdp)) in building.robots().iter().enumerate() {
             for (o, (objective, original)) in building.objectives().iter().enumerate() {
-                let report = irle_learner::experiment::learn_in_process(
+                let report = irle_launcher::experiment::learn_in_process(
                     &building,
                     r,
                     o,
@@ -198,10 +199,10 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
                 );
                 assert_eq!(
                     report.certified,
-                    *strategy != "paper",
+                    strategy != Strategy::Paper,
                     "{strategy} {robot} {objective}"
                 );
-                if *strategy != "paper" {
+                if strategy != Strategy::Paper {
                     assert!(
                         report.regret_bounds.last().copied().unwrap_or(1.0) <= 1e-6,
                         "{strategy}: {:?}",
@@ -219,19 +220,19 @@ fn the_implied_strategy_only_drops_questions() {
     let building = Building::embedded_default().unwrap();
     for r in 0..building.robots().len() {
         for o in 0..building.objectives().len() {
-            let paper = irle_learner::experiment::learn_in_process(
+            let paper = irle_launcher::experiment::learn_in_process(
                 &building,
                 r,
                 o,
-                "paper",
+                Strategy::Paper,
                 &FeasibilitySettings::default(),
             )
             .unwrap();
-            let implied = irle_learner::experiment::learn_in_process(
+            let implied = irle_launcher::experiment::learn_in_process(
                 &building,
                 r,
                 o,
-                "implied",
+                Strategy::Implied,
                 &FeasibilitySettings::default(),
             )
             .unwrap();
@@ -303,14 +304,19 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
             .iter()
             .map(|mu| irle_common::dot(hidden.as_slice(), mu))
             .fold(f64::NEG_INFINITY, f64::max);
-        for strategy in ["implied", "active", "volume-removal", "random"] {
+        for strategy in [
+            Strategy::Implied,
+            Strategy::Active,
+            Strategy::VolumeRemoval,
+            Strategy::Random,
+        ] {
             let learner = irle_learner::IncrementalFeasibility::new(
                 k,
-                irle_learner::in_process::LocalSolver(ExactSolver::new(&mdp)),
-                irle_learner::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
+                irle_launcher::in_process::LocalSolver(ExactSolver::new(&mdp)),
+                irle_launcher::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
                     hidden.clone(),
                 )),
-                irle_learner::strategy::by_name(strategy).unwrap(),
+                strategy.build(),
                 FeasibilitySettings::default(),
             );
             let report = learner.run().unwrap();
@@ -347,7 +353,7 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
 #[test]
 fn shared_answers_keep_policies_optimal_and_save_questions() {
     let building = Building::embedded_default().unwrap();
-    for strategy in ["paper", "implied", "active"] {
+    for strategy in [Strategy::Paper, Strategy::Implied, Strategy::Active] {
         let alone =
             experiment::reproduce_in_process(&building, strategy, &FeasibilitySettings::default())
                 .unwrap();
@@ -382,7 +388,7 @@ fn a_contradiction_names_the_answers_that_cause_it() {
     let w1 = building.objectives()[0].1.clone();
     let learner = irle_learner::IncrementalFeasibility::new(
         3,
-        irle_learner::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
+        irle_launcher::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
         ChangesMind(LinearEvaluator::new(w1), 0),
         irle_learner::strategy::PaperStrategy,
         FeasibilitySettings::default(),
@@ -420,7 +426,7 @@ fn the_tolerant_mode_overrules_contradicting_answers_and_counts_them() {
     };
     let learner = irle_learner::IncrementalFeasibility::new(
         3,
-        irle_learner::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
+        irle_launcher::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
         ChangesMind(LinearEvaluator::new(w1), 0),
         irle_learner::strategy::PaperStrategy,
         settings,
@@ -465,7 +471,7 @@ impl irle_learner::ports::Evaluator for ChangesMind {
 #[test]
 fn majority_voting_and_the_tolerant_mode_recover_the_optimal_policy_from_noise() {
     let building = Building::embedded_default().unwrap();
-    let optimal = irle_learner::experiment::optimal_evaluations(&building).unwrap();
+    let optimal = irle_launcher::experiment::optimal_evaluations(&building).unwrap();
     let settings = FeasibilitySettings {
         tolerate: 10,
         ..FeasibilitySettings::default()
@@ -478,8 +484,8 @@ fn majority_voting_and_the_tolerant_mode_recover_the_optimal_policy_from_noise()
                 noise: 0.1,
                 seed: 2026 + (r * 2 + o) as u64,
             };
-            let run = irle_learner::experiment::learn_with_judge(
-                &building, r, "paper", &settings, judge, 3,
+            let run = irle_launcher::experiment::learn_with_judge(
+                &building, r, Strategy::Paper, &settings, judge, 3,
             )
             .unwrap();
             let mu = ExactSolver::new(mdp).solve(&run.report.weights).unwrap().mu;

@@ -696,9 +696,9 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
             .map(|c| c["queries"].as_u64().unwrap())
             .sum()
     };
-    let alone = irle_learner::experiment::reproduce_in_process(
+    let alone = irle_launcher::experiment::reproduce_in_process(
         &Building::embedded_default().unwrap(),
-        "active",
+        irle_learner::strategy::Strategy::Active,
         &FeasibilitySettings::default(),
     )
     .unwrap();
@@ -752,7 +752,7 @@ fn many_feature_run(
     rule: irle_learner::sampled::SampledRule,
     seed: u64,
 ) -> irle_learner::sampled::SampledReport {
-    use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+    use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
     let settings = irle_learner::sampled::SampledSettings {
         sign: irle_learner::WeightSign::Positive,
         seed,

@@ -92,7 +92,7 @@ proptest! {
         }
         let progress = Progress { version, state, iteration: 1, n_vertices: 1, n_queries: 1, n_features: n, pair_visits: 1, learner, weights, message: text };
         if let Ok(report) = progress.decode() {
-            prop_assert!(report.state <= 2 && report.weights.iter().all(|v| v.is_finite()));
+            prop_assert!(state <= 2 && report.state.code() == state && report.weights.iter().all(|v| v.is_finite()));
         }
     }
 

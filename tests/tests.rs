@@ -13,3 +13,4 @@ mod multi_process;
 mod python;
 mod robustness;
 mod tidy;
+mod vertex_free;

@@ -1,14 +1,18 @@
-//! Command-line flags every irle process shares: the experiment namespace and service limits.
+//! Command lines: the flags every irle process shares (the experiment namespace and service
+//! limits), and [`to_args`], which writes any typed `Args` back as the flags that parse into it.
 
 use crate::ipc::WaitSettings;
 use crate::services::Limits;
+use crate::Error;
+use clap::ArgAction;
+use serde_json::Value;
 use std::time::Duration;
 
 /// Flags that say which services a process joins and how long it waits for peers.
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct ServiceArgs {
     /// The experiment: every service name is namespaced by it, so experiments never cross.
-    #[arg(long, default_value = "default", value_parser = parse_experiment)]
+    #[arg(long, default_value = DEFAULT_EXPERIMENT, value_parser = parse_experiment)]
     pub experiment: String,
     /// Clients per service (learners sharing one evaluator); must be equal in every process.
     #[arg(long, default_value_t = Limits::default().max_clients)]
@@ -17,11 +21,29 @@ pub struct ServiceArgs {
     #[arg(long, default_value_t = Limits::default().max_nodes)]
     pub max_nodes: usize,
     /// Seconds to wait for a peer (a server to appear, an answer) before giving up.
-    #[arg(long, default_value_t = 600)]
+    #[arg(long, default_value_t = DEFAULT_WAIT_TIMEOUT)]
     pub wait_timeout: u64,
     /// Write a Chrome/Perfetto trace of this process's spans to FILE (open it in ui.perfetto.dev).
     #[arg(long, value_name = "FILE")]
     pub trace: Option<std::path::PathBuf>,
+}
+
+/// `--experiment`'s default.
+pub const DEFAULT_EXPERIMENT: &str = "default";
+/// `--wait-timeout`'s default, in seconds.
+pub const DEFAULT_WAIT_TIMEOUT: u64 = 600;
+
+impl Default for ServiceArgs {
+    fn default() -> Self {
+        let limits = Limits::default();
+        Self {
+            experiment: DEFAULT_EXPERIMENT.into(),
+            max_clients: limits.max_clients,
+            max_nodes: limits.max_nodes,
+            wait_timeout: DEFAULT_WAIT_TIMEOUT,
+            trace: None,
+        }
+    }
 }
 
 impl ServiceArgs {
@@ -40,20 +62,14 @@ impl ServiceArgs {
             ..WaitSettings::default()
         }
     }
+}
 
-    /// The flags to pass on to a child process so it joins the same services (not `--trace`).
-    pub fn to_args(&self) -> Vec<String> {
-        vec![
-            "--experiment".into(),
-            self.experiment.clone(),
-            "--max-clients".into(),
-            self.max_clients.to_string(),
-            "--max-nodes".into(),
-            self.max_nodes.to_string(),
-            "--wait-timeout".into(),
-            self.wait_timeout.to_string(),
-        ]
-    }
+/// The directory holding this executable, where the sibling irle binaries live.
+pub fn sibling_dir() -> std::path::PathBuf {
+    std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(std::path::Path::to_path_buf))
+        .unwrap_or_else(|| std::path::PathBuf::from("."))
 }
 
 /// An experiment name: 1 to 64 characters of `[A-Za-z0-9_-]`.
@@ -77,5 +93,130 @@ pub fn exit_code<E: std::fmt::Display>(
             eprintln!("{program}: {error:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+/// The command line (without the program name) that `T::parse_from` reads back into `args`.
+///
+/// Derived from the clap definition and the value's serde form, so no flag is spelt twice: a
+/// field is found by its clap id (the field name), written as `--long=value` (values that begin
+/// with `-` stay values), repeated for lists, omitted when unset or at its default; flags are
+/// written when set; a subcommand (an externally tagged enum field) is written by its name,
+/// followed by its own arguments; positional values come last, after `--`.
+pub fn to_args<T: serde::Serialize + clap::CommandFactory>(args: &T) -> Result<Vec<String>, Error> {
+    let value = serde_json::to_value(args).map_err(|e| Error::CommandLine(e.to_string()))?;
+    let mut out = Vec::new();
+    command_args(&T::command(), &value, &mut out)?;
+    Ok(out)
+}
+
+/// Appends the arguments of `command` that `value` (an object keyed by clap id) holds.
+fn command_args(command: &clap::Command, value: &Value, out: &mut Vec<String>) -> Result<(), Error> {
+    let Value::Object(fields) = value else {
+        return Err(Error::CommandLine(format!("{value} is not a struct of flags")));
+    };
+    let mut positional = Vec::new();
+    let mut used = Vec::new();
+    for arg in command.get_arguments() {
+        let id = arg.get_id().as_str();
+        let Some(field) = fields.get(id) else { continue };
+        used.push(id);
+        let words = arg_words(arg, field)?;
+        if arg.is_positional() {
+            positional.extend(words);
+        } else {
+            out.extend(words);
+        }
+    }
+    for (id, field) in fields.iter().filter(|(id, _)| !used.contains(&id.as_str())) {
+        let (name, inner) = match field {
+            Value::Object(tagged) if tagged.len() == 1 => {
+                let (name, inner) = tagged.iter().next().expect("one entry");
+                (name.as_str(), Some(inner))
+            }
+            Value::String(name) => (name.as_str(), None),
+            Value::Null => continue,
+            other => return Err(Error::CommandLine(format!("field {id} = {other} has no flag"))),
+        };
+        let sub = command
+            .find_subcommand(name)
+            .ok_or_else(|| Error::CommandLine(format!("field {id}: no subcommand {name:?}")))?;
+        out.push(name.to_string());
+        if let Some(inner) = inner {
+            command_args(sub, inner, out)?;
+        }
+    }
+    if !positional.is_empty() {
+        out.push("--".into());
+        out.append(&mut positional);
+    }
+    Ok(())
+}
+
+/// The words that give `arg` the value `field`: `--long=value` per value, `--long` for a set
+/// flag, a value alone for a positional; nothing for an unset value or the default.
+fn arg_words(arg: &clap::Arg, field: &Value) -> Result<Vec<String>, Error> {
+    let long = || {
+        arg.get_long()
+            .map(|long| format!("--{long}"))
+            .ok_or_else(|| Error::CommandLine(format!("{} has no long flag", arg.get_id())))
+    };
+    match (arg.get_action(), field) {
+        (ArgAction::SetTrue, Value::Bool(set)) | (ArgAction::SetFalse, Value::Bool(set)) => {
+            let is_default = matches!(arg.get_action(), ArgAction::SetFalse) == *set;
+            Ok(if is_default { Vec::new() } else { vec![long()?] })
+        }
+        (ArgAction::Count, Value::Number(n)) => {
+            let times = n.as_u64().unwrap_or(0) as usize;
+            Ok(vec![long()?; times])
+        }
+        (_, Value::Null) => Ok(Vec::new()),
+        (_, Value::Array(items)) => items.iter().map(|item| value_word(arg, item, &long)).collect(),
+        (_, scalar) => {
+            let text = scalar_text(scalar)?;
+            if is_default(arg, scalar, &text) {
+                return Ok(Vec::new());
+            }
+            Ok(vec![value_word(arg, scalar, &long)?])
+        }
+    }
+}
+
+/// Whether `value` (written `text`) is `arg`'s default: the same text, or the same number.
+fn is_default(arg: &clap::Arg, value: &Value, text: &str) -> bool {
+    let [default] = arg.get_default_values() else {
+        return false;
+    };
+    let Some(default) = default.to_str() else {
+        return false;
+    };
+    let same_number = match (value.as_f64(), default.parse::<f64>()) {
+        (Some(a), Ok(b)) => a == b,
+        _ => false,
+    };
+    default == text || same_number
+}
+
+/// One value of `arg` as a word: `--long=value`, or the value alone for a positional.
+fn value_word(
+    arg: &clap::Arg,
+    item: &Value,
+    long: &dyn Fn() -> Result<String, Error>,
+) -> Result<String, Error> {
+    let text = scalar_text(item)?;
+    Ok(if arg.is_positional() {
+        text
+    } else {
+        format!("{}={text}", long()?)
+    })
+}
+
+/// A scalar's text as clap reads it back (numbers in their shortest round-trip form).
+fn scalar_text(value: &Value) -> Result<String, Error> {
+    match value {
+        Value::String(text) => Ok(text.clone()),
+        Value::Number(number) => Ok(number.to_string()),
+        Value::Bool(flag) => Ok(flag.to_string()),
+        other => Err(Error::CommandLine(format!("{other} is not a single value"))),
     }
 }

@@ -36,4 +36,7 @@ pub enum Error {
     /// An identifier that is empty or has characters outside `[A-Za-z0-9_-]`.
     #[error("identifier {0:?} must be 1 to 64 characters of [A-Za-z0-9_-]")]
     BadIdentifier(String),
+    /// A typed command line that cannot be written as flags (a non-UTF-8 path, an unknown shape).
+    #[error("cannot write the command line: {0}")]
+    CommandLine(String),
 }

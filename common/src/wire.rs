@@ -69,6 +69,9 @@ pub enum WireError {
     /// A verdict code outside {-1, 0, 1}.
     #[error("verdict code {0} is not one of -1, 0, 1")]
     Verdict(i32),
+    /// A progress state code outside {0, 1, 2}.
+    #[error("progress state {0} is not one of 0 (running), 1 (done), 2 (failed)")]
+    State(u32),
     /// A page of advantage features that does not fit its own header.
     #[error(
         "advantage page of {count} from {first} does not fit {total} advantages (at most {ADVANTAGES_PER_PAGE} a page)"
@@ -342,14 +345,45 @@ pub struct Progress {
     pub message: [u8; MESSAGE_LEN],
 }
 
-/// [`Progress::state`] values.
-pub mod progress_state {
+/// Where a learner is: the meaning of [`Progress::state`] (0, 1, 2 on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ProgressState {
     /// Still learning.
-    pub const RUNNING: u32 = 0;
+    Running,
     /// Converged; `weights` are the learned weights.
-    pub const DONE: u32 = 1;
+    Done,
     /// Stopped with an error; `message` says why.
-    pub const FAILED: u32 = 2;
+    Failed,
+}
+
+impl ProgressState {
+    /// The state's code on the wire.
+    pub fn code(self) -> u32 {
+        match self {
+            ProgressState::Running => 0,
+            ProgressState::Done => 1,
+            ProgressState::Failed => 2,
+        }
+    }
+
+    /// The state of a wire code, if it is one.
+    pub fn from_code(code: u32) -> Option<Self> {
+        match code {
+            0 => Some(ProgressState::Running),
+            1 => Some(ProgressState::Done),
+            2 => Some(ProgressState::Failed),
+            _ => None,
+        }
+    }
+
+    /// The state's name in output: running, done or failed.
+    pub fn name(self) -> &'static str {
+        match self {
+            ProgressState::Running => "running",
+            ProgressState::Done => "done",
+            ProgressState::Failed => "failed",
+        }
+    }
 }
 
 impl SolveRequest {
@@ -689,8 +723,8 @@ impl VerdictResponse {
 pub struct ProgressReport {
     /// The learner's name.
     pub learner: String,
-    /// [`progress_state`] value.
-    pub state: u32,
+    /// Where the learner is.
+    pub state: ProgressState,
     /// Iterations so far.
     pub iteration: u32,
     /// Vertices of the current polytope.
@@ -710,7 +744,7 @@ impl Progress {
     pub fn new(report: &ProgressReport) -> Result<Self, WireError> {
         Ok(Self {
             version: PROTOCOL_VERSION,
-            state: report.state,
+            state: report.state.code(),
             iteration: report.iteration,
             n_vertices: report.n_vertices,
             n_queries: report.n_queries,
@@ -725,14 +759,12 @@ impl Progress {
     /// The report, validated.
     pub fn decode(&self) -> Result<ProgressReport, WireError> {
         let n = check_header(self.version, self.n_features)?;
-        if self.state > progress_state::FAILED {
-            return Err(WireError::Length(self.state));
-        }
+        let state = ProgressState::from_code(self.state).ok_or(WireError::State(self.state))?;
         let weights = self.weights[..n].to_vec();
         Weights::new(weights.clone())?;
         Ok(ProgressReport {
             learner: read_text(&self.learner)?.to_string(),
-            state: self.state,
+            state,
             iteration: self.iteration,
             n_vertices: self.n_vertices,
             n_queries: self.n_queries,

@@ -3,8 +3,9 @@
 //! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
 //! tolerance; [`judge`] has the noisy and the stdin/stdout judges, [`human`] and [`web`] the terminal and
 //! browser front ends for a person, [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
-//! as the `verdict` service. An evaluator sees only feature expectations, never a learner's polytope.
+//! as the `verdict` service; [`cli`] is the `irle-evaluator` command line. An evaluator sees only feature expectations, never a learner's polytope.
 
+pub mod cli;
 pub mod human;
 pub mod ipc;
 pub mod judge;

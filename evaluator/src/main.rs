@@ -3,68 +3,11 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use irle_evaluator::cli::Args;
 use irle_common::Weights;
-use irle_common::cli::ServiceArgs;
 use irle_evaluator::{Judge, LinearEvaluator, NoisyEvaluator, StreamJudge};
 use irle_simulator::Building;
-use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// Serve an evaluator: given two feature expectations mu' and mu'', answer 1 (prefer mu'),
-/// 0 (indifferent) or -1 (prefer mu'').
-#[derive(Parser)]
-#[command(version)]
-struct Cli {
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// The evaluator's name in the service name (default: the objective's name, else "linear").
-    #[arg(long)]
-    name: Option<String>,
-    /// The linear evaluator's weights, comma-separated (e.g. -0.1,-0.15,-0.75).
-    #[arg(long, allow_hyphen_values = true, conflicts_with = "objective")]
-    weights: Option<String>,
-    /// A named objective of the building (e.g. w1) as the linear evaluator's weights.
-    #[arg(long)]
-    objective: Option<String>,
-    /// The building whose objectives --objective names (default: the embedded building).
-    #[arg(long, value_name = "FILE")]
-    building: Option<PathBuf>,
-    /// |<w, mu' - mu''>| below this is indifference.
-    #[arg(long, default_value_t = irle_evaluator::DEFAULT_INDIFFERENCE)]
-    indifference: f64,
-    /// Probability of a wrong answer (a noisy evaluator); flips depend only on --seed and the question.
-    #[arg(long, default_value_t = 0.0)]
-    noise: f64,
-    /// The seed of the noisy evaluator.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// Ask on stdout and read each verdict from stdin (a person or any program can answer).
-    #[arg(long, conflicts_with_all = ["weights", "objective"])]
-    stdin: bool,
-    /// A person at this terminal answers: each question shows the asking learner, both
-    /// behaviours drawn on the building (--building) and the feature table; answer 1, 2, = or
-    /// ?. Questions from several learners queue up and take turns.
-    #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise"])]
-    human: bool,
-    /// A person in a browser answers: serve a page on 127.0.0.1 (only) showing both
-    /// behaviours, feature bars, answer buttons (keys 1, 2, =), the queue and the history.
-    #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise", "human"])]
-    web: bool,
-    /// The page's port with --web (0: any free port; the URL is printed).
-    #[arg(long, default_value_t = 8321, requires = "web")]
-    port: u16,
-    /// With --stdin: the number of features to accept (default: any).
-    #[arg(long)]
-    features: Option<usize>,
-    /// Think this many milliseconds before each new answer (a person's pace; answers replayed
-    /// from --log come at once).
-    #[arg(long, default_value_t = 0, value_name = "MS")]
-    think_ms: u64,
-    /// Append every answer to FILE (checksummed) and, on restart, answer repeated questions
-    /// from it without asking again.
-    #[arg(long, value_name = "FILE")]
-    log: Option<PathBuf>,
-}
 
 fn parse_weights(text: &str) -> Result<Weights> {
     let values = text
@@ -78,16 +21,13 @@ fn parse_weights(text: &str) -> Result<Weights> {
     Weights::new(values).context("invalid --weights")
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Args) -> Result<()> {
     if !(0.0..=1.0).contains(&cli.noise) {
         bail!("--noise {} is not a probability in [0, 1]", cli.noise);
     }
     let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
     let (default_name, mut judge): (String, Box<dyn Judge + '_>) = if cli.human {
-        let building = match &cli.building {
-            Some(path) => Building::from_file(path)?,
-            None => Building::embedded_default()?,
-        };
+        let building = Building::load(cli.building.as_deref())?;
         let stop = Box::new(|| node.wait(std::time::Duration::ZERO).is_err());
         let judge = irle_evaluator::human::HumanJudge::new(
             irle_evaluator::human::stdin_lines(),
@@ -97,10 +37,7 @@ fn run(cli: Cli) -> Result<()> {
         );
         ("human".into(), Box::new(judge))
     } else if cli.web {
-        let building = match &cli.building {
-            Some(path) => Building::from_file(path)?,
-            None => Building::embedded_default()?,
-        };
+        let building = Building::load(cli.building.as_deref())?;
         let stop = Box::new(|| node.wait(std::time::Duration::ZERO).is_err());
         let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, stop)?;
         eprintln!("irle-evaluator: answer in a browser at {}", judge.url());
@@ -112,10 +49,7 @@ fn run(cli: Cli) -> Result<()> {
         let (name, weights) = match (&cli.weights, &cli.objective) {
             (Some(text), None) => ("linear".to_string(), parse_weights(text)?),
             (None, Some(objective)) => {
-                let building = match &cli.building {
-                    Some(path) => Building::from_file(path)?,
-                    None => Building::embedded_default()?,
-                };
+                let building = Building::load(cli.building.as_deref())?;
                 let known: Vec<String> = building
                     .objectives()
                     .iter()
@@ -189,5 +123,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    irle_common::cli::exit_code("irle-evaluator", run(Cli::parse()))
+    irle_common::cli::exit_code("irle-evaluator", run(Args::parse()))
 }

@@ -28,7 +28,7 @@ use serde::Serialize;
 use std::collections::HashMap;
 
 /// Which sign the evaluator's weights have; the polytope lives in u = sign * w on the simplex.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WeightSign {
     /// w = u: all features desirable.
     Positive,
@@ -36,7 +36,29 @@ pub enum WeightSign {
     Negative,
 }
 
+impl serde::Serialize for WeightSign {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
 impl WeightSign {
+    /// The sign's name on command lines and in files: positive or negative.
+    pub fn name(self) -> &'static str {
+        match self {
+            WeightSign::Positive => "positive",
+            WeightSign::Negative => "negative",
+        }
+    }
+
+    /// The sign called `name`, or an error that names both.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        [WeightSign::Positive, WeightSign::Negative]
+            .into_iter()
+            .find(|sign| sign.name() == name)
+            .ok_or_else(|| format!("sign {name:?} is neither \"positive\" nor \"negative\""))
+    }
+
     /// w = factor * u.
     pub fn factor(self) -> f64 {
         match self {

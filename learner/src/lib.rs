@@ -1,4 +1,7 @@
-//! The learner: the Incremental Feasibility Algorithm, the LIS-solver, and the `irle` launcher.
+//! The learner: the Incremental Feasibility Algorithm and the LIS-solver, over two ports.
+//!
+//! It knows the simulator and the evaluator only through [`ports`]; [`ipc`] implements them over
+//! iceoryx2 for the `irle-learner` process, and the launcher implements them in one process.
 //!
 //! - [`ports`]: the two oracles the algorithm talks to (RL-solver, evaluator);
 //! - [`feasibility`]: the algorithm of Table I, generic over the ports and a [`strategy`];
@@ -6,26 +9,22 @@
 //! - [`lp`]: the linear programs (Clarabel);
 //! - [`voting`]: majority voting over repeated questions, against a noisy evaluator;
 //! - [`sampled`]: the vertex-free learner for many features (LPs and samples of W);
-//! - [`in_process`]: the ports implemented by calling the simulator and evaluator directly;
-//! - [`experiment`]: the paper's experiment (Tables II-IV) and its report;
-//! - [`paper`]: the published tables, printed beside ours;
-//! - [`plots`]: SVG pictures of runs (`--plots DIR`).
+//! - [`replay`]: answers recorded questions in order (resuming the vertex-free learner);
+//! - [`state`]: the durable state file of a learner (its questions and answers);
+//! - [`ipc`]: the ports and the progress publisher over iceoryx2;
+//! - [`plots`]: SVG pictures of runs (`--plots DIR`);
+//! - [`cli`]: the `irle-learner` command line.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod constraint;
-pub mod experiment;
-pub mod experiment_file;
 pub mod feasibility;
-pub mod in_process;
 pub mod ipc;
-pub mod launcher;
 pub mod lp;
-pub mod paper;
 pub mod plots;
 pub mod polytope;
 pub mod ports;
 pub mod replay;
-pub mod reproduce;
 pub mod sampled;
 pub mod state;
 pub mod strategy;
@@ -54,11 +53,6 @@ pub enum Error {
     /// The run reached its iteration limit without converging.
     #[error("no convergence after {0} iterations")]
     NotConverged(u32),
-    /// A strategy name this build does not offer.
-    #[error(
-        "unknown strategy {0:?}; this build offers: paper, implied, active, volume-removal, random"
-    )]
-    UnknownStrategy(String),
     /// The durable state could not be written.
     #[error("cannot save the learner's state: {0}")]
     Journal(String),
@@ -73,9 +67,6 @@ pub enum Error {
         /// The length received.
         actual: usize,
     },
-    /// A simulator failure outside a port (loading a building, solving for a report).
-    #[error(transparent)]
-    Simulator(#[from] irle_simulator::Error),
     /// An invalid shared value.
     #[error(transparent)]
     Common(#[from] irle_common::Error),

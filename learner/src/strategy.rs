@@ -237,18 +237,77 @@ impl QueryStrategy for RandomStrategy {
     }
 }
 
-/// The strategies this build offers, by name.
-pub const STRATEGIES: &[&str] = &["paper", "implied", "active", "volume-removal", "random"];
+/// A query strategy by name: the one place strategy names are spelt and parsed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Strategy {
+    /// The paper's Table I: every pair of W's vertices.
+    Paper,
+    /// The paper's pairs, skipping questions whose answers W already implies.
+    Implied,
+    /// The pair with the largest regret bound, nearest W's centre.
+    Active,
+    /// The pair whose worse answer removes most of W's volume.
+    VolumeRemoval,
+    /// A random pair of W's vertices.
+    Random,
+}
 
-/// The strategy called `name`, if this build has it.
-pub fn by_name(name: &str) -> Option<Box<dyn QueryStrategy>> {
-    match name {
-        "paper" => Some(Box::new(PaperStrategy)),
-        "implied" => Some(Box::new(ImpliedStrategy)),
-        "active" => Some(Box::new(ActiveStrategy)),
-        "volume-removal" => Some(Box::new(VolumeRemovalStrategy::default())),
-        "random" => Some(Box::new(RandomStrategy::default())),
-        _ => None,
+impl Strategy {
+    /// Every strategy this build offers, in the order they are reported.
+    pub const ALL: [Strategy; 5] = [
+        Strategy::Paper,
+        Strategy::Implied,
+        Strategy::Active,
+        Strategy::VolumeRemoval,
+        Strategy::Random,
+    ];
+
+    /// The strategy's name on command lines, in files and in output.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Paper => "paper",
+            Strategy::Implied => "implied",
+            Strategy::Active => "active",
+            Strategy::VolumeRemoval => "volume-removal",
+            Strategy::Random => "random",
+        }
+    }
+
+    /// The strategy called `name`, or an error that lists the ones this build offers.
+    pub fn parse(name: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|strategy| strategy.name() == name)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Self::ALL.iter().map(|s| s.name()).collect();
+                format!(
+                    "unknown strategy {name:?}; this build offers: {}",
+                    names.join(", ")
+                )
+            })
+    }
+
+    /// A fresh instance of the strategy, for one run.
+    pub fn build(self) -> Box<dyn QueryStrategy> {
+        match self {
+            Strategy::Paper => Box::new(PaperStrategy),
+            Strategy::Implied => Box::new(ImpliedStrategy),
+            Strategy::Active => Box::new(ActiveStrategy),
+            Strategy::VolumeRemoval => Box::new(VolumeRemovalStrategy::default()),
+            Strategy::Random => Box::new(RandomStrategy::default()),
+        }
+    }
+}
+
+impl serde::Serialize for Strategy {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_str(self.name())
+    }
+}
+
+impl std::fmt::Display for Strategy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
     }
 }
 

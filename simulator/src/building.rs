@@ -103,6 +103,14 @@ impl Building {
         Self::from_toml_str(DEFAULT_BUILDING_SOURCE, DEFAULT_BUILDING)
     }
 
+    /// The building in file `path`, or the embedded default if `None`.
+    pub fn load(path: Option<&Path>) -> Result<Self, Error> {
+        match path {
+            Some(path) => Self::from_file(path),
+            None => Self::embedded_default(),
+        }
+    }
+
     /// Loads a building file.
     pub fn from_file(path: &Path) -> Result<Self, Error> {
         let text = std::fs::read_to_string(path).map_err(|source| Error::Io {

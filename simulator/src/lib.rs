@@ -5,11 +5,14 @@
 //! - [`mdp`] holds the general finite MDP and its file format;
 //! - [`solver`] is the exact RL-solver (policy iteration plus one linear solve for mu);
 //! - [`qlearning`] is the model-free RL-solver for black-box simulators, and Monte-Carlo rollouts;
-//! - [`render`] shows a building robot's policy to a person, as text and as SVG.
+//! - [`render`] shows a building robot's policy to a person, as text and as SVG;
+//! - [`ipc`] serves the solvers as the `solve` and `advantages` services;
+//! - [`cli`] is the `irle-simulator` command line.
 //!
-//! This crate knows nothing of evaluators, polytopes or transports.
+//! This crate knows nothing of evaluators or polytopes.
 
 pub mod building;
+pub mod cli;
 mod error;
 pub mod gridworld;
 pub mod ipc;

@@ -3,42 +3,14 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use irle_common::cli::ServiceArgs;
+use irle_simulator::cli::{Args, ModelArg};
 use irle_simulator::{Building, Mdp};
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Serve the RL-solver: (robot, w) -> (policy id, mu, Eval) for every robot of a building.
-#[derive(Parser)]
-#[command(version)]
-struct Cli {
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// A building file to serve instead of the embedded default.
-    #[arg(long, value_name = "FILE", conflicts_with = "mdp")]
-    building: Option<PathBuf>,
-    /// Serve the general MDP FILE (docs/mdp-format.md) as the robot NAME instead of a
-    /// building's robots; repeatable. Any number of features up to 64.
-    #[arg(long, value_name = "NAME=FILE", value_parser = parse_model)]
-    mdp: Vec<(String, PathBuf)>,
-}
-
-/// NAME=FILE of --mdp.
-fn parse_model(text: &str) -> Result<(String, PathBuf), String> {
-    let (name, path) = text
-        .split_once('=')
-        .ok_or_else(|| format!("{text:?} is not NAME=FILE"))?;
-    irle_common::RobotId::new(name).map_err(|e| format!("robot name {name:?}: {e}"))?;
-    Ok((name.to_string(), PathBuf::from(path)))
-}
-
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Args) -> Result<()> {
     let models: Vec<(String, Mdp)> = if cli.mdp.is_empty() {
-        let building = match &cli.building {
-            Some(path) => Building::from_file(path)?,
-            None => Building::embedded_default()?,
-        };
+        let building = Building::load(cli.building.as_deref())?;
         building
             .robots()
             .iter()
@@ -46,7 +18,7 @@ fn run(cli: Cli) -> Result<()> {
             .collect()
     } else {
         let mut models = Vec::new();
-        for (name, path) in &cli.mdp {
+        for ModelArg { name, path } in &cli.mdp {
             if models.iter().any(|(known, _)| known == name) {
                 anyhow::bail!("--mdp names the robot {name:?} twice");
             }
@@ -90,5 +62,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    irle_common::cli::exit_code("irle-simulator", run(Cli::parse()))
+    irle_common::cli::exit_code("irle-simulator", run(Args::parse()))
 }

@@ -6,7 +6,7 @@ use anyhow::Result;
 use irle_common::{SplitMix64, Weights, dot};
 use irle_evaluator::LinearEvaluator;
 use irle_learner::WeightSign;
-use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
 use irle_learner::ports::WithoutCertificate;
 use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_simulator::gridworld::gridworld;

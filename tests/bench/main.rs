@@ -65,7 +65,7 @@ fn main() -> Result<()> {
 
 /// The directory of this executable, where the other irle binaries are.
 pub fn bin_dir() -> std::path::PathBuf {
-    irle_learner::launcher::sibling_dir()
+    irle_common::cli::sibling_dir()
 }
 
 /// Peak resident memory of this process, in MiB (VmHWM).

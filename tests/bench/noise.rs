@@ -4,7 +4,9 @@
 
 use anyhow::Result;
 use irle_evaluator::{LinearEvaluator, NoisyEvaluator};
-use irle_learner::{FeasibilitySettings, experiment};
+use irle_launcher::experiment;
+use irle_learner::FeasibilitySettings;
+use irle_learner::strategy::Strategy;
 use irle_simulator::{Building, ExactSolver};
 
 /// Flags of `irle-bench noise`.
@@ -17,8 +19,8 @@ pub struct NoiseArgs {
     #[arg(long, default_value_t = 0.1)]
     noise: f64,
     /// The query strategy.
-    #[arg(long, default_value = "active")]
-    strategy: String,
+    #[arg(long, value_parser = Strategy::parse, default_value = "active")]
+    strategy: Strategy,
     /// Answers the tolerant mode may overrule per run.
     #[arg(long, default_value_t = 10)]
     tolerate: usize,
@@ -58,7 +60,7 @@ pub fn run(args: &NoiseArgs) -> Result<()> {
                     match experiment::learn_with_judge(
                         &building,
                         r,
-                        &args.strategy,
+                        args.strategy,
                         &settings,
                         judge,
                         lead,

@@ -5,11 +5,12 @@
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
-use irle_learner::in_process::{LocalEvaluator, LocalSolver};
+use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
+use irle_launcher::experiment;
 use irle_learner::{
-    FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign, experiment,
-    strategy,
+    FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign,
 };
+use irle_learner::strategy::Strategy;
 use irle_simulator::gridworld::gridworld;
 use irle_simulator::{Building, ExactSolver};
 use std::time::Instant;
@@ -33,11 +34,16 @@ pub struct QuestionsArgs {
 
 /// The strategies compared on random MDPs; `implied` (all vertex pairs, as the paper) only
 /// while k is small, since its questions grow with the square of the vertex count.
-fn compared(k: usize) -> Vec<&'static str> {
+fn compared(k: usize) -> Vec<Strategy> {
     if k <= 4 {
-        vec!["random", "volume-removal", "implied", "active"]
+        vec![
+            Strategy::Random,
+            Strategy::VolumeRemoval,
+            Strategy::Implied,
+            Strategy::Active,
+        ]
     } else {
-        vec!["random", "volume-removal", "active"]
+        vec![Strategy::Random, Strategy::VolumeRemoval, Strategy::Active]
     }
 }
 
@@ -64,7 +70,7 @@ fn rescue() -> Result<()> {
     let optimal = experiment::optimal_evaluations(&building)?;
     println!("\nThe six rescue scenarios (questions per run; all final policies checked optimal):");
     let mut paper_total = 0;
-    for name in strategy::STRATEGIES {
+    for name in Strategy::ALL {
         let mut counts = Vec::new();
         let mut all_optimal = true;
         for (r, (_, mdp)) in building.robots().iter().enumerate() {
@@ -82,7 +88,7 @@ fn rescue() -> Result<()> {
             }
         }
         let total: usize = counts.iter().sum();
-        if *name == "paper" {
+        if name == Strategy::Paper {
             paper_total = total;
         }
         let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
@@ -95,7 +101,7 @@ fn rescue() -> Result<()> {
     println!(
         "With a shared answer pool per objective (irle reproduce --in-process --share-answers):"
     );
-    for name in strategy::STRATEGIES {
+    for name in Strategy::ALL {
         let tables = experiment::reproduce_with_shared_answers(
             &building,
             name,
@@ -144,8 +150,7 @@ fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
             let total: f64 = raw.iter().sum();
             let hidden = Weights::new(raw.iter().map(|w| w / total).collect())?;
             let best = ExactSolver::new(&mdp).solve(&hidden)?.eval;
-            let strategy =
-                strategy::by_name(name).ok_or_else(|| anyhow::anyhow!("no strategy {name}"))?;
+            let strategy = name.build();
             let settings = FeasibilitySettings {
                 sign: WeightSign::Positive,
                 ..FeasibilitySettings::default()
@@ -191,9 +196,9 @@ fn pictures(dir: &std::path::Path) -> Result<()> {
     std::fs::create_dir_all(dir)?;
     let building = Building::embedded_default()?;
     let mut reports = Vec::new();
-    for name in strategy::STRATEGIES {
+    for name in Strategy::ALL {
         reports.push((
-            *name,
+            name.name(),
             experiment::learn_in_process(&building, 1, 0, name, &FeasibilitySettings::default())?,
         ));
     }

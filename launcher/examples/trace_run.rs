@@ -1,7 +1,8 @@
 //! Prints every question and the final vertices of one in-process run.
 //!
-//! `cargo run --release -p irle-learner --example trace_run -- walker w1`
-use irle_learner::{FeasibilitySettings, experiment};
+//! `cargo run --release -p irle-launcher --example trace_run -- walker w1`
+use irle_launcher::experiment;
+use irle_learner::FeasibilitySettings;
 use irle_simulator::Building;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -21,7 +22,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &building,
         robot,
         objective,
-        "paper",
+        irle_learner::strategy::Strategy::Paper,
         &FeasibilitySettings::default(),
     )?;
     for q in &report.queries {

@@ -1,7 +1,7 @@
 //! The learner's ports implemented in one process: the simulator's exact solver and the
 //! linear evaluator called directly (the `--in-process` mode and most tests).
 
-use crate::ports::{
+use irle_learner::ports::{
     Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
 };
 use irle_common::wire::VerdictQuestion;

@@ -2,11 +2,18 @@
 //! and any launch plan, each with the per-stage latency summary from the processes' traces.
 
 use crate::experiment::{self, LearnedCell, Tables};
-use crate::launcher::{self, EvaluatorSpec, LaunchError, LaunchOutcome, LaunchPlan, LearnerSpec};
-use crate::{Error, WeightSign};
+use crate::launcher::{self, EvaluatorSpec, LaunchOutcome, LaunchPlan, LearnerSpec};
+use crate::Error;
+use clap::Parser;
+use irle_evaluator::cli::Args as EvaluatorArgs;
+use irle_learner::WeightSign;
+use irle_learner::cli::Args as LearnerArgs;
+use irle_learner::strategy::Strategy;
+use irle_simulator::cli::Args as SimulatorArgs;
+use std::io::Write;
 use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency, TracePart};
-use irle_common::wire::{ProgressReport, progress_state};
+use irle_common::wire::{ProgressReport, ProgressState};
 use irle_simulator::Building;
 use std::path::{Path, PathBuf};
 
@@ -73,9 +80,9 @@ impl ProgressView {
     /// One learner's line for `report`.
     pub fn line(report: &ProgressReport) -> String {
         let state = match report.state {
-            progress_state::DONE => "done",
-            progress_state::FAILED => "FAILED",
-            _ => "learning",
+            ProgressState::Done => "done",
+            ProgressState::Failed => "FAILED",
+            ProgressState::Running => "learning",
         };
         format!(
             "{:<16} {state:<9} iteration {:>3}  questions {:>4}  consistent-set vertices {:>3}",
@@ -87,7 +94,7 @@ impl ProgressView {
     pub fn update(&mut self, report: &ProgressReport) {
         let line = Self::line(report);
         if !self.terminal {
-            eprintln!("irle: {line}");
+            tracing::info!("{line}");
             return;
         }
         if let Some(i) = self.learners.iter().position(|l| *l == report.learner) {
@@ -102,7 +109,9 @@ impl ProgressView {
             block.push_str(line);
             block.push('\n');
         }
-        eprint!("{block}");
+        // A live display, not a log: it goes to the terminal whatever RUST_LOG says.
+        let mut terminal = std::io::stderr().lock();
+        let _ = terminal.write_all(block.as_bytes()).and_then(|()| terminal.flush());
         self.drawn = true;
     }
 }
@@ -111,7 +120,7 @@ impl ProgressView {
 #[derive(Debug, Clone)]
 pub struct PaperOptions {
     /// Every learner's query strategy.
-    pub strategy: String,
+    pub strategy: Strategy,
     /// The sign of the objectives' weights.
     pub sign: WeightSign,
     /// The evaluators' probability of a wrong answer (0: honest).
@@ -134,7 +143,7 @@ pub struct PaperOptions {
 impl Default for PaperOptions {
     fn default() -> Self {
         Self {
-            strategy: "paper".into(),
+            strategy: Strategy::Paper,
             sign: WeightSign::Negative,
             noise: 0.0,
             noise_seed: 1,
@@ -156,38 +165,23 @@ pub fn paper_plan(
     options: &PaperOptions,
     trace_dir: PathBuf,
 ) -> LaunchPlan {
-    let building_args: Vec<String> = building_path
-        .iter()
-        .flat_map(|p| ["--building".to_string(), p.display().to_string()])
-        .collect();
-    let sign = match options.sign {
-        WeightSign::Negative => "negative",
-        WeightSign::Positive => "positive",
-    };
+    let building_path = building_path.map(Path::to_path_buf);
     let evaluators = building
         .objectives()
         .iter()
         .map(|(id, _)| {
-            let mut args = vec!["--objective".to_string(), id.to_string()];
-            args.extend(building_args.iter().cloned());
-            if options.noise > 0.0 {
-                args.extend([
-                    "--noise".to_string(),
-                    options.noise.to_string(),
-                    "--seed".to_string(),
-                    options.noise_seed.to_string(),
-                ]);
-            }
-            if options.think_ms > 0 {
-                args.extend(["--think-ms".to_string(), options.think_ms.to_string()]);
-            }
+            let mut args = EvaluatorArgs::parse_from(["irle-evaluator"]);
+            args.objective = Some(id.to_string());
+            args.building = building_path.clone();
+            args.noise = options.noise;
+            args.seed = options.noise_seed;
+            args.think_ms = options.think_ms;
             EvaluatorSpec {
                 name: id.to_string(),
                 args,
             }
         })
         .collect();
-    let n_features = building.robots()[0].1.n_features().to_string();
     let mut learners = Vec::new();
     for (r, (robot, mdp)) in building.robots().iter().enumerate() {
         for (objective, _) in building.objectives() {
@@ -199,43 +193,29 @@ pub fn paper_plan(
             } else {
                 Vec::new()
             };
-            let mut pictures = Vec::new();
+            let mut args = LearnerArgs::new(robot.as_str(), objective.as_str());
+            args.strategy = options.strategy;
+            args.sign = options.sign;
+            args.features = mdp.n_features();
+            args.confirm = options.confirm;
+            args.tolerate = options.tolerate;
             if let Some(dir) = &options.plots {
-                pictures = vec![
-                    "--plots".to_string(),
-                    dir.display().to_string(),
-                    "--feature-names".to_string(),
-                    mdp.feature_names().join(","),
-                ];
+                args.plots = Some(dir.clone());
+                args.feature_names = mdp.feature_names().to_vec();
             }
             learners.push(LearnerSpec {
                 name: format!("{robot}-{objective}"),
-                robot: robot.to_string(),
-                evaluator: objective.to_string(),
-                args: [
-                    "--strategy",
-                    &options.strategy,
-                    "--sign",
-                    sign,
-                    "--features",
-                    &n_features,
-                    "--confirm",
-                    &options.confirm.to_string(),
-                    "--tolerate",
-                    &options.tolerate.to_string(),
-                ]
-                .map(String::from)
-                .into_iter()
-                .chain(pictures)
-                .collect(),
+                args,
                 after,
             });
         }
     }
+    let mut simulator = SimulatorArgs::parse_from(["irle-simulator"]);
+    simulator.building = building_path;
     LaunchPlan {
         service: service.clone(),
-        bin_dir: launcher::sibling_dir(),
-        simulator_args: building_args,
+        bin_dir: irle_common::cli::sibling_dir(),
+        simulator,
         evaluators,
         learners,
         trace_dir,
@@ -250,8 +230,8 @@ pub fn paper_plan(
 pub fn across_processes(
     building: &Building,
     plan: &LaunchPlan,
-) -> Result<(Tables, LaunchOutcome), ReproduceError> {
-    let node = irle_common::ipc::open_node("irle-launcher").map_err(LaunchError::from)?;
+) -> Result<(Tables, LaunchOutcome), Error> {
+    let node = irle_common::ipc::open_node("irle-launcher")?;
     let mut view = ProgressView::new(plan.learners.iter().map(|l| l.name.clone()).collect());
     let outcome = launcher::launch(&node, plan, |report| view.update(report))?;
     let n_objectives = building.objectives().len().max(1);
@@ -269,15 +249,4 @@ pub fn across_processes(
         .map(<[LearnedCell]>::to_vec)
         .collect();
     Ok((experiment::assemble(building, learned)?, outcome))
-}
-
-/// Failures of [`across_processes`].
-#[derive(Debug, thiserror::Error)]
-pub enum ReproduceError {
-    /// Starting or following the processes failed.
-    #[error(transparent)]
-    Launch(#[from] LaunchError),
-    /// Computing Tables II and IV failed.
-    #[error(transparent)]
-    Tables(#[from] Error),
 }

@@ -1,11 +1,13 @@
 //! `irle`: the user-facing launcher. It parses the command line and hands off to the library.
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency};
-use irle_learner::reproduce::{self, TraceDir};
-use irle_learner::{FeasibilitySettings, WeightSign, experiment, launcher, strategy};
+use irle_launcher::reproduce::{self, TraceDir};
+use irle_launcher::{experiment, launcher};
+use irle_learner::strategy::Strategy;
+use irle_learner::{FeasibilitySettings, WeightSign};
 use irle_simulator::{Building, ExactSolver, Mdp};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -125,12 +127,6 @@ impl DurabilityArgs {
     }
 }
 
-#[derive(Clone, Copy, ValueEnum)]
-enum Sign {
-    Negative,
-    Positive,
-}
-
 /// Parses `NAME=ENDPOINT`.
 fn parse_remote(text: &str) -> Result<(String, String), String> {
     let (name, endpoint) = text
@@ -161,13 +157,6 @@ fn parse_weights(text: &str) -> Result<WeightList, String> {
         .map(WeightList)
 }
 
-fn load_building(path: Option<&PathBuf>) -> Result<Building> {
-    Ok(match path {
-        Some(path) => Building::from_file(path)?,
-        None => Building::embedded_default()?,
-    })
-}
-
 fn write_json(path: &PathBuf, document: &serde_json::Value) -> Result<()> {
     std::fs::write(path, serde_json::to_string_pretty(document)? + "\n")
         .with_context(|| format!("cannot write {}", path.display()))
@@ -196,11 +185,11 @@ struct ReproduceArgs {
     /// The query strategy of every learner: paper (Table I), implied (skip answers W already
     /// implies), active (one question at a time, certified stop), volume-removal (the
     /// sampling baseline of the literature), random (random informative pairs).
-    #[arg(long, default_value = "paper")]
-    strategy: String,
-    /// The sign of the objectives' weights: negative when every feature is undesirable.
-    #[arg(long, value_enum, default_value_t = Sign::Negative)]
-    sign: Sign,
+    #[arg(long, value_parser = Strategy::parse, default_value = "paper")]
+    strategy: Strategy,
+    /// The sign of the objectives' weights: negative (every feature undesirable) or positive.
+    #[arg(long, value_parser = WeightSign::parse, default_value = "negative")]
+    sign: WeightSign,
     /// Let the learners of one objective start from each other's answers: each robot's
     /// learner starts from the answers its evaluator gave the robots before it (building
     /// order), which therefore run first.
@@ -233,7 +222,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         service,
         json,
         building: building_path,
-        strategy: strategy_name,
+        strategy,
         sign,
         share_answers,
         evaluators,
@@ -267,17 +256,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             bail!("{flag} applies to the multi-process run; drop --in-process to use it");
         }
     }
-    let building = load_building(building_path.as_ref())?;
-    if strategy::by_name(&strategy_name).is_none() {
-        bail!(
-            "unknown strategy {strategy_name:?}; this build offers: {}",
-            strategy::STRATEGIES.join(", ")
-        );
-    }
-    let sign = match sign {
-        Sign::Negative => WeightSign::Negative,
-        Sign::Positive => WeightSign::Positive,
-    };
+    let building = Building::load(building_path.as_deref())?;
     let trace_dir =
         TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
     let (tables, processes, stages) = if in_process {
@@ -292,9 +271,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             ..FeasibilitySettings::default()
         };
         let tables = if share_answers {
-            experiment::reproduce_with_shared_answers(&building, &strategy_name, &settings)
+            experiment::reproduce_with_shared_answers(&building, strategy, &settings)
         } else {
-            experiment::reproduce_in_process(&building, &strategy_name, &settings)
+            experiment::reproduce_in_process(&building, strategy, &settings)
         }
         .context("the experiment failed")?;
         drop(guard);
@@ -305,7 +284,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         )
     } else {
         let options = reproduce::PaperOptions {
-            strategy: strategy_name.clone(),
+            strategy,
             sign,
             noise: evaluators.noise,
             noise_seed: evaluators.noise_seed,
@@ -383,9 +362,9 @@ fn write_pictures(
             }
         }
     }
-    irle_learner::plots::transfer_heat_map(&dir.join("table4-heat-map.svg"), tables)
+    irle_launcher::heat_map::transfer_heat_map(&dir.join("table4-heat-map.svg"), tables)
         .with_context(context)?;
-    eprintln!("irle: pictures written to {}", dir.display());
+    tracing::info!("pictures written to {}", dir.display());
     Ok(())
 }
 
@@ -397,10 +376,10 @@ fn run_experiment(
 ) -> Result<()> {
     let trace_dir =
         TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
-    let loaded = irle_learner::experiment_file::load(
+    let loaded = irle_launcher::experiment_file::load(
         &file,
         &service,
-        launcher::sibling_dir(),
+        irle_common::cli::sibling_dir(),
         trace_dir.0.clone(),
     )?;
     let mut plan = loaded.plan;
@@ -421,13 +400,13 @@ fn run_experiment(
         println!(
             "{:<24} {:<10} {:<12} {:>9} {:>10}  ({})",
             spec.name,
-            spec.robot,
-            spec.evaluator,
+            spec.args.robot,
+            spec.args.evaluator,
             report.n_queries,
             report.iteration,
             weights.join(", ")
         );
-        rows.push(serde_json::json!({"name": spec.name, "robot": spec.robot, "evaluator": spec.evaluator, "weights": report.weights, "queries": report.n_queries, "iterations": report.iteration}));
+        rows.push(serde_json::json!({"name": spec.name, "robot": spec.args.robot, "evaluator": spec.args.evaluator, "weights": report.weights, "queries": report.n_queries, "iterations": report.iteration}));
     }
     print_latency(&stages);
     if let Some(path) = json {
@@ -449,7 +428,7 @@ fn solve(
     let model: Mdp = match &mdp {
         Some(path) => Mdp::from_file(path)?,
         None => {
-            let building = load_building(building.as_ref())?;
+            let building = Building::load(building.as_deref())?;
             let robot = robot.context("--robot is required with a building")?;
             building.robot(&robot)?.clone()
         }

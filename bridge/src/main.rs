@@ -17,9 +17,9 @@
 
 mod bench;
 
+use irle_bridge::cli::{Args, BridgeArgs, Mode};
 use anyhow::{Context, Result, anyhow, bail};
-use clap::{Parser, Subcommand};
-use irle_common::cli::ServiceArgs;
+use clap::Parser;
 use irle_common::ipc::{self, IpcNode, RpcClient, RpcServer};
 use irle_common::services;
 use irle_common::wire::{
@@ -33,60 +33,6 @@ use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{ConsolidationMode, Reply};
-
-/// Carry an irle service (an evaluator or the simulator) between hosts over zenoh.
-#[derive(Parser)]
-#[command(version)]
-struct Cli {
-    #[command(subcommand)]
-    mode: Mode,
-}
-
-#[derive(Subcommand)]
-enum Mode {
-    /// On the host that has the service: answer queries from other hosts by calling it here.
-    Export(BridgeArgs),
-    /// On the host that has the learners: serve the service here, forwarding each request.
-    Import(BridgeArgs),
-    /// Measure the bridge against plain zenoh in the same run (latency; throughput across a
-    /// delayed link) and print the figures.
-    Bench(bench::BenchArgs),
-    #[command(hide = true)]
-    Echo(bench::EchoArgs),
-}
-
-#[derive(clap::Args)]
-struct BridgeArgs {
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// Carry evaluator NAME's `verdict` service.
-    #[arg(
-        long,
-        value_name = "NAME",
-        required_unless_present = "simulator",
-        conflicts_with = "simulator"
-    )]
-    evaluator: Option<String>,
-    /// Carry the simulator's `solve` service.
-    #[arg(long)]
-    simulator: bool,
-    /// The experiment's name on the network (keys `irle/<network>/...`; default: --experiment).
-    #[arg(long)]
-    network: Option<String>,
-    /// Listen on this zenoh endpoint, e.g. tcp/10.0.0.2:17447 (repeatable; default: nowhere).
-    #[arg(long, value_name = "ENDPOINT")]
-    listen: Vec<String>,
-    /// Connect to this zenoh endpoint (repeatable).
-    #[arg(long, value_name = "ENDPOINT")]
-    connect: Vec<String>,
-    /// Seconds without traffic after which the other host counts as gone.
-    #[arg(long, default_value_t = 3.0)]
-    lease: f64,
-    /// (import) Seconds to wait for one remote answer before asking again (default: 600 for an
-    /// evaluator, whose person may take minutes; 60 for the simulator).
-    #[arg(long)]
-    answer_timeout: Option<f64>,
-}
 
 /// The zenoh session of these flags: peer mode, only the endpoints given, no scouting.
 fn open_session(args: &BridgeArgs) -> Result<zenoh::Session> {
@@ -340,7 +286,7 @@ where
     Ok(())
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Args) -> Result<()> {
     let (exporting, args) = match &cli.mode {
         Mode::Export(args) => (true, args),
         Mode::Import(args) => (false, args),
@@ -391,5 +337,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    irle_common::cli::exit_code("irle-bridge", run(Cli::parse()))
+    irle_common::cli::exit_code("irle-bridge", run(Args::parse()))
 }

@@ -16,32 +16,8 @@ use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+use irle_bridge::cli::{BenchArgs, EchoArgs};
 use zenoh::Wait;
-
-/// Flags of `irle-bridge bench`.
-#[derive(clap::Args)]
-pub struct BenchArgs {
-    /// Round trips per latency measurement.
-    #[arg(long, default_value_t = 2000)]
-    requests: usize,
-    /// Milliseconds the relay adds in each direction for the throughput run.
-    #[arg(long, default_value_t = 5)]
-    delay_ms: u64,
-    /// Clients sending 16 requests at a time each, for the throughput run.
-    #[arg(long, default_value_t = 8)]
-    clients: usize,
-    /// Seconds per throughput measurement.
-    #[arg(long, default_value_t = 3.0)]
-    seconds: f64,
-}
-
-/// Flags of the hidden `irle-bridge echo`.
-#[derive(clap::Args)]
-pub struct EchoArgs {
-    /// The endpoint to listen on.
-    #[arg(long)]
-    listen: String,
-}
 
 const ECHO_KEY: &str = "irle-bench/echo";
 
@@ -168,7 +144,7 @@ fn bridged_evaluator(
     listen: u16,
     connect: u16,
 ) -> Result<()> {
-    let dir = irle_learner::launcher::sibling_dir();
+    let dir = irle_common::cli::sibling_dir();
     let quiet = |command: &mut Command| {
         command.stdout(Stdio::null()).stderr(Stdio::null());
     };

@@ -1,9 +1,10 @@
 //! The paper's experiment: every robot learns every objective, then every learned weight
 //! vector is transferred to every robot (Tables II, III and IV), and the report of it.
 
-use crate::feasibility::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility};
+use irle_learner::feasibility::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility};
 use crate::in_process::{LocalEvaluator, LocalSolver};
-use crate::{Error, paper, strategy};
+use crate::{Error, paper};
+use irle_learner::strategy::Strategy;
 use irle_evaluator::LinearEvaluator;
 use irle_simulator::{Building, ExactSolver};
 use serde_json::{Map, Value, json};
@@ -51,19 +52,19 @@ pub fn optimal_evaluations(building: &Building) -> Result<Vec<Vec<f64>>, Error> 
         .collect()
 }
 
-/// One learning run in this process: `robot` learns objective `objective` with `strategy_name`.
+/// One learning run in this process: `robot` learns objective `objective` with `strategy`.
 pub fn learn_in_process(
     building: &Building,
     robot: usize,
     objective: usize,
-    strategy_name: &str,
+    strategy: Strategy,
     settings: &FeasibilitySettings,
 ) -> Result<FeasibilityReport, Error> {
     learn_with_prior(
         building,
         robot,
         objective,
-        strategy_name,
+        strategy,
         settings,
         Vec::new(),
     )
@@ -74,23 +75,21 @@ pub fn learn_with_prior(
     building: &Building,
     robot: usize,
     objective: usize,
-    strategy_name: &str,
+    strategy: Strategy,
     settings: &FeasibilitySettings,
-    prior: Vec<crate::constraint::Constraint>,
+    prior: Vec<irle_learner::constraint::Constraint>,
 ) -> Result<FeasibilityReport, Error> {
     let (_, mdp) = &building.robots()[robot];
     let (_, weights) = &building.objectives()[objective];
-    let strategy = strategy::by_name(strategy_name)
-        .ok_or_else(|| Error::UnknownStrategy(strategy_name.to_string()))?;
     let learner = IncrementalFeasibility::new(
         mdp.n_features(),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(LinearEvaluator::new(weights.clone())),
-        strategy,
+        strategy.build(),
         settings.clone(),
     )
     .with_prior(prior);
-    learner.run()
+    Ok(learner.run()?)
 }
 
 /// What a run against a judge with majority voting returned.
@@ -109,15 +108,13 @@ pub struct VotedRun {
 pub fn learn_with_judge<J: irle_evaluator::Judge>(
     building: &Building,
     robot: usize,
-    strategy_name: &str,
+    strategy: Strategy,
     settings: &FeasibilitySettings,
     judge: J,
     lead: u32,
 ) -> Result<VotedRun, Error> {
     let (name, mdp) = &building.robots()[robot];
-    let strategy = strategy::by_name(strategy_name)
-        .ok_or_else(|| Error::UnknownStrategy(strategy_name.to_string()))?;
-    let mut vote = crate::voting::MajorityVote::new(
+    let mut vote = irle_learner::voting::MajorityVote::new(
         crate::in_process::JudgeEvaluator::new(judge, name.as_str()),
         lead,
     );
@@ -125,7 +122,7 @@ pub fn learn_with_judge<J: irle_evaluator::Judge>(
         mdp.n_features(),
         LocalSolver(ExactSolver::new(mdp)),
         &mut vote,
-        strategy,
+        strategy.build(),
         settings.clone(),
     )
     .run()?;
@@ -162,29 +159,29 @@ pub fn transfer_evaluations(
 /// Runs the whole experiment in this process.
 pub fn reproduce_in_process(
     building: &Building,
-    strategy_name: &str,
+    strategy: Strategy,
     settings: &FeasibilitySettings,
 ) -> Result<Tables, Error> {
-    reproduce_runs(building, strategy_name, settings, false)
+    reproduce_runs(building, strategy, settings, false)
 }
 
 /// As [`reproduce_in_process`], with one answer pool per objective: each learner starts from
 /// the answers the objective's evaluator gave the learners before it (robots in building order).
 pub fn reproduce_with_shared_answers(
     building: &Building,
-    strategy_name: &str,
+    strategy: Strategy,
     settings: &FeasibilitySettings,
 ) -> Result<Tables, Error> {
-    reproduce_runs(building, strategy_name, settings, true)
+    reproduce_runs(building, strategy, settings, true)
 }
 
 fn reproduce_runs(
     building: &Building,
-    strategy_name: &str,
+    strategy: Strategy,
     settings: &FeasibilitySettings,
     share: bool,
 ) -> Result<Tables, Error> {
-    let mut pools: Vec<Vec<crate::constraint::Constraint>> =
+    let mut pools: Vec<Vec<irle_learner::constraint::Constraint>> =
         vec![Vec::new(); building.objectives().len()];
     let mut learned = Vec::new();
     for robot in 0..building.robots().len() {
@@ -192,9 +189,9 @@ fn reproduce_runs(
         for (objective, pool) in pools.iter_mut().enumerate() {
             let prior = if share { pool.clone() } else { Vec::new() };
             let report =
-                learn_with_prior(building, robot, objective, strategy_name, settings, prior)?;
+                learn_with_prior(building, robot, objective, strategy, settings, prior)?;
             if share {
-                pool.extend(crate::feasibility::answer_constraints(
+                pool.extend(irle_learner::feasibility::answer_constraints(
                     &report.queries,
                     settings.sign,
                 ));

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use irle_common::cli::ServiceArgs;
-use irle_common::wire::{ProgressReport, progress_state};
+use irle_learner::cli::{Args, LearnerKind};
+use irle_common::wire::{ProgressReport, ProgressState};
 use irle_learner::feasibility::{Journal, Query};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
 use irle_learner::replay::Replayed;
@@ -12,77 +12,10 @@ use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_learner::state::{LearnerState, STATE_VERSION};
 use irle_learner::voting::MajorityVote;
 use irle_learner::{
-    FeasibilitySettings, IncrementalFeasibility, StepOutcome, WeightSign, strategy,
+    FeasibilitySettings, IncrementalFeasibility, StepOutcome,
 };
 use std::process::ExitCode;
 use std::time::Duration;
-
-/// Learn one robot's reward weights from an evaluator's verdicts (the Incremental Feasibility
-/// Algorithm), asking the simulator for policies and the evaluator for preferences.
-#[derive(Parser)]
-#[command(version)]
-struct Cli {
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// The robot to learn for (served by irle-simulator).
-    #[arg(long)]
-    robot: String,
-    /// The evaluator to ask (the name it serves under, e.g. w1).
-    #[arg(long)]
-    evaluator: String,
-    /// The query strategy: paper, implied, active, volume-removal or random.
-    #[arg(long, default_value = "paper")]
-    strategy: String,
-    /// Which learner runs the strategy: `vertices` (the Incremental Feasibility Algorithm over
-    /// W's vertex list: an exact regret bound every iteration), `samples` (vertex-free, for many
-    /// features: LPs and hit-and-run samples of W; the exact certificate from the simulator's
-    /// advantages service, or a sampled stop without it; active, volume-removal or random) or
-    /// `auto` (samples above 8 features for those strategies, else vertices).
-    #[arg(long, default_value = "auto", value_parser = ["auto", "vertices", "samples"])]
-    learner: String,
-    /// The seed of the vertex-free learner's samples.
-    #[arg(long, default_value_t = 1)]
-    seed: u64,
-    /// The number of features.
-    #[arg(long, default_value_t = 3)]
-    features: usize,
-    /// The sign of the weights: negative when every feature is undesirable.
-    #[arg(long, default_value = "negative", value_parser = ["negative", "positive"])]
-    sign: String,
-    /// This learner's name in service names and questions (default: <robot>-<evaluator>).
-    #[arg(long)]
-    name: Option<String>,
-    /// Answers the learner may overrule when they admit no linear evaluator (a noisy or
-    /// changing evaluator); 0 stops and names the contradicting answers instead.
-    #[arg(long, default_value_t = 0)]
-    tolerate: usize,
-    /// Ask each question until one verdict leads the others by this many answers (majority
-    /// voting against an evaluator that errs now and then; 3 makes a 10%-noisy evaluator's
-    /// wrong verdict win about once in 700 questions). 1 asks once.
-    #[arg(long, default_value_t = 1, value_name = "LEAD", value_parser = clap::value_parser!(u32).range(1..=20))]
-    confirm: u32,
-    /// Save every question and answer to FILE (atomically, after each batch of answers), so an
-    /// interrupted learner can resume without asking anything twice.
-    #[arg(long, value_name = "FILE")]
-    state: Option<std::path::PathBuf>,
-    /// Start from the answers saved in another finished learner's state FILE (same evaluator
-    /// and features): a shared answer pool. Repeatable; applied in the order given.
-    #[arg(long, value_name = "FILE")]
-    prior: Vec<std::path::PathBuf>,
-    /// Continue the run saved in --state FILE: replay it, asking only what is new.
-    #[arg(long)]
-    resume: bool,
-    /// Write SVG pictures of the run here when it converges: the regret bound against questions
-    /// and, for 3 features, the consistent set on the weight simplex after each iteration.
-    #[arg(long, value_name = "DIR")]
-    plots: Option<std::path::PathBuf>,
-    /// Feature names for the pictures, comma-separated (default: f1, f2, ...).
-    #[arg(long, value_delimiter = ',')]
-    feature_names: Vec<String>,
-    /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
-    #[arg(long, default_value_t = 0.5)]
-    linger: f64,
-}
 
 /// The answers recorded in the state file to resume from (none for a fresh run, which must not
 /// overwrite a state), and the journal that saves every new answer there.
@@ -128,19 +61,19 @@ fn durability(
 }
 
 /// What the learner's state file (`--state`) records about its setup.
-fn fresh_state(cli: &Cli, name: &str) -> LearnerState {
+fn fresh_state(cli: &Args, name: &str) -> LearnerState {
     LearnerState {
         version: STATE_VERSION,
         learner: name.to_string(),
         robot: cli.robot.clone(),
         evaluator: cli.evaluator.clone(),
-        strategy: cli.strategy.clone(),
+        strategy: cli.strategy.name().to_string(),
         n_features: cli.features as u32,
         queries: Vec::new(),
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Args) -> Result<()> {
     let name = cli
         .name
         .clone()
@@ -148,14 +81,8 @@ fn run(cli: Cli) -> Result<()> {
     irle_common::cli::parse_experiment(&name)
         .map_err(anyhow::Error::msg)
         .context("invalid learner name")?;
-    let strategy = strategy::by_name(&cli.strategy).with_context(|| {
-        format!(
-            "unknown strategy {:?}; this build offers: {}",
-            cli.strategy,
-            strategy::STRATEGIES.join(", ")
-        )
-    })?;
-    let sign = settings_sign(&cli);
+    let strategy = cli.strategy.build();
+    let sign = cli.sign;
     let vertex_free = vertex_free_rule(&cli)?;
     if cli.resume && cli.state.is_none() {
         anyhow::bail!("--resume needs --state FILE");
@@ -224,7 +151,7 @@ fn run(cli: Cli) -> Result<()> {
     }
 
     let report_of = |learner: &IncrementalFeasibility<_, _, _>,
-                     state: u32,
+                     state: ProgressState,
                      message: String|
      -> ProgressReport {
         let (weights, n_vertices, pair_visits) = match learner.report() {
@@ -249,7 +176,7 @@ fn run(cli: Cli) -> Result<()> {
     let outcome = loop {
         match learner.step() {
             Ok(StepOutcome::Continue) => progress
-                .send(&report_of(&learner, progress_state::RUNNING, String::new()))
+                .send(&report_of(&learner, ProgressState::Running, String::new()))
                 .map_err(anyhow::Error::from_boxed)?,
             Ok(StepOutcome::Converged) => break Ok(()),
             Err(error) => break Err(error),
@@ -266,28 +193,19 @@ fn run(cli: Cli) -> Result<()> {
             .with_context(|| format!("cannot write pictures to {}", dir.display()))?;
     }
     let final_report = match &outcome {
-        Ok(()) => report_of(&learner, progress_state::DONE, String::new()),
-        Err(error) => report_of(&learner, progress_state::FAILED, error.to_string()),
+        Ok(()) => report_of(&learner, ProgressState::Done, String::new()),
+        Err(error) => report_of(&learner, ProgressState::Failed, error.to_string()),
     };
     progress
         .send(&final_report)
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
-        serde_json::json!({"learner": name, "state": if outcome.is_ok() { "done" } else { "failed" }, "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration, "askings": learner.evaluator().askings, "outvoted": learner.evaluator().outvoted, "overruled": learner.report().map(|r| r.overruled).unwrap_or(0)})
+        serde_json::json!({"learner": name, "state": final_report.state.name(), "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration, "askings": learner.evaluator().askings, "outvoted": learner.evaluator().outvoted, "overruled": learner.report().map(|r| r.overruled).unwrap_or(0)})
     );
     // Stay briefly so a monitor that subscribed can read the final report.
     irle_common::ipc::pause(&node, Duration::from_secs_f64(cli.linger.max(0.0)));
     outcome.with_context(|| format!("learner {name} failed"))
-}
-
-/// The sign of `--sign`.
-fn settings_sign(cli: &Cli) -> WeightSign {
-    if cli.sign == "positive" {
-        WeightSign::Positive
-    } else {
-        WeightSign::Negative
-    }
 }
 
 /// `--learner auto` runs the vertex-free learner above this many features.
@@ -295,12 +213,12 @@ const VERTEX_FREE_ABOVE: usize = 8;
 
 /// The rule of the vertex-free learner if `--learner` (and the feature count) ask for it;
 /// refuses flags it does not support.
-fn vertex_free_rule(cli: &Cli) -> Result<Option<SampledRule>> {
-    let rule = SampledRule::by_name(&cli.strategy);
-    let wanted = match cli.learner.as_str() {
-        "samples" => true,
-        "vertices" => false,
-        _ => cli.features > VERTEX_FREE_ABOVE && rule.is_some(),
+fn vertex_free_rule(cli: &Args) -> Result<Option<SampledRule>> {
+    let rule = SampledRule::of(cli.strategy);
+    let wanted = match cli.learner {
+        LearnerKind::Samples => true,
+        LearnerKind::Vertices => false,
+        LearnerKind::Auto => cli.features > VERTEX_FREE_ABOVE && rule.is_some(),
     };
     if !wanted {
         return Ok(None);
@@ -309,7 +227,7 @@ fn vertex_free_rule(cli: &Cli) -> Result<Option<SampledRule>> {
         format!(
             "the vertex-free learner runs active, volume-removal or random; {:?} needs the \
              vertex list (--learner vertices)",
-            cli.strategy
+            cli.strategy.name()
         )
     })?;
     if cli.plots.is_some() || cli.tolerate > 0 {
@@ -324,7 +242,7 @@ fn vertex_free_rule(cli: &Cli) -> Result<Option<SampledRule>> {
 /// The vertex-free learner (`learner::sampled`) over the same ports and progress service.
 #[allow(clippy::too_many_arguments)]
 fn run_vertex_free(
-    cli: &Cli,
+    cli: &Args,
     name: &str,
     rule: SampledRule,
     solver: RemoteSolver,
@@ -343,7 +261,7 @@ fn run_vertex_free(
         None => Replayed::new(evaluator, Vec::new(), None),
     };
     let settings = SampledSettings {
-        sign: settings_sign(cli),
+        sign: cli.sign,
         seed: cli.seed,
         ..SampledSettings::default()
     };
@@ -369,7 +287,7 @@ fn run_vertex_free(
             rounds += 1;
             latest = (questions, weights.as_slice().to_vec());
             let sent = progress.send(&report(
-                progress_state::RUNNING,
+                ProgressState::Running,
                 rounds,
                 questions,
                 weights.as_slice(),
@@ -388,19 +306,19 @@ fn run_vertex_free(
         Err(_) => latest,
     };
     let (state, message) = match &outcome {
-        Ok(done) if done.stopped => (progress_state::DONE, String::new()),
+        Ok(done) if done.stopped => (ProgressState::Done, String::new()),
         Ok(_) => (
-            progress_state::FAILED,
+            ProgressState::Failed,
             format!("no stop within {} questions", settings.max_questions),
         ),
-        Err(error) => (progress_state::FAILED, error.to_string()),
+        Err(error) => (ProgressState::Failed, error.to_string()),
     };
     progress
         .send(&report(state, rounds, questions, &weights, message.clone()))
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
-        serde_json::json!({"learner": name, "state": if state == progress_state::DONE { "done" } else { "failed" }, "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.inner().askings, "outvoted": evaluator.inner().outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
+        serde_json::json!({"learner": name, "state": state.name(), "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.inner().askings, "outvoted": evaluator.inner().outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
     );
     irle_common::ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
     let report = outcome.with_context(|| format!("learner {name} failed"))?;
@@ -411,5 +329,5 @@ fn run_vertex_free(
 }
 
 fn main() -> ExitCode {
-    irle_common::cli::exit_code("irle-learner", run(Cli::parse()))
+    irle_common::cli::exit_code("irle-learner", run(Args::parse()))
 }

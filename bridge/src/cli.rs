@@ -1,0 +1,139 @@
+//! The `irle-bridge` command line, typed, so the launcher builds it as a value.
+
+use irle_common::cli::ServiceArgs;
+
+/// Carry an irle service (an evaluator or the simulator) between hosts over zenoh.
+#[derive(Debug, Clone, PartialEq, clap::Parser, serde::Serialize)]
+#[command(name = "irle-bridge", version)]
+pub struct Args {
+    /// What the bridge does.
+    #[command(subcommand)]
+    pub mode: Mode,
+}
+
+/// What the bridge does.
+#[derive(Debug, Clone, PartialEq, clap::Subcommand, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Mode {
+    /// On the host that has the service: answer queries from other hosts by calling it here.
+    Export(BridgeArgs),
+    /// On the host that has the learners: serve the service here, forwarding each request.
+    Import(BridgeArgs),
+    /// Measure the bridge against plain zenoh in the same run (latency; throughput across a
+    /// delayed link) and print the figures.
+    Bench(BenchArgs),
+    /// Reply to benchmark queries (used by `bench`).
+    #[command(hide = true)]
+    Echo(EchoArgs),
+}
+
+/// What an `export` or `import` bridge carries, and how it reaches the other host.
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
+pub struct BridgeArgs {
+    /// The experiment, service limits and trace file.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub service: ServiceArgs,
+    /// Carry evaluator NAME's `verdict` service.
+    #[arg(
+        long,
+        value_name = "NAME",
+        required_unless_present = "simulator",
+        conflicts_with = "simulator"
+    )]
+    pub evaluator: Option<String>,
+    /// Carry the simulator's `solve` service.
+    #[arg(long)]
+    pub simulator: bool,
+    /// The experiment's name on the network (keys `irle/<network>/...`; default: --experiment).
+    #[arg(long)]
+    pub network: Option<String>,
+    /// Listen on this zenoh endpoint, e.g. tcp/10.0.0.2:17447 (repeatable; default: nowhere).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Connect to this zenoh endpoint (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// Seconds without traffic after which the other host counts as gone.
+    #[arg(long, default_value_t = DEFAULT_LEASE)]
+    pub lease: f64,
+    /// (import) Seconds to wait for one remote answer before asking again (default: 600 for an
+    /// evaluator, whose person may take minutes; 60 for the simulator).
+    #[arg(long)]
+    pub answer_timeout: Option<f64>,
+}
+
+/// Flags of `irle-bridge bench`.
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
+pub struct BenchArgs {
+    /// Round trips per latency measurement.
+    #[arg(long, default_value_t = 2000)]
+    pub requests: usize,
+    /// Milliseconds the relay adds in each direction for the throughput run.
+    #[arg(long, default_value_t = 5)]
+    pub delay_ms: u64,
+    /// Clients sending 16 requests at a time each, for the throughput run.
+    #[arg(long, default_value_t = 8)]
+    pub clients: usize,
+    /// Seconds per throughput measurement.
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+}
+
+/// Flags of the hidden `irle-bridge echo`.
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
+pub struct EchoArgs {
+    /// The endpoint to listen on.
+    #[arg(long)]
+    pub listen: String,
+}
+
+/// `--lease`'s default: seconds without traffic before the other host counts as gone.
+pub const DEFAULT_LEASE: f64 = 3.0;
+
+impl BridgeArgs {
+    /// A bridge that carries evaluator `evaluator`'s service (the simulator's if `None`) for the
+    /// experiment called `network` on the network, connecting to `endpoint`; the rest at its
+    /// defaults.
+    pub fn carrying(evaluator: Option<String>, network: &str, endpoint: &str) -> Self {
+        Self {
+            service: ServiceArgs::default(),
+            simulator: evaluator.is_none(),
+            evaluator,
+            network: Some(network.to_string()),
+            listen: Vec::new(),
+            connect: vec![endpoint.to_string()],
+            lease: DEFAULT_LEASE,
+            answer_timeout: None,
+        }
+    }
+}
+
+impl Args {
+    /// The flags that parse back into these arguments.
+    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
+        irle_common::cli::to_args(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn the_flags_parse_back_into_the_same_arguments() {
+        let mut args = Args::parse_from(["irle-bridge", "import", "--simulator"]);
+        let Mode::Import(carry) = &mut args.mode else {
+            panic!("not an import: {args:?}");
+        };
+        carry.simulator = false;
+        carry.evaluator = Some("w1".into());
+        carry.connect = vec!["tcp/10.0.0.2:17447".into()];
+        carry.network = Some("-net".into());
+        carry.answer_timeout = Some(12.5);
+        let words = args.to_args().unwrap();
+        let back = Args::parse_from(std::iter::once("irle-bridge".to_string()).chain(words));
+        assert_eq!(back, args);
+    }
+}

@@ -1,0 +1,93 @@
+//! The `irle-evaluator` command line, typed, so the launcher builds it as a value.
+
+use irle_common::cli::ServiceArgs;
+use std::path::PathBuf;
+
+/// Serve an evaluator: given two feature expectations mu' and mu'', answer 1 (prefer mu'),
+/// 0 (indifferent) or -1 (prefer mu'').
+#[derive(Debug, Clone, PartialEq, clap::Parser, serde::Serialize)]
+#[command(name = "irle-evaluator", version)]
+pub struct Args {
+    /// The experiment, service limits and trace file.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub service: ServiceArgs,
+    /// The evaluator's name in the service name (default: the objective's name, else "linear").
+    #[arg(long)]
+    pub name: Option<String>,
+    /// The linear evaluator's weights, comma-separated (e.g. -0.1,-0.15,-0.75).
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "objective")]
+    pub weights: Option<String>,
+    /// A named objective of the building (e.g. w1) as the linear evaluator's weights.
+    #[arg(long)]
+    pub objective: Option<String>,
+    /// The building whose objectives --objective names (default: the embedded building).
+    #[arg(long, value_name = "FILE")]
+    pub building: Option<PathBuf>,
+    /// |<w, mu' - mu''>| below this is indifference.
+    #[arg(long, default_value_t = crate::DEFAULT_INDIFFERENCE)]
+    pub indifference: f64,
+    /// Probability of a wrong answer (a noisy evaluator); flips depend only on --seed and the question.
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// The seed of the noisy evaluator.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Ask on stdout and read each verdict from stdin (a person or any program can answer).
+    #[arg(long, conflicts_with_all = ["weights", "objective"])]
+    pub stdin: bool,
+    /// A person at this terminal answers: each question shows the asking learner, both
+    /// behaviours drawn on the building (--building) and the feature table; answer 1, 2, = or
+    /// ?. Questions from several learners queue up and take turns.
+    #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise"])]
+    pub human: bool,
+    /// A person in a browser answers: serve a page on 127.0.0.1 (only) showing both
+    /// behaviours, feature bars, answer buttons (keys 1, 2, =), the queue and the history.
+    #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise", "human"])]
+    pub web: bool,
+    /// The page's port with --web (0: any free port; the URL is printed).
+    #[arg(long, default_value_t = 8321, requires = "web")]
+    pub port: u16,
+    /// With --stdin: the number of features to accept (default: any).
+    #[arg(long)]
+    pub features: Option<usize>,
+    /// Think this many milliseconds before each new answer (a person's pace; answers replayed
+    /// from --log come at once).
+    #[arg(long, default_value_t = 0, value_name = "MS")]
+    pub think_ms: u64,
+    /// Append every answer to FILE (checksummed) and, on restart, answer repeated questions
+    /// from it without asking again.
+    #[arg(long, value_name = "FILE")]
+    pub log: Option<PathBuf>,
+}
+
+impl Args {
+    /// The flags that parse back into these arguments.
+    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
+        irle_common::cli::to_args(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn the_flags_parse_back_into_the_same_arguments() {
+        let mut args = Args::parse_from(["irle-evaluator"]);
+        args.service.max_clients = 7;
+        args.name = Some("w1".into());
+        args.weights = Some("-0.1,-0.15,-0.75".into());
+        args.noise = 0.1;
+        args.log = Some("/tmp/w1.log".into());
+        let words = args.to_args().unwrap();
+        let back = Args::parse_from(std::iter::once("irle-evaluator".to_string()).chain(words));
+        assert_eq!(back, args);
+        let mut args = Args::parse_from(["irle-evaluator"]);
+        args.web = true;
+        args.port = 0;
+        let words = args.to_args().unwrap();
+        assert_eq!(Args::parse_from(std::iter::once("x".to_string()).chain(words)), args);
+    }
+}

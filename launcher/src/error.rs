@@ -1,0 +1,93 @@
+//! The launcher's one error type.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// Everything that can stop the launcher: a bad plan, a child that fails, a failed computation.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum Error {
+    /// A binary could not be started.
+    #[error(
+        "cannot start {binary}: {source} (the irle binaries are built together by `cargo build --release --workspace`)"
+    )]
+    Spawn {
+        /// The binary's path.
+        binary: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The transport failed.
+    #[error(transparent)]
+    Ipc(#[from] irle_common::ipc::IpcError),
+    /// A learner reported failure or died without a result.
+    #[error("learner {learner} failed: {message}")]
+    Learner {
+        /// The learner's name.
+        learner: String,
+        /// What it said, or how it ended.
+        message: String,
+    },
+    /// A process the experiment needs exited early.
+    #[error("{role} {name} exited early ({status}); see its messages above")]
+    Exited {
+        /// simulator or evaluator.
+        role: String,
+        /// Its name.
+        name: String,
+        /// Its exit status.
+        status: String,
+    },
+    /// The whole experiment took longer than allowed.
+    #[error("the experiment did not finish within {0:?}")]
+    Timeout(Duration),
+    /// SIGINT or SIGTERM.
+    #[error("interrupted by a termination signal")]
+    Interrupted,
+    /// Another launcher runs an experiment of this name.
+    #[error(
+        "experiment {experiment:?} is already running (another irle holds {lock}); pick another --experiment or wait for it"
+    )]
+    InUse {
+        /// The experiment name.
+        experiment: String,
+        /// The lock file.
+        lock: PathBuf,
+    },
+    /// The state directory holds an unfinished run and --resume was not given.
+    #[error(
+        "{dir} holds the saved state of an unfinished run of this experiment; pass --resume to continue it, or remove the directory to start over"
+    )]
+    Unfinished {
+        /// The state directory.
+        dir: PathBuf,
+    },
+    /// A learner waits for one the plan does not have, or sharing without a state directory.
+    #[error("bad launch plan: {0}")]
+    Plan(String),
+    /// The state directory or lock could not be used.
+    #[error("{path}: {source}")]
+    State {
+        /// The file or directory.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// An experiment file cannot be run.
+    #[error("{file}: {message}")]
+    ExperimentFile {
+        /// The file.
+        file: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Learning in this process failed.
+    #[error(transparent)]
+    Learn(#[from] irle_learner::Error),
+    /// The simulator library failed (loading a building, solving for a table).
+    #[error(transparent)]
+    Simulator(#[from] irle_simulator::Error),
+    /// An invalid shared value.
+    #[error(transparent)]
+    Common(#[from] irle_common::Error),
+}

@@ -1,0 +1,319 @@
+//! `irle experiment FILE`: a user-defined set of (robot, evaluator, strategy) learners.
+//!
+//! ```toml
+//! building = "my-building.toml"        # optional; default: the embedded building
+//!
+//! [[evaluators]]
+//! name = "careful"                     # the name it serves under
+//! objective = "w1"                     # a building objective, or: weights = [-0.2, -0.2, -0.6]
+//! # indifference = 1e-10, noise = 0.1, seed = 7 (optional)
+//!
+//! [[evaluators]]
+//! name = "person"                      # served on another host, through its bridge:
+//! remote = "tcp/10.0.0.2:17447"        # `irle-bridge export --evaluator person --listen ...`
+//! # network = "mine" (the experiment's name there, if different)
+//!
+//! [[learners]]
+//! robot = "crawler"
+//! evaluator = "careful"
+//! # strategy = "paper", name = "crawler-careful" (optional)
+//! ```
+//!
+//! Instead of a building, `[[models]]` (name, file) serve general MDP files as robots, with any
+//! number of features; `sign = "positive"` says the weights are positive (default negative).
+//! Relative paths are relative to the experiment file.
+
+use crate::Error;
+use crate::launcher::{EvaluatorSpec, LaunchPlan, LearnerSpec, RemoteService};
+use clap::Parser;
+use irle_evaluator::cli::Args as EvaluatorArgs;
+use irle_learner::WeightSign;
+use irle_learner::cli::Args as LearnerArgs;
+use irle_learner::strategy::Strategy;
+use irle_simulator::cli::{Args as SimulatorArgs, ModelArg};
+use irle_common::cli::ServiceArgs;
+use irle_simulator::{Building, Mdp};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawExperiment {
+    building: Option<PathBuf>,
+    #[serde(default)]
+    models: Vec<RawModel>,
+    sign: Option<String>,
+    #[serde(default)]
+    evaluators: Vec<RawEvaluator>,
+    learners: Vec<RawLearner>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEvaluator {
+    name: String,
+    objective: Option<String>,
+    weights: Option<Vec<f64>>,
+    indifference: Option<f64>,
+    noise: Option<f64>,
+    seed: Option<u64>,
+    remote: Option<String>,
+    network: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawModel {
+    name: String,
+    file: PathBuf,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLearner {
+    robot: String,
+    evaluator: String,
+    strategy: Option<String>,
+    name: Option<String>,
+}
+
+/// A parsed, checked experiment: the launch plan.
+pub struct ExperimentFile {
+    /// What to start.
+    pub plan: LaunchPlan,
+}
+
+/// The robots an experiment serves: a building's, or models from files.
+struct Robots {
+    /// The building, if the experiment has one (its objectives name evaluators' weights).
+    building: Option<Building>,
+    /// How the simulator serves them.
+    simulator: SimulatorArgs,
+    /// Each robot's name and number of features.
+    features: Vec<(String, usize)>,
+}
+
+/// Reads and checks an experiment file; `service`, `bin_dir` and `trace_dir` complete the plan.
+/// Nothing is started: every error names the file and what is wrong.
+pub fn load(
+    path: &Path,
+    service: &ServiceArgs,
+    bin_dir: PathBuf,
+    trace_dir: PathBuf,
+) -> Result<ExperimentFile, Error> {
+    let fail = |message: String| Error::ExperimentFile {
+        file: path.display().to_string(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let raw: RawExperiment = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let robots = robots(&raw, base).map_err(fail)?;
+    let sign = WeightSign::parse(raw.sign.as_deref().unwrap_or("negative")).map_err(fail)?;
+    let mut evaluators = Vec::new();
+    let mut remote_evaluators = Vec::new();
+    for e in &raw.evaluators {
+        irle_common::cli::parse_experiment(&e.name)
+            .map_err(|m| fail(format!("evaluator name: {m}")))?;
+        if e.remote.is_some() {
+            remote_evaluators.push(remote_evaluator(e, service).map_err(fail)?);
+        } else {
+            evaluators.push(local_evaluator(e, &raw.learners, &robots).map_err(fail)?);
+        }
+    }
+    let learners = learners(&raw.learners, &robots, sign).map_err(fail)?;
+    let plan = LaunchPlan {
+        service: service.clone(),
+        bin_dir,
+        simulator: robots.simulator,
+        evaluators,
+        learners,
+        trace_dir,
+        durability: None,
+        remote_evaluators,
+        remote_simulator: None,
+    };
+    crate::launcher::validate(&plan).map_err(|e| fail(e.to_string()))?;
+    Ok(ExperimentFile { plan })
+}
+
+/// The robots of `raw`: its building's (or the embedded one's), or its `[[models]]`.
+fn robots(raw: &RawExperiment, base: &Path) -> Result<Robots, String> {
+    let mut simulator = SimulatorArgs::parse_from(["irle-simulator"]);
+    if raw.models.is_empty() {
+        simulator.building = raw.building.as_ref().map(|p| base.join(p));
+        let building = Building::load(simulator.building.as_deref()).map_err(|e| e.to_string())?;
+        let features = building
+            .robots()
+            .iter()
+            .map(|(id, mdp)| (id.to_string(), mdp.n_features()))
+            .collect();
+        return Ok(Robots {
+            building: Some(building),
+            simulator,
+            features,
+        });
+    }
+    if raw.building.is_some() {
+        return Err("give a building or [[models]], not both".into());
+    }
+    let mut features: Vec<(String, usize)> = Vec::new();
+    for model in &raw.models {
+        let name = &model.name;
+        irle_common::RobotId::new(name).map_err(|e| format!("model name {name:?}: {e}"))?;
+        if features.iter().any(|(known, _)| known == name) {
+            return Err(format!("two models are called {name:?}"));
+        }
+        let file = base.join(&model.file);
+        let mdp = Mdp::from_file(&file).map_err(|e| e.to_string())?;
+        features.push((name.clone(), mdp.n_features()));
+        simulator.mdp.push(ModelArg {
+            name: name.clone(),
+            path: file,
+        });
+    }
+    Ok(Robots {
+        building: None,
+        simulator,
+        features,
+    })
+}
+
+/// An evaluator on another host: only its name, endpoint and network may be given here.
+fn remote_evaluator(e: &RawEvaluator, service: &ServiceArgs) -> Result<RemoteService, String> {
+    let local_only = [
+        e.objective.is_some(),
+        e.weights.is_some(),
+        e.indifference.is_some(),
+        e.noise.is_some(),
+        e.seed.is_some(),
+    ];
+    if local_only.iter().any(|given| *given) {
+        return Err(format!(
+            "evaluator {:?} is remote: its objective, weights and noise are set on its own host",
+            e.name
+        ));
+    }
+    let endpoint = e.remote.clone().unwrap_or_default();
+    if !endpoint.contains('/') {
+        return Err(format!(
+            "evaluator {:?}: remote {endpoint:?} is not a zenoh endpoint such as tcp/10.0.0.2:17447",
+            e.name
+        ));
+    }
+    let network = match &e.network {
+        Some(n) => irle_common::cli::parse_experiment(n)
+            .map_err(|m| format!("evaluator {:?} network: {m}", e.name))?,
+        None => service.experiment.clone(),
+    };
+    Ok(RemoteService {
+        name: e.name.clone(),
+        endpoint,
+        network,
+    })
+}
+
+/// An evaluator this host starts: a building objective or explicit weights (as many as the
+/// features of every robot it is asked about), with its noise settings.
+fn local_evaluator(
+    e: &RawEvaluator,
+    learners: &[RawLearner],
+    robots: &Robots,
+) -> Result<EvaluatorSpec, String> {
+    let mut args = EvaluatorArgs::parse_from(["irle-evaluator"]);
+    match (&e.objective, &e.weights) {
+        (Some(objective), None) => {
+            let Some(building) = &robots.building else {
+                return Err(format!(
+                    "evaluator {:?}: objectives belong to a building; give weights",
+                    e.name
+                ));
+            };
+            if !building.objectives().iter().any(|(id, _)| id.as_str() == objective) {
+                return Err(format!(
+                    "evaluator {:?}: the building has no objective {objective:?}",
+                    e.name
+                ));
+            }
+            args.objective = Some(objective.clone());
+            args.building = robots.simulator.building.clone();
+        }
+        (None, Some(weights)) => {
+            check_weight_count(e, weights.len(), learners, robots)?;
+            let joined: Vec<String> = weights.iter().map(|w| w.to_string()).collect();
+            args.weights = Some(joined.join(","));
+        }
+        _ => {
+            return Err(format!(
+                "evaluator {:?} needs exactly one of objective or weights",
+                e.name
+            ));
+        }
+    }
+    args.indifference = e.indifference.unwrap_or(args.indifference);
+    args.noise = e.noise.unwrap_or(args.noise);
+    args.seed = e.seed.unwrap_or(args.seed);
+    Ok(EvaluatorSpec {
+        name: e.name.clone(),
+        args,
+    })
+}
+
+/// Every robot that evaluator `e`'s learners learn for must have `count` features.
+fn check_weight_count(
+    e: &RawEvaluator,
+    count: usize,
+    learners: &[RawLearner],
+    robots: &Robots,
+) -> Result<(), String> {
+    for robot in learners.iter().filter(|l| l.evaluator == e.name).map(|l| &l.robot) {
+        let k = robots.features.iter().find(|(name, _)| name == robot).map(|m| m.1);
+        if let Some(k) = k
+            && count != k
+        {
+            return Err(format!(
+                "evaluator {:?} has {count} weights for the {k} features of {robot:?}",
+                e.name
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The learners of the file: known robots, known strategies, unique valid names.
+fn learners(
+    raw: &[RawLearner],
+    robots: &Robots,
+    sign: WeightSign,
+) -> Result<Vec<LearnerSpec>, String> {
+    let mut learners: Vec<LearnerSpec> = Vec::new();
+    for l in raw {
+        let Some((_, n_features)) = robots.features.iter().find(|(name, _)| *name == l.robot)
+        else {
+            let known: Vec<&str> = robots.features.iter().map(|(name, _)| name.as_str()).collect();
+            return Err(format!(
+                "unknown robot {:?}; the experiment has {}",
+                l.robot,
+                known.join(", ")
+            ));
+        };
+        let mut args = LearnerArgs::new(&l.robot, &l.evaluator);
+        args.strategy = Strategy::parse(l.strategy.as_deref().unwrap_or("paper"))?;
+        args.features = *n_features;
+        args.sign = sign;
+        let name = l.name.clone().unwrap_or_else(|| args.learner_name());
+        irle_common::cli::parse_experiment(&name).map_err(|m| format!("learner name: {m}"))?;
+        if learners.iter().any(|other| other.name == name) {
+            return Err(format!("two learners are called {name:?}; give one a `name`"));
+        }
+        learners.push(LearnerSpec {
+            name,
+            args,
+            after: Vec::new(),
+        });
+    }
+    if learners.is_empty() {
+        return Err("an experiment needs at least one [[learners]] entry".into());
+    }
+    Ok(learners)
+}

@@ -1,0 +1,777 @@
+//! The multi-process launcher: starts the simulator, evaluators and learners an experiment
+//! needs (reusing services that are already served), follows the learners over `progress`,
+//! and stops what it started.
+
+use crate::Error;
+use irle_common::cli::ServiceArgs;
+use irle_common::ipc::{self, IpcNode, ProgressSubscriber};
+use irle_common::services;
+use irle_common::telemetry::TracePart;
+use irle_bridge::cli::{Args as BridgeCli, BridgeArgs, Mode as BridgeMode};
+use irle_common::wire::{
+    Progress, ProgressReport, ProgressState, SolveRequest, SolveResponse, VerdictRequest,
+    VerdictResponse,
+};
+use irle_evaluator::cli::Args as EvaluatorArgs;
+use irle_learner::cli::Args as LearnerArgs;
+use irle_simulator::cli::Args as SimulatorArgs;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A process that belongs to a run, for `--json`'s `processes`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ProcessInfo {
+    /// simulator, evaluator or learner.
+    pub role: String,
+    /// Its service name part (robot-objective for learners).
+    pub name: String,
+    /// Its process id; `None` for an external service this launcher did not start.
+    pub pid: Option<u32>,
+    /// Whether the launcher started it (false: an already running service was used).
+    pub started: bool,
+}
+
+/// An evaluator the experiment needs: its name and the arguments that start one if none is
+/// served (its `service`, `name` and `log` are set by the launcher).
+#[derive(Debug, Clone)]
+pub struct EvaluatorSpec {
+    /// The name it serves under.
+    pub name: String,
+    /// The `irle-evaluator` arguments that make it (e.g. `objective`).
+    pub args: EvaluatorArgs,
+}
+
+/// One learner to run.
+#[derive(Debug, Clone)]
+pub struct LearnerSpec {
+    /// Its name (unique within the experiment).
+    pub name: String,
+    /// Its `irle-learner` arguments: robot, evaluator, strategy, sign, features (its `service`,
+    /// `name`, `state`, `resume`, `prior` and `linger` are set by the launcher).
+    pub args: LearnerArgs,
+    /// Learners whose answers this one starts from (a shared answer pool), in order: it starts
+    /// when they have finished, with their saved answers as prior constraints.
+    pub after: Vec<String>,
+}
+
+/// Where a launch keeps what survives a crash, and how hard it tries to finish.
+#[derive(Debug, Clone)]
+pub struct Durability {
+    /// Learners' state files and started evaluators' answer logs go here (owner-only).
+    pub state_dir: PathBuf,
+    /// Continue from what `state_dir` holds (without it, a non-empty `state_dir` is refused).
+    pub resume: bool,
+    /// Keep `state_dir` after a successful run (by default its files are removed).
+    pub keep: bool,
+    /// Restarts allowed per process that dies before the experiment is over.
+    pub max_restarts: u32,
+}
+
+impl Durability {
+    /// The state file of learner `name`.
+    pub fn learner_state(&self, name: &str) -> PathBuf {
+        self.state_dir.join(format!("learner-{name}.state"))
+    }
+
+    /// The answer log of evaluator `name`.
+    pub fn evaluator_log(&self, name: &str) -> PathBuf {
+        self.state_dir.join(format!("evaluator-{name}.log"))
+    }
+
+    /// The default state directory of `experiment`: `$XDG_STATE_HOME/irle/<experiment>`, else
+    /// `~/.local/state/irle/<experiment>`, else under the temporary directory.
+    pub fn default_dir(experiment: &str) -> PathBuf {
+        let base = std::env::var_os("XDG_STATE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(|| {
+                std::env::var_os("HOME")
+                    .filter(|v| !v.is_empty())
+                    .map(|home| PathBuf::from(home).join(".local/state"))
+            })
+            .unwrap_or_else(|| std::env::temp_dir().join(format!("irle-state-{}", uid())));
+        base.join("irle").join(experiment)
+    }
+}
+
+fn uid() -> u32 {
+    // SAFETY: getuid(2) cannot fail and has no preconditions.
+    unsafe { libc::getuid() }
+}
+
+/// An exclusive lock on an experiment name, held for the launch (released when the process ends,
+/// however it ends).
+pub struct ExperimentLock {
+    _file: std::fs::File,
+}
+
+impl ExperimentLock {
+    /// Takes the lock of `experiment`, or says who holds it.
+    pub fn acquire(experiment: &str) -> Result<Self, Error> {
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::{DirBuilderExt, OpenOptionsExt};
+        let dir = std::env::temp_dir().join(format!("irle-locks-{}", uid()));
+        let state = |path: &Path| {
+            let path = path.to_path_buf();
+            move |source| Error::State { path, source }
+        };
+        std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(0o700)
+            .create(&dir)
+            .map_err(state(&dir))?;
+        let lock = dir.join(format!("{experiment}.lock"));
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .mode(0o600)
+            .open(&lock)
+            .map_err(state(&lock))?;
+        // SAFETY: flock(2) on a descriptor this function owns.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            return Err(Error::InUse {
+                experiment: experiment.to_string(),
+                lock,
+            });
+        }
+        Ok(Self { _file: file })
+    }
+}
+
+/// What to launch.
+#[derive(Debug, Clone)]
+pub struct LaunchPlan {
+    /// Experiment name, limits and wait timeout, passed to every child.
+    pub service: ServiceArgs,
+    /// Where the irle binaries are.
+    pub bin_dir: PathBuf,
+    /// The `irle-simulator` arguments (e.g. `building`; its `service` is set by the launcher).
+    pub simulator: SimulatorArgs,
+    /// The evaluators.
+    pub evaluators: Vec<EvaluatorSpec>,
+    /// The learners.
+    pub learners: Vec<LearnerSpec>,
+    /// Where the children write their traces.
+    pub trace_dir: PathBuf,
+    /// State files, answer logs and restarts; `None`: a crash of any process ends the launch.
+    pub durability: Option<Durability>,
+    /// Evaluators on other hosts, reached through `irle-bridge import` processes started first.
+    pub remote_evaluators: Vec<RemoteService>,
+    /// The simulator on another host, likewise (its `name` is unused).
+    pub remote_simulator: Option<RemoteService>,
+}
+
+/// A service (an evaluator, the simulator) served on another host, reached over zenoh.
+#[derive(Debug, Clone)]
+pub struct RemoteService {
+    /// The evaluator's name (unused for the simulator).
+    pub name: String,
+    /// The zenoh endpoint of its exporting bridge (e.g. tcp/10.0.0.2:17447).
+    pub endpoint: String,
+    /// The experiment's name on the network.
+    pub network: String,
+}
+
+/// The outcome of a launch: each learner's final report, in plan order, and the processes.
+#[derive(Debug, Clone)]
+pub struct LaunchOutcome {
+    /// Final progress reports, in the plan's learner order.
+    pub results: Vec<ProgressReport>,
+    /// Every process that took part.
+    pub processes: Vec<ProcessInfo>,
+    /// The trace each started process wrote (complete once they have exited).
+    pub traces: Vec<TracePart>,
+}
+
+/// A child program with its typed arguments: what it takes to start it, or start it again.
+#[derive(Debug, Clone)]
+enum Program {
+    Simulator(SimulatorArgs),
+    Evaluator(EvaluatorArgs),
+    Learner(LearnerArgs),
+    Bridge(BridgeArgs),
+}
+
+impl Program {
+    /// The binary's file name.
+    fn binary(&self) -> &'static str {
+        match self {
+            Program::Simulator(_) => "irle-simulator",
+            Program::Evaluator(_) => "irle-evaluator",
+            Program::Learner(_) => "irle-learner",
+            Program::Bridge(_) => "irle-bridge",
+        }
+    }
+
+    /// Its command line, with `service` and a trace file set.
+    fn argv(&self, service: &ServiceArgs, trace: &Path) -> Result<Vec<String>, Error> {
+        let service = ServiceArgs {
+            trace: Some(trace.to_path_buf()),
+            ..service.clone()
+        };
+        Ok(match self.clone() {
+            Program::Simulator(args) => SimulatorArgs { service, ..args }.to_args()?,
+            Program::Evaluator(args) => EvaluatorArgs { service, ..args }.to_args()?,
+            Program::Learner(args) => LearnerArgs { service, ..args }.to_args()?,
+            Program::Bridge(args) => BridgeCli {
+                mode: BridgeMode::Import(BridgeArgs { service, ..args }),
+            }
+            .to_args()?,
+        })
+    }
+}
+
+/// One process the launcher started, with what it needs to start it again.
+struct Started {
+    info: ProcessInfo,
+    child: Child,
+    program: Program,
+    restarts: u32,
+}
+
+/// Children the launcher started; terminated (SIGTERM, then SIGKILL) when dropped.
+struct Children {
+    running: Vec<Started>,
+    /// Where the binaries are.
+    bin_dir: PathBuf,
+    /// What every child joins.
+    service: ServiceArgs,
+    /// Where each child writes its trace.
+    trace_dir: PathBuf,
+    /// The traces the children write, for merging.
+    traces: Vec<TracePart>,
+}
+
+impl Children {
+    fn new(plan: &LaunchPlan) -> Self {
+        Self {
+            running: Vec::new(),
+            bin_dir: plan.bin_dir.clone(),
+            service: plan.service.clone(),
+            trace_dir: plan.trace_dir.clone(),
+            traces: Vec::new(),
+        }
+    }
+
+    /// Starts `program` (with a trace file); it gets SIGTERM if the launcher dies.
+    fn start(&mut self, program: &Program, info: &ProcessInfo, restarts: u32) -> Result<Child, Error> {
+        use std::os::unix::process::CommandExt;
+        let suffix = if restarts == 0 {
+            String::new()
+        } else {
+            format!("-restart{restarts}")
+        };
+        let trace = self
+            .trace_dir
+            .join(format!("{}-{}{suffix}.json", info.role, info.name));
+        let binary = self.bin_dir.join(program.binary());
+        let mut command = Command::new(&binary);
+        command
+            .args(program.argv(&self.service, &trace)?)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null());
+        // SAFETY: prctl(2) is async-signal-safe; the closure allocates nothing.
+        unsafe {
+            command.pre_exec(|| {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+                Ok(())
+            });
+        }
+        let child = command
+            .spawn()
+            .map_err(|source| Error::Spawn { binary, source })?;
+        self.traces.push(TracePart {
+            path: trace,
+            label: format!("{} {}{suffix}", info.role, info.name),
+        });
+        Ok(child)
+    }
+
+    /// Starts `program` as the process `name` of `role`; returns its index.
+    fn spawn(&mut self, program: Program, role: &str, name: &str) -> Result<usize, Error> {
+        let mut info = ProcessInfo {
+            role: role.into(),
+            name: name.into(),
+            pid: None,
+            started: true,
+        };
+        let child = self.start(&program, &info, 0)?;
+        info.pid = Some(child.id());
+        self.running.push(Started {
+            info,
+            child,
+            program,
+            restarts: 0,
+        });
+        Ok(self.running.len() - 1)
+    }
+
+    /// Starts child `index` again (it has exited); a learner resumes if it saved a state.
+    fn restart(&mut self, index: usize) -> Result<(), Error> {
+        let started = &mut self.running[index];
+        if let Program::Learner(args) = &mut started.program {
+            args.resume = args.state.as_deref().is_some_and(Path::exists);
+        }
+        let (program, info) = (started.program.clone(), started.info.clone());
+        let restarts = started.restarts + 1;
+        let child = self.start(&program, &info, restarts)?;
+        let started = &mut self.running[index];
+        started.info.pid = Some(child.id());
+        started.child = child;
+        started.restarts = restarts;
+        Ok(())
+    }
+
+    /// How child `index` ended, if it has.
+    fn exited(&mut self, index: usize) -> Option<std::process::ExitStatus> {
+        self.running[index].child.try_wait().ok().flatten()
+    }
+
+    /// Asks one child to finish and waits up to `grace` before killing it.
+    fn stop(child: &mut Child, grace: Duration) {
+        if let Ok(Some(_)) = child.try_wait() {
+            return;
+        }
+        // SAFETY: kill(2) with a pid we spawned and still own (not yet reaped).
+        unsafe {
+            libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+        }
+        let started = Instant::now();
+        while started.elapsed() < grace {
+            if let Ok(Some(_)) = child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        // Learners first, then the services they use.
+        for started in self.running.iter_mut().rev() {
+            Self::stop(&mut started.child, Duration::from_secs(3));
+        }
+    }
+}
+
+/// Prepares the state directory: created owner-only; refused if it holds an unfinished run
+/// and `resume` is off.
+fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
+    use std::os::unix::fs::DirBuilderExt;
+    let dir = &durability.state_dir;
+    std::fs::DirBuilder::new()
+        .recursive(true)
+        .mode(0o700)
+        .create(dir)
+        .map_err(|source| Error::State {
+            path: dir.clone(),
+            source,
+        })?;
+    let holds_state = std::fs::read_dir(dir)
+        .map_err(|source| Error::State {
+            path: dir.clone(),
+            source,
+        })?
+        .flatten()
+        .any(|entry| {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            name.ends_with(".state") || name.ends_with(".log")
+        });
+    if holds_state && !durability.resume {
+        return Err(Error::Unfinished { dir: dir.clone() });
+    }
+    Ok(())
+}
+
+/// Removes the state files and answer logs of a finished run (and the directory, if empty).
+fn remove_state(durability: &Durability, plan: &LaunchPlan) {
+    for learner in &plan.learners {
+        let _ = std::fs::remove_file(durability.learner_state(&learner.name));
+    }
+    for evaluator in &plan.evaluators {
+        let _ = std::fs::remove_file(durability.evaluator_log(&evaluator.name));
+    }
+    let _ = std::fs::remove_dir(&durability.state_dir);
+}
+
+/// Checks a plan before anything is started: names unique, every learner's `after` known,
+/// sharing only with a state directory, the bridge built where a remote service needs it.
+pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
+    let plan_error = |message: String| Err(Error::Plan(message));
+    for (i, learner) in plan.learners.iter().enumerate() {
+        if plan.learners[..i].iter().any(|l| l.name == learner.name) {
+            return plan_error(format!("two learners are called {:?}", learner.name));
+        }
+        for earlier in &learner.after {
+            if !plan.learners[..i].iter().any(|l| l.name == *earlier) {
+                return plan_error(format!(
+                    "learner {} starts from the answers of {earlier}, which the plan does not start before it",
+                    learner.name
+                ));
+            }
+        }
+        if !learner.after.is_empty() && plan.durability.is_none() {
+            return plan_error("sharing answers between learners needs a state directory".into());
+        }
+    }
+    for (i, evaluator) in plan.evaluators.iter().enumerate() {
+        let local_twice = plan.evaluators[..i].iter().any(|e| e.name == evaluator.name);
+        let remote_too = plan.remote_evaluators.iter().any(|r| r.name == evaluator.name);
+        if local_twice || remote_too {
+            return plan_error(format!("two evaluators are called {:?}", evaluator.name));
+        }
+    }
+    let remote = !plan.remote_evaluators.is_empty() || plan.remote_simulator.is_some();
+    let bridge = plan.bin_dir.join("irle-bridge");
+    if remote && !bridge.exists() {
+        return plan_error(format!(
+            "a remote service needs {}: build it with `cargo build --release --workspace`",
+            bridge.display()
+        ));
+    }
+    Ok(())
+}
+
+/// Runs the plan: starts what is missing, waits for every learner's final report (restarting
+/// what dies, within the plan's durability), stops everything it started.
+pub fn launch(
+    node: &IpcNode,
+    plan: &LaunchPlan,
+    on_progress: impl FnMut(&ProgressReport),
+) -> Result<LaunchOutcome, Error> {
+    validate(plan)?;
+    let _lock = ExperimentLock::acquire(&plan.service.experiment)?;
+    if let Some(durability) = &plan.durability {
+        prepare_state_dir(durability)?;
+    }
+    let mut children = Children::new(plan);
+    let mut services = start_remote_services(node, plan, &mut children)?;
+    let (started, external) = start_local_services(node, plan, &mut children)?;
+    services.extend(started);
+    let results = follow_learners(node, plan, &mut children, &services, on_progress)?;
+    let mut processes: Vec<ProcessInfo> = children
+        .running
+        .iter()
+        .map(|started| started.info.clone())
+        .collect();
+    processes.extend(external);
+    let traces = std::mem::take(&mut children.traces);
+    drop(children);
+    if let Some(durability) = &plan.durability
+        && !durability.keep
+    {
+        remove_state(durability, plan);
+    }
+    Ok(LaunchOutcome {
+        results,
+        processes,
+        traces,
+    })
+}
+
+/// Starts an `irle-bridge import` per remote service and waits until each serves locally;
+/// returns their indices.
+fn start_remote_services(
+    node: &IpcNode,
+    plan: &LaunchPlan,
+    children: &mut Children,
+) -> Result<Vec<usize>, Error> {
+    let remotes = plan
+        .remote_evaluators
+        .iter()
+        .map(|r| (true, r))
+        .chain(plan.remote_simulator.iter().map(|r| (false, r)));
+    let mut started = Vec::new();
+    for (is_evaluator, remote) in remotes {
+        let name = if is_evaluator { remote.name.as_str() } else { "simulator" };
+        let evaluator = is_evaluator.then(|| remote.name.clone());
+        let args = BridgeArgs::carrying(evaluator, &remote.network, &remote.endpoint);
+        let index = children.spawn(Program::Bridge(args), "bridge", name)?;
+        started.push(index);
+        wait_until_served(node, plan, children, index, is_evaluator.then_some(name))?;
+        let what = if is_evaluator {
+            format!("evaluator {name:?}")
+        } else {
+            "the simulator".into()
+        };
+        tracing::info!("{what} is on another host, reached through {}", remote.endpoint);
+    }
+    Ok(started)
+}
+
+/// Waits (up to 30 s) until the bridge `index` serves evaluator `evaluator`'s verdict service,
+/// or the simulator's solve service if `None`.
+fn wait_until_served(
+    node: &IpcNode,
+    plan: &LaunchPlan,
+    children: &mut Children,
+    index: usize,
+    evaluator: Option<&str>,
+) -> Result<(), Error> {
+    let waiting = Instant::now();
+    while !is_served(node, plan, evaluator)? {
+        if let Some(status) = children.exited(index) {
+            let info = &children.running[index].info;
+            return Err(Error::Exited {
+                role: info.role.clone(),
+                name: info.name.clone(),
+                status: status.to_string(),
+            });
+        }
+        if waiting.elapsed() > Duration::from_secs(30) || !ipc::pause(node, Duration::from_millis(20)) {
+            return Err(Error::Timeout(waiting.elapsed()));
+        }
+    }
+    Ok(())
+}
+
+/// Whether evaluator `evaluator`'s verdict service (the simulator's solve service if `None`)
+/// is served.
+fn is_served(node: &IpcNode, plan: &LaunchPlan, evaluator: Option<&str>) -> Result<bool, Error> {
+    let (experiment, limits) = (&plan.service.experiment, plan.service.limits());
+    Ok(match evaluator {
+        Some(name) => ipc::is_served::<VerdictRequest, VerdictResponse>(
+            node,
+            &services::verdict(experiment, name),
+            limits,
+        )?,
+        None => ipc::is_served::<SolveRequest, SolveResponse>(node, &services::solve(experiment), limits)?,
+    })
+}
+
+/// Starts the simulator and the evaluators that are not served yet; returns the indices of
+/// those started and the external services used instead.
+fn start_local_services(
+    node: &IpcNode,
+    plan: &LaunchPlan,
+    children: &mut Children,
+) -> Result<(Vec<usize>, Vec<ProcessInfo>), Error> {
+    let (mut started, mut external) = (Vec::new(), Vec::new());
+    let external_info = |role: &str, name: &str| ProcessInfo {
+        role: role.into(),
+        name: name.into(),
+        pid: None,
+        started: false,
+    };
+    if is_served(node, plan, None)? {
+        external.push(external_info("simulator", "simulator"));
+    } else {
+        let program = Program::Simulator(plan.simulator.clone());
+        started.push(children.spawn(program, "simulator", "simulator")?);
+    }
+    for evaluator in &plan.evaluators {
+        if is_served(node, plan, Some(&evaluator.name))? {
+            tracing::info!("using the evaluator {:?} that is already served", evaluator.name);
+            external.push(external_info("evaluator", &evaluator.name));
+            continue;
+        }
+        let mut args = evaluator.args.clone();
+        args.name = Some(evaluator.name.clone());
+        args.log = plan.durability.as_ref().map(|d| d.evaluator_log(&evaluator.name));
+        started.push(children.spawn(Program::Evaluator(args), "evaluator", &evaluator.name)?);
+    }
+    Ok((started, external))
+}
+
+/// The arguments learner `learner` is started with: its spec's, with name, linger and (with
+/// durability) its state file, resume and the state files of the learners it starts from.
+fn learner_args(plan: &LaunchPlan, learner: &LearnerSpec) -> LearnerArgs {
+    let mut args = learner.args.clone();
+    args.name = Some(learner.name.clone());
+    args.linger = 60.0;
+    if let Some(durability) = &plan.durability {
+        let state = durability.learner_state(&learner.name);
+        args.resume = durability.resume && state.exists();
+        args.state = Some(state);
+        args.prior = learner
+            .after
+            .iter()
+            .map(|earlier| durability.learner_state(earlier))
+            .collect();
+    }
+    args
+}
+
+/// Where the learners stand while the launcher follows them.
+struct Following<'p> {
+    plan: &'p LaunchPlan,
+    /// Each learner's child, once started.
+    index: Vec<Option<usize>>,
+    /// Each learner's final report, once done.
+    results: Vec<Option<ProgressReport>>,
+}
+
+impl Following<'_> {
+    /// Whether every learner `learner` starts from has finished.
+    fn ready(&self, learner: &LearnerSpec) -> bool {
+        learner.after.iter().all(|earlier| {
+            self.plan
+                .learners
+                .iter()
+                .position(|l| l.name == *earlier)
+                .is_some_and(|j| self.results[j].is_some())
+        })
+    }
+}
+
+/// Starts each learner once the learners it starts from are done, follows their progress, and
+/// restarts what dies, until every learner has reported its result (in plan order).
+fn follow_learners(
+    node: &IpcNode,
+    plan: &LaunchPlan,
+    children: &mut Children,
+    services: &[usize],
+    mut on_progress: impl FnMut(&ProgressReport),
+) -> Result<Vec<ProgressReport>, Error> {
+    // Subscribe before any learner starts, so no report is missed.
+    let subscribers = plan
+        .learners
+        .iter()
+        .map(|l| {
+            let name = services::progress(&plan.service.experiment, &l.name);
+            ProgressSubscriber::<Progress>::create(node, &name, plan.service.limits())
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut following = Following {
+        plan,
+        index: vec![None; plan.learners.len()],
+        results: vec![None; plan.learners.len()],
+    };
+    let (timeout, started) = (plan.service.wait().timeout, Instant::now());
+    while following.results.iter().any(Option::is_none) {
+        if started.elapsed() > timeout {
+            return Err(Error::Timeout(timeout));
+        }
+        start_ready_learners(&mut following, children)?;
+        if !ipc::pause(node, Duration::from_millis(20)) {
+            return Err(Error::Interrupted);
+        }
+        for (i, subscriber) in subscribers.iter().enumerate() {
+            receive_progress(&mut following, children, i, subscriber, &mut on_progress)?;
+        }
+        restart_dead_learners(&following, children)?;
+        restart_dead_services(plan, children, services)?;
+    }
+    Ok(following.results.into_iter().flatten().collect())
+}
+
+/// Starts the learners that are ready and not started yet.
+fn start_ready_learners(following: &mut Following, children: &mut Children) -> Result<(), Error> {
+    let plan = following.plan;
+    for (i, learner) in plan.learners.iter().enumerate() {
+        if following.index[i].is_none() && following.ready(learner) {
+            let program = Program::Learner(learner_args(plan, learner));
+            following.index[i] = Some(children.spawn(program, "learner", &learner.name)?);
+        }
+    }
+    Ok(())
+}
+
+/// Takes learner `i`'s progress messages: the final report is kept (and its process let go), a
+/// failure ends the launch, a malformed message is logged and skipped.
+fn receive_progress(
+    following: &mut Following,
+    children: &mut Children,
+    i: usize,
+    subscriber: &ProgressSubscriber<Progress>,
+    on_progress: &mut impl FnMut(&ProgressReport),
+) -> Result<(), Error> {
+    while let Some(message) = subscriber.receive()? {
+        let report = match message.decode() {
+            Ok(report) => report,
+            Err(error) => {
+                let learner = &following.plan.learners[i].name;
+                tracing::warn!("ignored a malformed progress message from {learner}: {error}");
+                continue;
+            }
+        };
+        on_progress(&report);
+        match report.state {
+            ProgressState::Done => {
+                if let Some(index) = following.index[i] {
+                    Children::stop(&mut children.running[index].child, Duration::from_secs(3));
+                }
+                following.results[i] = Some(report);
+            }
+            ProgressState::Failed => {
+                return Err(Error::Learner {
+                    learner: report.learner,
+                    message: report.message,
+                });
+            }
+            ProgressState::Running => {}
+        }
+    }
+    Ok(())
+}
+
+/// Restarts each learner that exited without a result (from its saved state), within the
+/// plan's restarts; without durability, such an exit ends the launch.
+fn restart_dead_learners(following: &Following, children: &mut Children) -> Result<(), Error> {
+    for (i, index) in following.index.iter().enumerate() {
+        let Some(index) = *index else { continue };
+        if following.results[i].is_some() {
+            continue;
+        }
+        let Some(status) = children.exited(index) else { continue };
+        let restarts = children.running[index].restarts;
+        let name = &following.plan.learners[i].name;
+        match &following.plan.durability {
+            Some(d) if restarts < d.max_restarts => {
+                let resume = if d.learner_state(name).exists() { " from its saved state" } else { "" };
+                tracing::warn!(
+                    "learner {name} exited ({status}) without a result; restarting it{resume} (restart {} of {})",
+                    restarts + 1,
+                    d.max_restarts
+                );
+                children.restart(index)?;
+            }
+            _ => {
+                return Err(Error::Learner {
+                    learner: name.clone(),
+                    message: format!("exited ({status}) without a result"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Restarts each service (simulator, evaluator, bridge) that exited, within the plan's
+/// restarts; without durability, such an exit ends the launch.
+fn restart_dead_services(
+    plan: &LaunchPlan,
+    children: &mut Children,
+    services: &[usize],
+) -> Result<(), Error> {
+    for &index in services {
+        let Some(status) = children.exited(index) else { continue };
+        let Started { info, restarts, .. } = &children.running[index];
+        match &plan.durability {
+            Some(d) if *restarts < d.max_restarts => {
+                tracing::warn!(
+                    "{} {} exited ({status}); restarting it (restart {} of {})",
+                    info.role,
+                    info.name,
+                    restarts + 1,
+                    d.max_restarts
+                );
+                children.restart(index)?;
+            }
+            _ => {
+                return Err(Error::Exited {
+                    role: info.role.clone(),
+                    name: info.name.clone(),
+                    status: status.to_string(),
+                });
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,138 @@
+//! The `irle-learner` command line, typed, so the launcher builds it as a value.
+
+use crate::WeightSign;
+use crate::strategy::Strategy;
+use irle_common::cli::ServiceArgs;
+
+/// Learn one robot's reward weights from an evaluator's verdicts (the Incremental Feasibility
+/// Algorithm), asking the simulator for policies and the evaluator for preferences.
+#[derive(Debug, Clone, PartialEq, clap::Parser, serde::Serialize)]
+#[command(name = "irle-learner", version)]
+pub struct Args {
+    /// The experiment, service limits and trace file.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub service: ServiceArgs,
+    /// The robot to learn for (served by irle-simulator).
+    #[arg(long)]
+    pub robot: String,
+    /// The evaluator to ask (the name it serves under, e.g. w1).
+    #[arg(long)]
+    pub evaluator: String,
+    /// The query strategy: paper, implied, active, volume-removal or random.
+    #[arg(long, value_parser = Strategy::parse, default_value = "paper")]
+    pub strategy: Strategy,
+    /// Which learner runs the strategy: `vertices` (the Incremental Feasibility Algorithm over
+    /// W's vertex list: an exact regret bound every iteration), `samples` (vertex-free, for many
+    /// features: LPs and hit-and-run samples of W; the exact certificate from the simulator's
+    /// advantages service, or a sampled stop without it; active, volume-removal or random) or
+    /// `auto` (samples above 8 features for those strategies, else vertices).
+    #[arg(long, value_enum, default_value_t = LearnerKind::Auto)]
+    pub learner: LearnerKind,
+    /// The seed of the vertex-free learner's samples.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The number of features.
+    #[arg(long, default_value_t = 3)]
+    pub features: usize,
+    /// The sign of the weights: negative (every feature undesirable) or positive.
+    #[arg(long, value_parser = WeightSign::parse, default_value = "negative")]
+    pub sign: WeightSign,
+    /// This learner's name in service names and questions (default: <robot>-<evaluator>).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Answers the learner may overrule when they admit no linear evaluator (a noisy or
+    /// changing evaluator); 0 stops and names the contradicting answers instead.
+    #[arg(long, default_value_t = 0)]
+    pub tolerate: usize,
+    /// Ask each question until one verdict leads the others by this many answers (majority
+    /// voting against an evaluator that errs now and then; 3 makes a 10%-noisy evaluator's
+    /// wrong verdict win about once in 700 questions). 1 asks once.
+    #[arg(long, default_value_t = 1, value_name = "LEAD", value_parser = clap::value_parser!(u32).range(1..=20))]
+    pub confirm: u32,
+    /// Save every question and answer to FILE (atomically, after each batch of answers), so an
+    /// interrupted learner can resume without asking anything twice.
+    #[arg(long, value_name = "FILE")]
+    pub state: Option<std::path::PathBuf>,
+    /// Start from the answers saved in another finished learner's state FILE (same evaluator
+    /// and features): a shared answer pool. Repeatable; applied in the order given.
+    #[arg(long, value_name = "FILE")]
+    pub prior: Vec<std::path::PathBuf>,
+    /// Continue the run saved in --state FILE: replay it, asking only what is new.
+    #[arg(long)]
+    pub resume: bool,
+    /// Write SVG pictures of the run here when it converges: the regret bound against questions
+    /// and, for 3 features, the consistent set on the weight simplex after each iteration.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<std::path::PathBuf>,
+    /// Feature names for the pictures, comma-separated (default: f1, f2, ...).
+    #[arg(long, value_delimiter = ',')]
+    pub feature_names: Vec<String>,
+    /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
+    #[arg(long, default_value_t = 0.5)]
+    pub linger: f64,
+}
+
+impl Args {
+    /// The flags that parse back into these arguments.
+    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
+        irle_common::cli::to_args(self)
+    }
+
+    /// The defaults, for learner `robot` asking evaluator `evaluator`.
+    pub fn new(robot: &str, evaluator: &str) -> Self {
+        clap::Parser::parse_from([
+            "irle-learner",
+            "--robot",
+            robot,
+            "--evaluator",
+            evaluator,
+        ])
+    }
+
+    /// The learner's name: `--name`, else `<robot>-<evaluator>`.
+    pub fn learner_name(&self) -> String {
+        self.name
+            .clone()
+            .unwrap_or_else(|| format!("{}-{}", self.robot, self.evaluator))
+    }
+}
+
+/// Which learner runs the strategy (`--learner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LearnerKind {
+    /// The vertex-free learner above 8 features for the strategies it runs, else vertices.
+    Auto,
+    /// The Incremental Feasibility Algorithm over W's vertex list.
+    Vertices,
+    /// The vertex-free learner (LPs and samples of W).
+    Samples,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    fn parse(words: Vec<String>) -> Args {
+        Args::parse_from(std::iter::once("irle-learner".to_string()).chain(words))
+    }
+
+    #[test]
+    fn the_flags_parse_back_into_the_same_arguments() {
+        let mut args = Args::new("walker", "w1");
+        assert_eq!(parse(args.to_args().unwrap()), args);
+        args.strategy = Strategy::VolumeRemoval;
+        args.learner = LearnerKind::Samples;
+        args.sign = WeightSign::Positive;
+        args.service.experiment = "-rel".into();
+        args.prior = vec!["/tmp/a.state".into(), "/tmp/b.state".into()];
+        args.state = Some("/tmp/c.state".into());
+        args.resume = true;
+        args.feature_names = vec!["time".into(), "-energy".into()];
+        args.linger = 60.0;
+        args.confirm = 3;
+        assert_eq!(parse(args.to_args().unwrap()), args);
+    }
+}

@@ -1,0 +1,82 @@
+//! The `irle-simulator` command line, typed, so the launcher builds it as a value.
+
+use irle_common::cli::ServiceArgs;
+use std::path::PathBuf;
+
+/// Serve the RL-solver: (robot, w) -> (policy id, mu, Eval) for every robot of a building.
+#[derive(Debug, Clone, PartialEq, clap::Parser, serde::Serialize)]
+#[command(name = "irle-simulator", version)]
+pub struct Args {
+    /// The experiment, service limits and trace file.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub service: ServiceArgs,
+    /// A building file to serve instead of the embedded default.
+    #[arg(long, value_name = "FILE", conflicts_with = "mdp")]
+    pub building: Option<PathBuf>,
+    /// Serve the general MDP FILE (docs/mdp-format.md) as the robot NAME instead of a
+    /// building's robots; repeatable. Any number of features up to 64.
+    #[arg(long, value_name = "NAME=FILE", value_parser = ModelArg::parse)]
+    pub mdp: Vec<ModelArg>,
+}
+
+impl Args {
+    /// The flags that parse back into these arguments.
+    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
+        irle_common::cli::to_args(self)
+    }
+}
+
+/// `NAME=FILE` of `--mdp`: a robot name and the MDP file served under it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelArg {
+    /// The robot name.
+    pub name: String,
+    /// The MDP file.
+    pub path: PathBuf,
+}
+
+impl ModelArg {
+    /// Parses `NAME=FILE`, with a valid robot name.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (name, path) = text
+            .split_once('=')
+            .ok_or_else(|| format!("{text:?} is not NAME=FILE"))?;
+        irle_common::RobotId::new(name).map_err(|e| format!("robot name {name:?}: {e}"))?;
+        Ok(Self {
+            name: name.to_string(),
+            path: PathBuf::from(path),
+        })
+    }
+}
+
+impl serde::Serialize for ModelArg {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let path = self
+            .path
+            .to_str()
+            .ok_or_else(|| serde::ser::Error::custom("the MDP path is not UTF-8"))?;
+        serializer.collect_str(&format_args!("{}={path}", self.name))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[test]
+    fn the_flags_parse_back_into_the_same_arguments() {
+        let mut args = Args::parse_from(["irle-simulator"]);
+        args.service.experiment = "-rel".into();
+        args.service.trace = Some("/tmp/t.json".into());
+        args.mdp = vec![ModelArg::parse("grid=/tmp/a b=c.toml").unwrap()];
+        let words = args.to_args().unwrap();
+        let back = Args::parse_from(std::iter::once("irle-simulator".to_string()).chain(words));
+        assert_eq!(back, args);
+        let mut args = Args::parse_from(["irle-simulator"]);
+        args.building = Some("/tmp/b.toml".into());
+        let words = args.to_args().unwrap();
+        assert_eq!(Args::parse_from(std::iter::once("x".to_string()).chain(words)), args);
+    }
+}
