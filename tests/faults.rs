@@ -37,9 +37,10 @@ fn pids_of(binary: &str, experiment: &str) -> Vec<i32> {
         });
         if is_binary
             && !zombie
-            && args
+            && (args
                 .windows(2)
                 .any(|w| w[0] == "--experiment" && w[1] == experiment)
+                || args.contains(&format!("--experiment={experiment}")))
         {
             pids.push(pid);
         }

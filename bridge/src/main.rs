@@ -79,7 +79,7 @@ impl Reporter {
             .get(kind)
             .is_none_or(|t| t.elapsed() >= Duration::from_secs(5));
         if due {
-            eprintln!("irle-bridge: {}", message());
+            tracing::warn!("{}", message());
             self.last.insert(kind, Instant::now());
         }
     }
@@ -110,12 +110,12 @@ where
 {
     let session = open_session(args)?;
     let client = RpcClient::<Req, Resp>::create(node, local, peer, args.service.limits())?
-        .with_label("irle-bridge");
+        .with_label("import");
     let queryable = session
         .declare_queryable(key)
         .wait()
         .map_err(|e| anyhow!("cannot serve {key} on zenoh: {e}"))?;
-    eprintln!("irle-bridge: exporting {local} as {key}");
+    tracing::info!("exporting {local} as {key}");
     let wait = args.service.wait();
     let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
     while ipc::pause(node, Duration::ZERO) {
@@ -141,7 +141,7 @@ where
                     bytes.len(),
                     std::mem::size_of::<Req>()
                 );
-                eprintln!("irle-bridge: refused {message}");
+                tracing::warn!("refused {message}");
                 let _ = query.reply_err(message).wait();
                 continue;
             };
@@ -168,7 +168,7 @@ where
                 }
             }
             Err(error) => {
-                eprintln!("irle-bridge: {peer} could not answer: {error}");
+                tracing::warn!("{peer} could not answer: {error}");
                 for (query, _, _) in to_ask {
                     let _ = query
                         .reply_err(format!("{peer} could not answer: {error}"))
@@ -177,7 +177,7 @@ where
             }
         }
     }
-    eprintln!("irle-bridge: stopped");
+    tracing::info!("stopped");
     Ok(())
 }
 
@@ -203,7 +203,7 @@ where
 {
     let session = open_session(args)?;
     let server = RpcServer::<Req, Resp>::create(node, local, args.service.limits())?;
-    eprintln!("irle-bridge: serving {local} from {key} on the other host");
+    tracing::info!("serving {local} from {key} on the other host");
     let mut reporter = Reporter {
         last: HashMap::new(),
     };
@@ -282,11 +282,17 @@ where
         },
         Duration::from_secs(1),
     )?;
-    eprintln!("irle-bridge: stopped");
+    tracing::info!("stopped");
     Ok(())
 }
 
 fn run(cli: Args) -> Result<()> {
+    let trace = match &cli.mode {
+        Mode::Export(args) | Mode::Import(args) => args.service.trace.as_deref(),
+        Mode::Bench(_) | Mode::Echo(_) => None,
+    };
+    let _telemetry = irle_common::telemetry::init("irle-bridge", trace)
+        .context("cannot open the trace file")?;
     let (exporting, args) = match &cli.mode {
         Mode::Export(args) => (true, args),
         Mode::Import(args) => (false, args),

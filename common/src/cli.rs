@@ -90,7 +90,9 @@ pub fn exit_code<E: std::fmt::Display>(
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
-            eprintln!("{program}: {error:#}");
+            // The last word of a binary, not a log line: it is written whatever RUST_LOG says.
+            use std::io::Write;
+            let _ = writeln!(std::io::stderr(), "{program}: {error:#}");
             std::process::ExitCode::FAILURE
         }
     }

@@ -19,6 +19,7 @@ use iceoryx2::port::subscriber::Subscriber;
 /// The marker of types iceoryx2 may share between processes (irle's messages are).
 pub use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
@@ -122,13 +123,13 @@ fn service_name(name: &str) -> Result<ServiceName, IpcError> {
     Ok(try_ipc!(ServiceName::new(name), "naming service {name:?}"))
 }
 
-type Factory<Req, Resp> = RequestResponseFactory<Ipc, Req, (), Resp, ()>;
+type Factory<S, Req, Resp> = RequestResponseFactory<S, Req, (), Resp, ()>;
 
-fn open_request_response<Req, Resp>(
-    node: &IpcNode,
+fn open_request_response<S: Service, Req, Resp>(
+    node: &Node<S>,
     name: &str,
     limits: Limits,
-) -> Result<Factory<Req, Resp>, IpcError>
+) -> Result<Factory<S, Req, Resp>, IpcError>
 where
     Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
@@ -146,11 +147,11 @@ where
     ))
 }
 
-fn open_event(
-    node: &IpcNode,
+fn open_event<S: Service>(
+    node: &Node<S>,
     name: &str,
     limits: Limits,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, IpcError> {
     Ok(try_ipc!(
         node.service_builder(&service_name(name)?)
             .event()
@@ -193,7 +194,7 @@ where
     if !exists {
         return Ok(false);
     }
-    let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+    let factory = open_request_response::<Ipc, Req, Resp>(node, name, limits)?;
     Ok(factory.dynamic_config().number_of_servers() > 0)
 }
 
@@ -207,35 +208,39 @@ pub enum ServeEnd {
 }
 
 /// A received request not yet answered.
-type Active<Req, Resp> = ActiveRequest<Ipc, Req, (), Resp, ()>;
+type Active<S, Req, Resp> = ActiveRequest<S, Req, (), Resp, ()>;
 
 /// The server side of a request-response service with its wake-up events.
 pub struct RpcServer<
     Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
+    S: Service = Ipc,
 > {
     name: String,
-    server: Server<Ipc, Req, (), Resp, ()>,
-    requests: Listener<Ipc>,
+    server: Server<S, Req, (), Resp, ()>,
+    requests: Listener<S>,
     /// The shared `<name>/responses`, for clients without a token.
-    responses: Notifier<Ipc>,
+    responses: Notifier<S>,
     /// Each client's own `<name>/responses/<token>`, opened on first use.
-    client_notifiers: std::cell::RefCell<std::collections::HashMap<u64, Notifier<Ipc>>>,
+    client_notifiers: std::cell::RefCell<std::collections::HashMap<u64, Notifier<S>>>,
     limits: Limits,
     /// How long to poll for the next request after answering, before blocking.
     spin: Duration,
     /// Kept so the services stay open while the server lives.
-    _factory: Factory<Req, Resp>,
+    _factory: Factory<S, Req, Resp>,
 }
 
 impl<
     Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
-> RpcServer<Req, Resp>
+    S: Service,
+> RpcServer<Req, Resp, S>
+where
+    Listener<S>: SynchronousMultiplexing,
 {
     /// Opens (or creates) the service `name` and its events, and becomes a server of it.
-    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
-        let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+    pub fn create(node: &Node<S>, name: &str, limits: Limits) -> Result<Self, IpcError> {
+        let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
         node.try_cleanup_dead_nodes();
         if factory.dynamic_config().number_of_servers() > 0 {
             return Err(IpcError::InUse(name.to_string()));
@@ -270,7 +275,7 @@ impl<
 
     /// Wakes the clients that sent the answered requests: each on its own event, so the
     /// others sleep on.
-    fn wake(&self, node: &IpcNode, tokens: &[u64]) -> Result<(), IpcError> {
+    fn wake(&self, node: &Node<S>, tokens: &[u64]) -> Result<(), IpcError> {
         let mut notifiers = self.client_notifiers.borrow_mut();
         for token in tokens {
             if *token == 0 {
@@ -300,7 +305,7 @@ impl<
     /// Blocks until a request is announced or `tick_every` passes; false on SIGINT/SIGTERM.
     fn await_requests(
         &self,
-        waitset: &WaitSet<Ipc>,
+        waitset: &WaitSet<S>,
         tick_every: Duration,
     ) -> Result<bool, IpcError> {
         let outcome = try_ipc!(
@@ -314,6 +319,7 @@ impl<
             iceoryx2::waitset::WaitSetRunResult::TerminationRequest
                 | iceoryx2::waitset::WaitSetRunResult::Interrupt
         ) {
+            TERMINATING.store(true, std::sync::atomic::Ordering::SeqCst);
             return Ok(false);
         }
         try_ipc!(
@@ -334,12 +340,12 @@ impl<
     /// `tick_every`) returns false.
     pub fn serve(
         &self,
-        node: &IpcNode,
+        node: &Node<S>,
         mut handle: impl FnMut(&Req) -> Resp,
         tick_every: Duration,
         mut tick: impl FnMut() -> bool,
     ) -> Result<ServeEnd, IpcError> {
-        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
         let _requests_guard = try_ipc!(
             waitset.attach_notification(&self.requests),
             "attaching {}/requests",
@@ -358,10 +364,7 @@ impl<
                 }
                 // A client that vanished after asking is no reason to stop serving the others.
                 if let Err(error) = active.send_copy(response) {
-                    eprintln!(
-                        "irle: could not answer a request on {}: {error:?}",
-                        self.name
-                    );
+                    tracing::warn!("could not answer a request on {}: {error:?}", self.name);
                 }
                 answered += 1;
             }
@@ -402,25 +405,28 @@ impl<
 impl<
     Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
-> RpcServer<Req, Resp>
+    S: Service,
+> RpcServer<Req, Resp, S>
+where
+    Listener<S>: SynchronousMultiplexing,
 {
     /// Serves requests whose answers come later (a bridge to another host), many in flight:
     /// `begin` starts work on each request as it arrives; `progress` is polled for every
     /// pending one and returns its response once there is one.
     pub fn serve_deferred<T>(
         &self,
-        node: &IpcNode,
+        node: &Node<S>,
         mut begin: impl FnMut(&Req) -> T,
         mut progress: impl FnMut(&mut T) -> Option<Resp>,
         tick_every: Duration,
     ) -> Result<ServeEnd, IpcError> {
-        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
         let _requests_guard = try_ipc!(
             waitset.attach_notification(&self.requests),
             "attaching {}/requests",
             self.name
         );
-        let mut pending: Vec<(Active<Req, Resp>, T)> = Vec::new();
+        let mut pending: Vec<(Active<S, Req, Resp>, T)> = Vec::new();
         let mut last_cleanup = Instant::now();
         let mut idle_polls = 0usize;
         loop {
@@ -438,10 +444,7 @@ impl<
                 let (active, _) = pending.swap_remove(index);
                 let token = active.payload().reply_to();
                 if let Err(error) = active.send_copy(response) {
-                    eprintln!(
-                        "irle: could not answer a request on {}: {error:?}",
-                        self.name
-                    );
+                    tracing::warn!("could not answer a request on {}: {error:?}", self.name);
                 }
                 if !wake.contains(&token) {
                     wake.push(token);
@@ -465,10 +468,10 @@ impl<
                 };
                 if nap.is_zero() {
                     std::thread::yield_now();
-                    if idle_polls.is_multiple_of(64) && node.wait(Duration::ZERO).is_err() {
+                    if idle_polls.is_multiple_of(64) && !pause(node, Duration::ZERO) {
                         return Ok(ServeEnd::Signal);
                     }
-                } else if node.wait(nap).is_err() {
+                } else if !pause(node, nap) {
                     return Ok(ServeEnd::Signal);
                 }
                 continue;
@@ -486,18 +489,18 @@ impl<
     /// stops serving, leaving the request unanswered (its client asks again elsewhere).
     pub fn serve_queued(
         &self,
-        node: &IpcNode,
+        node: &Node<S>,
         mut pick: impl FnMut(&[&Req]) -> usize,
         mut handle: impl FnMut(&Req, &[&Req]) -> Option<Resp>,
         tick_every: Duration,
     ) -> Result<ServeEnd, IpcError> {
-        let waitset = try_ipc!(WaitSetBuilder::new().create::<Ipc>(), "creating a waitset");
+        let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
         let _requests_guard = try_ipc!(
             waitset.attach_notification(&self.requests),
             "attaching {}/requests",
             self.name
         );
-        let mut queue: Vec<Active<Req, Resp>> = Vec::new();
+        let mut queue: Vec<Active<S, Req, Resp>> = Vec::new();
         let mut last_cleanup = Instant::now();
         loop {
             while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
@@ -513,10 +516,7 @@ impl<
                 };
                 let token = active.payload().reply_to();
                 if let Err(error) = active.send_copy(response) {
-                    eprintln!(
-                        "irle: could not answer a request on {}: {error:?}",
-                        self.name
-                    );
+                    tracing::warn!("could not answer a request on {}: {error:?}", self.name);
                 }
                 self.wake(node, &[token])?;
                 continue;
@@ -536,36 +536,40 @@ impl<
 pub struct RpcClient<
     Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
+    S: Service = Ipc,
 > {
     name: String,
     /// Who answers, in words, for messages ("evaluator w1").
     peer: String,
     /// Who waits, in words, at the start of messages ("irle-learner crawler-w1").
     label: String,
-    factory: Factory<Req, Resp>,
-    client: Client<Ipc, Req, (), Resp, ()>,
-    requests: Notifier<Ipc>,
+    factory: Factory<S, Req, Resp>,
+    client: Client<S, Req, (), Resp, ()>,
+    requests: Notifier<S>,
     /// This client's own wake-up event, `<name>/responses/<token>`.
-    responses: Listener<Ipc>,
+    responses: Listener<S>,
     /// Carried in every request so the server wakes only this client.
     token: u64,
     /// Kept so this client's wake-up event service stays open.
-    _responses_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _responses_service: iceoryx2::service::port_factory::event::PortFactory<S>,
 }
 
 impl<
     Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
-> RpcClient<Req, Resp>
+    S: Service,
+> RpcClient<Req, Resp, S>
+where
+    Listener<S>: SynchronousMultiplexing,
 {
     /// Opens (or creates) the service `name`; `peer` names the server in messages.
     pub fn create(
-        node: &IpcNode,
+        node: &Node<S>,
         name: &str,
         peer: &str,
         limits: Limits,
     ) -> Result<Self, IpcError> {
-        let factory = open_request_response::<Req, Resp>(node, name, limits)?;
+        let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
         let client = try_ipc!(
             factory.client_builder().create(),
             "creating a client of {name}"
@@ -586,7 +590,7 @@ impl<
         Ok(Self {
             name: name.to_string(),
             peer: peer.to_string(),
-            label: "irle".to_string(),
+            label: "client".to_string(),
             factory,
             client,
             requests,
@@ -596,7 +600,7 @@ impl<
         })
     }
 
-    /// The same client, its messages starting with `label` (e.g. "irle-learner crawler-w1").
+    /// The same client, its log lines naming it `label` (e.g. the learner "crawler-w1").
     pub fn with_label(mut self, label: &str) -> Self {
         self.label = label.to_string();
         self
@@ -605,7 +609,7 @@ impl<
     /// Sends `request` and waits for its response; see [`RpcClient::call_many`].
     pub fn call(
         &self,
-        node: &IpcNode,
+        node: &Node<S>,
         request: Req,
         settings: &WaitSettings,
     ) -> Result<Resp, IpcError> {
@@ -622,7 +626,7 @@ impl<
     /// sending it polls for a short spin (`settings.spin`), then blocks on the wake-up event.
     pub fn call_many(
         &self,
-        node: &IpcNode,
+        node: &Node<S>,
         requests: &[Req],
         settings: &WaitSettings,
     ) -> Result<Vec<Resp>, IpcError> {
@@ -640,7 +644,7 @@ impl<
             }
             if reported.elapsed() >= settings.report_every {
                 *reported = Instant::now();
-                eprintln!(
+                tracing::info!(
                     "{}: still waiting for {what} after {:.0} s ({})",
                     self.label,
                     started.elapsed().as_secs_f64(),
@@ -654,7 +658,7 @@ impl<
                 self.name
             );
             // The listener does not report signals; the node does.
-            if node.wait(Duration::ZERO).is_err() {
+            if !pause(node, Duration::ZERO) {
                 return Err(IpcError::Interrupted(what.to_string()));
             }
             Ok(())
@@ -663,7 +667,7 @@ impl<
             if self.factory.dynamic_config().number_of_servers() == 0 {
                 let _span = tracing::info_span!("waiting_for_server", service = self.name.as_str())
                     .entered();
-                eprintln!(
+                tracing::info!(
                     "{}: waiting for {} to appear ({})",
                     self.label, self.peer, self.name
                 );
@@ -717,7 +721,7 @@ impl<
                     }
                 }
                 if lost || self.factory.dynamic_config().number_of_servers() == 0 {
-                    eprintln!(
+                    tracing::warn!(
                         "{}: {} went away before answering; asking again when it is back",
                         self.label, self.peer
                     );
@@ -830,7 +834,145 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
     }
 }
 
-/// Sleeps up to `duration` unless a termination signal arrives; false on a signal.
-pub fn pause(node: &IpcNode, duration: Duration) -> bool {
-    node.wait(duration).is_ok()
+/// Set once any wait of this process has seen a termination signal: iceoryx2 reports a signal
+/// to one wait only, and every later wait must end at once too (a learner that failed on
+/// SIGTERM must not then sit out its linger).
+static TERMINATING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Sleeps up to `duration` unless a termination signal arrives (or has arrived); false on a
+/// signal.
+pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
+    use std::sync::atomic::Ordering;
+    if TERMINATING.load(Ordering::SeqCst) {
+        return false;
+    }
+    if node.wait(duration).is_err() {
+        TERMINATING.store(true, Ordering::SeqCst);
+        return false;
+    }
+    true
+}
+
+#[cfg(test)]
+mod tests {
+    //! `RpcServer` and `RpcClient` on iceoryx2's in-process `local::Service`: the same code as
+    //! between processes, with threads instead of processes.
+    use super::*;
+    use crate::wire::{SolveRequest, SolveResponse};
+    use crate::{FeatureExpectations, Weights};
+    use std::sync::atomic::{AtomicBool, Ordering};
+
+    type Local = iceoryx2::service::local::Service;
+
+    fn local_node(name: &str) -> Node<Local> {
+        NodeBuilder::new()
+            .name(&NodeName::new(name).unwrap())
+            .create::<Local>()
+            .unwrap()
+    }
+
+    fn request(id: u64) -> SolveRequest {
+        let weights = Weights::new(vec![id as f64, 1.0]).unwrap();
+        SolveRequest::new(id, "learner", "walker", &weights).unwrap()
+    }
+
+    /// Answers with the request's first weight as Eval, until `stop` is set.
+    fn serve_until(name: &str, stop: &AtomicBool, served: &AtomicBool) {
+        let node = local_node("server");
+        let server = RpcServer::<SolveRequest, SolveResponse, Local>::create(
+            &node,
+            name,
+            Limits::default(),
+        )
+        .unwrap();
+        served.store(true, Ordering::SeqCst);
+        let mu = FeatureExpectations::new(vec![0.0, 0.0]).unwrap();
+        server
+            .serve(
+                &node,
+                |r| SolveResponse::ok(r.request_id, &[0], &mu, r.weights[0], 1, false),
+                Duration::from_millis(5),
+                || !stop.load(Ordering::SeqCst),
+            )
+            .unwrap();
+    }
+
+    fn quick() -> WaitSettings {
+        WaitSettings {
+            timeout: Duration::from_secs(60),
+            ..WaitSettings::default()
+        }
+    }
+
+    #[test]
+    fn every_request_gets_its_own_answer_in_request_order() {
+        let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+        std::thread::scope(|scope| {
+            scope.spawn(|| serve_until("test/rpc/order", &stop, &served));
+            let node = local_node("client");
+            let client = RpcClient::<SolveRequest, SolveResponse, Local>::create(
+                &node,
+                "test/rpc/order",
+                "the test server",
+                Limits::default(),
+            )
+            .unwrap();
+            let requests: Vec<SolveRequest> = (1..=40).map(request).collect();
+            let answers = client.call_many(&node, &requests, &quick());
+            stop.store(true, Ordering::SeqCst);
+            let answers = answers.unwrap();
+            let ids: Vec<u64> = answers.iter().map(|a| a.request_id).collect();
+            assert_eq!(ids, (1..=40).collect::<Vec<u64>>());
+            assert!(answers.iter().all(|a| a.eval == a.request_id as f64));
+            assert!(served.load(Ordering::SeqCst));
+        });
+    }
+
+    #[test]
+    fn a_second_server_of_a_served_name_is_refused() {
+        let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+        std::thread::scope(|scope| {
+            scope.spawn(|| serve_until("test/rpc/twice", &stop, &served));
+            let node = local_node("second");
+            // The first server is up once the client's call is answered.
+            let client = RpcClient::<SolveRequest, SolveResponse, Local>::create(
+                &node,
+                "test/rpc/twice",
+                "the test server",
+                Limits::default(),
+            )
+            .unwrap();
+            let answered = client.call(&node, request(1), &quick());
+            let second = RpcServer::<SolveRequest, SolveResponse, Local>::create(
+                &node,
+                "test/rpc/twice",
+                Limits::default(),
+            );
+            stop.store(true, Ordering::SeqCst);
+            assert_eq!(answered.unwrap().request_id, 1);
+            assert!(matches!(second, Err(IpcError::InUse(_))), "{:?}", second.err());
+        });
+    }
+
+    #[test]
+    fn a_call_without_a_server_ends_with_a_timeout_that_names_the_service() {
+        let node = local_node("alone");
+        let client = RpcClient::<SolveRequest, SolveResponse, Local>::create(
+            &node,
+            "test/rpc/nobody",
+            "nobody",
+            Limits::default(),
+        )
+        .unwrap();
+        let settings = WaitSettings {
+            timeout: Duration::from_millis(50),
+            ..WaitSettings::default()
+        };
+        match client.call(&node, request(1), &settings) {
+            Err(IpcError::Timeout { what, .. }) => {
+                assert!(what.contains("nobody") && what.contains("test/rpc/nobody"), "{what}")
+            }
+            other => panic!("expected a timeout, got {other:?}"),
+        }
+    }
 }

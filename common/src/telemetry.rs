@@ -1,5 +1,5 @@
 //! Latency profiling: `tracing` spans to a Chrome/Perfetto trace file, log filtering through
-//! `RUST_LOG`, and per-stage latency summaries.
+//! `RUST_LOG` (lines `program: message`), and per-stage latency summaries.
 //!
 //! Each process writes its own trace (a JSON array of Chrome "complete" events with absolute
 //! wall-clock timestamps in microseconds, so traces of different processes line up); the
@@ -20,6 +20,7 @@ use tracing::{Subscriber, field::Field};
 use tracing_subscriber::layer::{Context, SubscriberExt};
 use tracing_subscriber::registry::LookupSpan;
 use tracing_subscriber::util::SubscriberInitExt;
+use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields, format};
 use tracing_subscriber::{EnvFilter, Layer, filter::LevelFilter};
 
 fn now_micros() -> f64 {
@@ -144,16 +145,22 @@ impl Drop for TelemetryGuard {
     }
 }
 
-/// Installs logging to stderr (filtered by `RUST_LOG`, default `warn`) and, with `trace`, the
-/// Chrome trace of this process's spans (every span at `info` or above).
-pub fn init(trace: Option<&Path>) -> std::io::Result<TelemetryGuard> {
+/// The log filter without `RUST_LOG`: irle's own messages, and only warnings of the libraries
+/// below it (zenoh, iceoryx2).
+pub const DEFAULT_LOG_FILTER: &str = "warn,irle=info";
+
+/// Installs logging to stderr (filtered by `RUST_LOG`, default [`DEFAULT_LOG_FILTER`]), each line starting
+/// with `program`, and, with `trace`, the Chrome trace of this process's spans (every span at
+/// `info` or above).
+pub fn init(program: &str, trace: Option<&Path>) -> std::io::Result<TelemetryGuard> {
     let logs = tracing_subscriber::fmt::layer()
         .with_writer(std::io::stderr)
-        .with_filter(
-            EnvFilter::builder()
-                .with_default_directive(LevelFilter::WARN.into())
-                .from_env_lossy(),
-        );
+        .event_format(PlainLines {
+            program: program.to_string(),
+        })
+        .with_filter(EnvFilter::builder().parse_lossy(
+            std::env::var("RUST_LOG").unwrap_or_else(|_| DEFAULT_LOG_FILTER.into()),
+        ));
     let (chrome, writer) = match trace {
         Some(path) => {
             let mut out = BufWriter::new(File::create(path)?);
@@ -174,6 +181,35 @@ pub fn init(trace: Option<&Path>) -> std::io::Result<TelemetryGuard> {
         .with(chrome)
         .try_init();
     Ok(TelemetryGuard { writer })
+}
+
+/// Log lines as a command-line tool writes them: `program: message`, with `warning:` or
+/// `error:` before the message at those levels.
+struct PlainLines {
+    program: String,
+}
+
+impl<S, N> FormatEvent<S, N> for PlainLines
+where
+    S: Subscriber + for<'a> LookupSpan<'a>,
+    N: for<'a> FormatFields<'a> + 'static,
+{
+    fn format_event(
+        &self,
+        context: &FmtContext<'_, S, N>,
+        mut writer: format::Writer<'_>,
+        event: &tracing::Event<'_>,
+    ) -> std::fmt::Result {
+        write!(writer, "{}: ", self.program)?;
+        match *event.metadata().level() {
+            tracing::Level::INFO => {}
+            tracing::Level::WARN => write!(writer, "warning: ")?,
+            tracing::Level::ERROR => write!(writer, "error: ")?,
+            level => write!(writer, "{}: ", level.as_str().to_lowercase())?,
+        }
+        context.field_format().format_fields(writer.by_ref(), event)?;
+        writeln!(writer)
+    }
 }
 
 /// Reads a trace written by [`init`], tolerating a missing closing bracket.

@@ -16,7 +16,7 @@ pub fn serve(
 ) -> Result<ServeEnd, IpcError> {
     let service = services::verdict(experiment, name);
     let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, limits)?;
-    eprintln!("irle-evaluator: serving {service}");
+    tracing::info!("serving {service}");
     if judge.interactive() {
         // A person: one question at a time, learners taking turns, the queue on screen.
         let mut queue = crate::queue::FairQueue::default();
@@ -57,8 +57,8 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
     let question = match request.decode() {
         Ok(question) => question,
         Err(error) => {
-            eprintln!(
-                "irle-evaluator: refused query {}: {error}",
+            tracing::warn!(
+                "refused query {}: {error}",
                 request.query_id
             );
             return VerdictResponse::error(request.query_id, error.status(), k, &error.to_string());
@@ -69,8 +69,8 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
             "this evaluator has {k} features, the question has {}",
             question.first.len()
         );
-        eprintln!(
-            "irle-evaluator: refused query {} from {}: {message}",
+        tracing::warn!(
+            "refused query {} from {}: {message}",
             question.query_id, question.learner
         );
         return VerdictResponse::error(question.query_id, status::BAD_LENGTH, k, &message);
@@ -90,8 +90,8 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
             "the evaluator stopped",
         ),
         Err(error) => {
-            eprintln!(
-                "irle-evaluator: query {} from {}: {error}",
+            tracing::warn!(
+                "query {} from {}: {error}",
                 question.query_id, question.learner
             );
             VerdictResponse::error(question.query_id, status::FAILED, k, &error.to_string())

@@ -22,13 +22,15 @@ fn parse_weights(text: &str) -> Result<Weights> {
 }
 
 fn run(cli: Args) -> Result<()> {
+    let _telemetry = irle_common::telemetry::init("irle-evaluator", cli.service.trace.as_deref())
+        .context("cannot open the trace file")?;
     if !(0.0..=1.0).contains(&cli.noise) {
         bail!("--noise {} is not a probability in [0, 1]", cli.noise);
     }
     let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
     let (default_name, mut judge): (String, Box<dyn Judge + '_>) = if cli.human {
         let building = Building::load(cli.building.as_deref())?;
-        let stop = Box::new(|| node.wait(std::time::Duration::ZERO).is_err());
+        let stop = Box::new(|| !irle_common::ipc::pause(&node, std::time::Duration::ZERO));
         let judge = irle_evaluator::human::HumanJudge::new(
             irle_evaluator::human::stdin_lines(),
             std::io::stdout(),
@@ -38,9 +40,9 @@ fn run(cli: Args) -> Result<()> {
         ("human".into(), Box::new(judge))
     } else if cli.web {
         let building = Building::load(cli.building.as_deref())?;
-        let stop = Box::new(|| node.wait(std::time::Duration::ZERO).is_err());
+        let stop = Box::new(|| !irle_common::ipc::pause(&node, std::time::Duration::ZERO));
         let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, stop)?;
-        eprintln!("irle-evaluator: answer in a browser at {}", judge.url());
+        tracing::info!("answer in a browser at {}", judge.url());
         ("web".into(), Box::new(judge))
     } else if cli.stdin {
         let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
@@ -92,8 +94,8 @@ fn run(cli: Args) -> Result<()> {
     }
     if let Some(path) = &cli.log {
         let logged = irle_evaluator::log::LoggedJudge::open(judge, path)?;
-        eprintln!(
-            "irle-evaluator: {} answers replayed from {}{}",
+        tracing::info!(
+            "{} answers replayed from {}{}",
             logged.replayed,
             path.display(),
             if logged.dropped_torn_record {
@@ -108,8 +110,6 @@ fn run(cli: Args) -> Result<()> {
     irle_common::cli::parse_experiment(&name)
         .map_err(anyhow::Error::msg)
         .context("invalid --name")?;
-    let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
-        .context("cannot open the trace file")?;
     irle_evaluator::ipc::serve(
         &node,
         &cli.service.experiment,
@@ -118,7 +118,7 @@ fn run(cli: Args) -> Result<()> {
         cli.service.limits(),
     )
     .context("serving verdict")?;
-    eprintln!("irle-evaluator: stopped");
+    tracing::info!("stopped");
     Ok(())
 }
 

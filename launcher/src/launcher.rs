@@ -422,8 +422,7 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
     }
     for (i, evaluator) in plan.evaluators.iter().enumerate() {
         let local_twice = plan.evaluators[..i].iter().any(|e| e.name == evaluator.name);
-        let remote_too = plan.remote_evaluators.iter().any(|r| r.name == evaluator.name);
-        if local_twice || remote_too {
+        if local_twice {
             return plan_error(format!("two evaluators are called {:?}", evaluator.name));
         }
     }

@@ -264,7 +264,8 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             path: trace_dir.0.join("irle.json"),
             label: "irle (in process)".into(),
         };
-        let guard = telemetry::init(Some(&part.path)).context("cannot open the trace file")?;
+        let guard =
+            telemetry::init("irle", Some(&part.path)).context("cannot open the trace file")?;
         let settings = FeasibilitySettings {
             sign,
             tolerate: evaluators.tolerate,
@@ -462,6 +463,13 @@ fn solve(
 }
 
 fn run(cli: Cli) -> Result<()> {
+    // An in-process run traces this process, so it installs the subscriber with its trace file.
+    let in_process = matches!(&cli.command, Command::Reproduce(args) if args.in_process);
+    let _telemetry = if in_process {
+        None
+    } else {
+        Some(telemetry::init("irle", None).context("cannot install logging")?)
+    };
     match cli.command {
         Command::Reproduce(args) => reproduce(args),
         Command::Experiment {

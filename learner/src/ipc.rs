@@ -38,7 +38,7 @@ impl<'n> RemoteSolver<'n> {
     ) -> Result<Self, IpcError> {
         let client =
             RpcClient::create(node, &services::solve(experiment), "the simulator", limits)?
-                .with_label(&format!("irle-learner {learner}"));
+                .with_label(learner);
         Ok(Self {
             node,
             client,
@@ -104,7 +104,7 @@ impl RlSolver for RemoteSolver<'_> {
             self.advantages = Some(if served {
                 Some(
                     RpcClient::create(self.node, &name, "the simulator", self.limits)?
-                        .with_label(&format!("irle-learner {}", self.learner)),
+                        .with_label(&self.learner),
                 )
             } else {
                 None
@@ -197,7 +197,7 @@ impl<'n> RemoteEvaluator<'n> {
             &format!("evaluator {evaluator:?}"),
             limits,
         )?
-        .with_label(&format!("irle-learner {learner}"));
+        .with_label(learner);
         Ok(Self {
             node,
             client,

@@ -34,8 +34,8 @@ fn durability(
             }
             .into());
         }
-        eprintln!(
-            "irle-learner: resuming with {} recorded answers from {}",
+        tracing::info!(
+            "resuming with {} recorded answers from {}",
             saved.queries.len(),
             path.display()
         );
@@ -74,6 +74,8 @@ fn fresh_state(cli: &Args, name: &str) -> LearnerState {
 }
 
 fn run(cli: Args) -> Result<()> {
+    let _telemetry = irle_common::telemetry::init("irle-learner", cli.service.trace.as_deref())
+        .context("cannot open the trace file")?;
     let name = cli
         .name
         .clone()
@@ -92,8 +94,6 @@ fn run(cli: Args) -> Result<()> {
         cli.service.limits(),
         cli.service.wait(),
     );
-    let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
-        .context("cannot open the trace file")?;
     let node = irle_common::ipc::open_node(&format!("irle-learner-{name}"))
         .context("cannot join iceoryx2")?;
     let progress = ProgressSender::create(&node, experiment, &name, limits)?;
@@ -132,8 +132,8 @@ fn run(cli: Args) -> Result<()> {
         ));
     }
     if !cli.prior.is_empty() {
-        eprintln!(
-            "irle-learner: {name} starts from {} shared answers",
+        tracing::info!(
+            "{name} starts from {} shared answers",
             prior.len()
         );
     }

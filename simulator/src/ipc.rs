@@ -26,7 +26,7 @@ pub fn serve(
     let name = services::solve(experiment);
     let server = RpcServer::<SolveRequest, SolveResponse>::create(node, &name, limits)?;
     let mut models = Models::new(robots);
-    eprintln!("irle-simulator: serving {} robots on {name}", robots.len());
+    tracing::info!("serving {} robots on {name}", robots.len());
     server.serve(
         node,
         |request| match decode(request).and_then(|(robot, w)| models.solve(request, &robot, &w)) {
@@ -140,7 +140,7 @@ impl<'m> Models<'m> {
                 "unknown robot {robot:?}; this simulator serves {}",
                 known.join(", ")
             );
-            eprintln!("irle-simulator: {message}");
+            tracing::warn!("{message}");
             return Err((status::UNKNOWN_ROBOT, message));
         };
         let solver = &mut self.solvers[index].1;
@@ -152,8 +152,8 @@ impl<'m> Models<'m> {
                 } else {
                     status::FAILED
                 };
-                eprintln!(
-                    "irle-simulator: request {} for {robot}: {error}",
+                tracing::warn!(
+                    "request {} for {robot}: {error}",
                     request.request_id
                 );
                 Err((code, error.to_string()))
@@ -165,8 +165,8 @@ impl<'m> Models<'m> {
 /// The request's robot and weights; a malformed request as (status, message), logged.
 fn decode(request: &SolveRequest) -> Result<(String, Weights), (i32, String)> {
     request.decode().map_err(|error: WireError| {
-        eprintln!(
-            "irle-simulator: refused request {}: {error}",
+        tracing::warn!(
+            "refused request {}: {error}",
             request.request_id
         );
         (error.status(), error.to_string())

@@ -9,6 +9,8 @@ use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 fn run(cli: Args) -> Result<()> {
+    let _telemetry = irle_common::telemetry::init("irle-simulator", cli.service.trace.as_deref())
+        .context("cannot open the trace file")?;
     let models: Vec<(String, Mdp)> = if cli.mdp.is_empty() {
         let building = Building::load(cli.building.as_deref())?;
         building
@@ -27,8 +29,6 @@ fn run(cli: Args) -> Result<()> {
         models
     };
     let robots: Vec<(String, &Mdp)> = models.iter().map(|(n, m)| (n.clone(), m)).collect();
-    let _telemetry = irle_common::telemetry::init(cli.service.trace.as_deref())
-        .context("cannot open the trace file")?;
     let (experiment, limits) = (&cli.service.experiment, cli.service.limits());
     // `solve` here, `advantages` beside it; when one ends (a signal, an error) both stop.
     let stop = AtomicBool::new(false);
@@ -57,7 +57,7 @@ fn run(cli: Args) -> Result<()> {
     });
     solve?;
     advantages?;
-    eprintln!("irle-simulator: stopped");
+    tracing::info!("stopped");
     Ok(())
 }
 
