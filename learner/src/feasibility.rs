@@ -205,7 +205,7 @@ pub struct IncrementalFeasibility<S, E, Q> {
     /// RL-solver answers by vertex (bit pattern of u), so a vertex is solved once.
     solutions: HashMap<Vec<u64>, PolicySolution>,
     /// Evaluator answers by ordered (mu', mu'') bit patterns.
-    answers: HashMap<(Vec<u64>, Vec<u64>), Verdict>,
+    answers: HashMap<PairKey, Verdict>,
     queries: Vec<Query>,
     pair_visits: usize,
     identical_pairs: usize,
@@ -222,7 +222,7 @@ pub struct IncrementalFeasibility<S, E, Q> {
     /// Answers overruled in tolerant mode, never entered again.
     overruled: Vec<Constraint>,
     /// Answers of an earlier, interrupted run, by (mu', mu'') bit patterns.
-    recorded: HashMap<(Vec<u64>, Vec<u64>), Verdict>,
+    recorded: HashMap<PairKey, Verdict>,
     /// Called with every question so far after each new answer (durable state).
     journal: Option<Journal>,
     /// Answers of the current batch already saved but not yet recorded in `queries`.
@@ -250,6 +250,17 @@ pub type Journal = Box<dyn FnMut(&[Query]) -> Result<(), String>>;
 
 /// LP values within this (times |d|) of 0 do not imply an answer.
 const IMPLIED_MARGIN: f64 = 1e-7;
+
+/// The exact keys of a question's two feature expectations.
+type PairKey = (Vec<u64>, Vec<u64>);
+
+/// The verdict `answers` holds on the pair `key`, asked either way round.
+fn either_way(answers: &HashMap<PairKey, Verdict>, (a, b): &PairKey) -> Option<Verdict> {
+    answers
+        .get(&(a.clone(), b.clone()))
+        .copied()
+        .or_else(|| answers.get(&(b.clone(), a.clone())).map(|v| v.reversed()))
+}
 
 fn bits(values: &[f64]) -> Vec<u64> {
     values.iter().map(|v| v.to_bits()).collect()
@@ -354,45 +365,11 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
         self.iteration += 1;
         let _span = tracing::info_span!("iteration", iteration = self.iteration).entered();
-        let lis_span = tracing::info_span!("lis_solve", iteration = self.iteration).entered();
-        let polytope = match self.polytope.take() {
-            // The first iteration moves c0 into G, which makes P_W the simplex.
-            None => {
-                // Answers shared by other learners of the same evaluator are constraints too.
-                let mut simplex = Polytope::simplex(self.dimension);
-                for constraint in std::mem::take(&mut self.prior) {
-                    if !simplex.implies(&constraint) {
-                        simplex.cut(constraint)?;
-                    }
-                }
-                simplex
-            }
-            Some(mut polytope) => {
-                if !self.pending.is_empty() {
-                    let chosen = self.strategy.choose(&self.pending);
-                    let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
-                    match polytope.cut(constraint.clone()) {
-                        Ok(()) => polytope,
-                        // The closure itself emptied: overrule answers, or name them.
-                        Err(crate::polytope::LisError::Infeasible) => {
-                            let mut all = polytope.constraints().to_vec();
-                            all.push(constraint);
-                            self.settle(all)?
-                        }
-                        Err(error) => return Err(error.into()),
-                    }
-                } else {
-                    polytope
-                }
-            }
+        let polytope = {
+            let _lis = tracing::info_span!("lis_solve", iteration = self.iteration).entered();
+            self.next_polytope()?
         };
-        let polytope = match self.check_consistent(&polytope) {
-            Ok(()) => polytope,
-            Err(_) => self.settle(polytope.constraints().to_vec())?,
-        };
-        drop(lis_span);
         self.pending.clear();
-
         let points: Vec<&[f64]> = polytope
             .vertices()
             .iter()
@@ -402,25 +379,8 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             Mode::AllPairs => self.strategy.pairs(polytope.vertices()),
             Mode::OneAtATime => Vec::new(),
         };
-        // All of an iteration's solves, then all of its questions, go out together, so a remote
-        // simulator or evaluator sees one batch per iteration instead of one round trip each.
         let average = polytope.vertex_average();
-        let mut needed: Vec<&[f64]> = Vec::new();
-        let every_vertex: Vec<usize> = (0..points.len()).collect();
-        let involved: Vec<usize> = match self.strategy.mode() {
-            Mode::AllPairs => pairs.iter().flat_map(|(i, j)| [*i, *j]).collect(),
-            Mode::OneAtATime => every_vertex,
-        };
-        for point in involved
-            .iter()
-            .map(|i| points[*i])
-            .chain(std::iter::once(average.as_slice()))
-        {
-            if !self.solutions.contains_key(&bits(point)) && !needed.contains(&point) {
-                needed.push(point);
-            }
-        }
-        self.solve_all(&needed)?;
+        self.solve_iteration(&points, &pairs, &average)?;
         let regret = self.regret_bound(&points, &average);
         self.regret_bounds.push(regret);
         self.history.push(IterationRecord {
@@ -435,47 +395,12 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             return Ok(StepOutcome::Converged);
         }
         match self.strategy.mode() {
-            Mode::AllPairs => {
-                self.pair_visits += pairs.len();
-                let verdicts = self.verdicts(&pairs, &points, &polytope)?;
-                for ((i, j), verdict) in pairs.iter().zip(verdicts) {
-                    let Some(verdict) = verdict else { continue };
-                    let first_mu = &self.solutions[&bits(points[*i])].mu;
-                    let second_mu = &self.solutions[&bits(points[*j])].mu;
-                    let Some(constraint) = self.constraint_for(first_mu, second_mu, verdict)?
-                    else {
-                        continue;
-                    };
-                    if !polytope.implies(&constraint) && !self.is_overruled(&constraint) {
-                        self.pending.push(constraint);
-                    }
-                }
-            }
+            Mode::AllPairs => self.ask_pairs(&pairs, &points, &polytope)?,
             Mode::OneAtATime => {
                 // The current policy (optimal at the vertex average) is a candidate endpoint too.
                 let mut points = points.clone();
                 points.push(average.as_slice());
-                let candidates = self.candidates(&points, &polytope);
-                if !candidates.is_empty() {
-                    let chosen = self
-                        .strategy
-                        .pick(&candidates, &polytope)
-                        .min(candidates.len() - 1);
-                    let (i, j) = (candidates[chosen].first, candidates[chosen].second);
-                    self.pair_visits += 1;
-                    if let Some(Some(verdict)) = self.verdicts(&[(i, j)], &points, &polytope)?.pop()
-                    {
-                        let first_mu = &self.solutions[&bits(points[i])].mu;
-                        let second_mu = &self.solutions[&bits(points[j])].mu;
-                        if let Some(constraint) =
-                            self.constraint_for(first_mu, second_mu, verdict)?
-                            && !polytope.implies(&constraint)
-                            && !self.is_overruled(&constraint)
-                        {
-                            self.pending.push(constraint);
-                        }
-                    }
-                }
+                self.ask_one(&points, &polytope)?;
             }
         }
         self.polytope = Some(polytope);
@@ -484,6 +409,124 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         } else {
             StepOutcome::Continue
         })
+    }
+
+    /// This iteration's P_W: the simplex cut by the prior answers at first, then the last one
+    /// cut by the strategy's choice of the pending constraints; a contradiction is settled.
+    fn next_polytope(&mut self) -> Result<Polytope, Error> {
+        let polytope = match self.polytope.take() {
+            // The first iteration moves c0 into G, which makes P_W the simplex.
+            None => {
+                // Answers shared by other learners of the same evaluator are constraints too.
+                let mut simplex = Polytope::simplex(self.dimension);
+                for constraint in std::mem::take(&mut self.prior) {
+                    if !simplex.implies(&constraint) {
+                        simplex.cut(constraint)?;
+                    }
+                }
+                simplex
+            }
+            Some(polytope) if self.pending.is_empty() => polytope,
+            Some(mut polytope) => {
+                let chosen = self.strategy.choose(&self.pending);
+                let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
+                match polytope.cut(constraint.clone()) {
+                    Ok(()) => polytope,
+                    // The closure itself emptied: overrule answers, or name them.
+                    Err(crate::polytope::LisError::Infeasible) => {
+                        let mut all = polytope.constraints().to_vec();
+                        all.push(constraint);
+                        self.settle(all)?
+                    }
+                    Err(error) => return Err(error.into()),
+                }
+            }
+        };
+        match self.check_consistent(&polytope) {
+            Ok(()) => Ok(polytope),
+            Err(_) => self.settle(polytope.constraints().to_vec()),
+        }
+    }
+
+    /// Solves, as one batch, every point this iteration needs that is not solved yet: the
+    /// vertices of `pairs` (every vertex when asking one at a time) and the vertex average.
+    /// A remote simulator sees one batch per iteration instead of one round trip each.
+    fn solve_iteration(
+        &mut self,
+        points: &[&[f64]],
+        pairs: &[(usize, usize)],
+        average: &[f64],
+    ) -> Result<(), Error> {
+        let involved: Vec<usize> = match self.strategy.mode() {
+            Mode::AllPairs => pairs.iter().flat_map(|(i, j)| [*i, *j]).collect(),
+            Mode::OneAtATime => (0..points.len()).collect(),
+        };
+        let mut needed: Vec<&[f64]> = Vec::new();
+        for point in involved
+            .iter()
+            .map(|i| points[*i])
+            .chain(std::iter::once(average))
+        {
+            if !self.solutions.contains_key(&bits(point)) && !needed.contains(&point) {
+                needed.push(point);
+            }
+        }
+        self.solve_all(&needed)
+    }
+
+    /// Table I's questions: every pair's verdict, as one batch; each new constraint pends.
+    fn ask_pairs(
+        &mut self,
+        pairs: &[(usize, usize)],
+        points: &[&[f64]],
+        polytope: &Polytope,
+    ) -> Result<(), Error> {
+        self.pair_visits += pairs.len();
+        let verdicts = self.verdicts(pairs, points, polytope)?;
+        for (&(i, j), verdict) in pairs.iter().zip(verdicts) {
+            if let Some(verdict) = verdict {
+                self.pend(points[i], points[j], verdict, polytope)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One question, the strategy's pick among the candidate pairs of `points`.
+    fn ask_one(&mut self, points: &[&[f64]], polytope: &Polytope) -> Result<(), Error> {
+        let candidates = self.candidates(points, polytope);
+        if candidates.is_empty() {
+            return Ok(());
+        }
+        let chosen = self
+            .strategy
+            .pick(&candidates, polytope)
+            .min(candidates.len() - 1);
+        let (i, j) = (candidates[chosen].first, candidates[chosen].second);
+        self.pair_visits += 1;
+        if let Some(Some(verdict)) = self.verdicts(&[(i, j)], points, polytope)?.pop() {
+            self.pend(points[i], points[j], verdict, polytope)?;
+        }
+        Ok(())
+    }
+
+    /// The verdict on the policies at `first` and `second` as a constraint, kept pending
+    /// unless `polytope` implies it already or it was overruled.
+    fn pend(
+        &mut self,
+        first: &[f64],
+        second: &[f64],
+        verdict: Verdict,
+        polytope: &Polytope,
+    ) -> Result<(), Error> {
+        let first_mu = &self.solutions[&bits(first)].mu;
+        let second_mu = &self.solutions[&bits(second)].mu;
+        if let Some(constraint) = self.constraint_for(first_mu, second_mu, verdict)?
+            && !polytope.implies(&constraint)
+            && !self.is_overruled(&constraint)
+        {
+            self.pending.push(constraint);
+        }
+        Ok(())
     }
 
     /// The largest regret of the current policy (optimal at `average`) over the closure of W:
@@ -770,33 +813,75 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         Ok(())
     }
 
-    /// The verdict of each pair (`None` when both policies have the same mu), asking the
-    /// evaluator, in one batch, only the pairs it has never answered.
+    /// The verdict on each pair of `points` (`None` for pairs of one policy, and for pairs
+    /// skipped as implied): from this run's answers, the recorded run, or the evaluator, which
+    /// is asked only what neither holds, as one batch.
     fn verdicts(
         &mut self,
         pairs: &[(usize, usize)],
         points: &[&[f64]],
         polytope: &Polytope,
     ) -> Result<Vec<Option<Verdict>>, Error> {
-        let key = |point: &[f64]| bits(self.solutions[&bits(point)].mu.as_slice());
-        let mut asked: Vec<(usize, usize)> = Vec::new();
-        let mut asked_keys: Vec<(Vec<u64>, Vec<u64>)> = Vec::new();
-        for (i, j) in pairs {
+        let (asked, keys) = self.to_ask(pairs, points, polytope);
+        if !asked.is_empty() {
+            // Answers recorded by an earlier, interrupted run are taken from the record: the
+            // evaluator is never asked the same question twice.
+            let recorded: Vec<Option<Verdict>> =
+                keys.iter().map(|key| either_way(&self.recorded, key)).collect();
+            let fresh: Vec<(usize, usize)> = asked
+                .iter()
+                .zip(&recorded)
+                .filter(|(_, r)| r.is_none())
+                .map(|(p, _)| *p)
+                .collect();
+            let answers = if self.journal.is_some() {
+                self.ask_journaled(&asked, &recorded, &fresh, points)?
+            } else {
+                self.ask_batch(&fresh, points)?
+            };
+            self.record(&asked, keys, &recorded, answers, points)?;
+        }
+        Ok(pairs
+            .iter()
+            .map(|(i, j)| {
+                let key = (self.mu_key(points[*i]), self.mu_key(points[*j]));
+                either_way(&self.answers, &key)
+            })
+            .collect())
+    }
+
+    /// The feature expectations of the policy at `point`, as an exact key.
+    fn mu_key(&self, point: &[f64]) -> Vec<u64> {
+        bits(self.solutions[&bits(point)].mu.as_slice())
+    }
+
+    /// The pairs that need an answer (with their keys): not of one policy, not answered in
+    /// this run, not twice in the batch, and (for strategies that skip them) not implied by W.
+    fn to_ask(
+        &mut self,
+        pairs: &[(usize, usize)],
+        points: &[&[f64]],
+        polytope: &Polytope,
+    ) -> (Vec<(usize, usize)>, Vec<PairKey>) {
+        let (mut asked, mut keys): (Vec<(usize, usize)>, Vec<PairKey>) = (Vec::new(), Vec::new());
+        for &(i, j) in pairs {
             let (first, second) = (
-                &self.solutions[&bits(points[*i])],
-                &self.solutions[&bits(points[*j])],
+                &self.solutions[&bits(points[i])],
+                &self.solutions[&bits(points[j])],
             );
             if self.same_mu(&first.mu, &second.mu) {
                 self.identical_pairs += 1;
                 continue;
             }
-            let (a, b) = (key(points[*i]), key(points[*j]));
-            let known = self.answers.contains_key(&(a.clone(), b.clone()))
-                || self.answers.contains_key(&(b.clone(), a.clone()));
-            let queued = asked_keys
+            let key = (self.mu_key(points[i]), self.mu_key(points[j]));
+            let known = either_way(&self.answers, &key).is_some();
+            let queued = keys
                 .iter()
-                .any(|(x, y)| (*x == a && *y == b) || (*x == b && *y == a));
-            if !known && !queued && self.strategy.skip_implied() {
+                .any(|(x, y)| (*x == key.0 && *y == key.1) || (*x == key.1 && *y == key.0));
+            if known || queued {
+                continue;
+            }
+            if self.strategy.skip_implied() {
                 let normal = self
                     .settings
                     .sign
@@ -807,120 +892,98 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                     continue;
                 }
             }
-            if !known && !queued {
-                asked.push((*i, *j));
-                asked_keys.push((a, b));
-            }
+            asked.push((i, j));
+            keys.push(key);
         }
-        if !asked.is_empty() {
-            let questions: Vec<(&PolicySolution, &PolicySolution)> = asked
-                .iter()
-                .map(|(i, j)| {
-                    (
-                        &self.solutions[&bits(points[*i])],
-                        &self.solutions[&bits(points[*j])],
-                    )
-                })
-                .collect();
-            // Answers recorded by an earlier, interrupted run are taken from the record: the
-            // evaluator is never asked the same question twice.
-            let recorded: Vec<Option<Verdict>> = asked_keys
-                .iter()
-                .map(|(a, b)| {
-                    self.recorded
-                        .get(&(a.clone(), b.clone()))
-                        .copied()
-                        .or_else(|| {
-                            self.recorded
-                                .get(&(b.clone(), a.clone()))
-                                .map(|v| v.reversed())
-                        })
-                })
-                .collect();
-            let fresh: Vec<(&PolicySolution, &PolicySolution)> = questions
-                .iter()
-                .zip(&recorded)
-                .filter(|(_, r)| r.is_none())
-                .map(|(q, _)| *q)
-                .collect();
-            // A durable learner asks one question at a time and saves each answer before the
-            // next question, so a crash loses no answer (a person answers one at a time anyway).
-            let mut fresh_answers = Vec::with_capacity(fresh.len());
-            if self.journal.is_some() {
-                // Recorded answers of this batch stay in the file while the new ones are added.
-                for ((i, j), verdict) in asked.iter().zip(&recorded) {
-                    if let Some(verdict) = verdict {
-                        let query = self.query(points[*i], points[*j], *verdict)?;
-                        self.pending_journal.push(query);
-                    }
-                }
-                let fresh_pairs: Vec<(usize, usize)> = asked
-                    .iter()
-                    .zip(&recorded)
-                    .filter(|(_, r)| r.is_none())
-                    .map(|(p, _)| *p)
-                    .collect();
-                for (question, (i, j)) in fresh.iter().zip(fresh_pairs) {
-                    let answer = self
-                        .evaluator
-                        .compare_many(std::slice::from_ref(question))
-                        .map_err(Error::Evaluator)?;
-                    let Some(verdict) = answer.first().copied() else {
-                        return Err(Error::Evaluator("the evaluator returned no verdict".into()));
-                    };
-                    fresh_answers.push(verdict);
-                    let partial = self.query(points[i], points[j], verdict)?;
-                    let mut so_far = self.queries.clone();
-                    so_far.extend(self.pending_journal.iter().cloned());
-                    so_far.push(partial.clone());
-                    self.pending_journal.push(partial);
-                    if let Some(journal) = &mut self.journal {
-                        journal(&so_far).map_err(Error::Journal)?;
-                    }
-                }
-                self.pending_journal.clear();
-            } else if !fresh.is_empty() {
-                fresh_answers = self
-                    .evaluator
-                    .compare_many(&fresh)
-                    .map_err(Error::Evaluator)?;
-            }
-            let mut fresh_answers = fresh_answers.into_iter();
-            if fresh_answers.len() != fresh.len() {
-                return Err(Error::Evaluator(
-                    format!(
-                        "asked {} questions, got {} answers",
-                        fresh.len(),
-                        fresh_answers.len()
-                    )
-                    .into(),
-                ));
-            }
-            let answers: Vec<Verdict> = recorded
-                .iter()
-                .map(|r| r.or_else(|| fresh_answers.next()))
-                .collect::<Option<Vec<_>>>()
-                .ok_or_else(|| Error::Evaluator("an answer went missing".into()))?;
-            let asked_evaluator = !fresh.is_empty();
-            for (((i, j), verdict), key_pair) in asked.iter().zip(answers).zip(asked_keys) {
-                let query = self.query(points[*i], points[*j], verdict)?;
-                self.queries.push(query);
-                self.answers.insert(key_pair, verdict);
-            }
-            if asked_evaluator && let Some(journal) = &mut self.journal {
-                journal(&self.queries).map_err(Error::Journal)?;
-            }
+        (asked, keys)
+    }
+
+    /// The evaluator's verdicts on `fresh`, asked as one batch.
+    fn ask_batch(
+        &mut self,
+        fresh: &[(usize, usize)],
+        points: &[&[f64]],
+    ) -> Result<Vec<Verdict>, Error> {
+        if fresh.is_empty() {
+            return Ok(Vec::new());
         }
-        Ok(pairs
+        let solutions = &self.solutions;
+        let questions: Vec<(&PolicySolution, &PolicySolution)> = fresh
             .iter()
-            .map(|(i, j)| {
-                let (a, b) = (key(points[*i]), key(points[*j]));
-                match self.answers.get(&(a.clone(), b.clone())) {
-                    Some(verdict) => Some(*verdict),
-                    None => self.answers.get(&(b, a)).map(|v| v.reversed()),
-                }
-            })
-            .collect())
+            .map(|(i, j)| (&solutions[&bits(points[*i])], &solutions[&bits(points[*j])]))
+            .collect();
+        self.evaluator
+            .compare_many(&questions)
+            .map_err(Error::Evaluator)
+    }
+
+    /// A durable learner asks one question at a time and saves each answer before the next
+    /// question, so a crash loses no answer (a person answers one at a time anyway). Recorded
+    /// answers of this batch stay in the file while the new ones are added.
+    fn ask_journaled(
+        &mut self,
+        asked: &[(usize, usize)],
+        recorded: &[Option<Verdict>],
+        fresh: &[(usize, usize)],
+        points: &[&[f64]],
+    ) -> Result<Vec<Verdict>, Error> {
+        for ((i, j), verdict) in asked.iter().zip(recorded) {
+            if let Some(verdict) = verdict {
+                let query = self.query(points[*i], points[*j], *verdict)?;
+                self.pending_journal.push(query);
+            }
+        }
+        let mut answers = Vec::with_capacity(fresh.len());
+        for &(i, j) in fresh {
+            let [verdict] = self.ask_batch(&[(i, j)], points)?[..] else {
+                return Err(Error::Evaluator(
+                    "the evaluator did not return one verdict for one question".into(),
+                ));
+            };
+            answers.push(verdict);
+            let partial = self.query(points[i], points[j], verdict)?;
+            let mut so_far = self.queries.clone();
+            so_far.extend(self.pending_journal.iter().cloned());
+            so_far.push(partial.clone());
+            self.pending_journal.push(partial);
+            if let Some(journal) = &mut self.journal {
+                journal(&so_far).map_err(Error::Journal)?;
+            }
+        }
+        self.pending_journal.clear();
+        Ok(answers)
+    }
+
+    /// Records the answers of `asked` (from the record where it has one, else the next fresh
+    /// answer) as this run's questions, and saves them if the evaluator was asked.
+    fn record(
+        &mut self,
+        asked: &[(usize, usize)],
+        keys: Vec<PairKey>,
+        recorded: &[Option<Verdict>],
+        fresh: Vec<Verdict>,
+        points: &[&[f64]],
+    ) -> Result<(), Error> {
+        let expected = recorded.iter().filter(|r| r.is_none()).count();
+        if fresh.len() != expected {
+            return Err(Error::Evaluator(
+                format!("asked {expected} questions, got {} answers", fresh.len()).into(),
+            ));
+        }
+        let asked_evaluator = !fresh.is_empty();
+        let mut fresh = fresh.into_iter();
+        for ((&(i, j), key), recorded) in asked.iter().zip(keys).zip(recorded) {
+            let verdict = recorded
+                .or_else(|| fresh.next())
+                .ok_or_else(|| Error::Evaluator("an answer went missing".into()))?;
+            let query = self.query(points[i], points[j], verdict)?;
+            self.queries.push(query);
+            self.answers.insert(key, verdict);
+        }
+        if asked_evaluator && let Some(journal) = &mut self.journal {
+            journal(&self.queries).map_err(Error::Journal)?;
+        }
+        Ok(())
     }
 
     /// The record of the question comparing the policies of two solved points.
@@ -949,25 +1012,18 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             .all(|(a, b)| (a - b).abs() <= self.settings.same_mu_tolerance * scale)
     }
 
-    /// c_{w', w''} in u space: <s u, mu' - mu''> compared with 0 as the verdict says.
+    /// c_{w', w''} in u space: <s u, mu' - mu''> compared with 0 as the verdict says (see
+    /// [`WeightSign::verdict_constraint`]); vectors of different lengths are an error.
     fn constraint_for(
         &self,
         first_mu: &FeatureExpectations,
         second_mu: &FeatureExpectations,
         verdict: Verdict,
     ) -> Result<Option<Constraint>, Error> {
-        let factor = self.settings.sign.factor();
-        let difference: Vec<f64> = first_mu
-            .difference(second_mu)?
-            .iter()
-            .map(|d| factor * d)
-            .collect();
-        Ok(match verdict {
-            Verdict::PreferFirst => Constraint::greater(difference, 0.0),
-            Verdict::PreferSecond => {
-                Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0)
-            }
-            Verdict::Indifferent => Constraint::equal(difference, 0.0),
-        })
+        first_mu.difference(second_mu)?;
+        Ok(self
+            .settings
+            .sign
+            .verdict_constraint(first_mu.as_slice(), second_mu.as_slice(), verdict))
     }
 }

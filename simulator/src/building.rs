@@ -261,12 +261,60 @@ impl Compiler<'_> {
     }
 
     fn compile(&self, raw: RawBuilding) -> Result<Building, Error> {
+        self.check_header(&raw)?;
+        let (state_names, index) = self.states(&raw)?;
+        let exit = state_names.len() - 1;
+        let open_exit = self.open_exits(&raw, &index, exit)?;
+        let doors = self.doors(&raw, &index, &state_names)?;
+        let feature_names: Vec<String> = raw
+            .features
+            .iter()
+            .map(|f| f.get_ref().name.clone())
+            .collect();
+        index_names("feature", &feature_names, |m| self.nowhere(m))?;
+        let objectives = self.objectives(&raw, feature_names.len())?;
+        let floors: Vec<i64> = raw.rooms.iter().map(|r| r.get_ref().floor).collect();
+        let layout = Layout {
+            floors: &floors,
+            exit,
+            open_exit: &open_exit,
+            doors: &doors,
+        };
+        let initial = self.initial(&raw.initial, &index, state_names.len())?;
+        let mut robots: Vec<(RobotId, Mdp)> = Vec::new();
+        for spanned in &raw.robots {
+            let r = spanned.get_ref();
+            let id = RobotId::new(r.name.clone()).map_err(|e| self.at(spanned, e.to_string()))?;
+            if robots.iter().any(|(other, _)| *other == id) {
+                return Err(self.at(spanned, format!("robot {:?} is defined twice", r.name)));
+            }
+            let mdp = self.robot_mdp(&raw, &layout, &state_names, &feature_names, r, &initial)?;
+            if !layout.exit_reachable(&mdp) {
+                return Err(self.at(
+                    spanned,
+                    format!("robot {:?} cannot reach {EXIT} from any room", r.name),
+                ));
+            }
+            robots.push((id, mdp));
+        }
+        if robots.is_empty() {
+            return Err(self.nowhere("a building needs at least one robot".into()));
+        }
+        Ok(Building {
+            rooms: room_infos(&raw),
+            name: raw.name,
+            robots,
+            objectives,
+        })
+    }
+
+    /// Gamma in (0, 1), the three moves each once, at least one feature and one room.
+    fn check_header(&self, raw: &RawBuilding) -> Result<(), Error> {
         let gamma = *raw.gamma.get_ref();
         if !(gamma > 0.0 && gamma < 1.0) {
             return Err(self.at(&raw.gamma, format!("gamma {gamma} is outside (0, 1)")));
         }
-        let order = raw.action_order.get_ref();
-        let mut sorted: Vec<&str> = order.iter().map(|m| m.name()).collect();
+        let mut sorted: Vec<&str> = raw.action_order.get_ref().iter().map(|m| m.name()).collect();
         sorted.sort_unstable();
         if sorted != ["backward", "forward", "room-cross"] {
             return Err(self.at(
@@ -280,8 +328,11 @@ impl Compiler<'_> {
         if raw.rooms.is_empty() {
             return Err(self.nowhere("a building needs at least one room".into()));
         }
+        Ok(())
+    }
 
-        // States: the rooms in corridor order, then EXIT.
+    /// The states (the rooms in corridor order, then EXIT) and their index by name.
+    fn states(&self, raw: &RawBuilding) -> Result<(Vec<String>, HashMap<String, usize>), Error> {
         let mut state_names: Vec<String> = Vec::with_capacity(raw.rooms.len() + 1);
         for room in &raw.rooms {
             if room.get_ref().name == EXIT {
@@ -290,19 +341,33 @@ impl Compiler<'_> {
             state_names.push(room.get_ref().name.clone());
         }
         state_names.push(EXIT.to_string());
-        let exit = state_names.len() - 1;
         let index = index_names("room", &state_names, |m| self.nowhere(m))?;
-        let room_index = |name: &str, spanned_line: &dyn Fn(String) -> Error| {
-            index
-                .get(name)
-                .copied()
-                .ok_or_else(|| spanned_line(format!("unknown room {name:?}")))
-        };
+        Ok((state_names, index))
+    }
 
+    /// The state of room `name`, or the error `at` makes of its absence.
+    fn room(
+        index: &HashMap<String, usize>,
+        name: &str,
+        at: &dyn Fn(String) -> Error,
+    ) -> Result<usize, Error> {
+        index
+            .get(name)
+            .copied()
+            .ok_or_else(|| at(format!("unknown room {name:?}")))
+    }
+
+    /// The open exits: (room, forward or backward) moves that lead straight to EXIT.
+    fn open_exits(
+        &self,
+        raw: &RawBuilding,
+        index: &HashMap<String, usize>,
+        exit: usize,
+    ) -> Result<HashMap<(usize, Move), ()>, Error> {
         let mut open_exit: HashMap<(usize, Move), ()> = HashMap::new();
         for spanned in &raw.exits {
             let e = spanned.get_ref();
-            let room = room_index(&e.room, &|m| self.at(spanned, m))?;
+            let room = Self::room(index, &e.room, &|m| self.at(spanned, m))?;
             if room == exit {
                 return Err(self.at(
                     spanned,
@@ -318,19 +383,29 @@ impl Compiler<'_> {
             }
             open_exit.insert((room, e.action), ());
         }
+        Ok(open_exit)
+    }
 
+    /// Each state's door, if it has one: where it leads and the skill it needs from this side.
+    fn doors(
+        &self,
+        raw: &RawBuilding,
+        index: &HashMap<String, usize>,
+        state_names: &[String],
+    ) -> Result<Vec<Option<DoorSide>>, Error> {
+        let exit = state_names.len() - 1;
         let mut doors: Vec<Option<DoorSide>> = vec![None; state_names.len()];
         for spanned in &raw.doors {
             let d = spanned.get_ref();
-            let a = room_index(&d.rooms[0], &|m| self.at(spanned, format!("door: {m}")))?;
-            let b = room_index(&d.rooms[1], &|m| self.at(spanned, format!("door: {m}")))?;
+            let at = |m: String| self.at(spanned, format!("door: {m}"));
+            let (a, b) = (Self::room(index, &d.rooms[0], &at)?, Self::room(index, &d.rooms[1], &at)?);
             if a == b {
                 return Err(self.at(
                     spanned,
                     format!("door leads from {:?} to itself", d.rooms[0]),
                 ));
             }
-            let push = room_index(&d.push_from, &|m| {
+            let push = Self::room(index, &d.push_from, &|m| {
                 self.at(spanned, format!("door push_from: {m}"))
             })?;
             if push != a && push != b {
@@ -342,10 +417,7 @@ impl Compiler<'_> {
                     ),
                 ));
             }
-            for (from, to) in [(a, b), (b, a)] {
-                if from == exit {
-                    continue;
-                }
+            for (from, to) in [(a, b), (b, a)].into_iter().filter(|(from, _)| *from != exit) {
                 if doors[from].is_some() {
                     return Err(self.at(
                         spanned,
@@ -355,36 +427,28 @@ impl Compiler<'_> {
                         ),
                     ));
                 }
-                let needs = if from == push {
-                    Skill::Push
-                } else {
-                    Skill::Pull
-                };
+                let needs = if from == push { Skill::Push } else { Skill::Pull };
                 doors[from] = Some(DoorSide { to, needs });
             }
         }
+        Ok(doors)
+    }
 
-        let floors: Vec<i64> = raw.rooms.iter().map(|r| r.get_ref().floor).collect();
-        let feature_names: Vec<String> = raw
-            .features
-            .iter()
-            .map(|f| f.get_ref().name.clone())
-            .collect();
-        index_names("feature", &feature_names, |m| self.nowhere(m))?;
-        let feature_events: Vec<Event> = raw.features.iter().map(|f| f.get_ref().on).collect();
-
-        let initial = self.initial(&raw.initial, &index, state_names.len())?;
-
+    /// The named objectives, each with one finite weight per feature.
+    fn objectives(
+        &self,
+        raw: &RawBuilding,
+        n_features: usize,
+    ) -> Result<Vec<(ObjectiveId, Weights)>, Error> {
         let mut objectives = Vec::new();
         for (name, weights) in &raw.objectives {
             let id = ObjectiveId::new(name.clone()).map_err(|e| self.at(weights, e.to_string()))?;
-            if weights.get_ref().len() != feature_names.len() {
+            if weights.get_ref().len() != n_features {
                 return Err(self.at(
                     weights,
                     format!(
-                        "objective {name:?} has {} weights for {} features",
+                        "objective {name:?} has {} weights for {n_features} features",
                         weights.get_ref().len(),
-                        feature_names.len()
                     ),
                 ));
             }
@@ -392,85 +456,45 @@ impl Compiler<'_> {
                 .map_err(|e| self.at(weights, format!("objective {name:?}: {e}")))?;
             objectives.push((id, w));
         }
+        Ok(objectives)
+    }
 
-        let layout = Layout {
-            floors: &floors,
-            exit,
-            open_exit: &open_exit,
-            doors: &doors,
-        };
-        let mut robots: Vec<(RobotId, Mdp)> = Vec::new();
-        for spanned in &raw.robots {
-            let r = spanned.get_ref();
-            let id = RobotId::new(r.name.clone()).map_err(|e| self.at(spanned, e.to_string()))?;
-            if robots.iter().any(|(other, _)| *other == id) {
-                return Err(self.at(spanned, format!("robot {:?} is defined twice", r.name)));
+    /// Robot `robot`'s MDP: every move from every room, by its skills, with the features its
+    /// events raise; EXIT absorbs.
+    fn robot_mdp(
+        &self,
+        raw: &RawBuilding,
+        layout: &Layout,
+        state_names: &[String],
+        feature_names: &[String],
+        robot: &RawRobot,
+        initial: &[f64],
+    ) -> Result<Mdp, Error> {
+        let order = raw.action_order.get_ref();
+        let events: Vec<Event> = raw.features.iter().map(|f| f.get_ref().on).collect();
+        let mut builder = MdpBuilder::new(
+            self.file,
+            *raw.gamma.get_ref(),
+            state_names.to_vec(),
+            order.iter().map(|m| m.name().to_string()).collect(),
+            feature_names.to_vec(),
+        );
+        for state in 0..state_names.len() {
+            for &action in order {
+                let (successors, phi) = if state == layout.exit {
+                    (vec![(layout.exit, 1.0)], vec![0.0; feature_names.len()])
+                } else {
+                    let outcome = layout.step(state, action, &robot.skills);
+                    let phi = events
+                        .iter()
+                        .map(|e| if outcome.events.contains(e) { 1.0 } else { 0.0 })
+                        .collect();
+                    (vec![(outcome.to, 1.0)], phi)
+                };
+                builder.push_row(&successors, &phi);
             }
-            let mut builder = MdpBuilder::new(
-                self.file,
-                gamma,
-                state_names.clone(),
-                order.iter().map(|m| m.name().to_string()).collect(),
-                feature_names.clone(),
-            );
-            for state in 0..state_names.len() {
-                for &action in order {
-                    let (successors, phi) = if state == exit {
-                        (vec![(exit, 1.0)], vec![0.0; feature_names.len()])
-                    } else {
-                        let outcome = layout.step(state, action, &r.skills);
-                        let phi = feature_events
-                            .iter()
-                            .map(|e| if outcome.events.contains(e) { 1.0 } else { 0.0 })
-                            .collect();
-                        (vec![(outcome.to, 1.0)], phi)
-                    };
-                    builder.push_row(&successors, &phi);
-                }
-            }
-            let mdp = builder.build(initial.clone())?;
-            if !layout.exit_reachable(&mdp) {
-                return Err(self.at(
-                    spanned,
-                    format!("robot {:?} cannot reach {EXIT} from any room", r.name),
-                ));
-            }
-            robots.push((id, mdp));
         }
-        if robots.is_empty() {
-            return Err(self.nowhere("a building needs at least one robot".into()));
-        }
-        let rooms = raw
-            .rooms
-            .iter()
-            .map(|r| {
-                let name = r.get_ref().name.clone();
-                let door_to = raw.doors.iter().find_map(|d| {
-                    let [a, b] = &d.get_ref().rooms;
-                    (*a == name)
-                        .then(|| b.clone())
-                        .or_else(|| (*b == name).then(|| a.clone()))
-                });
-                let open_exits = raw
-                    .exits
-                    .iter()
-                    .filter(|e| e.get_ref().room == name)
-                    .map(|e| e.get_ref().action)
-                    .collect();
-                RoomInfo {
-                    name,
-                    floor: r.get_ref().floor,
-                    door_to,
-                    open_exits,
-                }
-            })
-            .collect();
-        Ok(Building {
-            name: raw.name,
-            robots,
-            objectives,
-            rooms,
-        })
+        builder.build(initial.to_vec())
     }
 
     fn initial(
@@ -499,6 +523,34 @@ impl Compiler<'_> {
             }
         }
     }
+}
+
+/// What a person is shown of each room: its floor, door and open exits.
+fn room_infos(raw: &RawBuilding) -> Vec<RoomInfo> {
+    raw.rooms
+        .iter()
+        .map(|r| {
+            let name = r.get_ref().name.clone();
+            let door_to = raw.doors.iter().find_map(|d| {
+                let [a, b] = &d.get_ref().rooms;
+                (*a == name)
+                    .then(|| b.clone())
+                    .or_else(|| (*b == name).then(|| a.clone()))
+            });
+            let open_exits = raw
+                .exits
+                .iter()
+                .filter(|e| e.get_ref().room == name)
+                .map(|e| e.get_ref().action)
+                .collect();
+            RoomInfo {
+                name,
+                floor: r.get_ref().floor,
+                door_to,
+                open_exits,
+            }
+        })
+        .collect()
 }
 
 /// The parts of a building that decide where a move goes.

@@ -133,6 +133,35 @@ impl<'a> Behaviour<'a> {
     /// The building as an SVG drawing: floors as bands, rooms as boxes with their action,
     /// doors dashed, the path from `start` as a line with a dot that moves along it.
     pub fn svg(&self, start: usize, title: &str) -> String {
+        let canvas = self.canvas();
+        let mut svg = String::new();
+        let _ = writeln!(
+            svg,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {w:.0} {h:.0}" width="{w:.0}" height="{h:.0}" font-family="sans-serif" font-size="12">"#,
+            w = canvas.width,
+            h = canvas.height
+        );
+        let _ = writeln!(svg, "<title>{}</title>", escape(title));
+        let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
+        self.draw_floors(&canvas, &mut svg);
+        self.draw_ways_out(&canvas, &mut svg);
+        self.draw_doors_and_stairs(&canvas, &mut svg);
+        let path = self.path(start);
+        self.draw_rooms(&canvas, &path, &mut svg);
+        self.draw_path(&canvas, &path, &mut svg);
+        let _ = writeln!(
+            svg,
+            r##"<text x="{}" y="{:.1}" fill="#333">{}</text>"##,
+            MARGIN,
+            canvas.height - 8.0,
+            escape(&format!("path: {}", self.path_text(start)))
+        );
+        svg.push_str("</svg>\n");
+        svg
+    }
+
+    /// Where everything goes: floors top first, rooms left to right in corridor order.
+    fn canvas(&self) -> Canvas {
         let rooms = self.building.rooms();
         let mut floors: Vec<i64> = rooms.iter().map(|r| r.floor).collect();
         floors.sort_unstable();
@@ -142,56 +171,47 @@ impl<'a> Behaviour<'a> {
             .map(|f| rooms.iter().filter(|r| r.floor == *f).count())
             .max()
             .unwrap_or(1);
-        let (box_w, box_h, gap, margin) = (56.0, 40.0, 12.0, 30.0);
-        let width = margin * 2.0 + 54.0 + per_floor as f64 * (box_w + gap) + 20.0;
-        let height = margin * 2.0 + floors.len() as f64 * (box_h + 2.0 * gap) + 20.0;
-        // Room centres: top floor first, rooms left to right in corridor order.
+        let width = MARGIN * 2.0 + 54.0 + per_floor as f64 * (BOX_W + GAP) + 20.0;
+        let height = MARGIN * 2.0 + floors.len() as f64 * (BOX_H + 2.0 * GAP) + 20.0;
         let mut centre = vec![None; self.mdp.n_states()];
         for (row, floor) in floors.iter().rev().enumerate() {
-            let y = margin + 20.0 + row as f64 * (box_h + 2.0 * gap) + box_h / 2.0;
+            let y = MARGIN + 20.0 + row as f64 * (BOX_H + 2.0 * GAP) + BOX_H / 2.0;
             for (column, room) in rooms.iter().filter(|r| r.floor == *floor).enumerate() {
                 if let Some(state) = self.state_of(&room.name) {
-                    let x = margin + 54.0 + column as f64 * (box_w + gap) + box_w / 2.0;
+                    let x = MARGIN + 54.0 + column as f64 * (BOX_W + GAP) + BOX_W / 2.0;
                     centre[state] = Some((x, y));
                 }
             }
         }
-        let exit = self.state_of(EXIT);
-        // Where a room's way out is drawn: a tab above it for a door to EXIT, at its side for
-        // an open exit.
-        let exit_point = |state: usize| -> Option<(f64, f64)> {
-            let (x, y) = centre[state]?;
-            Some(
-                match self.mdp.action_names()[self.actions[state] as usize].as_str() {
-                    "forward" => (x + box_w / 2.0 + 9.0, y),
-                    "backward" => (x - box_w / 2.0 - 9.0, y),
-                    _ => (x, y - box_h / 2.0 - 7.0),
-                },
-            )
-        };
-        let mut svg = String::new();
-        let _ = writeln!(
-            svg,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width:.0} {height:.0}" width="{width:.0}" height="{height:.0}" font-family="sans-serif" font-size="12">"#
-        );
-        let _ = writeln!(svg, "<title>{}</title>", escape(title));
-        let _ = writeln!(svg, r#"<rect width="100%" height="100%" fill="white"/>"#);
-        for (row, floor) in floors.iter().rev().enumerate() {
-            let y = margin + 20.0 + row as f64 * (box_h + 2.0 * gap);
+        Canvas {
+            floors,
+            centre,
+            width,
+            height,
+        }
+    }
+
+    /// A grey band per floor, labelled.
+    fn draw_floors(&self, canvas: &Canvas, svg: &mut String) {
+        for (row, floor) in canvas.floors.iter().rev().enumerate() {
+            let y = MARGIN + 20.0 + row as f64 * (BOX_H + 2.0 * GAP);
             let _ = writeln!(
                 svg,
                 r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#f2f2f2"/><text x="{:.1}" y="{:.1}" fill="#555">floor {floor}</text>"##,
-                margin,
-                y - gap / 2.0,
-                width - 2.0 * margin,
-                box_h + gap,
-                margin + 2.0,
-                y + box_h / 2.0 + 4.0
+                MARGIN,
+                y - GAP / 2.0,
+                canvas.width - 2.0 * MARGIN,
+                BOX_H + GAP,
+                MARGIN + 2.0,
+                y + BOX_H / 2.0 + 4.0
             );
         }
-        // Doors (dashed) and stairs (between consecutive rooms on different floors).
-        for room in rooms {
-            let Some((x, y)) = self.state_of(&room.name).and_then(|s| centre[s]) else {
+    }
+
+    /// Green tabs: above a room for a door to EXIT, at its side for an open exit.
+    fn draw_ways_out(&self, canvas: &Canvas, svg: &mut String) {
+        for room in self.building.rooms() {
+            let Some((x, y)) = self.state_of(&room.name).and_then(|s| canvas.centre[s]) else {
                 continue;
             };
             if room.door_to.as_deref() == Some(EXIT) {
@@ -199,14 +219,14 @@ impl<'a> Behaviour<'a> {
                     svg,
                     r##"<rect x="{:.1}" y="{:.1}" width="22" height="8" fill="#66bb6a"><title>door to EXIT</title></rect>"##,
                     x - 11.0,
-                    y - box_h / 2.0 - 9.0
+                    y - BOX_H / 2.0 - 9.0
                 );
             }
             for side in &room.open_exits {
                 let dx = if *side == crate::building::Move::Forward {
-                    box_w / 2.0 + 1.0
+                    BOX_W / 2.0 + 1.0
                 } else {
-                    -box_w / 2.0 - 9.0
+                    -BOX_W / 2.0 - 9.0
                 };
                 let _ = writeln!(
                     svg,
@@ -216,14 +236,16 @@ impl<'a> Behaviour<'a> {
                 );
             }
         }
+    }
+
+    /// Doors as dashed lines between their rooms, stairs between consecutive rooms on
+    /// different floors.
+    fn draw_doors_and_stairs(&self, canvas: &Canvas, svg: &mut String) {
+        let rooms = self.building.rooms();
+        let at = |name: &str| self.state_of(name).and_then(|s| canvas.centre[s]);
         for room in rooms {
-            let (Some(from), Some(to)) = (
-                self.state_of(&room.name).and_then(|s| centre[s]),
-                room.door_to
-                    .as_deref()
-                    .and_then(|t| self.state_of(t))
-                    .and_then(|s| centre[s]),
-            ) else {
+            let to = room.door_to.as_deref().and_then(at);
+            let (Some(from), Some(to)) = (at(&room.name), to) else {
                 continue;
             };
             let _ = writeln!(
@@ -233,10 +255,7 @@ impl<'a> Behaviour<'a> {
             );
         }
         for pair in rooms.windows(2).filter(|w| w[0].floor != w[1].floor) {
-            if let (Some(a), Some(b)) = (
-                self.state_of(&pair[0].name).and_then(|s| centre[s]),
-                self.state_of(&pair[1].name).and_then(|s| centre[s]),
-            ) {
+            if let (Some(a), Some(b)) = (at(&pair[0].name), at(&pair[1].name)) {
                 let _ = writeln!(
                     svg,
                     r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#4682b4" stroke-width="3" opacity="0.5"/>"##,
@@ -244,12 +263,15 @@ impl<'a> Behaviour<'a> {
                 );
             }
         }
-        let path = self.path(start);
-        for room in rooms {
+    }
+
+    /// Each room as a box with its name and the policy's action, yellow on the path.
+    fn draw_rooms(&self, canvas: &Canvas, path: &[usize], svg: &mut String) {
+        for room in self.building.rooms() {
             let Some(state) = self.state_of(&room.name) else {
                 continue;
             };
-            let Some((x, y)) = centre[state] else {
+            let Some((x, y)) = canvas.centre[state] else {
                 continue;
             };
             let fill = if path.contains(&state) {
@@ -259,18 +281,35 @@ impl<'a> Behaviour<'a> {
             };
             let _ = writeln!(
                 svg,
-                r##"<rect class="room" data-room="{}" x="{:.1}" y="{:.1}" width="{box_w}" height="{box_h}" rx="4" fill="{fill}" stroke="#333"/><text x="{:.1}" y="{:.1}">{}</text><text x="{:.1}" y="{:.1}" font-size="16" font-weight="bold">{}</text>"##,
+                r##"<rect class="room" data-room="{}" x="{:.1}" y="{:.1}" width="{BOX_W}" height="{BOX_H}" rx="4" fill="{fill}" stroke="#333"/><text x="{:.1}" y="{:.1}">{}</text><text x="{:.1}" y="{:.1}" font-size="16" font-weight="bold">{}</text>"##,
                 escape(&room.name),
-                x - box_w / 2.0,
-                y - box_h / 2.0,
-                x - box_w / 2.0 + 4.0,
-                y - box_h / 2.0 + 13.0,
+                x - BOX_W / 2.0,
+                y - BOX_H / 2.0,
+                x - BOX_W / 2.0 + 4.0,
+                y - BOX_H / 2.0 + 13.0,
                 escape(&room.name),
                 x + 2.0,
                 y + 12.0,
                 escape(self.sign(state))
             );
         }
+    }
+
+    /// The path as a red line through the rooms to the way out, with a dot moving along it.
+    fn draw_path(&self, canvas: &Canvas, path: &[usize], svg: &mut String) {
+        let exit = self.state_of(EXIT);
+        // Where a room's way out is drawn: a tab above it for a door to EXIT, at its side for
+        // an open exit.
+        let exit_point = |state: usize| -> Option<(f64, f64)> {
+            let (x, y) = canvas.centre[state]?;
+            Some(
+                match self.mdp.action_names()[self.actions[state] as usize].as_str() {
+                    "forward" => (x + BOX_W / 2.0 + 9.0, y),
+                    "backward" => (x - BOX_W / 2.0 - 9.0, y),
+                    _ => (x, y - BOX_H / 2.0 - 7.0),
+                },
+            )
+        };
         let points: Vec<String> = path
             .iter()
             .enumerate()
@@ -278,7 +317,7 @@ impl<'a> Behaviour<'a> {
                 if Some(*s) == exit {
                     exit_point(*path.get(i.wrapping_sub(1))?)
                 } else {
-                    centre[*s]
+                    canvas.centre[*s]
                 }
             })
             .map(|(x, y)| format!("{x:.1} {y:.1}"))
@@ -291,15 +330,21 @@ impl<'a> Behaviour<'a> {
                 points.len().max(2)
             );
         }
-        let _ = writeln!(
-            svg,
-            r##"<text x="{margin}" y="{:.1}" fill="#333">{}</text>"##,
-            height - 8.0,
-            escape(&format!("path: {}", self.path_text(start)))
-        );
-        svg.push_str("</svg>\n");
-        svg
     }
+}
+
+/// Sizes of the SVG drawing, in pixels.
+const BOX_W: f64 = 56.0;
+const BOX_H: f64 = 40.0;
+const GAP: f64 = 12.0;
+const MARGIN: f64 = 30.0;
+
+/// The drawing's floors (bottom first), each state's room centre, and its size.
+struct Canvas {
+    floors: Vec<i64>,
+    centre: Vec<Option<(f64, f64)>>,
+    width: f64,
+    height: f64,
 }
 
 /// The first room (in corridor order) where two policies act differently: the start that
