@@ -2,16 +2,19 @@
 
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
-use irle_learner::FeasibilitySettings;
 use irle_launcher::experiment::{self, Tables};
+use irle_learner::FeasibilitySettings;
 use irle_learner::strategy::Strategy;
 use irle_simulator::{Building, ExactSolver};
 
 fn default_tables() -> (Building, Tables) {
     let building = Building::embedded_default().unwrap();
-    let tables =
-        experiment::reproduce_in_process(&building, Strategy::Paper, &FeasibilitySettings::default())
-            .unwrap();
+    let tables = experiment::reproduce_in_process(
+        &building,
+        Strategy::Paper,
+        &FeasibilitySettings::default(),
+    )
+    .unwrap();
     (building, tables)
 }
 
@@ -485,7 +488,12 @@ fn majority_voting_and_the_tolerant_mode_recover_the_optimal_policy_from_noise()
                 seed: 2026 + (r * 2 + o) as u64,
             };
             let run = irle_launcher::experiment::learn_with_judge(
-                &building, r, Strategy::Paper, &settings, judge, 3,
+                &building,
+                r,
+                Strategy::Paper,
+                &settings,
+                judge,
+                3,
             )
             .unwrap();
             let mu = ExactSolver::new(mdp).solve(&run.report.weights).unwrap().mu;

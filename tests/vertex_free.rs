@@ -2,13 +2,13 @@
 //! linear evaluator in this process.
 
 use irle_common::{SplitMix64, Weights, dot};
+use irle_evaluator::LinearEvaluator;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
 use irle_learner::WeightSign;
 use irle_learner::constraint::Constraint;
 use irle_learner::lp::{self, LpOutcome};
 use irle_learner::ports::RlSolver;
 use irle_learner::sampled::{Certificate, SampledRule, SampledSettings, certify, learn};
-use irle_evaluator::LinearEvaluator;
 use irle_simulator::ExactSolver;
 use irle_simulator::gridworld::gridworld;
 

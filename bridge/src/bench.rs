@@ -8,6 +8,7 @@
 //!    baseline) and with `--clients` x 16 in flight.
 
 use anyhow::{Context, Result, anyhow};
+use irle_bridge::cli::{BenchArgs, EchoArgs};
 use irle_common::FeatureExpectations;
 use irle_common::ipc::{self, RpcClient, WaitSettings};
 use irle_common::services::{self, Limits};
@@ -16,7 +17,6 @@ use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
-use irle_bridge::cli::{BenchArgs, EchoArgs};
 use zenoh::Wait;
 
 const ECHO_KEY: &str = "irle-bench/echo";
@@ -187,14 +187,43 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         args.requests, args.delay_ms, args.clients, args.seconds
     );
     let mut started = Started(Vec::new());
-    let limits = Limits::default();
-    let wait = WaitSettings {
+    let raw = raw_round_trips(args, &mut started)?;
+    let node = ipc::open_node("irle-bridge-bench")?;
+    let bridged = bridged_round_trips(args, &mut started, &node)?;
+    println!(
+        "\nverdict round trip on loopback, {} requests, one in flight (microseconds)",
+        args.requests
+    );
+    println!("{:<34} {:>9} {:>9} {:>9}", "path", "p50", "p90", "p99");
+    for (label, samples) in [
+        ("raw zenoh get/reply (baseline)", &raw),
+        ("iceoryx2 -> bridges -> evaluator", &bridged),
+    ] {
+        println!(
+            "{label:<34} {:>9.1} {:>9.1} {:>9.1}",
+            percentile(samples, 0.5),
+            percentile(samples, 0.9),
+            percentile(samples, 0.99)
+        );
+    }
+    println!(
+        "bridge / raw at p50: {:.2}x (the bridge adds {:.0} us: two iceoryx2 hops and the evaluator)",
+        percentile(&bridged, 0.5) / percentile(&raw, 0.5),
+        percentile(&bridged, 0.5) - percentile(&raw, 0.5)
+    );
+    delayed_throughput(args, &mut started, &node)
+}
+
+/// How long the calls of the benchmark may wait.
+fn bench_wait() -> WaitSettings {
+    WaitSettings {
         timeout: Duration::from_secs(60),
         ..WaitSettings::default()
-    };
-    let tag = std::process::id();
+    }
+}
 
-    // 1. Raw zenoh get/reply between two processes.
+/// The baseline: raw zenoh get/reply round trips (microseconds, sorted) to an echo process.
+fn raw_round_trips(args: &BenchArgs, started: &mut Started) -> Result<Vec<f64>> {
     let echo_port = free_port()?;
     let exe = std::env::current_exe()?;
     started.0.push(
@@ -228,49 +257,41 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         raw.push(t.elapsed().as_secs_f64() * 1e6);
     }
     raw.sort_by(f64::total_cmp);
+    Ok(raw)
+}
 
-    // 2. The same round trip through the two bridges to an evaluator.
+/// The same round trip through two bridges to an evaluator (microseconds, sorted).
+fn bridged_round_trips(
+    args: &BenchArgs,
+    started: &mut Started,
+    node: &ipc::IpcNode,
+) -> Result<Vec<f64>> {
+    let tag = std::process::id();
     let (host_a, host_b) = (format!("bench-a-{tag}"), format!("bench-b-{tag}"));
     let port = free_port()?;
-    bridged_evaluator(&mut started, &host_a, &host_b, port, port)?;
-    let node = ipc::open_node("irle-bridge-bench")?;
+    bridged_evaluator(started, &host_a, &host_b, port, port)?;
     let verdicts = RpcClient::<VerdictRequest, VerdictResponse>::create(
-        &node,
+        node,
         &services::verdict(&host_a, "w1"),
         "evaluator \"w1\" (bridged)",
-        limits,
+        Limits::default(),
     )?;
-    verdicts.call(&node, question(0)?, &wait)?;
+    let wait = bench_wait();
+    verdicts.call(node, question(0)?, &wait)?;
     let mut bridged = Vec::with_capacity(args.requests);
     for i in 0..args.requests {
         let t = Instant::now();
-        verdicts.call(&node, question(1 + i as u64)?, &wait)?;
+        verdicts.call(node, question(1 + i as u64)?, &wait)?;
         bridged.push(t.elapsed().as_secs_f64() * 1e6);
     }
     bridged.sort_by(f64::total_cmp);
-    println!(
-        "\nverdict round trip on loopback, {} requests, one in flight (microseconds)",
-        args.requests
-    );
-    println!("{:<34} {:>9} {:>9} {:>9}", "path", "p50", "p90", "p99");
-    for (label, samples) in [
-        ("raw zenoh get/reply (baseline)", &raw),
-        ("iceoryx2 -> bridges -> evaluator", &bridged),
-    ] {
-        println!(
-            "{label:<34} {:>9.1} {:>9.1} {:>9.1}",
-            percentile(samples, 0.5),
-            percentile(samples, 0.9),
-            percentile(samples, 0.99)
-        );
-    }
-    println!(
-        "bridge / raw at p50: {:.2}x (the bridge adds {:.0} us: two iceoryx2 hops and the evaluator)",
-        percentile(&bridged, 0.5) / percentile(&raw, 0.5),
-        percentile(&bridged, 0.5) - percentile(&raw, 0.5)
-    );
+    Ok(bridged)
+}
 
-    // 3. Throughput across a delayed link.
+/// Verdicts per second across the bridges behind a delaying relay: one request in flight
+/// (the baseline), then `args.clients` clients with 16 in flight each.
+fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) -> Result<()> {
+    let tag = std::process::id();
     let (host_c, host_d) = (format!("bench-c-{tag}"), format!("bench-d-{tag}"));
     let (relay_port, export_port) = (free_port()?, free_port()?);
     relay(
@@ -278,22 +299,26 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         export_port,
         Duration::from_millis(args.delay_ms),
     )?;
-    bridged_evaluator(&mut started, &host_c, &host_d, export_port, relay_port)?;
-    let service = services::verdict(&host_c, "w1");
+    bridged_evaluator(started, &host_c, &host_d, export_port, relay_port)?;
+    let (service, limits, wait) = (
+        services::verdict(&host_c, "w1"),
+        Limits::default(),
+        bench_wait(),
+    );
     let delayed =
-        RpcClient::<VerdictRequest, VerdictResponse>::create(&node, &service, "bridged", limits)?;
-    delayed.call(&node, question(0)?, &wait)?;
+        RpcClient::<VerdictRequest, VerdictResponse>::create(node, &service, "bridged", limits)?;
+    delayed.call(node, question(0)?, &wait)?;
     let seconds = Duration::from_secs_f64(args.seconds);
     let (t, mut one) = (Instant::now(), 0u64);
     while t.elapsed() < seconds {
-        delayed.call(&node, question(10_000_000 + one)?, &wait)?;
+        delayed.call(node, question(10_000_000 + one)?, &wait)?;
         one += 1;
     }
     let sequential = one as f64 / t.elapsed().as_secs_f64();
     let t = Instant::now();
     let workers: Vec<_> = (0..args.clients)
         .map(|c| {
-            let service = service.clone();
+            let (service, wait) = (service.clone(), wait.clone());
             std::thread::spawn(move || -> Result<u64> {
                 let node = ipc::open_node(&format!("irle-bridge-bench-{c}"))?;
                 let client = RpcClient::<VerdictRequest, VerdictResponse>::create(

@@ -17,9 +17,9 @@
 
 mod bench;
 
-use irle_bridge::cli::{Args, BridgeArgs, Mode};
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
+use irle_bridge::cli::{Args, BridgeArgs, Mode};
 use irle_common::ipc::{self, IpcNode, RpcClient, RpcServer};
 use irle_common::services;
 use irle_common::wire::{
@@ -291,8 +291,8 @@ fn run(cli: Args) -> Result<()> {
         Mode::Export(args) | Mode::Import(args) => args.service.trace.as_deref(),
         Mode::Bench(_) | Mode::Echo(_) => None,
     };
-    let _telemetry = irle_common::telemetry::init("irle-bridge", trace)
-        .context("cannot open the trace file")?;
+    let _telemetry =
+        irle_common::telemetry::init("irle-bridge", trace).context("cannot open the trace file")?;
     let (exporting, args) = match &cli.mode {
         Mode::Export(args) => (true, args),
         Mode::Import(args) => (false, args),

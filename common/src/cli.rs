@@ -1,9 +1,9 @@
 //! Command lines: the flags every irle process shares (the experiment namespace and service
 //! limits), and [`to_args`], which writes any typed `Args` back as the flags that parse into it.
 
+use crate::Error;
 use crate::ipc::WaitSettings;
 use crate::services::Limits;
-use crate::Error;
 use clap::ArgAction;
 use serde_json::Value;
 use std::time::Duration;
@@ -113,15 +113,23 @@ pub fn to_args<T: serde::Serialize + clap::CommandFactory>(args: &T) -> Result<V
 }
 
 /// Appends the arguments of `command` that `value` (an object keyed by clap id) holds.
-fn command_args(command: &clap::Command, value: &Value, out: &mut Vec<String>) -> Result<(), Error> {
+fn command_args(
+    command: &clap::Command,
+    value: &Value,
+    out: &mut Vec<String>,
+) -> Result<(), Error> {
     let Value::Object(fields) = value else {
-        return Err(Error::CommandLine(format!("{value} is not a struct of flags")));
+        return Err(Error::CommandLine(format!(
+            "{value} is not a struct of flags"
+        )));
     };
     let mut positional = Vec::new();
     let mut used = Vec::new();
     for arg in command.get_arguments() {
         let id = arg.get_id().as_str();
-        let Some(field) = fields.get(id) else { continue };
+        let Some(field) = fields.get(id) else {
+            continue;
+        };
         used.push(id);
         let words = arg_words(arg, field)?;
         if arg.is_positional() {
@@ -138,7 +146,11 @@ fn command_args(command: &clap::Command, value: &Value, out: &mut Vec<String>) -
             }
             Value::String(name) => (name.as_str(), None),
             Value::Null => continue,
-            other => return Err(Error::CommandLine(format!("field {id} = {other} has no flag"))),
+            other => {
+                return Err(Error::CommandLine(format!(
+                    "field {id} = {other} has no flag"
+                )));
+            }
         };
         let sub = command
             .find_subcommand(name)
@@ -166,14 +178,21 @@ fn arg_words(arg: &clap::Arg, field: &Value) -> Result<Vec<String>, Error> {
     match (arg.get_action(), field) {
         (ArgAction::SetTrue, Value::Bool(set)) | (ArgAction::SetFalse, Value::Bool(set)) => {
             let is_default = matches!(arg.get_action(), ArgAction::SetFalse) == *set;
-            Ok(if is_default { Vec::new() } else { vec![long()?] })
+            Ok(if is_default {
+                Vec::new()
+            } else {
+                vec![long()?]
+            })
         }
         (ArgAction::Count, Value::Number(n)) => {
             let times = n.as_u64().unwrap_or(0) as usize;
             Ok(vec![long()?; times])
         }
         (_, Value::Null) => Ok(Vec::new()),
-        (_, Value::Array(items)) => items.iter().map(|item| value_word(arg, item, &long)).collect(),
+        (_, Value::Array(items)) => items
+            .iter()
+            .map(|item| value_word(arg, item, &long))
+            .collect(),
         (_, scalar) => {
             let text = scalar_text(scalar)?;
             if is_default(arg, scalar, &text) {

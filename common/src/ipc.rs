@@ -303,11 +303,7 @@ where
     }
 
     /// Blocks until a request is announced or `tick_every` passes; false on SIGINT/SIGTERM.
-    fn await_requests(
-        &self,
-        waitset: &WaitSet<S>,
-        tick_every: Duration,
-    ) -> Result<bool, IpcError> {
+    fn await_requests(&self, waitset: &WaitSet<S>, tick_every: Duration) -> Result<bool, IpcError> {
         let outcome = try_ipc!(
             waitset
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, tick_every),
@@ -630,52 +626,10 @@ where
         requests: &[Req],
         settings: &WaitSettings,
     ) -> Result<Vec<Resp>, IpcError> {
-        let started = Instant::now();
-        let mut reported = Instant::now();
-        let mut checked = Instant::now();
+        let mut clock = WaitClock::new(settings);
         let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
-        // Blocks on the wake-up event for a bounded slice, saying what it waits for.
-        let wait = |what: &str, reported: &mut Instant| -> Result<(), IpcError> {
-            if started.elapsed() > settings.timeout {
-                return Err(IpcError::Timeout {
-                    what: format!("{what} ({})", self.name),
-                    waited: started.elapsed(),
-                });
-            }
-            if reported.elapsed() >= settings.report_every {
-                *reported = Instant::now();
-                tracing::info!(
-                    "{}: still waiting for {what} after {:.0} s ({})",
-                    self.label,
-                    started.elapsed().as_secs_f64(),
-                    self.name
-                );
-            }
-            try_ipc!(
-                self.responses
-                    .timed_wait(|_| {}, Duration::from_millis(200)),
-                "waiting on {}/responses",
-                self.name
-            );
-            // The listener does not report signals; the node does.
-            if !pause(node, Duration::ZERO) {
-                return Err(IpcError::Interrupted(what.to_string()));
-            }
-            Ok(())
-        };
         while responses.iter().any(Option::is_none) {
-            if self.factory.dynamic_config().number_of_servers() == 0 {
-                let _span = tracing::info_span!("waiting_for_server", service = self.name.as_str())
-                    .entered();
-                tracing::info!(
-                    "{}: waiting for {} to appear ({})",
-                    self.label, self.peer, self.name
-                );
-                while self.factory.dynamic_config().number_of_servers() == 0 {
-                    node.try_cleanup_dead_nodes();
-                    wait(&format!("{} to appear", self.peer), &mut reported)?;
-                }
-            }
+            self.wait_for_server(node, &mut clock)?;
             let mut pending = Vec::new();
             for (index, request) in requests
                 .iter()
@@ -691,53 +645,156 @@ where
                 ));
             }
             try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
-            let spin_until = Instant::now() + settings.spin;
-            loop {
-                for (index, response) in &pending {
-                    if responses[*index].is_none()
-                        && let Some(answer) =
-                            try_ipc!(response.receive(), "receiving on {}", self.name)
-                    {
-                        responses[*index] = Some(*answer.payload());
-                    }
+            self.collect(node, &pending, &mut responses, &mut clock)?;
+        }
+        Ok(responses.into_iter().flatten().collect())
+    }
+
+    /// Returns once the service has a server, waiting (bounded) if it has none.
+    fn wait_for_server(&self, node: &Node<S>, clock: &mut WaitClock) -> Result<(), IpcError> {
+        if self.factory.dynamic_config().number_of_servers() > 0 {
+            return Ok(());
+        }
+        let _span =
+            tracing::info_span!("waiting_for_server", service = self.name.as_str()).entered();
+        tracing::info!(
+            "{}: waiting for {} to appear ({})",
+            self.label,
+            self.peer,
+            self.name
+        );
+        while self.factory.dynamic_config().number_of_servers() == 0 {
+            node.try_cleanup_dead_nodes();
+            self.wait(node, &format!("{} to appear", self.peer), clock)?;
+        }
+        Ok(())
+    }
+
+    /// Takes the answers to a wave of `pending` requests into `responses`, until every one is
+    /// answered or their server went away (the unanswered ones are then sent again).
+    fn collect(
+        &self,
+        node: &Node<S>,
+        pending: &[(usize, PendingResponse<S, Req, Resp>)],
+        responses: &mut [Option<Resp>],
+        clock: &mut WaitClock,
+    ) -> Result<(), IpcError> {
+        let spin_until = Instant::now() + clock.settings.spin;
+        let answered = |responses: &[Option<Resp>]| {
+            pending.iter().all(|(index, _)| responses[*index].is_some())
+        };
+        loop {
+            for (index, response) in pending {
+                if responses[*index].is_none()
+                    && let Some(answer) = try_ipc!(response.receive(), "receiving on {}", self.name)
+                {
+                    responses[*index] = Some(*answer.payload());
                 }
-                if pending.iter().all(|(index, _)| responses[*index].is_some()) {
-                    break;
-                }
-                if checked.elapsed() >= Duration::from_secs(1) {
-                    // Dead servers are only noticed once someone cleans up after them.
-                    checked = Instant::now();
-                    node.try_cleanup_dead_nodes();
-                }
-                // A pending request is lost only if its server is gone and no answer came before;
-                // an answered request also reads as disconnected once the server is done with it.
-                let mut lost = false;
-                for (index, response) in &pending {
-                    if responses[*index].is_none() && !response.is_connected() {
-                        match try_ipc!(response.receive(), "receiving on {}", self.name) {
-                            Some(answer) => responses[*index] = Some(*answer.payload()),
-                            None => lost = true,
-                        }
-                    }
-                }
-                if lost || self.factory.dynamic_config().number_of_servers() == 0 {
-                    tracing::warn!(
-                        "{}: {} went away before answering; asking again when it is back",
-                        self.label, self.peer
-                    );
-                    break;
-                }
-                if pending.iter().all(|(index, _)| responses[*index].is_some()) {
-                    break;
-                }
-                if Instant::now() < spin_until {
-                    std::thread::yield_now();
-                } else {
-                    wait(&format!("an answer from {}", self.peer), &mut reported)?;
+            }
+            if answered(responses) {
+                return Ok(());
+            }
+            if self.lost_any(node, pending, responses, clock)? {
+                tracing::warn!(
+                    "{}: {} went away before answering; asking again when it is back",
+                    self.label,
+                    self.peer
+                );
+                return Ok(());
+            }
+            if answered(responses) {
+                return Ok(());
+            }
+            if Instant::now() < spin_until {
+                std::thread::yield_now();
+            } else {
+                self.wait(node, &format!("an answer from {}", self.peer), clock)?;
+            }
+        }
+    }
+
+    /// Whether a pending request was lost with its server. A request is lost only if its
+    /// server is gone and no answer came before; an answered request also reads as
+    /// disconnected once the server is done with it, so its answer is taken here.
+    fn lost_any(
+        &self,
+        node: &Node<S>,
+        pending: &[(usize, PendingResponse<S, Req, Resp>)],
+        responses: &mut [Option<Resp>],
+        clock: &mut WaitClock,
+    ) -> Result<bool, IpcError> {
+        if clock.checked.elapsed() >= Duration::from_secs(1) {
+            // Dead servers are only noticed once someone cleans up after them.
+            clock.checked = Instant::now();
+            node.try_cleanup_dead_nodes();
+        }
+        let mut lost = false;
+        for (index, response) in pending {
+            if responses[*index].is_none() && !response.is_connected() {
+                match try_ipc!(response.receive(), "receiving on {}", self.name) {
+                    Some(answer) => responses[*index] = Some(*answer.payload()),
+                    None => lost = true,
                 }
             }
         }
-        Ok(responses.into_iter().flatten().collect())
+        Ok(lost || self.factory.dynamic_config().number_of_servers() == 0)
+    }
+
+    /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
+    /// an error once the call's time is up or a termination signal came.
+    fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), IpcError> {
+        let elapsed = clock.started.elapsed();
+        if elapsed > clock.settings.timeout {
+            return Err(IpcError::Timeout {
+                what: format!("{what} ({})", self.name),
+                waited: elapsed,
+            });
+        }
+        if clock.reported.elapsed() >= clock.settings.report_every {
+            clock.reported = Instant::now();
+            tracing::info!(
+                "{}: still waiting for {what} after {:.0} s ({})",
+                self.label,
+                elapsed.as_secs_f64(),
+                self.name
+            );
+        }
+        try_ipc!(
+            self.responses
+                .timed_wait(|_| {}, Duration::from_millis(200)),
+            "waiting on {}/responses",
+            self.name
+        );
+        // The listener does not report signals; the node does.
+        if !pause(node, Duration::ZERO) {
+            return Err(IpcError::Interrupted(what.to_string()));
+        }
+        Ok(())
+    }
+}
+
+/// A sent request whose response has not been taken yet.
+type PendingResponse<S, Req, Resp> =
+    iceoryx2::pending_response::PendingResponse<S, Req, (), Resp, ()>;
+
+/// The clocks of one call: since it started, since it last said it waits, since it last
+/// looked for dead servers.
+struct WaitClock<'s> {
+    settings: &'s WaitSettings,
+    started: Instant,
+    reported: Instant,
+    checked: Instant,
+}
+
+impl<'s> WaitClock<'s> {
+    fn new(settings: &'s WaitSettings) -> Self {
+        let now = Instant::now();
+        Self {
+            settings,
+            started: now,
+            reported: now,
+            checked: now,
+        }
     }
 }
 
@@ -879,12 +936,9 @@ mod tests {
     /// Answers with the request's first weight as Eval, until `stop` is set.
     fn serve_until(name: &str, stop: &AtomicBool, served: &AtomicBool) {
         let node = local_node("server");
-        let server = RpcServer::<SolveRequest, SolveResponse, Local>::create(
-            &node,
-            name,
-            Limits::default(),
-        )
-        .unwrap();
+        let server =
+            RpcServer::<SolveRequest, SolveResponse, Local>::create(&node, name, Limits::default())
+                .unwrap();
         served.store(true, Ordering::SeqCst);
         let mu = FeatureExpectations::new(vec![0.0, 0.0]).unwrap();
         server
@@ -950,7 +1004,11 @@ mod tests {
             );
             stop.store(true, Ordering::SeqCst);
             assert_eq!(answered.unwrap().request_id, 1);
-            assert!(matches!(second, Err(IpcError::InUse(_))), "{:?}", second.err());
+            assert!(
+                matches!(second, Err(IpcError::InUse(_))),
+                "{:?}",
+                second.err()
+            );
         });
     }
 
@@ -970,7 +1028,10 @@ mod tests {
         };
         match client.call(&node, request(1), &settings) {
             Err(IpcError::Timeout { what, .. }) => {
-                assert!(what.contains("nobody") && what.contains("test/rpc/nobody"), "{what}")
+                assert!(
+                    what.contains("nobody") && what.contains("test/rpc/nobody"),
+                    "{what}"
+                )
             }
             other => panic!("expected a timeout, got {other:?}"),
         }

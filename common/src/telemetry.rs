@@ -17,10 +17,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 use tracing::span::{Attributes, Id, Record};
 use tracing::{Subscriber, field::Field};
+use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields, format};
 use tracing_subscriber::layer::{Context, SubscriberExt};
 use tracing_subscriber::registry::LookupSpan;
 use tracing_subscriber::util::SubscriberInitExt;
-use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields, format};
 use tracing_subscriber::{EnvFilter, Layer, filter::LevelFilter};
 
 fn now_micros() -> f64 {
@@ -153,14 +153,15 @@ pub const DEFAULT_LOG_FILTER: &str = "warn,irle=info";
 /// with `program`, and, with `trace`, the Chrome trace of this process's spans (every span at
 /// `info` or above).
 pub fn init(program: &str, trace: Option<&Path>) -> std::io::Result<TelemetryGuard> {
-    let logs = tracing_subscriber::fmt::layer()
-        .with_writer(std::io::stderr)
-        .event_format(PlainLines {
-            program: program.to_string(),
-        })
-        .with_filter(EnvFilter::builder().parse_lossy(
-            std::env::var("RUST_LOG").unwrap_or_else(|_| DEFAULT_LOG_FILTER.into()),
-        ));
+    let logs =
+        tracing_subscriber::fmt::layer()
+            .with_writer(std::io::stderr)
+            .event_format(PlainLines {
+                program: program.to_string(),
+            })
+            .with_filter(EnvFilter::builder().parse_lossy(
+                std::env::var("RUST_LOG").unwrap_or_else(|_| DEFAULT_LOG_FILTER.into()),
+            ));
     let (chrome, writer) = match trace {
         Some(path) => {
             let mut out = BufWriter::new(File::create(path)?);
@@ -207,7 +208,9 @@ where
             tracing::Level::ERROR => write!(writer, "error: ")?,
             level => write!(writer, "{}: ", level.as_str().to_lowercase())?,
         }
-        context.field_format().format_fields(writer.by_ref(), event)?;
+        context
+            .field_format()
+            .format_fields(writer.by_ref(), event)?;
         writeln!(writer)
     }
 }

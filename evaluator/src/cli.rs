@@ -88,6 +88,9 @@ mod tests {
         args.web = true;
         args.port = 0;
         let words = args.to_args().unwrap();
-        assert_eq!(Args::parse_from(std::iter::once("x".to_string()).chain(words)), args);
+        assert_eq!(
+            Args::parse_from(std::iter::once("x".to_string()).chain(words)),
+            args
+        );
     }
 }

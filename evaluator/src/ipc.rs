@@ -57,10 +57,7 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
     let question = match request.decode() {
         Ok(question) => question,
         Err(error) => {
-            tracing::warn!(
-                "refused query {}: {error}",
-                request.query_id
-            );
+            tracing::warn!("refused query {}: {error}", request.query_id);
             return VerdictResponse::error(request.query_id, error.status(), k, &error.to_string());
         }
     };
@@ -71,7 +68,8 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
         );
         tracing::warn!(
             "refused query {} from {}: {message}",
-            question.query_id, question.learner
+            question.query_id,
+            question.learner
         );
         return VerdictResponse::error(question.query_id, status::BAD_LENGTH, k, &message);
     }
@@ -92,7 +90,8 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
         Err(error) => {
             tracing::warn!(
                 "query {} from {}: {error}",
-                question.query_id, question.learner
+                question.query_id,
+                question.learner
             );
             VerdictResponse::error(question.query_id, status::FAILED, k, &error.to_string())
         }

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use irle_evaluator::cli::Args;
 use irle_common::Weights;
+use irle_evaluator::cli::Args;
 use irle_evaluator::{Judge, LinearEvaluator, NoisyEvaluator, StreamJudge};
 use irle_simulator::Building;
 use std::process::ExitCode;

@@ -1,11 +1,11 @@
 //! The paper's experiment: every robot learns every objective, then every learned weight
 //! vector is transferred to every robot (Tables II, III and IV), and the report of it.
 
-use irle_learner::feasibility::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility};
 use crate::in_process::{LocalEvaluator, LocalSolver};
 use crate::{Error, paper};
-use irle_learner::strategy::Strategy;
 use irle_evaluator::LinearEvaluator;
+use irle_learner::feasibility::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility};
+use irle_learner::strategy::Strategy;
 use irle_simulator::{Building, ExactSolver};
 use serde_json::{Map, Value, json};
 use std::fmt::Write;
@@ -60,14 +60,7 @@ pub fn learn_in_process(
     strategy: Strategy,
     settings: &FeasibilitySettings,
 ) -> Result<FeasibilityReport, Error> {
-    learn_with_prior(
-        building,
-        robot,
-        objective,
-        strategy,
-        settings,
-        Vec::new(),
-    )
+    learn_with_prior(building, robot, objective, strategy, settings, Vec::new())
 }
 
 /// One learning run in this process that starts from `prior` constraints (shared answers).
@@ -188,8 +181,7 @@ fn reproduce_runs(
         let mut row = Vec::new();
         for (objective, pool) in pools.iter_mut().enumerate() {
             let prior = if share { pool.clone() } else { Vec::new() };
-            let report =
-                learn_with_prior(building, robot, objective, strategy, settings, prior)?;
+            let report = learn_with_prior(building, robot, objective, strategy, settings, prior)?;
             if share {
                 pool.extend(irle_learner::feasibility::answer_constraints(
                     &report.queries,

@@ -26,12 +26,12 @@
 use crate::Error;
 use crate::launcher::{EvaluatorSpec, LaunchPlan, LearnerSpec, RemoteService};
 use clap::Parser;
+use irle_common::cli::ServiceArgs;
 use irle_evaluator::cli::Args as EvaluatorArgs;
 use irle_learner::WeightSign;
 use irle_learner::cli::Args as LearnerArgs;
 use irle_learner::strategy::Strategy;
 use irle_simulator::cli::{Args as SimulatorArgs, ModelArg};
-use irle_common::cli::ServiceArgs;
 use irle_simulator::{Building, Mdp};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -229,7 +229,11 @@ fn local_evaluator(
                     e.name
                 ));
             };
-            if !building.objectives().iter().any(|(id, _)| id.as_str() == objective) {
+            if !building
+                .objectives()
+                .iter()
+                .any(|(id, _)| id.as_str() == objective)
+            {
                 return Err(format!(
                     "evaluator {:?}: the building has no objective {objective:?}",
                     e.name
@@ -266,8 +270,16 @@ fn check_weight_count(
     learners: &[RawLearner],
     robots: &Robots,
 ) -> Result<(), String> {
-    for robot in learners.iter().filter(|l| l.evaluator == e.name).map(|l| &l.robot) {
-        let k = robots.features.iter().find(|(name, _)| name == robot).map(|m| m.1);
+    for robot in learners
+        .iter()
+        .filter(|l| l.evaluator == e.name)
+        .map(|l| &l.robot)
+    {
+        let k = robots
+            .features
+            .iter()
+            .find(|(name, _)| name == robot)
+            .map(|m| m.1);
         if let Some(k) = k
             && count != k
         {
@@ -290,7 +302,11 @@ fn learners(
     for l in raw {
         let Some((_, n_features)) = robots.features.iter().find(|(name, _)| *name == l.robot)
         else {
-            let known: Vec<&str> = robots.features.iter().map(|(name, _)| name.as_str()).collect();
+            let known: Vec<&str> = robots
+                .features
+                .iter()
+                .map(|(name, _)| name.as_str())
+                .collect();
             return Err(format!(
                 "unknown robot {:?}; the experiment has {}",
                 l.robot,
@@ -304,7 +320,9 @@ fn learners(
         let name = l.name.clone().unwrap_or_else(|| args.learner_name());
         irle_common::cli::parse_experiment(&name).map_err(|m| format!("learner name: {m}"))?;
         if learners.iter().any(|other| other.name == name) {
-            return Err(format!("two learners are called {name:?}; give one a `name`"));
+            return Err(format!(
+                "two learners are called {name:?}; give one a `name`"
+            ));
         }
         learners.push(LearnerSpec {
             name,

@@ -66,4 +66,3 @@ pub fn transfer_heat_map(path: &Path, tables: &Tables) -> std::io::Result<()> {
     svg.push_str("</svg>\n");
     std::fs::write(path, svg)
 }
-

@@ -1,13 +1,13 @@
 //! The learner's ports implemented in one process: the simulator's exact solver and the
 //! linear evaluator called directly (the `--in-process` mode and most tests).
 
-use irle_learner::ports::{
-    Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
-};
 use irle_common::wire::VerdictQuestion;
 use irle_common::wire::policy_id;
 use irle_common::{Verdict, Weights};
 use irle_evaluator::{Judge, LinearEvaluator};
+use irle_learner::ports::{
+    Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
+};
 use irle_simulator::ExactSolver;
 
 /// The exact RL-solver of one robot, as a port.

@@ -3,11 +3,11 @@
 //! and stops what it started.
 
 use crate::Error;
+use irle_bridge::cli::{Args as BridgeCli, BridgeArgs, Mode as BridgeMode};
 use irle_common::cli::ServiceArgs;
 use irle_common::ipc::{self, IpcNode, ProgressSubscriber};
 use irle_common::services;
 use irle_common::telemetry::TracePart;
-use irle_bridge::cli::{Args as BridgeCli, BridgeArgs, Mode as BridgeMode};
 use irle_common::wire::{
     Progress, ProgressReport, ProgressState, SolveRequest, SolveResponse, VerdictRequest,
     VerdictResponse,
@@ -257,7 +257,12 @@ impl Children {
     }
 
     /// Starts `program` (with a trace file); it gets SIGTERM if the launcher dies.
-    fn start(&mut self, program: &Program, info: &ProcessInfo, restarts: u32) -> Result<Child, Error> {
+    fn start(
+        &mut self,
+        program: &Program,
+        info: &ProcessInfo,
+        restarts: u32,
+    ) -> Result<Child, Error> {
         use std::os::unix::process::CommandExt;
         let suffix = if restarts == 0 {
             String::new()
@@ -421,7 +426,9 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
         }
     }
     for (i, evaluator) in plan.evaluators.iter().enumerate() {
-        let local_twice = plan.evaluators[..i].iter().any(|e| e.name == evaluator.name);
+        let local_twice = plan.evaluators[..i]
+            .iter()
+            .any(|e| e.name == evaluator.name);
         if local_twice {
             return plan_error(format!("two evaluators are called {:?}", evaluator.name));
         }
@@ -488,7 +495,11 @@ fn start_remote_services(
         .chain(plan.remote_simulator.iter().map(|r| (false, r)));
     let mut started = Vec::new();
     for (is_evaluator, remote) in remotes {
-        let name = if is_evaluator { remote.name.as_str() } else { "simulator" };
+        let name = if is_evaluator {
+            remote.name.as_str()
+        } else {
+            "simulator"
+        };
         let evaluator = is_evaluator.then(|| remote.name.clone());
         let args = BridgeArgs::carrying(evaluator, &remote.network, &remote.endpoint);
         let index = children.spawn(Program::Bridge(args), "bridge", name)?;
@@ -499,7 +510,10 @@ fn start_remote_services(
         } else {
             "the simulator".into()
         };
-        tracing::info!("{what} is on another host, reached through {}", remote.endpoint);
+        tracing::info!(
+            "{what} is on another host, reached through {}",
+            remote.endpoint
+        );
     }
     Ok(started)
 }
@@ -523,7 +537,9 @@ fn wait_until_served(
                 status: status.to_string(),
             });
         }
-        if waiting.elapsed() > Duration::from_secs(30) || !ipc::pause(node, Duration::from_millis(20)) {
+        if waiting.elapsed() > Duration::from_secs(30)
+            || !ipc::pause(node, Duration::from_millis(20))
+        {
             return Err(Error::Timeout(waiting.elapsed()));
         }
     }
@@ -540,7 +556,11 @@ fn is_served(node: &IpcNode, plan: &LaunchPlan, evaluator: Option<&str>) -> Resu
             &services::verdict(experiment, name),
             limits,
         )?,
-        None => ipc::is_served::<SolveRequest, SolveResponse>(node, &services::solve(experiment), limits)?,
+        None => ipc::is_served::<SolveRequest, SolveResponse>(
+            node,
+            &services::solve(experiment),
+            limits,
+        )?,
     })
 }
 
@@ -566,13 +586,19 @@ fn start_local_services(
     }
     for evaluator in &plan.evaluators {
         if is_served(node, plan, Some(&evaluator.name))? {
-            tracing::info!("using the evaluator {:?} that is already served", evaluator.name);
+            tracing::info!(
+                "using the evaluator {:?} that is already served",
+                evaluator.name
+            );
             external.push(external_info("evaluator", &evaluator.name));
             continue;
         }
         let mut args = evaluator.args.clone();
         args.name = Some(evaluator.name.clone());
-        args.log = plan.durability.as_ref().map(|d| d.evaluator_log(&evaluator.name));
+        args.log = plan
+            .durability
+            .as_ref()
+            .map(|d| d.evaluator_log(&evaluator.name));
         started.push(children.spawn(Program::Evaluator(args), "evaluator", &evaluator.name)?);
     }
     Ok((started, external))
@@ -718,12 +744,18 @@ fn restart_dead_learners(following: &Following, children: &mut Children) -> Resu
         if following.results[i].is_some() {
             continue;
         }
-        let Some(status) = children.exited(index) else { continue };
+        let Some(status) = children.exited(index) else {
+            continue;
+        };
         let restarts = children.running[index].restarts;
         let name = &following.plan.learners[i].name;
         match &following.plan.durability {
             Some(d) if restarts < d.max_restarts => {
-                let resume = if d.learner_state(name).exists() { " from its saved state" } else { "" };
+                let resume = if d.learner_state(name).exists() {
+                    " from its saved state"
+                } else {
+                    ""
+                };
                 tracing::warn!(
                     "learner {name} exited ({status}) without a result; restarting it{resume} (restart {} of {})",
                     restarts + 1,
@@ -750,7 +782,9 @@ fn restart_dead_services(
     services: &[usize],
 ) -> Result<(), Error> {
     for &index in services {
-        let Some(status) = children.exited(index) else { continue };
+        let Some(status) = children.exited(index) else {
+            continue;
+        };
         let Started { info, restarts, .. } = &children.running[index];
         match &plan.durability {
             Some(d) if *restarts < d.max_restarts => {

@@ -217,128 +217,145 @@ struct ReproduceArgs {
 }
 
 fn reproduce(args: ReproduceArgs) -> Result<()> {
-    let ReproduceArgs {
-        in_process,
-        service,
-        json,
-        building: building_path,
-        strategy,
-        sign,
-        share_answers,
-        evaluators,
-        durability,
-        plots,
-        remote_evaluator,
-        remote_simulator,
-        remote_network,
-    } = args;
-    if in_process && (!remote_evaluator.is_empty() || remote_simulator.is_some()) {
+    check_reproduce_flags(&args)?;
+    let building = Building::load(args.building.as_deref())?;
+    let trace_dir = TraceDir::create(&args.service.experiment)
+        .context("cannot create a directory for traces")?;
+    let (tables, processes, stages) = if args.in_process {
+        reproduce_in_process(&args, &building, &trace_dir)?
+    } else {
+        reproduce_across_processes(&args, &building, &trace_dir)?
+    };
+    if let Some(dir) = &args.plots {
+        write_pictures(dir, &building, &tables)?;
+    }
+    print!("{}", tables.render(args.building.is_none()));
+    print_latency(&stages);
+    if let Some(path) = &args.json {
+        let mut document = tables.to_json();
+        if let Some(processes) = processes {
+            document["processes"] = serde_json::to_value(processes)?;
+        }
+        document["latency"] = serde_json::to_value(stages)?;
+        write_json(path, &document)?;
+    }
+    Ok(())
+}
+
+/// The tables, the processes that made them (none in process) and the latency by stage.
+type Reproduced = (
+    experiment::Tables,
+    Option<Vec<launcher::ProcessInfo>>,
+    Vec<StageLatency>,
+);
+
+/// Refuses flag combinations `irle reproduce` does not offer.
+fn check_reproduce_flags(args: &ReproduceArgs) -> Result<()> {
+    let remote = !args.remote_evaluator.is_empty() || args.remote_simulator.is_some();
+    if args.in_process && remote {
         bail!("--remote-evaluator applies to the multi-process run; drop --in-process to use it");
     }
+    let evaluators = &args.evaluators;
     if !(0.0..=1.0).contains(&evaluators.noise) {
         bail!(
             "--noise {} is not a probability in [0, 1]",
             evaluators.noise
         );
     }
-    if in_process {
-        if share_answers && evaluators.noise > 0.0 {
-            bail!("--share-answers with --noise is not offered");
-        }
-        let multi_process_only = [
-            (evaluators.noise > 0.0, "--noise"),
-            (evaluators.think_ms > 0, "--think-ms"),
-            (evaluators.confirm > 1, "--confirm"),
-            (durability.resume, "--resume"),
-            (durability.state_dir.is_some(), "--state-dir"),
-        ];
-        if let Some((_, flag)) = multi_process_only.iter().find(|(given, _)| *given) {
-            bail!("{flag} applies to the multi-process run; drop --in-process to use it");
-        }
+    if !args.in_process {
+        return Ok(());
     }
-    let building = Building::load(building_path.as_deref())?;
-    let trace_dir =
-        TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
-    let (tables, processes, stages) = if in_process {
-        let part = telemetry::TracePart {
-            path: trace_dir.0.join("irle.json"),
-            label: "irle (in process)".into(),
-        };
-        let guard =
-            telemetry::init("irle", Some(&part.path)).context("cannot open the trace file")?;
-        let settings = FeasibilitySettings {
-            sign,
-            tolerate: evaluators.tolerate,
-            ..FeasibilitySettings::default()
-        };
-        let tables = if share_answers {
-            experiment::reproduce_with_shared_answers(&building, strategy, &settings)
-        } else {
-            experiment::reproduce_in_process(&building, strategy, &settings)
-        }
-        .context("the experiment failed")?;
-        drop(guard);
-        (
-            tables,
-            None,
-            reproduce::summarise(&[part], service.trace.as_deref())?,
-        )
-    } else {
-        let options = reproduce::PaperOptions {
-            strategy,
-            sign,
-            noise: evaluators.noise,
-            noise_seed: evaluators.noise_seed,
-            think_ms: evaluators.think_ms,
-            confirm: evaluators.confirm,
-            tolerate: evaluators.tolerate,
-            plots: plots.clone(),
-            share_answers,
-        };
-        let mut plan = reproduce::paper_plan(
-            &building,
-            building_path.as_deref(),
-            &service,
-            &options,
-            trace_dir.0.clone(),
-        );
-        plan.durability = Some(durability.durability(&service.experiment));
-        plan.remote_evaluators = remote_evaluator
-            .iter()
-            .map(|(name, endpoint)| launcher::RemoteService {
-                name: name.clone(),
-                endpoint: endpoint.clone(),
-                network: remote_network
-                    .clone()
-                    .unwrap_or_else(|| service.experiment.clone()),
-            })
-            .collect();
-        plan.remote_simulator = remote_simulator.map(|endpoint| launcher::RemoteService {
-            name: "simulator".into(),
-            endpoint,
-            network: remote_network
-                .clone()
-                .unwrap_or_else(|| service.experiment.clone()),
-        });
-        let (tables, outcome) = reproduce::across_processes(&building, &plan)
-            .context("the multi-process experiment failed")?;
-        let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
-        (tables, Some(outcome.processes), stages)
-    };
-    if let Some(dir) = &plots {
-        write_pictures(dir, &building, &tables)?;
+    if args.share_answers && evaluators.noise > 0.0 {
+        bail!("--share-answers with --noise is not offered");
     }
-    print!("{}", tables.render(building_path.is_none()));
-    print_latency(&stages);
-    if let Some(path) = json {
-        let mut document = tables.to_json();
-        if let Some(processes) = processes {
-            document["processes"] = serde_json::to_value(processes)?;
-        }
-        document["latency"] = serde_json::to_value(stages)?;
-        write_json(&path, &document)?;
+    let multi_process_only = [
+        (evaluators.noise > 0.0, "--noise"),
+        (evaluators.think_ms > 0, "--think-ms"),
+        (evaluators.confirm > 1, "--confirm"),
+        (args.durability.resume, "--resume"),
+        (args.durability.state_dir.is_some(), "--state-dir"),
+    ];
+    if let Some((_, flag)) = multi_process_only.iter().find(|(given, _)| *given) {
+        bail!("{flag} applies to the multi-process run; drop --in-process to use it");
     }
     Ok(())
+}
+
+/// The paper's experiment in this process, traced into `trace_dir`.
+fn reproduce_in_process(
+    args: &ReproduceArgs,
+    building: &Building,
+    trace_dir: &TraceDir,
+) -> Result<Reproduced> {
+    let part = telemetry::TracePart {
+        path: trace_dir.0.join("irle.json"),
+        label: "irle (in process)".into(),
+    };
+    let guard = telemetry::init("irle", Some(&part.path)).context("cannot open the trace file")?;
+    let settings = FeasibilitySettings {
+        sign: args.sign,
+        tolerate: args.evaluators.tolerate,
+        ..FeasibilitySettings::default()
+    };
+    let tables = if args.share_answers {
+        experiment::reproduce_with_shared_answers(building, args.strategy, &settings)
+    } else {
+        experiment::reproduce_in_process(building, args.strategy, &settings)
+    }
+    .context("the experiment failed")?;
+    drop(guard);
+    let stages = reproduce::summarise(&[part], args.service.trace.as_deref())?;
+    Ok((tables, None, stages))
+}
+
+/// The paper's experiment as one process per simulator, evaluator and learner.
+fn reproduce_across_processes(
+    args: &ReproduceArgs,
+    building: &Building,
+    trace_dir: &TraceDir,
+) -> Result<Reproduced> {
+    let (service, evaluators) = (&args.service, &args.evaluators);
+    let options = reproduce::PaperOptions {
+        strategy: args.strategy,
+        sign: args.sign,
+        noise: evaluators.noise,
+        noise_seed: evaluators.noise_seed,
+        think_ms: evaluators.think_ms,
+        confirm: evaluators.confirm,
+        tolerate: evaluators.tolerate,
+        plots: args.plots.clone(),
+        share_answers: args.share_answers,
+    };
+    let mut plan = reproduce::paper_plan(
+        building,
+        args.building.as_deref(),
+        service,
+        &options,
+        trace_dir.0.clone(),
+    );
+    plan.durability = Some(args.durability.durability(&service.experiment));
+    let network = args
+        .remote_network
+        .clone()
+        .unwrap_or_else(|| service.experiment.clone());
+    let remote = |name: &str, endpoint: &str| launcher::RemoteService {
+        name: name.to_string(),
+        endpoint: endpoint.to_string(),
+        network: network.clone(),
+    };
+    plan.remote_evaluators = args
+        .remote_evaluator
+        .iter()
+        .map(|(name, endpoint)| remote(name, endpoint))
+        .collect();
+    plan.remote_simulator = args
+        .remote_simulator
+        .as_deref()
+        .map(|endpoint| remote("simulator", endpoint));
+    let (tables, outcome) = reproduce::across_processes(building, &plan)
+        .context("the multi-process experiment failed")?;
+    let stages = reproduce::summarise(&outcome.traces, service.trace.as_deref())?;
+    Ok((tables, Some(outcome.processes), stages))
 }
 
 /// Table IV's heat map, and each learner's pictures when the reports are at hand (in process;

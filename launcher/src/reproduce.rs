@@ -1,20 +1,20 @@
 //! The launcher's two entry points as library code: the paper's experiment across processes,
 //! and any launch plan, each with the per-stage latency summary from the processes' traces.
 
+use crate::Error;
 use crate::experiment::{self, LearnedCell, Tables};
 use crate::launcher::{self, EvaluatorSpec, LaunchOutcome, LaunchPlan, LearnerSpec};
-use crate::Error;
 use clap::Parser;
+use irle_common::cli::ServiceArgs;
+use irle_common::telemetry::{self, StageLatency, TracePart};
+use irle_common::wire::{ProgressReport, ProgressState};
 use irle_evaluator::cli::Args as EvaluatorArgs;
 use irle_learner::WeightSign;
 use irle_learner::cli::Args as LearnerArgs;
 use irle_learner::strategy::Strategy;
+use irle_simulator::Building;
 use irle_simulator::cli::Args as SimulatorArgs;
 use std::io::Write;
-use irle_common::cli::ServiceArgs;
-use irle_common::telemetry::{self, StageLatency, TracePart};
-use irle_common::wire::{ProgressReport, ProgressState};
-use irle_simulator::Building;
 use std::path::{Path, PathBuf};
 
 /// A temporary directory for the children's traces, removed on drop.
@@ -111,7 +111,9 @@ impl ProgressView {
         }
         // A live display, not a log: it goes to the terminal whatever RUST_LOG says.
         let mut terminal = std::io::stderr().lock();
-        let _ = terminal.write_all(block.as_bytes()).and_then(|()| terminal.flush());
+        let _ = terminal
+            .write_all(block.as_bytes())
+            .and_then(|()| terminal.flush());
         self.drawn = true;
     }
 }

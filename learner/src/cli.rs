@@ -81,13 +81,7 @@ impl Args {
 
     /// The defaults, for learner `robot` asking evaluator `evaluator`.
     pub fn new(robot: &str, evaluator: &str) -> Self {
-        clap::Parser::parse_from([
-            "irle-learner",
-            "--robot",
-            robot,
-            "--evaluator",
-            evaluator,
-        ])
+        clap::Parser::parse_from(["irle-learner", "--robot", robot, "--evaluator", evaluator])
     }
 
     /// The learner's name: `--name`, else `<robot>-<evaluator>`.

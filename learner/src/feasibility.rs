@@ -826,8 +826,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         if !asked.is_empty() {
             // Answers recorded by an earlier, interrupted run are taken from the record: the
             // evaluator is never asked the same question twice.
-            let recorded: Vec<Option<Verdict>> =
-                keys.iter().map(|key| either_way(&self.recorded, key)).collect();
+            let recorded: Vec<Option<Verdict>> = keys
+                .iter()
+                .map(|key| either_way(&self.recorded, key))
+                .collect();
             let fresh: Vec<(usize, usize)> = asked
                 .iter()
                 .zip(&recorded)
@@ -1021,9 +1023,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         verdict: Verdict,
     ) -> Result<Option<Constraint>, Error> {
         first_mu.difference(second_mu)?;
-        Ok(self
-            .settings
-            .sign
-            .verdict_constraint(first_mu.as_slice(), second_mu.as_slice(), verdict))
+        Ok(self.settings.sign.verdict_constraint(
+            first_mu.as_slice(),
+            second_mu.as_slice(),
+            verdict,
+        ))
     }
 }

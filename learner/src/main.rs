@@ -3,17 +3,17 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use irle_learner::cli::{Args, LearnerKind};
+use irle_common::ipc::IpcNode;
 use irle_common::wire::{ProgressReport, ProgressState};
+use irle_learner::cli::{Args, LearnerKind};
 use irle_learner::feasibility::{Journal, Query};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
 use irle_learner::replay::Replayed;
 use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_learner::state::{LearnerState, STATE_VERSION};
+use irle_learner::strategy::QueryStrategy;
 use irle_learner::voting::MajorityVote;
-use irle_learner::{
-    FeasibilitySettings, IncrementalFeasibility, StepOutcome,
-};
+use irle_learner::{FeasibilitySettings, IncrementalFeasibility, StepOutcome};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -76,43 +76,72 @@ fn fresh_state(cli: &Args, name: &str) -> LearnerState {
 fn run(cli: Args) -> Result<()> {
     let _telemetry = irle_common::telemetry::init("irle-learner", cli.service.trace.as_deref())
         .context("cannot open the trace file")?;
-    let name = cli
-        .name
-        .clone()
-        .unwrap_or_else(|| format!("{}-{}", cli.robot, cli.evaluator));
+    let name = cli.learner_name();
     irle_common::cli::parse_experiment(&name)
         .map_err(anyhow::Error::msg)
         .context("invalid learner name")?;
-    let strategy = cli.strategy.build();
-    let sign = cli.sign;
     let vertex_free = vertex_free_rule(&cli)?;
     if cli.resume && cli.state.is_none() {
         anyhow::bail!("--resume needs --state FILE");
     }
-    let (experiment, limits, wait) = (
-        &cli.service.experiment,
-        cli.service.limits(),
-        cli.service.wait(),
-    );
     let node = irle_common::ipc::open_node(&format!("irle-learner-{name}"))
         .context("cannot join iceoryx2")?;
-    let progress = ProgressSender::create(&node, experiment, &name, limits)?;
-    let solver = RemoteSolver::connect(&node, experiment, &name, &cli.robot, limits, wait)?;
-    let evaluator = RemoteEvaluator::connect(
-        &node,
-        experiment,
-        &cli.evaluator,
-        &name,
-        &cli.robot,
-        limits,
-        wait,
-    )?;
-    let settings = FeasibilitySettings {
-        sign,
-        tolerate: cli.tolerate,
-        ..FeasibilitySettings::default()
-    };
-    let evaluator = MajorityVote::new(evaluator, cli.confirm);
+    let ports = Ports::connect(&node, &cli, &name)?;
+    let prior = shared_answers(&cli)?;
+    if !cli.prior.is_empty() {
+        tracing::info!("{name} starts from {} shared answers", prior.len());
+    }
+    match vertex_free {
+        Some(rule) => run_vertex_free(&cli, &name, rule, ports, prior),
+        None => run_vertices(&cli, &name, ports, prior),
+    }
+}
+
+/// What a learner process talks through: its node, progress publisher and the two ports.
+struct Ports<'n> {
+    node: &'n IpcNode,
+    progress: ProgressSender,
+    solver: RemoteSolver<'n>,
+    evaluator: MajorityVote<RemoteEvaluator<'n>>,
+}
+
+impl<'n> Ports<'n> {
+    /// Connects learner `name` to the simulator and the evaluator, and publishes its progress.
+    fn connect(node: &'n IpcNode, cli: &Args, name: &str) -> Result<Self> {
+        let (experiment, limits, wait) = (
+            &cli.service.experiment,
+            cli.service.limits(),
+            cli.service.wait(),
+        );
+        let progress = ProgressSender::create(node, experiment, name, limits)?;
+        let solver = RemoteSolver::connect(node, experiment, name, &cli.robot, limits, wait)?;
+        let evaluator = RemoteEvaluator::connect(
+            node,
+            experiment,
+            &cli.evaluator,
+            name,
+            &cli.robot,
+            limits,
+            wait,
+        )?;
+        Ok(Self {
+            node,
+            progress,
+            solver,
+            evaluator: MajorityVote::new(evaluator, cli.confirm),
+        })
+    }
+}
+
+/// Stays `cli.linger` seconds so a monitor that subscribed can read the final report (a
+/// termination signal ends it early).
+fn linger(node: &IpcNode, cli: &Args) {
+    irle_common::ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
+}
+
+/// The constraints of the answers saved by the learners of `--prior` (same evaluator and
+/// number of features), in the order given.
+fn shared_answers(cli: &Args) -> Result<Vec<irle_learner::constraint::Constraint>> {
     let mut prior = Vec::new();
     for path in &cli.prior {
         let saved = irle_learner::state::load(path)?;
@@ -128,83 +157,105 @@ fn run(cli: Args) -> Result<()> {
         }
         prior.extend(irle_learner::feasibility::answer_constraints(
             &saved.queries,
-            sign,
+            cli.sign,
         ));
     }
-    if !cli.prior.is_empty() {
-        tracing::info!(
-            "{name} starts from {} shared answers",
-            prior.len()
-        );
+    Ok(prior)
+}
+
+/// The vertex learner of this process.
+type VertexLearner<'n> = IncrementalFeasibility<
+    RemoteSolver<'n>,
+    MajorityVote<RemoteEvaluator<'n>>,
+    Box<dyn QueryStrategy>,
+>;
+
+/// The progress report of `learner` in `state`.
+fn report_of(
+    learner: &VertexLearner,
+    name: &str,
+    k: usize,
+    state: ProgressState,
+    message: String,
+) -> ProgressReport {
+    let (weights, n_vertices, pair_visits) = match learner.report() {
+        Ok(report) => (
+            report.weights.as_slice().to_vec(),
+            report.vertices.len() as u32,
+            report.pair_visits as u64,
+        ),
+        Err(_) => (vec![0.0; k], 0, 0),
+    };
+    ProgressReport {
+        learner: name.to_string(),
+        state,
+        iteration: learner.iteration(),
+        n_vertices,
+        n_queries: learner.queries().len() as u32,
+        pair_visits,
+        weights,
+        message,
     }
-    if let Some(rule) = vertex_free {
-        return run_vertex_free(
-            &cli, &name, rule, solver, evaluator, &progress, prior, &node,
-        );
-    }
+}
+
+/// The Incremental Feasibility Algorithm over W's vertices, publishing each iteration.
+fn run_vertices(
+    cli: &Args,
+    name: &str,
+    ports: Ports,
+    prior: Vec<irle_learner::constraint::Constraint>,
+) -> Result<()> {
+    let settings = FeasibilitySettings {
+        sign: cli.sign,
+        tolerate: cli.tolerate,
+        ..FeasibilitySettings::default()
+    };
+    let (k, strategy) = (cli.features, cli.strategy.build());
     let mut learner =
-        IncrementalFeasibility::new(cli.features, solver, evaluator, strategy, settings)
+        IncrementalFeasibility::new(k, ports.solver, ports.evaluator, strategy, settings)
             .with_prior(prior);
     if let Some(path) = &cli.state {
-        let (recorded, journal) = durability(path, cli.resume, fresh_state(&cli, &name))?;
+        let (recorded, journal) = durability(path, cli.resume, fresh_state(cli, name))?;
         learner = learner.with_recorded(&recorded)?.with_journal(journal);
     }
-
-    let report_of = |learner: &IncrementalFeasibility<_, _, _>,
-                     state: ProgressState,
-                     message: String|
-     -> ProgressReport {
-        let (weights, n_vertices, pair_visits) = match learner.report() {
-            Ok(report) => (
-                report.weights.as_slice().to_vec(),
-                report.vertices.len() as u32,
-                report.pair_visits as u64,
-            ),
-            Err(_) => (vec![0.0; cli.features], 0, 0),
-        };
-        ProgressReport {
-            learner: name.clone(),
-            state,
-            iteration: learner.iteration(),
-            n_vertices,
-            n_queries: learner.queries().len() as u32,
-            pair_visits,
-            weights,
-            message,
-        }
-    };
     let outcome = loop {
         match learner.step() {
-            Ok(StepOutcome::Continue) => progress
-                .send(&report_of(&learner, ProgressState::Running, String::new()))
+            Ok(StepOutcome::Continue) => ports
+                .progress
+                .send(&report_of(
+                    &learner,
+                    name,
+                    k,
+                    ProgressState::Running,
+                    String::new(),
+                ))
                 .map_err(anyhow::Error::from_boxed)?,
             Ok(StepOutcome::Converged) => break Ok(()),
             Err(error) => break Err(error),
         }
     };
     if let (Ok(()), Some(dir)) = (&outcome, &cli.plots) {
-        let names: Vec<String> = if cli.feature_names.len() == cli.features {
+        let names: Vec<String> = if cli.feature_names.len() == k {
             cli.feature_names.clone()
         } else {
-            (1..=cli.features).map(|i| format!("f{i}")).collect()
+            (1..=k).map(|i| format!("f{i}")).collect()
         };
-        let report = learner.report()?;
-        irle_learner::plots::learner_pictures(dir, &name, &names, &report)
+        irle_learner::plots::learner_pictures(dir, name, &names, &learner.report()?)
             .with_context(|| format!("cannot write pictures to {}", dir.display()))?;
     }
     let final_report = match &outcome {
-        Ok(()) => report_of(&learner, ProgressState::Done, String::new()),
-        Err(error) => report_of(&learner, ProgressState::Failed, error.to_string()),
+        Ok(()) => report_of(&learner, name, k, ProgressState::Done, String::new()),
+        Err(error) => report_of(&learner, name, k, ProgressState::Failed, error.to_string()),
     };
-    progress
+    ports
+        .progress
         .send(&final_report)
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
         serde_json::json!({"learner": name, "state": final_report.state.name(), "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration, "askings": learner.evaluator().askings, "outvoted": learner.evaluator().outvoted, "overruled": learner.report().map(|r| r.overruled).unwrap_or(0)})
     );
-    // Stay briefly so a monitor that subscribed can read the final report.
-    irle_common::ipc::pause(&node, Duration::from_secs_f64(cli.linger.max(0.0)));
+    linger(ports.node, cli);
     outcome.with_context(|| format!("learner {name} failed"))
 }
 
@@ -240,17 +291,19 @@ fn vertex_free_rule(cli: &Args) -> Result<Option<SampledRule>> {
 }
 
 /// The vertex-free learner (`learner::sampled`) over the same ports and progress service.
-#[allow(clippy::too_many_arguments)]
 fn run_vertex_free(
     cli: &Args,
     name: &str,
     rule: SampledRule,
-    solver: RemoteSolver,
-    evaluator: MajorityVote<RemoteEvaluator>,
-    progress: &ProgressSender,
+    ports: Ports,
     prior: Vec<irle_learner::constraint::Constraint>,
-    node: &irle_common::ipc::IpcNode,
 ) -> Result<()> {
+    let Ports {
+        node,
+        progress,
+        solver,
+        evaluator,
+    } = ports;
     // Durable by replay: the learner is deterministic, so answering its recorded questions
     // from the state file brings it back to where it was, asking nothing twice.
     let mut evaluator = match &cli.state {
@@ -320,7 +373,7 @@ fn run_vertex_free(
         "{}",
         serde_json::json!({"learner": name, "state": state.name(), "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.inner().askings, "outvoted": evaluator.inner().outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
     );
-    irle_common::ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
+    linger(node, cli);
     let report = outcome.with_context(|| format!("learner {name} failed"))?;
     if !report.stopped {
         anyhow::bail!("learner {name}: {message}");

@@ -314,7 +314,12 @@ impl Compiler<'_> {
         if !(gamma > 0.0 && gamma < 1.0) {
             return Err(self.at(&raw.gamma, format!("gamma {gamma} is outside (0, 1)")));
         }
-        let mut sorted: Vec<&str> = raw.action_order.get_ref().iter().map(|m| m.name()).collect();
+        let mut sorted: Vec<&str> = raw
+            .action_order
+            .get_ref()
+            .iter()
+            .map(|m| m.name())
+            .collect();
         sorted.sort_unstable();
         if sorted != ["backward", "forward", "room-cross"] {
             return Err(self.at(
@@ -398,7 +403,10 @@ impl Compiler<'_> {
         for spanned in &raw.doors {
             let d = spanned.get_ref();
             let at = |m: String| self.at(spanned, format!("door: {m}"));
-            let (a, b) = (Self::room(index, &d.rooms[0], &at)?, Self::room(index, &d.rooms[1], &at)?);
+            let (a, b) = (
+                Self::room(index, &d.rooms[0], &at)?,
+                Self::room(index, &d.rooms[1], &at)?,
+            );
             if a == b {
                 return Err(self.at(
                     spanned,
@@ -417,7 +425,10 @@ impl Compiler<'_> {
                     ),
                 ));
             }
-            for (from, to) in [(a, b), (b, a)].into_iter().filter(|(from, _)| *from != exit) {
+            for (from, to) in [(a, b), (b, a)]
+                .into_iter()
+                .filter(|(from, _)| *from != exit)
+            {
                 if doors[from].is_some() {
                     return Err(self.at(
                         spanned,
@@ -427,7 +438,11 @@ impl Compiler<'_> {
                         ),
                     ));
                 }
-                let needs = if from == push { Skill::Push } else { Skill::Pull };
+                let needs = if from == push {
+                    Skill::Push
+                } else {
+                    Skill::Pull
+                };
                 doors[from] = Some(DoorSide { to, needs });
             }
         }

@@ -77,6 +77,9 @@ mod tests {
         let mut args = Args::parse_from(["irle-simulator"]);
         args.building = Some("/tmp/b.toml".into());
         let words = args.to_args().unwrap();
-        assert_eq!(Args::parse_from(std::iter::once("x".to_string()).chain(words)), args);
+        assert_eq!(
+            Args::parse_from(std::iter::once("x".to_string()).chain(words)),
+            args
+        );
     }
 }

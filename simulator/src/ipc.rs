@@ -152,10 +152,7 @@ impl<'m> Models<'m> {
                 } else {
                     status::FAILED
                 };
-                tracing::warn!(
-                    "request {} for {robot}: {error}",
-                    request.request_id
-                );
+                tracing::warn!("request {} for {robot}: {error}", request.request_id);
                 Err((code, error.to_string()))
             }
         }
@@ -165,10 +162,7 @@ impl<'m> Models<'m> {
 /// The request's robot and weights; a malformed request as (status, message), logged.
 fn decode(request: &SolveRequest) -> Result<(String, Weights), (i32, String)> {
     request.decode().map_err(|error: WireError| {
-        tracing::warn!(
-            "refused request {}: {error}",
-            request.request_id
-        );
+        tracing::warn!("refused request {}: {error}", request.request_id);
         (error.status(), error.to_string())
     })
 }

@@ -5,8 +5,8 @@
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights, dot};
 use irle_evaluator::LinearEvaluator;
-use irle_learner::WeightSign;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
+use irle_learner::WeightSign;
 use irle_learner::ports::WithoutCertificate;
 use irle_learner::sampled::{self, SampledRule, SampledSettings};
 use irle_simulator::gridworld::gridworld;

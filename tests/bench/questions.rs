@@ -5,12 +5,10 @@
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
-use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
 use irle_launcher::experiment;
-use irle_learner::{
-    FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign,
-};
+use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
 use irle_learner::strategy::Strategy;
+use irle_learner::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign};
 use irle_simulator::gridworld::gridworld;
 use irle_simulator::{Building, ExactSolver};
 use std::time::Instant;
