@@ -2,6 +2,21 @@
 
 use std::path::{Path, PathBuf};
 
+/// The workspace's crates, by directory.
+const CRATES: [&str; 7] = [
+    "common",
+    "simulator",
+    "learner",
+    "evaluator",
+    "launcher",
+    "bridge",
+    "tests",
+];
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
 fn rust_files(dir: &Path, found: &mut Vec<PathBuf>) {
     for entry in std::fs::read_dir(dir)
         .expect("the source tree is readable")
@@ -16,41 +31,211 @@ fn rust_files(dir: &Path, found: &mut Vec<PathBuf>) {
     }
 }
 
-/// Files (relative to the workspace) that use the crate `name` in code, not just in prose.
-fn users_of(name: &str) -> Vec<String> {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+/// Every Rust file of the given crate directories, with its path relative to the workspace.
+fn sources(dirs: &[&str]) -> Vec<(String, String)> {
+    let root = root();
     let mut files = Vec::new();
-    for dir in ["common", "simulator", "learner", "evaluator", "tests"] {
+    for dir in dirs {
         rust_files(&root.join(dir), &mut files);
     }
-    let needle = format!("{name}::");
+    files.sort();
     files
         .into_iter()
-        .filter(|path| {
-            std::fs::read_to_string(path)
-                .unwrap_or_default()
-                .lines()
-                .any(|l| {
-                    !l.trim_start().starts_with("//") && l.contains(&needle) && !l.contains("\"")
-                })
-        })
         .map(|path| {
-            path.strip_prefix(&root)
+            let text = std::fs::read_to_string(&path).unwrap_or_default();
+            let name = path
+                .strip_prefix(&root)
                 .unwrap_or(&path)
                 .display()
-                .to_string()
+                .to_string();
+            (name, text)
         })
         .collect()
 }
 
+/// The lines of `text` outside `#[cfg(test)] mod ... { }` blocks (rustfmt's layout: the block
+/// ends at the first `}` at the `mod` line's indentation).
+fn code_lines(text: &str) -> Vec<(usize, &str)> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut kept = Vec::new();
+    let mut i = 0;
+    while i < lines.len() {
+        let next = lines.get(i + 1).map(|l| l.trim_start()).unwrap_or("");
+        if lines[i].trim() == "#[cfg(test)]" && next.starts_with("mod ") && next.ends_with('{') {
+            let indent = indentation(lines[i + 1]);
+            let close = format!("{}}}", " ".repeat(indent));
+            i += 2;
+            while i < lines.len() && lines[i] != close {
+                i += 1;
+            }
+            i += 1;
+            continue;
+        }
+        kept.push((i + 1, lines[i]));
+        i += 1;
+    }
+    kept
+}
+
+fn indentation(line: &str) -> usize {
+    line.len() - line.trim_start().len()
+}
+
+/// Files (relative to the workspace) that use the crate `name` in code, not just in prose.
+fn users_of(name: &str) -> Vec<String> {
+    let needle = format!("{name}::");
+    sources(&CRATES)
+        .into_iter()
+        .filter(|(_, text)| {
+            text.lines().any(|l| {
+                !l.trim_start().starts_with("//") && l.contains(&needle) && !l.contains('"')
+            })
+        })
+        .map(|(name, _)| name)
+        .collect()
+}
+
+/// Whether `name` is a library file (not a binary's `main.rs`, not a test or benchmark).
+fn is_library(name: &str) -> bool {
+    !name.starts_with("tests/") && !name.ends_with("main.rs") && !name.contains("/examples/")
+}
+
 #[test]
 fn only_common_ipc_and_wire_name_iceoryx2() {
-    let mut users = users_of("iceoryx2");
-    users.sort();
-    assert_eq!(users, ["common/src/ipc.rs", "common/src/wire.rs"]);
+    assert_eq!(
+        users_of("iceoryx2"),
+        ["common/src/ipc.rs", "common/src/wire.rs"]
+    );
 }
 
 #[test]
 fn only_the_lp_module_names_clarabel() {
     assert_eq!(users_of("clarabel"), ["learner/src/lp.rs"]);
+}
+
+#[test]
+fn only_the_bridge_names_zenoh() {
+    let users = users_of("zenoh");
+    assert!(!users.is_empty(), "the bridge names zenoh");
+    assert!(
+        users.iter().all(|u| u.starts_with("bridge/src/")),
+        "{users:?}"
+    );
+}
+
+/// The learner library depends on `irle-common` alone of the product's crates, in its
+/// manifest and in its code; simulator and evaluator stand behind its ports.
+#[test]
+fn the_learner_library_depends_on_no_other_product_crate() {
+    let manifest = std::fs::read_to_string(root().join("learner/Cargo.toml")).unwrap();
+    let dependencies = manifest
+        .split("[dependencies]")
+        .nth(1)
+        .and_then(|rest| rest.split("\n[").next())
+        .unwrap_or("");
+    let products: Vec<&str> = dependencies
+        .lines()
+        .filter_map(|l| l.split(['.', ' ', '=']).next())
+        .filter(|name| name.starts_with("irle-"))
+        .collect();
+    assert_eq!(products, ["irle-common"], "{dependencies}");
+    for other in [
+        "irle_simulator",
+        "irle_evaluator",
+        "irle_launcher",
+        "irle_bridge",
+    ] {
+        let users: Vec<String> = users_of(other)
+            .into_iter()
+            .filter(|u| u.starts_with("learner/"))
+            .collect();
+        assert!(users.is_empty(), "{other} is named in {users:?}");
+    }
+}
+
+/// No function outside tests is longer than 100 lines (rustfmt's layout: a body ends at the
+/// first `}` at the indentation of its `fn` line).
+#[test]
+fn no_function_outside_tests_is_longer_than_100_lines() {
+    let mut long = Vec::new();
+    for (name, text) in sources(&CRATES[..6]) {
+        let lines = code_lines(&text);
+        for (k, (number, line)) in lines.iter().enumerate() {
+            let words: Vec<&str> = line.split_whitespace().collect();
+            let is_fn = words
+                .iter()
+                .take_while(|w| !w.starts_with("fn"))
+                .all(|w| ["pub", "pub(crate)", "const", "async", "unsafe"].contains(w))
+                && words.iter().any(|w| *w == "fn");
+            if !is_fn || line.trim_start().starts_with("//") {
+                continue;
+            }
+            let close = format!("{}}}", " ".repeat(indentation(line)));
+            let Some(end) = lines[k..].iter().position(|(_, l)| *l == close) else {
+                continue;
+            };
+            let declaration = lines[k..k + end]
+                .iter()
+                .any(|(_, l)| l.trim_end().ends_with(';'))
+                && !lines[k..k + end]
+                    .iter()
+                    .any(|(_, l)| l.trim_end().ends_with('{'));
+            if end + 1 > 100 && !declaration {
+                long.push(format!("{name}:{number} ({} lines)", end + 1));
+            }
+        }
+    }
+    assert!(long.is_empty(), "functions longer than 100 lines: {long:?}");
+}
+
+/// Libraries log through `tracing`, so RUST_LOG filters all they say.
+#[test]
+fn libraries_log_through_tracing_not_stderr() {
+    let printing: Vec<String> = sources(&CRATES[..6])
+        .into_iter()
+        .filter(|(name, _)| is_library(name))
+        .filter(|(_, text)| {
+            code_lines(text).iter().any(|(_, l)| {
+                !l.trim_start().starts_with("//")
+                    && (l.contains("eprintln!") || l.contains("eprint!"))
+            })
+        })
+        .map(|(name, _)| name)
+        .collect();
+    assert!(
+        printing.is_empty(),
+        "library code prints to stderr: {printing:?}"
+    );
+}
+
+/// Whether `line` holds a string literal that is a flag alone (`"--name"`, `"--name="`), as
+/// a hand-written command line would.
+fn has_flag_literal(line: &str) -> bool {
+    line.match_indices("\"--").any(|(start, _)| {
+        let rest = &line[start + 3..];
+        rest.find('"').is_some_and(|end| {
+            end > 0
+                && rest[..end]
+                    .chars()
+                    .all(|c| c.is_ascii_lowercase() || c == '-' || c == '=')
+        })
+    })
+}
+
+/// The launcher builds its children's command lines as typed `Args`, never as flag strings.
+#[test]
+fn the_launcher_writes_no_flag_literals() {
+    assert!(has_flag_literal(r#"args.extend(["--robot", name]);"#));
+    assert!(!has_flag_literal(
+        r#"bail!("--noise {} is not a probability");"#
+    ));
+    let mut found = Vec::new();
+    for (name, text) in sources(&["launcher"]) {
+        for (number, line) in code_lines(&text) {
+            if !line.trim_start().starts_with("//") && has_flag_literal(line) {
+                found.push(format!("{name}:{number}: {}", line.trim()));
+            }
+        }
+    }
+    assert!(found.is_empty(), "flag literals: {found:#?}");
 }

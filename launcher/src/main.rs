@@ -269,14 +269,14 @@ fn check_reproduce_flags(args: &ReproduceArgs) -> Result<()> {
         bail!("--share-answers with --noise is not offered");
     }
     let multi_process_only = [
-        (evaluators.noise > 0.0, "--noise"),
-        (evaluators.think_ms > 0, "--think-ms"),
-        (evaluators.confirm > 1, "--confirm"),
-        (args.durability.resume, "--resume"),
-        (args.durability.state_dir.is_some(), "--state-dir"),
+        (evaluators.noise > 0.0, "noise"),
+        (evaluators.think_ms > 0, "think-ms"),
+        (evaluators.confirm > 1, "confirm"),
+        (args.durability.resume, "resume"),
+        (args.durability.state_dir.is_some(), "state-dir"),
     ];
     if let Some((_, flag)) = multi_process_only.iter().find(|(given, _)| *given) {
-        bail!("{flag} applies to the multi-process run; drop --in-process to use it");
+        bail!("--{flag} applies to the multi-process run; drop --in-process to use it");
     }
     Ok(())
 }
