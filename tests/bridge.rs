@@ -32,7 +32,9 @@ fn wait_for_records(path: &std::path::Path, at_least: usize, processes: &Process
 #[test]
 fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
     let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!("skipped: build the workspace (cargo build --release --workspace) to test irle-bridge");
+        eprintln!(
+            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
+        );
         return;
     };
     let (host_a, host_b, network) = (unique("host-a"), unique("host-b"), unique("net"));
@@ -179,7 +181,9 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
 #[test]
 fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
     let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!("skipped: build the workspace (cargo build --release --workspace) to test irle-bridge");
+        eprintln!(
+            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
+        );
         return;
     };
     let (host_a, host_b) = (unique("paper-a"), unique("paper-b"));
@@ -353,7 +357,9 @@ impl Drop for TwoHosts {
 #[test]
 fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables() {
     let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!("skipped: build the workspace (cargo build --release --workspace) to test irle-bridge");
+        eprintln!(
+            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
+        );
         return;
     };
     let subnet = (std::process::id() % 250) as u8;
@@ -410,7 +416,9 @@ fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables
 #[test]
 fn an_experiment_file_places_an_evaluator_on_another_host() {
     let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!("skipped: build the workspace (cargo build --release --workspace) to test irle-bridge");
+        eprintln!(
+            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
+        );
         return;
     };
     let (host_a, host_b) = (unique("file-a"), unique("file-b"));

@@ -166,7 +166,7 @@ fn no_function_outside_tests_is_longer_than_100_lines() {
                 .iter()
                 .take_while(|w| !w.starts_with("fn"))
                 .all(|w| ["pub", "pub(crate)", "const", "async", "unsafe"].contains(w))
-                && words.iter().any(|w| *w == "fn");
+                && words.contains(&"fn");
             if !is_fn || line.trim_start().starts_with("//") {
                 continue;
             }
@@ -238,4 +238,28 @@ fn the_launcher_writes_no_flag_literals() {
         }
     }
     assert!(found.is_empty(), "flag literals: {found:#?}");
+}
+
+/// Each library crate has one error enum; binaries add context to it.
+#[test]
+fn each_crate_has_one_error_enum() {
+    for krate in &CRATES[..6] {
+        let enums: Vec<String> = sources(&[krate])
+            .into_iter()
+            .flat_map(|(name, text)| {
+                code_lines(&text)
+                    .into_iter()
+                    .filter(|(_, l)| {
+                        let l = l.trim_start();
+                        l.starts_with("pub enum ")
+                            && l.split_whitespace()
+                                .nth(2)
+                                .is_some_and(|n| n.ends_with("Error"))
+                    })
+                    .map(|(number, l)| format!("{name}:{number}: {}", l.trim()))
+                    .collect::<Vec<_>>()
+            })
+            .collect();
+        assert!(enums.len() <= 1, "{krate}: {enums:#?}");
+    }
 }

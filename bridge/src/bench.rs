@@ -318,7 +318,7 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
     let t = Instant::now();
     let workers: Vec<_> = (0..args.clients)
         .map(|c| {
-            let (service, wait) = (service.clone(), wait.clone());
+            let service = service.clone();
             std::thread::spawn(move || -> Result<u64> {
                 let node = ipc::open_node(&format!("irle-bridge-bench-{c}"))?;
                 let client = RpcClient::<VerdictRequest, VerdictResponse>::create(

@@ -1,6 +1,10 @@
-//! Errors raised when a value of the shared vocabulary is invalid.
+//! The crate's one error type: invalid values, malformed messages, and transport failures.
 
-/// An invalid weight vector, feature-expectation vector, verdict or identifier.
+use crate::wire::{ADVANTAGES_PER_PAGE, MAX_FEATURES, PROTOCOL_VERSION, status};
+use std::time::Duration;
+
+/// An invalid value (weights, feature expectations, verdict, identifier), a received message
+/// that is malformed, or a failure of the iceoryx2 transport.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -39,4 +43,78 @@ pub enum Error {
     /// A typed command line that cannot be written as flags (a non-UTF-8 path, an unknown shape).
     #[error("cannot write the command line: {0}")]
     CommandLine(String),
+    /// The sender speaks another protocol version.
+    #[error("protocol version {received} received, this build speaks {PROTOCOL_VERSION}")]
+    Version {
+        /// The version in the message.
+        received: u32,
+    },
+    /// A message's `n_features` is 0 or above [`MAX_FEATURES`].
+    #[error("message carries {0} features; 1 to {MAX_FEATURES} are allowed")]
+    FeatureCount(u32),
+    /// A name field of a message is not UTF-8.
+    #[error("a name field is not valid UTF-8")]
+    NameNotUtf8,
+    /// A progress state code outside {0, 1, 2}.
+    #[error("progress state {0} is not one of 0 (running), 1 (done), 2 (failed)")]
+    BadProgressState(u32),
+    /// A page of advantage features that does not fit its own header.
+    #[error(
+        "advantage page of {count} from {first} does not fit {total} advantages (at most {ADVANTAGES_PER_PAGE} a page)"
+    )]
+    Page {
+        /// The page's first index.
+        first: u32,
+        /// Advantages in the page.
+        count: u32,
+        /// Advantages in all.
+        total: u32,
+    },
+    /// The peer answered with an error status.
+    #[error("peer reported error {status}: {message}")]
+    Remote {
+        /// The status code.
+        status: i32,
+        /// The peer's message.
+        message: String,
+    },
+    /// iceoryx2 refused an operation.
+    #[error("iceoryx2: {operation} failed: {detail}")]
+    Transport {
+        /// What was being done.
+        operation: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// A bounded wait ran out.
+    #[error("timed out after {waited:?} waiting for {what}")]
+    Timeout {
+        /// What was awaited, in words.
+        what: String,
+        /// How long.
+        waited: Duration,
+    },
+    /// SIGINT or SIGTERM arrived while waiting.
+    #[error("interrupted by a termination signal while waiting for {0}")]
+    Interrupted(String),
+    /// Another live process already serves (or publishes) this service.
+    #[error(
+        "{0} is already in use by another running process (another experiment of this name, or a second process with this name?)"
+    )]
+    InUse(String),
+}
+
+impl Error {
+    /// The response status that reports this error to the sender of a message.
+    pub fn status(&self) -> i32 {
+        match self {
+            Error::Version { .. } => status::BAD_VERSION,
+            Error::FeatureCount(_) | Error::Page { .. } | Error::LengthMismatch { .. } => {
+                status::BAD_LENGTH
+            }
+            Error::NonFinite { .. } => status::NOT_FINITE,
+            Error::NameNotUtf8 | Error::BadIdentifier(_) => status::BAD_NAME,
+            _ => status::FAILED,
+        }
+    }
 }

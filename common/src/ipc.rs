@@ -7,6 +7,7 @@
 //! The server wakes every listening client; each client only looks at its own pending request,
 //! so a response reaches only the learner that asked.
 
+use crate::Error;
 use crate::services::{self, Limits};
 use crate::wire::Routed;
 use iceoryx2::active_request::ActiveRequest;
@@ -30,39 +31,11 @@ pub type Ipc = ipc::Service;
 /// A process's iceoryx2 node: one per process, opened with [`open_node`].
 pub type IpcNode = Node<Ipc>;
 
-/// Failures of the transport.
-#[derive(Debug, thiserror::Error)]
-#[non_exhaustive]
-pub enum IpcError {
-    /// iceoryx2 refused an operation.
-    #[error("iceoryx2: {operation} failed: {detail}")]
-    Transport {
-        /// What was being done.
-        operation: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
-    /// A bounded wait ran out.
-    #[error("timed out after {waited:?} waiting for {what}")]
-    Timeout {
-        /// What was awaited, in words.
-        what: String,
-        /// How long.
-        waited: Duration,
-    },
-    /// SIGINT or SIGTERM arrived while waiting.
-    #[error("interrupted by a termination signal while waiting for {0}")]
-    Interrupted(String),
-    /// Another live process already serves (or publishes) this service.
-    #[error(
-        "{0} is already in use by another running process (another experiment of this name, or a second process with this name?)"
-    )]
-    InUse(String),
-}
+// Failures of the transport are `Error`s: `Transport`, `Timeout`, `Interrupted`, `InUse`.
 
-fn transport(operation: impl Into<String>) -> impl FnOnce(&dyn Debug) -> IpcError {
+fn transport(operation: impl Into<String>) -> impl FnOnce(&dyn Debug) -> Error {
     let operation = operation.into();
-    move |detail| IpcError::Transport {
+    move |detail| Error::Transport {
         operation,
         detail: format!("{detail:?}"),
     }
@@ -107,7 +80,7 @@ fn spin_from_env(name: &str, default_us: u64) -> Duration {
 }
 
 /// Creates a node named `name` and removes the resources of dead nodes left by crashes.
-pub fn open_node(name: &str) -> Result<IpcNode, IpcError> {
+pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     // iceoryx2 warns on stderr that it uses its default configuration; irle means to.
     set_log_level(LogLevel::Error);
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
@@ -119,7 +92,7 @@ pub fn open_node(name: &str) -> Result<IpcNode, IpcError> {
     Ok(node)
 }
 
-fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+fn service_name(name: &str) -> Result<ServiceName, Error> {
     Ok(try_ipc!(ServiceName::new(name), "naming service {name:?}"))
 }
 
@@ -129,7 +102,7 @@ fn open_request_response<S: Service, Req, Resp>(
     node: &Node<S>,
     name: &str,
     limits: Limits,
-) -> Result<Factory<S, Req, Resp>, IpcError>
+) -> Result<Factory<S, Req, Resp>, Error>
 where
     Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
@@ -151,7 +124,7 @@ fn open_event<S: Service>(
     node: &Node<S>,
     name: &str,
     limits: Limits,
-) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, Error> {
     Ok(try_ipc!(
         node.service_builder(&service_name(name)?)
             .event()
@@ -164,7 +137,7 @@ fn open_event<S: Service>(
 }
 
 /// Whether the request-response service `name` has any resources on this host.
-pub fn request_response_exists(name: &str) -> Result<bool, IpcError> {
+pub fn request_response_exists(name: &str) -> Result<bool, Error> {
     set_log_level(LogLevel::Error);
     Ok(try_ipc!(
         Ipc::does_exist(
@@ -177,7 +150,7 @@ pub fn request_response_exists(name: &str) -> Result<bool, IpcError> {
 }
 
 /// Whether some process serves the request-response service `name` right now.
-pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, IpcError>
+pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, Error>
 where
     Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
@@ -239,11 +212,11 @@ where
     Listener<S>: SynchronousMultiplexing,
 {
     /// Opens (or creates) the service `name` and its events, and becomes a server of it.
-    pub fn create(node: &Node<S>, name: &str, limits: Limits) -> Result<Self, IpcError> {
+    pub fn create(node: &Node<S>, name: &str, limits: Limits) -> Result<Self, Error> {
         let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
         node.try_cleanup_dead_nodes();
         if factory.dynamic_config().number_of_servers() > 0 {
-            return Err(IpcError::InUse(name.to_string()));
+            return Err(Error::InUse(name.to_string()));
         }
         let server = try_ipc!(
             factory.server_builder().create(),
@@ -275,7 +248,7 @@ where
 
     /// Wakes the clients that sent the answered requests: each on its own event, so the
     /// others sleep on.
-    fn wake(&self, node: &Node<S>, tokens: &[u64]) -> Result<(), IpcError> {
+    fn wake(&self, node: &Node<S>, tokens: &[u64]) -> Result<(), Error> {
         let mut notifiers = self.client_notifiers.borrow_mut();
         for token in tokens {
             if *token == 0 {
@@ -303,7 +276,7 @@ where
     }
 
     /// Blocks until a request is announced or `tick_every` passes; false on SIGINT/SIGTERM.
-    fn await_requests(&self, waitset: &WaitSet<S>, tick_every: Duration) -> Result<bool, IpcError> {
+    fn await_requests(&self, waitset: &WaitSet<S>, tick_every: Duration) -> Result<bool, Error> {
         let outcome = try_ipc!(
             waitset
                 .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, tick_every),
@@ -340,7 +313,7 @@ where
         mut handle: impl FnMut(&Req) -> Resp,
         tick_every: Duration,
         mut tick: impl FnMut() -> bool,
-    ) -> Result<ServeEnd, IpcError> {
+    ) -> Result<ServeEnd, Error> {
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
         let _requests_guard = try_ipc!(
             waitset.attach_notification(&self.requests),
@@ -415,7 +388,7 @@ where
         mut begin: impl FnMut(&Req) -> T,
         mut progress: impl FnMut(&mut T) -> Option<Resp>,
         tick_every: Duration,
-    ) -> Result<ServeEnd, IpcError> {
+    ) -> Result<ServeEnd, Error> {
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
         let _requests_guard = try_ipc!(
             waitset.attach_notification(&self.requests),
@@ -489,7 +462,7 @@ where
         mut pick: impl FnMut(&[&Req]) -> usize,
         mut handle: impl FnMut(&Req, &[&Req]) -> Option<Resp>,
         tick_every: Duration,
-    ) -> Result<ServeEnd, IpcError> {
+    ) -> Result<ServeEnd, Error> {
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
         let _requests_guard = try_ipc!(
             waitset.attach_notification(&self.requests),
@@ -559,12 +532,7 @@ where
     Listener<S>: SynchronousMultiplexing,
 {
     /// Opens (or creates) the service `name`; `peer` names the server in messages.
-    pub fn create(
-        node: &Node<S>,
-        name: &str,
-        peer: &str,
-        limits: Limits,
-    ) -> Result<Self, IpcError> {
+    pub fn create(node: &Node<S>, name: &str, peer: &str, limits: Limits) -> Result<Self, Error> {
         let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
         let client = try_ipc!(
             factory.client_builder().create(),
@@ -608,9 +576,9 @@ where
         node: &Node<S>,
         request: Req,
         settings: &WaitSettings,
-    ) -> Result<Resp, IpcError> {
+    ) -> Result<Resp, Error> {
         let mut responses = self.call_many(node, &[request], settings)?;
-        responses.pop().ok_or_else(|| IpcError::Transport {
+        responses.pop().ok_or_else(|| Error::Transport {
             operation: format!("calling {}", self.name),
             detail: "no response".into(),
         })
@@ -625,7 +593,7 @@ where
         node: &Node<S>,
         requests: &[Req],
         settings: &WaitSettings,
-    ) -> Result<Vec<Resp>, IpcError> {
+    ) -> Result<Vec<Resp>, Error> {
         let mut clock = WaitClock::new(settings);
         let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
         while responses.iter().any(Option::is_none) {
@@ -651,7 +619,7 @@ where
     }
 
     /// Returns once the service has a server, waiting (bounded) if it has none.
-    fn wait_for_server(&self, node: &Node<S>, clock: &mut WaitClock) -> Result<(), IpcError> {
+    fn wait_for_server(&self, node: &Node<S>, clock: &mut WaitClock) -> Result<(), Error> {
         if self.factory.dynamic_config().number_of_servers() > 0 {
             return Ok(());
         }
@@ -678,7 +646,7 @@ where
         pending: &[(usize, PendingResponse<S, Req, Resp>)],
         responses: &mut [Option<Resp>],
         clock: &mut WaitClock,
-    ) -> Result<(), IpcError> {
+    ) -> Result<(), Error> {
         let spin_until = Instant::now() + clock.settings.spin;
         let answered = |responses: &[Option<Resp>]| {
             pending.iter().all(|(index, _)| responses[*index].is_some())
@@ -722,7 +690,7 @@ where
         pending: &[(usize, PendingResponse<S, Req, Resp>)],
         responses: &mut [Option<Resp>],
         clock: &mut WaitClock,
-    ) -> Result<bool, IpcError> {
+    ) -> Result<bool, Error> {
         if clock.checked.elapsed() >= Duration::from_secs(1) {
             // Dead servers are only noticed once someone cleans up after them.
             clock.checked = Instant::now();
@@ -742,10 +710,10 @@ where
 
     /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
     /// an error once the call's time is up or a termination signal came.
-    fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), IpcError> {
+    fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), Error> {
         let elapsed = clock.started.elapsed();
         if elapsed > clock.settings.timeout {
-            return Err(IpcError::Timeout {
+            return Err(Error::Timeout {
                 what: format!("{what} ({})", self.name),
                 waited: elapsed,
             });
@@ -767,7 +735,7 @@ where
         );
         // The listener does not report signals; the node does.
         if !pause(node, Duration::ZERO) {
-            return Err(IpcError::Interrupted(what.to_string()));
+            return Err(Error::Interrupted(what.to_string()));
         }
         Ok(())
     }
@@ -823,7 +791,7 @@ fn open_publish_subscribe<T: Debug + ZeroCopySend + Copy + 'static>(
     node: &IpcNode,
     name: &str,
     limits: Limits,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, IpcError> {
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, Error> {
     Ok(try_ipc!(
         node.service_builder(&service_name(name)?)
             .publish_subscribe::<T>()
@@ -839,11 +807,11 @@ fn open_publish_subscribe<T: Debug + ZeroCopySend + Copy + 'static>(
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressPublisher<T> {
     /// Opens (or creates) the service `name` and becomes its publisher.
-    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
+    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, Error> {
         let factory = open_publish_subscribe::<T>(node, name, limits)?;
         node.try_cleanup_dead_nodes();
         if factory.dynamic_config().number_of_publishers() > 0 {
-            return Err(IpcError::InUse(name.to_string()));
+            return Err(Error::InUse(name.to_string()));
         }
         let publisher = try_ipc!(
             factory.publisher_builder().create(),
@@ -853,7 +821,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressPublisher<T> {
     }
 
     /// Publishes one message to every subscriber.
-    pub fn publish(&self, message: T) -> Result<(), IpcError> {
+    pub fn publish(&self, message: T) -> Result<(), Error> {
         try_ipc!(self.publisher.send_copy(message), "publishing");
         Ok(())
     }
@@ -872,7 +840,7 @@ pub struct ProgressSubscriber<T: Debug + ZeroCopySend + Copy + 'static> {
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
     /// Opens (or creates) the service `name` and subscribes to it.
-    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, IpcError> {
+    pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, Error> {
         let factory = open_publish_subscribe::<T>(node, name, limits)?;
         let subscriber = try_ipc!(
             factory.subscriber_builder().create(),
@@ -885,7 +853,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
     }
 
     /// The next message, if one is waiting.
-    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+    pub fn receive(&self) -> Result<Option<T>, Error> {
         Ok(try_ipc!(self.subscriber.receive(), "receiving progress")
             .map(|sample| *sample.payload()))
     }
@@ -1004,11 +972,7 @@ mod tests {
             );
             stop.store(true, Ordering::SeqCst);
             assert_eq!(answered.unwrap().request_id, 1);
-            assert!(
-                matches!(second, Err(IpcError::InUse(_))),
-                "{:?}",
-                second.err()
-            );
+            assert!(matches!(second, Err(Error::InUse(_))), "{:?}", second.err());
         });
     }
 
@@ -1027,7 +991,7 @@ mod tests {
             ..WaitSettings::default()
         };
         match client.call(&node, request(1), &settings) {
-            Err(IpcError::Timeout { what, .. }) => {
+            Err(Error::Timeout { what, .. }) => {
                 assert!(
                     what.contains("nobody") && what.contains("test/rpc/nobody"),
                     "{what}"

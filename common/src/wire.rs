@@ -13,9 +13,9 @@
 //! - the `type_name` of each struct is what other languages must declare.
 //!
 //! Every message is validated on receipt ([`SolveRequest::decode`] and friends): version, length,
-//! finiteness and ranges. A malformed message yields a [`WireError`], never a panic.
+//! finiteness and ranges. A malformed message yields a [`Error`], never a panic.
 
-use crate::{FeatureExpectations, Verdict, Weights};
+use crate::{Error, FeatureExpectations, Verdict, Weights};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The protocol version every message carries; receivers refuse any other.
@@ -47,67 +47,6 @@ pub mod status {
     pub const STOPPED: i32 = 7;
 }
 
-/// What can be wrong with a received message.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[non_exhaustive]
-pub enum WireError {
-    /// The sender speaks another protocol version.
-    #[error("protocol version {received} received, this build speaks {PROTOCOL_VERSION}")]
-    Version {
-        /// The version in the message.
-        received: u32,
-    },
-    /// `n_features` is 0 or above [`MAX_FEATURES`].
-    #[error("message carries {0} features; 1 to {MAX_FEATURES} are allowed")]
-    Length(u32),
-    /// A vector is invalid (non-finite).
-    #[error("{0}")]
-    Value(#[from] crate::Error),
-    /// A name field is not UTF-8.
-    #[error("a name field is not valid UTF-8")]
-    Name,
-    /// A verdict code outside {-1, 0, 1}.
-    #[error("verdict code {0} is not one of -1, 0, 1")]
-    Verdict(i32),
-    /// A progress state code outside {0, 1, 2}.
-    #[error("progress state {0} is not one of 0 (running), 1 (done), 2 (failed)")]
-    State(u32),
-    /// A page of advantage features that does not fit its own header.
-    #[error(
-        "advantage page of {count} from {first} does not fit {total} advantages (at most {ADVANTAGES_PER_PAGE} a page)"
-    )]
-    Page {
-        /// The page's first index.
-        first: u32,
-        /// Advantages in the page.
-        count: u32,
-        /// Advantages in all.
-        total: u32,
-    },
-    /// The peer answered with an error status.
-    #[error("peer reported error {status}: {message}")]
-    Remote {
-        /// The status code.
-        status: i32,
-        /// The peer's message.
-        message: String,
-    },
-}
-
-impl WireError {
-    /// The response status that reports this error to the sender.
-    pub fn status(&self) -> i32 {
-        match self {
-            WireError::Version { .. } => status::BAD_VERSION,
-            WireError::Length(_) | WireError::Page { .. } => status::BAD_LENGTH,
-            WireError::Value(crate::Error::NonFinite { .. }) => status::NOT_FINITE,
-            WireError::Value(crate::Error::LengthMismatch { .. }) => status::BAD_LENGTH,
-            WireError::Name | WireError::Value(crate::Error::BadIdentifier(_)) => status::BAD_NAME,
-            _ => status::FAILED,
-        }
-    }
-}
-
 /// Copies `text` into a zero-padded fixed field, cutting at a character boundary.
 pub fn write_text<const N: usize>(text: &str) -> [u8; N] {
     let mut field = [0u8; N];
@@ -120,17 +59,17 @@ pub fn write_text<const N: usize>(text: &str) -> [u8; N] {
 }
 
 /// Reads a zero-padded fixed text field.
-pub fn read_text(field: &[u8]) -> Result<&str, WireError> {
+pub fn read_text(field: &[u8]) -> Result<&str, Error> {
     let end = field.iter().position(|b| *b == 0).unwrap_or(field.len());
-    std::str::from_utf8(&field[..end]).map_err(|_| WireError::Name)
+    std::str::from_utf8(&field[..end]).map_err(|_| Error::NameNotUtf8)
 }
 
-fn check_header(version: u32, n_features: u32) -> Result<usize, WireError> {
+fn check_header(version: u32, n_features: u32) -> Result<usize, Error> {
     if version != PROTOCOL_VERSION {
-        return Err(WireError::Version { received: version });
+        return Err(Error::Version { received: version });
     }
     if n_features == 0 || n_features as usize > MAX_FEATURES {
-        return Err(WireError::Length(n_features));
+        return Err(Error::FeatureCount(n_features));
     }
     Ok(n_features as usize)
 }
@@ -164,9 +103,9 @@ fn write_vector(values: &[f64]) -> [f64; MAX_FEATURES] {
     field
 }
 
-fn check_fits(n: usize) -> Result<u32, WireError> {
+fn check_fits(n: usize) -> Result<u32, Error> {
     if n == 0 || n > MAX_FEATURES {
-        return Err(WireError::Length(n as u32));
+        return Err(Error::FeatureCount(n as u32));
     }
     Ok(n as u32)
 }
@@ -393,7 +332,7 @@ impl SolveRequest {
         learner: &str,
         robot: &str,
         weights: &Weights,
-    ) -> Result<Self, WireError> {
+    ) -> Result<Self, Error> {
         Ok(Self {
             version: PROTOCOL_VERSION,
             n_features: check_fits(weights.len())?,
@@ -406,7 +345,7 @@ impl SolveRequest {
     }
 
     /// The robot and weights, validated.
-    pub fn decode(&self) -> Result<(String, Weights), WireError> {
+    pub fn decode(&self) -> Result<(String, Weights), Error> {
         let n = check_header(self.version, self.n_features)?;
         let robot = read_text(&self.robot)?.to_string();
         Ok((robot, Weights::new(self.weights[..n].to_vec())?))
@@ -471,15 +410,15 @@ impl SolveResponse {
         }
     }
 
-    /// The answer, validated; an error status becomes [`WireError::Remote`].
-    pub fn decode(&self) -> Result<SolveAnswer, WireError> {
+    /// The answer, validated; an error status becomes [`Error::Remote`].
+    pub fn decode(&self) -> Result<SolveAnswer, Error> {
         if self.version != PROTOCOL_VERSION {
-            return Err(WireError::Version {
+            return Err(Error::Version {
                 received: self.version,
             });
         }
         if self.status != status::OK {
-            return Err(WireError::Remote {
+            return Err(Error::Remote {
                 status: self.status,
                 message: read_text(&self.message).unwrap_or("?").to_string(),
             });
@@ -490,8 +429,7 @@ impl SolveResponse {
                 what: "eval",
                 index: 0,
                 value: self.eval,
-            }
-            .into());
+            });
         }
         Ok(SolveAnswer {
             policy_id: self.policy_id,
@@ -559,12 +497,12 @@ impl AdvantageResponse {
 
     /// The page, validated: the policy as `solve` checks it, the page within its header, every
     /// value finite.
-    pub fn decode(&self) -> Result<AdvantagePage, WireError> {
+    pub fn decode(&self) -> Result<AdvantagePage, Error> {
         let answer = self.solve.decode()?;
         let k = answer.mu.len();
         let (first, count, total) = (self.first, self.count, self.total);
         if count as usize > ADVANTAGES_PER_PAGE || first as u64 + count as u64 > total as u64 {
-            return Err(WireError::Page {
+            return Err(Error::Page {
                 first,
                 count,
                 total,
@@ -577,8 +515,7 @@ impl AdvantageResponse {
                     what: "advantage feature",
                     index: i * k + j,
                     value: g[j],
-                }
-                .into());
+                });
             }
             advantages.push(g.to_vec());
         }
@@ -614,15 +551,14 @@ pub struct VerdictQuestion {
 
 impl VerdictRequest {
     /// A request comparing `first` (mu') with `second` (mu'').
-    pub fn new(question: &VerdictQuestion) -> Result<Self, WireError> {
+    pub fn new(question: &VerdictQuestion) -> Result<Self, Error> {
         let n = check_fits(question.first.len())?;
         if question.second.len() != question.first.len() {
             return Err(crate::Error::LengthMismatch {
                 what: "feature-expectation pair",
                 expected: question.first.len(),
                 actual: question.second.len(),
-            }
-            .into());
+            });
         }
         let (first_actions, second_actions) = &question.actions;
         let shown =
@@ -658,7 +594,7 @@ impl VerdictRequest {
     }
 
     /// The question, validated.
-    pub fn decode(&self) -> Result<VerdictQuestion, WireError> {
+    pub fn decode(&self) -> Result<VerdictQuestion, Error> {
         let n = check_header(self.version, self.n_features)?;
         Ok(VerdictQuestion {
             learner: read_text(&self.learner)?.to_string(),
@@ -701,20 +637,20 @@ impl VerdictResponse {
         }
     }
 
-    /// The verdict, validated; an error status becomes [`WireError::Remote`].
-    pub fn decode(&self) -> Result<Verdict, WireError> {
+    /// The verdict, validated; an error status becomes [`Error::Remote`].
+    pub fn decode(&self) -> Result<Verdict, Error> {
         if self.version != PROTOCOL_VERSION {
-            return Err(WireError::Version {
+            return Err(Error::Version {
                 received: self.version,
             });
         }
         if self.status != status::OK {
-            return Err(WireError::Remote {
+            return Err(Error::Remote {
                 status: self.status,
                 message: read_text(&self.message).unwrap_or("?").to_string(),
             });
         }
-        Verdict::from_code(self.verdict as i64).map_err(|_| WireError::Verdict(self.verdict))
+        Verdict::from_code(self.verdict as i64).map_err(|_| Error::BadVerdict(self.verdict as i64))
     }
 }
 
@@ -741,7 +677,7 @@ pub struct ProgressReport {
 
 impl Progress {
     /// Encodes a report.
-    pub fn new(report: &ProgressReport) -> Result<Self, WireError> {
+    pub fn new(report: &ProgressReport) -> Result<Self, Error> {
         Ok(Self {
             version: PROTOCOL_VERSION,
             state: report.state.code(),
@@ -757,9 +693,10 @@ impl Progress {
     }
 
     /// The report, validated.
-    pub fn decode(&self) -> Result<ProgressReport, WireError> {
+    pub fn decode(&self) -> Result<ProgressReport, Error> {
         let n = check_header(self.version, self.n_features)?;
-        let state = ProgressState::from_code(self.state).ok_or(WireError::State(self.state))?;
+        let state =
+            ProgressState::from_code(self.state).ok_or(Error::BadProgressState(self.state))?;
         let weights = self.weights[..n].to_vec();
         Weights::new(weights.clone())?;
         Ok(ProgressReport {
@@ -910,7 +847,7 @@ mod tests {
         request.version = 9;
         assert_eq!(
             request.decode().unwrap_err(),
-            WireError::Version { received: 9 }
+            Error::Version { received: 9 }
         );
         request.version = PROTOCOL_VERSION;
         request.n_features = 65;
@@ -920,11 +857,11 @@ mod tests {
         assert_eq!(request.decode().unwrap_err().status(), status::NOT_FINITE);
         let mut response = VerdictResponse::ok(1, Verdict::Indifferent, 3);
         response.verdict = 2;
-        assert_eq!(response.decode().unwrap_err(), WireError::Verdict(2));
+        assert_eq!(response.decode().unwrap_err(), Error::BadVerdict(2));
         let error = VerdictResponse::error(1, status::BAD_LENGTH, 3, "expected 3 features");
         assert!(matches!(
             error.decode(),
-            Err(WireError::Remote { status: 2, .. })
+            Err(Error::Remote { status: 2, .. })
         ));
         assert_eq!(read_text(&write_text::<4>("héllo")).unwrap(), "hél");
         assert_eq!(read_text(&write_text::<2>("hé")).unwrap(), "h");
@@ -943,18 +880,18 @@ mod tests {
         assert_eq!(decoded.answer.mu, mu(&[1.0, 2.0]));
         let mut past = page;
         past.first = 9;
-        assert!(matches!(past.decode(), Err(WireError::Page { .. })));
+        assert!(matches!(past.decode(), Err(Error::Page { .. })));
         let mut too_many = page;
         too_many.count = ADVANTAGES_PER_PAGE as u32 + 1;
         too_many.total = u32::MAX;
-        assert!(matches!(too_many.decode(), Err(WireError::Page { .. })));
+        assert!(matches!(too_many.decode(), Err(Error::Page { .. })));
         let mut not_finite = page;
         not_finite.values[3] = f64::NAN;
-        assert!(matches!(not_finite.decode(), Err(WireError::Value(_))));
+        assert!(matches!(not_finite.decode(), Err(Error::NonFinite { .. })));
         let error = AdvantageResponse::error(3, status::UNKNOWN_ROBOT, "no such robot");
         assert!(matches!(
             error.decode(),
-            Err(WireError::Remote { status: 4, .. })
+            Err(Error::Remote { status: 4, .. })
         ));
         let mut request = AdvantageRequest::new(
             SolveRequest::new(3, "l", "r", &Weights::new(vec![1.0, 0.0]).unwrap()).unwrap(),

@@ -1,7 +1,7 @@
 //! The evaluator's `verdict` service: validates each question and answers it with a judge.
 
 use crate::judge::{Judge, Waiting};
-use irle_common::ipc::{IpcError, IpcNode, RpcServer, ServeEnd};
+use irle_common::ipc::{IpcNode, RpcServer, ServeEnd};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{VerdictRequest, VerdictResponse, status};
 use std::time::Duration;
@@ -13,7 +13,7 @@ pub fn serve(
     name: &str,
     judge: &mut dyn Judge,
     limits: Limits,
-) -> Result<ServeEnd, IpcError> {
+) -> Result<ServeEnd, irle_common::Error> {
     let service = services::verdict(experiment, name);
     let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, limits)?;
     tracing::info!("serving {service}");

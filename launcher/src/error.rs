@@ -17,9 +17,6 @@ pub enum Error {
         /// The operating system's reason.
         source: std::io::Error,
     },
-    /// The transport failed.
-    #[error(transparent)]
-    Ipc(#[from] irle_common::ipc::IpcError),
     /// A learner reported failure or died without a result.
     #[error("learner {learner} failed: {message}")]
     Learner {
@@ -87,7 +84,7 @@ pub enum Error {
     /// The simulator library failed (loading a building, solving for a table).
     #[error(transparent)]
     Simulator(#[from] irle_simulator::Error),
-    /// An invalid shared value.
+    /// The transport failed, or a shared value is invalid.
     #[error(transparent)]
     Common(#[from] irle_common::Error),
 }

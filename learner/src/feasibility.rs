@@ -433,12 +433,12 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 match polytope.cut(constraint.clone()) {
                     Ok(()) => polytope,
                     // The closure itself emptied: overrule answers, or name them.
-                    Err(crate::polytope::LisError::Infeasible) => {
+                    Err(Error::Infeasible) => {
                         let mut all = polytope.constraints().to_vec();
                         all.push(constraint);
                         self.settle(all)?
                     }
-                    Err(error) => return Err(error.into()),
+                    Err(error) => return Err(error),
                 }
             }
         };
@@ -822,7 +822,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         points: &[&[f64]],
         polytope: &Polytope,
     ) -> Result<Vec<Option<Verdict>>, Error> {
-        let (asked, keys) = self.to_ask(pairs, points, polytope);
+        let (asked, keys) = self.unanswered(pairs, points, polytope);
         if !asked.is_empty() {
             // Answers recorded by an earlier, interrupted run are taken from the record: the
             // evaluator is never asked the same question twice.
@@ -859,7 +859,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
 
     /// The pairs that need an answer (with their keys): not of one policy, not answered in
     /// this run, not twice in the batch, and (for strategies that skip them) not implied by W.
-    fn to_ask(
+    fn unanswered(
         &mut self,
         pairs: &[(usize, usize)],
         points: &[&[f64]],

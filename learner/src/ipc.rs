@@ -4,7 +4,7 @@
 use crate::ports::{
     Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
 };
-use irle_common::ipc::{IpcError, IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
+use irle_common::ipc::{IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
     ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, Progress, ProgressReport,
@@ -35,7 +35,7 @@ impl<'n> RemoteSolver<'n> {
         robot: &str,
         limits: Limits,
         wait: WaitSettings,
-    ) -> Result<Self, IpcError> {
+    ) -> Result<Self, irle_common::Error> {
         let client =
             RpcClient::create(node, &services::solve(experiment), "the simulator", limits)?
                 .with_label(learner);
@@ -190,7 +190,7 @@ impl<'n> RemoteEvaluator<'n> {
         robot: &str,
         limits: Limits,
         wait: WaitSettings,
-    ) -> Result<Self, IpcError> {
+    ) -> Result<Self, irle_common::Error> {
         let client = RpcClient::create(
             node,
             &services::verdict(experiment, evaluator),
@@ -283,7 +283,7 @@ impl ProgressSender {
         experiment: &str,
         learner: &str,
         limits: Limits,
-    ) -> Result<Self, IpcError> {
+    ) -> Result<Self, irle_common::Error> {
         Ok(Self {
             publisher: ProgressPublisher::create(
                 node,

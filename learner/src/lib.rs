@@ -44,9 +44,51 @@ pub enum Error {
     /// The evaluator port failed.
     #[error("evaluator failed: {0}")]
     Evaluator(ports::PortError),
-    /// The LIS-solver could not build the polytope.
-    #[error("LIS-solver: {0}")]
-    Lis(#[from] polytope::LisError),
+    /// The LIS-solver's constraints leave no point at all, not even on the boundary.
+    #[error("LIS-solver: the constraints are infeasible: no weights satisfy all of them")]
+    Infeasible,
+    /// The LIS-solver's feasible set is not bounded, so it has no finite vertex list.
+    #[error(
+        "LIS-solver: the feasible set is unbounded; add bounds such as the simplex constraints"
+    )]
+    Unbounded,
+    /// A constraint of the wrong dimension for the LIS-solver's polytope.
+    #[error("LIS-solver: constraint has {actual} coefficients for {expected} weights")]
+    ConstraintDimension {
+        /// The polytope's dimension.
+        expected: usize,
+        /// The constraint's length.
+        actual: usize,
+    },
+    /// A state file could not be read or written.
+    #[error("{path}: {source}")]
+    StateIo {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The system's reason.
+        source: std::io::Error,
+    },
+    /// A file is not a learner state file of this format.
+    #[error(
+        "{path}: not a learner state file of version {}: {reason}",
+        state::STATE_VERSION
+    )]
+    StateFormat {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A state file belongs to another learner setup.
+    #[error("{path}: saved for {saved}, but this learner is {current}")]
+    StateMismatch {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The setup in the file.
+        saved: String,
+        /// This learner's setup.
+        current: String,
+    },
     /// The evaluator's answers admit no linear evaluator.
     #[error("the evaluator's answers are inconsistent with any linear evaluator: {0}")]
     Inconsistent(String),

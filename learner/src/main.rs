@@ -27,7 +27,7 @@ fn durability(
     let recorded = if resume {
         let saved = irle_learner::state::load(path)?;
         if saved.setup() != fresh.setup() {
-            return Err(irle_learner::state::StateError::Mismatch {
+            return Err(irle_learner::Error::StateMismatch {
                 path: path.to_path_buf(),
                 saved: saved.setup(),
                 current: fresh.setup(),

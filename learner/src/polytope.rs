@@ -11,6 +11,7 @@
 //! [`TIGHT_TOLERANCE`]; two vertices closer than [`MERGE_TOLERANCE`] (max norm) are one; ranks
 //! use singular values above [`RANK_TOLERANCE`]. Strict constraints are entered by closure.
 
+use crate::Error;
 use crate::constraint::Constraint;
 use nalgebra::DMatrix;
 
@@ -30,25 +31,6 @@ pub struct Vertex {
     pub point: Vec<f64>,
     /// Indices (into the polytope's constraints) of the constraints tight here, ascending.
     pub tight: Vec<usize>,
-}
-
-/// Why the LIS-solver could not return a polytope.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum LisError {
-    /// The constraints leave no point at all, not even on the boundary.
-    #[error("the constraints are infeasible: no weights satisfy all of them")]
-    Infeasible,
-    /// The feasible set is not bounded, so it has no finite vertex list.
-    #[error("the feasible set is unbounded; add bounds such as the simplex constraints")]
-    Unbounded,
-    /// A constraint of the wrong dimension.
-    #[error("constraint has {actual} coefficients for {expected} weights")]
-    Dimension {
-        /// The polytope's dimension.
-        expected: usize,
-        /// The constraint's length.
-        actual: usize,
-    },
 }
 
 /// A bounded convex polytope in vertex and constraint form.
@@ -87,10 +69,7 @@ impl Polytope {
     }
 
     /// The LIS-solver from scratch: the vertices of the polytope of `constraints`.
-    pub fn from_constraints(
-        dimension: usize,
-        constraints: &[Constraint],
-    ) -> Result<Self, LisError> {
+    pub fn from_constraints(dimension: usize, constraints: &[Constraint]) -> Result<Self, Error> {
         let mut polytope = Self::bounding_box(dimension);
         for constraint in constraints {
             polytope.cut(constraint.clone())?;
@@ -100,7 +79,7 @@ impl Polytope {
             .iter()
             .all(|v| v.tight.iter().all(|i| *i >= polytope.n_bounding));
         if !bounded {
-            return Err(LisError::Unbounded);
+            return Err(Error::Unbounded);
         }
         // The box is slack everywhere: drop it so indices match the caller's constraints.
         let n_box = polytope.n_bounding;
@@ -192,9 +171,9 @@ impl Polytope {
     }
 
     /// Adds a constraint to G and updates the vertices; on `Infeasible` nothing changes.
-    pub fn cut(&mut self, constraint: Constraint) -> Result<(), LisError> {
+    pub fn cut(&mut self, constraint: Constraint) -> Result<(), Error> {
         if constraint.normal.len() != self.dimension {
-            return Err(LisError::Dimension {
+            return Err(Error::ConstraintDimension {
                 expected: self.dimension,
                 actual: constraint.normal.len(),
             });
@@ -233,7 +212,7 @@ impl Polytope {
             }
         }
         if next.is_empty() {
-            return Err(LisError::Infeasible);
+            return Err(Error::Infeasible);
         }
         self.constraints.push(constraint);
         self.vertices = deduplicate(next)
@@ -491,15 +470,15 @@ mod tests {
     fn infeasible_cuts_leave_the_polytope_unchanged_and_unbounded_sets_are_refused() {
         let mut polytope = Polytope::simplex(2);
         let before = polytope.vertices().to_vec();
-        assert_eq!(
+        assert!(matches!(
             polytope.cut(Constraint::at_least(vec![1.0, 1.0], 2.0).unwrap()),
-            Err(LisError::Infeasible)
-        );
+            Err(Error::Infeasible)
+        ));
         assert_eq!(polytope.vertices(), &before[..]);
         let half_plane = [Constraint::at_least(vec![1.0, 0.0], 0.0).unwrap()];
-        assert_eq!(
-            Polytope::from_constraints(2, &half_plane).unwrap_err(),
-            LisError::Unbounded
-        );
+        assert!(matches!(
+            Polytope::from_constraints(2, &half_plane),
+            Err(Error::Unbounded)
+        ));
     }
 }

@@ -6,11 +6,12 @@
 //! written, flushed to disk, and renamed over the old one, so a crash leaves either the old or the
 //! new state, never a torn one.
 
+use crate::Error;
 use crate::feasibility::Query;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::os::unix::fs::OpenOptionsExt;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// The state file format this build writes and reads.
 pub const STATE_VERSION: u32 = 1;
@@ -34,37 +35,6 @@ pub struct LearnerState {
     pub queries: Vec<Query>,
 }
 
-/// Why a state file could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum StateError {
-    /// Reading or writing failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The system's reason.
-        source: std::io::Error,
-    },
-    /// The file is not a state file of this format.
-    #[error("{path}: not a learner state file of version {STATE_VERSION}: {reason}")]
-    Format {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong.
-        reason: String,
-    },
-    /// The file belongs to another learner setup.
-    #[error("{path}: saved for {saved}, but this learner is {current}")]
-    Mismatch {
-        /// The file.
-        path: PathBuf,
-        /// The setup in the file.
-        saved: String,
-        /// This learner's setup.
-        current: String,
-    },
-}
-
 impl LearnerState {
     /// A short description of the setup, for mismatch messages.
     pub fn setup(&self) -> String {
@@ -76,13 +46,13 @@ impl LearnerState {
 }
 
 /// Writes `state` to `path` atomically, owner-only.
-pub fn save(path: &Path, state: &LearnerState) -> Result<(), StateError> {
-    let io = |source| StateError::Io {
+pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
+    let io = |source| Error::StateIo {
         path: path.to_path_buf(),
         source,
     };
     let bytes = bincode::serde::encode_to_vec(state, bincode::config::standard()).map_err(|e| {
-        StateError::Format {
+        Error::StateFormat {
             path: path.to_path_buf(),
             reason: e.to_string(),
         }
@@ -108,12 +78,12 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), StateError> {
 }
 
 /// Reads a state file written by [`save`].
-pub fn load(path: &Path) -> Result<LearnerState, StateError> {
-    let bytes = std::fs::read(path).map_err(|source| StateError::Io {
+pub fn load(path: &Path) -> Result<LearnerState, Error> {
+    let bytes = std::fs::read(path).map_err(|source| Error::StateIo {
         path: path.to_path_buf(),
         source,
     })?;
-    let format = |reason: String| StateError::Format {
+    let format = |reason: String| Error::StateFormat {
         path: path.to_path_buf(),
         reason,
     };
@@ -167,9 +137,9 @@ mod tests {
         );
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
-        assert!(matches!(load(&path), Err(StateError::Format { .. })));
+        assert!(matches!(load(&path), Err(Error::StateFormat { .. })));
         std::fs::write(&path, b"garbage").unwrap();
-        assert!(matches!(load(&path), Err(StateError::Format { .. })));
+        assert!(matches!(load(&path), Err(Error::StateFormat { .. })));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

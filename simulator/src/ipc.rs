@@ -6,11 +6,9 @@
 use crate::mdp::Mdp;
 use crate::solver::{ExactSolver, Solution};
 use irle_common::Weights;
-use irle_common::ipc::{IpcError, IpcNode, RpcServer, ServeEnd};
+use irle_common::ipc::{IpcNode, RpcServer, ServeEnd};
 use irle_common::services::{self, Limits};
-use irle_common::wire::{
-    AdvantageRequest, AdvantageResponse, SolveRequest, SolveResponse, WireError, status,
-};
+use irle_common::wire::{AdvantageRequest, AdvantageResponse, SolveRequest, SolveResponse, status};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -22,7 +20,7 @@ pub fn serve(
     robots: &[(String, &Mdp)],
     limits: Limits,
     stop: &AtomicBool,
-) -> Result<ServeEnd, IpcError> {
+) -> Result<ServeEnd, irle_common::Error> {
     let name = services::solve(experiment);
     let server = RpcServer::<SolveRequest, SolveResponse>::create(node, &name, limits)?;
     let mut models = Models::new(robots);
@@ -45,7 +43,7 @@ pub fn serve_advantages(
     robots: &[(String, &Mdp)],
     limits: Limits,
     stop: &AtomicBool,
-) -> Result<ServeEnd, IpcError> {
+) -> Result<ServeEnd, irle_common::Error> {
     let name = services::advantages(experiment);
     let server = RpcServer::<AdvantageRequest, AdvantageResponse>::create(node, &name, limits)?;
     let mut models = Models::new(robots);
@@ -161,7 +159,7 @@ impl<'m> Models<'m> {
 
 /// The request's robot and weights; a malformed request as (status, message), logged.
 fn decode(request: &SolveRequest) -> Result<(String, Weights), (i32, String)> {
-    request.decode().map_err(|error: WireError| {
+    request.decode().map_err(|error: irle_common::Error| {
         tracing::warn!("refused request {}: {error}", request.request_id);
         (error.status(), error.to_string())
     })
