@@ -147,14 +147,17 @@ fn an_inconsistent_evaluator_is_reported() {
     use irle_learner::ports::{Evaluator, PortError};
     struct Contrarian(usize);
     impl Evaluator for Contrarian {
-        fn compare(
+        fn compare_attempt(
             &mut self,
-            _: &irle_learner::ports::PolicySolution,
-            _: &irle_learner::ports::PolicySolution,
-        ) -> Result<Verdict, PortError> {
+            pairs: &[(
+                &irle_learner::ports::PolicySolution,
+                &irle_learner::ports::PolicySolution,
+            )],
+            _: u32,
+        ) -> Result<Vec<Verdict>, PortError> {
             // Prefers whichever comes first: a cycle no linear evaluator can produce.
-            self.0 += 1;
-            Ok(Verdict::PreferFirst)
+            self.0 += pairs.len();
+            Ok(vec![Verdict::PreferFirst; pairs.len()])
         }
     }
     let building = Building::embedded_default().unwrap();
@@ -453,18 +456,25 @@ fn the_tolerant_mode_overrules_contradicting_answers_and_counts_them() {
 struct ChangesMind(LinearEvaluator, usize);
 
 impl irle_learner::ports::Evaluator for ChangesMind {
-    fn compare(
+    fn compare_attempt(
         &mut self,
-        first: &irle_learner::ports::PolicySolution,
-        second: &irle_learner::ports::PolicySolution,
-    ) -> Result<irle_common::Verdict, irle_learner::ports::PortError> {
-        self.1 += 1;
-        let honest = self.0.verdict(&first.mu, &second.mu)?;
-        Ok(if self.1 > 8 {
-            honest.reversed()
-        } else {
-            honest
-        })
+        pairs: &[(
+            &irle_learner::ports::PolicySolution,
+            &irle_learner::ports::PolicySolution,
+        )],
+        _: u32,
+    ) -> Result<Vec<irle_common::Verdict>, irle_learner::ports::PortError> {
+        let mut verdicts = Vec::with_capacity(pairs.len());
+        for (first, second) in pairs {
+            self.1 += 1;
+            let honest = self.0.verdict(&first.mu, &second.mu)?;
+            verdicts.push(if self.1 > 8 {
+                honest.reversed()
+            } else {
+                honest
+            });
+        }
+        Ok(verdicts)
     }
 }
 

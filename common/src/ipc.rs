@@ -1,11 +1,12 @@
 //! Request-response and publish-subscribe over iceoryx2, shared by every irle process.
 //!
-//! Request-response has no wake-up of its own, so each service comes with two event services
-//! (see [`crate::services`]): clients notify `<name>/requests` after sending, the server
-//! notifies `<name>/responses` after answering. Both sides block in a `WaitSet` (epoll), so an
-//! idle process uses no CPU; every wait is bounded and says what it is waiting for.
-//! The server wakes every listening client; each client only looks at its own pending request,
-//! so a response reaches only the learner that asked.
+//! Request-response has no wake-up of its own, so each service comes with event services (see
+//! [`crate::services`]): clients notify `<name>/requests` after sending; each client listens on
+//! its own `<name>/responses/<token>`, its token travelling in every request (`Routed`), and the
+//! server notifies only the clients whose requests it answered. Both sides block (a `WaitSet`,
+//! epoll, for the server), so an idle process uses no CPU; every wait is bounded and says what
+//! it is waiting for. Generic over the iceoryx2 service flavour: `ipc::Service` between
+//! processes ([`Ipc`], the default), `local::Service` in this module's tests.
 
 use crate::Error;
 use crate::services::{self, Limits};

@@ -1,8 +1,9 @@
 //! Service names, defined once, namespaced by the experiment: `irle/<experiment>/...`.
 //!
-//! Each request-response service has two companion event services: `<name>/requests`, which
-//! the server listens on and clients notify after sending, and `<name>/responses`, which the
-//! clients listen on and the server notifies after answering.
+//! Each request-response service has companion event services: `<name>/requests`, which the
+//! server listens on and clients notify after sending, and one `<name>/responses/<token>` per
+//! client, which that client listens on and the server notifies after answering its requests
+//! (`<name>/responses` alone, for a client without a token).
 
 /// The root of every irle service name.
 pub const ROOT: &str = "irle";

@@ -3,7 +3,7 @@
 use crate::Error;
 use irle_common::{FeatureExpectations, Verdict, Weights, dot};
 
-/// |<w_e, mu' - mu''>| below this is indifference (the paper's reading, see BUILDING.md).
+/// |<w_e, mu' - mu''>| below this is indifference (irle's reading of the paper, see docs/reading-table-1.md).
 pub const DEFAULT_INDIFFERENCE: f64 = 1e-10;
 
 /// An evaluator that prefers the policy with the larger <w_e, mu>.

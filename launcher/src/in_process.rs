@@ -5,9 +5,7 @@ use irle_common::wire::VerdictQuestion;
 use irle_common::wire::policy_id;
 use irle_common::{Verdict, Weights};
 use irle_evaluator::{Judge, LinearEvaluator};
-use irle_learner::ports::{
-    Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
-};
+use irle_learner::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
 use irle_simulator::ExactSolver;
 
 /// The exact RL-solver of one robot, as a port.
@@ -57,12 +55,16 @@ impl LocalSolver<'_> {
 pub struct LocalEvaluator(pub LinearEvaluator);
 
 impl Evaluator for LocalEvaluator {
-    fn compare(
+    /// The linear evaluator answers every asking alike.
+    fn compare_attempt(
         &mut self,
-        first: &PolicySolution,
-        second: &PolicySolution,
-    ) -> Result<Verdict, PortError> {
-        Ok(self.0.verdict(&first.mu, &second.mu)?)
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        _attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError> {
+        pairs
+            .iter()
+            .map(|(first, second)| Ok(self.0.verdict(&first.mu, &second.mu)?))
+            .collect()
     }
 }
 
@@ -87,14 +89,6 @@ impl<J: Judge> JudgeEvaluator<J> {
 }
 
 impl<J: Judge> Evaluator for JudgeEvaluator<J> {
-    fn compare(
-        &mut self,
-        first: &PolicySolution,
-        second: &PolicySolution,
-    ) -> Result<Verdict, PortError> {
-        single_verdict(self.compare_attempt(&[(first, second)], 0)?)
-    }
-
     fn compare_attempt(
         &mut self,
         pairs: &[(&PolicySolution, &PolicySolution)],

@@ -1,7 +1,7 @@
 //! Linear constraints on the weights: a . u >= b, or a . u = b.
 //!
 //! The learner works in u = -w when the objective's weights are negative (the paper's
-//! convention, see `BUILDING.md`); a constraint does not know which space it is in.
+//! convention, see `docs/reading-table-1.md`); a constraint does not know which space it is in.
 
 use serde::{Deserialize, Serialize};
 

@@ -1,5 +1,5 @@
 //! The Incremental Feasibility Algorithm (Table I of the paper), with the readings of
-//! `BUILDING.md`: work in u = -w for negative weights, closure vertices, "not implied by G",
+//! `docs/reading-table-1.md`: work in u = -w for negative weights, closure vertices, "not implied by G",
 //! one constraint per iteration, and every answer cached so no pair is ever asked twice.
 //!
 //! ```text

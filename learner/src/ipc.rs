@@ -1,9 +1,7 @@
 //! The learner's ports over iceoryx2: the simulator's `solve` (and `advantages`) and an
 //! evaluator's `verdict` services as [`RlSolver`] and [`Evaluator`], and the `progress` publisher.
 
-use crate::ports::{
-    Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver, single_verdict,
-};
+use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
 use irle_common::ipc::{IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
@@ -210,21 +208,6 @@ impl<'n> RemoteEvaluator<'n> {
 }
 
 impl Evaluator for RemoteEvaluator<'_> {
-    fn compare(
-        &mut self,
-        first: &PolicySolution,
-        second: &PolicySolution,
-    ) -> Result<Verdict, PortError> {
-        single_verdict(self.compare_many(&[(first, second)])?)
-    }
-
-    fn compare_many(
-        &mut self,
-        pairs: &[(&PolicySolution, &PolicySolution)],
-    ) -> Result<Vec<Verdict>, PortError> {
-        self.compare_attempt(pairs, 0)
-    }
-
     fn compare_attempt(
         &mut self,
         pairs: &[(&PolicySolution, &PolicySolution)],

@@ -1,7 +1,8 @@
 //! The learner's two oracles, the paper's RL-solver and evaluator, as traits.
 //!
 //! The Incremental Feasibility loop sees only these; `in_process` implements them by calling
-//! the simulator and evaluator libraries directly, and transports implement them over IPC.
+//! the simulator and evaluator libraries directly (the launcher's `in_process`), and `ipc`
+//! implements them over iceoryx2.
 
 use irle_common::{FeatureExpectations, Verdict, Weights};
 
@@ -33,7 +34,8 @@ pub trait RlSolver {
     }
 
     /// The preferred optimal policy for `weights` with its advantage features, if this port can
-    /// compute them (ports over IPC do not carry them and return `None`).
+    /// compute them (the simulator's `advantages` service gives them across processes; a
+    /// bridge to another host does not carry it, and such a port returns `None`).
     fn optimality_check(
         &mut self,
         _weights: &Weights,
@@ -53,7 +55,7 @@ pub struct OptimalityCheck {
     pub advantages: Vec<Vec<f64>>,
 }
 
-/// The verdict of a one-pair batch: what a port whose `compare` is its `compare_many` returns.
+/// The verdict of a one-pair batch, or an error if the port did not return exactly one.
 pub fn single_verdict(mut verdicts: Vec<Verdict>) -> Result<Verdict, PortError> {
     match (verdicts.pop(), verdicts.is_empty()) {
         (Some(verdict), true) => Ok(verdict),
@@ -62,35 +64,34 @@ pub fn single_verdict(mut verdicts: Vec<Verdict>) -> Result<Verdict, PortError> 
 }
 
 /// f_e(mu', mu''): which of two policies, by their feature expectations, the evaluator prefers.
+///
+/// A port gives [`Evaluator::compare_attempt`], the general form (a batch, and which asking
+/// it is); one pair and a first asking are its special cases.
 pub trait Evaluator {
+    /// The verdict on each of `pairs` (mu', mu''), asked as repetition number `attempt` of
+    /// these questions (majority voting; 0 is the first asking). Transports send the pairs as
+    /// one batch and pass the number on, so answer logs and seeded noise keep repetitions apart.
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError>;
+
+    /// Compares several pairs, asked for the first time.
+    fn compare_many(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+    ) -> Result<Vec<Verdict>, PortError> {
+        self.compare_attempt(pairs, 0)
+    }
+
     /// Compares `first` (mu') with `second` (mu'').
     fn compare(
         &mut self,
         first: &PolicySolution,
         second: &PolicySolution,
-    ) -> Result<Verdict, PortError>;
-
-    /// Compares several pairs; transports send them as one batch.
-    fn compare_many(
-        &mut self,
-        pairs: &[(&PolicySolution, &PolicySolution)],
-    ) -> Result<Vec<Verdict>, PortError> {
-        pairs
-            .iter()
-            .map(|(first, second)| self.compare(first, second))
-            .collect()
-    }
-
-    /// Asks `pairs` again as repetition number `attempt` (majority voting; 0 is the first
-    /// asking). Transports pass the number on, so answer logs and seeded noise keep the
-    /// repetitions apart; the default just asks again.
-    fn compare_attempt(
-        &mut self,
-        pairs: &[(&PolicySolution, &PolicySolution)],
-        attempt: u32,
-    ) -> Result<Vec<Verdict>, PortError> {
-        let _ = attempt;
-        self.compare_many(pairs)
+    ) -> Result<Verdict, PortError> {
+        single_verdict(self.compare_many(&[(first, second)])?)
     }
 }
 
@@ -112,21 +113,6 @@ impl<T: RlSolver + ?Sized> RlSolver for &mut T {
 }
 
 impl<T: Evaluator + ?Sized> Evaluator for &mut T {
-    fn compare(
-        &mut self,
-        first: &PolicySolution,
-        second: &PolicySolution,
-    ) -> Result<Verdict, PortError> {
-        (**self).compare(first, second)
-    }
-
-    fn compare_many(
-        &mut self,
-        pairs: &[(&PolicySolution, &PolicySolution)],
-    ) -> Result<Vec<Verdict>, PortError> {
-        (**self).compare_many(pairs)
-    }
-
     fn compare_attempt(
         &mut self,
         pairs: &[(&PolicySolution, &PolicySolution)],
@@ -136,8 +122,8 @@ impl<T: Evaluator + ?Sized> Evaluator for &mut T {
     }
 }
 
-/// A solver port that withholds advantage features, as ports over IPC do: runs in process
-/// then take the same path (a sampled stop) as across processes.
+/// A solver port that withholds advantage features, as a simulator reached through a bridge
+/// does: runs in process then take the same path (a sampled stop).
 pub struct WithoutCertificate<S>(pub S);
 
 impl<S: RlSolver> RlSolver for WithoutCertificate<S> {

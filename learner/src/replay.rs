@@ -38,7 +38,22 @@ impl<E: Evaluator> Replayed<E> {
 }
 
 impl<E: Evaluator> Evaluator for Replayed<E> {
-    fn compare(
+    /// One question at a time, in order, so each is checked against the record.
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(&PolicySolution, &PolicySolution)],
+        _attempt: u32,
+    ) -> Result<Vec<Verdict>, PortError> {
+        pairs
+            .iter()
+            .map(|(first, second)| self.replay_one(first, second))
+            .collect()
+    }
+}
+
+impl<E: Evaluator> Replayed<E> {
+    /// The recorded answer to the next question, or the evaluator's if the record ends there.
+    fn replay_one(
         &mut self,
         first: &PolicySolution,
         second: &PolicySolution,
@@ -94,18 +109,23 @@ mod tests {
     struct Counting(usize);
 
     impl Evaluator for Counting {
-        fn compare(
+        fn compare_attempt(
             &mut self,
-            first: &PolicySolution,
-            second: &PolicySolution,
-        ) -> Result<Verdict, PortError> {
-            self.0 += 1;
-            let d = first.mu.as_slice()[0] - second.mu.as_slice()[0];
-            Ok(if d > 0.0 {
-                Verdict::PreferFirst
-            } else {
-                Verdict::PreferSecond
-            })
+            pairs: &[(&PolicySolution, &PolicySolution)],
+            _: u32,
+        ) -> Result<Vec<Verdict>, PortError> {
+            self.0 += pairs.len();
+            Ok(pairs
+                .iter()
+                .map(|(first, second)| {
+                    let d = first.mu.as_slice()[0] - second.mu.as_slice()[0];
+                    if d > 0.0 {
+                        Verdict::PreferFirst
+                    } else {
+                        Verdict::PreferSecond
+                    }
+                })
+                .collect())
         }
     }
 

@@ -12,11 +12,12 @@
 //! - `random`: two random distinct sampled policies.
 //!
 //! Stop (the same for every rule): no candidate can beat pi_c anywhere in W by more than the
-//! tolerance, and then, when the solver gives pi_c's advantage features (in process), the exact
+//! tolerance, and then, when the solver gives pi_c's advantage features (in process, or the
+//! simulator's `advantages` service across processes), the exact
 //! certificate of Theorem 1's condition: pi_c is optimal for every w in W iff no advantage
 //! <w, g(s, a)> is positive on W, one LP per state and other action; a point of W where one is
-//! positive yields the rival to ask about next. Ports that cannot give advantage features (IPC)
-//! get a *sampled* stop instead, after looking harder (more samples, vertices of W by LP): a
+//! positive yields the rival to ask about next. Ports that cannot give advantage features (a
+//! simulator behind a bridge) get a *sampled* stop instead, after looking harder (more samples, vertices of W by LP): a
 //! policy no sample found could still beat pi_c in a sliver of W.
 
 use crate::constraint::{Constraint, Relation};

@@ -6,7 +6,7 @@
 //! verdict wins with probability about (p / (1 - p))^m (1.4e-3 for p = 0.1, m = 3), at about
 //! m / (1 - 2p) askings per question.
 
-use crate::ports::{Evaluator, PolicySolution, PortError, single_verdict};
+use crate::ports::{Evaluator, PolicySolution, PortError};
 use irle_common::Verdict;
 
 /// Askings of one question after which the most frequent verdict is taken, lead or not.
@@ -70,17 +70,12 @@ impl Tally {
 }
 
 impl<E: Evaluator> Evaluator for MajorityVote<E> {
-    fn compare(
-        &mut self,
-        first: &PolicySolution,
-        second: &PolicySolution,
-    ) -> Result<Verdict, PortError> {
-        single_verdict(self.compare_many(&[(first, second)])?)
-    }
-
-    fn compare_many(
+    /// One vote per pair; the vote numbers its own askings, so a repeated vote (an outer
+    /// `attempt`) is the same vote.
+    fn compare_attempt(
         &mut self,
         pairs: &[(&PolicySolution, &PolicySolution)],
+        _attempt: u32,
     ) -> Result<Vec<Verdict>, PortError> {
         let mut tallies = vec![Tally::default(); pairs.len()];
         let mut first_answers = vec![None; pairs.len()];
@@ -131,20 +126,13 @@ mod tests {
     struct Scripted(Vec<Verdict>, Vec<u32>);
 
     impl Evaluator for Scripted {
-        fn compare(
-            &mut self,
-            _: &PolicySolution,
-            _: &PolicySolution,
-        ) -> Result<Verdict, PortError> {
-            Ok(self.0.remove(0))
-        }
         fn compare_attempt(
             &mut self,
             pairs: &[(&PolicySolution, &PolicySolution)],
             attempt: u32,
         ) -> Result<Vec<Verdict>, PortError> {
             self.1.push(attempt);
-            pairs.iter().map(|(a, b)| self.compare(a, b)).collect()
+            Ok(pairs.iter().map(|_| self.0.remove(0)).collect())
         }
     }
 
