@@ -352,16 +352,18 @@ impl SolveRequest {
     }
 }
 
-/// A solve answer as the learner uses it.
+/// What the RL-solver returns for a weight vector: a decoded `SolveResponse`, and what the
+/// learner's solver port gives in process too.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SolveAnswer {
-    /// The policy's fingerprint.
+pub struct PolicySolution {
+    /// A stable fingerprint of the preferred optimal policy (see [`policy_id`]).
     pub policy_id: u64,
-    /// Its feature expectations.
+    /// Its exact feature expectations.
     pub mu: FeatureExpectations,
-    /// Eval under the requested weights.
+    /// <w, mu> for the weights asked about.
     pub eval: f64,
-    /// The policy's action per state; empty if the MDP is too large to show.
+    /// The policy's action per state, for evaluators that show behaviour; empty if unknown or
+    /// too large to send (see [`MAX_SHOWN_STATES`]).
     pub actions: Vec<u16>,
 }
 
@@ -411,7 +413,7 @@ impl SolveResponse {
     }
 
     /// The answer, validated; an error status becomes [`Error::Remote`].
-    pub fn decode(&self) -> Result<SolveAnswer, Error> {
+    pub fn decode(&self) -> Result<PolicySolution, Error> {
         if self.version != PROTOCOL_VERSION {
             return Err(Error::Version {
                 received: self.version,
@@ -431,7 +433,7 @@ impl SolveResponse {
                 value: self.eval,
             });
         }
-        Ok(SolveAnswer {
+        Ok(PolicySolution {
             policy_id: self.policy_id,
             mu: FeatureExpectations::new(self.mu[..n].to_vec())?,
             eval: self.eval,
@@ -455,7 +457,7 @@ impl AdvantageRequest {
 #[derive(Debug, Clone, PartialEq)]
 pub struct AdvantagePage {
     /// The policy.
-    pub answer: SolveAnswer,
+    pub answer: PolicySolution,
     /// Advantages in all.
     pub total: usize,
     /// The page's first index.

@@ -6,7 +6,7 @@ use irle_common::ipc::{IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_s
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
     ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, Progress, ProgressReport,
-    SolveAnswer, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
+    SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
 };
 use irle_common::{Verdict, Weights};
 
@@ -86,7 +86,7 @@ impl RlSolver for RemoteSolver<'_> {
                     )
                     .into());
                 }
-                Ok(solution_of(response.decode()?))
+                Ok(response.decode()?)
             })
             .collect()
     }
@@ -152,19 +152,9 @@ impl RlSolver for RemoteSolver<'_> {
             .into());
         }
         Ok(Some(OptimalityCheck {
-            solution: solution_of(first.answer),
+            solution: first.answer,
             advantages,
         }))
-    }
-}
-
-/// The port's form of a `solve` answer.
-fn solution_of(answer: SolveAnswer) -> PolicySolution {
-    PolicySolution {
-        policy_id: answer.policy_id,
-        mu: answer.mu,
-        eval: answer.eval,
-        actions: answer.actions,
     }
 }
 

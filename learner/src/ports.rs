@@ -4,24 +4,12 @@
 //! the simulator and evaluator libraries directly (the launcher's `in_process`), and `ipc`
 //! implements them over iceoryx2.
 
-use irle_common::{FeatureExpectations, Verdict, Weights};
+use irle_common::{Verdict, Weights};
 
 /// A boxed error from whatever stands behind a port.
 pub type PortError = Box<dyn std::error::Error + Send + Sync + 'static>;
 
-/// What the RL-solver returns for a weight vector.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PolicySolution {
-    /// A stable fingerprint of the preferred optimal policy (see `irle_common::wire::policy_id`).
-    pub policy_id: u64,
-    /// Its exact feature expectations.
-    pub mu: FeatureExpectations,
-    /// <w, mu> for the weights asked about.
-    pub eval: f64,
-    /// The policy's action per state, for evaluators that show behaviour; empty if unknown or
-    /// too large to send (see `irle_common::wire::MAX_SHOWN_STATES`).
-    pub actions: Vec<u16>,
-}
+pub use irle_common::wire::PolicySolution;
 
 /// (pi, mu) = RL-solver(w): the preferred optimal policy for w and its feature expectations.
 pub trait RlSolver {
