@@ -7,9 +7,11 @@
 //! - [`experiment`]: Tables II-IV in one process, and their report;
 //! - [`in_process`]: the learner's ports implemented by the simulator and evaluator libraries;
 //! - [`paper`]: the published tables, printed beside ours;
-//! - [`heat_map`]: the Table IV picture.
+//! - [`heat_map`]: the Table IV picture;
+//! - [`cli`]: the `irle` command line.
 #![warn(missing_docs)]
 
+pub mod cli;
 pub mod error;
 pub mod experiment;
 pub mod experiment_file;

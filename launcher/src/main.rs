@@ -1,161 +1,16 @@
 //! `irle`: the user-facing launcher. It parses the command line and hands off to the library.
 
 use anyhow::{Context, Result, bail};
-use clap::{Parser, Subcommand};
+use clap::Parser;
 use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency};
+use irle_launcher::cli::{Args, Command, DurabilityArgs, ReproduceArgs, WeightList};
 use irle_launcher::reproduce::{self, TraceDir};
 use irle_launcher::{experiment, launcher};
-use irle_learner::strategy::Strategy;
-use irle_learner::{FeasibilitySettings, WeightSign};
+use irle_learner::FeasibilitySettings;
 use irle_simulator::{Building, ExactSolver, Mdp};
 use std::path::PathBuf;
 use std::process::ExitCode;
-
-/// Inverse Reinforcement Learning with Evaluation: learn reward weights from an evaluator's
-/// preferences between pairs of policies.
-#[derive(Parser)]
-#[command(version)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Subcommand)]
-enum Command {
-    /// Reproduce the paper's experiment (Tables II, III and IV) and print it beside the paper's values.
-    Reproduce(ReproduceArgs),
-    /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
-    /// its own process (format: docs/experiment-format.md).
-    Experiment {
-        /// The experiment file.
-        file: PathBuf,
-        #[command(flatten)]
-        service: ServiceArgs,
-        /// Also write the results as JSON to this file.
-        #[arg(long, value_name = "FILE")]
-        json: Option<PathBuf>,
-        #[command(flatten)]
-        durability: DurabilityArgs,
-    },
-    /// Print one robot's preferred optimal policy, its feature expectations mu and Eval = <w, mu>.
-    Solve {
-        /// The robot of the building (ignored with --mdp).
-        #[arg(long, required_unless_present = "mdp")]
-        robot: Option<String>,
-        /// The weights, comma-separated, one per feature (e.g. -0.1,-0.15,-0.75).
-        #[arg(long, allow_hyphen_values = true, value_parser = parse_weights)]
-        weights: WeightList,
-        /// A building file to use instead of the embedded default.
-        #[arg(long, value_name = "FILE", conflicts_with = "mdp")]
-        building: Option<PathBuf>,
-        /// A general MDP file (see docs/mdp-format.md) instead of a building.
-        #[arg(long, value_name = "FILE")]
-        mdp: Option<PathBuf>,
-        /// Print {"policy": [...], "mu": [...], "eval": x} instead of text.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Print a random gridworld as an MDP file (docs/mdp-format.md), to try many features:
-    /// side x side states, actions up/down/left/right (0.7 where meant, 0.1 each other way),
-    /// seeded random features in [0, 1) per (state, action), a uniform start, gamma 0.9.
-    Gridworld {
-        /// States per side.
-        #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u64).range(1..=1000))]
-        side: u64,
-        /// Features.
-        #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=64))]
-        features: u64,
-        /// The seed of the features.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-    },
-}
-
-/// How the paper's evaluators answer and how the learners treat their answers (across
-/// processes only).
-#[derive(clap::Args)]
-struct EvaluatorArgs {
-    /// Each evaluator answers wrongly with this probability (seeded by --noise-seed).
-    #[arg(long, default_value_t = 0.0)]
-    noise: f64,
-    /// The seed of the evaluators' wrong answers.
-    #[arg(long, default_value_t = 1)]
-    noise_seed: u64,
-    /// Each evaluator thinks this many milliseconds before an answer (a person's pace).
-    #[arg(long, default_value_t = 0, value_name = "MS")]
-    think_ms: u64,
-    /// Learners ask each question until one verdict leads by LEAD answers (majority voting
-    /// against --noise); 1 asks once.
-    #[arg(long, default_value_t = 1, value_name = "LEAD", value_parser = clap::value_parser!(u32).range(1..=20))]
-    confirm: u32,
-    /// Answers each learner may overrule when they admit no linear evaluator.
-    #[arg(long, default_value_t = 0)]
-    tolerate: usize,
-}
-
-/// Where a multi-process run keeps what survives a crash.
-#[derive(clap::Args)]
-struct DurabilityArgs {
-    /// Keep learners' state files and evaluators' answer logs here (default:
-    /// $XDG_STATE_HOME/irle/<experiment>, else ~/.local/state/irle/<experiment>).
-    #[arg(long, value_name = "DIR")]
-    state_dir: Option<PathBuf>,
-    /// Continue the unfinished run saved in the state directory: no answered question is asked
-    /// again.
-    #[arg(long)]
-    resume: bool,
-    /// Keep the state directory (the answers) after a successful run; by default it is removed.
-    #[arg(long)]
-    keep_state: bool,
-    /// Restarts allowed per process (simulator, evaluator, learner) that dies mid-run.
-    #[arg(long, default_value_t = 3)]
-    max_restarts: u32,
-}
-
-impl DurabilityArgs {
-    fn durability(&self, experiment: &str) -> launcher::Durability {
-        launcher::Durability {
-            state_dir: self
-                .state_dir
-                .clone()
-                .unwrap_or_else(|| launcher::Durability::default_dir(experiment)),
-            resume: self.resume,
-            keep: self.keep_state,
-            max_restarts: self.max_restarts,
-        }
-    }
-}
-
-/// Parses `NAME=ENDPOINT`.
-fn parse_remote(text: &str) -> Result<(String, String), String> {
-    let (name, endpoint) = text
-        .split_once('=')
-        .ok_or_else(|| format!("{text:?} is not NAME=ENDPOINT (e.g. w1=tcp/10.0.0.2:17447)"))?;
-    irle_common::cli::parse_experiment(name)?;
-    if !endpoint.contains('/') {
-        return Err(format!(
-            "{endpoint:?} is not a zenoh endpoint such as tcp/10.0.0.2:17447"
-        ));
-    }
-    Ok((name.to_string(), endpoint.to_string()))
-}
-
-/// Weights as typed on the command line, before validation.
-#[derive(Clone)]
-struct WeightList(Vec<f64>);
-
-/// Parses comma-separated weights such as `-0.1,-0.15,-0.75`.
-fn parse_weights(text: &str) -> Result<WeightList, String> {
-    text.split(',')
-        .map(|part| {
-            part.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("{part:?} is not a number"))
-        })
-        .collect::<Result<_, _>>()
-        .map(WeightList)
-}
 
 fn write_json(path: &PathBuf, document: &serde_json::Value) -> Result<()> {
     std::fs::write(path, serde_json::to_string_pretty(document)? + "\n")
@@ -165,55 +20,6 @@ fn write_json(path: &PathBuf, document: &serde_json::Value) -> Result<()> {
 fn print_latency(stages: &[StageLatency]) {
     println!("\nLatency by stage (microseconds, from the processes' traces)");
     print!("{}", telemetry::render_summary(stages));
-}
-
-/// The flags of `irle reproduce`.
-#[derive(clap::Args)]
-struct ReproduceArgs {
-    /// Run every learner, the simulator and the evaluators inside this process instead of
-    /// as 1 simulator, 1 evaluator per objective and 1 learner per (robot, objective).
-    #[arg(long)]
-    in_process: bool,
-    #[command(flatten)]
-    service: ServiceArgs,
-    /// Also write the tables (and processes, latency) as JSON to this file.
-    #[arg(long, value_name = "FILE")]
-    json: Option<PathBuf>,
-    /// A building file to use instead of the embedded default (see docs/building-format.md).
-    #[arg(long, value_name = "FILE")]
-    building: Option<PathBuf>,
-    /// The query strategy of every learner: paper (Table I), implied (skip answers W already
-    /// implies), active (one question at a time, certified stop), volume-removal (the
-    /// sampling baseline of the literature), random (random informative pairs).
-    #[arg(long, value_parser = Strategy::parse, default_value = "paper")]
-    strategy: Strategy,
-    /// The sign of the objectives' weights: negative (every feature undesirable) or positive.
-    #[arg(long, value_parser = WeightSign::parse, default_value = "negative")]
-    sign: WeightSign,
-    /// Let the learners of one objective start from each other's answers: each robot's
-    /// learner starts from the answers its evaluator gave the robots before it (building
-    /// order), which therefore run first.
-    #[arg(long)]
-    share_answers: bool,
-    #[command(flatten)]
-    evaluators: EvaluatorArgs,
-    #[command(flatten)]
-    durability: DurabilityArgs,
-    /// Use evaluator NAME on another host, reached through its `irle-bridge export` at
-    /// ENDPOINT (e.g. w1=tcp/10.0.0.2:17447); repeatable. Needs the bridge build.
-    #[arg(long, value_name = "NAME=ENDPOINT", value_parser = parse_remote)]
-    remote_evaluator: Vec<(String, String)>,
-    /// Use the simulator on another host, reached through its `irle-bridge export
-    /// --simulator` at ENDPOINT. Needs the bridge build.
-    #[arg(long, value_name = "ENDPOINT")]
-    remote_simulator: Option<String>,
-    /// The experiment's name on the network, if the other host names it differently.
-    #[arg(long, value_name = "NAME")]
-    remote_network: Option<String>,
-    /// Write SVG pictures here: per learner the regret bound against questions and (k = 3)
-    /// the consistent set on the simplex after each iteration; Table IV as a heat map.
-    #[arg(long, value_name = "DIR")]
-    plots: Option<PathBuf>,
 }
 
 fn reproduce(args: ReproduceArgs) -> Result<()> {
@@ -346,7 +152,7 @@ fn reproduce_across_processes(
     plan.remote_evaluators = args
         .remote_evaluator
         .iter()
-        .map(|(name, endpoint)| remote(name, endpoint))
+        .map(|r| remote(&r.name, &r.endpoint))
         .collect();
     plan.remote_simulator = args
         .remote_simulator
@@ -479,7 +285,7 @@ fn solve(
     Ok(())
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Args) -> Result<()> {
     // An in-process run traces this process, so it installs the subscriber with its trace file.
     let in_process = matches!(&cli.command, Command::Reproduce(args) if args.in_process);
     let _telemetry = if in_process {
@@ -516,5 +322,5 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn main() -> ExitCode {
-    irle_common::cli::exit_code("irle", run(Cli::parse()))
+    irle_common::cli::exit_code("irle", run(Args::parse()))
 }
