@@ -109,17 +109,11 @@ impl BridgeArgs {
     }
 }
 
-impl Args {
-    /// The flags that parse back into these arguments.
-    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
-        irle_common::cli::to_args(self)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use clap::Parser;
+    use irle_common::cli::CommandLine;
 
     #[test]
     fn the_flags_parse_back_into_the_same_arguments() {
@@ -132,8 +126,6 @@ mod tests {
         carry.connect = vec!["tcp/10.0.0.2:17447".into()];
         carry.network = Some("-net".into());
         carry.answer_timeout = Some(12.5);
-        let words = args.to_args().unwrap();
-        let back = Args::parse_from(std::iter::once("irle-bridge".to_string()).chain(words));
-        assert_eq!(back, args);
+        assert_eq!(args.reparse().unwrap(), args);
     }
 }

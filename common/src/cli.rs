@@ -98,6 +98,25 @@ pub fn exit_code<E: std::fmt::Display>(
     }
 }
 
+/// A binary's typed command line (its clap `Args`): written back as flags, and read back.
+pub trait CommandLine: serde::Serialize + clap::Parser {
+    /// The flags (without the program name) that parse back into these arguments.
+    fn to_args(&self) -> Result<Vec<String>, Error> {
+        to_args(self)
+    }
+
+    /// These arguments written as flags and parsed again (equal to `self` when the flags
+    /// say everything the value holds).
+    fn reparse(&self) -> Result<Self, Error> {
+        let words = self.to_args()?;
+        let program = Self::command().get_name().to_string();
+        Self::try_parse_from(std::iter::once(program).chain(words))
+            .map_err(|e| Error::CommandLine(e.to_string()))
+    }
+}
+
+impl<T: serde::Serialize + clap::Parser> CommandLine for T {}
+
 /// The command line (without the program name) that `T::parse_from` reads back into `args`.
 ///
 /// Derived from the clap definition and the value's serde form, so no flag is spelt twice: a

@@ -61,17 +61,11 @@ pub struct Args {
     pub log: Option<PathBuf>,
 }
 
-impl Args {
-    /// The flags that parse back into these arguments.
-    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
-        irle_common::cli::to_args(self)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use clap::Parser;
+    use irle_common::cli::CommandLine;
 
     #[test]
     fn the_flags_parse_back_into_the_same_arguments() {
@@ -81,16 +75,10 @@ mod tests {
         args.weights = Some("-0.1,-0.15,-0.75".into());
         args.noise = 0.1;
         args.log = Some("/tmp/w1.log".into());
-        let words = args.to_args().unwrap();
-        let back = Args::parse_from(std::iter::once("irle-evaluator".to_string()).chain(words));
-        assert_eq!(back, args);
+        assert_eq!(args.reparse().unwrap(), args);
         let mut args = Args::parse_from(["irle-evaluator"]);
         args.web = true;
         args.port = 0;
-        let words = args.to_args().unwrap();
-        assert_eq!(
-            Args::parse_from(std::iter::once("x".to_string()).chain(words)),
-            args
-        );
+        assert_eq!(args.reparse().unwrap(), args);
     }
 }

@@ -1,4 +1,4 @@
-//! The `irle` command line, typed like every binary's (`Args::to_args` writes it back).
+//! The `irle` command line, typed like every binary's (`CommandLine::to_args` writes it back).
 
 use crate::launcher;
 use irle_common::cli::ServiceArgs;
@@ -243,23 +243,20 @@ pub struct ReproduceArgs {
     pub plots: Option<PathBuf>,
 }
 
-impl Args {
-    /// The flags that parse back into these arguments.
-    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
-        irle_common::cli::to_args(self)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use clap::Parser;
+    use irle_common::cli::CommandLine;
 
     fn round_trip(words: &[&str]) {
         let args = Args::parse_from(std::iter::once("irle").chain(words.iter().copied()));
-        let written = args.to_args().unwrap();
-        let back = Args::parse_from(std::iter::once("irle".to_string()).chain(written.clone()));
-        assert_eq!(back, args, "{words:?} was written as {written:?}");
+        assert_eq!(
+            args.reparse().unwrap(),
+            args,
+            "{words:?} as {:?}",
+            args.to_args()
+        );
     }
 
     #[test]

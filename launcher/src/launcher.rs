@@ -4,7 +4,7 @@
 
 use crate::Error;
 use irle_bridge::cli::{Args as BridgeCli, BridgeArgs, Mode as BridgeMode};
-use irle_common::cli::ServiceArgs;
+use irle_common::cli::{CommandLine, ServiceArgs};
 use irle_common::ipc::{self, IpcNode, ProgressSubscriber};
 use irle_common::services;
 use irle_common::telemetry::TracePart;

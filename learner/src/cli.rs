@@ -74,11 +74,6 @@ pub struct Args {
 }
 
 impl Args {
-    /// The flags that parse back into these arguments.
-    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
-        irle_common::cli::to_args(self)
-    }
-
     /// The defaults, for learner `robot` asking evaluator `evaluator`.
     pub fn new(robot: &str, evaluator: &str) -> Self {
         clap::Parser::parse_from(["irle-learner", "--robot", robot, "--evaluator", evaluator])
@@ -107,16 +102,12 @@ pub enum LearnerKind {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use clap::Parser;
-
-    fn parse(words: Vec<String>) -> Args {
-        Args::parse_from(std::iter::once("irle-learner".to_string()).chain(words))
-    }
+    use irle_common::cli::CommandLine;
 
     #[test]
     fn the_flags_parse_back_into_the_same_arguments() {
         let mut args = Args::new("walker", "w1");
-        assert_eq!(parse(args.to_args().unwrap()), args);
+        assert_eq!(args.reparse().unwrap(), args);
         args.strategy = Strategy::VolumeRemoval;
         args.learner = LearnerKind::Samples;
         args.sign = WeightSign::Positive;
@@ -127,6 +118,6 @@ mod tests {
         args.feature_names = vec!["time".into(), "-energy".into()];
         args.linger = 60.0;
         args.confirm = 3;
-        assert_eq!(parse(args.to_args().unwrap()), args);
+        assert_eq!(args.reparse().unwrap(), args);
     }
 }

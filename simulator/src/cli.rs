@@ -20,13 +20,6 @@ pub struct Args {
     pub mdp: Vec<ModelArg>,
 }
 
-impl Args {
-    /// The flags that parse back into these arguments.
-    pub fn to_args(&self) -> Result<Vec<String>, irle_common::Error> {
-        irle_common::cli::to_args(self)
-    }
-}
-
 /// `NAME=FILE` of `--mdp`: a robot name and the MDP file served under it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelArg {
@@ -64,6 +57,7 @@ impl serde::Serialize for ModelArg {
 mod tests {
     use super::*;
     use clap::Parser;
+    use irle_common::cli::CommandLine;
 
     #[test]
     fn the_flags_parse_back_into_the_same_arguments() {
@@ -71,15 +65,9 @@ mod tests {
         args.service.experiment = "-rel".into();
         args.service.trace = Some("/tmp/t.json".into());
         args.mdp = vec![ModelArg::parse("grid=/tmp/a b=c.toml").unwrap()];
-        let words = args.to_args().unwrap();
-        let back = Args::parse_from(std::iter::once("irle-simulator".to_string()).chain(words));
-        assert_eq!(back, args);
+        assert_eq!(args.reparse().unwrap(), args);
         let mut args = Args::parse_from(["irle-simulator"]);
         args.building = Some("/tmp/b.toml".into());
-        let words = args.to_args().unwrap();
-        assert_eq!(
-            Args::parse_from(std::iter::once("x".to_string()).chain(words)),
-            args
-        );
+        assert_eq!(args.reparse().unwrap(), args);
     }
 }
