@@ -2,6 +2,7 @@
 //! `cli` runs the `irle` binary as a user would, `multi_process` runs the product's processes
 //! over iceoryx2 (each test under its own experiment name), `faults` crashes them mid-run.
 
+mod bench_smoke;
 mod bridge;
 mod browser;
 mod cli;

@@ -1,13 +1,16 @@
 //! Verdict round trips across processes: irle's iceoryx2 `verdict` service (the real
 //! `irle-evaluator`) against the same exchange over a blocking Unix domain socket, measured in
-//! the same run with the same message sizes, k = 3 and 64, 1 and 8 concurrent learners.
+//! the same run with the same messages (the whole `#[repr(C)]` structs, validated on receipt
+//! on both paths), for k = 3 and 64 and 1 to 64 concurrent learners.
 
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use irle_common::ipc::{RpcClient, WaitSettings, open_node};
 use irle_common::services::{self, Limits};
-use irle_common::wire::{VerdictQuestion, VerdictRequest, VerdictResponse};
-use irle_common::{FeatureExpectations, SplitMix64};
+use irle_common::wire::{
+    VerdictQuestion, VerdictRequest, VerdictResponse, message_bytes, message_from_bytes, status,
+};
+use irle_common::{FeatureExpectations, SplitMix64, Verdict};
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::process::{Child, Command, Stdio};
@@ -22,6 +25,32 @@ pub struct IpcArgs {
     /// Timed round trips per learner.
     #[arg(long, default_value_t = 3000)]
     count: usize,
+    /// Feature counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64])]
+    ks: Vec<usize>,
+    /// Configurations as LEARNERSxBATCH (learners in parallel, questions per round trip).
+    #[arg(long, value_delimiter = ',', default_value = "1x1,8x1,16x1,64x1,1x8,8x8", value_parser = parse_row)]
+    rows: Vec<(usize, usize)>,
+    /// Seconds to watch the idle evaluator's CPU time.
+    #[arg(long, default_value_t = 2.0)]
+    idle_seconds: f64,
+    /// Also write the figures as JSON to FILE.
+    #[arg(long, value_name = "FILE")]
+    json: Option<std::path::PathBuf>,
+}
+
+/// `LEARNERSxBATCH` of `--rows`.
+fn parse_row(text: &str) -> Result<(usize, usize), String> {
+    let (learners, batch) = text
+        .split_once('x')
+        .ok_or_else(|| format!("{text:?} is not LEARNERSxBATCH"))?;
+    let number = |part: &str| {
+        part.parse::<usize>()
+            .ok()
+            .filter(|n| *n > 0)
+            .ok_or_else(|| format!("{part:?} in {text:?} is not a positive number"))
+    };
+    Ok((number(learners)?, number(batch)?))
 }
 
 /// Flags of a client process.
@@ -104,7 +133,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut latencies = Vec::with_capacity(args.count);
     let mut start = 0.0;
-    let warmup = 200;
+    let warmup = args.count.min(200);
     for i in 0..warmup + args.count {
         if i == warmup {
             start = now_us();
@@ -140,23 +169,27 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
     let mut latencies = Vec::with_capacity(args.count);
     let mut response = vec![0u8; RESPONSE_BYTES];
     let mut start = 0.0;
-    let warmup = 200;
+    let warmup = args.count.min(200);
     for i in 0..warmup + args.count {
         if i == warmup {
             start = now_us();
         }
         let mut bytes = Vec::with_capacity(REQUEST_BYTES * args.batch);
         for b in 0..args.batch {
-            bytes.extend(encode(&VerdictRequest::new(&question(
-                &mut rng,
-                args.k,
-                (i * args.batch + b) as u64,
-            )?)?));
+            let request =
+                VerdictRequest::new(&question(&mut rng, args.k, (i * args.batch + b) as u64)?)?;
+            bytes.extend_from_slice(message_bytes(&request));
         }
         let began = Instant::now();
         stream.write_all(&bytes)?;
         for _ in 0..args.batch {
             stream.read_exact(&mut response)?;
+            let decoded = message_from_bytes::<VerdictResponse>(&response)
+                .context("a short response")?
+                .decode();
+            if decoded.is_err() {
+                bail!("an error response: {decoded:?}");
+            }
         }
         let elapsed = began.elapsed().as_nanos() as u64;
         if i >= warmup {
@@ -167,38 +200,35 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
     Ok(())
 }
 
-/// The request's bytes as they would cross a socket (the same layout as in shared memory).
-fn encode(request: &VerdictRequest) -> Vec<u8> {
-    let mut bytes = Vec::with_capacity(REQUEST_BYTES);
-    bytes.extend(request.version.to_le_bytes());
-    bytes.extend(request.n_features.to_le_bytes());
-    bytes.extend(request.query_id.to_le_bytes());
-    bytes.extend(request.reply_to.to_le_bytes());
-    bytes.extend(request.first_policy_id.to_le_bytes());
-    bytes.extend(request.second_policy_id.to_le_bytes());
-    bytes.extend(request.learner);
-    bytes.extend(request.robot);
-    for v in request.first_mu.iter().chain(&request.second_mu) {
-        bytes.extend(v.to_le_bytes());
+/// Answers one socket request as the linear evaluator with weights -1/k does: the request is
+/// validated like any received message, and a malformed one gets an error response.
+fn decide(bytes: &[u8]) -> VerdictResponse {
+    let Some(request) = message_from_bytes::<VerdictRequest>(bytes) else {
+        return VerdictResponse::error(0, status::BAD_LENGTH, 0, "a request of the wrong size");
+    };
+    match request.decode() {
+        Ok(question) => {
+            let k = question.first.len();
+            let margin: f64 = question
+                .first
+                .as_slice()
+                .iter()
+                .zip(question.second.as_slice())
+                .map(|(a, b)| -(a - b) / k as f64)
+                .sum();
+            let verdict = if margin > 0.0 {
+                Verdict::PreferFirst
+            } else if margin < 0.0 {
+                Verdict::PreferSecond
+            } else {
+                Verdict::Indifferent
+            };
+            VerdictResponse::ok(question.query_id, verdict, k)
+        }
+        Err(error) => {
+            VerdictResponse::error(request.query_id, error.status(), 0, &error.to_string())
+        }
     }
-    bytes
-}
-
-/// Decides a socket request the way the linear evaluator does (weights -1/k).
-fn decide(bytes: &[u8]) -> [u8; RESPONSE_BYTES] {
-    let word =
-        |at: usize| u32::from_le_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]);
-    let float = |at: usize| f64::from_le_bytes(bytes[at..at + 8].try_into().unwrap_or([0; 8]));
-    let k = (word(4) as usize).min(64);
-    let (first, second) = (40 + 128, 40 + 128 + 512);
-    let margin: f64 = (0..k)
-        .map(|i| -(float(first + 8 * i) - float(second + 8 * i)) / k as f64)
-        .sum();
-    let mut response = [0u8; RESPONSE_BYTES];
-    response[0..4].copy_from_slice(&1u32.to_le_bytes());
-    response[8..16].copy_from_slice(&bytes[8..16]);
-    response[16..20].copy_from_slice(&(margin.signum() as i32).to_le_bytes());
-    response
 }
 
 pub fn uds_server(args: &UdsServerArgs) -> Result<()> {
@@ -209,7 +239,7 @@ pub fn uds_server(args: &UdsServerArgs) -> Result<()> {
         std::thread::spawn(move || {
             let mut request = vec![0u8; REQUEST_BYTES];
             while stream.read_exact(&mut request).is_ok() {
-                if stream.write_all(&decide(&request)).is_err() {
+                if stream.write_all(message_bytes(&decide(&request))).is_err() {
                     break;
                 }
             }
@@ -219,6 +249,7 @@ pub fn uds_server(args: &UdsServerArgs) -> Result<()> {
 }
 
 /// The merged outcome of one configuration.
+#[derive(serde::Serialize)]
 struct Figures {
     p50_us: f64,
     p99_us: f64,
@@ -308,10 +339,25 @@ fn stop(mut child: Child) {
     let _ = child.wait();
 }
 
+/// One configuration's figures on both paths.
+#[derive(serde::Serialize)]
+struct Row {
+    k: usize,
+    learners: usize,
+    batch: usize,
+    iceoryx2: Figures,
+    socket: Figures,
+}
+
 pub fn run(args: &IpcArgs) -> Result<()> {
+    let rows: Vec<String> = args.rows.iter().map(|(l, b)| format!("{l}x{b}")).collect();
+    let ks: Vec<String> = args.ks.iter().map(usize::to_string).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- ipc --count {}",
-        args.count
+        "command: cargo run --release -p irle-tests --bin irle-bench -- ipc --count {} --ks {} --rows {} --idle-seconds {}",
+        args.count,
+        ks.join(","),
+        rows.join(","),
+        args.idle_seconds
     );
     println!(
         "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12}",
@@ -327,72 +373,106 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         "p50 ratio",
         "verd/s ratio"
     );
-    let experiment = format!("bench-ipc-{}", std::process::id());
-    for k in [3usize, 64] {
-        let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
-        let evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
-            .args([
-                "--experiment",
-                &experiment,
-                "--name",
-                "bench",
-                &format!("--weights={}", weights.join(",")),
-            ])
-            .stderr(Stdio::null())
-            .spawn()
-            .context("starting irle-evaluator")?;
-        let socket =
-            std::env::temp_dir().join(format!("irle-bench-{}-{k}.sock", std::process::id()));
-        let socket = socket.display().to_string();
-        let server = Command::new(std::env::current_exe()?)
-            .args(["uds-server", "--path", &socket])
-            .spawn()?;
-        std::thread::sleep(Duration::from_millis(300));
-        for (learners, batch) in [(1usize, 1usize), (8, 1), (1, 8), (8, 8)] {
-            let count = args.count / batch;
-            let iox = collect(spawn_clients(
-                "ipc-client",
-                &experiment,
-                k,
-                learners,
-                count,
-                batch,
-            )?)?;
-            let uds = collect(spawn_clients(
-                "uds-client",
-                &socket,
-                k,
-                learners,
-                count,
-                batch,
-            )?)?;
-            println!(
-                "{k:>3} {learners:>8} {batch:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x",
-                iox.p50_us,
-                iox.p99_us,
-                iox.verdicts_per_s,
-                uds.p50_us,
-                uds.p99_us,
-                uds.verdicts_per_s,
-                iox.p50_us / uds.p50_us,
-                iox.verdicts_per_s / uds.verdicts_per_s
-            );
-        }
-        // Let the last clients' exits settle, then watch the idle evaluator.
-        std::thread::sleep(Duration::from_secs(1));
-        let before = cpu_ticks(evaluator.id());
-        std::thread::sleep(Duration::from_secs(2));
-        let idle = cpu_ticks(evaluator.id()) - before;
-        println!(
-            "    idle irle-evaluator over 2 s: {idle} CPU ticks ({} ms)",
-            idle * 10
-        );
-        stop(evaluator);
-        stop(server);
-        let _ = std::fs::remove_file(&socket);
+    let (mut rows, mut idle_ticks) = (Vec::new(), 0u64);
+    for &k in &args.ks {
+        let (figures, idle) = run_k(args, k)?;
+        rows.extend(figures);
+        idle_ticks = idle_ticks.max(idle);
     }
     println!(
         "(p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better)"
     );
+    if let Some(path) = &args.json {
+        let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle_ticks});
+        std::fs::write(path, serde_json::to_string_pretty(&document)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
     Ok(())
+}
+
+/// Every configuration at `k` features, against one evaluator and one socket server; the
+/// rows, and the idle evaluator's CPU ticks afterwards.
+fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
+    let experiment = format!("bench-ipc-{}-{k}", std::process::id());
+    let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
+    let evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
+        .args([
+            &format!("--experiment={experiment}"),
+            "--name=bench",
+            &format!("--weights={}", weights.join(",")),
+        ])
+        .stderr(Stdio::null())
+        .spawn()
+        .context("starting irle-evaluator")?;
+    let socket = std::env::temp_dir().join(format!("irle-bench-{}-{k}.sock", std::process::id()));
+    let socket = socket.display().to_string();
+    let server = Command::new(std::env::current_exe()?)
+        .args(["uds-server", "--path", &socket])
+        .spawn()?;
+    let measured = measure_rows(args, k, &experiment, &socket);
+    // Let the last clients' exits settle, then watch the idle evaluator.
+    std::thread::sleep(Duration::from_millis(500));
+    let before = cpu_ticks(evaluator.id());
+    std::thread::sleep(Duration::from_secs_f64(args.idle_seconds));
+    let idle = cpu_ticks(evaluator.id()) - before;
+    println!(
+        "    idle irle-evaluator over {} s: {idle} CPU ticks ({} ms)",
+        args.idle_seconds,
+        idle * 10
+    );
+    stop(evaluator);
+    stop(server);
+    let _ = std::fs::remove_file(&socket);
+    Ok((measured?, idle))
+}
+
+/// The configurations of `args.rows` at `k` features, each on both paths, printed as they come.
+fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Result<Vec<Row>> {
+    let started = Instant::now();
+    while !std::path::Path::new(socket).exists() {
+        anyhow::ensure!(
+            started.elapsed() < Duration::from_secs(10),
+            "no socket server"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let mut rows = Vec::new();
+    for &(learners, batch) in &args.rows {
+        let count = (args.count / batch).max(1);
+        let iceoryx2 = collect(spawn_clients(
+            "ipc-client",
+            experiment,
+            k,
+            learners,
+            count,
+            batch,
+        )?)?;
+        let socket = collect(spawn_clients(
+            "uds-client",
+            socket,
+            k,
+            learners,
+            count,
+            batch,
+        )?)?;
+        println!(
+            "{k:>3} {learners:>8} {batch:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x",
+            iceoryx2.p50_us,
+            iceoryx2.p99_us,
+            iceoryx2.verdicts_per_s,
+            socket.p50_us,
+            socket.p99_us,
+            socket.verdicts_per_s,
+            iceoryx2.p50_us / socket.p50_us,
+            iceoryx2.verdicts_per_s / socket.verdicts_per_s
+        );
+        rows.push(Row {
+            k,
+            learners,
+            batch,
+            iceoryx2,
+            socket,
+        });
+    }
+    Ok(rows)
 }

@@ -14,6 +14,12 @@ pub struct LisArgs {
     /// Brute force only while C(m + k + 1, k) is at most this.
     #[arg(long, default_value_t = 2_000_000)]
     brute_force_limit: u64,
+    /// Feature counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 4, 5, 6, 7, 8])]
+    ks: Vec<usize>,
+    /// Constraint counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [10usize, 50, 100, 200])]
+    sizes: Vec<usize>,
 }
 
 /// Random constraints through points near the simplex's centre, like a learner's answers.
@@ -34,13 +40,22 @@ fn binomial(n: u64, k: u64) -> u64 {
 }
 
 pub fn run(args: &LisArgs) -> Result<()> {
-    println!("command: cargo run --release -p irle-tests --bin irle-bench -- lis");
+    let list = |values: &[usize]| {
+        let words: Vec<String> = values.iter().map(usize::to_string).collect();
+        words.join(",")
+    };
+    println!(
+        "command: cargo run --release -p irle-tests --bin irle-bench -- lis --ks {} --sizes {} --brute-force-limit {}",
+        list(&args.ks),
+        list(&args.sizes),
+        args.brute_force_limit
+    );
     println!(
         "{:>2} {:>4} {:>9} {:>12} {:>14} {:>14} {:>9}",
         "k", "m", "vertices", "cut ms", "per cut us", "brute ms", "ratio"
     );
-    for k in 3..=8usize {
-        for m in [10usize, 50, 100, 200] {
+    for &k in &args.ks {
+        for &m in &args.sizes {
             let all = constraints(k as u64 * 1000 + m as u64, k, m);
             let started = Instant::now();
             let mut polytope = Polytope::simplex(k);

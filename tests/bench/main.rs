@@ -36,7 +36,7 @@ enum Command {
     /// A noisy evaluator: optimal policies recovered with and without majority voting.
     Noise(noise::NoiseArgs),
     /// Wall time of `irle reproduce`, in-process and across processes, by stage.
-    E2e,
+    E2e(E2eArgs),
     #[command(hide = true)]
     IpcClient(ipc::ClientArgs),
     #[command(hide = true)]
@@ -55,7 +55,7 @@ fn main() -> Result<()> {
         Command::Questions(args) => questions::run(&args),
         Command::Features(args) => features::run(&args),
         Command::Noise(args) => noise::run(&args),
-        Command::E2e => e2e(),
+        Command::E2e(args) => e2e(&args),
         Command::IpcClient(args) => ipc::iceoryx2_client(&args),
         Command::UdsServer(args) => ipc::uds_server(&args),
         Command::UdsClient(args) => ipc::uds_client(&args),
@@ -80,19 +80,28 @@ pub fn peak_memory_mib() -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-fn e2e() -> Result<()> {
-    println!("command: cargo run --release -p irle-tests --bin irle-bench -- e2e");
+/// Flags of `irle-bench e2e`.
+#[derive(clap::Args)]
+struct E2eArgs {
+    /// Runs of each; the median is reported.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..))]
+    runs: u32,
+}
+
+fn e2e(e2e: &E2eArgs) -> Result<()> {
+    println!(
+        "command: cargo run --release -p irle-tests --bin irle-bench -- e2e --runs {}",
+        e2e.runs
+    );
     let irle = bin_dir().join("irle");
+    let experiment = format!("--experiment=bench-e2e-{}", std::process::id());
     for (label, args) in [
         ("in-process", vec!["reproduce", "--in-process"]),
-        (
-            "9 processes",
-            vec!["reproduce", "--experiment", "bench-e2e"],
-        ),
+        ("9 processes", vec!["reproduce", experiment.as_str()]),
     ] {
         let mut times = Vec::new();
         let mut last = String::new();
-        for _ in 0..5 {
+        for _ in 0..e2e.runs {
             let started = std::time::Instant::now();
             let output = std::process::Command::new(&irle)
                 .args(&args)
@@ -104,11 +113,12 @@ fn e2e() -> Result<()> {
         }
         times.sort_by(f64::total_cmp);
         println!(
-            "\nirle {}: wall time median {:.1} ms (min {:.1}, max {:.1}) over 5 runs",
+            "\nirle {}: wall time median {:.1} ms (min {:.1}, max {:.1}) over {} runs",
             args.join(" "),
-            times[2],
+            times[times.len() / 2],
             times[0],
-            times[4]
+            times[times.len() - 1],
+            e2e.runs
         );
         println!("{label}: stages of the last run");
         print!("{}", last.split("Latency by stage").nth(1).unwrap_or("\n"));
