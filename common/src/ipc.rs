@@ -300,6 +300,47 @@ where
         Ok(true)
     }
 
+    /// Takes every request waiting now, answers them with one call of `handle`, sends the
+    /// responses and wakes their clients; returns how many were answered.
+    fn answer_waiting(
+        &self,
+        node: &Node<S>,
+        handle: &mut impl FnMut(&[&Req]) -> Vec<Resp>,
+    ) -> Result<usize, Error> {
+        let mut received: Vec<Active<S, Req, Resp>> = Vec::new();
+        while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+            received.push(active);
+        }
+        if received.is_empty() {
+            return Ok(0);
+        }
+        let requests: Vec<&Req> = received.iter().map(|a| a.payload()).collect();
+        let responses = handle(&requests);
+        if responses.len() != received.len() {
+            return Err(Error::Transport {
+                operation: format!("answering on {}", self.name),
+                detail: format!(
+                    "{} responses for {} requests",
+                    responses.len(),
+                    received.len()
+                ),
+            });
+        }
+        let (answered, mut wake) = (received.len(), Vec::new());
+        for (active, response) in received.into_iter().zip(responses) {
+            let token = active.payload().reply_to();
+            if !wake.contains(&token) {
+                wake.push(token);
+            }
+            // A client that vanished after asking is no reason to stop serving the others.
+            if let Err(error) = active.send_copy(response) {
+                tracing::warn!("could not answer a request on {}: {error:?}", self.name);
+            }
+        }
+        self.wake(node, &wake)?;
+        Ok(answered)
+    }
+
     /// The same server, polling `spin` for the next request after answering before it blocks.
     pub fn with_spin(mut self, spin: Duration) -> Self {
         self.spin = spin;
@@ -313,6 +354,25 @@ where
         node: &Node<S>,
         mut handle: impl FnMut(&Req) -> Resp,
         tick_every: Duration,
+        tick: impl FnMut() -> bool,
+    ) -> Result<ServeEnd, Error> {
+        self.serve_batches(
+            node,
+            |requests| requests.iter().map(|r| handle(r)).collect(),
+            tick_every,
+            tick,
+        )
+    }
+
+    /// Answers requests until a signal arrives or `tick` (called at least every `tick_every`)
+    /// returns false: every request waiting at a wake-up is handed to `handle` together, and
+    /// its responses (one per request, in order) are sent only once it returns, so a handler
+    /// can make a whole batch of answers durable with one write before any of them is sent.
+    pub fn serve_batches(
+        &self,
+        node: &Node<S>,
+        mut handle: impl FnMut(&[&Req]) -> Vec<Resp>,
+        tick_every: Duration,
         mut tick: impl FnMut() -> bool,
     ) -> Result<ServeEnd, Error> {
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
@@ -324,22 +384,7 @@ where
         let mut last_tick = Instant::now();
         let mut last_cleanup = Instant::now();
         loop {
-            let mut answered = 0usize;
-            let mut wake: Vec<u64> = Vec::new();
-            while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
-                let response = handle(active.payload());
-                let token = active.payload().reply_to();
-                if !wake.contains(&token) {
-                    wake.push(token);
-                }
-                // A client that vanished after asking is no reason to stop serving the others.
-                if let Err(error) = active.send_copy(response) {
-                    tracing::warn!("could not answer a request on {}: {error:?}", self.name);
-                }
-                answered += 1;
-            }
-            if answered > 0 {
-                self.wake(node, &wake)?;
+            if self.answer_waiting(node, &mut handle)? > 0 {
                 // Busy clients ask again at once: poll briefly before blocking.
                 let spin_until = Instant::now() + self.spin;
                 let mut more = false;

@@ -61,6 +61,15 @@ pub struct Args {
     pub log: Option<PathBuf>,
 }
 
+impl Args {
+    /// Whether these flags make a judge whose answers are a function of the question alone
+    /// (the linear or seeded noisy evaluator, answering at once), so asking again costs
+    /// nothing and its answers need no log.
+    pub fn is_pure(&self) -> bool {
+        !(self.stdin || self.human || self.web) && self.think_ms == 0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

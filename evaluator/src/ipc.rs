@@ -37,17 +37,39 @@ pub fn serve(
             Duration::from_secs(1),
         );
     }
-    server.serve(
+    server.serve_batches(
         node,
-        |request| answer(judge, request),
+        |requests| answer_batch(judge, requests),
         Duration::from_secs(1),
         || true,
     )
 }
 
-/// [`answer`], or `None` when the judge stopped before answering (the question stays open).
+/// The answers to a batch of requests, made durable together (`Judge::commit`, one log sync)
+/// before any is sent; if that fails, none is sent as answered.
+pub fn answer_batch(judge: &mut dyn Judge, requests: &[&VerdictRequest]) -> Vec<VerdictResponse> {
+    let mut responses: Vec<VerdictResponse> = requests.iter().map(|r| answer(judge, r)).collect();
+    let committed = {
+        let _span = tracing::info_span!("answer_log_sync", answers = requests.len()).entered();
+        judge.commit()
+    };
+    if let Err(error) = committed {
+        tracing::warn!("the answers of a batch are not durable, so none is sent: {error}");
+        for (response, request) in responses.iter_mut().zip(requests) {
+            if response.status == status::OK {
+                let k = request.n_features as usize;
+                *response =
+                    VerdictResponse::error(request.query_id, status::FAILED, k, &error.to_string());
+            }
+        }
+    }
+    responses
+}
+
+/// [`answer_batch`] of one request, or `None` when the judge stopped before answering (the
+/// question stays open).
 pub fn respond(judge: &mut dyn Judge, request: &VerdictRequest) -> Option<VerdictResponse> {
-    let response = answer(judge, request);
+    let response = answer_batch(judge, &[request]).pop()?;
     (response.status != status::STOPPED).then_some(response)
 }
 
@@ -101,9 +123,9 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::LinearEvaluator;
+    use crate::{Error, LinearEvaluator};
     use irle_common::wire::{VerdictQuestion, status};
-    use irle_common::{FeatureExpectations, Weights};
+    use irle_common::{FeatureExpectations, Verdict, Weights};
 
     fn request(k: usize) -> VerdictRequest {
         let mu = |v: f64| FeatureExpectations::new(vec![v; k]).unwrap();
@@ -136,5 +158,51 @@ mod tests {
         let mut not_finite = request(3);
         not_finite.first_mu[1] = f64::INFINITY;
         assert_eq!(answer(&mut judge, &not_finite).status, status::NOT_FINITE);
+    }
+
+    /// A linear judge whose answers cannot be made durable.
+    struct Unwritable(LinearEvaluator);
+
+    impl Judge for Unwritable {
+        fn n_features(&self) -> Option<usize> {
+            self.0.n_features()
+        }
+        fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+            self.0.judge(question)
+        }
+        fn commit(&mut self) -> Result<(), Error> {
+            Err(Error::Judge("the disk is full".into()))
+        }
+    }
+
+    fn pair(query_id: u64, first: f64) -> VerdictRequest {
+        let mu = |x: f64| FeatureExpectations::new(vec![x, 0.0]).unwrap();
+        VerdictRequest::new(&VerdictQuestion {
+            learner: "l".into(),
+            robot: "r".into(),
+            query_id,
+            first: mu(first),
+            second: mu(0.5),
+            policy_ids: (1, 2),
+            attempt: 0,
+            actions: (Vec::new(), Vec::new()),
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_batch_whose_answers_cannot_be_made_durable_is_answered_with_errors_only() {
+        let linear = || LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap());
+        let requests = [pair(1, 1.0), pair(2, 0.0)];
+        let refs: Vec<&VerdictRequest> = requests.iter().collect();
+        let answered = answer_batch(&mut linear(), &refs);
+        let verdicts: Vec<_> = answered.iter().map(|r| r.decode().unwrap()).collect();
+        assert_eq!(verdicts, [Verdict::PreferFirst, Verdict::PreferSecond]);
+        let refused = answer_batch(&mut Unwritable(linear()), &refs);
+        assert!(
+            refused.iter().all(|r| r.status == status::FAILED),
+            "{refused:?}"
+        );
+        assert!(refused.iter().all(|r| r.decode().is_err()));
     }
 }

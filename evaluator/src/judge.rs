@@ -23,6 +23,17 @@ pub trait Judge {
     fn waiting(&mut self, waiting: &[Waiting]) {
         let _ = waiting;
     }
+
+    /// Whether the verdict is a function of the question alone (the linear and the seeded
+    /// noisy evaluators), so asking again costs nothing; a person is not.
+    fn pure(&self) -> bool {
+        false
+    }
+
+    /// Makes every answer given so far durable; called before any of them is sent.
+    fn commit(&mut self) -> Result<(), Error> {
+        Ok(())
+    }
 }
 
 /// A question in the queue behind the one being answered.
@@ -41,6 +52,10 @@ impl Judge for LinearEvaluator {
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         self.verdict(&question.first, &question.second)
+    }
+
+    fn pure(&self) -> bool {
+        true
     }
 }
 
@@ -62,6 +77,10 @@ pub struct NoisyEvaluator {
 impl Judge for NoisyEvaluator {
     fn n_features(&self) -> Option<usize> {
         self.inner.n_features()
+    }
+
+    fn pure(&self) -> bool {
+        true
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -112,6 +131,15 @@ impl<J: Judge> Judge for Paced<J> {
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         std::thread::sleep(self.think);
         self.inner.judge(question)
+    }
+
+    /// A paced judge stands for a person, whose answers cost time: never pure.
+    fn pure(&self) -> bool {
+        false
+    }
+
+    fn commit(&mut self) -> Result<(), Error> {
+        self.inner.commit()
     }
 }
 
@@ -186,5 +214,13 @@ impl<'a> Judge for Box<dyn Judge + 'a> {
 
     fn waiting(&mut self, waiting: &[Waiting]) {
         (**self).waiting(waiting)
+    }
+
+    fn pure(&self) -> bool {
+        (**self).pure()
+    }
+
+    fn commit(&mut self) -> Result<(), Error> {
+        (**self).commit()
     }
 }

@@ -66,6 +66,8 @@ pub struct LoggedJudge<J: Judge> {
     pub replayed: usize,
     /// Whether a torn last record was dropped when the log was opened.
     pub dropped_torn_record: bool,
+    /// Records written since the last sync (a pure judge's answers are synced per batch).
+    unsynced: bool,
 }
 
 /// The whole records of a log's bytes (after the header) and where they end; a torn or damaged
@@ -163,6 +165,7 @@ impl<J: Judge> LoggedJudge<J> {
             known,
             replayed,
             dropped_torn_record,
+            unsynced: false,
         })
     }
 
@@ -175,8 +178,25 @@ impl<J: Judge> LoggedJudge<J> {
         frame.extend(payload);
         self.file
             .write_all(&frame)
-            .and_then(|_| self.file.sync_data())
-            .map_err(|e| Error::Judge(format!("answer log: {e}")))
+            .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
+        self.unsynced = true;
+        // A person's answer is durable at once; a pure judge's with its batch (`commit`).
+        if self.inner.pure() {
+            Ok(())
+        } else {
+            self.sync()
+        }
+    }
+
+    /// Syncs the records written since the last sync.
+    fn sync(&mut self) -> Result<(), Error> {
+        if self.unsynced {
+            self.file
+                .sync_data()
+                .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
+            self.unsynced = false;
+        }
+        Ok(())
     }
 }
 
@@ -191,6 +211,15 @@ impl<J: Judge> Judge for LoggedJudge<J> {
 
     fn waiting(&mut self, waiting: &[crate::judge::Waiting]) {
         self.inner.waiting(waiting)
+    }
+
+    fn pure(&self) -> bool {
+        self.inner.pure()
+    }
+
+    fn commit(&mut self) -> Result<(), Error> {
+        self.inner.commit()?;
+        self.sync()
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -216,7 +245,7 @@ impl<J: Judge> Judge for LoggedJudge<J> {
             verdict: verdict.code(),
             micros: started.elapsed().as_micros() as u64,
         };
-        // The answer is durable before anyone is told it.
+        // Written now; durable before anyone is told it (at once, or at `commit`).
         self.append(&record)?;
         self.known.insert((a, b, attempt), verdict);
         Ok(verdict)
@@ -312,6 +341,32 @@ mod tests {
             std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,
             0o600
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A pure judge's answers are written as they come and synced once per batch (`commit`);
+    /// a restart replays them all.
+    #[test]
+    fn a_pure_judges_batch_is_committed_together_and_replayed() {
+        let dir = std::env::temp_dir().join(format!("irle-log-pure-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("answers.log");
+        let _ = std::fs::remove_file(&path);
+        let linear = || LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap());
+        let mut judge = LoggedJudge::open(linear(), &path).unwrap();
+        assert!(judge.pure());
+        for id in 0..3 {
+            judge.judge(&question(id, id as f64, 1.5)).unwrap();
+        }
+        assert!(
+            judge.unsynced,
+            "a pure judge's answers wait for the batch's commit"
+        );
+        judge.commit().unwrap();
+        assert!(!judge.unsynced);
+        drop(judge);
+        let judge = LoggedJudge::open(linear(), &path).unwrap();
+        assert_eq!((judge.replayed, judge.dropped_torn_record), (3, false));
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -109,6 +109,7 @@ impl<J: Judge> Evaluator for JudgeEvaluator<J> {
             self.next_query += 1;
             verdicts.push(self.judge.judge(&question)?);
         }
+        self.judge.commit()?;
         Ok(verdicts)
     }
 }

@@ -595,10 +595,14 @@ fn start_local_services(
         }
         let mut args = evaluator.args.clone();
         args.name = Some(evaluator.name.clone());
-        args.log = plan
-            .durability
-            .as_ref()
-            .map(|d| d.evaluator_log(&evaluator.name));
+        // Answers that cost something (a person's, a paced judge's) are logged; a pure judge
+        // is simply asked again.
+        if !args.is_pure() {
+            args.log = plan
+                .durability
+                .as_ref()
+                .map(|d| d.evaluator_log(&evaluator.name));
+        }
         started.push(children.spawn(Program::Evaluator(args), "evaluator", &evaluator.name)?);
     }
     Ok((started, external))
