@@ -348,7 +348,7 @@ where
     }
 
     /// Answers requests with `handle` until a signal arrives or `tick` (called at least every
-    /// `tick_every`) returns false.
+    /// `tick_every`) returns false; each response is sent as soon as it is ready.
     pub fn serve(
         &self,
         node: &Node<S>,
@@ -356,9 +356,9 @@ where
         tick_every: Duration,
         tick: impl FnMut() -> bool,
     ) -> Result<ServeEnd, Error> {
-        self.serve_batches(
+        self.serve_loop(
             node,
-            |requests| requests.iter().map(|r| handle(r)).collect(),
+            || self.answer_each(node, &mut handle),
             tick_every,
             tick,
         )
@@ -373,6 +373,23 @@ where
         node: &Node<S>,
         mut handle: impl FnMut(&[&Req]) -> Vec<Resp>,
         tick_every: Duration,
+        tick: impl FnMut() -> bool,
+    ) -> Result<ServeEnd, Error> {
+        self.serve_loop(
+            node,
+            || self.answer_waiting(node, &mut handle),
+            tick_every,
+            tick,
+        )
+    }
+
+    /// The serving loop: `answer` takes what is waiting (returning how many it answered),
+    /// then the loop polls briefly, ticks, and blocks until the next request.
+    fn serve_loop(
+        &self,
+        node: &Node<S>,
+        mut answer: impl FnMut() -> Result<usize, Error>,
+        tick_every: Duration,
         mut tick: impl FnMut() -> bool,
     ) -> Result<ServeEnd, Error> {
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
@@ -384,7 +401,7 @@ where
         let mut last_tick = Instant::now();
         let mut last_cleanup = Instant::now();
         loop {
-            if self.answer_waiting(node, &mut handle)? > 0 {
+            if answer()? > 0 {
                 // Busy clients ask again at once: poll briefly before blocking.
                 let spin_until = Instant::now() + self.spin;
                 let mut more = false;
@@ -414,6 +431,32 @@ where
                 return Ok(ServeEnd::Signal);
             }
         }
+    }
+
+    /// Answers each request waiting now as it is taken, sending its response at once; wakes
+    /// the clients answered; returns how many were answered.
+    fn answer_each(
+        &self,
+        node: &Node<S>,
+        handle: &mut impl FnMut(&Req) -> Resp,
+    ) -> Result<usize, Error> {
+        let (mut answered, mut wake) = (0usize, Vec::new());
+        while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+            let response = handle(active.payload());
+            let token = active.payload().reply_to();
+            if !wake.contains(&token) {
+                wake.push(token);
+            }
+            // A client that vanished after asking is no reason to stop serving the others.
+            if let Err(error) = active.send_copy(response) {
+                tracing::warn!("could not answer a request on {}: {error:?}", self.name);
+            }
+            answered += 1;
+        }
+        if answered > 0 {
+            self.wake(node, &wake)?;
+        }
+        Ok(answered)
     }
 }
 

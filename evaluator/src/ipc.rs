@@ -37,9 +37,18 @@ pub fn serve(
             Duration::from_secs(1),
         );
     }
-    server.serve_batches(
+    if judge.durable() {
+        // Group commit: the waiting questions are answered together, one log sync for all.
+        return server.serve_batches(
+            node,
+            |requests| answer_batch(judge, requests),
+            Duration::from_secs(1),
+            || true,
+        );
+    }
+    server.serve(
         node,
-        |requests| answer_batch(judge, requests),
+        |request| answer(judge, request),
         Duration::from_secs(1),
         || true,
     )

@@ -34,6 +34,12 @@ pub trait Judge {
     fn commit(&mut self) -> Result<(), Error> {
         Ok(())
     }
+
+    /// Whether its answers are written to a log that [`Judge::commit`] makes durable (then
+    /// the service answers waiting questions as one batch, committed before any is sent).
+    fn durable(&self) -> bool {
+        false
+    }
 }
 
 /// A question in the queue behind the one being answered.
@@ -141,6 +147,10 @@ impl<J: Judge> Judge for Paced<J> {
     fn commit(&mut self) -> Result<(), Error> {
         self.inner.commit()
     }
+
+    fn durable(&self) -> bool {
+        self.inner.durable()
+    }
 }
 
 /// A judge that shows each question on a writer (one JSON line) and reads the verdict from a
@@ -222,5 +232,9 @@ impl<'a> Judge for Box<dyn Judge + 'a> {
 
     fn commit(&mut self) -> Result<(), Error> {
         (**self).commit()
+    }
+
+    fn durable(&self) -> bool {
+        (**self).durable()
     }
 }

@@ -222,6 +222,10 @@ impl<J: Judge> Judge for LoggedJudge<J> {
         self.sync()
     }
 
+    fn durable(&self) -> bool {
+        true
+    }
+
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         let (a, b, attempt) = key(
             question.first.as_slice(),
