@@ -411,7 +411,7 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
         .spawn()?;
     let measured = measure_rows(args, k, &experiment, &socket);
     // Let the last clients' exits settle, then watch the idle evaluator.
-    std::thread::sleep(Duration::from_millis(500));
+    std::thread::sleep(Duration::from_secs(1));
     let before = cpu_ticks(evaluator.id());
     std::thread::sleep(Duration::from_secs_f64(args.idle_seconds));
     let idle = cpu_ticks(evaluator.id()) - before;
