@@ -952,3 +952,44 @@ fn the_many_features_example_runs_through_the_launcher() {
     }
     assert_eq!(learners.len(), 2);
 }
+
+/// Ctrl-Z and `fg` (SIGSTOP, SIGCONT) of the simulator, the evaluator and the learner, again
+/// and again mid-run, end none of them: the learner finishes with the in-process result and
+/// both services are still serving afterwards.
+#[test]
+fn a_pause_is_not_a_stop() {
+    let experiment = unique("pause");
+    let mut processes = Processes::new("pause");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start(
+        "evaluator",
+        &mut server(
+            "irle-evaluator",
+            &experiment,
+            &["--objective", "w1", "--think-ms", "15"],
+        ),
+    );
+    processes.start(
+        "learner",
+        &mut learner(&experiment, "puller", "w1", "puller-w1"),
+    );
+    processes.wait_for_log("evaluator", "serving", TIMEOUT);
+    for _ in 0..5 {
+        for label in ["evaluator", "simulator", "learner"] {
+            std::thread::sleep(Duration::from_millis(40));
+            processes.signal(label, libc::SIGSTOP);
+            std::thread::sleep(Duration::from_millis(40));
+            processes.signal(label, libc::SIGCONT);
+        }
+    }
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+    for service in ["simulator", "evaluator"] {
+        assert!(
+            matches!(processes.try_exit(service), Ok(None)),
+            "{service} ended after a pause:\n{}",
+            processes.all_logs()
+        );
+    }
+}

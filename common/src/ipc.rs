@@ -12,8 +12,9 @@ use crate::Error;
 use crate::services::{self, Limits};
 use crate::wire::Routed;
 use iceoryx2::active_request::ActiveRequest;
+use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::client::Client;
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
@@ -284,13 +285,14 @@ where
             "waiting on {}",
             self.name
         );
-        if matches!(
-            outcome,
-            iceoryx2::waitset::WaitSetRunResult::TerminationRequest
-                | iceoryx2::waitset::WaitSetRunResult::Interrupt
-        ) {
-            TERMINATING.store(true, std::sync::atomic::Ordering::SeqCst);
-            return Ok(false);
+        match outcome {
+            iceoryx2::waitset::WaitSetRunResult::TerminationRequest => {
+                TERMINATING.store(true, std::sync::atomic::Ordering::SeqCst);
+                return Ok(false);
+            }
+            // Any signal cuts the wait short (SIGCONT after Ctrl-Z too): only SIGINT/SIGTERM stop.
+            iceoryx2::waitset::WaitSetRunResult::Interrupt if terminating() => return Ok(false),
+            _ => {}
         }
         try_ipc!(
             self.requests.try_wait(|_| {}),
@@ -816,13 +818,18 @@ where
                 self.name
             );
         }
-        try_ipc!(
-            self.responses
-                .timed_wait(|_| {}, Duration::from_millis(200)),
-            "waiting on {}/responses",
-            self.name
-        );
-        // The listener does not report signals; the node does.
+        match self
+            .responses
+            .timed_wait(|_| {}, Duration::from_millis(200))
+        {
+            // A signal cut the wait short (SIGCONT after Ctrl-Z too): only SIGINT/SIGTERM stop.
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(error) => {
+                return Err(transport(format!("waiting on {}/responses", self.name))(
+                    &error,
+                ));
+            }
+        }
         if !pause(node, Duration::ZERO) {
             return Err(Error::Interrupted(what.to_string()));
         }
@@ -953,18 +960,37 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
 /// SIGTERM must not then sit out its linger).
 static TERMINATING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Sleeps up to `duration` unless a termination signal arrives (or has arrived); false on a
-/// signal.
-pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
+/// Whether SIGINT or SIGTERM has arrived. iceoryx2 reports any signal that cuts a wait short
+/// as an interrupt (SIGCONT after a Ctrl-Z too, which is no reason to stop), and a
+/// termination to the one call that consumes it; so the signal handler is asked, and a
+/// termination is remembered.
+fn terminating() -> bool {
     use std::sync::atomic::Ordering;
     if TERMINATING.load(Ordering::SeqCst) {
-        return false;
+        return true;
     }
-    if node.wait(duration).is_err() {
+    let requested = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    if requested {
         TERMINATING.store(true, Ordering::SeqCst);
+    }
+    requested
+}
+
+/// Sleeps up to `duration` unless a termination signal arrives (or has arrived); false on
+/// SIGINT or SIGTERM. Another signal (SIGCONT after a pause) may end the sleep early.
+pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
+    use std::sync::atomic::Ordering;
+    if terminating() {
         return false;
     }
-    true
+    match node.wait(duration) {
+        Ok(()) => true,
+        Err(NodeWaitFailure::TerminationRequest) => {
+            TERMINATING.store(true, Ordering::SeqCst);
+            false
+        }
+        Err(NodeWaitFailure::Interrupt) => !terminating(),
+    }
 }
 
 #[cfg(test)]
