@@ -69,6 +69,43 @@ fn solve_prints_policy_mu_and_eval_as_json() {
     assert!((json["eval"].as_f64().unwrap() + 0.6812).abs() < 5e-5);
 }
 
+/// The scale of the weights never changes the policy: a tiny and a huge multiple of the same
+/// weights give the policy and mu of the plain ones, and Eval at their own scale.
+#[test]
+fn solve_gives_the_same_policy_at_every_scale_of_the_weights() {
+    let solve = |weights: &str| -> serde_json::Value {
+        let output = run_with_timeout(
+            Command::new(binary("irle"))
+                .args(["solve", "--robot", "crawler", "--json"])
+                .arg(format!("--weights={weights}")),
+            TIMEOUT,
+        );
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        serde_json::from_slice(&output.stdout).unwrap()
+    };
+    let plain = solve("-0.1,-0.3,-0.6");
+    for scaled in ["-1e-301,-3e-301,-6e-301", "-1e300,-3e300,-6e300"] {
+        let other = solve(scaled);
+        assert_eq!(other["policy"], plain["policy"], "{scaled}");
+        assert_eq!(other["mu"], plain["mu"], "{scaled}");
+        let factor = if scaled.contains("e300") {
+            1e301
+        } else {
+            1e-300
+        };
+        let eval = other["eval"].as_f64().unwrap();
+        let expected = plain["eval"].as_f64().unwrap() * factor;
+        assert!(
+            (eval - expected).abs() <= 1e-9 * expected.abs(),
+            "{scaled}: {eval} vs {expected}"
+        );
+    }
+}
+
 #[test]
 fn solve_loads_a_general_mdp_file() {
     let mdp = concat!(
@@ -145,6 +182,37 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
                 "psychic".into(),
             ],
             "unknown strategy \"psychic\"",
+        ),
+        (
+            vec!["reproduce".into(), "--experiment=-rel".into()],
+            "not starting with -",
+        ),
+        (
+            vec![
+                "solve".into(),
+                "--robot".into(),
+                "walker".into(),
+                "--weights=0,0,0".into(),
+            ],
+            "every policy is optimal",
+        ),
+        (
+            vec![
+                "solve".into(),
+                "--robot".into(),
+                "walker".into(),
+                "--weights=-1.79e308,-1.79e308,-1.79e308".into(),
+            ],
+            "overflows",
+        ),
+        (
+            vec![
+                "solve".into(),
+                "--mdp".into(),
+                "/dev/zero".into(),
+                "--weights=1".into(),
+            ],
+            "the limit for an MDP file",
         ),
     ];
     let program = |args: &[&str]| -> (String, Vec<String>) {

@@ -72,12 +72,21 @@ pub fn sibling_dir() -> std::path::PathBuf {
         .unwrap_or_else(|| std::path::PathBuf::from("."))
 }
 
-/// An experiment name: 1 to 64 characters of `[A-Za-z0-9_-]`.
+/// `count` and `noun`, the noun in the plural unless the count is 1 ("1 answer", "3 answers").
+pub fn count(count: usize, noun: &str) -> String {
+    if count == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{count} {noun}s")
+    }
+}
+
+/// An experiment name: 1 to 64 characters of `[A-Za-z0-9_-]`, not starting with `-`.
 pub fn parse_experiment(text: &str) -> Result<String, String> {
     crate::RobotId::new(text)
         .map(|_| text.to_string())
         .map_err(|_| {
-            format!("experiment name {text:?} must be 1 to 64 characters of [A-Za-z0-9_-]")
+            format!("experiment name {text:?} must be 1 to 64 characters of [A-Za-z0-9_-], not starting with -")
         })
 }
 

@@ -38,7 +38,7 @@ pub enum Error {
     #[error("verdict {0} is not one of -1, 0, 1")]
     BadVerdict(i64),
     /// An identifier that is empty or has characters outside `[A-Za-z0-9_-]`.
-    #[error("identifier {0:?} must be 1 to 64 characters of [A-Za-z0-9_-]")]
+    #[error("identifier {0:?} must be 1 to 64 characters of [A-Za-z0-9_-], not starting with -")]
     BadIdentifier(String),
     /// A typed command line that cannot be written as flags (a non-UTF-8 path, an unknown shape).
     #[error("cannot write the command line: {0}")]

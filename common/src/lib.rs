@@ -10,6 +10,7 @@
 
 pub mod cli;
 mod error;
+pub mod files;
 pub mod ipc;
 mod model;
 mod rng;

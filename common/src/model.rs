@@ -186,8 +186,10 @@ impl Verdict {
 }
 
 fn check_identifier(name: &str) -> Result<(), Error> {
+    // A leading '-' would read as a flag on a command line.
     let ok = !name.is_empty()
         && name.len() <= 64
+        && !name.starts_with('-')
         && name
             .bytes()
             .all(|b| b.is_ascii_alphanumeric() || b == b'-' || b == b'_');
@@ -206,7 +208,7 @@ macro_rules! identifier {
         pub struct $name(String);
 
         impl $name {
-            /// The identifier, checked to be 1 to 64 characters of `[A-Za-z0-9_-]`.
+            /// The identifier, checked to be 1 to 64 characters of `[A-Za-z0-9_-]`, not starting with `-`.
             pub fn new(name: impl Into<String>) -> Result<Self, Error> {
                 let name = name.into();
                 check_identifier(&name)?;
@@ -280,6 +282,7 @@ mod tests {
     fn identifiers_are_checked() {
         assert!(RobotId::new("walker").is_ok());
         assert!(RobotId::new("").is_err());
+        assert!(RobotId::new("-rel").is_err() && RobotId::new("a-rel").is_ok());
         assert!(ObjectiveId::new("w 1").is_err());
         assert!(
             FeatureExpectations::new(vec![1.0])

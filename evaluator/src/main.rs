@@ -95,8 +95,8 @@ fn run(cli: Args) -> Result<()> {
     if let Some(path) = &cli.log {
         let logged = irle_evaluator::log::LoggedJudge::open(judge, path)?;
         tracing::info!(
-            "{} answers replayed from {}{}",
-            logged.replayed,
+            "{} replayed from {}{}",
+            irle_common::cli::count(logged.replayed, "answer"),
             path.display(),
             if logged.dropped_torn_record {
                 "; a torn last record was dropped"

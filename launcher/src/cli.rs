@@ -264,7 +264,7 @@ mod tests {
         round_trip(&["reproduce"]);
         round_trip(&[
             "reproduce",
-            "--experiment=-rel",
+            "--experiment=x-rel",
             "--strategy",
             "volume-removal",
             "--sign",

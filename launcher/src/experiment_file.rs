@@ -105,7 +105,9 @@ pub fn load(
         file: path.display().to_string(),
         message,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| fail(format!("cannot read: {e}")))?;
+    let limit = irle_common::files::limits::EXPERIMENT;
+    let text = irle_common::files::read_text_limited(path, limit, "an experiment file")
+        .map_err(|e| fail(format!("cannot read: {e}")))?;
     let raw: RawExperiment = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
     let base = path.parent().unwrap_or(Path::new("."));
     let robots = robots(&raw, base).map_err(fail)?;

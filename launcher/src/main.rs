@@ -258,7 +258,21 @@ fn solve(
         }
     };
     let weights = irle_common::Weights::new(weights.0).context("invalid --weights")?;
-    let solution = ExactSolver::new(&model).solve(&weights)?;
+    let scale = weights
+        .as_slice()
+        .iter()
+        .fold(0.0f64, |m, w| m.max(w.abs()));
+    if scale == 0.0 {
+        bail!("--weights are all zero: every policy is optimal, so there is none to prefer");
+    }
+    // The optimal policy does not depend on the scale of w: solve at max |w_i| = 1, so a
+    // huge or tiny scale cannot overflow or vanish, and give Eval at the scale asked.
+    let unit = irle_common::Weights::new(weights.as_slice().iter().map(|w| w / scale).collect())?;
+    let mut solution = ExactSolver::new(&model).solve(&unit)?;
+    solution.eval = irle_common::dot(weights.as_slice(), solution.mu.as_slice());
+    if !solution.eval.is_finite() {
+        bail!("Eval = <w, mu> overflows at the scale of these --weights (max |w| = {scale:e})");
+    }
     if json {
         println!(
             "{}",

@@ -111,7 +111,7 @@ mod tests {
         args.strategy = Strategy::VolumeRemoval;
         args.learner = LearnerKind::Samples;
         args.sign = WeightSign::Positive;
-        args.service.experiment = "-rel".into();
+        args.service.experiment = "x--rel".into();
         args.prior = vec!["/tmp/a.state".into(), "/tmp/b.state".into()];
         args.state = Some("/tmp/c.state".into());
         args.resume = true;

@@ -35,8 +35,8 @@ fn durability(
             .into());
         }
         tracing::info!(
-            "resuming with {} recorded answers from {}",
-            saved.queries.len(),
+            "resuming with {} from {}",
+            irle_common::cli::count(saved.queries.len(), "recorded answer"),
             path.display()
         );
         saved.queries
@@ -89,7 +89,8 @@ fn run(cli: Args) -> Result<()> {
     let ports = Ports::connect(&node, &cli, &name)?;
     let prior = shared_answers(&cli)?;
     if !cli.prior.is_empty() {
-        tracing::info!("{name} starts from {} shared answers", prior.len());
+        let shared = irle_common::cli::count(prior.len(), "shared answer");
+        tracing::info!("{name} starts from {shared}");
     }
     match vertex_free {
         Some(rule) => run_vertex_free(&cli, &name, rule, ports, prior),

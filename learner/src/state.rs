@@ -79,10 +79,13 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
 
 /// Reads a state file written by [`save`].
 pub fn load(path: &Path) -> Result<LearnerState, Error> {
-    let bytes = std::fs::read(path).map_err(|source| Error::StateIo {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let limit = irle_common::files::limits::LEARNER_STATE;
+    let bytes = irle_common::files::read_limited(path, limit, "a learner state file").map_err(
+        |source| Error::StateIo {
+            path: path.to_path_buf(),
+            source,
+        },
+    )?;
     let format = |reason: String| Error::StateFormat {
         path: path.to_path_buf(),
         reason,

@@ -113,10 +113,13 @@ impl Building {
 
     /// Loads a building file.
     pub fn from_file(path: &Path) -> Result<Self, Error> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let limit = irle_common::files::limits::BUILDING;
+        let text = irle_common::files::read_text_limited(path, limit, "a building file").map_err(
+            |source| Error::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+        )?;
         Self::from_toml_str(&path.display().to_string(), &text)
     }
 

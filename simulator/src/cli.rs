@@ -62,7 +62,7 @@ mod tests {
     #[test]
     fn the_flags_parse_back_into_the_same_arguments() {
         let mut args = Args::parse_from(["irle-simulator"]);
-        args.service.experiment = "-rel".into();
+        args.service.experiment = "x--rel".into();
         args.service.trace = Some("/tmp/t.json".into());
         args.mdp = vec![ModelArg::parse("grid=/tmp/a b=c.toml").unwrap()];
         assert_eq!(args.reparse().unwrap(), args);

@@ -146,10 +146,13 @@ impl Mdp {
 
     /// Loads an MDP from a TOML file in the documented format.
     pub fn from_file(path: &Path) -> Result<Self, Error> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let limit = irle_common::files::limits::MDP;
+        let text = irle_common::files::read_text_limited(path, limit, "an MDP file").map_err(
+            |source| Error::Io {
+                path: path.to_path_buf(),
+                source,
+            },
+        )?;
         Self::from_toml_str(&path.display().to_string(), &text)
     }
 
