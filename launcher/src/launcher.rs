@@ -365,6 +365,24 @@ impl Drop for Children {
     }
 }
 
+/// Makes an existing state directory owner-only if others could read or enter it, saying so.
+fn tighten(dir: &Path) -> Result<(), Error> {
+    use std::os::unix::fs::PermissionsExt;
+    let state = |source| Error::State {
+        path: dir.to_path_buf(),
+        source,
+    };
+    let mode = std::fs::metadata(dir).map_err(state)?.permissions().mode() & 0o777;
+    if mode & 0o077 != 0 {
+        tracing::warn!(
+            "{} was open to others (mode {mode:o}); made it owner-only (700)",
+            dir.display()
+        );
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700)).map_err(state)?;
+    }
+    Ok(())
+}
+
 /// Prepares the state directory: created owner-only; refused if it holds an unfinished run
 /// and `resume` is off.
 fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
@@ -378,6 +396,7 @@ fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
             path: dir.clone(),
             source,
         })?;
+    tighten(dir)?;
     let holds_state = std::fs::read_dir(dir)
         .map_err(|source| Error::State {
             path: dir.clone(),

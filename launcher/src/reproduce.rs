@@ -17,16 +17,38 @@ use irle_simulator::cli::Args as SimulatorArgs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// A temporary directory for the children's traces, removed on drop.
+/// A private temporary directory for the children's traces, removed on drop.
 pub struct TraceDir(pub PathBuf);
 
 impl TraceDir {
-    /// A fresh directory for experiment `experiment`.
+    /// A new directory for experiment `experiment`, owner-only (0700 whatever the umask), under
+    /// `$XDG_RUNTIME_DIR` if set, else the temporary directory; its name ends in an
+    /// unpredictable suffix, and an existing directory is never reused.
     pub fn create(experiment: &str) -> std::io::Result<Self> {
-        let path =
-            std::env::temp_dir().join(format!("irle-traces-{experiment}-{}", std::process::id()));
-        std::fs::create_dir_all(&path)?;
-        Ok(Self(path))
+        use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
+        let base = std::env::var_os("XDG_RUNTIME_DIR")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .unwrap_or_else(std::env::temp_dir);
+        let clock = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let mut rng = irle_common::SplitMix64::new(clock ^ (u64::from(std::process::id()) << 32));
+        for _ in 0..16 {
+            let path = base.join(format!("irle-traces-{experiment}-{:016x}", rng.next_u64()));
+            match std::fs::DirBuilder::new().mode(0o700).create(&path) {
+                Ok(()) => {
+                    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o700))?;
+                    return Ok(Self(path));
+                }
+                Err(error) if error.kind() == std::io::ErrorKind::AlreadyExists => continue,
+                Err(error) => return Err(error),
+            }
+        }
+        Err(std::io::Error::new(
+            std::io::ErrorKind::AlreadyExists,
+            format!("no unused trace directory name under {}", base.display()),
+        ))
     }
 }
 
@@ -251,4 +273,30 @@ pub fn across_processes(
         .map(<[LearnedCell]>::to_vec)
         .collect();
     Ok((experiment::assemble(building, learned)?, outcome))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::fs::PermissionsExt;
+
+    #[test]
+    fn trace_directories_are_private_new_and_removed() {
+        // SAFETY: umask(2) only sets this process's file mode mask.
+        let old = unsafe { libc::umask(0) };
+        let (first, second) = (
+            TraceDir::create("t").unwrap(),
+            TraceDir::create("t").unwrap(),
+        );
+        // SAFETY: as above, restoring the mask.
+        unsafe { libc::umask(old) };
+        assert_ne!(first.0, second.0, "a name was reused");
+        for dir in [&first, &second] {
+            let mode = std::fs::metadata(&dir.0).unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode, 0o700, "{} under umask 000", dir.0.display());
+        }
+        let path = first.0.clone();
+        drop(first);
+        assert!(!path.exists());
+    }
 }

@@ -171,11 +171,12 @@ type VertexLearner<'n> = IncrementalFeasibility<
     Box<dyn QueryStrategy>,
 >;
 
-/// The progress report of `learner` in `state`.
+/// The progress report of `learner` in `state`; `latest` are the weights last reported, for
+/// a learner that can no longer report (a failure: its current weights, not zeros).
 fn report_of(
     learner: &VertexLearner,
     name: &str,
-    k: usize,
+    latest: &[f64],
     state: ProgressState,
     message: String,
 ) -> ProgressReport {
@@ -185,7 +186,7 @@ fn report_of(
             report.vertices.len() as u32,
             report.pair_visits as u64,
         ),
-        Err(_) => (vec![0.0; k], 0, 0),
+        Err(_) => (latest.to_vec(), 0, 0),
     };
     ProgressReport {
         learner: name.to_string(),
@@ -219,18 +220,18 @@ fn run_vertices(
         let (recorded, journal) = durability(path, cli.resume, fresh_state(cli, name))?;
         learner = learner.with_recorded(&recorded)?.with_journal(journal);
     }
+    let mut latest = vec![0.0; k];
     let outcome = loop {
         match learner.step() {
-            Ok(StepOutcome::Continue) => ports
-                .progress
-                .send(&report_of(
-                    &learner,
-                    name,
-                    k,
-                    ProgressState::Running,
-                    String::new(),
-                ))
-                .map_err(anyhow::Error::from_boxed)?,
+            Ok(StepOutcome::Continue) => {
+                let running = ProgressState::Running;
+                let report = report_of(&learner, name, &latest, running, String::new());
+                latest.clone_from(&report.weights);
+                ports
+                    .progress
+                    .send(&report)
+                    .map_err(anyhow::Error::from_boxed)?;
+            }
             Ok(StepOutcome::Converged) => break Ok(()),
             Err(error) => break Err(error),
         }
@@ -245,8 +246,14 @@ fn run_vertices(
             .with_context(|| format!("cannot write pictures to {}", dir.display()))?;
     }
     let final_report = match &outcome {
-        Ok(()) => report_of(&learner, name, k, ProgressState::Done, String::new()),
-        Err(error) => report_of(&learner, name, k, ProgressState::Failed, error.to_string()),
+        Ok(()) => report_of(&learner, name, &latest, ProgressState::Done, String::new()),
+        Err(error) => report_of(
+            &learner,
+            name,
+            &latest,
+            ProgressState::Failed,
+            error.to_string(),
+        ),
     };
     ports
         .progress
