@@ -292,3 +292,26 @@ fn a_second_launcher_of_a_running_experiment_is_refused() {
     let (status, _) = processes.wait_exit("first", TIMEOUT);
     assert!(status.success(), "{}", processes.log("first"));
 }
+
+/// A child that fails for a reason of its own (a damaged state file) is named in the
+/// launcher's last line with what the child said, not only with its exit status.
+#[test]
+fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
+    let experiment = unique("damaged");
+    let dir = TempDir::new(&experiment);
+    let state_dir = dir.0.join("state");
+    std::fs::create_dir_all(&state_dir).unwrap();
+    std::fs::write(state_dir.join("learner-walker-w1.state"), b"not a state").unwrap();
+    let output = run_with_timeout(
+        reproduce(&experiment, &state_dir, &dir.0.join("run.json")).arg("--resume"),
+        TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let last = stderr.lines().last().unwrap_or("");
+    assert!(!output.status.success(), "{stderr}");
+    assert!(
+        last.contains("walker-w1") && last.contains("not a learner state file"),
+        "the last line does not say why: {last}"
+    );
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}

@@ -230,6 +230,43 @@ struct Started {
     child: Child,
     program: Program,
     restarts: u32,
+    /// The child's standard error, passed through to ours; it keeps the last line.
+    stderr: Option<PassThrough>,
+}
+
+/// A thread that copies a child's standard error to ours, line by line, and keeps the last
+/// line: what the child said before it ended, for the launcher's own message.
+struct PassThrough {
+    last: std::sync::Arc<std::sync::Mutex<String>>,
+    thread: std::thread::JoinHandle<()>,
+}
+
+impl PassThrough {
+    fn start(stderr: std::process::ChildStderr) -> Self {
+        use std::io::{BufRead, Write};
+        let last = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+        let kept = last.clone();
+        let thread = std::thread::spawn(move || {
+            for line in std::io::BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                // The child's own log lines, as it wrote them: not the launcher's to filter.
+                let _ = writeln!(std::io::stderr().lock(), "{line}");
+                if let Ok(mut last) = kept.lock() {
+                    *last = line;
+                }
+            }
+        });
+        Self { last, thread }
+    }
+
+    /// The child's last line, once it has ended (waiting up to a second for the pipe to close).
+    fn last_line(self) -> String {
+        let waited = Instant::now();
+        while !self.thread.is_finished() && waited.elapsed() < Duration::from_secs(1) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        self.last.lock().map(|l| l.clone()).unwrap_or_default()
+    }
 }
 
 /// Children the launcher started; terminated (SIGTERM, then SIGKILL) when dropped.
@@ -277,7 +314,8 @@ impl Children {
         command
             .args(program.argv(&self.service, &trace)?)
             .stdin(Stdio::null())
-            .stdout(Stdio::null());
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
         // SAFETY: prctl(2) is async-signal-safe; the closure allocates nothing.
         unsafe {
             command.pre_exec(|| {
@@ -303,13 +341,15 @@ impl Children {
             pid: None,
             started: true,
         };
-        let child = self.start(&program, &info, 0)?;
+        let mut child = self.start(&program, &info, 0)?;
         info.pid = Some(child.id());
+        let stderr = child.stderr.take().map(PassThrough::start);
         self.running.push(Started {
             info,
             child,
             program,
             restarts: 0,
+            stderr,
         });
         Ok(self.running.len() - 1)
     }
@@ -322,17 +362,29 @@ impl Children {
         }
         let (program, info) = (started.program.clone(), started.info.clone());
         let restarts = started.restarts + 1;
-        let child = self.start(&program, &info, restarts)?;
+        let mut child = self.start(&program, &info, restarts)?;
         let started = &mut self.running[index];
         started.info.pid = Some(child.id());
+        started.stderr = child.stderr.take().map(PassThrough::start);
         started.child = child;
         started.restarts = restarts;
         Ok(())
     }
 
-    /// How child `index` ended, if it has.
-    fn exited(&mut self, index: usize) -> Option<std::process::ExitStatus> {
-        self.running[index].child.try_wait().ok().flatten()
+    /// How child `index` ended, if it has: its exit status and its last line.
+    fn exited(&mut self, index: usize) -> Option<String> {
+        let started = &mut self.running[index];
+        let status = started.child.try_wait().ok().flatten()?;
+        let said = started
+            .stderr
+            .take()
+            .map(PassThrough::last_line)
+            .unwrap_or_default();
+        Some(if said.is_empty() {
+            status.to_string()
+        } else {
+            format!("{status}; it said: {said}")
+        })
     }
 
     /// Asks one child to finish and waits up to `grace` before killing it.
@@ -361,6 +413,12 @@ impl Drop for Children {
         // Learners first, then the services they use.
         for started in self.running.iter_mut().rev() {
             Self::stop(&mut started.child, Duration::from_secs(3));
+        }
+        // Let their last lines through before the launcher's own.
+        for started in &mut self.running {
+            if let Some(stderr) = started.stderr.take() {
+                stderr.last_line();
+            }
         }
     }
 }
