@@ -1,6 +1,6 @@
 //! The `irle` binary as a user runs it.
 
-use crate::harness::{TempDir, binary, run_with_timeout};
+use crate::harness::{TempDir, binary, run_with_timeout, unique};
 use std::process::Command;
 use std::time::Duration;
 
@@ -314,4 +314,64 @@ fn reproduce_plots_the_same_pictures_in_process_and_across_processes() {
             "{name} differs across processes"
         );
     }
+}
+
+/// Experiment files with bad numbers or names, and limits the plan cannot meet, are refused
+/// before any process starts: the message names the file and the problem, nothing is retried.
+#[test]
+fn bad_experiment_files_are_refused_before_anything_starts() {
+    let dir = TempDir::new(&unique("bad-experiments"));
+    let learner = "[[learners]]\nrobot = \"walker\"\nevaluator = \"e\"\n";
+    let cases = [
+        (
+            "nan.toml",
+            "[[evaluators]]\nname = \"e\"\nweights = [nan, -0.5, -0.5]\n",
+            "non-finite",
+        ),
+        (
+            "noise.toml",
+            "[[evaluators]]\nname = \"e\"\nobjective = \"w1\"\nnoise = 2.0\n",
+            "noise 2 is not a probability",
+        ),
+        (
+            "twice.toml",
+            "[[evaluators]]\nname = \"e\"\nobjective = \"w1\"\n[[evaluators]]\nname = \"e\"\nobjective = \"w2\"\n",
+            "two evaluators are called \"e\"",
+        ),
+    ];
+    for (name, evaluators, expected) in cases {
+        let file = dir.0.join(name);
+        std::fs::write(&file, format!("{evaluators}{learner}")).unwrap();
+        let experiment = format!("--experiment={}", unique("bad"));
+        let output = run_with_timeout(
+            Command::new(binary("irle"))
+                .args(["experiment", &experiment])
+                .arg(&file),
+            TIMEOUT,
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(!output.status.success(), "{name} was accepted");
+        assert!(
+            stderr.contains(name) && stderr.contains(expected),
+            "{name}: {stderr}"
+        );
+        assert!(
+            !stderr.contains("restarting"),
+            "{name}: a process was started: {stderr}"
+        );
+    }
+    let example = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/examples/experiment.toml"
+    );
+    let experiment = format!("--experiment={}", unique("few-clients"));
+    let output = run_with_timeout(
+        Command::new(binary("irle")).args(["experiment", &experiment, "--max-clients=1", example]),
+        TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success() && stderr.contains("--max-clients is 1"),
+        "{stderr}"
+    );
 }

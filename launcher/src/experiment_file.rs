@@ -245,6 +245,8 @@ fn local_evaluator(
             args.building = robots.simulator.building.clone();
         }
         (None, Some(weights)) => {
+            irle_common::Weights::new(weights.clone())
+                .map_err(|error| format!("evaluator {:?}: {error}", e.name))?;
             check_weight_count(e, weights.len(), learners, robots)?;
             let joined: Vec<String> = weights.iter().map(|w| w.to_string()).collect();
             args.weights = Some(joined.join(","));
@@ -258,6 +260,18 @@ fn local_evaluator(
     }
     args.indifference = e.indifference.unwrap_or(args.indifference);
     args.noise = e.noise.unwrap_or(args.noise);
+    if !(0.0..=1.0).contains(&args.noise) {
+        return Err(format!(
+            "evaluator {:?}: noise {} is not a probability in [0, 1]",
+            e.name, args.noise
+        ));
+    }
+    if !(args.indifference.is_finite() && args.indifference >= 0.0) {
+        return Err(format!(
+            "evaluator {:?}: indifference {} must be finite and non-negative",
+            e.name, args.indifference
+        ));
+    }
     args.seed = e.seed.unwrap_or(args.seed);
     Ok(EvaluatorSpec {
         name: e.name.clone(),

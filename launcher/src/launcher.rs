@@ -510,6 +510,13 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
             return plan_error(format!("two evaluators are called {:?}", evaluator.name));
         }
     }
+    let clients = plan.service.max_clients;
+    if plan.learners.len() > clients {
+        return plan_error(format!(
+            "{} learners ask the simulator, but --max-clients is {clients}",
+            plan.learners.len()
+        ));
+    }
     let remote = !plan.remote_evaluators.is_empty() || plan.remote_simulator.is_some();
     let bridge = plan.bin_dir.join("irle-bridge");
     if remote && !bridge.exists() {
