@@ -22,19 +22,7 @@ use zenoh::Wait;
 const ECHO_KEY: &str = "irle-bench/echo";
 
 fn session(listen: &[String], connect: &[String]) -> Result<zenoh::Session> {
-    let list = |e: &[String]| serde_json::to_string(e).unwrap_or_default();
-    let mut config = zenoh::Config::default();
-    for (key, value) in [
-        ("mode", "\"peer\"".to_string()),
-        ("listen/endpoints", list(listen)),
-        ("connect/endpoints", list(connect)),
-        ("scouting/multicast/enabled", "false".into()),
-        ("scouting/gossip/enabled", "false".into()),
-    ] {
-        config
-            .insert_json5(key, &value)
-            .map_err(|e| anyhow!("{key}: {e}"))?;
-    }
+    let config = crate::quiet_config(listen, connect, &[])?;
     zenoh::open(config)
         .wait()
         .map_err(|e| anyhow!("zenoh: {e}"))

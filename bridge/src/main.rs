@@ -34,20 +34,37 @@ use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
 use zenoh::query::{ConsolidationMode, Reply};
 
-/// The zenoh session of these flags: peer mode, only the endpoints given, no scouting.
-fn open_session(args: &BridgeArgs) -> Result<zenoh::Session> {
+/// A quiet zenoh configuration: peer mode, listening and connecting only on the endpoints
+/// given, multicast and gossip scouting off, and the `extra` settings.
+fn quiet_config(
+    listen: &[String],
+    connect: &[String],
+    extra: &[(&str, String)],
+) -> Result<zenoh::Config> {
     let list =
         |endpoints: &[String]| serde_json::to_string(endpoints).unwrap_or_else(|_| "[]".into());
+    let mut config = zenoh::Config::default();
+    let quiet = [
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", list(listen)),
+        ("connect/endpoints", list(connect)),
+        ("scouting/multicast/enabled", "false".into()),
+        ("scouting/gossip/enabled", "false".into()),
+    ];
+    for (key, value) in quiet.iter().chain(extra) {
+        config
+            .insert_json5(key, value)
+            .map_err(|e| anyhow!("zenoh setting {key} = {value}: {e}"))?;
+    }
+    Ok(config)
+}
+
+/// The zenoh session of these flags: quiet (see [`quiet_config`]), with the lease and retries.
+fn open_session(args: &BridgeArgs) -> Result<zenoh::Session> {
     if !(0.5..=60.0).contains(&args.lease) {
         bail!("--lease {} must be between 0.5 and 60 seconds", args.lease);
     }
-    let mut config = zenoh::Config::default();
     let settings = [
-        ("mode", "\"peer\"".to_string()),
-        ("listen/endpoints", list(&args.listen)),
-        ("connect/endpoints", list(&args.connect)),
-        ("scouting/multicast/enabled", "false".into()),
-        ("scouting/gossip/enabled", "false".into()),
         (
             "transport/link/tx/lease",
             format!("{}", (args.lease * 1000.0) as u64),
@@ -57,11 +74,7 @@ fn open_session(args: &BridgeArgs) -> Result<zenoh::Session> {
             "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}".into(),
         ),
     ];
-    for (key, value) in settings {
-        config
-            .insert_json5(key, &value)
-            .map_err(|e| anyhow!("zenoh setting {key} = {value}: {e}"))?;
-    }
+    let config = quiet_config(&args.listen, &args.connect, &settings)?;
     zenoh::open(config)
         .wait()
         .map_err(|e| anyhow!("cannot open the zenoh session: {e}"))
