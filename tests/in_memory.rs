@@ -220,6 +220,44 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
     }
 }
 
+/// `split` asks fewer questions than `active` on the six rescue runs, each stop certified (the
+/// test above), and says how many candidates each question leaves at worst.
+#[test]
+fn split_asks_fewer_questions_than_active() {
+    let building = Building::embedded_default().unwrap();
+    let total = |strategy: Strategy| -> usize {
+        experiment::reproduce_in_process(&building, strategy, &FeasibilitySettings::default())
+            .unwrap()
+            .learned
+            .iter()
+            .flatten()
+            .map(|c| c.queries)
+            .sum()
+    };
+    let (split, active) = (total(Strategy::Split), total(Strategy::Active));
+    assert!(split < active, "split {split} vs active {active}");
+    let (_, mdp) = &building.robots()[1];
+    let (_, weights) = &building.objectives()[0];
+    let mut learner = irle_learner::IncrementalFeasibility::new(
+        mdp.n_features(),
+        irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp)),
+        irle_launcher::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
+            weights.clone(),
+        )),
+        Strategy::Split.build(),
+        FeasibilitySettings::default(),
+    );
+    while learner.step().unwrap() == irle_learner::StepOutcome::Continue {
+        let split = learner
+            .last_split()
+            .expect("the split rule chose the question");
+        assert!(
+            1 <= split.worst && split.worst < split.live,
+            "a question must leave fewer candidates whatever the answer: {split:?}"
+        );
+    }
+}
+
 /// `implied` asks a subset of the paper strategy's questions, in the same order.
 #[test]
 fn the_implied_strategy_only_drops_questions() {
@@ -315,6 +353,7 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
             Strategy::Active,
             Strategy::VolumeRemoval,
             Strategy::Random,
+            Strategy::Split,
         ] {
             let learner = irle_learner::IncrementalFeasibility::new(
                 k,
@@ -359,7 +398,12 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
 #[test]
 fn shared_answers_keep_policies_optimal_and_save_questions() {
     let building = Building::embedded_default().unwrap();
-    for strategy in [Strategy::Paper, Strategy::Implied, Strategy::Active] {
+    for strategy in [
+        Strategy::Paper,
+        Strategy::Implied,
+        Strategy::Active,
+        Strategy::Split,
+    ] {
         let alone =
             experiment::reproduce_in_process(&building, strategy, &FeasibilitySettings::default())
                 .unwrap();

@@ -661,7 +661,7 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
     let dir = TempDir::new(&unique("shared"));
     let experiment = unique("shared");
     let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
-    let common = ["--share-answers", "--strategy", "active", "--json"];
+    let common = ["--share-answers", "--strategy", "split", "--json"];
     for (path, extra) in [
         (&multi, vec!["--experiment", experiment.as_str()]),
         (&single, vec!["--in-process"]),
@@ -698,7 +698,7 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
     };
     let alone = irle_launcher::experiment::reproduce_in_process(
         &Building::embedded_default().unwrap(),
-        irle_learner::strategy::Strategy::Active,
+        irle_learner::strategy::Strategy::Split,
         &FeasibilitySettings::default(),
     )
     .unwrap();

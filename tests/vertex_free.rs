@@ -28,6 +28,7 @@ fn every_rule_stops_with_an_optimal_policy_on_small_random_mdps() {
             SampledRule::Active,
             SampledRule::VolumeRemoval,
             SampledRule::Random,
+            SampledRule::Split,
         ] {
             let settings = SampledSettings {
                 sign: WeightSign::Positive,

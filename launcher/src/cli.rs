@@ -207,7 +207,8 @@ pub struct ReproduceArgs {
     pub building: Option<PathBuf>,
     /// The query strategy of every learner: paper (Table I), implied (skip answers W already
     /// implies), active (one question at a time, certified stop), volume-removal (the
-    /// sampling baseline of the literature), random (random informative pairs).
+    /// sampling baseline of the literature), random (random informative pairs), split (the
+    /// pair of candidate policies whose worse answer leaves fewest, the fewest questions).
     #[arg(long, value_parser = Strategy::parse, default_value = "paper")]
     pub strategy: Strategy,
     /// The sign of the objectives' weights: negative (every feature undesirable) or positive.

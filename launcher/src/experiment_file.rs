@@ -16,7 +16,7 @@
 //! [[learners]]
 //! robot = "crawler"
 //! evaluator = "careful"
-//! # strategy = "paper", name = "crawler-careful" (optional)
+//! # strategy = "paper", name = "crawler-careful" (optional; the strategy defaults to split)
 //! ```
 //!
 //! Instead of a building, `[[models]]` (name, file) serve general MDP files as robots, with any
@@ -330,7 +330,8 @@ fn learners(
             ));
         };
         let mut args = LearnerArgs::new(&l.robot, &l.evaluator);
-        args.strategy = Strategy::parse(l.strategy.as_deref().unwrap_or("paper"))?;
+        // What people run asks the fewest questions; `irle reproduce` keeps the paper's strategy.
+        args.strategy = Strategy::parse(l.strategy.as_deref().unwrap_or(Strategy::Split.name()))?;
         args.features = *n_features;
         args.sign = sign;
         let name = l.name.clone().unwrap_or_else(|| args.learner_name());

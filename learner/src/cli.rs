@@ -19,13 +19,13 @@ pub struct Args {
     /// The evaluator to ask (the name it serves under, e.g. w1).
     #[arg(long)]
     pub evaluator: String,
-    /// The query strategy: paper, implied, active, volume-removal or random.
+    /// The query strategy: paper, implied, active, volume-removal, random or split.
     #[arg(long, value_parser = Strategy::parse, default_value = "paper")]
     pub strategy: Strategy,
     /// Which learner runs the strategy: `vertices` (the Incremental Feasibility Algorithm over
     /// W's vertex list: an exact regret bound every iteration), `samples` (vertex-free, for many
     /// features: LPs and hit-and-run samples of W; the exact certificate from the simulator's
-    /// advantages service, or a sampled stop without it; active, volume-removal or random) or
+    /// advantages service, or a sampled stop without it; active, volume-removal, random or split) or
     /// `auto` (samples above 8 features for those strategies, else vertices).
     #[arg(long, value_enum, default_value_t = LearnerKind::Auto)]
     pub learner: LearnerKind,

@@ -22,6 +22,7 @@ use crate::lp::{self, LpOutcome};
 use crate::polytope::Polytope;
 use crate::polytope::TIGHT_TOLERANCE;
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
+use crate::split::{Pool, Split};
 use crate::strategy::{Candidate, Mode, QueryStrategy};
 use irle_common::{FeatureExpectations, Verdict, Weights};
 use serde::Serialize;
@@ -227,6 +228,14 @@ pub struct IncrementalFeasibility<S, E, Q> {
     journal: Option<Journal>,
     /// Answers of the current batch already saved but not yet recorded in `queries`.
     pending_journal: Vec<Query>,
+    /// One point per distinct policy solved so far, in discovery order (`Split` candidates).
+    found: Vec<Vec<f64>>,
+    /// Which of `found` are optimal nowhere in W any more (W only shrinks, cells too).
+    dead: Vec<bool>,
+    /// Interior points of W solved so far, with the index in `found` of their policy.
+    witnesses: Vec<(Vec<f64>, usize)>,
+    /// The last question the split rule chose.
+    last_split: Option<Split>,
     iteration: u32,
 }
 
@@ -240,6 +249,24 @@ pub fn answer_constraints(queries: &[Query], sign: WeightSign) -> Vec<Constraint
             sign.verdict_constraint(&q.first_mu, &q.second_mu, verdict)
         })
         .collect()
+}
+
+/// Up to this many candidates not known dead, LPs decide which are live; above, the samples.
+const EXACT_POOL: usize = 48;
+
+/// Samples of W the split rule keeps as witnesses (the newest).
+const MAX_WITNESSES: usize = 480;
+
+/// Whether `point` lies in W (inside every inequality, on every equality).
+fn inside(polytope: &Polytope, point: &[f64]) -> bool {
+    polytope.constraints().iter().all(|c| {
+        let slack = c.slack(point);
+        if c.is_equality() {
+            slack.abs() <= TIGHT_TOLERANCE
+        } else {
+            slack > 0.0
+        }
+    })
 }
 
 /// Above this many vertex pairs, one-at-a-time strategies look at a sample of them.
@@ -297,6 +324,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             recorded: HashMap::new(),
             journal: None,
             pending_journal: Vec::new(),
+            found: Vec::new(),
+            dead: Vec::new(),
+            witnesses: Vec::new(),
+            last_split: None,
             iteration: 0,
         }
     }
@@ -350,6 +381,11 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         self.iteration
     }
 
+    /// The last question the split rule chose, with its bound on the questions to come.
+    pub fn last_split(&self) -> Option<Split> {
+        self.last_split
+    }
+
     /// Maps a point of u space to weights.
     fn to_weights(&self, point: &[f64]) -> Result<Weights, Error> {
         let factor = self.settings.sign.factor();
@@ -377,7 +413,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             .collect();
         let pairs = match self.strategy.mode() {
             Mode::AllPairs => self.strategy.pairs(polytope.vertices()),
-            Mode::OneAtATime => Vec::new(),
+            Mode::OneAtATime | Mode::Split => Vec::new(),
         };
         let average = polytope.vertex_average();
         self.solve_iteration(&points, &pairs, &average)?;
@@ -396,11 +432,15 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
         match self.strategy.mode() {
             Mode::AllPairs => self.ask_pairs(&pairs, &points, &polytope)?,
-            Mode::OneAtATime => {
+            mode => {
                 // The current policy (optimal at the vertex average) is a candidate endpoint too.
                 let mut points = points.clone();
                 points.push(average.as_slice());
-                self.ask_one(&points, &polytope)?;
+                if mode == Mode::Split {
+                    self.ask_split(&points, &polytope)?;
+                } else {
+                    self.ask_one(&points, &polytope)?;
+                }
             }
         }
         self.polytope = Some(polytope);
@@ -459,7 +499,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     ) -> Result<(), Error> {
         let involved: Vec<usize> = match self.strategy.mode() {
             Mode::AllPairs => pairs.iter().flat_map(|(i, j)| [*i, *j]).collect(),
-            Mode::OneAtATime => (0..points.len()).collect(),
+            Mode::OneAtATime | Mode::Split => (0..points.len()).collect(),
         };
         let mut needed: Vec<&[f64]> = Vec::new();
         for point in involved
@@ -507,6 +547,104 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             self.pend(points[i], points[j], verdict, polytope)?;
         }
         Ok(())
+    }
+
+    /// One question by the split rule among every policy found so far, at `points` (W's
+    /// vertices and the current policy's point) and at the strategy's samples of W; the
+    /// strategy's `pick` over the vertex pairs when no pair of candidates cuts W.
+    fn ask_split(&mut self, points: &[&[f64]], polytope: &Polytope) -> Result<(), Error> {
+        let samples = self.strategy.split_samples(polytope);
+        let unsolved: Vec<&[f64]> = samples
+            .iter()
+            .map(Vec::as_slice)
+            .filter(|p| !self.solutions.contains_key(&bits(p)))
+            .collect();
+        self.solve_all(&unsolved)?;
+        for point in points.iter().copied() {
+            self.discover(point);
+        }
+        // Earlier samples still inside W stay witnesses; the newest are kept when there are many.
+        self.witnesses.retain(|(p, _)| inside(polytope, p));
+        for point in samples {
+            let label = self.discover(&point);
+            self.witnesses.push((point, label));
+        }
+        let excess = self.witnesses.len().saturating_sub(MAX_WITNESSES);
+        self.witnesses.drain(..excess);
+        let factor = self.settings.sign.factor();
+        let values: Vec<Vec<f64>> = self
+            .found
+            .iter()
+            .map(|p| {
+                self.solutions[&bits(p)]
+                    .mu
+                    .as_slice()
+                    .iter()
+                    .map(|m| factor * m)
+                    .collect()
+            })
+            .collect();
+        let centre = match lp::chebyshev_center(self.dimension, polytope.constraints()) {
+            LpOutcome::Optimal { point, .. } => point[..self.dimension].to_vec(),
+            _ => polytope.vertex_average(),
+        };
+        let span: Vec<Vec<f64>> = polytope
+            .vertices()
+            .iter()
+            .map(|v| v.point.clone())
+            .collect();
+        let pool = Pool {
+            values: &values,
+            witnesses: &self.witnesses,
+            constraints: polytope.constraints(),
+            span: &span,
+            centre: &centre,
+            exact: true,
+        };
+        let among: Vec<usize> = (0..self.found.len()).filter(|c| !self.dead[*c]).collect();
+        // With many candidates (many features), the samples alone tell which are live.
+        let pool = Pool {
+            exact: among.len() <= EXACT_POOL,
+            ..pool
+        };
+        let live = pool.live(&among);
+        let chosen = pool.choose(&live);
+        if pool.exact {
+            for c in among.into_iter().filter(|c| !live.contains(c)) {
+                self.dead[c] = true;
+            }
+        }
+        self.last_split = chosen;
+        let Some(split) = chosen else {
+            return self.ask_one(points, polytope);
+        };
+        let (first, second) = (
+            self.found[split.first].clone(),
+            self.found[split.second].clone(),
+        );
+        let pair = [first.as_slice(), second.as_slice()];
+        self.pair_visits += 1;
+        if let Some(Some(verdict)) = self.verdicts(&[(0, 1)], &pair, polytope)?.pop() {
+            self.pend(pair[0], pair[1], verdict, polytope)?;
+        }
+        Ok(())
+    }
+
+    /// The index in `found` of the policy solved at `point`, added if it is new.
+    fn discover(&mut self, point: &[f64]) -> usize {
+        let mu = &self.solutions[&bits(point)].mu;
+        match self
+            .found
+            .iter()
+            .position(|p| self.same_mu(&self.solutions[&bits(p)].mu, mu))
+        {
+            Some(index) => index,
+            None => {
+                self.found.push(point.to_vec());
+                self.dead.push(false);
+                self.found.len() - 1
+            }
+        }
     }
 
     /// The verdict on the policies at `first` and `second` as a constraint, kept pending
@@ -709,6 +847,8 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             }
         }
         self.check_consistent(&polytope)?;
+        // W grew back: a candidate dead in the old W may be optimal somewhere in the new one.
+        self.dead.iter_mut().for_each(|d| *d = false);
         Ok(polytope)
     }
 

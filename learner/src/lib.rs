@@ -8,6 +8,7 @@
 //! - [`polytope`]: the LIS-solver (exact vertex enumeration), over [`constraint`]s;
 //! - [`lp`]: the linear programs (Clarabel);
 //! - [`voting`]: majority voting over repeated questions, against a noisy evaluator;
+//! - [`split`]: the split rule (the candidate pair whose worse answer leaves fewest live);
 //! - [`sampled`]: the vertex-free learner for many features (LPs and samples of W);
 //! - [`replay`]: answers recorded questions in order (resuming the vertex-free learner);
 //! - [`state`]: the durable state file of a learner (its questions and answers);
@@ -26,6 +27,7 @@ pub mod polytope;
 pub mod ports;
 pub mod replay;
 pub mod sampled;
+pub mod split;
 pub mod state;
 pub mod strategy;
 pub mod voting;

@@ -10,6 +10,8 @@
 //! - `volume-removal`: the literature's sampling baseline: the pair of sampled policies whose
 //!   answer, in the worse case, removes most samples (Sadigh et al. 2017).
 //! - `random`: two random distinct sampled policies.
+//! - `split`: the pair of sampled policies whose worse answer leaves the fewest policies
+//!   optimal at some sample ([`crate::split`] with the samples as the only witnesses).
 //!
 //! Stop (the same for every rule): no candidate can beat pi_c anywhere in W by more than the
 //! tolerance, and then, when the solver gives pi_c's advantage features (in process, or the
@@ -23,6 +25,7 @@
 use crate::constraint::{Constraint, Relation};
 use crate::lp::{self, LpOutcome};
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
+use crate::split::Pool;
 use crate::{Error, WeightSign};
 use irle_common::{SplitMix64, Weights, dot};
 
@@ -35,6 +38,8 @@ pub enum SampledRule {
     VolumeRemoval,
     /// Two random sampled policies.
     Random,
+    /// The pair whose worse answer leaves the fewest sampled policies optimal.
+    Split,
 }
 
 impl SampledRule {
@@ -45,6 +50,7 @@ impl SampledRule {
             Strategy::Active => Some(Self::Active),
             Strategy::VolumeRemoval => Some(Self::VolumeRemoval),
             Strategy::Random => Some(Self::Random),
+            Strategy::Split => Some(Self::Split),
             Strategy::Paper | Strategy::Implied => None,
         }
     }
@@ -55,6 +61,7 @@ impl SampledRule {
             SampledRule::Active => "active",
             SampledRule::VolumeRemoval => "volume-removal",
             SampledRule::Random => "random",
+            SampledRule::Split => "split",
         }
     }
 }
@@ -429,6 +436,9 @@ impl Round {
             let j = (i + 1 + rng.below(n - 1)) % n;
             return (i, j);
         }
+        if rule == SampledRule::Split {
+            return self.split(centre, sign).unwrap_or((0, strongest));
+        }
         // Pairs among the current policy and up to 12 other policies (the most sampled), with
         // the smaller share of samples on either side of their hyperplane and its distance
         // from the centre.
@@ -461,6 +471,35 @@ impl Round {
             _ => splitting.iter().max_by(|a, b| a.2.total_cmp(&b.2)),
         };
         chosen.map_or((0, strongest), |(i, j, _, _)| (*i, *j))
+    }
+}
+
+impl Round {
+    /// The split rule over the round's policies, the samples as witnesses.
+    fn split(&self, centre: &[f64], sign: WeightSign) -> Option<(usize, usize)> {
+        let values: Vec<Vec<f64>> = self
+            .policies
+            .iter()
+            .map(|p| p.mu.as_slice().iter().map(|m| sign.factor() * m).collect())
+            .collect();
+        // The centre is a point of W too, with the current policy (index 0) optimal there.
+        let witnesses: Vec<(Vec<f64>, usize)> = self
+            .points
+            .iter()
+            .cloned()
+            .zip(self.labels.iter().copied())
+            .chain(std::iter::once((centre.to_vec(), 0)))
+            .collect();
+        let pool = Pool {
+            values: &values,
+            witnesses: &witnesses,
+            constraints: &[],
+            span: &self.points,
+            centre,
+            exact: false,
+        };
+        let all: Vec<usize> = (0..values.len()).collect();
+        pool.choose(&pool.live(&all)).map(|s| (s.first, s.second))
     }
 }
 

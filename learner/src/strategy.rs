@@ -11,6 +11,10 @@
 //! - `volume-removal`: the sampling baseline of the preference-learning literature (Sadigh et
 //!   al. 2017, APReL): the pair that maximises the worst-case fraction of samples of W removed.
 //! - `random`: a uniformly random informative pair, as a floor to compare against.
+//! - `split`: one question at a time between candidate policies (the policies optimal at W's
+//!   vertices, its centre and seeded samples of it, kept across iterations): the pair whose
+//!   worse answer leaves the fewest candidates optimal somewhere in W ([`crate::split`]);
+//!   ties go to the more even split, then to the hyperplane nearest W's centre.
 //!
 //! The certificate (Theorem 1's condition): the regret of the current policy is at most a
 //! tolerance for every w consistent with the answers. Regret is convex in w, so its maximum
@@ -28,6 +32,9 @@ pub enum Mode {
     AllPairs,
     /// Ask one chosen question and cut W with its answer at once.
     OneAtATime,
+    /// Ask one question between candidate policies by the split rule ([`crate::split`]); the
+    /// strategy's `pick` decides when no pair of candidates cuts W.
+    Split,
 }
 
 /// An informative question: two vertices whose policies differ, with the normal `d` (u space)
@@ -76,6 +83,10 @@ pub trait QueryStrategy {
     /// Which candidate question to ask (`OneAtATime`); `candidates` is never empty.
     fn pick(&mut self, _candidates: &[Candidate], _polytope: &Polytope) -> usize {
         0
+    }
+    /// Interior points of W whose policies join the candidates (`Split`).
+    fn split_samples(&mut self, _polytope: &Polytope) -> Vec<Vec<f64>> {
+        Vec::new()
     }
 }
 
@@ -237,6 +248,41 @@ impl QueryStrategy for RandomStrategy {
     }
 }
 
+/// Candidate policies, split by the question that leaves fewest in the worse case.
+#[derive(Debug, Clone)]
+pub struct SplitStrategy {
+    rng: SplitMix64,
+    samples: usize,
+}
+
+impl Default for SplitStrategy {
+    fn default() -> Self {
+        Self {
+            rng: SplitMix64::new(29),
+            samples: 200,
+        }
+    }
+}
+
+impl QueryStrategy for SplitStrategy {
+    fn name(&self) -> &'static str {
+        "split"
+    }
+    fn mode(&self) -> Mode {
+        Mode::Split
+    }
+    fn certified_stop(&self) -> bool {
+        true
+    }
+    /// When no two candidates' hyperplane cuts W: the active rule over the vertex pairs.
+    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
+        ActiveStrategy.pick(candidates, polytope)
+    }
+    fn split_samples(&mut self, polytope: &Polytope) -> Vec<Vec<f64>> {
+        sample_points(polytope, self.samples, &mut self.rng)
+    }
+}
+
 /// A query strategy by name: the one place strategy names are spelt and parsed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Strategy {
@@ -250,16 +296,19 @@ pub enum Strategy {
     VolumeRemoval,
     /// A random pair of W's vertices.
     Random,
+    /// The pair of candidate policies whose worse answer leaves fewest optimal in W.
+    Split,
 }
 
 impl Strategy {
     /// Every strategy this build offers, in the order they are reported.
-    pub const ALL: [Strategy; 5] = [
+    pub const ALL: [Strategy; 6] = [
         Strategy::Paper,
         Strategy::Implied,
         Strategy::Active,
         Strategy::VolumeRemoval,
         Strategy::Random,
+        Strategy::Split,
     ];
 
     /// The strategy's name on command lines, in files and in output.
@@ -270,6 +319,7 @@ impl Strategy {
             Strategy::Active => "active",
             Strategy::VolumeRemoval => "volume-removal",
             Strategy::Random => "random",
+            Strategy::Split => "split",
         }
     }
 
@@ -295,6 +345,7 @@ impl Strategy {
             Strategy::Active => Box::new(ActiveStrategy),
             Strategy::VolumeRemoval => Box::new(VolumeRemovalStrategy::default()),
             Strategy::Random => Box::new(RandomStrategy::default()),
+            Strategy::Split => Box::new(SplitStrategy::default()),
         }
     }
 }
@@ -307,7 +358,7 @@ impl serde::Serialize for Strategy {
 
 impl std::fmt::Display for Strategy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
+        f.pad(self.name())
     }
 }
 
@@ -332,5 +383,8 @@ impl QueryStrategy for Box<dyn QueryStrategy> {
     }
     fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
         (**self).pick(candidates, polytope)
+    }
+    fn split_samples(&mut self, polytope: &Polytope) -> Vec<Vec<f64>> {
+        (**self).split_samples(polytope)
     }
 }

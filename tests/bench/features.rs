@@ -1,6 +1,7 @@
 //! Many features without vertices (`learner::sampled`): random gridworld MDPs with a hidden
 //! random linear evaluator, k = 4 to 16, 20 seeds; questions until the current policy has zero
-//! true regret and until the stop, per rule. Baseline in the same run: random pairs.
+//! true regret and until the stop, per rule (random, volume-removal, active, split). Baseline in
+//! the same run: random pairs.
 
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights, dot};
@@ -69,25 +70,27 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
             args.seeds,
             args.stop
         );
-        let mut random_zero = None;
+        let mut random = None;
         for rule in [
             SampledRule::Random,
             SampledRule::VolumeRemoval,
             SampledRule::Active,
+            SampledRule::Split,
         ] {
             let mut totals = Totals::default();
             for seed in 0..args.seeds {
                 one_run(args, *k, seed, rule, &solver_settings, &mut totals)?;
             }
             let n = args.seeds as f64;
-            let ratio = match random_zero {
+            let ratio = match random {
                 None => {
-                    random_zero = Some(totals.to_zero / n);
+                    random = Some((totals.to_zero / n, totals.to_stop / n));
                     "baseline".to_string()
                 }
-                Some(r) => format!(
-                    "{:.2}x fewer to zero regret than random",
-                    r / (totals.to_zero / n).max(1e-9)
+                Some((zero, stop)) => format!(
+                    "{:.2}x fewer to zero regret, {:.2}x fewer to the stop than random",
+                    zero / (totals.to_zero / n).max(1e-9),
+                    stop / (totals.to_stop / n).max(1e-9)
                 ),
             };
             println!(

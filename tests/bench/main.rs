@@ -4,6 +4,7 @@
 //! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|features|noise|e2e>`
 
 mod features;
+mod floor;
 mod ipc;
 mod lis;
 mod noise;

@@ -2,6 +2,7 @@
 //! random linear evaluator, k = 4 and 8 (more with `--features`). Baseline in the same run: the
 //! paper's strategy on the rescue scenarios, and random pairs on the MDPs.
 
+use crate::floor;
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
@@ -25,6 +26,9 @@ pub struct QuestionsArgs {
     /// Grid side of the random MDPs (|S| = side^2).
     #[arg(long, default_value_t = 15)]
     side: usize,
+    /// Random secret weights per robot in the study of the building (0: no study).
+    #[arg(long, default_value_t = 200)]
+    study: usize,
     /// Write SVG pictures (regret bound per strategy, the consistent set on the simplex) here.
     #[arg(long, value_name = "DIR")]
     plots: Option<std::path::PathBuf>,
@@ -39,25 +43,35 @@ fn compared(k: usize) -> Vec<Strategy> {
             Strategy::VolumeRemoval,
             Strategy::Implied,
             Strategy::Active,
+            Strategy::Split,
         ]
     } else {
-        vec![Strategy::Random, Strategy::VolumeRemoval, Strategy::Active]
+        vec![
+            Strategy::Random,
+            Strategy::VolumeRemoval,
+            Strategy::Active,
+            Strategy::Split,
+        ]
     }
 }
 
 pub fn run(args: &QuestionsArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {}",
         args.seeds,
         features.join(","),
-        args.side
+        args.side,
+        args.study
     );
     rescue()?;
+    if args.study > 0 {
+        floor::study(&Building::embedded_default()?, args.study, &Strategy::ALL)?;
+    }
     if let Some(dir) = &args.plots {
         pictures(dir)?;
     }
-    for k in &args.features {
+    for k in args.features.iter().filter(|_| args.seeds > 0) {
         random_mdps(*k, args)?;
     }
     Ok(())
@@ -67,6 +81,17 @@ fn rescue() -> Result<()> {
     let building = Building::embedded_default()?;
     let optimal = experiment::optimal_evaluations(&building)?;
     println!("\nThe six rescue scenarios (questions per run; all final policies checked optimal):");
+    let floors = floor::rescue_floors(&building)?;
+    let floor_total: usize = floors.iter().map(|f| f.unwrap_or(0)).sum();
+    let shown: Vec<String> = floors
+        .iter()
+        .map(|f| f.map_or("?".into(), |f| f.to_string()))
+        .collect();
+    println!(
+        "  {:<15} total {floor_total:>3} ({}): the fewest answers that certify each run, knowing the weights",
+        "floor",
+        shown.join(", ")
+    );
     let mut paper_total = 0;
     for name in Strategy::ALL {
         let mut counts = Vec::new();
@@ -91,9 +116,10 @@ fn rescue() -> Result<()> {
         }
         let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
         println!(
-            "  {name:<15} total {total:>3} ({}) = {:.2}x paper; optimal: {all_optimal}",
+            "  {name:<15} total {total:>3} ({}) = {:.2}x paper, {:.2}x floor; optimal: {all_optimal}",
             shown.join(", "),
-            total as f64 / paper_total.max(1) as f64
+            total as f64 / paper_total.max(1) as f64,
+            total as f64 / floor_total.max(1) as f64
         );
     }
     println!(

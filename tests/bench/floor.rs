@@ -1,0 +1,266 @@
+//! The limit every strategy is read against: the fewest answers that certify a run's true
+//! policy, found by exhaustive search over pairs of candidate policies knowing the true
+//! weights; and the study over random secret weights on the building.
+//!
+//! Candidates are the preferred optimal policies on a grid of the weight simplex. A set of
+//! answers certifies the true policy when it is optimal among the candidates at every vertex
+//! of the weights the answers leave (regret is convex in w, so the vertices decide).
+
+use anyhow::{Result, anyhow};
+use irle_common::{FeatureExpectations, SplitMix64, Verdict, Weights, dot};
+use irle_evaluator::LinearEvaluator;
+use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
+use irle_learner::polytope::Polytope;
+use irle_learner::strategy::Strategy;
+use irle_learner::{FeasibilitySettings, IncrementalFeasibility, WeightSign};
+use irle_simulator::{Building, ExactSolver, Mdp};
+
+/// Grid steps per unit of the simplex for the candidates (k = 3: 1,891 points).
+const GRID_STEPS: usize = 60;
+
+/// Deepest search for the floor; a run whose floor is deeper reports "more than" this.
+const MAX_DEPTH: usize = 6;
+
+/// The distinct preferred optimal policies (their mu) on a grid of the u simplex.
+pub fn grid_candidates(mdp: &Mdp, sign: WeightSign) -> Result<Vec<Vec<f64>>> {
+    let k = mdp.n_features();
+    let mut solver = ExactSolver::new(mdp);
+    let mut found: Vec<Vec<f64>> = Vec::new();
+    for point in compositions(k, GRID_STEPS) {
+        let w: Vec<f64> = point
+            .iter()
+            .map(|c| sign.factor() * *c as f64 / GRID_STEPS as f64 + 0.0)
+            .collect();
+        let mu = solver.solve(&Weights::new(w)?)?.mu;
+        if !found.iter().any(|known| same(known, mu.as_slice())) {
+            found.push(mu.as_slice().to_vec());
+        }
+    }
+    Ok(found)
+}
+
+/// Every way to write `total` as an ordered sum of `parts` non-negative integers.
+fn compositions(parts: usize, total: usize) -> Vec<Vec<usize>> {
+    if parts <= 1 {
+        return vec![vec![total]];
+    }
+    (0..=total)
+        .flat_map(|first| {
+            compositions(parts - 1, total - first)
+                .into_iter()
+                .map(move |mut rest| {
+                    rest.insert(0, first);
+                    rest
+                })
+        })
+        .collect()
+}
+
+fn same(a: &[f64], b: &[f64]) -> bool {
+    let scale = a.iter().chain(b).fold(1.0f64, |m, v| m.max(v.abs()));
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12 * scale)
+}
+
+/// The fewest answers (by `secret`) to questions between `candidates` that certify the
+/// candidate optimal at `secret`; `None` when more than [`MAX_DEPTH`] are needed.
+pub fn floor(candidates: &[Vec<f64>], secret: &Weights, sign: WeightSign) -> Option<usize> {
+    let values: Vec<f64> = candidates
+        .iter()
+        .map(|mu| dot(secret.as_slice(), mu))
+        .collect();
+    let best = (0..candidates.len()).max_by(|a, b| values[*a].total_cmp(&values[*b]))?;
+    let mut questions = Vec::new();
+    for a in 0..candidates.len() {
+        for b in a + 1..candidates.len() {
+            let gap = values[a] - values[b];
+            let verdict = if gap.abs() <= 1e-12 * values[a].abs().max(1.0) {
+                Verdict::Indifferent
+            } else if gap > 0.0 {
+                Verdict::PreferFirst
+            } else {
+                Verdict::PreferSecond
+            };
+            questions.extend(sign.verdict_constraint(&candidates[a], &candidates[b], verdict));
+        }
+    }
+    let search = Search {
+        candidates,
+        best,
+        questions: &questions,
+        sign,
+    };
+    let simplex = Polytope::simplex(secret.len());
+    (0..=MAX_DEPTH).find(|&depth| search.certifies_within(&simplex, depth))
+}
+
+/// The search's fixed inputs: the candidates, the best one, and every question's answer.
+struct Search<'a> {
+    candidates: &'a [Vec<f64>],
+    best: usize,
+    questions: &'a [irle_learner::constraint::Constraint],
+    sign: WeightSign,
+}
+
+impl Search<'_> {
+    /// Whether at most `depth` more answers certify the best candidate in W. A vertex of W
+    /// where another candidate is better must be cut off by one of them, so the search
+    /// branches only over the answers that cut off such a vertex (the one cut off by fewest).
+    fn certifies_within(&self, w: &Polytope, depth: usize) -> bool {
+        let violating: Vec<&[f64]> = w
+            .vertices()
+            .iter()
+            .map(|v| v.point.as_slice())
+            .filter(|v| !self.optimal_at(v))
+            .collect();
+        if violating.is_empty() {
+            return true;
+        }
+        if depth == 0 {
+            return false;
+        }
+        let cutting = |v: &[f64]| -> Vec<usize> {
+            (0..self.questions.len())
+                .filter(|&q| {
+                    let slack = self.questions[q].slack(v);
+                    slack < -CUT || self.questions[q].is_equality() && slack > CUT
+                })
+                .collect()
+        };
+        let Some(branches) = violating.iter().map(|v| cutting(v)).min_by_key(Vec::len) else {
+            return false;
+        };
+        branches.into_iter().any(|q| {
+            let mut cut = w.clone();
+            cut.cut(self.questions[q].clone()).is_ok() && self.certifies_within(&cut, depth - 1)
+        })
+    }
+
+    /// Whether the best candidate is optimal among the candidates at `point`.
+    fn optimal_at(&self, point: &[f64]) -> bool {
+        let factor = self.sign.factor();
+        let value = |mu: &[f64]| factor * dot(point, mu);
+        let own = value(&self.candidates[self.best]);
+        self.candidates
+            .iter()
+            .all(|mu| value(mu) <= own + 1e-9 * own.abs().max(1.0))
+    }
+}
+
+/// An answer cuts a vertex off when the vertex violates it by more than this.
+const CUT: f64 = 1e-9;
+
+/// The floor of each of the six rescue runs (robot-major, as `irle-bench questions` lists).
+pub fn rescue_floors(building: &Building) -> Result<Vec<Option<usize>>> {
+    let mut floors = Vec::new();
+    for (_, mdp) in building.robots() {
+        let candidates = grid_candidates(mdp, WeightSign::Negative)?;
+        for (_, secret) in building.objectives() {
+            floors.push(floor(&candidates, secret, WeightSign::Negative));
+        }
+    }
+    Ok(floors)
+}
+
+/// What one strategy's runs of the study add up to.
+#[derive(Default)]
+struct Tally {
+    total: usize,
+    max: usize,
+    runs: usize,
+    optimal: usize,
+    seconds: f64,
+}
+
+impl Tally {
+    fn add(&mut self, questions: usize, optimal: bool) {
+        self.total += questions;
+        self.max = self.max.max(questions);
+        self.runs += 1;
+        self.optimal += usize::from(optimal);
+    }
+
+    fn line(&self, label: &str) -> String {
+        let timing = if self.seconds > 0.0 {
+            format!(
+                "  {:>6.2} ms/question",
+                self.seconds * 1000.0 / self.total.max(1) as f64
+            )
+        } else {
+            String::new()
+        };
+        format!(
+            "  {label:<15} mean {:>5.2}  max {:>3}  optimal {}/{}{timing}",
+            self.total as f64 / self.runs.max(1) as f64,
+            self.max,
+            self.optimal,
+            self.runs
+        )
+    }
+}
+
+/// `secrets` seeded random secret weights per robot of the building (negative, on the
+/// simplex): questions per run of every strategy, beside the floor.
+pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Result<()> {
+    println!(
+        "\n{secrets} random secret weights per robot ({} runs per strategy; questions per run):",
+        secrets * building.robots().len()
+    );
+    let mut tallies: Vec<Tally> = strategies.iter().map(|_| Tally::default()).collect();
+    let (mut floors, mut deeper) = (Tally::default(), 0);
+    let mut rng = SplitMix64::new(2026);
+    for (_, mdp) in building.robots() {
+        let candidates = grid_candidates(mdp, WeightSign::Negative)?;
+        for _ in 0..secrets {
+            let raw: Vec<f64> = (0..mdp.n_features())
+                .map(|_| -(1.0 - rng.next_f64()).ln())
+                .collect();
+            let total: f64 = raw.iter().sum();
+            let secret = Weights::new(raw.iter().map(|x| -x / total).collect())?;
+            match floor(&candidates, &secret, WeightSign::Negative) {
+                Some(depth) => floors.add(depth, true),
+                None => deeper += 1,
+            }
+            for (strategy, tally) in strategies.iter().zip(&mut tallies) {
+                let started = std::time::Instant::now();
+                let (questions, optimal) = one_run(mdp, &secret, *strategy)?;
+                tally.seconds += started.elapsed().as_secs_f64();
+                tally.add(questions, optimal);
+            }
+        }
+    }
+    println!("{}", floors.line("floor"));
+    if deeper > 0 {
+        println!("  (floor deeper than {MAX_DEPTH} in {deeper} runs, not counted)");
+    }
+    for (strategy, tally) in strategies.iter().zip(&tallies) {
+        println!("{}", tally.line(strategy.name()));
+    }
+    Ok(())
+}
+
+/// One run of `strategy` against a linear evaluator of `secret`: questions, and whether the
+/// learned weights' policy is optimal for `secret`.
+fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy) -> Result<(usize, bool)> {
+    let learner = IncrementalFeasibility::new(
+        mdp.n_features(),
+        LocalSolver(ExactSolver::new(mdp)),
+        LocalEvaluator(LinearEvaluator::new(secret.clone())),
+        strategy.build(),
+        FeasibilitySettings::default(),
+    );
+    let report = learner.run()?;
+    let mut solver = ExactSolver::new(mdp);
+    let best = solver.solve(secret)?.mu;
+    let learned: FeatureExpectations = solver.solve(&report.weights)?.mu;
+    let (best, learned) = (
+        dot(secret.as_slice(), best.as_slice()),
+        dot(secret.as_slice(), learned.as_slice()),
+    );
+    if !best.is_finite() {
+        return Err(anyhow!("the optimal value is not finite"));
+    }
+    Ok((
+        report.queries.len(),
+        best - learned <= 1e-9 * best.abs().max(1.0),
+    ))
+}
