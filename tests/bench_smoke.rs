@@ -73,7 +73,14 @@ fn the_solver_lis_questions_features_and_noise_benchmarks_run() {
     let plots = format!("--plots={}", dir.0.display());
     smoke(
         "irle-bench",
-        &["questions", "--seeds=1", "--features=4", "--side=4", &plots],
+        &[
+            "questions",
+            "--seeds=1",
+            "--features=4",
+            "--side=4",
+            "--study=2",
+            &plots,
+        ],
     );
     smoke(
         "irle-bench",

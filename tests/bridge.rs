@@ -480,5 +480,11 @@ fn an_experiment_file_places_an_evaluator_on_another_host() {
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let mut result = document["learners"][0].clone();
     result["state"] = "done".into();
-    check_learner_matches_in_process(&result, "crawler", "w1");
+    // Experiment files default to the split strategy.
+    crate::harness::check_learner_matches_with(
+        &result,
+        "crawler",
+        "w1",
+        irle_learner::strategy::Strategy::Split,
+    );
 }

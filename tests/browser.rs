@@ -181,6 +181,13 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
             if answered == 0 {
                 browser.screenshot(&shots.join("web-evaluator-question.png"));
             }
+            // The person sees how far the learner is: every answer so far is counted.
+            let who = browser.script("return document.getElementById('who').textContent;");
+            assert!(
+                who.as_str()
+                    .is_some_and(|w| w.contains(&format!("; {answered} answered"))),
+                "after {answered} answers the page says {who}"
+            );
             let button = if margin.abs() < 1e-10 {
                 "#answer-eq"
             } else if margin > 0.0 {

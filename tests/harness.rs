@@ -255,8 +255,17 @@ pub fn learner_result(stdout: &str) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("learner printed no result ({e}): {stdout:?}"))
 }
 
-/// What the same learner computes in one process.
+/// What the same learner computes in one process (paper strategy).
 pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
+    in_process_result_with(robot, objective, irle_learner::strategy::Strategy::Paper)
+}
+
+/// What the same learner computes in one process with `strategy`.
+pub fn in_process_result_with(
+    robot: &str,
+    objective: &str,
+    strategy: irle_learner::strategy::Strategy,
+) -> (Vec<f64>, usize) {
     let building = irle_simulator::Building::embedded_default().unwrap();
     let r = building
         .robots()
@@ -272,7 +281,7 @@ pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
         &building,
         r,
         o,
-        irle_learner::strategy::Strategy::Paper,
+        strategy,
         &irle_learner::FeasibilitySettings::default(),
     )
     .unwrap();
@@ -281,7 +290,22 @@ pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
 
 /// A learner's result equals the in-process run of the same robot and objective (paper strategy).
 pub fn check_learner_matches_in_process(result: &serde_json::Value, robot: &str, objective: &str) {
-    let (weights, queries) = in_process_result(robot, objective);
+    check_learner_matches_with(
+        result,
+        robot,
+        objective,
+        irle_learner::strategy::Strategy::Paper,
+    );
+}
+
+/// A learner's result equals the in-process run of the same robot, objective and strategy.
+pub fn check_learner_matches_with(
+    result: &serde_json::Value,
+    robot: &str,
+    objective: &str,
+    strategy: irle_learner::strategy::Strategy,
+) {
+    let (weights, queries) = in_process_result_with(robot, objective, strategy);
     assert_eq!(result["state"], "done", "{result}");
     let got: Vec<f64> = result["weights"]
         .as_array()

@@ -258,6 +258,76 @@ fn split_asks_fewer_questions_than_active() {
     }
 }
 
+/// Records the progress each question is asked with, answering as a linear evaluator.
+struct ProgressRecorder {
+    inner: irle_launcher::in_process::LocalEvaluator,
+    current: irle_common::wire::AskProgress,
+    seen: Vec<irle_common::wire::AskProgress>,
+}
+
+impl irle_learner::ports::Evaluator for ProgressRecorder {
+    fn set_progress(&mut self, progress: irle_common::wire::AskProgress) {
+        self.current = progress;
+    }
+    fn compare_attempt(
+        &mut self,
+        pairs: &[(
+            &irle_learner::ports::PolicySolution,
+            &irle_learner::ports::PolicySolution,
+        )],
+        attempt: u32,
+    ) -> Result<Vec<irle_common::Verdict>, irle_learner::ports::PortError> {
+        self.seen.extend(pairs.iter().map(|_| self.current));
+        self.inner.compare_attempt(pairs, attempt)
+    }
+}
+
+/// With `split` every question carries the answers so far and a bound on those to come; with
+/// the paper's strategy (a batch of questions per iteration) the answers before its batch.
+#[test]
+fn questions_say_how_far_the_learner_is() {
+    let building = Building::embedded_default().unwrap();
+    let (_, mdp) = &building.robots()[2];
+    let (_, weights) = &building.objectives()[0];
+    for strategy in [Strategy::Split, Strategy::Paper] {
+        let mut recorder = ProgressRecorder {
+            inner: irle_launcher::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
+                weights.clone(),
+            )),
+            current: Default::default(),
+            seen: Vec::new(),
+        };
+        let report = irle_learner::IncrementalFeasibility::new(
+            mdp.n_features(),
+            irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp)),
+            &mut recorder,
+            strategy.build(),
+            FeasibilitySettings::default(),
+        )
+        .run()
+        .unwrap();
+        assert_eq!(recorder.seen.len(), report.queries.len(), "{strategy}");
+        for (i, progress) in recorder.seen.iter().enumerate() {
+            match strategy {
+                Strategy::Split => {
+                    assert_eq!(progress.answered as usize, i);
+                    assert!(
+                        progress.at_most.is_some_and(|n| n >= 1),
+                        "question {i}: {progress:?}"
+                    );
+                }
+                _ => {
+                    assert!(
+                        progress.answered as usize <= i,
+                        "question {i}: {progress:?}"
+                    );
+                    assert_eq!(progress.at_most, None);
+                }
+            }
+        }
+    }
+}
+
 /// `implied` asks a subset of the paper strategy's questions, in the same order.
 #[test]
 fn the_implied_strategy_only_drops_questions() {

@@ -359,7 +359,13 @@ fn an_experiment_file_runs_its_learners_as_processes() {
     assert_eq!(learners.len(), 4);
     let mut careful = learners[0].clone();
     careful["state"] = "done".into();
-    check_learner_matches_in_process(&careful, "crawler", "w1");
+    // Experiment files default to the split strategy.
+    crate::harness::check_learner_matches_with(
+        &careful,
+        "crawler",
+        "w1",
+        irle_learner::strategy::Strategy::Split,
+    );
     assert_eq!(
         document["processes"].as_array().unwrap().len(),
         7,

@@ -49,7 +49,7 @@ proptest! {
 
     #[test]
     fn verdict_requests_decode_or_refuse(version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], n in count(), ids in any::<[u64; 4]>(), learner in name(), robot in name(), first in floats(), second in floats()) {
-        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], attempt: ids[0] as u32, n_states: (ids[1] % 300) as u32, learner, robot, first_mu: first, second_mu: second, first_actions: [7; MAX_SHOWN_STATES], second_actions: [1; MAX_SHOWN_STATES] };
+        let request = VerdictRequest { version, n_features: n, query_id: ids[0], reply_to: ids[1], first_policy_id: ids[2], second_policy_id: ids[3], attempt: ids[0] as u32, n_states: (ids[1] % 300) as u32, answered: ids[2] as u32, at_most: ids[3] as u32, learner, robot, first_mu: first, second_mu: second, first_actions: [7; MAX_SHOWN_STATES], second_actions: [1; MAX_SHOWN_STATES] };
         if let Ok(question) = request.decode() {
             prop_assert_eq!(version, PROTOCOL_VERSION);
             prop_assert_eq!(question.first.len(), n as usize);

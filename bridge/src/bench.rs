@@ -73,6 +73,7 @@ fn question(id: u64) -> Result<VerdictRequest> {
         policy_ids: (0, 0),
         attempt: 0,
         actions: (Vec::new(), Vec::new()),
+        progress: irle_common::wire::AskProgress::default(),
     })?)
 }
 

@@ -19,7 +19,7 @@ use crate::{Error, FeatureExpectations, Verdict, Weights};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The protocol version every message carries; receivers refuse any other.
-pub const PROTOCOL_VERSION: u32 = 3;
+pub const PROTOCOL_VERSION: u32 = 4;
 /// The largest number of features a message can carry.
 pub const MAX_FEATURES: usize = 64;
 /// The size of name fields (robot, learner).
@@ -224,6 +224,11 @@ pub struct VerdictRequest {
     /// The number of states of both behaviours in `first_actions`/`second_actions`; 0 when
     /// they are not shown (unknown, or more than [`MAX_SHOWN_STATES`] states).
     pub n_states: u32,
+    /// Questions the asking learner has had answered before this one.
+    pub answered: u32,
+    /// An upper bound on the learner's questions still to come, this one included; 0 if its
+    /// strategy gives none.
+    pub at_most: u32,
     /// The asking learner's name, UTF-8, zero-padded (e.g. "crawler-w2").
     pub learner: [u8; NAME_LEN],
     /// The asking learner's robot, UTF-8, zero-padded, so an evaluator can show behaviour.
@@ -549,6 +554,27 @@ pub struct VerdictQuestion {
     pub attempt: u32,
     /// The behaviours (action index per state) of mu' and mu''; both empty when not shown.
     pub actions: (Vec<u16>, Vec<u16>),
+    /// How far the asking learner is.
+    pub progress: AskProgress,
+}
+
+/// How far a learner is, shown to a person with each question.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AskProgress {
+    /// Questions the learner has had answered before this one.
+    pub answered: u32,
+    /// An upper bound on its questions still to come, this one included, if it has one.
+    pub at_most: Option<u32>,
+}
+
+impl std::fmt::Display for AskProgress {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} answered", self.answered)?;
+        match self.at_most {
+            Some(n) => write!(f, ", at most {n} to go (this one included)"),
+            None => Ok(()),
+        }
+    }
 }
 
 impl VerdictRequest {
@@ -580,6 +606,8 @@ impl VerdictRequest {
             second_policy_id: question.policy_ids.1,
             attempt: question.attempt,
             n_states: n_states as u32,
+            answered: question.progress.answered,
+            at_most: question.progress.at_most.unwrap_or(0),
             learner: write_text(&question.learner),
             robot: write_text(&question.robot),
             first_mu: write_vector(question.first.as_slice()),
@@ -610,6 +638,10 @@ impl VerdictRequest {
                 read_actions(&self.first_actions, self.n_states),
                 read_actions(&self.second_actions, self.n_states),
             ),
+            progress: AskProgress {
+                answered: self.answered,
+                at_most: (self.at_most > 0).then_some(self.at_most),
+            },
         })
     }
 }
@@ -829,6 +861,10 @@ mod tests {
             policy_ids: (5, 6),
             attempt: 2,
             actions: (vec![0, 1, 2], vec![2, 1, 0]),
+            progress: AskProgress {
+                answered: 4,
+                at_most: Some(3),
+            },
         };
         assert_eq!(
             VerdictRequest::new(&question).unwrap().decode().unwrap(),
@@ -916,7 +952,7 @@ mod tests {
         );
         assert_eq!(
             std::mem::size_of::<VerdictRequest>(),
-            48 + 2 * NAME_LEN + 16 * MAX_FEATURES + 4 * MAX_SHOWN_STATES
+            56 + 2 * NAME_LEN + 16 * MAX_FEATURES + 4 * MAX_SHOWN_STATES
         );
         assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
         assert_eq!(

@@ -18,7 +18,7 @@ import sys
 
 import iceoryx2 as iox2
 
-PROTOCOL_VERSION = 3
+PROTOCOL_VERSION = 4
 MAX_FEATURES = 64
 NAME_LEN = 64
 MAX_SHOWN_STATES = 256
@@ -40,6 +40,8 @@ class VerdictRequest(ctypes.Structure):
         ("second_policy_id", ctypes.c_uint64),
         ("attempt", ctypes.c_uint32),
         ("n_states", ctypes.c_uint32),
+        ("answered", ctypes.c_uint32),
+        ("at_most", ctypes.c_uint32),
         ("learner", ctypes.c_uint8 * NAME_LEN),
         ("robot", ctypes.c_uint8 * NAME_LEN),
         ("first_mu", ctypes.c_double * MAX_FEATURES),

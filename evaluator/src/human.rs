@@ -75,10 +75,11 @@ impl<'a, W: Write> HumanJudge<'a, W> {
             )
         };
         out.push_str(&format!(
-            "\n=== Question {} from learner {} (robot {}); {waiting}\n",
+            "\n=== Question {} from learner {} (robot {}; {}); {waiting}\n",
             self.asked + 1,
             question.learner,
-            question.robot
+            question.robot,
+            question.progress
         ));
         let (first, second) = &question.actions;
         let mdp = self.building.robot(&question.robot).ok();
@@ -224,6 +225,10 @@ mod tests {
             policy_ids: (1, 2),
             attempt: 0,
             actions: (vec![2; n], vec![0; n]),
+            progress: irle_common::wire::AskProgress {
+                answered: 2,
+                at_most: Some(3),
+            },
         }
     }
 
@@ -247,7 +252,7 @@ mod tests {
         drop(judge);
         let screen = String::from_utf8(screen).unwrap();
         for needle in [
-            "Question 1 from learner puller-w1 (robot puller)",
+            "Question 1 from learner puller-w1 (robot puller; 2 answered, at most 3 to go (this one included))",
             "1 more waiting (from walker-w1)",
             "Behaviour 1",
             "Behaviour 2",

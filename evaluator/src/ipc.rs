@@ -147,6 +147,7 @@ mod tests {
             policy_ids: (0, 0),
             attempt: 0,
             actions: (Vec::new(), Vec::new()),
+            progress: irle_common::wire::AskProgress::default(),
         };
         VerdictRequest::new(&question).unwrap()
     }
@@ -195,6 +196,7 @@ mod tests {
             policy_ids: (1, 2),
             attempt: 0,
             actions: (Vec::new(), Vec::new()),
+            progress: irle_common::wire::AskProgress::default(),
         })
         .unwrap()
     }

@@ -285,6 +285,7 @@ mod tests {
             policy_ids: (0, 0),
             attempt: 0,
             actions: (Vec::new(), Vec::new()),
+            progress: irle_common::wire::AskProgress::default(),
         }
     }
 

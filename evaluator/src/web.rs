@@ -30,6 +30,8 @@ struct Shown {
     serial: u64,
     learner: String,
     robot: String,
+    /// How far the learner is: questions answered, and a bound on those to come.
+    progress: String,
     first_svg: Option<String>,
     second_svg: Option<String>,
     features: Vec<String>,
@@ -132,6 +134,7 @@ impl<'a> WebJudge<'a> {
             serial,
             learner: question.learner.clone(),
             robot: question.robot.clone(),
+            progress: question.progress.to_string(),
             first_svg: svg(first, "behaviour 1"),
             second_svg: svg(second, "behaviour 2"),
             features: mdp.map(|m| m.feature_names().to_vec()).unwrap_or_else(|| {

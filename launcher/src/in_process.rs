@@ -105,6 +105,7 @@ impl<J: Judge> Evaluator for JudgeEvaluator<J> {
                 policy_ids: (first.policy_id, second.policy_id),
                 attempt,
                 actions: (first.actions.clone(), second.actions.clone()),
+                progress: irle_common::wire::AskProgress::default(),
             };
             self.next_query += 1;
             verdicts.push(self.judge.judge(&question)?);

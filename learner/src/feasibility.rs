@@ -24,6 +24,7 @@ use crate::polytope::TIGHT_TOLERANCE;
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
 use crate::split::{Pool, Split};
 use crate::strategy::{Candidate, Mode, QueryStrategy};
+use irle_common::wire::AskProgress;
 use irle_common::{FeatureExpectations, Verdict, Weights};
 use serde::Serialize;
 use std::collections::HashMap;
@@ -1049,6 +1050,14 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         if fresh.is_empty() {
             return Ok(Vec::new());
         }
+        let progress = AskProgress {
+            answered: (self.queries.len() + self.pending_journal.len()) as u32,
+            at_most: match self.strategy.mode() {
+                Mode::Split => self.last_split.map(|s| s.worst as u32),
+                _ => None,
+            },
+        };
+        self.evaluator.set_progress(progress);
         let solutions = &self.solutions;
         let questions: Vec<(&PolicySolution, &PolicySolution)> = fresh
             .iter()

@@ -5,8 +5,8 @@ use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolv
 use irle_common::ipc::{IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
-    ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, Progress, ProgressReport,
-    SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
+    ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, AskProgress, Progress,
+    ProgressReport, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
 };
 use irle_common::{Verdict, Weights};
 
@@ -166,6 +166,8 @@ pub struct RemoteEvaluator<'n> {
     robot: String,
     wait: WaitSettings,
     next_query: u64,
+    /// How far the learner is, sent with every question.
+    progress: AskProgress,
 }
 
 impl<'n> RemoteEvaluator<'n> {
@@ -193,11 +195,16 @@ impl<'n> RemoteEvaluator<'n> {
             robot: robot.to_string(),
             wait,
             next_query: 1,
+            progress: AskProgress::default(),
         })
     }
 }
 
 impl Evaluator for RemoteEvaluator<'_> {
+    fn set_progress(&mut self, progress: AskProgress) {
+        self.progress = progress;
+    }
+
     fn compare_attempt(
         &mut self,
         pairs: &[(&PolicySolution, &PolicySolution)],
@@ -215,6 +222,11 @@ impl Evaluator for RemoteEvaluator<'_> {
                 policy_ids: (first.policy_id, second.policy_id),
                 attempt,
                 actions: (first.actions.clone(), second.actions.clone()),
+                // The questions of a batch are shown in order, each after the ones before.
+                progress: AskProgress {
+                    answered: self.progress.answered + i as u32,
+                    ..self.progress
+                },
             };
             requests.push(VerdictRequest::new(&question)?);
         }

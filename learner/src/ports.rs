@@ -4,6 +4,7 @@
 //! the simulator and evaluator libraries directly (the launcher's `in_process`), and `ipc`
 //! implements them over iceoryx2.
 
+use irle_common::wire::AskProgress;
 use irle_common::{Verdict, Weights};
 
 /// A boxed error from whatever stands behind a port.
@@ -65,6 +66,10 @@ pub trait Evaluator {
         attempt: u32,
     ) -> Result<Vec<Verdict>, PortError>;
 
+    /// Tells the evaluator how far the learner is, for the questions that follow (a person
+    /// sees it); transports that cannot carry it ignore it.
+    fn set_progress(&mut self, _progress: AskProgress) {}
+
     /// Compares several pairs, asked for the first time.
     fn compare_many(
         &mut self,
@@ -107,6 +112,9 @@ impl<T: Evaluator + ?Sized> Evaluator for &mut T {
         attempt: u32,
     ) -> Result<Vec<Verdict>, PortError> {
         (**self).compare_attempt(pairs, attempt)
+    }
+    fn set_progress(&mut self, progress: AskProgress) {
+        (**self).set_progress(progress)
     }
 }
 

@@ -38,6 +38,10 @@ impl<E: Evaluator> Replayed<E> {
 }
 
 impl<E: Evaluator> Evaluator for Replayed<E> {
+    fn set_progress(&mut self, progress: irle_common::wire::AskProgress) {
+        self.inner.set_progress(progress)
+    }
+
     /// One question at a time, in order, so each is checked against the record.
     fn compare_attempt(
         &mut self,

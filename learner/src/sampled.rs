@@ -214,6 +214,10 @@ pub fn learn_observed<S: RlSolver, E: Evaluator>(
                 .unwrap_or(0);
         let (first, second) = round.choose(rule, strongest, &centre, sign, &mut rng);
         let (first, second) = (&round.policies[first], &round.policies[second]);
+        evaluator.set_progress(irle_common::wire::AskProgress {
+            answered: questions as u32,
+            at_most: None,
+        });
         let verdict = evaluator.compare(first, second).map_err(Error::Evaluator)?;
         questions += 1;
         constraints.extend(sign.verdict_constraint(

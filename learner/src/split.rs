@@ -92,7 +92,7 @@ impl Pool<'_> {
                 }
             }
         }
-        ranked.sort_by(|x, y| x.0.cmp(&y.0));
+        ranked.sort_by_key(|x| x.0);
         if self.exact {
             ranked.truncate(CHECKED_PAIRS);
             let mut checked: Vec<(Score, usize, usize)> = Vec::new();
@@ -107,7 +107,7 @@ impl Pool<'_> {
                     checked.push((score, a, b));
                 }
             }
-            checked.sort_by(|x, y| x.0.cmp(&y.0));
+            checked.sort_by_key(|x| x.0);
             ranked = checked;
         }
         ranked.first().map(|(score, a, b)| Split {

@@ -70,6 +70,10 @@ impl Tally {
 }
 
 impl<E: Evaluator> Evaluator for MajorityVote<E> {
+    fn set_progress(&mut self, progress: irle_common::wire::AskProgress) {
+        self.inner.set_progress(progress)
+    }
+
     /// One vote per pair; the vote numbers its own askings, so a repeated vote (an outer
     /// `attempt`) is the same vote.
     fn compare_attempt(

@@ -106,6 +106,7 @@ fn question(rng: &mut SplitMix64, k: usize, query_id: u64) -> Result<VerdictQues
         policy_ids: (1, 2),
         attempt: 0,
         actions: (Vec::new(), Vec::new()),
+        progress: irle_common::wire::AskProgress::default(),
     })
 }
 
