@@ -1,16 +1,17 @@
 //! The browser evaluator (`irle-evaluator --web`) end to end in a real headless Chromium
 //! driven over WebDriver (Debian's `chromium` and `chromium-driver`): the test reads each
-//! question off the page, clicks the answer the paper's w1 evaluator would give, and checks the
-//! learner ends where the linear evaluator leads. Screenshots go to `target/screenshots/`.
+//! question off the page (with how far its `split` learner is), clicks the answer the paper's w1
+//! evaluator would give, and checks the learner ends where the linear evaluator leads. Screenshots go to `target/screenshots/`.
 //!
 //! Without Chromium the test says so and passes, unless `IRLE_REQUIRE_BROWSER` is set (as
 //! `.ci/run` sets it), where a missing browser fails it.
 
 use crate::harness::{
-    Processes, TempDir, binary, check_learner_matches_in_process, free_port, in_process_result,
+    Processes, TempDir, binary, check_learner_matches_with, free_port, in_process_result_with,
     learner_result, unique,
 };
 use base64::Engine;
+use irle_learner::strategy::Strategy;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -159,6 +160,8 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
                 "puller",
                 "--evaluator",
                 "web",
+                "--strategy",
+                "split",
             ])
             .args(["--linger", "0", "--wait-timeout", "60"])
             .stdout(Stdio::piped()),
@@ -181,11 +184,12 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
             if answered == 0 {
                 browser.screenshot(&shots.join("web-evaluator-question.png"));
             }
-            // The person sees how far the learner is: every answer so far is counted.
+            // The person sees how far the learner is: every answer so far is counted, and the
+            // split strategy bounds the questions to come.
             let who = browser.script("return document.getElementById('who').textContent;");
             assert!(
                 who.as_str()
-                    .is_some_and(|w| w.contains(&format!("; {answered} answered"))),
+                    .is_some_and(|w| w.contains(&format!("; {answered} answered, at most "))),
                 "after {answered} answers the page says {who}"
             );
             let button = if margin.abs() < 1e-10 {
@@ -216,10 +220,10 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
         std::thread::sleep(Duration::from_millis(50));
     }
     browser.screenshot(&shots.join("web-evaluator-history.png"));
-    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+    check_learner_matches_with(&learner_result(&stdout), "puller", "w1", Strategy::Split);
     assert_eq!(
         answered,
-        in_process_result("puller", "w1").1,
+        in_process_result_with("puller", "w1", Strategy::Split).1,
         "one click per question"
     );
 }
