@@ -254,82 +254,67 @@ fn norm(v: &[f64]) -> f64 {
 mod tests {
     use super::*;
 
-    /// Three candidates on the segment u = (t, 1 - t): each best on a third of it.
-    fn thirds() -> (Vec<Vec<f64>>, Vec<Constraint>) {
-        // values . u: a = 3t, b = 1.6, c = 3(1 - t): b is best for t in (0.467, 0.533).
-        let values = vec![vec![3.0, 0.0], vec![1.6, 1.6], vec![0.0, 3.0]];
-        (values, Constraint::simplex(2))
+    /// a = 3t, b = 1.6, c = 3(1 - t) on the segment u = (t, 1 - t): b is best for t in
+    /// (0.467, 0.533), a above, c below.
+    const THIRDS: [[f64; 2]; 3] = [[3.0, 0.0], [1.6, 1.6], [0.0, 3.0]];
+
+    /// Runs `check` on the pool of `values` over the segment, with `witnesses`.
+    fn on_segment(
+        values: &[[f64; 2]],
+        witnesses: &[(Vec<f64>, usize)],
+        exact: bool,
+        check: impl FnOnce(Pool),
+    ) {
+        let values: Vec<Vec<f64>> = values.iter().map(|v| v.to_vec()).collect();
+        let constraints = Constraint::simplex(2);
+        let span = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
+        check(Pool {
+            values: &values,
+            witnesses,
+            constraints: &constraints,
+            span: &span,
+            centre: &[0.5, 0.5],
+            exact,
+        });
     }
 
     #[test]
     fn every_candidate_with_a_cell_is_live_even_without_witnesses() {
-        let (values, constraints) = thirds();
-        let span = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
-        let pool = Pool {
-            values: &values,
-            witnesses: &[],
-            constraints: &constraints,
-            span: &span,
-            centre: &[0.5, 0.5],
-            exact: true,
-        };
-        assert_eq!(pool.live(&[0, 1, 2]), vec![0, 1, 2]);
+        on_segment(&THIRDS, &[], true, |pool| {
+            assert_eq!(pool.live(&[0, 1, 2]), vec![0, 1, 2]);
+        });
         // Without LPs and witnesses nothing is known to be live.
-        assert_eq!(
-            Pool {
-                exact: false,
-                ..pool
-            }
-            .live(&[0, 1, 2]),
-            Vec::<usize>::new()
-        );
+        on_segment(&THIRDS, &[], false, |pool| {
+            assert_eq!(pool.live(&[0, 1, 2]), Vec::<usize>::new());
+        });
     }
 
     #[test]
     fn the_pair_that_leaves_fewest_either_way_is_chosen() {
-        let (values, constraints) = thirds();
-        let span = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
-        let pool = Pool {
-            values: &values,
-            witnesses: &[],
-            constraints: &constraints,
-            span: &span,
-            centre: &[0.5, 0.5],
-            exact: true,
-        };
-        let split = pool.choose(&[0, 1, 2]).expect("a pair cuts W");
-        // Every pair leaves two at worst; a vs c (t = 1/2) leaves two either way, a vs b and
-        // b vs c leave one or two: the even split wins.
-        assert_eq!(
-            (split.first, split.second, split.worst, split.live),
-            (0, 2, 2, 3)
-        );
-        // A dead candidate dominated everywhere is not live.
-        let values = vec![vec![3.0, 0.0], vec![0.0, 3.0], vec![0.5, 0.5]];
-        let pool = Pool {
-            values: &values,
-            ..pool
-        };
-        assert_eq!(pool.live(&[0, 1, 2]), vec![0, 1]);
-        let split = pool.choose(&[0, 1]).expect("a pair cuts W");
-        assert_eq!((split.first, split.second, split.worst), (0, 1, 1));
+        on_segment(&THIRDS, &[], true, |pool| {
+            let split = pool.choose(&[0, 1, 2]).expect("a pair cuts W");
+            // Every pair leaves two at worst; a vs c (t = 1/2) leaves two either way, a vs b
+            // and b vs c leave one or two: the even split wins.
+            assert_eq!(
+                (split.first, split.second, split.worst, split.live),
+                (0, 2, 2, 3)
+            );
+        });
+        // A candidate dominated everywhere is not live.
+        on_segment(&[[3.0, 0.0], [0.0, 3.0], [0.5, 0.5]], &[], true, |pool| {
+            assert_eq!(pool.live(&[0, 1, 2]), vec![0, 1]);
+            let split = pool.choose(&[0, 1]).expect("a pair cuts W");
+            assert_eq!((split.first, split.second, split.worst), (0, 1, 1));
+        });
     }
 
     #[test]
     fn witnesses_decide_without_lps_when_not_exact() {
-        let (values, constraints) = thirds();
-        let span = vec![vec![1.0, 0.0], vec![0.0, 1.0]];
         let witnesses = vec![(vec![0.9, 0.1], 0), (vec![0.1, 0.9], 2)];
-        let pool = Pool {
-            values: &values,
-            witnesses: &witnesses,
-            constraints: &constraints,
-            span: &span,
-            centre: &[0.5, 0.5],
-            exact: false,
-        };
-        assert_eq!(pool.live(&[0, 1, 2]), vec![0, 2]);
-        let split = pool.choose(&[0, 2]).expect("a pair cuts W");
-        assert_eq!((split.first, split.second, split.worst), (0, 2, 1));
+        on_segment(&THIRDS, &witnesses, false, |pool| {
+            assert_eq!(pool.live(&[0, 1, 2]), vec![0, 2]);
+            let split = pool.choose(&[0, 2]).expect("a pair cuts W");
+            assert_eq!((split.first, split.second, split.worst), (0, 2, 1));
+        });
     }
 }
