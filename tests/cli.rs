@@ -27,7 +27,12 @@ fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
     }
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json_path).unwrap()).unwrap();
-    assert_eq!(json["table2"]["walker"]["w1"].as_f64(), Some(-0.8517));
+    // Full precision: the value, not its 4-decimal rounding.
+    let optimal = json["table2"]["walker"]["w1"].as_f64().unwrap();
+    assert!(
+        (optimal + 0.8517).abs() < 5e-5 && optimal != -0.8517,
+        "{optimal}"
+    );
     assert_eq!(
         json["table3"]["walker"]["w1"]["weights"]
             .as_array()
@@ -39,10 +44,19 @@ fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
             .as_u64()
             .is_some()
     );
-    assert_eq!(
-        json["table4"]["walker"]["w2"]["puller"].as_f64(),
-        Some(-0.870)
-    );
+    assert!((json["table4"]["walker"]["w2"]["puller"].as_f64().unwrap() + 0.870).abs() < 5e-4);
+    // A script can check optimality exactly: each robot's own learned policy (Table IV's
+    // diagonal) evaluates to its optimum (Table II).
+    for robot in ["walker", "puller", "crawler"] {
+        for objective in ["w1", "w2"] {
+            let own = json["table4"][robot][objective][robot].as_f64().unwrap();
+            let best = json["table2"][robot][objective].as_f64().unwrap();
+            assert!(
+                (own - best).abs() <= 1e-12,
+                "{robot} {objective}: {own} vs {best}"
+            );
+        }
+    }
 }
 
 #[test]

@@ -229,7 +229,8 @@ fn round(value: f64, decimals: i32) -> f64 {
 
 impl Tables {
     /// The JSON document of `--json`: `table2[robot][objective]`, `table3[robot][objective]`,
-    /// `table4[learned_by][objective][evaluated_on]`.
+    /// `table4[learned_by][objective][evaluated_on]`, every number at full precision (the
+    /// shortest text that reads back as the same f64); only the printed tables round.
     pub fn to_json(&self) -> Value {
         let mut table2 = Map::new();
         let mut table3 = Map::new();
@@ -239,19 +240,15 @@ impl Tables {
             let mut t3 = Map::new();
             let mut t4 = Map::new();
             for (o, objective) in self.objectives.iter().enumerate() {
-                t2.insert(objective.clone(), json!(round(self.optimal[r][o], 4)));
+                t2.insert(objective.clone(), json!(self.optimal[r][o]));
                 let cell = &self.learned[r][o];
-                let weights: Vec<f64> = cell.weights.iter().map(|w| round(*w, 4)).collect();
                 t3.insert(
                     objective.clone(),
-                    json!({"weights": weights, "queries": cell.queries}),
+                    json!({"weights": cell.weights, "queries": cell.queries}),
                 );
                 let mut on = Map::new();
                 for (e, evaluated_on) in self.robots.iter().enumerate() {
-                    on.insert(
-                        evaluated_on.clone(),
-                        json!(round(self.transfer[r][o][e], 3)),
-                    );
+                    on.insert(evaluated_on.clone(), json!(self.transfer[r][o][e]));
                 }
                 t4.insert(objective.clone(), Value::Object(on));
             }
