@@ -330,6 +330,11 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
         (objective.evaluate(&learned_mu) - optimal).abs() < 1e-9,
         "the learned weights' policy is not optimal for the Python evaluator"
     );
+    // The package's `serve` returns cleanly on SIGINT.
+    processes.signal("python", libc::SIGINT);
+    let (status, _) = processes.wait_exit("python", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    assert!(processes.log("python").contains("python evaluator: stopped"));
 }
 
 /// `irle experiment FILE --json` under a unique experiment name (from `label`): the JSON document.

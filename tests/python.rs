@@ -1,10 +1,12 @@
-//! A Python virtual environment with the `iceoryx2` package, made once per target directory.
+//! A Python virtual environment with the `iceoryx2` package, made once per target directory,
+//! with this checkout's `irle_evaluator` package; and the check of its layouts against Rust's.
 
 use std::path::PathBuf;
 use std::process::Command;
 use std::sync::OnceLock;
 
-/// The venv's python, creating the venv and installing `iceoryx2==0.10.0` on first use.
+/// The venv's python, creating the venv and installing `iceoryx2==0.10.0` on first use, and
+/// this checkout's `irle_evaluator` package on the first use in this test process.
 pub fn venv_with_iceoryx2() -> PathBuf {
     static PYTHON: OnceLock<PathBuf> = OnceLock::new();
     PYTHON
@@ -34,7 +36,69 @@ pub fn venv_with_iceoryx2() -> PathBuf {
                     .expect("pip runs");
                 assert!(installed.success(), "pip install iceoryx2==0.10.0 failed");
             }
+            install_package(&python);
             python
         })
         .clone()
+}
+
+/// Installs this checkout's `irle_evaluator` package into the venv of `python` (anew, so the
+/// test runs the package as it is now).
+fn install_package(python: &std::path::Path) {
+    let package = concat!(env!("CARGO_MANIFEST_DIR"), "/../evaluator/python");
+    let installed = Command::new(python)
+        .args([
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--force-reinstall",
+            package,
+        ])
+        .status()
+        .expect("pip runs");
+    assert!(installed.success(), "pip install {package} failed");
+}
+
+/// The offsets of `$field`s in `$type`, as a JSON object.
+macro_rules! offsets {
+    ($type:ty, $($field:ident),+) => {
+        serde_json::json!({ $(stringify!($field): std::mem::offset_of!($type, $field)),+ })
+    };
+}
+
+/// The Python package's message layouts are Rust's: size, alignment and every field's offset.
+#[test]
+fn the_python_packages_layouts_are_rusts() {
+    use irle_common::wire::{VerdictRequest, VerdictResponse};
+    let rust = serde_json::json!({
+        "IrleVerdictRequest": {
+            "size": std::mem::size_of::<VerdictRequest>(),
+            "align": std::mem::align_of::<VerdictRequest>(),
+            "offsets": offsets!(VerdictRequest, version, n_features, query_id, reply_to,
+                first_policy_id, second_policy_id, attempt, n_states, answered, at_most, learner,
+                robot, first_mu, second_mu, first_actions, second_actions),
+        },
+        "IrleVerdictResponse": {
+            "size": std::mem::size_of::<VerdictResponse>(),
+            "align": std::mem::align_of::<VerdictResponse>(),
+            "offsets": offsets!(VerdictResponse, version, status, query_id, verdict, n_features,
+                message),
+        },
+    });
+    let output = Command::new(venv_with_iceoryx2())
+        .args([
+            "-c",
+            "import irle_evaluator, json; print(json.dumps(irle_evaluator.layouts()))",
+        ])
+        .output()
+        .expect("python runs");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let python: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+    assert_eq!(python, rust);
 }

@@ -1,0 +1,269 @@
+"""Serve an irle evaluator from Python.
+
+An irle learner asks an evaluator which of two feature expectations, mu' and mu'', it prefers.
+This package holds the protocol's message layouts (protocol version 4, docs/protocol.md) and
+`serve`, which answers every question with a function of yours:
+
+    import irle_evaluator
+
+    def judge(question):               # a Question; return 1, -1 or 0
+        return 1 if question.first_mu[0] < question.second_mu[0] else -1
+
+    irle_evaluator.serve("demo", "py", judge)
+
+`serve` blocks on irle's wake-up events (no polling), validates every request (version,
+lengths, finiteness) and answers malformed ones with an error status, and returns cleanly on
+SIGINT or SIGTERM.
+"""
+
+import ctypes
+import dataclasses
+import math
+import sys
+from typing import Callable, Dict, List, Optional
+
+import iceoryx2 as iox2
+
+PROTOCOL_VERSION = 4
+MAX_FEATURES = 64
+NAME_LEN = 64
+MAX_SHOWN_STATES = 256
+MESSAGE_LEN = 192
+# Status codes of responses (irle_common::wire::status).
+STATUS_OK = 0
+STATUS_BAD_VERSION = 1
+STATUS_BAD_LENGTH = 2
+STATUS_NOT_FINITE = 3
+STATUS_FAILED = 5
+# irle's service limits (irle_common::services::Limits); every process of an experiment must
+# open the services with the same ones.
+MAX_CLIENTS = 64
+MAX_NODES = 80
+MAX_SERVERS = 4
+MAX_IN_FLIGHT = 16
+
+
+class VerdictRequest(ctypes.Structure):
+    """IrleVerdictRequest: which of mu' (first) and mu'' (second) is preferred?"""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("n_features", ctypes.c_uint32),
+        ("query_id", ctypes.c_uint64),
+        ("reply_to", ctypes.c_uint64),
+        ("first_policy_id", ctypes.c_uint64),
+        ("second_policy_id", ctypes.c_uint64),
+        ("attempt", ctypes.c_uint32),
+        ("n_states", ctypes.c_uint32),
+        ("answered", ctypes.c_uint32),
+        ("at_most", ctypes.c_uint32),
+        ("learner", ctypes.c_uint8 * NAME_LEN),
+        ("robot", ctypes.c_uint8 * NAME_LEN),
+        ("first_mu", ctypes.c_double * MAX_FEATURES),
+        ("second_mu", ctypes.c_double * MAX_FEATURES),
+        ("first_actions", ctypes.c_uint16 * MAX_SHOWN_STATES),
+        ("second_actions", ctypes.c_uint16 * MAX_SHOWN_STATES),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 payload type name irle's services are created with."""
+        return "IrleVerdictRequest"
+
+
+class VerdictResponse(ctypes.Structure):
+    """IrleVerdictResponse: 1 (prefer first), 0 (indifferent) or -1, or an error status."""
+
+    _fields_ = [
+        ("version", ctypes.c_uint32),
+        ("status", ctypes.c_int32),
+        ("query_id", ctypes.c_uint64),
+        ("verdict", ctypes.c_int32),
+        ("n_features", ctypes.c_uint32),
+        ("message", ctypes.c_uint8 * MESSAGE_LEN),
+    ]
+
+    @staticmethod
+    def type_name() -> str:
+        """The iceoryx2 payload type name irle's services are created with."""
+        return "IrleVerdictResponse"
+
+
+def layouts() -> Dict[str, dict]:
+    """Size, alignment and field offsets of each message, to compare with irle's."""
+    out = {}
+    for struct in (VerdictRequest, VerdictResponse):
+        out[struct.type_name()] = {
+            "size": ctypes.sizeof(struct),
+            "align": ctypes.alignment(struct),
+            "offsets": {name: getattr(struct, name).offset for name, _ in struct._fields_},
+        }
+    return out
+
+
+@dataclasses.dataclass
+class Question:
+    """One question, validated: which of `first_mu` (mu') and `second_mu` (mu'') is preferred?"""
+
+    learner: str
+    robot: str
+    query_id: int
+    first_mu: List[float]
+    second_mu: List[float]
+    attempt: int
+    answered: int
+    at_most: Optional[int]
+    first_actions: List[int]
+    second_actions: List[int]
+
+
+class Refused(Exception):
+    """A request that cannot be answered, with the status to send back."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+
+
+def _text(field) -> str:
+    return bytes(field).split(b"\0", 1)[0].decode("utf-8", errors="replace")
+
+
+def decode(request: VerdictRequest, n_features: Optional[int] = None) -> Question:
+    """The request as a Question; raises Refused when it is malformed."""
+    if request.version != PROTOCOL_VERSION:
+        raise Refused(STATUS_BAD_VERSION, f"protocol version {request.version}, expected {PROTOCOL_VERSION}")
+    k = request.n_features
+    if not 1 <= k <= MAX_FEATURES or (n_features is not None and k != n_features):
+        expected = n_features if n_features is not None else f"1..={MAX_FEATURES}"
+        raise Refused(STATUS_BAD_LENGTH, f"the question has {k} features, this evaluator takes {expected}")
+    first, second = list(request.first_mu[:k]), list(request.second_mu[:k])
+    if not all(math.isfinite(v) for v in first + second):
+        raise Refused(STATUS_NOT_FINITE, "a feature expectation is not finite")
+    shown = request.n_states if request.n_states <= MAX_SHOWN_STATES else 0
+    return Question(
+        learner=_text(request.learner),
+        robot=_text(request.robot),
+        query_id=request.query_id,
+        first_mu=first,
+        second_mu=second,
+        attempt=request.attempt,
+        answered=request.answered,
+        at_most=request.at_most or None,
+        first_actions=list(request.first_actions[:shown]),
+        second_actions=list(request.second_actions[:shown]),
+    )
+
+
+def response(query_id: int, n_features: int, verdict: int = 0, status: int = STATUS_OK, message: str = "") -> VerdictResponse:
+    """A response to `query_id`: a verdict, or an error status with a message."""
+    text = (ctypes.c_uint8 * MESSAGE_LEN)(*message.encode()[: MESSAGE_LEN - 1])
+    return VerdictResponse(PROTOCOL_VERSION, status, query_id, verdict, n_features, text)
+
+
+def answer(request: VerdictRequest, judge: Callable[[Question], int], n_features: Optional[int] = None) -> VerdictResponse:
+    """The response to one request: the judge's verdict, or an error status."""
+    k = n_features if n_features is not None else request.n_features
+    try:
+        question = decode(request, n_features)
+    except Refused as refused:
+        return response(request.query_id, k, status=refused.status, message=str(refused))
+    try:
+        verdict = int(judge(question))
+    except Exception as error:  # the judge's failure goes back to the learner, named
+        return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge failed: {error}")
+    if verdict not in (1, 0, -1):
+        return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge answered {verdict}, not 1, 0 or -1")
+    return response(request.query_id, k, verdict)
+
+
+def service_name(experiment: str, name: str) -> str:
+    """The name of evaluator `name`'s verdict service in `experiment`."""
+    return f"irle/{experiment}/evaluator/{name}/verdict"
+
+
+def _event(node, name: str):
+    return (
+        node.service_builder(iox2.ServiceName.new(name))
+        .event()
+        .max_listeners(MAX_NODES)
+        .max_notifiers(MAX_NODES)
+        .max_nodes(MAX_NODES)
+        .open_or_create()
+    )
+
+
+def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None) -> None:
+    """Answers every question put to evaluator `name` of `experiment` with `judge` until SIGINT
+    or SIGTERM; `n_features`, if given, refuses questions of another length; `ready` is called
+    with the service name once it is served."""
+    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+    service_id = service_name(experiment, name)
+    service = (
+        node.service_builder(iox2.ServiceName.new(service_id))
+        .request_response(VerdictRequest, VerdictResponse)
+        .max_clients(MAX_CLIENTS)
+        .max_servers(MAX_SERVERS)
+        .max_nodes(MAX_NODES)
+        .max_active_requests_per_client(MAX_IN_FLIGHT)
+        .max_response_buffer_size(MAX_IN_FLIGHT)
+        .open_or_create()
+    )
+    server = service.server_builder().create()
+    requests = _event(node, service_id + "/requests").listener_builder().create()
+    # Each client names its own wake-up event in `reply_to`; 0 means the shared one.
+    wake_ups = {0: _event(node, service_id + "/responses").notifier_builder().create()}
+
+    def wake(token: int) -> None:
+        if token not in wake_ups:
+            event = _event(node, f"{service_id}/responses/{token:016x}")
+            wake_ups[token] = event.notifier_builder().create()
+        wake_ups[token].notify()
+
+    waitset = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)
+    guard = waitset.attach_notification(requests)
+    if ready is not None:
+        ready(service_id)
+    try:
+        while True:
+            tokens = set()
+            while True:
+                active = server.receive()
+                if active is None:
+                    break
+                request = active.payload().contents
+                active.send_copy(answer(request, judge, n_features))
+                tokens.add(request.reply_to)
+                active.delete()
+            for token in sorted(tokens):
+                wake(token)
+            (_, result) = waitset.wait_and_process_with_timeout(iox2.Duration.from_secs(1))
+            if result in (iox2.WaitSetRunResult.TerminationRequest, iox2.WaitSetRunResult.Interrupt):
+                return
+            requests.try_wait()
+    except KeyboardInterrupt:
+        return
+    finally:
+        del guard
+
+
+def main() -> int:
+    """`python -m irle_evaluator --experiment E --name N --weights w1,w2,...`: a linear evaluator."""
+    import argparse
+
+    parser = argparse.ArgumentParser(description="A linear irle evaluator in Python.")
+    parser.add_argument("--experiment", default="default")
+    parser.add_argument("--name", default="python")
+    parser.add_argument("--weights", required=True, help="comma-separated, e.g. -0.1,-0.15,-0.75")
+    parser.add_argument("--indifference", type=float, default=1e-10)
+    args = parser.parse_args()
+    weights = [float(w) for w in args.weights.split(",")]
+
+    def linear(question: Question) -> int:
+        margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
+        return 0 if abs(margin) < args.indifference else (1 if margin > 0 else -1)
+
+    iox2.set_log_level(iox2.LogLevel.Error)
+    serve(args.experiment, args.name, linear, len(weights), lambda s: print(f"python evaluator: serving {s}", file=sys.stderr, flush=True))
+    print("python evaluator: stopped", file=sys.stderr, flush=True)
+    return 0
