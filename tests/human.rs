@@ -121,3 +121,87 @@ fn a_scripted_person_at_the_terminal_gives_the_linear_evaluators_result() {
         );
     }
 }
+
+/// The web page's queue shows a learner that starts waiting while the person is still thinking
+/// about another learner's question, with how long it has waited.
+#[test]
+fn the_web_queue_shows_a_newcomer_while_a_question_is_open() {
+    let experiment = unique("web-queue");
+    let mut processes = Processes::new("web-queue");
+    processes.start(
+        "simulator",
+        Command::new(binary("irle-simulator"))
+            .args(["--experiment", &experiment])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args([
+                "--experiment",
+                &experiment,
+                "--name",
+                "web",
+                "--web",
+                "--port",
+                "0",
+            ])
+            .stdout(Stdio::null()),
+    );
+    processes.wait_for_log("evaluator", "answer in a browser at", TIMEOUT);
+    let page = processes
+        .log("evaluator")
+        .lines()
+        .find_map(|l| {
+            l.split("answer in a browser at ")
+                .nth(1)
+                .map(str::to_string)
+        })
+        .unwrap();
+    let state = || -> serde_json::Value {
+        ureq::get(&format!("{page}api/state"))
+            .call()
+            .expect("the page answers")
+            .body_mut()
+            .read_json()
+            .expect("the state is JSON")
+    };
+    let web_learner = |robot: &str| {
+        let mut command = Command::new(binary("irle-learner"));
+        command
+            .args(["--experiment", &experiment, "--robot", robot])
+            .args(["--evaluator", "web", "--linger", "0"])
+            .stdout(Stdio::null());
+        command
+    };
+    let until = |what: &str, done: &dyn Fn(&serde_json::Value) -> bool| {
+        let started = std::time::Instant::now();
+        loop {
+            let now = state();
+            if done(&now) {
+                return now;
+            }
+            assert!(started.elapsed() < TIMEOUT, "never {what}: {now}");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    processes.start("walker", &mut web_learner("walker"));
+    until("a question from the walker", &|s| {
+        s["question"]["learner"] == "walker-web"
+    });
+    processes.start("puller", &mut web_learner("puller"));
+    let now = until("the puller in the queue", &|s| {
+        s["waiting"]
+            .as_array()
+            .is_some_and(|w| w.iter().any(|e| e["learner"] == "puller-web"))
+    });
+    // Nobody answered: the walker's question is still the open one.
+    assert_eq!(now["question"]["learner"], "walker-web", "{now}");
+    let entry = now["waiting"]
+        .as_array()
+        .and_then(|w| w.iter().find(|e| e["learner"] == "puller-web"))
+        .cloned()
+        .unwrap();
+    assert!(entry["waited_s"].as_u64().is_some(), "{entry}");
+    assert_eq!(entry["robot"], "puller");
+}

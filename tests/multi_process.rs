@@ -334,7 +334,11 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     processes.signal("python", libc::SIGINT);
     let (status, _) = processes.wait_exit("python", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
-    assert!(processes.log("python").contains("python evaluator: stopped"));
+    assert!(
+        processes
+            .log("python")
+            .contains("python evaluator: stopped")
+    );
 }
 
 /// `irle experiment FILE --json` under a unique experiment name (from `label`): the JSON document.

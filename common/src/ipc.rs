@@ -545,13 +545,14 @@ where
 
     /// Answers one request at a time from a queue of every pending request, the next chosen
     /// by `pick` (an index into the waiting requests), for a slow `handle` (a person) that
-    /// should see what waits. `handle` gets the request and the others still waiting; `None`
-    /// stops serving, leaving the request unanswered (its client asks again elsewhere).
+    /// should see what waits. `handle` gets the request and a function that receives what has
+    /// arrived since and returns every request still waiting, with how long each has waited;
+    /// `None` stops serving, leaving the request unanswered (its client asks again elsewhere).
     pub fn serve_queued(
         &self,
         node: &Node<S>,
         mut pick: impl FnMut(&[&Req]) -> usize,
-        mut handle: impl FnMut(&Req, &[&Req]) -> Option<Resp>,
+        mut handle: impl FnMut(&Req, &mut dyn FnMut() -> Vec<(Req, Duration)>) -> Option<Resp>,
         tick_every: Duration,
     ) -> Result<ServeEnd, Error> {
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
@@ -560,18 +561,18 @@ where
             "attaching {}/requests",
             self.name
         );
-        let mut queue: Vec<Active<S, Req, Resp>> = Vec::new();
+        let mut queue: Vec<(Active<S, Req, Resp>, Instant)> = Vec::new();
         let mut last_cleanup = Instant::now();
         loop {
             while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
-                queue.push(active);
+                queue.push((active, Instant::now()));
             }
             if !queue.is_empty() {
-                let waiting: Vec<&Req> = queue.iter().map(|a| a.payload()).collect();
+                let waiting: Vec<&Req> = queue.iter().map(|(a, _)| a.payload()).collect();
                 let index = pick(&waiting).min(queue.len() - 1);
-                let active = queue.remove(index);
-                let others: Vec<&Req> = queue.iter().map(|a| a.payload()).collect();
-                let Some(response) = handle(active.payload(), &others) else {
+                let (active, _) = queue.remove(index);
+                let mut backlog = || self.backlog(&mut queue);
+                let Some(response) = handle(active.payload(), &mut backlog) else {
                     return Ok(ServeEnd::Stopped);
                 };
                 let token = active.payload().reply_to();
@@ -589,6 +590,32 @@ where
                 return Ok(ServeEnd::Signal);
             }
         }
+    }
+}
+
+impl<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+    S: Service,
+> RpcServer<Req, Resp, S>
+{
+    /// Receives what has arrived into `queue` and returns a copy of every waiting request
+    /// with how long it has waited; a failure to receive is logged and leaves the queue as is.
+    fn backlog(&self, queue: &mut Vec<(Active<S, Req, Resp>, Instant)>) -> Vec<(Req, Duration)> {
+        loop {
+            match self.server.receive() {
+                Ok(Some(active)) => queue.push((active, Instant::now())),
+                Ok(None) => break,
+                Err(error) => {
+                    tracing::warn!("receiving on {}: {error:?}", self.name);
+                    break;
+                }
+            }
+        }
+        queue
+            .iter()
+            .map(|(active, since)| (*active.payload(), since.elapsed()))
+            .collect()
     }
 }
 

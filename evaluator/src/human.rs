@@ -244,6 +244,7 @@ mod tests {
         judge.waiting(&[Waiting {
             learner: "walker-w1".into(),
             robot: "walker".into(),
+            waited: Duration::ZERO,
         }]);
         assert_eq!(
             judge.judge(&question(&building)).unwrap(),

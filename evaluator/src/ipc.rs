@@ -20,19 +20,29 @@ pub fn serve(
     if judge.interactive() {
         // A person: one question at a time, learners taking turns, the queue on screen.
         let mut queue = crate::queue::FairQueue::default();
-        let learner_of = |r: &VerdictRequest| {
+        let waiting_of = |r: &VerdictRequest, waited: Duration| {
             let (learner, robot) = r.names();
-            Waiting { learner, robot }
+            Waiting {
+                learner,
+                robot,
+                waited,
+            }
         };
         return server.serve_queued(
             node,
             |waiting| {
-                let learners: Vec<String> = waiting.iter().map(|r| learner_of(r).learner).collect();
+                let learners: Vec<String> = waiting.iter().map(|r| r.names().0).collect();
                 queue.pick(&learners.iter().map(String::as_str).collect::<Vec<_>>())
             },
-            |request, others| {
-                judge.waiting(&others.iter().map(|r| learner_of(r)).collect::<Vec<_>>());
-                respond(judge, request)
+            |request, backlog| {
+                let mut waiting = || -> Vec<Waiting> {
+                    backlog()
+                        .iter()
+                        .map(|(r, waited)| waiting_of(r, *waited))
+                        .collect()
+                };
+                judge.waiting(&waiting());
+                respond(judge, request, &mut waiting)
             },
             Duration::from_secs(1),
         );
@@ -58,6 +68,13 @@ pub fn serve(
 /// before any is sent; if that fails, none is sent as answered.
 pub fn answer_batch(judge: &mut dyn Judge, requests: &[&VerdictRequest]) -> Vec<VerdictResponse> {
     let mut responses: Vec<VerdictResponse> = requests.iter().map(|r| answer(judge, r)).collect();
+    commit(judge, requests, &mut responses);
+    responses
+}
+
+/// Makes the judge's answers durable (one log sync); if that fails, every answer of
+/// `responses` becomes a failure, so none is sent as answered.
+fn commit(judge: &mut dyn Judge, requests: &[&VerdictRequest], responses: &mut [VerdictResponse]) {
     let committed = {
         let _span = tracing::info_span!("answer_log_sync", answers = requests.len()).entered();
         judge.commit()
@@ -72,18 +89,34 @@ pub fn answer_batch(judge: &mut dyn Judge, requests: &[&VerdictRequest]) -> Vec<
             }
         }
     }
-    responses
 }
 
-/// [`answer_batch`] of one request, or `None` when the judge stopped before answering (the
-/// question stays open).
-pub fn respond(judge: &mut dyn Judge, request: &VerdictRequest) -> Option<VerdictResponse> {
-    let response = answer_batch(judge, &[request]).pop()?;
-    (response.status != status::STOPPED).then_some(response)
+/// One request's answer from a judge that watches the queue (`waiting`), committed before it
+/// is sent; `None` when the judge stopped before answering (the question stays open).
+pub fn respond(
+    judge: &mut dyn Judge,
+    request: &VerdictRequest,
+    waiting: &mut dyn FnMut() -> Vec<Waiting>,
+) -> Option<VerdictResponse> {
+    let mut response = [decide(judge, request, Some(waiting))];
+    if response[0].status == status::STOPPED {
+        return None;
+    }
+    commit(judge, &[request], &mut response);
+    Some(response[0])
 }
 
 /// One request's answer; every failure becomes an error response, logged.
 pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictResponse {
+    decide(judge, request, None)
+}
+
+/// One request's answer, from a judge watching the queue if `waiting` is given.
+fn decide(
+    judge: &mut dyn Judge,
+    request: &VerdictRequest,
+    waiting: Option<&mut dyn FnMut() -> Vec<Waiting>>,
+) -> VerdictResponse {
     let k = judge.n_features().unwrap_or(request.n_features as usize);
     let question = match request.decode() {
         Ok(question) => question,
@@ -110,7 +143,11 @@ pub fn answer(judge: &mut dyn Judge, request: &VerdictRequest) -> VerdictRespons
         query_id = question.query_id
     )
     .entered();
-    match judge.judge(&question) {
+    let verdict = match waiting {
+        Some(waiting) => judge.judge_watching(&question, waiting),
+        None => judge.judge(&question),
+    };
+    match verdict {
         Ok(verdict) => VerdictResponse::ok(question.query_id, verdict, k),
         Err(crate::Error::Stopped) => VerdictResponse::error(
             question.query_id,

@@ -24,6 +24,17 @@ pub trait Judge {
         let _ = waiting;
     }
 
+    /// [`Judge::judge`] for a judge that takes its time (a person): `waiting` tells, whenever
+    /// called, what waits behind the question now, newcomers included.
+    fn judge_watching(
+        &mut self,
+        question: &VerdictQuestion,
+        waiting: &mut dyn FnMut() -> Vec<Waiting>,
+    ) -> Result<Verdict, Error> {
+        let _ = waiting;
+        self.judge(question)
+    }
+
     /// Whether the verdict is a function of the question alone (the linear and the seeded
     /// noisy evaluators), so asking again costs nothing; a person is not.
     fn pure(&self) -> bool {
@@ -49,6 +60,8 @@ pub struct Waiting {
     pub learner: String,
     /// Its robot.
     pub robot: String,
+    /// How long it has waited.
+    pub waited: std::time::Duration,
 }
 
 impl Judge for LinearEvaluator {
@@ -139,6 +152,15 @@ impl<J: Judge> Judge for Paced<J> {
         self.inner.judge(question)
     }
 
+    fn judge_watching(
+        &mut self,
+        question: &VerdictQuestion,
+        waiting: &mut dyn FnMut() -> Vec<Waiting>,
+    ) -> Result<Verdict, Error> {
+        std::thread::sleep(self.think);
+        self.inner.judge_watching(question, waiting)
+    }
+
     /// A paced judge stands for a person, whose answers cost time: never pure.
     fn pure(&self) -> bool {
         false
@@ -216,6 +238,14 @@ impl<'a> Judge for Box<dyn Judge + 'a> {
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         (**self).judge(question)
+    }
+
+    fn judge_watching(
+        &mut self,
+        question: &VerdictQuestion,
+        waiting: &mut dyn FnMut() -> Vec<Waiting>,
+    ) -> Result<Verdict, Error> {
+        (**self).judge_watching(question, waiting)
     }
 
     fn interactive(&self) -> bool {

@@ -227,6 +227,26 @@ impl<J: Judge> Judge for LoggedJudge<J> {
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        self.decide(question, None)
+    }
+
+    fn judge_watching(
+        &mut self,
+        question: &VerdictQuestion,
+        waiting: &mut dyn FnMut() -> Vec<crate::judge::Waiting>,
+    ) -> Result<Verdict, Error> {
+        self.decide(question, Some(waiting))
+    }
+}
+
+impl<J: Judge> LoggedJudge<J> {
+    /// The logged answer, else the inner judge's (watching the queue if `waiting` is given),
+    /// appended to the log.
+    fn decide(
+        &mut self,
+        question: &VerdictQuestion,
+        waiting: Option<&mut dyn FnMut() -> Vec<crate::judge::Waiting>>,
+    ) -> Result<Verdict, Error> {
         let (a, b, attempt) = key(
             question.first.as_slice(),
             question.second.as_slice(),
@@ -239,7 +259,10 @@ impl<J: Judge> Judge for LoggedJudge<J> {
             return Ok(verdict.reversed());
         }
         let started = Instant::now();
-        let verdict = self.inner.judge(question)?;
+        let verdict = match waiting {
+            Some(waiting) => self.inner.judge_watching(question, waiting)?,
+            None => self.inner.judge(question)?,
+        };
         let record = AnsweredQuestion {
             learner: question.learner.clone(),
             query_id: question.query_id,

@@ -64,6 +64,8 @@ struct Board {
 struct WaitingEntry {
     learner: String,
     robot: String,
+    /// Whole seconds it has waited.
+    waited_s: u64,
 }
 
 type Shared = Arc<(Mutex<Board>, Condvar)>;
@@ -158,16 +160,44 @@ impl Judge for WebJudge<'_> {
     }
 
     fn waiting(&mut self, waiting: &[Waiting]) {
-        lock(&self.shared).waiting = waiting
-            .iter()
-            .map(|w| WaitingEntry {
-                learner: w.learner.clone(),
-                robot: w.robot.clone(),
-            })
-            .collect();
+        lock(&self.shared).waiting = entries(waiting);
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
+        self.answer_on_page(question, None)
+    }
+
+    /// The queue on the page follows every learner that starts waiting while the person
+    /// thinks, with how long each has waited.
+    fn judge_watching(
+        &mut self,
+        question: &VerdictQuestion,
+        waiting: &mut dyn FnMut() -> Vec<Waiting>,
+    ) -> Result<Verdict, Error> {
+        self.answer_on_page(question, Some(waiting))
+    }
+}
+
+/// The queue as the page shows it.
+fn entries(waiting: &[Waiting]) -> Vec<WaitingEntry> {
+    waiting
+        .iter()
+        .map(|w| WaitingEntry {
+            learner: w.learner.clone(),
+            robot: w.robot.clone(),
+            waited_s: w.waited.as_secs(),
+        })
+        .collect()
+}
+
+impl WebJudge<'_> {
+    /// Shows `question` and waits for the person's answer, refreshing the queue from `waiting`
+    /// (if given) as it waits.
+    fn answer_on_page(
+        &mut self,
+        question: &VerdictQuestion,
+        mut waiting: Option<&mut dyn FnMut() -> Vec<Waiting>>,
+    ) -> Result<Verdict, Error> {
         let serial = {
             let mut board = lock(&self.shared);
             board.serial += 1;
@@ -201,6 +231,10 @@ impl Judge for WebJudge<'_> {
                 return Ok(verdict);
             }
             drop(board);
+            if let Some(waiting) = waiting.as_mut() {
+                let now = entries(&waiting());
+                lock(&self.shared).waiting = now;
+            }
             if (self.stop)() {
                 lock(&self.shared).question = None;
                 return Err(Error::Stopped);
