@@ -122,10 +122,10 @@ fn a_scripted_person_at_the_terminal_gives_the_linear_evaluators_result() {
     }
 }
 
-/// The web page's queue shows a learner that starts waiting while the person is still thinking
-/// about another learner's question, with how long it has waited.
+/// The web page's queue shows the learners that start waiting while the person is still
+/// thinking about another learner's question, with how long each has waited.
 #[test]
-fn the_web_queue_shows_a_newcomer_while_a_question_is_open() {
+fn the_web_queue_shows_newcomers_while_a_question_is_open() {
     let experiment = unique("web-queue");
     let mut processes = Processes::new("web-queue");
     processes.start(
@@ -190,10 +190,13 @@ fn the_web_queue_shows_a_newcomer_while_a_question_is_open() {
         s["question"]["learner"] == "walker-web"
     });
     processes.start("puller", &mut web_learner("puller"));
-    let now = until("the puller in the queue", &|s| {
-        s["waiting"]
-            .as_array()
-            .is_some_and(|w| w.iter().any(|e| e["learner"] == "puller-web"))
+    processes.start("crawler", &mut web_learner("crawler"));
+    let now = until("the puller and the crawler in the queue", &|s| {
+        s["waiting"].as_array().is_some_and(|w| {
+            ["puller-web", "crawler-web"]
+                .iter()
+                .all(|name| w.iter().any(|e| e["learner"] == *name))
+        })
     });
     // Nobody answered: the walker's question is still the open one.
     assert_eq!(now["question"]["learner"], "walker-web", "{now}");

@@ -286,16 +286,14 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     let weights = [-0.10, -0.30, -0.60];
     let mut processes = Processes::new("python");
     processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../evaluator/examples/python_evaluator.py"
-    );
+    // Only the installed package: `python -m irle_evaluator` is its linear evaluator.
     let weights_flag = format!("--weights={},{},{}", weights[0], weights[1], weights[2]);
     processes.start(
         "python",
         Command::new(&python)
             .args([
-                script,
+                "-m",
+                "irle_evaluator",
                 "--experiment",
                 &experiment,
                 "--name",

@@ -101,4 +101,14 @@ fn the_python_packages_layouts_are_rusts() {
     );
     let python: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     assert_eq!(python, rust);
+    // The example over the package is valid Python.
+    let example = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../evaluator/examples/python_evaluator.py"
+    );
+    let compiled = Command::new(venv_with_iceoryx2())
+        .args(["-m", "py_compile", example])
+        .status()
+        .expect("python runs");
+    assert!(compiled.success(), "{example} does not compile");
 }
