@@ -5,7 +5,10 @@
 //! Each record is `[u32 length][u64 FNV-1a checksum of the payload][payload]`, little-endian,
 //! the payload a bincode 2 (standard) [`AnsweredQuestion`]. On opening, records are replayed in
 //! order; a torn or damaged last record (a crash mid-append) is detected by its length or
-//! checksum, dropped, and cut off the file, never misread.
+//! checksum, dropped, and cut off the file, never misread. Damage in the middle costs only the
+//! records it touched: the reader skips to the next whole record, the damaged file is kept as
+//! `<log>.damaged` and the log rewritten with every whole record. A new log is created with its
+//! header in one step, so an empty log is damage, refused with its path.
 
 use crate::Error;
 use crate::judge::Judge;
@@ -14,7 +17,7 @@ use irle_common::wire::VerdictQuestion;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{Read, Write};
+use std::io::Write;
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 use std::time::Instant;
@@ -45,6 +48,73 @@ fn checksum(bytes: &[u8]) -> u64 {
 /// The first bytes of every answer log; a file without them is not one (or is older).
 const MAGIC: &[u8; 8] = b"IRLELOG2";
 
+/// The largest answer log read (a person answers far fewer questions).
+const ANSWER_LOG_LIMIT: u64 = 1 << 30;
+
+/// Creates a new log at `path` holding only its header, in one step (a file written beside it,
+/// synced, then renamed), so an empty log is never one this code made.
+fn create(path: &Path) -> std::io::Result<()> {
+    let temporary = sibling(path, "new");
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&temporary)?;
+    file.write_all(MAGIC)?;
+    file.sync_all()?;
+    std::fs::rename(&temporary, path)?;
+    sync_directory(path)
+}
+
+/// `path` with `.suffix` added to its file name.
+fn sibling(path: &Path, suffix: &str) -> std::path::PathBuf {
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".{suffix}"));
+    path.with_file_name(name)
+}
+
+fn sync_directory(path: &Path) -> std::io::Result<()> {
+    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(dir) => File::open(dir)?.sync_all(),
+        None => Ok(()),
+    }
+}
+
+/// Keeps the damaged log as `<path>.damaged` and writes in its place the header and every whole
+/// record, in one step; the damage is logged with where it was.
+fn repair(path: &Path, bytes: &[u8], parsed: &Parsed) -> std::io::Result<()> {
+    let where_: Vec<String> = parsed
+        .damaged
+        .iter()
+        .map(|r| format!("bytes {}..{}", r.start, r.end))
+        .collect();
+    let kept = sibling(path, "damaged");
+    std::fs::write(&kept, bytes)?;
+    let temporary = sibling(path, "new");
+    let mut file = std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&temporary)?;
+    file.write_all(MAGIC)?;
+    for frame in &parsed.frames {
+        file.write_all(&bytes[frame.clone()])?;
+    }
+    file.sync_all()?;
+    std::fs::rename(&temporary, path)?;
+    sync_directory(path)?;
+    tracing::warn!(
+        "answer log {}: damaged at {}; the records there are lost (their questions may be asked          again), the {} whole records around them are kept; the damaged file is kept as {}",
+        path.display(),
+        where_.join(", "),
+        parsed.records.len(),
+        kept.display()
+    );
+    Ok(())
+}
+
 /// What identifies a question: both mu (bit patterns) and the attempt.
 type Key = (Vec<u64>, Vec<u64>, u32);
 
@@ -66,41 +136,73 @@ pub struct LoggedJudge<J: Judge> {
     pub replayed: usize,
     /// Whether a torn last record was dropped when the log was opened.
     pub dropped_torn_record: bool,
+    /// Bytes of damage skipped in the middle of the log when it was opened (0: none).
+    pub damaged_bytes: usize,
     /// Records written since the last sync (a pure judge's answers are synced per batch).
     unsynced: bool,
 }
 
-/// The whole records of a log's bytes (after the header) and where they end; a torn or damaged
-/// last record ends the list. A record with a good checksum that does not decode is an error,
-/// not a torn record: answers are never cut off because they were misread.
-fn parse_records(
-    bytes: &[u8],
-    path: &Path,
-) -> Result<(Vec<(AnsweredQuestion, Verdict)>, usize), Error> {
-    let (mut records, mut offset) = (Vec::new(), MAGIC.len());
+/// What reading a log's records found: the records, where the last whole one ends, and the
+/// byte ranges skipped as damaged between whole records.
+struct Parsed {
+    records: Vec<(AnsweredQuestion, Verdict)>,
+    /// The byte ranges of each whole record, in order.
+    frames: Vec<std::ops::Range<usize>>,
+    end: usize,
+    damaged: Vec<std::ops::Range<usize>>,
+}
+
+/// The record framed at `offset`, if a whole one with a good checksum starts there.
+fn frame_at(bytes: &[u8], offset: usize) -> Option<(&[u8], usize)> {
+    let header = bytes.get(offset..offset.checked_add(12)?)?;
+    let length = u32::from_le_bytes(header[0..4].try_into().ok()?) as usize;
+    let sum = u64::from_le_bytes(header[4..12].try_into().ok()?);
+    let end = offset.checked_add(12)?.checked_add(length)?;
+    let payload = bytes.get(offset + 12..end)?;
+    (checksum(payload) == sum).then_some((payload, end))
+}
+
+/// The whole records of a log's bytes (after the header). Damage in the middle (a record whose
+/// checksum fails with whole records after it) is skipped to the next whole record, so it costs
+/// only the records it touched; a torn or damaged last record ends the list. A record with a
+/// good checksum that does not decode is an error, not damage: answers are never dropped
+/// because they were misread.
+fn parse_records(bytes: &[u8], path: &Path) -> Result<Parsed, Error> {
+    let mut parsed = Parsed {
+        records: Vec::new(),
+        frames: Vec::new(),
+        end: MAGIC.len(),
+        damaged: Vec::new(),
+    };
     let bad = |n: usize, e: &dyn std::fmt::Display| {
         Error::Judge(format!("answer log {}: record {n}: {e}", path.display()))
     };
-    while let Some(header) = bytes.get(offset..offset + 12) {
-        let length = u32::from_le_bytes(header[0..4].try_into().unwrap_or([0; 4])) as usize;
-        let sum = u64::from_le_bytes(header[4..12].try_into().unwrap_or([0; 8]));
-        let Some(payload) = bytes.get(offset + 12..offset + 12 + length) else {
-            break;
+    let mut offset = MAGIC.len();
+    while offset < bytes.len() {
+        let Some((payload, end)) = frame_at(bytes, offset) else {
+            // Damage: the next offset where a whole record starts, if any.
+            match (offset + 1..bytes.len()).find(|o| frame_at(bytes, *o).is_some()) {
+                Some(next) => {
+                    parsed.damaged.push(offset..next);
+                    offset = next;
+                    continue;
+                }
+                None => break,
+            }
         };
-        if checksum(payload) != sum {
-            break;
-        }
-        let n = records.len() + 1;
+        let n = parsed.records.len() + 1;
         let (record, _) = bincode::serde::decode_from_slice::<AnsweredQuestion, _>(
             payload,
             bincode::config::standard(),
         )
         .map_err(|e| bad(n, &e))?;
         let verdict = Verdict::from_code(record.verdict as i64).map_err(|e| bad(n, &e))?;
-        records.push((record, verdict));
-        offset += 12 + length;
+        parsed.records.push((record, verdict));
+        parsed.frames.push(offset..end);
+        offset = end;
+        parsed.end = end;
     }
-    Ok((records, offset))
+    Ok(parsed)
 }
 
 /// Every whole answer recorded in the log at `path`, in order (for audits and tests).
@@ -114,7 +216,7 @@ pub fn read_log(path: &Path) -> Result<Vec<AnsweredQuestion>, Error> {
         )));
     }
     Ok(parse_records(&bytes, path)?
-        .0
+        .records
         .into_iter()
         .map(|(record, _)| record)
         .collect())
@@ -122,49 +224,54 @@ pub fn read_log(path: &Path) -> Result<Vec<AnsweredQuestion>, Error> {
 
 impl<J: Judge> LoggedJudge<J> {
     /// Opens (or creates, owner-only) the log at `path`, replays it, and wraps `inner`.
+    /// Damage in the middle is reported, the damaged original kept beside it as
+    /// `<path>.damaged`, and the log rewritten with every whole record.
     pub fn open(inner: J, path: &Path) -> Result<Self, Error> {
         let io = |e: std::io::Error| Error::Judge(format!("answer log {}: {e}", path.display()));
-        let mut file = std::fs::OpenOptions::new()
-            .read(true)
-            .append(true)
-            .create(true)
-            .mode(0o600)
-            .open(path)
+        if !path.exists() {
+            create(path).map_err(io)?;
+        }
+        let bytes = irle_common::files::read_limited(path, ANSWER_LOG_LIMIT, "an answer log")
             .map_err(io)?;
-        let mut bytes = Vec::new();
-        file.read_to_end(&mut bytes).map_err(io)?;
-        if bytes.len() < MAGIC.len() && MAGIC.starts_with(&bytes) {
-            // Empty, or a crash while the header was written: nothing was answered yet.
-            file.set_len(0).map_err(io)?;
-            bytes.clear();
-            file.write_all(MAGIC)
-                .and_then(|_| file.sync_data())
-                .map_err(io)?;
-            bytes.extend(MAGIC);
-        } else if !bytes.starts_with(MAGIC) {
+        if !bytes.starts_with(MAGIC) {
+            let what = if bytes.is_empty() {
+                "is empty, but a new log is created with its header in one step, so answers                  it held are gone"
+                    .to_string()
+            } else {
+                format!(
+                    "is not an irle answer log of this version (it does not start with {:?})",
+                    String::from_utf8_lossy(MAGIC)
+                )
+            };
             return Err(Error::Judge(format!(
-                "{} is not an irle answer log of this version (it does not start with {:?}); \
-                 move it aside to start a new one",
-                path.display(),
-                String::from_utf8_lossy(MAGIC)
+                "{} {what}; move it aside to start a new one",
+                path.display()
             )));
         }
-        let (records, offset) = parse_records(&bytes, path)?;
-        let mut known = HashMap::new();
-        for (record, verdict) in &records {
-            known.insert(key(&record.first, &record.second, record.attempt), *verdict);
+        let parsed = parse_records(&bytes, path)?;
+        let dropped_torn_record = parsed.end < bytes.len();
+        if !parsed.damaged.is_empty() {
+            repair(path, &bytes, &parsed).map_err(io)?;
         }
-        let replayed = records.len();
-        let dropped_torn_record = offset < bytes.len();
-        if dropped_torn_record {
-            file.set_len(offset as u64).map_err(io)?;
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(io)?;
+        if parsed.damaged.is_empty() && parsed.end < bytes.len() {
+            // A torn last record (a crash mid-append): cut it off.
+            file.set_len(parsed.end as u64).map_err(io)?;
+        }
+        let mut known = HashMap::new();
+        for (record, verdict) in &parsed.records {
+            known.insert(key(&record.first, &record.second, record.attempt), *verdict);
         }
         Ok(Self {
             inner,
             file,
             known,
-            replayed,
+            replayed: parsed.records.len(),
             dropped_torn_record,
+            damaged_bytes: parsed.damaged.iter().map(|r| r.len()).sum(),
             unsynced: false,
         })
     }
@@ -369,6 +476,59 @@ mod tests {
             std::fs::metadata(&path).unwrap().permissions().mode() & 0o777,
             0o600
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// One flipped byte in the middle costs only the record it touched: the records after it
+    /// are kept, the damage is counted, the damaged file kept, and the log repaired.
+    #[test]
+    fn damage_in_the_middle_costs_only_the_record_it_touched() {
+        let dir = std::env::temp_dir().join(format!("irle-log-damage-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("answers.log");
+        let _ = std::fs::remove_file(&path);
+        let evaluator = || {
+            Counting(
+                LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
+                0,
+            )
+        };
+        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        for id in 0..6 {
+            judge.judge(&question(id, id as f64, 10.0)).unwrap();
+        }
+        drop(judge);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let middle = bytes.len() / 2;
+        bytes[middle] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        assert_eq!(judge.replayed, 5, "one record lost, the others kept");
+        assert!(judge.damaged_bytes > 0);
+        assert!(dir.join("answers.log.damaged").exists());
+        for id in 0..6 {
+            judge.judge(&question(id, id as f64, 10.0)).unwrap();
+        }
+        assert_eq!(judge.inner.1, 1, "only the lost answer is asked again");
+        drop(judge);
+        let judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        assert_eq!((judge.replayed, judge.damaged_bytes), (6, 0), "repaired");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A log emptied to nothing is refused, with its path: a new log is never empty.
+    #[test]
+    fn an_emptied_log_is_refused() {
+        let dir = std::env::temp_dir().join(format!("irle-log-empty-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("answers.log");
+        std::fs::write(&path, b"").unwrap();
+        let evaluator = Counting(
+            LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
+            0,
+        );
+        let error = LoggedJudge::open(evaluator, &path).err().expect("refused");
+        assert!(error.to_string().contains("is empty"), "{error}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
