@@ -404,6 +404,23 @@ mod tests {
         }
     }
 
+    /// A linear judge of 2 features that counts its questions.
+    fn counting() -> Counting {
+        Counting(
+            LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
+            0,
+        )
+    }
+
+    /// A fresh directory for a test named `label`, and the log path in it.
+    fn fresh(label: &str) -> (std::path::PathBuf, std::path::PathBuf) {
+        let dir = std::env::temp_dir().join(format!("irle-log-{label}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("answers.log");
+        (dir, path)
+    }
+
     fn question(id: u64, a: f64, b: f64) -> VerdictQuestion {
         let mu = |v: f64| FeatureExpectations::new(vec![v, 1.0]).unwrap();
         VerdictQuestion {
@@ -421,16 +438,8 @@ mod tests {
 
     #[test]
     fn answers_survive_a_restart_and_a_torn_record_is_dropped() {
-        let dir = std::env::temp_dir().join(format!("irle-log-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("answers.log");
-        let _ = std::fs::remove_file(&path);
-        let evaluator = || {
-            Counting(
-                LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
-                0,
-            )
-        };
+        let (dir, path) = fresh("restart");
+        let evaluator = counting;
         let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
         for (id, (a, b)) in [(1.0, 2.0), (3.0, 1.0), (5.0, 4.0)].into_iter().enumerate() {
             judge.judge(&question(id as u64, a, b)).unwrap();
@@ -483,16 +492,8 @@ mod tests {
     /// are kept, the damage is counted, the damaged file kept, and the log repaired.
     #[test]
     fn damage_in_the_middle_costs_only_the_record_it_touched() {
-        let dir = std::env::temp_dir().join(format!("irle-log-damage-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("answers.log");
-        let _ = std::fs::remove_file(&path);
-        let evaluator = || {
-            Counting(
-                LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
-                0,
-            )
-        };
+        let (dir, path) = fresh("damage");
+        let evaluator = counting;
         let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
         for id in 0..6 {
             judge.judge(&question(id, id as f64, 10.0)).unwrap();
@@ -519,15 +520,9 @@ mod tests {
     /// A log emptied to nothing is refused, with its path: a new log is never empty.
     #[test]
     fn an_emptied_log_is_refused() {
-        let dir = std::env::temp_dir().join(format!("irle-log-empty-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("answers.log");
+        let (dir, path) = fresh("empty");
         std::fs::write(&path, b"").unwrap();
-        let evaluator = Counting(
-            LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap()),
-            0,
-        );
-        let error = LoggedJudge::open(evaluator, &path).err().expect("refused");
+        let error = LoggedJudge::open(counting(), &path).err().expect("refused");
         assert!(error.to_string().contains("is empty"), "{error}");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -536,10 +531,7 @@ mod tests {
     /// a restart replays them all.
     #[test]
     fn a_pure_judges_batch_is_committed_together_and_replayed() {
-        let dir = std::env::temp_dir().join(format!("irle-log-pure-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("answers.log");
-        let _ = std::fs::remove_file(&path);
+        let (dir, path) = fresh("pure");
         let linear = || LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap());
         let mut judge = LoggedJudge::open(linear(), &path).unwrap();
         assert!(judge.pure());
