@@ -97,28 +97,7 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
     }
     let experiment = unique("web");
     let mut processes = Processes::new("web");
-    processes.start(
-        "simulator",
-        Command::new(binary("irle-simulator"))
-            .args(["--experiment", &experiment])
-            .stdout(Stdio::null()),
-    );
-    processes.start(
-        "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args(["--experiment", &experiment, "--web", "--port", "0"])
-            .stdout(Stdio::null()),
-    );
-    processes.wait_for_log("evaluator", "answer in a browser at", TIMEOUT);
-    let page = processes
-        .log("evaluator")
-        .lines()
-        .find_map(|l| {
-            l.split("answer in a browser at ")
-                .nth(1)
-                .map(str::to_string)
-        })
-        .unwrap();
+    let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
     let driver_port = free_port();
     processes.start(
         "chromedriver",

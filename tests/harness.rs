@@ -255,6 +255,37 @@ pub fn learner_result(stdout: &str) -> serde_json::Value {
         .unwrap_or_else(|e| panic!("learner printed no result ({e}): {stdout:?}"))
 }
 
+/// Starts a simulator and an `irle-evaluator --web` (named `web`, any free port) for
+/// `experiment`; the page's address.
+pub fn start_web_evaluator(processes: &mut Processes, experiment: &str) -> String {
+    processes.start(
+        "simulator",
+        Command::new(binary("irle-simulator"))
+            .args(["--experiment", experiment])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args(["--experiment", experiment, "--web", "--port", "0"])
+            .stdout(Stdio::null()),
+    );
+    processes.wait_for_log(
+        "evaluator",
+        "answer in a browser at",
+        Duration::from_secs(120),
+    );
+    processes
+        .log("evaluator")
+        .lines()
+        .find_map(|l| {
+            l.split("answer in a browser at ")
+                .nth(1)
+                .map(str::to_string)
+        })
+        .expect("the evaluator names its page")
+}
+
 /// What the same learner computes in one process (paper strategy).
 pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
     in_process_result_with(robot, objective, irle_learner::strategy::Strategy::Paper)

@@ -128,36 +128,7 @@ fn a_scripted_person_at_the_terminal_gives_the_linear_evaluators_result() {
 fn the_web_queue_shows_newcomers_while_a_question_is_open() {
     let experiment = unique("web-queue");
     let mut processes = Processes::new("web-queue");
-    processes.start(
-        "simulator",
-        Command::new(binary("irle-simulator"))
-            .args(["--experiment", &experiment])
-            .stdout(Stdio::null()),
-    );
-    processes.start(
-        "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args([
-                "--experiment",
-                &experiment,
-                "--name",
-                "web",
-                "--web",
-                "--port",
-                "0",
-            ])
-            .stdout(Stdio::null()),
-    );
-    processes.wait_for_log("evaluator", "answer in a browser at", TIMEOUT);
-    let page = processes
-        .log("evaluator")
-        .lines()
-        .find_map(|l| {
-            l.split("answer in a browser at ")
-                .nth(1)
-                .map(str::to_string)
-        })
-        .unwrap();
+    let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
     let state = || -> serde_json::Value {
         ureq::get(&format!("{page}api/state"))
             .call()

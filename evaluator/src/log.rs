@@ -51,9 +51,15 @@ const MAGIC: &[u8; 8] = b"IRLELOG2";
 /// The largest answer log read (a person answers far fewer questions).
 const ANSWER_LOG_LIMIT: u64 = 1 << 30;
 
-/// Creates a new log at `path` holding only its header, in one step (a file written beside it,
-/// synced, then renamed), so an empty log is never one this code made.
+/// Creates a new log at `path` holding only its header, in one step, so an empty log is
+/// never one this code made.
 fn create(path: &Path) -> std::io::Result<()> {
+    write_in_one_step(path, &[MAGIC])
+}
+
+/// Writes `parts` as the file at `path` in one step: into a file beside it (owner-only),
+/// synced, then renamed over `path`, and the directory synced.
+fn write_in_one_step(path: &Path, parts: &[&[u8]]) -> std::io::Result<()> {
     let temporary = sibling(path, "new");
     let mut file = std::fs::OpenOptions::new()
         .write(true)
@@ -61,7 +67,9 @@ fn create(path: &Path) -> std::io::Result<()> {
         .truncate(true)
         .mode(0o600)
         .open(&temporary)?;
-    file.write_all(MAGIC)?;
+    for part in parts {
+        file.write_all(part)?;
+    }
     file.sync_all()?;
     std::fs::rename(&temporary, path)?;
     sync_directory(path)
@@ -91,22 +99,12 @@ fn repair(path: &Path, bytes: &[u8], parsed: &Parsed) -> std::io::Result<()> {
         .collect();
     let kept = sibling(path, "damaged");
     std::fs::write(&kept, bytes)?;
-    let temporary = sibling(path, "new");
-    let mut file = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(0o600)
-        .open(&temporary)?;
-    file.write_all(MAGIC)?;
-    for frame in &parsed.frames {
-        file.write_all(&bytes[frame.clone()])?;
-    }
-    file.sync_all()?;
-    std::fs::rename(&temporary, path)?;
-    sync_directory(path)?;
+    let mut parts: Vec<&[u8]> = vec![MAGIC];
+    parts.extend(parsed.frames.iter().map(|frame| &bytes[frame.clone()]));
+    write_in_one_step(path, &parts)?;
     tracing::warn!(
-        "answer log {}: damaged at {}; the records there are lost (their questions may be asked          again), the {} whole records around them are kept; the damaged file is kept as {}",
+        "answer log {}: damaged at {}; the records there are lost (their questions may be asked \
+         again), the {} whole records around them are kept; the damaged file is kept as {}",
         path.display(),
         where_.join(", "),
         parsed.records.len(),
@@ -235,7 +233,8 @@ impl<J: Judge> LoggedJudge<J> {
             .map_err(io)?;
         if !bytes.starts_with(MAGIC) {
             let what = if bytes.is_empty() {
-                "is empty, but a new log is created with its header in one step, so answers                  it held are gone"
+                "is empty, but a new log is created with its header in one step, so answers \
+                 it held are gone"
                     .to_string()
             } else {
                 format!(
