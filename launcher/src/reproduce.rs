@@ -23,13 +23,26 @@ pub struct TraceDir(pub PathBuf);
 impl TraceDir {
     /// A new directory for experiment `experiment`, owner-only (0700 whatever the umask), under
     /// `$XDG_RUNTIME_DIR` if set, else the temporary directory; its name ends in an
-    /// unpredictable suffix, and an existing directory is never reused.
+    /// unpredictable suffix, and an existing directory is never reused. Directories that
+    /// launchers killed before they could remove them are swept first.
     pub fn create(experiment: &str) -> std::io::Result<Self> {
-        use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
         let base = std::env::var_os("XDG_RUNTIME_DIR")
             .filter(|v| !v.is_empty())
             .map(PathBuf::from)
             .unwrap_or_else(std::env::temp_dir);
+        let swept = sweep(&base);
+        if swept > 0 {
+            tracing::info!(
+                "removed {} left by launchers that were killed",
+                irle_common::cli::count(swept, "trace directory")
+            );
+        }
+        Self::create_in(&base, experiment)
+    }
+
+    /// [`TraceDir::create`] under `base`, recording this launcher's pid inside.
+    fn create_in(base: &Path, experiment: &str) -> std::io::Result<Self> {
+        use std::os::unix::fs::{DirBuilderExt, PermissionsExt};
         let clock = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_nanos() as u64);
@@ -39,7 +52,9 @@ impl TraceDir {
             match std::fs::DirBuilder::new().mode(0o700).create(&path) {
                 Ok(()) => {
                     std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o700))?;
-                    return Ok(Self(path));
+                    let directory = Self(path);
+                    std::fs::write(directory.0.join(OWNER), std::process::id().to_string())?;
+                    return Ok(directory);
                 }
                 Err(error) if error.kind() == std::io::ErrorKind::AlreadyExists => continue,
                 Err(error) => return Err(error),
@@ -50,6 +65,48 @@ impl TraceDir {
             format!("no unused trace directory name under {}", base.display()),
         ))
     }
+}
+
+/// The file in a trace directory that holds its launcher's pid.
+const OWNER: &str = "launcher.pid";
+
+/// Removes this user's trace directories under `base` whose launcher is gone (its pid names
+/// no process); directories of running launchers, of other users and without a readable pid
+/// are left alone. Returns how many were removed.
+fn sweep(base: &Path) -> usize {
+    use std::os::unix::fs::MetadataExt;
+    let Ok(entries) = std::fs::read_dir(base) else {
+        return 0;
+    };
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let me = unsafe { libc::geteuid() };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let ours = entry
+            .file_name()
+            .to_string_lossy()
+            .starts_with("irle-traces-")
+            && std::fs::symlink_metadata(&path).is_ok_and(|m| m.is_dir() && m.uid() == me);
+        let pid = std::fs::read_to_string(path.join(OWNER))
+            .ok()
+            .and_then(|text| text.trim().parse::<i32>().ok())
+            .filter(|pid| *pid > 0);
+        if let (true, Some(pid)) = (ours, pid)
+            && !process_exists(pid)
+            && std::fs::remove_dir_all(&path).is_ok()
+        {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Whether a process with this pid exists (signal 0 probes without sending anything).
+fn process_exists(pid: i32) -> bool {
+    // SAFETY: kill with signal 0 only checks that the process exists and may be signalled.
+    let result = unsafe { libc::kill(pid, 0) };
+    result == 0 || std::io::Error::last_os_error().raw_os_error() != Some(libc::ESRCH)
 }
 
 impl Drop for TraceDir {
@@ -298,5 +355,27 @@ mod tests {
         let path = first.0.clone();
         drop(first);
         assert!(!path.exists());
+    }
+
+    /// A directory whose launcher is gone is swept; a running launcher's is not.
+    #[test]
+    fn trace_directories_of_killed_launchers_are_swept() {
+        let base = std::env::temp_dir().join(format!("irle-sweep-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&base);
+        std::fs::create_dir_all(&base).unwrap();
+        let live = TraceDir::create_in(&base, "live").unwrap();
+        let stale = TraceDir::create_in(&base, "stale").unwrap();
+        // A process that has exited: its pid names no process once it is reaped.
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        std::fs::write(stale.0.join(OWNER), dead.to_string()).unwrap();
+        let stale_path = stale.0.clone();
+        std::mem::forget(stale);
+        assert_eq!(sweep(&base), 1);
+        assert!(!stale_path.exists());
+        assert!(live.0.exists(), "a running launcher's directory was swept");
+        drop(live);
+        let _ = std::fs::remove_dir_all(&base);
     }
 }
