@@ -591,14 +591,7 @@ where
             }
         }
     }
-}
 
-impl<
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
-    Resp: Debug + ZeroCopySend + Copy + 'static,
-    S: Service,
-> RpcServer<Req, Resp, S>
-{
     /// Receives what has arrived into `queue` and returns a copy of every waiting request
     /// with how long it has waited; a failure to receive is logged and leaves the queue as is.
     fn backlog(&self, queue: &mut Vec<(Active<S, Req, Resp>, Instant)>) -> Vec<(Req, Duration)> {

@@ -270,6 +270,13 @@ fn inside(polytope: &Polytope, point: &[f64]) -> bool {
     })
 }
 
+/// W's vertices followed by the vertex average.
+fn with_average<'a>(points: &[&'a [f64]], average: &'a [f64]) -> Vec<&'a [f64]> {
+    let mut all = points.to_vec();
+    all.push(average);
+    all
+}
+
 /// Above this many vertex pairs, one-at-a-time strategies look at a sample of them.
 const MAX_CANDIDATE_PAIRS: usize = 2000;
 
@@ -433,16 +440,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
         match self.strategy.mode() {
             Mode::AllPairs => self.ask_pairs(&pairs, &points, &polytope)?,
-            mode => {
-                // The current policy (optimal at the vertex average) is a candidate endpoint too.
-                let mut points = points.clone();
-                points.push(average.as_slice());
-                if mode == Mode::Split {
-                    self.ask_split(&points, &polytope)?;
-                } else {
-                    self.ask_one(&points, &polytope)?;
-                }
-            }
+            // The current policy (optimal at the vertex average) is a candidate endpoint too.
+            Mode::OneAtATime => self.ask_one(&with_average(&points, &average), &polytope)?,
+            Mode::Split => self.ask_split(&with_average(&points, &average), &polytope)?,
         }
         self.polytope = Some(polytope);
         Ok(if self.pending.is_empty() {
