@@ -1,7 +1,9 @@
 //! The browser evaluator (`irle-evaluator --web`) end to end in a real headless Chromium
 //! driven over WebDriver (Debian's `chromium` and `chromium-driver`): the test reads each
 //! question off the page (with how far its `split` learner is), clicks the answer the paper's w1
-//! evaluator would give, and checks the learner ends where the linear evaluator leads. Screenshots go to `target/screenshots/`.
+//! evaluator would give, and checks the learner ends where the linear evaluator leads; and the
+//! report of `irle reproduce --report` with every picture in it, each checked for labels on top
+//! of each other. Screenshots go to `target/screenshots/`.
 //!
 //! Without Chromium the test says so and passes, unless `IRLE_REQUIRE_BROWSER` is set (as
 //! `.ci/run` sets it), where a missing browser fails it.
@@ -85,19 +87,23 @@ fn screenshots() -> PathBuf {
     dir
 }
 
-#[test]
-fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
-    if !Path::new(CHROMIUM).exists() || !Path::new(CHROMEDRIVER).exists() {
-        assert!(
-            std::env::var_os("IRLE_REQUIRE_BROWSER").is_none(),
-            "IRLE_REQUIRE_BROWSER is set but {CHROMIUM} or {CHROMEDRIVER} is missing"
-        );
-        eprintln!("skipped: install Debian's chromium and chromium-driver to run the browser test");
-        return;
+/// Whether the browser test can run; without Chromium it says so, or fails where
+/// `IRLE_REQUIRE_BROWSER` asks for it.
+fn browser_present() -> bool {
+    if Path::new(CHROMIUM).exists() && Path::new(CHROMEDRIVER).exists() {
+        return true;
     }
-    let experiment = unique("web");
-    let mut processes = Processes::new("web");
-    let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
+    assert!(
+        std::env::var_os("IRLE_REQUIRE_BROWSER").is_none(),
+        "IRLE_REQUIRE_BROWSER is set but {CHROMIUM} or {CHROMEDRIVER} is missing"
+    );
+    eprintln!("skipped: install Debian's chromium and chromium-driver to run the browser test");
+    false
+}
+
+/// Starts chromedriver among `processes` and a headless Chromium session under it; the
+/// profile directory lives as long as the returned guard.
+fn start_browser(processes: &mut Processes) -> (Browser, TempDir) {
     let driver_port = free_port();
     processes.start(
         "chromedriver",
@@ -127,7 +133,18 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
         .as_str()
         .unwrap()
         .to_string();
-    let browser = Browser { base, session };
+    (Browser { base, session }, profile)
+}
+
+#[test]
+fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
+    if !browser_present() {
+        return;
+    }
+    let experiment = unique("web");
+    let mut processes = Processes::new("web");
+    let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
+    let (browser, _profile) = start_browser(&mut processes);
     browser.post("/url", json!({"url": page}));
     processes.start(
         "learner",
@@ -205,4 +222,92 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
         in_process_result_with("puller", "w1", Strategy::Split).1,
         "one click per question"
     );
+}
+
+/// Text boxes (on the screen, so rotated labels count as drawn) of every `<text>` on the page that overlap
+/// another, as "a / b" pairs.
+const OVERLAPPING_TEXT: &str = "
+    const boxes = Array.from(document.querySelectorAll('text'))
+        .filter(t => t.textContent.trim() !== '')
+        .map(t => [t.textContent.trim(), t.getBoundingClientRect()]);
+    const clash = [];
+    for (let i = 0; i < boxes.length; i++) for (let j = i + 1; j < boxes.length; j++) {
+        const [a, p] = boxes[i], [b, q] = boxes[j];
+        const dx = Math.min(p.x + p.width, q.x + q.width) - Math.max(p.x, q.x);
+        const dy = Math.min(p.y + p.height, q.y + q.height) - Math.max(p.y, q.y);
+        if (dx > 1 && dy > 1) clash.push(a + ' / ' + b);
+    }
+    return clash;";
+
+/// `irle reproduce --report DIR` writes a page that opens from disk with every picture drawn
+/// and nothing fetched from the network; every picture opens on its own with no two labels on
+/// top of each other. The report and each picture are saved as screenshots.
+#[test]
+fn the_report_and_every_picture_open_in_the_browser() {
+    if !browser_present() {
+        return;
+    }
+    let dir = TempDir::new(&unique("report"));
+    let report = dir.0.join("report");
+    let output = crate::harness::run_with_timeout(
+        Command::new(binary("irle"))
+            .args([
+                "reproduce",
+                "--in-process",
+                "--strategy",
+                "split",
+                "--report",
+            ])
+            .arg(&report),
+        TIMEOUT,
+    );
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let mut processes = Processes::new("report");
+    let (browser, _profile) = start_browser(&mut processes);
+    let index = report.join("index.html");
+    browser.post(
+        "/url",
+        json!({"url": format!("file://{}", index.display())}),
+    );
+    let images = browser.script(
+        "return Array.from(document.images).map(i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0]);",
+    );
+    let images = images.as_array().unwrap();
+    // Table IV's heat map, and per learner (6) the regret plot and the simplex (k = 3).
+    assert_eq!(images.len(), 1 + 6 * 2, "{images:?}");
+    for image in images {
+        assert_eq!(image[1], json!(true), "{image} did not load");
+    }
+    let fetched = browser.script(
+        "return performance.getEntriesByType('resource').map(e => e.name).filter(n => !n.startsWith('file:'));",
+    );
+    assert_eq!(fetched, json!([]), "the report fetched from the network");
+    let rows = browser.script("return document.querySelectorAll('table tr').length;");
+    assert!(
+        rows.as_u64().unwrap() > 20,
+        "the report has {rows} table rows"
+    );
+    let shots = screenshots();
+    let height = browser.script("return document.documentElement.scrollHeight;");
+    let height = height.as_u64().unwrap_or(1000).min(16000);
+    browser.post("/window/rect", json!({"width": 1500, "height": height}));
+    browser.screenshot(&shots.join("report.png"));
+    browser.post("/window/rect", json!({"width": 1200, "height": 900}));
+    for image in images {
+        let name = image[0].as_str().unwrap();
+        browser.post(
+            "/url",
+            json!({"url": format!("file://{}", report.join(name).display())}),
+        );
+        assert_eq!(
+            browser.script(OVERLAPPING_TEXT),
+            json!([]),
+            "labels overlap in {name}"
+        );
+        browser.screenshot(&shots.join(name.replace(".svg", ".png")));
+    }
 }

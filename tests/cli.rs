@@ -265,10 +265,10 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
                 "active",
                 "--features",
                 "12",
-                "--plots",
-                "pictures",
+                "--tolerate",
+                "2",
             ]),
-            "does not support --plots",
+            "does not support --tolerate",
         ),
         (
             program(&["irle-simulator", "--mdp", "grid"]),
@@ -327,7 +327,41 @@ fn reproduce_plots_the_same_pictures_in_process_and_across_processes() {
             drawn,
             "{name} differs across processes"
         );
+        if name.ends_with("-regret.svg") {
+            let (on_x, on_y) = axis_tick_labels(&drawn);
+            assert!(
+                on_x >= 4 && on_y >= 4,
+                "{name}: {on_x} x ticks, {on_y} y ticks"
+            );
+        }
     }
+}
+
+/// How many numeric labels of an SVG picture share one baseline (the x axis's tick labels)
+/// and how many share one left or right edge (the y axis's), the most of each.
+fn axis_tick_labels(svg: &str) -> (usize, usize) {
+    let attribute = |element: &str, name: &str| -> Option<String> {
+        let start = element.find(&format!(" {name}=\""))? + name.len() + 3;
+        Some(element[start..].split('"').next()?.to_string())
+    };
+    let mut by_y: std::collections::HashMap<String, usize> = Default::default();
+    let mut by_x: std::collections::HashMap<String, usize> = Default::default();
+    for piece in svg.split("<text").skip(1) {
+        let Some((element, rest)) = piece.split_once('>') else {
+            continue;
+        };
+        let text = rest.split("</text>").next().unwrap_or("").trim();
+        if text.parse::<f64>().is_err() {
+            continue;
+        }
+        if let (Some(x), Some(y)) = (attribute(element, "x"), attribute(element, "y")) {
+            *by_x.entry(x).or_default() += 1;
+            *by_y.entry(y).or_default() += 1;
+        }
+    }
+    let most =
+        |m: &std::collections::HashMap<String, usize>| m.values().copied().max().unwrap_or(0);
+    (most(&by_y), most(&by_x))
 }
 
 /// Experiment files with bad numbers or names, and limits the plan cannot meet, are refused

@@ -339,20 +339,29 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     );
 }
 
-/// `irle experiment FILE --json` under a unique experiment name (from `label`): the JSON document.
-fn run_experiment_file(file: &str, label: &str) -> serde_json::Value {
+/// `irle experiment FILE --json --report` under a unique experiment name (from `label`): the
+/// JSON document, and the report's page with the files beside it.
+fn run_experiment_file(file: &str, label: &str) -> (serde_json::Value, String, Vec<String>) {
     let experiment = unique(label);
     let dir = TempDir::new(&unique(label));
-    let json = dir.0.join("out.json");
+    let (json, report) = (dir.0.join("out.json"), dir.0.join("report"));
     let output = run_with_timeout(
         Command::new(binary("irle"))
             .args(["experiment", file, "--experiment", &experiment, "--json"])
-            .arg(&json),
+            .arg(&json)
+            .arg("--report")
+            .arg(&report),
         TIMEOUT,
     );
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
-    serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    let page = std::fs::read_to_string(report.join("index.html")).unwrap();
+    let files = std::fs::read_dir(&report)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let document = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    (document, page, files)
 }
 
 #[test]
@@ -361,9 +370,19 @@ fn an_experiment_file_runs_its_learners_as_processes() {
         env!("CARGO_MANIFEST_DIR"),
         "/../docs/examples/experiment.toml"
     );
-    let document = run_experiment_file(file, "file");
+    let (document, page, files) = run_experiment_file(file, "file");
     let learners = document["learners"].as_array().unwrap();
     assert_eq!(learners.len(), 4);
+    // The report shows each learner's pictures, which its process drew beside the page.
+    for learner in learners {
+        let picture = format!("{}-regret.svg", learner["name"].as_str().unwrap());
+        assert!(files.contains(&picture), "{picture} not in {files:?}");
+        assert!(page.contains(&format!("src='{picture}'")), "{page}");
+    }
+    assert!(
+        page.contains("evaluator_decide"),
+        "no latency table: {page}"
+    );
     let mut careful = learners[0].clone();
     careful["state"] = "done".into();
     // Experiment files default to the split strategy.
@@ -942,7 +961,7 @@ fn the_many_features_example_runs_through_the_launcher() {
     use irle_learner::sampled::SampledRule;
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/examples");
     let file = format!("{examples}/many-features.toml");
-    let document = run_experiment_file(&file, "many-file");
+    let (document, _, files) = run_experiment_file(&file, "many-file");
     let example: toml::Value = toml::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
     let hidden: Vec<f64> = example["evaluators"][0]["weights"]
         .as_array()
@@ -962,6 +981,9 @@ fn the_many_features_example_runs_through_the_launcher() {
         let alone = many_feature_run(&mdp, &hidden, rule, 1);
         assert_eq!(result_weights(result), alone.weights.as_slice(), "{result}");
         assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+        // Vertex-free learners draw their regret found at the samples for the report.
+        let picture = format!("{}-regret.svg", result["name"].as_str().unwrap_or("?"));
+        assert!(files.contains(&picture), "{picture} not in {files:?}");
     }
     assert_eq!(learners.len(), 2);
 }

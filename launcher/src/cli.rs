@@ -34,6 +34,10 @@ pub enum Command {
         /// Also write the results as JSON to this file.
         #[arg(long, value_name = "FILE")]
         json: Option<PathBuf>,
+        /// Write a report a browser opens to DIR/index.html: the learners, every learner's
+        /// pictures, the latency by stage and the processes (self-contained, no network).
+        #[arg(long, value_name = "DIR")]
+        report: Option<PathBuf>,
         /// Where the run keeps what survives a crash.
         #[command(flatten)]
         #[serde(flatten)]
@@ -243,6 +247,11 @@ pub struct ReproduceArgs {
     /// the consistent set on the simplex after each iteration; Table IV as a heat map.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
+    /// Write a report a browser opens to DIR/index.html: Tables II-IV with the paper's values
+    /// and the differences, every picture (drawn into DIR, so --plots is not needed), the
+    /// latency by stage, the processes and this command (self-contained, no network).
+    #[arg(long, value_name = "DIR", conflicts_with = "plots")]
+    pub report: Option<PathBuf>,
 }
 
 #[cfg(test)]
@@ -278,6 +287,8 @@ mod tests {
             "--remote-evaluator",
             "w1=tcp/10.0.0.2:17447",
             "--keep-state",
+            "--report",
+            "out dir",
         ]);
         round_trip(&[
             "experiment",

@@ -78,6 +78,14 @@ pub enum Error {
         /// What is wrong.
         message: String,
     },
+    /// The report could not be written.
+    #[error("cannot write the report {path}: {source}")]
+    Report {
+        /// The report's file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
     /// Learning in this process failed.
     #[error(transparent)]
     Learn(#[from] irle_learner::Error),

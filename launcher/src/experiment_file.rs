@@ -89,8 +89,8 @@ struct Robots {
     building: Option<Building>,
     /// How the simulator serves them.
     simulator: SimulatorArgs,
-    /// Each robot's name and number of features.
-    features: Vec<(String, usize)>,
+    /// Each robot's name and the names of its features.
+    features: Vec<(String, Vec<String>)>,
 }
 
 /// Reads and checks an experiment file; `service`, `bin_dir` and `trace_dir` complete the plan.
@@ -148,7 +148,7 @@ fn robots(raw: &RawExperiment, base: &Path) -> Result<Robots, String> {
         let features = building
             .robots()
             .iter()
-            .map(|(id, mdp)| (id.to_string(), mdp.n_features()))
+            .map(|(id, mdp)| (id.to_string(), mdp.feature_names().to_vec()))
             .collect();
         return Ok(Robots {
             building: Some(building),
@@ -159,7 +159,7 @@ fn robots(raw: &RawExperiment, base: &Path) -> Result<Robots, String> {
     if raw.building.is_some() {
         return Err("give a building or [[models]], not both".into());
     }
-    let mut features: Vec<(String, usize)> = Vec::new();
+    let mut features: Vec<(String, Vec<String>)> = Vec::new();
     for model in &raw.models {
         let name = &model.name;
         irle_common::RobotId::new(name).map_err(|e| format!("model name {name:?}: {e}"))?;
@@ -168,7 +168,7 @@ fn robots(raw: &RawExperiment, base: &Path) -> Result<Robots, String> {
         }
         let file = base.join(&model.file);
         let mdp = Mdp::from_file(&file).map_err(|e| e.to_string())?;
-        features.push((name.clone(), mdp.n_features()));
+        features.push((name.clone(), mdp.feature_names().to_vec()));
         simulator.mdp.push(ModelArg {
             name: name.clone(),
             path: file,
@@ -295,7 +295,7 @@ fn check_weight_count(
             .features
             .iter()
             .find(|(name, _)| name == robot)
-            .map(|m| m.1);
+            .map(|m| m.1.len());
         if let Some(k) = k
             && count != k
         {
@@ -316,7 +316,7 @@ fn learners(
 ) -> Result<Vec<LearnerSpec>, String> {
     let mut learners: Vec<LearnerSpec> = Vec::new();
     for l in raw {
-        let Some((_, n_features)) = robots.features.iter().find(|(name, _)| *name == l.robot)
+        let Some((_, feature_names)) = robots.features.iter().find(|(name, _)| *name == l.robot)
         else {
             let known: Vec<&str> = robots
                 .features
@@ -332,7 +332,8 @@ fn learners(
         let mut args = LearnerArgs::new(&l.robot, &l.evaluator);
         // What people run asks the fewest questions; `irle reproduce` keeps the paper's strategy.
         args.strategy = Strategy::parse(l.strategy.as_deref().unwrap_or(Strategy::Split.name()))?;
-        args.features = *n_features;
+        args.features = feature_names.len();
+        args.feature_names = feature_names.clone();
         args.sign = sign;
         let name = l.name.clone().unwrap_or_else(|| args.learner_name());
         irle_common::cli::parse_experiment(&name).map_err(|m| format!("learner name: {m}"))?;

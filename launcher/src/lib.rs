@@ -8,6 +8,7 @@
 //! - [`in_process`]: the learner's ports implemented by the simulator and evaluator libraries;
 //! - [`paper`]: the published tables, printed beside ours;
 //! - [`heat_map`]: the Table IV picture;
+//! - [`report`]: the HTML report of a run (`--report DIR`);
 //! - [`cli`]: the `irle` command line.
 #![warn(missing_docs)]
 
@@ -19,6 +20,7 @@ pub mod heat_map;
 pub mod in_process;
 pub mod launcher;
 pub mod paper;
+pub mod report;
 pub mod reproduce;
 
 pub use error::Error;

@@ -5,6 +5,7 @@ use clap::Parser;
 use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency};
 use irle_launcher::cli::{Args, Command, DurabilityArgs, ReproduceArgs, WeightList};
+use irle_launcher::report::{self, LearnerRow, Report};
 use irle_launcher::reproduce::{self, TraceDir};
 use irle_launcher::{experiment, launcher};
 use irle_learner::FeasibilitySettings;
@@ -32,11 +33,24 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     } else {
         reproduce_across_processes(&args, &building, &trace_dir)?
     };
-    if let Some(dir) = &args.plots {
+    if let Some(dir) = pictures_dir(&args) {
         write_pictures(dir, &building, &tables)?;
     }
     print!("{}", tables.render(args.building.is_none()));
     print_latency(&stages);
+    if let Some(dir) = &args.report {
+        let report = Report {
+            title: "irle reproduce: the paper's experiment".to_string(),
+            command: std::env::args().collect(),
+            tables: Some(&tables),
+            paper: args.building.is_none(),
+            learners: table3_rows(&tables),
+            processes: processes.as_deref(),
+            stages: &stages,
+        };
+        let path = report::write(dir, &report)?;
+        println!("\nReport: {}", path.display());
+    }
     if let Some(path) = &args.json {
         let mut document = tables.to_json();
         if let Some(processes) = processes {
@@ -46,6 +60,29 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         write_json(path, &document)?;
     }
     Ok(())
+}
+
+/// Where pictures go: the report's directory, else `--plots`.
+fn pictures_dir(args: &ReproduceArgs) -> Option<&PathBuf> {
+    args.report.as_ref().or(args.plots.as_ref())
+}
+
+/// Table III's cells as the report's learner rows.
+fn table3_rows(tables: &experiment::Tables) -> Vec<LearnerRow> {
+    let mut rows = Vec::new();
+    for (r, robot) in tables.robots.iter().enumerate() {
+        for (o, objective) in tables.objectives.iter().enumerate() {
+            let cell = &tables.learned[r][o];
+            rows.push(LearnerRow {
+                name: format!("{robot}-{objective}"),
+                robot: robot.clone(),
+                evaluator: objective.clone(),
+                questions: cell.queries,
+                weights: cell.weights.clone(),
+            });
+        }
+    }
+    rows
 }
 
 /// The tables, the processes that made them (none in process) and the latency by stage.
@@ -129,7 +166,7 @@ fn reproduce_across_processes(
         think_ms: evaluators.think_ms,
         confirm: evaluators.confirm,
         tolerate: evaluators.tolerate,
-        plots: args.plots.clone(),
+        plots: pictures_dir(args).cloned(),
         share_answers: args.share_answers,
     };
     let mut plan = reproduce::paper_plan(
@@ -195,9 +232,10 @@ fn write_pictures(
 fn run_experiment(
     file: PathBuf,
     service: ServiceArgs,
-    json: Option<PathBuf>,
+    outputs: (Option<PathBuf>, Option<PathBuf>),
     durability: DurabilityArgs,
 ) -> Result<()> {
+    let (json, report_dir) = outputs;
     let trace_dir =
         TraceDir::create(&service.experiment).context("cannot create a directory for traces")?;
     let loaded = irle_launcher::experiment_file::load(
@@ -208,6 +246,11 @@ fn run_experiment(
     )?;
     let mut plan = loaded.plan;
     plan.durability = Some(durability.durability(&service.experiment));
+    if let Some(dir) = &report_dir {
+        for learner in &mut plan.learners {
+            learner.args.plots = Some(dir.clone());
+        }
+    }
     let node = irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
     let mut view =
         reproduce::ProgressView::new(plan.learners.iter().map(|l| l.name.clone()).collect());
@@ -219,7 +262,15 @@ fn run_experiment(
         "learner", "robot", "evaluator", "questions", "iterations"
     );
     let mut rows = Vec::new();
+    let mut learners = Vec::new();
     for (spec, report) in plan.learners.iter().zip(&outcome.results) {
+        learners.push(LearnerRow {
+            name: spec.name.clone(),
+            robot: spec.args.robot.clone(),
+            evaluator: spec.args.evaluator.clone(),
+            questions: report.n_queries as usize,
+            weights: report.weights.clone(),
+        });
         let weights: Vec<String> = report.weights.iter().map(|w| format!("{w:.4}")).collect();
         println!(
             "{:<24} {:<10} {:<12} {:>9} {:>10}  ({})",
@@ -238,6 +289,19 @@ fn run_experiment(
             &path,
             &serde_json::json!({"learners": rows, "processes": outcome.processes, "latency": stages}),
         )?;
+    }
+    if let Some(dir) = &report_dir {
+        let report = Report {
+            title: format!("irle experiment: {}", file.display()),
+            command: std::env::args().collect(),
+            tables: None,
+            paper: false,
+            learners,
+            processes: Some(&outcome.processes),
+            stages: &stages,
+        };
+        let path = report::write(dir, &report)?;
+        println!("\nReport: {}", path.display());
     }
     Ok(())
 }
@@ -313,8 +377,9 @@ fn run(cli: Args) -> Result<()> {
             file,
             service,
             json,
+            report,
             durability,
-        } => run_experiment(file, service, json, durability),
+        } => run_experiment(file, service, (json, report), durability),
         Command::Solve {
             robot,
             weights,

@@ -62,6 +62,22 @@ pub enum Error {
         /// The constraint's length.
         actual: usize,
     },
+    /// A picture could not be drawn.
+    #[error("{path}: cannot draw the picture: {reason}")]
+    Picture {
+        /// The picture's file.
+        path: std::path::PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+    /// A picture could not be written.
+    #[error("{path}: cannot write the picture: {source}")]
+    PictureIo {
+        /// The picture's file or directory.
+        path: std::path::PathBuf,
+        /// The system's reason.
+        source: std::io::Error,
+    },
     /// A state file could not be read or written.
     #[error("{path}: {source}")]
     StateIo {

@@ -289,10 +289,10 @@ fn vertex_free_rule(cli: &Args) -> Result<Option<SampledRule>> {
             cli.strategy.name()
         )
     })?;
-    if cli.plots.is_some() || cli.tolerate > 0 {
+    if cli.tolerate > 0 {
         anyhow::bail!(
             "the vertex-free learner (--learner samples, or auto above {VERTEX_FREE_ABOVE} \
-             features) does not support --plots or --tolerate"
+             features) does not support --tolerate"
         );
     }
     Ok(Some(rule))
@@ -383,6 +383,10 @@ fn run_vertex_free(
     );
     linger(node, cli);
     let report = outcome.with_context(|| format!("learner {name} failed"))?;
+    if let Some(dir) = &cli.plots {
+        irle_learner::plots::sampled_pictures(dir, name, &report)
+            .with_context(|| format!("cannot write pictures to {}", dir.display()))?;
+    }
     if !report.stopped {
         anyhow::bail!("learner {name}: {message}");
     }

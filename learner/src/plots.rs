@@ -1,96 +1,254 @@
-//! SVG pictures of learning runs (`--plots DIR`, and the questions benchmark): the regret bound
-//! against questions, and for k = 3 the consistent set on the weight simplex after each iteration
-//! (its vertices are the policies compared).
+//! SVG pictures of learning runs (`--plots DIR`, the report and the questions benchmark): the
+//! regret bound against questions, for k = 3 the consistent set on the weight simplex after each
+//! iteration, and a labelled heat map of a matrix (Table IV's transfer results).
 //!
-//! Plain SVG text rather than a plotting crate: plotters, the one that fits, needs a font
-//! library (font-kit with fontconfig, or an embedded TTF through ab_glyph) only to measure axis
-//! labels; these pictures need lines, polygons and text, which SVG viewers lay out.
+//! Drawn with `plotters`' SVG backend. Its layout measures labels with an embedded cut-down
+//! DejaVu Sans (`assets/`); the SVG names the family `sans-serif`, so viewers draw the text with
+//! their own font and nothing is looked up on the host.
 
-use crate::FeasibilityReport;
-use std::fmt::Write;
+use crate::sampled::SampledReport;
+use crate::{Error, FeasibilityReport};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
-const COLOURS: [&str; 5] = ["#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e"];
+/// The font family every picture names.
+const FAMILY: &str = "sans-serif";
+/// The glyphs used to measure labels (see `assets/FONT-LICENSE`).
+const FONT: &[u8] = include_bytes!("../assets/DejaVuSans-subset.ttf");
+/// Regret bounds below this are drawn at it, so an exact zero has a place on a log axis.
+const REGRET_FLOOR: f64 = 1e-6;
+/// The lines' colours, in order (ColorBrewer Dark2).
+const COLOURS: [RGBColor; 5] = [
+    RGBColor(0x1b, 0x9e, 0x77),
+    RGBColor(0xd9, 0x5f, 0x02),
+    RGBColor(0x75, 0x70, 0xb3),
+    RGBColor(0xe7, 0x29, 0x8a),
+    RGBColor(0x66, 0xa6, 0x1e),
+];
 
-/// Regret bound (log scale, floored at 1e-6) against questions asked, one line per strategy.
-pub fn regret_plot(
+type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+
+/// Registers the measuring font with plotters once per process.
+fn register_font() -> Result<(), String> {
+    static REGISTERED: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let ok = *REGISTERED
+        .get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
+    ok.then_some(())
+        .ok_or_else(|| "the embedded font cannot be read".to_string())
+}
+
+/// Draws a picture of `size` pixels with `draw` and writes it to `path`.
+fn write_svg(
     path: &Path,
-    title: &str,
-    runs: &[(&str, &FeasibilityReport)],
-) -> std::io::Result<()> {
-    let (width, height, margin) = (640.0, 400.0, 60.0);
-    let max_questions = runs
-        .iter()
-        .flat_map(|(_, r)| r.history.iter().map(|h| h.questions))
-        .max()
-        .unwrap_or(1)
-        .max(1) as f64;
-    let floor = 1e-6f64;
-    let max_regret = runs
-        .iter()
-        .flat_map(|(_, r)| r.history.iter().map(|h| h.regret_bound))
-        .fold(floor * 10.0, f64::max);
-    let x = |q: f64| margin + q / max_questions * (width - 2.0 * margin);
-    let y = |r: f64| {
-        let (low, high) = (floor.log10(), max_regret.log10());
-        height
-            - margin
-            - (r.max(floor).log10() - low) / (high - low).max(1e-9) * (height - 2.0 * margin)
+    size: (u32, u32),
+    draw: impl FnOnce(&Area) -> Result<(), String>,
+) -> Result<(), Error> {
+    let picture_error = |reason: String| Error::Picture {
+        path: path.to_path_buf(),
+        reason,
     };
-    let mut svg = format!(
-        "<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' font-family='sans-serif' font-size='12'>\n<rect width='100%' height='100%' fill='white'/>\n"
-    );
-    let _ = writeln!(
-        svg,
-        "<text x='{}' y='20' text-anchor='middle' font-size='14'>{title}</text>",
-        width / 2.0
-    );
-    let _ = writeln!(
-        svg,
-        "<line x1='{margin}' y1='{}' x2='{}' y2='{}' stroke='black'/>",
-        height - margin,
-        width - margin,
-        height - margin
-    );
-    let _ = writeln!(
-        svg,
-        "<line x1='{margin}' y1='{margin}' x2='{margin}' y2='{}' stroke='black'/>",
-        height - margin
-    );
-    let _ = writeln!(
-        svg,
-        "<text x='{}' y='{}' text-anchor='middle'>questions asked</text>",
-        width / 2.0,
-        height - 20.0
-    );
-    let _ = writeln!(
-        svg,
-        "<text x='15' y='{}' transform='rotate(-90 15 {})' text-anchor='middle'>regret bound over W (log)</text>",
-        height / 2.0,
-        height / 2.0
-    );
-    for (index, (name, report)) in runs.iter().enumerate() {
-        let colour = COLOURS[index % COLOURS.len()];
-        let points: Vec<String> = report
-            .history
-            .iter()
-            .map(|h| format!("{:.1},{:.1}", x(h.questions as f64), y(h.regret_bound)))
-            .collect();
-        let _ = writeln!(
-            svg,
-            "<polyline fill='none' stroke='{colour}' stroke-width='2' points='{}'/>",
-            points.join(" ")
-        );
-        let _ = writeln!(
-            svg,
-            "<text x='{}' y='{}' fill='{colour}'>{name} ({} questions)</text>",
-            width - margin - 160.0,
-            margin + 16.0 * index as f64,
-            report.queries.len()
-        );
+    register_font().map_err(picture_error)?;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| picture_error(e.to_string()))?;
+        draw(&root).map_err(picture_error)?;
+        root.present().map_err(|e| picture_error(e.to_string()))?;
     }
-    svg.push_str("</svg>\n");
-    std::fs::write(path, svg)
+    std::fs::write(path, svg).map_err(|source| Error::PictureIo {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// A tick label of a log10 axis: `1`, `1e-3`, `1e2`.
+fn power_of_ten(exponent: f64) -> String {
+    match exponent.round() as i32 {
+        0 => "1".to_string(),
+        e => format!("1e{e}"),
+    }
+}
+
+/// The decades a log axis spans: whole powers of ten around the values, at least four apart.
+fn decades(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (low, high) = values
+        .map(|v| v.max(REGRET_FLOOR).log10())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+    if !low.is_finite() {
+        return (REGRET_FLOOR.log10(), 0.0);
+    }
+    let (low, high) = (low.floor(), high.ceil());
+    (low.min(high - 4.0), high)
+}
+
+/// One line of a regret plot: `(questions asked, regret)` points and the run's question count.
+#[derive(Debug, Clone)]
+pub struct Series<'a> {
+    /// The legend's name of the line.
+    pub name: &'a str,
+    /// Questions asked before each point, and the regret (bound) there.
+    pub points: Vec<(usize, f64)>,
+    /// Distinct questions the run asked in all.
+    pub questions: usize,
+}
+
+impl<'a> Series<'a> {
+    /// The regret bound over W at the start of each iteration of a vertex learner's run.
+    pub fn of(name: &'a str, report: &FeasibilityReport) -> Self {
+        Self {
+            name,
+            points: report
+                .history
+                .iter()
+                .map(|h| (h.questions, h.regret_bound))
+                .collect(),
+            questions: report.queries.len(),
+        }
+    }
+}
+
+/// The y axis of the regret plot of a vertex learner's run.
+pub const REGRET_BOUND: &str = "regret bound of the current policy over W";
+
+/// Regret (log scale, floored at 1e-6) against questions asked, one line per series; `y_label`
+/// says what the regret is.
+pub fn regret_plot(path: &Path, title: &str, y_label: &str, runs: &[Series]) -> Result<(), Error> {
+    let points = || runs.iter().flat_map(|r| r.points.iter());
+    let most = points().map(|p| p.0).max().unwrap_or(0);
+    let max_questions = u32::try_from(most).unwrap_or(u32::MAX).max(4);
+    let (low, high) = decades(points().map(|p| p.1));
+    write_svg(path, (720, 440), |root| {
+        let mut chart = ChartBuilder::on(root)
+            .caption(title, (FAMILY, 16))
+            .margin(14)
+            .x_label_area_size(44)
+            .y_label_area_size(64)
+            .build_cartesian_2d(0..max_questions, low..high)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("questions asked")
+            .y_desc(y_label)
+            .x_labels(12)
+            .y_labels((high - low) as usize + 1)
+            .y_label_formatter(&|v| power_of_ten(*v))
+            .label_style((FAMILY, 13))
+            .light_line_style(WHITE.mix(0.0))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        for (index, run) in runs.iter().enumerate() {
+            let colour = COLOURS[index % COLOURS.len()];
+            let points: Vec<(u32, f64)> = run
+                .points
+                .iter()
+                .map(|&(q, regret)| {
+                    let q = u32::try_from(q).unwrap_or(u32::MAX);
+                    (q, regret.max(REGRET_FLOOR).log10())
+                })
+                .collect();
+            let plural = if run.questions == 1 { "" } else { "s" };
+            chart
+                .draw_series(LineSeries::new(points.clone(), colour.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(format!("{} ({} question{plural})", run.name, run.questions))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+            chart
+                .draw_series(
+                    points
+                        .into_iter()
+                        .map(|p| Circle::new(p, 3, colour.filled())),
+                )
+                .map_err(|e| e.to_string())?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font((FAMILY, 13))
+            .background_style(WHITE.mix(0.9))
+            .border_style(BLACK.mix(0.4))
+            .draw()
+            .map_err(|e| e.to_string())
+    })
+}
+
+/// One panel of the simplex picture: the triangle, its corner labels, W and its vertices.
+fn simplex_panel(panel: &Area, features: &[String], vertices: &[Vec<f64>]) -> Result<(), String> {
+    let (width, height) = panel.dim_in_pixel();
+    let (width, height) = (width as i32, height as i32);
+    let (side, label) = (14, 16);
+    // Barycentric (u0, u1, u2) -> bottom left, bottom right, top; labels sit outside the corners.
+    let corners = [
+        (side, height - label - 2),
+        (width - side, height - label - 2),
+        (width / 2, label + 2),
+    ];
+    let project = |u: &[f64]| {
+        let along = |axis: fn(&(i32, i32)) -> i32| -> i32 {
+            let sum: f64 = (0..3)
+                .map(|i| u.get(i).copied().unwrap_or(0.0) * f64::from(axis(&corners[i])))
+                .sum();
+            sum.round() as i32
+        };
+        (along(|c| c.0), along(|c| c.1))
+    };
+    let grey = RGBColor(0x99, 0x99, 0x99);
+    let mut outline = corners.to_vec();
+    outline.push(corners[0]);
+    panel
+        .draw(&PathElement::new(outline, grey))
+        .map_err(|e| e.to_string())?;
+    // Below the bottom corners, above the top one.
+    let anchors = [
+        (Pos::new(HPos::Left, VPos::Top), 3),
+        (Pos::new(HPos::Right, VPos::Top), 3),
+        (Pos::new(HPos::Center, VPos::Bottom), -3),
+    ];
+    for ((corner, name), (anchor, shift)) in corners.iter().zip(features).zip(anchors) {
+        let style = TextStyle::from((FAMILY, 11).into_font())
+            .color(&RGBColor(0x55, 0x55, 0x55))
+            .pos(anchor);
+        panel
+            .draw(&Text::new(
+                name.clone(),
+                (corner.0, corner.1 + shift),
+                style,
+            ))
+            .map_err(|e| e.to_string())?;
+    }
+    let projected: Vec<(i32, i32)> = vertices.iter().map(|v| project(v)).collect();
+    let purple = COLOURS[2];
+    panel
+        .draw(&Polygon::new(
+            convex_outline(&projected),
+            purple.mix(0.35).filled(),
+        ))
+        .map_err(|e| e.to_string())?;
+    for point in projected {
+        panel
+            .draw(&Circle::new(point, 3, COLOURS[1].filled()))
+            .map_err(|e| e.to_string())?;
+    }
+    Ok(())
+}
+
+/// The points of a convex set ordered by angle around their centre, so they outline it.
+fn convex_outline(points: &[(i32, i32)]) -> Vec<(i32, i32)> {
+    let count = points.len().max(1) as f64;
+    let (sx, sy) = points.iter().fold((0.0, 0.0), |(a, b), (x, y)| {
+        (a + f64::from(*x), b + f64::from(*y))
+    });
+    let (cx, cy) = (sx / count, sy / count);
+    let angle = |p: &(i32, i32)| (f64::from(p.1) - cy).atan2(f64::from(p.0) - cx);
+    let mut ordered = points.to_vec();
+    ordered.sort_by(|a, b| angle(a).total_cmp(&angle(b)));
+    ordered
 }
 
 /// The consistent set on the simplex (u space, k = 3) after each iteration, one panel each.
@@ -99,96 +257,133 @@ pub fn simplex_plot(
     title: &str,
     features: &[String],
     report: &FeasibilityReport,
-) -> std::io::Result<()> {
+) -> Result<(), Error> {
     let panels = report.history.len().max(1);
     let columns = panels.min(5);
     let rows = panels.div_ceil(columns);
-    let (size, pad) = (180.0, 20.0);
-    let (width, height) = (columns as f64 * size, rows as f64 * size + 30.0);
-    // Barycentric coordinates (u0, u1, u2) -> the triangle with corners walk, door, stair.
-    let corner = [
-        (pad, size - pad),
-        (size - pad, size - pad),
-        (size / 2.0, pad),
-    ];
-    let project = |u: &[f64], ox: f64, oy: f64| {
-        let px: f64 = (0..3)
-            .map(|i| u.get(i).copied().unwrap_or(0.0) * corner[i].0)
-            .sum();
-        let py: f64 = (0..3)
-            .map(|i| u.get(i).copied().unwrap_or(0.0) * corner[i].1)
-            .sum();
-        (ox + px, oy + py)
-    };
-    let mut svg = format!(
-        "<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n"
-    );
-    let _ = writeln!(
-        svg,
-        "<text x='{}' y='18' text-anchor='middle' font-size='13'>{title}</text>",
-        width / 2.0
-    );
-    for (index, record) in report.history.iter().enumerate() {
-        let (ox, oy) = (
-            (index % columns) as f64 * size,
-            (index / columns) as f64 * size + 30.0,
-        );
-        let triangle: Vec<String> = corner
-            .iter()
-            .map(|(cx, cy)| format!("{:.1},{:.1}", ox + cx, oy + cy))
-            .collect();
-        let _ = writeln!(
-            svg,
-            "<polygon points='{}' fill='none' stroke='#999'/>",
-            triangle.join(" ")
-        );
-        for ((cx, cy), label) in corner.iter().zip(features) {
-            let _ = writeln!(
-                svg,
-                "<text x='{:.1}' y='{:.1}' fill='#666' font-size='9' text-anchor='middle'>{label}</text>",
-                ox + cx,
-                oy + cy + if *cy < size / 2.0 { -4.0 } else { 11.0 }
-            );
+    let size = (columns as u32 * 200, rows as u32 * 210 + 40);
+    write_svg(path, size, |root| {
+        let body = root
+            .titled(title, (FAMILY, 14))
+            .map_err(|e| e.to_string())?;
+        let cells = body.split_evenly((rows, columns));
+        for (index, (record, cell)) in report.history.iter().zip(&cells).enumerate() {
+            let caption = format!("iteration {} ({} questions)", index + 1, record.questions);
+            let panel = cell
+                .margin(4, 4, 6, 6)
+                .titled(&caption, (FAMILY, 12))
+                .map_err(|e| e.to_string())?;
+            simplex_panel(&panel, features, &record.vertices)?;
         }
-        // The vertices of a convex set, ordered by angle around their centre, outline it.
-        let projected: Vec<(f64, f64)> =
-            record.vertices.iter().map(|v| project(v, ox, oy)).collect();
-        let (cx, cy) = projected
-            .iter()
-            .fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
-        let count = projected.len().max(1) as f64;
-        let mut ordered = projected.clone();
-        ordered.sort_by(|a, b| {
-            (a.1 - cy / count)
-                .atan2(a.0 - cx / count)
-                .total_cmp(&(b.1 - cy / count).atan2(b.0 - cx / count))
-        });
-        let outline: Vec<String> = ordered
-            .iter()
-            .map(|(x, y)| format!("{x:.1},{y:.1}"))
-            .collect();
-        let _ = writeln!(
-            svg,
-            "<polygon points='{}' fill='#7570b3' fill-opacity='0.35' stroke='#7570b3'/>",
-            outline.join(" ")
-        );
-        for (x, y) in &projected {
-            let _ = writeln!(
-                svg,
-                "<circle cx='{x:.1}' cy='{y:.1}' r='2.5' fill='#d95f02'/>"
-            );
+        Ok(())
+    })
+}
+
+/// A matrix as labelled coloured cells: `values[row][column]` printed in each, coloured from
+/// green (`badness` 0) to red (`badness` 1).
+pub struct HeatMap<'a> {
+    /// The picture's title.
+    pub title: &'a str,
+    /// One label per row.
+    pub rows: &'a [String],
+    /// One label per column.
+    pub columns: &'a [String],
+    /// The numbers printed in the cells, by row then column.
+    pub values: &'a [Vec<f64>],
+    /// How bad each cell is, in [0, 1], by row then column.
+    pub badness: &'a [Vec<f64>],
+    /// A line under the matrix that says what the colours mean.
+    pub legend: &'a str,
+}
+
+/// Draws `map` to `path`.
+pub fn heat_map(path: &Path, map: &HeatMap) -> Result<(), Error> {
+    let (cell_w, cell_h, left, top) = (110, 34, 150, 70);
+    let width = left + cell_w * map.columns.len() as i32 + 20;
+    let height = top + cell_h * map.rows.len() as i32 + 40;
+    write_svg(path, (width as u32, height as u32), |root| {
+        let text = |s: &str, at: (i32, i32), pos: Pos, colour: RGBColor| {
+            let style = TextStyle::from((FAMILY, 15).into_font())
+                .color(&colour)
+                .pos(pos);
+            root.draw(&Text::new(s.to_string(), at, style))
+                .map_err(|e| e.to_string())
+        };
+        let centre = Pos::new(HPos::Center, VPos::Center);
+        text(map.title, (width / 2, 20), centre, BLACK)?;
+        for (c, column) in map.columns.iter().enumerate() {
+            let x = left + cell_w * c as i32 + cell_w / 2;
+            text(column, (x, top - 14), centre, BLACK)?;
         }
-        let _ = writeln!(
-            svg,
-            "<text x='{}' y='{}'>iteration {} ({} questions)</text>",
-            ox + 8.0,
-            oy + size - 2.0,
-            index + 1,
-            record.questions
-        );
-    }
-    svg.push_str("</svg>\n");
-    std::fs::write(path, svg)
+        for (r, row) in map.rows.iter().enumerate() {
+            let y = top + cell_h * r as i32;
+            text(
+                row,
+                (left - 8, y + cell_h / 2),
+                Pos::new(HPos::Right, VPos::Center),
+                BLACK,
+            )?;
+            for c in 0..map.columns.len() {
+                let value = map
+                    .values
+                    .get(r)
+                    .and_then(|v| v.get(c))
+                    .copied()
+                    .unwrap_or(f64::NAN);
+                let bad = map
+                    .badness
+                    .get(r)
+                    .and_then(|v| v.get(c))
+                    .copied()
+                    .unwrap_or(1.0);
+                let bad = if bad.is_finite() {
+                    bad.clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                let fill = RGBColor((80.0 + 175.0 * bad) as u8, (200.0 - 120.0 * bad) as u8, 90);
+                let x = left + cell_w * c as i32;
+                root.draw(&Rectangle::new(
+                    [(x, y), (x + cell_w - 2, y + cell_h - 2)],
+                    fill.filled(),
+                ))
+                .map_err(|e| e.to_string())?;
+                let at = (x + cell_w / 2, y + cell_h / 2);
+                text(&format!("{value:.3}"), at, centre, WHITE)?;
+            }
+        }
+        let bottom = top + cell_h * map.rows.len() as i32 + 20;
+        text(
+            map.legend,
+            (left, bottom),
+            Pos::new(HPos::Left, VPos::Center),
+            RGBColor(0x55, 0x55, 0x55),
+        )
+    })
+}
+
+/// Creates the pictures' directory.
+fn picture_dir(dir: &Path) -> Result<(), Error> {
+    std::fs::create_dir_all(dir).map_err(|source| Error::PictureIo {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// The picture of a vertex-free learner's run, `<name>-regret.svg`: the largest gain over the
+/// current policy found at each round's samples (it keeps no vertex list, so no exact bound).
+pub fn sampled_pictures(dir: &Path, name: &str, report: &SampledReport) -> Result<(), Error> {
+    picture_dir(dir)?;
+    regret_plot(
+        &dir.join(format!("{name}-regret.svg")),
+        &format!("{name}: regret of the current policy found at W's samples"),
+        "largest gain found over the current policy",
+        &[Series {
+            name,
+            points: report.gains.clone(),
+            questions: report.questions,
+        }],
+    )
 }
 
 /// The pictures of one learner's run: `<name>-regret.svg` and, for k = 3, `<name>-simplex.svg`.
@@ -197,19 +392,18 @@ pub fn learner_pictures(
     name: &str,
     features: &[String],
     report: &FeasibilityReport,
-) -> std::io::Result<()> {
-    std::fs::create_dir_all(dir)?;
+) -> Result<(), Error> {
+    picture_dir(dir)?;
     regret_plot(
         &dir.join(format!("{name}-regret.svg")),
         &format!("{name}: regret bound of the current policy against questions"),
-        &[(name, report)],
+        REGRET_BOUND,
+        &[Series::of(name, report)],
     )?;
     if features.len() == 3 {
         simplex_plot(
             &dir.join(format!("{name}-simplex.svg")),
-            &format!(
-                "{name}: the consistent weights after each iteration (dots: vertices, whose policies are compared)"
-            ),
+            &format!("{name}: the consistent weights W after each iteration (dots: its vertices)"),
             features,
             report,
         )?;

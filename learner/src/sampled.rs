@@ -105,6 +105,9 @@ pub struct SampledReport {
     pub questions: usize,
     /// The current policy's mu at the start of each round, with the questions asked before it.
     pub history: Vec<(usize, Vec<f64>)>,
+    /// The largest gain over the current policy found at each round's samples of W (a lower
+    /// bound on its regret over W, 0 at a certified stop), with the questions asked before it.
+    pub gains: Vec<(usize, f64)>,
     /// Whether the run stopped (else `max_questions` ran out).
     pub stopped: bool,
     /// Whether the stop was certified exactly (the solver gave advantage features and no
@@ -154,7 +157,7 @@ pub fn learn_observed<S: RlSolver, E: Evaluator>(
         });
     }
     constraints.extend(prior);
-    let mut history = Vec::new();
+    let (mut history, mut round_gains) = (Vec::new(), Vec::new());
     let mut questions = 0;
     loop {
         let centre = match lp::chebyshev_center(k, &constraints) {
@@ -198,11 +201,13 @@ pub fn learn_observed<S: RlSolver, E: Evaluator>(
             }
         }
         let best_gain = gains.iter().copied().fold(0.0f64, f64::max);
+        round_gains.push((questions, if certified { 0.0 } else { best_gain }));
         if certified || best_gain <= tolerance || questions >= settings.max_questions {
             return Ok(SampledReport {
                 weights: to_w(&centre)?,
                 questions,
                 history,
+                gains: round_gains,
                 stopped: certified || best_gain <= tolerance,
                 certified,
             });

@@ -8,6 +8,7 @@ use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
 use irle_launcher::experiment;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
+use irle_learner::plots::Series;
 use irle_learner::strategy::Strategy;
 use irle_learner::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign};
 use irle_simulator::gridworld::gridworld;
@@ -226,10 +227,11 @@ fn pictures(dir: &std::path::Path) -> Result<()> {
             experiment::learn_in_process(&building, 1, 0, name, &FeasibilitySettings::default())?,
         ));
     }
-    let runs: Vec<(&str, &FeasibilityReport)> = reports.iter().map(|(n, r)| (*n, r)).collect();
+    let runs: Vec<Series> = reports.iter().map(|(n, r)| Series::of(n, r)).collect();
     irle_learner::plots::regret_plot(
         &dir.join("regret-puller-w1.svg"),
         "puller, w1: regret bound over W against questions",
+        irle_learner::plots::REGRET_BOUND,
         &runs,
     )?;
     for (name, report) in &reports {
