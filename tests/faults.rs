@@ -293,15 +293,25 @@ fn a_second_launcher_of_a_running_experiment_is_refused() {
     assert!(status.success(), "{}", processes.log("first"));
 }
 
-/// A child that fails for a reason of its own (a damaged state file) is named in the
-/// launcher's last line with what the child said, not only with its exit status.
+/// A child that fails for a reason of its own (a state file of another learner's setup) is
+/// named in the launcher's last line with what the child said, not only with its exit status,
+/// and, since a restart cannot change it, is not restarted.
 #[test]
 fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
     let experiment = unique("damaged");
     let dir = TempDir::new(&experiment);
     let state_dir = dir.0.join("state");
     std::fs::create_dir_all(&state_dir).unwrap();
-    std::fs::write(state_dir.join("learner-walker-w1.state"), b"not a state").unwrap();
+    let other = irle_learner::state::LearnerState {
+        version: irle_learner::state::STATE_VERSION,
+        learner: "walker-w1".into(),
+        robot: "crawler".into(),
+        evaluator: "w1".into(),
+        strategy: "paper".into(),
+        n_features: 3,
+        queries: Vec::new(),
+    };
+    irle_learner::state::save(&state_dir.join("learner-walker-w1.state"), &other).unwrap();
     let output = run_with_timeout(
         reproduce(&experiment, &state_dir, &dir.0.join("run.json")).arg("--resume"),
         TIMEOUT,
@@ -310,8 +320,57 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
     let last = stderr.lines().last().unwrap_or("");
     assert!(!output.status.success(), "{stderr}");
     assert!(
-        last.contains("walker-w1") && last.contains("not a learner state file"),
+        last.contains("walker-w1") && last.contains("saved for learner walker-w1 (robot crawler"),
         "the last line does not say why: {last}"
     );
+    // A restart cannot change a wrong file: the learner is not started again and again.
+    assert!(
+        last.contains("a restart cannot change"),
+        "not named permanent: {last}"
+    );
+    assert!(
+        !stderr
+            .lines()
+            .any(|l| l.contains("walker-w1") && l.contains("restarting")),
+        "a permanent failure was retried: {stderr}"
+    );
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}
+
+/// A bit flipped in a finished learner's state file (its last answer's verdict byte) is caught
+/// on `--resume`: the file is kept aside and named, none of its answers is used, and the learner
+/// starts over with its evaluator answering from its log: the same tables, nothing judged twice.
+#[test]
+fn a_damaged_learner_state_is_set_aside_and_recovered_from_the_evaluator_log() {
+    let experiment = unique("damaged-state");
+    let dir = TempDir::new(&experiment);
+    let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
+    let first = run_with_timeout(&mut reproduce(&experiment, &state_dir, &json), TIMEOUT);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let state = state_dir.join("learner-puller-w1.state");
+    let mut bytes = std::fs::read(&state).unwrap();
+    // The payload ends with the last answer's verdict (bincode: one byte for an i8).
+    *bytes.last_mut().unwrap() ^= 1;
+    std::fs::write(&state, &bytes).unwrap();
+    let resumed = run_with_timeout(
+        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+        TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(resumed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{} is damaged", state.display())),
+        "the damage was not reported: {stderr}"
+    );
+    assert_eq!(
+        std::fs::read(state_dir.join("learner-puller-w1.state.damaged")).unwrap(),
+        bytes,
+        "the damaged file was not kept as it was"
+    );
+    check_run(&json, &state_dir);
     wait_until_gone(&experiment, Duration::from_secs(10));
 }

@@ -92,19 +92,58 @@ pub fn parse_experiment(text: &str) -> Result<String, String> {
 
 /// A binary's exit: success, or the error and its causes on one line after the program's name
 /// (with `{:#}`, so an `anyhow` chain reads "what failed: why") and a non-zero code.
-pub fn exit_code<E: std::fmt::Display>(
-    program: &str,
-    result: Result<(), E>,
-) -> std::process::ExitCode {
+pub fn exit_code<E>(program: &str, result: Result<(), E>) -> std::process::ExitCode
+where
+    E: std::fmt::Display + AsRef<dyn std::error::Error + Send + Sync + 'static>,
+{
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
             // The last word of a binary, not a log line: it is written whatever RUST_LOG says.
             use std::io::Write;
             let _ = writeln!(std::io::stderr(), "{program}: {error:#}");
-            std::process::ExitCode::FAILURE
+            if is_permanent(error.as_ref()) {
+                std::process::ExitCode::from(EXIT_PERMANENT)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
+}
+
+/// The exit status of a process that failed for a reason a restart cannot change (a bad flag,
+/// input file or saved state), as clap's for a bad command line: the launcher does not restart
+/// a child that exits with it.
+pub const EXIT_PERMANENT: u8 = 2;
+
+/// An error a restart cannot change; a binary whose error holds one exits with
+/// [`EXIT_PERMANENT`]. Its text is the whole message of the error it marks.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Permanent(pub String);
+
+impl std::fmt::Display for Permanent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Permanent {}
+
+/// Marks `error` as one a restart cannot change.
+pub fn permanent(error: impl std::fmt::Display) -> Permanent {
+    Permanent(format!("{error:#}"))
+}
+
+/// Whether `error` or any error it was caused by is [`Permanent`].
+fn is_permanent(error: &(dyn std::error::Error + 'static)) -> bool {
+    let mut current = Some(error);
+    while let Some(e) = current {
+        if e.is::<Permanent>() {
+            return true;
+        }
+        current = e.source();
+    }
+    false
 }
 
 /// A binary's typed command line (its clap `Args`): written back as flags, and read back.
@@ -267,5 +306,32 @@ fn scalar_text(value: &Value) -> Result<String, Error> {
         Value::Number(number) => Ok(number.to_string()),
         Value::Bool(flag) => Ok(flag.to_string()),
         other => Err(Error::CommandLine(format!("{other} is not a single value"))),
+    }
+}
+
+#[cfg(test)]
+mod permanent_tests {
+    use super::*;
+
+    #[derive(Debug)]
+    struct Outer(Permanent);
+
+    impl std::fmt::Display for Outer {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("outer")
+        }
+    }
+
+    impl std::error::Error for Outer {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn a_permanent_error_is_found_under_context() {
+        assert!(is_permanent(&Outer(permanent("bad file"))));
+        assert!(!is_permanent(&Error::CommandLine("x".into())));
+        assert_eq!(permanent("bad file").to_string(), "bad file");
     }
 }

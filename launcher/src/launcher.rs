@@ -372,7 +372,7 @@ impl Children {
     }
 
     /// How child `index` ended, if it has: its exit status and its last line.
-    fn exited(&mut self, index: usize) -> Option<String> {
+    fn exited(&mut self, index: usize) -> Option<Exit> {
         let started = &mut self.running[index];
         let status = started.child.try_wait().ok().flatten()?;
         let said = started
@@ -380,11 +380,13 @@ impl Children {
             .take()
             .map(PassThrough::last_line)
             .unwrap_or_default();
-        Some(if said.is_empty() {
-            status.to_string()
-        } else {
-            format!("{status}; it said: {said}")
-        })
+        let permanent = status.code() == Some(i32::from(irle_common::cli::EXIT_PERMANENT));
+        let how = match (said.is_empty(), permanent) {
+            (true, _) => status.to_string(),
+            (false, false) => format!("{status}; it said: {said}"),
+            (false, true) => format!("{status}, which a restart cannot change; it said: {said}"),
+        };
+        Some(Exit { how, permanent })
     }
 
     /// Asks one child to finish and waits up to `grace` before killing it.
@@ -618,7 +620,7 @@ fn wait_until_served(
             return Err(Error::Exited {
                 role: info.role.clone(),
                 name: info.name.clone(),
-                status: status.to_string(),
+                status: status.how,
             });
         }
         if waiting.elapsed() > Duration::from_secs(30)
@@ -824,21 +826,33 @@ fn receive_progress(
     Ok(())
 }
 
+/// How a child ended.
+struct Exit {
+    /// Its exit status and last line, for messages.
+    how: String,
+    /// Whether it failed for a reason a restart cannot change ([`irle_common::cli::EXIT_PERMANENT`]).
+    permanent: bool,
+}
+
 /// Restarts each learner that exited without a result (from its saved state), within the
-/// plan's restarts; without durability, such an exit ends the launch.
+/// plan's restarts; without durability, or for a permanent failure, such an exit ends the launch.
 fn restart_dead_learners(following: &Following, children: &mut Children) -> Result<(), Error> {
     for (i, index) in following.index.iter().enumerate() {
         let Some(index) = *index else { continue };
         if following.results[i].is_some() {
             continue;
         }
-        let Some(status) = children.exited(index) else {
+        let Some(Exit {
+            how: status,
+            permanent,
+        }) = children.exited(index)
+        else {
             continue;
         };
         let restarts = children.running[index].restarts;
         let name = &following.plan.learners[i].name;
         match &following.plan.durability {
-            Some(d) if restarts < d.max_restarts => {
+            Some(d) if restarts < d.max_restarts && !permanent => {
                 let resume = if d.learner_state(name).exists() {
                     " from its saved state"
                 } else {
@@ -863,19 +877,23 @@ fn restart_dead_learners(following: &Following, children: &mut Children) -> Resu
 }
 
 /// Restarts each service (simulator, evaluator, bridge) that exited, within the plan's
-/// restarts; without durability, such an exit ends the launch.
+/// restarts; without durability, or for a permanent failure, such an exit ends the launch.
 fn restart_dead_services(
     plan: &LaunchPlan,
     children: &mut Children,
     services: &[usize],
 ) -> Result<(), Error> {
     for &index in services {
-        let Some(status) = children.exited(index) else {
+        let Some(Exit {
+            how: status,
+            permanent,
+        }) = children.exited(index)
+        else {
             continue;
         };
         let Started { info, restarts, .. } = &children.running[index];
         match &plan.durability {
-            Some(d) if *restarts < d.max_restarts => {
+            Some(d) if *restarts < d.max_restarts && !permanent => {
                 tracing::warn!(
                     "{} {} exited ({status}); restarting it (restart {} of {})",
                     info.role,

@@ -86,6 +86,14 @@ pub enum Error {
         /// The system's reason.
         source: std::io::Error,
     },
+    /// A learner state file is damaged: its header, length or checksum is wrong.
+    #[error("{path}: the learner state is damaged: {reason}")]
+    StateDamaged {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// A file is not a learner state file of this format.
     #[error(
         "{path}: not a learner state file of version {}: {reason}",

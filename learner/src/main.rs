@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use irle_common::cli::permanent;
 use irle_common::ipc::IpcNode;
 use irle_common::wire::{ProgressReport, ProgressState};
 use irle_learner::cli::{Args, LearnerKind};
@@ -25,7 +26,13 @@ fn durability(
     fresh: LearnerState,
 ) -> Result<(Vec<Query>, Journal)> {
     let recorded = if resume {
-        let saved = irle_learner::state::load(path)?;
+        let saved = match irle_learner::state::load(path) {
+            Err(irle_learner::Error::StateDamaged { reason, .. }) => {
+                set_aside_damaged(path, &reason)?;
+                return Ok((Vec::new(), journal(path, fresh)));
+            }
+            loaded => loaded?,
+        };
         if saved.setup() != fresh.setup() {
             return Err(irle_learner::Error::StateMismatch {
                 path: path.to_path_buf(),
@@ -49,15 +56,42 @@ fn durability(
         }
         Vec::new()
     };
+    Ok((recorded, journal(path, fresh)))
+}
+
+/// Saves the learner's answers to `path` after each one, as `fresh` with them.
+fn journal(path: &std::path::Path, fresh: LearnerState) -> Journal {
     let path = path.to_path_buf();
-    let journal: Journal = Box::new(move |queries| {
+    Box::new(move |queries| {
         let state = LearnerState {
             queries: queries.to_vec(),
             ..fresh.clone()
         };
         irle_learner::state::save(&path, &state).map_err(|e| e.to_string())
-    });
-    Ok((recorded, journal))
+    })
+}
+
+/// Keeps a damaged state file as `<path>.damaged` (never read as answers) and says what that
+/// costs: the learner starts over, and its evaluator answers every question it logged from its
+/// log (the launcher's evaluators log every answer), so a person is not asked them again.
+fn set_aside_damaged(path: &std::path::Path, reason: &str) -> Result<()> {
+    let mut aside = path.as_os_str().to_owned();
+    aside.push(".damaged");
+    let aside = std::path::PathBuf::from(aside);
+    std::fs::rename(path, &aside).with_context(|| {
+        format!(
+            "{} is damaged ({reason}) and cannot be moved aside to {}",
+            path.display(),
+            aside.display()
+        )
+    })?;
+    tracing::warn!(
+        "{} is damaged ({reason}): none of its answers are used; kept as {}. Starting over: \
+         the evaluator answers the questions in its answer log without asking again",
+        path.display(),
+        aside.display()
+    );
+    Ok(())
 }
 
 /// What the learner's state file (`--state`) records about its setup.
@@ -78,16 +112,15 @@ fn run(cli: Args) -> Result<()> {
         .context("cannot open the trace file")?;
     let name = cli.learner_name();
     irle_common::cli::parse_experiment(&name)
-        .map_err(anyhow::Error::msg)
-        .context("invalid learner name")?;
-    let vertex_free = vertex_free_rule(&cli)?;
+        .map_err(|m| permanent(format!("invalid learner name: {m}")))?;
+    let vertex_free = vertex_free_rule(&cli).map_err(permanent)?;
     if cli.resume && cli.state.is_none() {
-        anyhow::bail!("--resume needs --state FILE");
+        Err(permanent("--resume needs --state FILE"))?;
     }
     let node = irle_common::ipc::open_node(&format!("irle-learner-{name}"))
         .context("cannot join iceoryx2")?;
     let ports = Ports::connect(&node, &cli, &name)?;
-    let prior = shared_answers(&cli)?;
+    let prior = shared_answers(&cli).map_err(permanent)?;
     if !cli.prior.is_empty() {
         let shared = irle_common::cli::count(prior.len(), "shared answer");
         tracing::info!("{name} starts from {shared}");
@@ -217,7 +250,8 @@ fn run_vertices(
         IncrementalFeasibility::new(k, ports.solver, ports.evaluator, strategy, settings)
             .with_prior(prior);
     if let Some(path) = &cli.state {
-        let (recorded, journal) = durability(path, cli.resume, fresh_state(cli, name))?;
+        let (recorded, journal) =
+            durability(path, cli.resume, fresh_state(cli, name)).map_err(permanent)?;
         learner = learner.with_recorded(&recorded)?.with_journal(journal);
     }
     let mut latest = vec![0.0; k];
@@ -316,7 +350,8 @@ fn run_vertex_free(
     // from the state file brings it back to where it was, asking nothing twice.
     let mut evaluator = match &cli.state {
         Some(path) => {
-            let (recorded, journal) = durability(path, cli.resume, fresh_state(cli, name))?;
+            let (recorded, journal) =
+                durability(path, cli.resume, fresh_state(cli, name)).map_err(permanent)?;
             Replayed::new(evaluator, recorded, Some(journal))
         }
         None => Replayed::new(evaluator, Vec::new(), None),

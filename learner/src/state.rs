@@ -1,10 +1,12 @@
 //! Durable learner state: every question asked and its answer, so an interrupted learner can
 //! resume without asking the evaluator anything twice.
 //!
-//! The file is bincode 2 (standard configuration) of [`LearnerState`], which starts with a
-//! format version. It is written atomically: a temporary file created owner-only (0600) is
-//! written, flushed to disk, and renamed over the old one, so a crash leaves either the old or the
-//! new state, never a torn one.
+//! The file is a header, `IRLESTAT`, the format version (u32), the payload's length (u64) and
+//! its FNV-1a checksum (u64), little-endian, then the payload: bincode 2 (standard
+//! configuration) of [`LearnerState`]. Any damage (a flipped bit, a cut, another file) is
+//! refused as [`Error::StateDamaged`], never read as answers. It is written atomically: a
+//! temporary file created owner-only (0600) is written, flushed to disk, and renamed over the
+//! old one, so a crash leaves either the old or the new state, never a torn one.
 
 use crate::Error;
 use crate::feasibility::Query;
@@ -14,7 +16,17 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 
 /// The state file format this build writes and reads.
-pub const STATE_VERSION: u32 = 1;
+pub const STATE_VERSION: u32 = 2;
+
+/// The first bytes of every state file of this format.
+const MAGIC: &[u8; 8] = b"IRLESTAT";
+/// Magic, version, length and checksum.
+const HEADER_LEN: usize = 8 + 4 + 8 + 8;
+
+/// The payload's checksum.
+fn checksum(bytes: &[u8]) -> u64 {
+    irle_common::wire::fnv1a64(bytes.iter().copied())
+}
 
 /// What a learner persists.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,12 +63,19 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
         path: path.to_path_buf(),
         source,
     };
-    let bytes = bincode::serde::encode_to_vec(state, bincode::config::standard()).map_err(|e| {
-        Error::StateFormat {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        }
-    })?;
+    let payload =
+        bincode::serde::encode_to_vec(state, bincode::config::standard()).map_err(|e| {
+            Error::StateFormat {
+                path: path.to_path_buf(),
+                reason: e.to_string(),
+            }
+        })?;
+    let mut bytes = Vec::with_capacity(HEADER_LEN + payload.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&STATE_VERSION.to_le_bytes());
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&checksum(&payload).to_le_bytes());
+    bytes.extend_from_slice(&payload);
     let temporary = path.with_extension("tmp");
     let mut file = std::fs::OpenOptions::new()
         .write(true)
@@ -77,7 +96,37 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
     Ok(())
 }
 
-/// Reads a state file written by [`save`].
+/// The `N` bytes of `bytes` at `at` (the caller has checked the length).
+fn word<const N: usize>(bytes: &[u8], at: usize) -> [u8; N] {
+    let mut word = [0u8; N];
+    word.copy_from_slice(&bytes[at..at + N]);
+    word
+}
+
+/// The payload of a state file's bytes, or what is wrong with them.
+fn payload(bytes: &[u8]) -> Result<&[u8], String> {
+    if bytes.len() < HEADER_LEN || &bytes[..8] != MAGIC {
+        return Err("no irle learner state header (an older irle's file, or another file)".into());
+    }
+    let version = u32::from_le_bytes(word(bytes, 8));
+    if version != STATE_VERSION {
+        return Err(format!("it is version {version}"));
+    }
+    let length = u64::from_le_bytes(word(bytes, 12));
+    let body = &bytes[HEADER_LEN..];
+    if length != body.len() as u64 {
+        return Err(format!(
+            "the header says {length} bytes follow, the file has {}",
+            body.len()
+        ));
+    }
+    if u64::from_le_bytes(word(bytes, 20)) != checksum(body) {
+        return Err("its checksum does not match (a changed or damaged byte)".into());
+    }
+    Ok(body)
+}
+
+/// Reads a state file written by [`save`]: a damaged one is [`Error::StateDamaged`].
 pub fn load(path: &Path) -> Result<LearnerState, Error> {
     let limit = irle_common::files::limits::LEARNER_STATE;
     let bytes = irle_common::files::read_limited(path, limit, "a learner state file").map_err(
@@ -86,18 +135,19 @@ pub fn load(path: &Path) -> Result<LearnerState, Error> {
             source,
         },
     )?;
-    let format = |reason: String| Error::StateFormat {
+    let damaged = |reason: String| Error::StateDamaged {
         path: path.to_path_buf(),
         reason,
     };
+    let body = payload(&bytes).map_err(damaged)?;
     let (state, used): (LearnerState, usize) =
-        bincode::serde::decode_from_slice(&bytes, bincode::config::standard())
-            .map_err(|e| format(e.to_string()))?;
-    if used != bytes.len() {
-        return Err(format(format!("{} trailing bytes", bytes.len() - used)));
+        bincode::serde::decode_from_slice(body, bincode::config::standard())
+            .map_err(|e| damaged(e.to_string()))?;
+    if used != body.len() {
+        return Err(damaged(format!("{} trailing bytes", body.len() - used)));
     }
     if state.version != STATE_VERSION {
-        return Err(format(format!("it is version {}", state.version)));
+        return Err(damaged(format!("it says version {}", state.version)));
     }
     Ok(state)
 }
@@ -140,9 +190,20 @@ mod tests {
         );
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() - 3]).unwrap();
-        assert!(matches!(load(&path), Err(Error::StateFormat { .. })));
+        assert!(matches!(load(&path), Err(Error::StateDamaged { .. })));
         std::fs::write(&path, b"garbage").unwrap();
-        assert!(matches!(load(&path), Err(Error::StateFormat { .. })));
+        assert!(matches!(load(&path), Err(Error::StateDamaged { .. })));
+        // Every single flipped bit, the verdict's included, is refused, never read.
+        for bit in 0..bytes.len() * 8 {
+            let mut flipped = bytes.clone();
+            flipped[bit / 8] ^= 1 << (bit % 8);
+            std::fs::write(&path, &flipped).unwrap();
+            assert!(
+                matches!(load(&path), Err(Error::StateDamaged { .. })),
+                "bit {bit} flipped was read as {:?}",
+                load(&path)
+            );
+        }
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
+use irle_common::cli::permanent;
 use irle_simulator::cli::{Args, ModelArg};
 use irle_simulator::{Building, Mdp};
 use std::process::ExitCode;
@@ -12,7 +13,7 @@ fn run(cli: Args) -> Result<()> {
     let _telemetry = irle_common::telemetry::init("irle-simulator", cli.service.trace.as_deref())
         .context("cannot open the trace file")?;
     let models: Vec<(String, Mdp)> = if cli.mdp.is_empty() {
-        let building = Building::load(cli.building.as_deref())?;
+        let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
         building
             .robots()
             .iter()
@@ -22,9 +23,9 @@ fn run(cli: Args) -> Result<()> {
         let mut models = Vec::new();
         for ModelArg { name, path } in &cli.mdp {
             if models.iter().any(|(known, _)| known == name) {
-                anyhow::bail!("--mdp names the robot {name:?} twice");
+                Err(permanent(format!("--mdp names the robot {name:?} twice")))?;
             }
-            models.push((name.clone(), Mdp::from_file(path)?));
+            models.push((name.clone(), Mdp::from_file(path).map_err(permanent)?));
         }
         models
     };
