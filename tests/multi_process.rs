@@ -267,7 +267,7 @@ fn the_stdin_evaluator_takes_verdicts_from_a_script() {
     );
     // The script answers as the paper's w1 evaluator would.
     let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let script = scripted_person(evaluator, never);
+    let script = scripted_person(evaluator, never, Duration::ZERO);
     processes.start(
         "learner",
         &mut learner(&experiment, "crawler", "person", "crawler-person"),
@@ -275,6 +275,77 @@ fn the_stdin_evaluator_takes_verdicts_from_a_script() {
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");
+    drop(processes);
+    assert!(!script.join().unwrap().is_empty());
+}
+
+/// No deadline on a person: a learner whose `--wait-timeout` is 1 s waits for a stdin evaluator
+/// (a person behind a terminal) that takes 6 s to answer, and says a person is answering; the
+/// same learner gives up on a program as slow (`--think-ms`), saying how long it waited.
+#[test]
+fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not() {
+    let experiment = unique("slow-person");
+    let mut processes = Processes::new("slow-person");
+    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    let evaluator = processes.start(
+        "person",
+        Command::new(binary("irle-evaluator"))
+            .args(["--experiment", &experiment, "--stdin", "--features", "3"])
+            .args(["--name", "person"])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped()),
+    );
+    let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let script = scripted_person(evaluator, never, Duration::from_secs(6));
+    processes.start(
+        "program",
+        &mut server(
+            "irle-evaluator",
+            &experiment,
+            &[
+                "--weights=-0.10,-0.15,-0.75",
+                "--think-ms",
+                "4000",
+                "--name",
+                "slow",
+            ],
+        ),
+    );
+    let impatient = |evaluator: &str, name: &str| {
+        let mut command = Command::new(binary("irle-learner"));
+        command
+            .args(["--experiment", &experiment, "--robot", "walker"])
+            .args([
+                "--evaluator",
+                evaluator,
+                "--name",
+                name,
+                "--strategy",
+                "split",
+            ])
+            .args(["--linger", "0", "--wait-timeout", "1"])
+            .stdout(Stdio::piped());
+        command
+    };
+    processes.start("learner", &mut impatient("person", "walker-person"));
+    processes.start("hasty", &mut impatient("slow", "walker-slow"));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    crate::harness::check_learner_matches_with(
+        &learner_result(&stdout),
+        "walker",
+        "w1",
+        irle_learner::strategy::Strategy::Split,
+    );
+    assert!(
+        processes.log("learner").contains("a person is answering"),
+        "{}",
+        processes.log("learner")
+    );
+    let (status, _) = processes.wait_exit("hasty", TIMEOUT);
+    let said = processes.log("hasty");
+    assert!(!status.success(), "{said}");
+    assert!(said.contains("no answer or sign of life for 1."), "{said}");
     drop(processes);
     assert!(!script.join().unwrap().is_empty());
 }
@@ -399,11 +470,12 @@ fn an_experiment_file_runs_its_learners_as_processes() {
     );
 }
 
-/// A stdin evaluator whose script answers as w1 would, records every question it is shown,
-/// and stops answering (without closing) once `stop` is set.
+/// A stdin evaluator whose script answers as w1 would, `think` after each question, records
+/// every question it is shown, and stops answering (without closing) once `stop` is set.
 fn scripted_person(
     evaluator: &mut std::process::Child,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    think: Duration,
 ) -> std::thread::JoinHandle<Vec<String>> {
     let (mut to_evaluator, from_evaluator) = (
         evaluator.stdin.take().unwrap(),
@@ -420,6 +492,7 @@ fn scripted_person(
             }
             let question: serde_json::Value =
                 serde_json::from_str(&line).expect("one JSON line per question");
+            std::thread::sleep(think);
             let value = |key: &str| -> f64 {
                 question[key]
                     .as_array()
@@ -481,6 +554,7 @@ fn a_killed_learner_resumes_from_its_state_without_asking_anything_twice() {
     let first_person = scripted_person(
         processes.start("person-1", &mut stdin_evaluator()),
         stop.clone(),
+        Duration::ZERO,
     );
     processes.start("learner", &mut durable_learner(false));
     let started = std::time::Instant::now();
@@ -510,6 +584,7 @@ fn a_killed_learner_resumes_from_its_state_without_asking_anything_twice() {
     let second_person = scripted_person(
         processes.start("person-2", &mut stdin_evaluator()),
         second_stop,
+        Duration::ZERO,
     );
     processes.start("learner-2", &mut durable_learner(true));
     let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);

@@ -87,12 +87,18 @@ pub enum Error {
         detail: String,
     },
     /// A bounded wait ran out.
-    #[error("timed out after {waited:?} waiting for {what}")]
+    #[error(
+        "no answer or sign of life for {:.1} s while waiting for {what} (the whole call waited {:.1} s; --wait-timeout sets the limit)",
+        waited.as_secs_f64(),
+        total.as_secs_f64()
+    )]
     Timeout {
         /// What was awaited, in words.
         what: String,
-        /// How long.
+        /// How long since the last answer or sign of life.
         waited: Duration,
+        /// How long the whole call waited.
+        total: Duration,
     },
     /// SIGINT or SIGTERM arrived while waiting.
     #[error("interrupted by a termination signal while waiting for {0}")]

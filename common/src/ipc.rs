@@ -138,6 +138,25 @@ fn open_event<S: Service>(
     ))
 }
 
+/// What a process declares while it lives by holding an event service it opened; others see
+/// it with [`is_declared`].
+pub struct Declaration(
+    #[allow(dead_code)] iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+);
+
+/// Declares `name` (an event service) for as long as the returned value is kept.
+pub fn declare(node: &IpcNode, name: &str, limits: Limits) -> Result<Declaration, Error> {
+    Ok(Declaration(open_event(node, name, limits)?))
+}
+
+/// Whether some process declares `name` (see [`declare`]).
+pub fn is_declared(name: &str) -> bool {
+    let Ok(name) = service_name(name) else {
+        return false;
+    };
+    Ipc::does_exist(&name, Config::global_config(), MessagingPattern::Event).unwrap_or(false)
+}
+
 /// Whether the request-response service `name` has any resources on this host.
 pub fn request_response_exists(name: &str) -> Result<bool, Error> {
     set_log_level(LogLevel::Error);
@@ -632,6 +651,9 @@ pub struct RpcClient<
     token: u64,
     /// Kept so this client's wake-up event service stays open.
     _responses_service: iceoryx2::service::port_factory::event::PortFactory<S>,
+    /// The service whose existence says a person answers (then no timeout while the server
+    /// lives), if this client honours one.
+    person: Option<String>,
 }
 
 impl<
@@ -672,7 +694,20 @@ where
             responses,
             token,
             _responses_service: responses_service,
+            person: None,
         })
+    }
+
+    /// The same client, waiting for an answer as long as its server lives (no timeout) while
+    /// the server declares that a person answers ([`services::person_answers`]).
+    pub fn patient_with_people(mut self) -> Self {
+        self.person = Some(services::person_answers(&self.name));
+        self
+    }
+
+    /// Whether the server declares that a person answers, so there is no deadline.
+    fn person_answers(&self) -> bool {
+        self.person.as_deref().is_some_and(is_declared)
     }
 
     /// The same client, its log lines naming it `label` (e.g. the learner "crawler-w1").
@@ -746,6 +781,8 @@ where
             node.try_cleanup_dead_nodes();
             self.wait(node, &format!("{} to appear", self.peer), clock)?;
         }
+        // A server that is back is a sign of life: the wait for it is not charged to the answer.
+        clock.progress = Instant::now();
         Ok(())
     }
 
@@ -768,6 +805,8 @@ where
                     && let Some(answer) = try_ipc!(response.receive(), "receiving on {}", self.name)
                 {
                     responses[*index] = Some(*answer.payload());
+                    // An answer is progress: the deadline counts from the last one.
+                    clock.progress = Instant::now();
                 }
             }
             if answered(responses) {
@@ -822,21 +861,36 @@ where
     /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
     /// an error once the call's time is up or a termination signal came.
     fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), Error> {
-        let elapsed = clock.started.elapsed();
-        if elapsed > clock.settings.timeout {
+        let (since, total) = (clock.progress.elapsed(), clock.started.elapsed());
+        let served = self.factory.dynamic_config().number_of_servers() > 0;
+        let over = since > clock.settings.timeout;
+        let report = clock.reported.elapsed() >= clock.settings.report_every;
+        // No deadline on a person: while the server lives and says a person answers, wait.
+        let person = (over || report) && served && self.person_answers();
+        if over && !person {
             return Err(Error::Timeout {
                 what: format!("{what} ({})", self.name),
-                waited: elapsed,
+                waited: since,
+                total,
             });
         }
-        if clock.reported.elapsed() >= clock.settings.report_every {
+        if report {
             clock.reported = Instant::now();
-            tracing::info!(
-                "{}: still waiting for {what} after {:.0} s ({})",
-                self.label,
-                elapsed.as_secs_f64(),
-                self.name
-            );
+            if person {
+                tracing::info!(
+                    "{}: a person is answering at {}; waiting as long as it runs ({:.0} s so far)",
+                    self.label,
+                    self.peer,
+                    since.as_secs_f64()
+                );
+            } else {
+                tracing::info!(
+                    "{}: still waiting for {what} after {:.0} s ({})",
+                    self.label,
+                    since.as_secs_f64(),
+                    self.name
+                );
+            }
         }
         match self
             .responses
@@ -861,11 +915,13 @@ where
 type PendingResponse<S, Req, Resp> =
     iceoryx2::pending_response::PendingResponse<S, Req, (), Resp, ()>;
 
-/// The clocks of one call: since it started, since it last said it waits, since it last
-/// looked for dead servers.
+/// The clocks of one call: since it started, since its last answer or sign of life, since it
+/// last said it waits, since it last looked for dead servers.
 struct WaitClock<'s> {
     settings: &'s WaitSettings,
     started: Instant,
+    /// The last answer or sign of life; the timeout counts from here.
+    progress: Instant,
     reported: Instant,
     checked: Instant,
 }
@@ -876,6 +932,7 @@ impl<'s> WaitClock<'s> {
         Self {
             settings,
             started: now,
+            progress: now,
             reported: now,
             checked: now,
         }

@@ -23,6 +23,12 @@ pub fn verdict(experiment: &str, evaluator: &str) -> String {
     format!("{ROOT}/{experiment}/evaluator/{evaluator}/verdict")
 }
 
+/// The event service whose existence says that a person answers a request-response service
+/// (`<service>/person`): its clients wait for an answer as long as the server lives.
+pub fn person_answers(service: &str) -> String {
+    format!("{service}/person")
+}
+
 /// The `progress` publish-subscribe service of the learner called `learner`.
 pub fn progress(experiment: &str, learner: &str) -> String {
     format!("{ROOT}/{experiment}/learner/{learner}/progress")

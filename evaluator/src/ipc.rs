@@ -16,6 +16,16 @@ pub fn serve(
 ) -> Result<ServeEnd, irle_common::Error> {
     let service = services::verdict(experiment, name);
     let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, limits)?;
+    // Kept while serving: learners wait for a person's answers without a deadline.
+    let _person = if judge.unhurried() {
+        Some(irle_common::ipc::declare(
+            node,
+            &services::person_answers(&service),
+            limits,
+        )?)
+    } else {
+        None
+    };
     tracing::info!("serving {service}");
     if judge.interactive() {
         // A person: one question at a time, learners taking turns, the queue on screen.

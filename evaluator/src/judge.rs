@@ -19,6 +19,12 @@ pub trait Judge {
         false
     }
 
+    /// Whether answers may take any time (a person, at a screen or behind a terminal's
+    /// lines): the service then declares it, and learners put no deadline on its answers.
+    fn unhurried(&self) -> bool {
+        self.interactive()
+    }
+
     /// The questions waiting behind the next one, by asking learner and robot.
     fn waiting(&mut self, waiting: &[Waiting]) {
         let _ = waiting;
@@ -143,6 +149,10 @@ impl<J: Judge> Judge for Paced<J> {
         self.inner.interactive()
     }
 
+    fn unhurried(&self) -> bool {
+        self.inner.unhurried()
+    }
+
     fn waiting(&mut self, waiting: &[Waiting]) {
         self.inner.waiting(waiting)
     }
@@ -199,6 +209,10 @@ impl<R: BufRead, W: Write> Judge for StreamJudge<R, W> {
         self.n_features
     }
 
+    fn unhurried(&self) -> bool {
+        true
+    }
+
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         let shown = serde_json::json!({
             "learner": question.learner,
@@ -250,6 +264,10 @@ impl<'a> Judge for Box<dyn Judge + 'a> {
 
     fn interactive(&self) -> bool {
         (**self).interactive()
+    }
+
+    fn unhurried(&self) -> bool {
+        (**self).unhurried()
     }
 
     fn waiting(&mut self, waiting: &[Waiting]) {

@@ -315,6 +315,10 @@ impl<J: Judge> Judge for LoggedJudge<J> {
         self.inner.interactive()
     }
 
+    fn unhurried(&self) -> bool {
+        self.inner.unhurried()
+    }
+
     fn waiting(&mut self, waiting: &[crate::judge::Waiting]) {
         self.inner.waiting(waiting)
     }

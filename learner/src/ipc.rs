@@ -187,7 +187,8 @@ impl<'n> RemoteEvaluator<'n> {
             &format!("evaluator {evaluator:?}"),
             limits,
         )?
-        .with_label(learner);
+        .with_label(learner)
+        .patient_with_people();
         Ok(Self {
             node,
             client,

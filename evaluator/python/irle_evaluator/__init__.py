@@ -193,10 +193,12 @@ def _event(node, name: str):
     )
 
 
-def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None) -> None:
+def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False) -> None:
     """Answers every question put to evaluator `name` of `experiment` with `judge` until SIGINT
     or SIGTERM; `n_features`, if given, refuses questions of another length; `ready` is called
-    with the service name once it is served."""
+    with the service name once it is served. With `person`, the service declares that a person
+    answers (the event service `<service>/person`), so learners wait for each answer as long as
+    this process runs instead of giving up after their --wait-timeout."""
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
     service_id = service_name(experiment, name)
     service = (
@@ -210,6 +212,8 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
         .open_or_create()
     )
     server = service.server_builder().create()
+    # Held while serving: its existence is the declaration.
+    declared = _event(node, service_id + "/person") if person else None
     requests = _event(node, service_id + "/requests").listener_builder().create()
     # Each client names its own wake-up event in `reply_to`; 0 means the shared one.
     wake_ups = {0: _event(node, service_id + "/responses").notifier_builder().create()}
@@ -245,6 +249,7 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
         return
     finally:
         del guard
+        del declared
 
 
 def main() -> int:
