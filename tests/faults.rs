@@ -227,6 +227,9 @@ fn sigkills_of_the_evaluator_simulator_and_learners_change_nothing() {
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
 
+/// SIGKILL of the launcher mid-run, then at once (its children still ending) a run without
+/// `--resume` is refused, one with it is killed again, and the next at once finishes: the same
+/// tables, nothing judged twice.
 #[test]
 fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
     let seed = 0x5eed_0002;
@@ -238,8 +241,8 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
     processes.start("first", &mut reproduce(&experiment, &state_dir, &json));
     std::thread::sleep(Duration::from_millis(400 + rng.below(600) as u64));
     processes.kill("first");
-    // The launcher's children die with it (SIGTERM on the parent's death).
-    wait_until_gone(&experiment, Duration::from_secs(15));
+    // No waiting for its children (they get SIGTERM on the parent's death and are ending):
+    // the next launcher waits for what they still hold, with a message, and starts anew.
     let saved = std::fs::read_dir(&state_dir)
         .unwrap()
         .flatten()
@@ -257,6 +260,13 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
         !refused.status.success() && message.contains("--resume"),
         "an unfinished run was not protected: {message}"
     );
+    // Resumed at once and killed again; the next resume starts at once too.
+    processes.start(
+        "second",
+        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+    );
+    std::thread::sleep(Duration::from_millis(300 + rng.below(500) as u64));
+    processes.kill("second");
     let resumed = run_with_timeout(
         reproduce(&experiment, &state_dir, &json).arg("--resume"),
         TIMEOUT,

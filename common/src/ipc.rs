@@ -138,6 +138,42 @@ fn open_event<S: Service>(
     ))
 }
 
+/// How long a name held by another process is waited for before it counts as in use: the
+/// children of a launcher killed a moment ago end within a second.
+pub const IN_USE_GRACE: Duration = Duration::from_secs(3);
+
+/// Returns once `held()` is false (dead nodes cleaned up first), waiting up to
+/// [`IN_USE_GRACE`] and saying so; [`Error::InUse`] if `name` stays held.
+fn wait_until_free<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    held: impl Fn() -> bool,
+) -> Result<(), Error> {
+    let started = Instant::now();
+    node.try_cleanup_dead_nodes();
+    if !held() {
+        return Ok(());
+    }
+    tracing::info!(
+        "{name} is held by another process; waiting up to {} s for it to end (a run stopped a moment ago?)",
+        IN_USE_GRACE.as_secs()
+    );
+    while started.elapsed() < IN_USE_GRACE {
+        if !pause(node, Duration::from_millis(50)) {
+            return Err(Error::Interrupted(format!("{name} to be free")));
+        }
+        node.try_cleanup_dead_nodes();
+        if !held() {
+            tracing::info!(
+                "{name} is free after {:.1} s",
+                started.elapsed().as_secs_f64()
+            );
+            return Ok(());
+        }
+    }
+    Err(Error::InUse(name.to_string()))
+}
+
 /// What a process declares while it lives by holding an event service it opened; others see
 /// it with [`is_declared`].
 pub struct Declaration(
@@ -235,10 +271,9 @@ where
     /// Opens (or creates) the service `name` and its events, and becomes a server of it.
     pub fn create(node: &Node<S>, name: &str, limits: Limits) -> Result<Self, Error> {
         let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
-        node.try_cleanup_dead_nodes();
-        if factory.dynamic_config().number_of_servers() > 0 {
-            return Err(Error::InUse(name.to_string()));
-        }
+        wait_until_free(node, name, || {
+            factory.dynamic_config().number_of_servers() > 0
+        })?;
         let server = try_ipc!(
             factory.server_builder().create(),
             "creating a server of {name}"
@@ -982,10 +1017,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressPublisher<T> {
     /// Opens (or creates) the service `name` and becomes its publisher.
     pub fn create(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, Error> {
         let factory = open_publish_subscribe::<T>(node, name, limits)?;
-        node.try_cleanup_dead_nodes();
-        if factory.dynamic_config().number_of_publishers() > 0 {
-            return Err(Error::InUse(name.to_string()));
-        }
+        wait_until_free(node, name, || {
+            factory.dynamic_config().number_of_publishers() > 0
+        })?;
         let publisher = try_ipc!(
             factory.publisher_builder().create(),
             "creating a publisher of {name}"
@@ -1023,6 +1057,16 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
             subscriber,
             _factory: factory,
         })
+    }
+
+    /// Subscribes to `name` once no publisher is left on it (waiting up to [`IN_USE_GRACE`]),
+    /// so nothing a process of an earlier run says while it ends is taken for this run's.
+    pub fn create_fresh(node: &IpcNode, name: &str, limits: Limits) -> Result<Self, Error> {
+        let factory = open_publish_subscribe::<T>(node, name, limits)?;
+        wait_until_free(node, name, || {
+            factory.dynamic_config().number_of_publishers() > 0
+        })?;
+        Self::create(node, name, limits)
     }
 
     /// The next message, if one is waiting.

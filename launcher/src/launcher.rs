@@ -652,6 +652,45 @@ fn is_served(node: &IpcNode, plan: &LaunchPlan, evaluator: Option<&str>) -> Resu
 
 /// Starts the simulator and the evaluators that are not served yet; returns the indices of
 /// those started and the external services used instead.
+/// How long a service found served must stay served to be used as it is: one held by a
+/// process that is ending (a child of a launcher killed a moment ago ends within a second) is
+/// started anew instead.
+const SETTLE: Duration = Duration::from_millis(1500);
+
+/// The plan's services (`None`: the simulator, `Some(name)`: an evaluator) that are served and
+/// stay served for [`SETTLE`]; one that goes away meanwhile is said and left out.
+fn settled_services<'p>(
+    node: &IpcNode,
+    plan: &'p LaunchPlan,
+) -> Result<Vec<Option<&'p str>>, Error> {
+    let wanted = std::iter::once(None).chain(plan.evaluators.iter().map(|e| Some(e.name.as_str())));
+    let mut served = Vec::new();
+    for service in wanted {
+        if is_served(node, plan, service)? {
+            served.push(service);
+        }
+    }
+    let started = Instant::now();
+    while !served.is_empty() && started.elapsed() < SETTLE {
+        if !ipc::pause(node, Duration::from_millis(50)) {
+            return Err(Error::Interrupted);
+        }
+        let mut still = Vec::new();
+        for service in served {
+            if is_served(node, plan, service)? {
+                still.push(service);
+            } else {
+                tracing::info!(
+                    "{} was held by a process that has now ended (a run stopped a moment ago); starting it anew",
+                    service.map_or("the simulator".to_string(), |e| format!("evaluator {e:?}"))
+                );
+            }
+        }
+        served = still;
+    }
+    Ok(served)
+}
+
 fn start_local_services(
     node: &IpcNode,
     plan: &LaunchPlan,
@@ -664,14 +703,15 @@ fn start_local_services(
         pid: None,
         started: false,
     };
-    if is_served(node, plan, None)? {
+    let served = settled_services(node, plan)?;
+    if served.contains(&None) {
         external.push(external_info("simulator", "simulator"));
     } else {
         let program = Program::Simulator(plan.simulator.clone());
         started.push(children.spawn(program, "simulator", "simulator")?);
     }
     for evaluator in &plan.evaluators {
-        if is_served(node, plan, Some(&evaluator.name))? {
+        if served.contains(&Some(evaluator.name.as_str())) {
             tracing::info!(
                 "using the evaluator {:?} that is already served",
                 evaluator.name
@@ -744,13 +784,14 @@ fn follow_learners(
     services: &[usize],
     mut on_progress: impl FnMut(&ProgressReport),
 ) -> Result<Vec<ProgressReport>, Error> {
-    // Subscribe before any learner starts, so no report is missed.
+    // Subscribe before any learner starts, so no report is missed, and after the learners of
+    // an earlier run (a launcher killed a moment ago) are gone, so none of theirs is taken.
     let subscribers = plan
         .learners
         .iter()
         .map(|l| {
             let name = services::progress(&plan.service.experiment, &l.name);
-            ProgressSubscriber::<Progress>::create(node, &name, plan.service.limits())
+            ProgressSubscriber::<Progress>::create_fresh(node, &name, plan.service.limits())
         })
         .collect::<Result<Vec<_>, _>>()?;
     let mut following = Following {
