@@ -384,3 +384,33 @@ fn a_damaged_learner_state_is_set_aside_and_recovered_from_the_evaluator_log() {
     check_run(&json, &state_dir);
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
+
+/// An answer log deleted after answers were given is an error on `--resume`, not a new log
+/// that would put the questions to the person again; nothing is started.
+#[test]
+fn a_missing_answer_log_with_answers_on_record_is_refused() {
+    let experiment = unique("missing-log");
+    let dir = TempDir::new(&experiment);
+    let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
+    let first = run_with_timeout(&mut reproduce(&experiment, &state_dir, &json), TIMEOUT);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    let log = state_dir.join("evaluator-w1.log");
+    std::fs::remove_file(&log).unwrap();
+    let resumed = run_with_timeout(
+        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+        TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&resumed.stderr);
+    assert!(!resumed.status.success(), "{stderr}");
+    assert!(
+        stderr.contains(&format!("{} is missing", log.display()))
+            && stderr.contains("answers of that evaluator"),
+        "{stderr}"
+    );
+    assert!(!log.exists(), "a new log was created");
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}

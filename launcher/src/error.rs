@@ -59,6 +59,18 @@ pub enum Error {
         /// The state directory.
         dir: PathBuf,
     },
+    /// An evaluator's answer log is missing though a learner's state says it answered.
+    #[error(
+        "{log} is missing, but {state} holds {held} of that evaluator: without the log a person would be asked again; restore the log, or remove the state directory to start over"
+    )]
+    MissingLog {
+        /// The answer log that should be there.
+        log: PathBuf,
+        /// The learner state that holds answers.
+        state: PathBuf,
+        /// How many answers, in words.
+        held: String,
+    },
     /// A learner waits for one the plan does not have, or sharing without a state directory.
     #[error("bad launch plan: {0}")]
     Plan(String),

@@ -723,15 +723,47 @@ fn start_local_services(
         args.name = Some(evaluator.name.clone());
         // Answers that cost something (a person's, a paced judge's) are logged; a pure judge
         // is simply asked again.
-        if !args.is_pure() {
-            args.log = plan
-                .durability
-                .as_ref()
-                .map(|d| d.evaluator_log(&evaluator.name));
+        if !args.is_pure()
+            && let Some(d) = &plan.durability
+        {
+            let log = d.evaluator_log(&evaluator.name);
+            check_log_present(plan, d, &evaluator.name, &log)?;
+            args.log = Some(log);
         }
         started.push(children.spawn(Program::Evaluator(args), "evaluator", &evaluator.name)?);
     }
     Ok((started, external))
+}
+
+/// On `--resume`, refuses to start evaluator `name` on a new log at `log` when a learner's
+/// state says answers were given (or is damaged, so may hold some): the log that would answer
+/// them again is missing, and a person would be asked again.
+fn check_log_present(
+    plan: &LaunchPlan,
+    d: &Durability,
+    name: &str,
+    log: &Path,
+) -> Result<(), Error> {
+    if !d.resume || log.exists() {
+        return Ok(());
+    }
+    for learner in plan.learners.iter().filter(|l| l.args.evaluator == name) {
+        let state = d.learner_state(&learner.name);
+        if !state.exists() {
+            continue;
+        }
+        let held = match irle_learner::state::load(&state) {
+            Ok(saved) if saved.queries.is_empty() => continue,
+            Ok(saved) => irle_common::cli::count(saved.queries.len(), "answer"),
+            Err(_) => "answers (it is damaged)".to_string(),
+        };
+        return Err(Error::MissingLog {
+            log: log.to_path_buf(),
+            state,
+            held,
+        });
+    }
+    Ok(())
 }
 
 /// The arguments learner `learner` is started with: its spec's, with name, linger and (with
