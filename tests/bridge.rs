@@ -488,3 +488,160 @@ fn an_experiment_file_places_an_evaluator_on_another_host() {
         irle_learner::strategy::Strategy::Split,
     );
 }
+
+/// Makes, with the `openssl` command, a certificate authority and a certificate from it for
+/// 127.0.0.1 in `dir` (`ca.pem`, `cert.pem`, `key.pem`, as `irle-bridge --tls DIR` reads them).
+fn make_tls_dir(dir: &std::path::Path, label: &str) {
+    std::fs::create_dir_all(dir).unwrap();
+    let openssl = |args: &[&str]| {
+        let output = Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("the openssl command runs");
+        assert!(
+            output.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    };
+    let subject = format!("/CN=irle test CA {label}");
+    openssl(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+        "-keyout",
+        "ca-key.pem",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        &subject,
+        "-addext",
+        "basicConstraints=critical,CA:TRUE",
+        "-addext",
+        "keyUsage=critical,keyCertSign",
+    ]);
+    openssl(&[
+        "req",
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+        "-keyout",
+        "key.pem",
+        "-out",
+        "host.csr",
+        "-subj",
+        "/CN=127.0.0.1",
+    ]);
+    std::fs::write(
+        dir.join("host.ext"),
+        "subjectAltName=IP:127.0.0.1\nextendedKeyUsage=serverAuth,clientAuth\n",
+    )
+    .unwrap();
+    openssl(&[
+        "x509",
+        "-req",
+        "-in",
+        "host.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca-key.pem",
+        "-CAcreateserial",
+        "-out",
+        "cert.pem",
+        "-days",
+        "2",
+        "-extfile",
+        "host.ext",
+    ]);
+}
+
+/// `--tls DIR` between the hosts: a learner reaches the remote evaluator over mutual TLS, and
+/// a host whose certificate comes from another authority gets no answer at all.
+#[test]
+fn bridges_with_tls_answer_only_hosts_of_the_same_authority() {
+    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
+        eprintln!("skipped: build the workspace to test irle-bridge");
+        return;
+    };
+    let (host_a, host_b, rogue, network) = (
+        unique("tls-a"),
+        unique("tls-b"),
+        unique("tls-rogue"),
+        unique("tls-net"),
+    );
+    let dir = TempDir::new(&unique("tls"));
+    let (ours, theirs) = (dir.0.join("ours"), dir.0.join("theirs"));
+    make_tls_dir(&ours, "ours");
+    make_tls_dir(&theirs, "theirs");
+    let endpoint = format!("tls/127.0.0.1:{}", free_port());
+    let mut processes = Processes::new("tls");
+    processes.start(
+        "evaluator",
+        Command::new(binary("irle-evaluator"))
+            .args(["--experiment", &host_b, "--objective", "w1"])
+            .stdout(Stdio::null()),
+    );
+    processes.start(
+        "export",
+        Command::new(&bridge)
+            .args(["export", "--experiment", &host_b, "--network", &network])
+            .args(["--evaluator", "w1", "--listen", &endpoint, "--tls"])
+            .arg(&ours)
+            .stdout(Stdio::null()),
+    );
+    for (host, certificates) in [(&host_a, &ours), (&rogue, &theirs)] {
+        processes.start(
+            &format!("simulator-{host}"),
+            Command::new(binary("irle-simulator"))
+                .args(["--experiment", host])
+                .stdout(Stdio::null()),
+        );
+        processes.start(
+            &format!("import-{host}"),
+            Command::new(&bridge)
+                .args(["import", "--experiment", host, "--network", &network])
+                .args(["--evaluator", "w1", "--connect", &endpoint, "--tls"])
+                .arg(certificates)
+                .stdout(Stdio::null()),
+        );
+    }
+    let learner = |host: &str, wait: &str| {
+        let mut command = Command::new(binary("irle-learner"));
+        command
+            .args([
+                "--experiment",
+                host,
+                "--robot",
+                "crawler",
+                "--evaluator",
+                "w1",
+            ])
+            .args(["--linger", "0", "--wait-timeout", wait])
+            .stdout(Stdio::piped());
+        command
+    };
+    processes.start("learner", &mut learner(&host_a, "60"));
+    processes.start("rogue-learner", &mut learner(&rogue, "4"));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");
+    let (status, _) = processes.wait_exit("rogue-learner", TIMEOUT);
+    assert!(
+        !status.success()
+            && processes
+                .log("rogue-learner")
+                .contains("no answer or sign of life"),
+        "a host of another authority got answers: {}",
+        processes.all_logs()
+    );
+}

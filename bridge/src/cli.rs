@@ -54,6 +54,13 @@ pub struct BridgeArgs {
     /// Connect to this zenoh endpoint (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Vec<String>,
+    /// Mutual TLS: DIR holds `ca.pem` (the certificate authority both hosts trust),
+    /// `cert.pem` (this host's certificate from it, naming the host's address) and `key.pem`
+    /// (its private key, owner-only). Only a host with a certificate from the same authority can
+    /// connect, and the traffic is encrypted. Endpoints are then `tls/HOST:PORT`; without it
+    /// they are plain `tcp/` (the README's "Across two machines" makes the files).
+    #[arg(long, value_name = "DIR")]
+    pub tls: Option<std::path::PathBuf>,
     /// Seconds without traffic after which the other host counts as gone.
     #[arg(long, default_value_t = DEFAULT_LEASE)]
     pub lease: f64,
@@ -103,6 +110,7 @@ impl BridgeArgs {
             network: Some(network.to_string()),
             listen: Vec::new(),
             connect: vec![endpoint.to_string()],
+            tls: None,
             lease: DEFAULT_LEASE,
             answer_timeout: None,
         }

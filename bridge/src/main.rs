@@ -28,6 +28,7 @@ use irle_common::wire::{
 };
 use std::collections::HashMap;
 use std::fmt::Debug;
+use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 use zenoh::Wait;
@@ -59,11 +60,64 @@ fn quiet_config(
     Ok(config)
 }
 
-/// The zenoh session of these flags: quiet (see [`quiet_config`]), with the lease and retries.
+/// The files of `--tls DIR`, in the order zenoh's settings need them.
+const TLS_FILES: [&str; 3] = ["ca.pem", "cert.pem", "key.pem"];
+
+/// The zenoh settings of mutual TLS from `dir` (checked: the files are there, readable, PEM),
+/// after checking every endpoint is a `tls/` one; without `dir`, that none is.
+fn tls_settings(dir: Option<&Path>, endpoints: &[String]) -> Result<Vec<(&'static str, String)>> {
+    let Some(dir) = dir else {
+        if let Some(endpoint) = endpoints.iter().find(|e| e.starts_with("tls/")) {
+            bail!("{endpoint} is a TLS endpoint: give --tls DIR with ca.pem, cert.pem and key.pem");
+        }
+        for endpoint in endpoints.iter().filter(|e| !is_loopback(e)) {
+            tracing::warn!(
+                "{endpoint} is plain TCP: anyone who reaches it can ask or answer; use --tls DIR between hosts"
+            );
+        }
+        return Ok(Vec::new());
+    };
+    if let Some(endpoint) = endpoints.iter().find(|e| !e.starts_with("tls/")) {
+        bail!("with --tls every endpoint is tls/HOST:PORT, not {endpoint}");
+    }
+    let mut paths = Vec::new();
+    for name in TLS_FILES {
+        let path = dir.join(name);
+        let text = irle_common::files::read_text_limited(&path, 1 << 20, "a PEM file")
+            .with_context(|| format!("--tls {}: cannot read {name}", dir.display()))?;
+        if !text.contains("-----BEGIN ") {
+            bail!("--tls {}: {name} is not a PEM file", dir.display());
+        }
+        paths.push(serde_json::to_string(&path.display().to_string())?);
+    }
+    let [ca, cert, key] = [&paths[0], &paths[1], &paths[2]];
+    Ok(vec![
+        ("transport/link/tls/root_ca_certificate", ca.clone()),
+        ("transport/link/tls/listen_certificate", cert.clone()),
+        ("transport/link/tls/listen_private_key", key.clone()),
+        ("transport/link/tls/connect_certificate", cert.clone()),
+        ("transport/link/tls/connect_private_key", key.clone()),
+        ("transport/link/tls/enable_mtls", "true".into()),
+        ("transport/link/tls/verify_name_on_connect", "true".into()),
+    ])
+}
+
+/// Whether an endpoint's host is this host's loopback.
+fn is_loopback(endpoint: &str) -> bool {
+    let host = endpoint.split_once('/').map_or(endpoint, |(_, rest)| rest);
+    ["127.", "[::1]", "localhost"]
+        .iter()
+        .any(|prefix| host.starts_with(prefix))
+}
+
+/// The zenoh session of these flags: quiet (see [`quiet_config`]), with the lease, retries and
+/// (with `--tls`) mutual TLS.
 fn open_session(args: &BridgeArgs) -> Result<zenoh::Session> {
     if !(0.5..=60.0).contains(&args.lease) {
         bail!("--lease {} must be between 0.5 and 60 seconds", args.lease);
     }
+    let endpoints: Vec<String> = args.listen.iter().chain(&args.connect).cloned().collect();
+    let tls = tls_settings(args.tls.as_deref(), &endpoints).map_err(irle_common::cli::permanent)?;
     let settings = [
         (
             "transport/link/tx/lease",
@@ -74,6 +128,7 @@ fn open_session(args: &BridgeArgs) -> Result<zenoh::Session> {
             "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}".into(),
         ),
     ];
+    let settings: Vec<(&str, String)> = settings.into_iter().chain(tls).collect();
     let config = quiet_config(&args.listen, &args.connect, &settings)?;
     zenoh::open(config)
         .wait()

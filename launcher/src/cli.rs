@@ -243,6 +243,10 @@ pub struct ReproduceArgs {
     /// The experiment's name on the network, if the other host names it differently.
     #[arg(long, value_name = "NAME")]
     pub remote_network: Option<String>,
+    /// Reach the remote services over mutual TLS with DIR's ca.pem, cert.pem and key.pem
+    /// (as `irle-bridge --tls`; the endpoints are then tls/HOST:PORT).
+    #[arg(long, value_name = "DIR")]
+    pub remote_tls: Option<PathBuf>,
     /// Write SVG pictures here: per learner the regret bound against questions and (k = 3)
     /// the consistent set on the simplex after each iteration; Table IV as a heat map.
     #[arg(long, value_name = "DIR")]
@@ -285,7 +289,9 @@ mod tests {
             "--confirm",
             "3",
             "--remote-evaluator",
-            "w1=tcp/10.0.0.2:17447",
+            "w1=tls/10.0.0.2:17447",
+            "--remote-tls",
+            "certs",
             "--keep-state",
             "--report",
             "out dir",

@@ -59,6 +59,7 @@ struct RawEvaluator {
     seed: Option<u64>,
     remote: Option<String>,
     network: Option<String>,
+    tls: Option<PathBuf>,
 }
 
 #[derive(Deserialize)]
@@ -118,7 +119,7 @@ pub fn load(
         irle_common::cli::parse_experiment(&e.name)
             .map_err(|m| fail(format!("evaluator name: {m}")))?;
         if e.remote.is_some() {
-            remote_evaluators.push(remote_evaluator(e, service).map_err(fail)?);
+            remote_evaluators.push(remote_evaluator(e, service, base).map_err(fail)?);
         } else {
             evaluators.push(local_evaluator(e, &raw.learners, &robots).map_err(fail)?);
         }
@@ -182,7 +183,11 @@ fn robots(raw: &RawExperiment, base: &Path) -> Result<Robots, String> {
 }
 
 /// An evaluator on another host: only its name, endpoint and network may be given here.
-fn remote_evaluator(e: &RawEvaluator, service: &ServiceArgs) -> Result<RemoteService, String> {
+fn remote_evaluator(
+    e: &RawEvaluator,
+    service: &ServiceArgs,
+    base: &Path,
+) -> Result<RemoteService, String> {
     let local_only = [
         e.objective.is_some(),
         e.weights.is_some(),
@@ -212,6 +217,7 @@ fn remote_evaluator(e: &RawEvaluator, service: &ServiceArgs) -> Result<RemoteSer
         name: e.name.clone(),
         endpoint,
         network,
+        tls: e.tls.as_ref().map(|dir| base.join(dir)),
     })
 }
 

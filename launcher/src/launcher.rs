@@ -173,6 +173,8 @@ pub struct RemoteService {
     pub endpoint: String,
     /// The experiment's name on the network.
     pub network: String,
+    /// Mutual TLS with this directory's certificates (`irle-bridge --tls`), if given.
+    pub tls: Option<PathBuf>,
 }
 
 /// The outcome of a launch: each learner's final report, in plan order, and the processes.
@@ -587,7 +589,8 @@ fn start_remote_services(
             "simulator"
         };
         let evaluator = is_evaluator.then(|| remote.name.clone());
-        let args = BridgeArgs::carrying(evaluator, &remote.network, &remote.endpoint);
+        let mut args = BridgeArgs::carrying(evaluator, &remote.network, &remote.endpoint);
+        args.tls = remote.tls.clone();
         let index = children.spawn(Program::Bridge(args), "bridge", name)?;
         started.push(index);
         wait_until_served(node, plan, children, index, is_evaluator.then_some(name))?;

@@ -98,6 +98,9 @@ fn check_reproduce_flags(args: &ReproduceArgs) -> Result<()> {
     if args.in_process && remote {
         bail!("--remote-evaluator applies to the multi-process run; drop --in-process to use it");
     }
+    if args.remote_tls.is_some() && !remote {
+        bail!("--remote-tls applies to --remote-evaluator and --remote-simulator");
+    }
     let evaluators = &args.evaluators;
     if !(0.0..=1.0).contains(&evaluators.noise) {
         bail!(
@@ -185,6 +188,7 @@ fn reproduce_across_processes(
         name: name.to_string(),
         endpoint: endpoint.to_string(),
         network: network.clone(),
+        tls: args.remote_tls.clone(),
     };
     plan.remote_evaluators = args
         .remote_evaluator
