@@ -493,7 +493,7 @@ fn an_experiment_file_places_an_evaluator_on_another_host() {
 /// 127.0.0.1 in `dir` (`ca.pem`, `cert.pem`, `key.pem`, as `irle-bridge --tls DIR` reads them).
 fn make_tls_dir(dir: &std::path::Path, label: &str) {
     std::fs::create_dir_all(dir).unwrap();
-    let openssl = |args: &[&str]| {
+    let openssl = |args: &[String]| {
         let output = Command::new("openssl")
             .args(args)
             .current_dir(dir)
@@ -505,64 +505,28 @@ fn make_tls_dir(dir: &std::path::Path, label: &str) {
             String::from_utf8_lossy(&output.stderr)
         );
     };
-    let subject = format!("/CN=irle test CA {label}");
-    openssl(&[
-        "req",
-        "-x509",
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
-        "-keyout",
-        "ca-key.pem",
-        "-out",
-        "ca.pem",
-        "-days",
-        "2",
-        "-subj",
-        &subject,
-        "-addext",
-        "basicConstraints=critical,CA:TRUE",
-        "-addext",
-        "keyUsage=critical,keyCertSign",
-    ]);
-    openssl(&[
-        "req",
-        "-newkey",
-        "ec",
-        "-pkeyopt",
-        "ec_paramgen_curve:prime256v1",
-        "-nodes",
-        "-keyout",
-        "key.pem",
-        "-out",
-        "host.csr",
-        "-subj",
-        "/CN=127.0.0.1",
-    ]);
+    let words = |text: &str| -> Vec<String> { text.split_whitespace().map(String::from).collect() };
+    let new_key = words("-newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes");
+    let mut ca = words("req -x509");
+    ca.extend(new_key.iter().cloned());
+    ca.extend(words("-keyout ca-key.pem -out ca.pem -days 2 -addext"));
+    ca.extend(words(
+        "basicConstraints=critical,CA:TRUE -addext keyUsage=critical,keyCertSign",
+    ));
+    ca.extend(["-subj".to_string(), format!("/CN=irle test CA {label}")]);
+    openssl(&ca);
+    let mut host = words("req");
+    host.extend(new_key);
+    host.extend(words("-keyout key.pem -out host.csr -subj /CN=127.0.0.1"));
+    openssl(&host);
     std::fs::write(
         dir.join("host.ext"),
         "subjectAltName=IP:127.0.0.1\nextendedKeyUsage=serverAuth,clientAuth\n",
     )
     .unwrap();
-    openssl(&[
-        "x509",
-        "-req",
-        "-in",
-        "host.csr",
-        "-CA",
-        "ca.pem",
-        "-CAkey",
-        "ca-key.pem",
-        "-CAcreateserial",
-        "-out",
-        "cert.pem",
-        "-days",
-        "2",
-        "-extfile",
-        "host.ext",
-    ]);
+    let sign = "x509 -req -in host.csr -CA ca.pem -CAkey ca-key.pem -CAcreateserial \
+                -out cert.pem -days 2 -extfile host.ext";
+    openssl(&words(sign));
 }
 
 /// `--tls DIR` between the hosts: a learner reaches the remote evaluator over mutual TLS, and

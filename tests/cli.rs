@@ -423,3 +423,20 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
         "{stderr}"
     );
 }
+
+/// A learner that fails before it has any estimate (nothing serves its simulator) says so in
+/// its JSON line: `"weights": null`, not zeros that read as learned weights.
+#[test]
+fn a_learner_that_learned_nothing_reports_no_weights() {
+    let output = run_with_timeout(
+        Command::new(binary("irle-learner"))
+            .args(["--experiment", &unique("nobody"), "--robot", "walker"])
+            .args(["--evaluator", "w1", "--linger", "0", "--wait-timeout", "1"]),
+        Duration::from_secs(60),
+    );
+    assert!(!output.status.success());
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line: serde_json::Value = serde_json::from_str(stdout.trim()).expect("one JSON line");
+    assert_eq!(line["state"], "failed", "{line}");
+    assert_eq!(line["weights"], serde_json::Value::Null, "{line}");
+}

@@ -112,3 +112,53 @@ fn the_python_packages_layouts_are_rusts() {
         .expect("python runs");
     assert!(compiled.success(), "{example} does not compile");
 }
+
+/// A model written from Python with numpy's `savez` as docs/mdp-format.md shows (CSR arrays by
+/// hand, as scipy's csr_matrix holds them) solves exactly as the same model in TOML does.
+#[test]
+fn a_model_numpy_writes_solves_as_its_toml_twin() {
+    let python = venv_with_iceoryx2();
+    let has_numpy = Command::new(&python)
+        .args(["-c", "import numpy"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !has_numpy {
+        let installed = Command::new(&python)
+            .args(["-m", "pip", "install", "--quiet", "numpy"])
+            .status()
+            .expect("pip runs");
+        assert!(installed.success(), "pip install numpy failed");
+    }
+    let dir = crate::harness::TempDir::new(&crate::harness::unique("numpy-model"));
+    let model = dir.0.join("two.npz");
+    // docs/examples/two-states.toml: states a, b; actions stay, go; one feature.
+    let script = r#"
+import sys, numpy as np
+rows = [{0: 1.0}, {1: 1.0}, {1: 1.0}, {0: 0.5, 1: 0.5}]   # (a, stay), (a, go), (b, stay), (b, go)
+indptr = np.cumsum([0] + [len(r) for r in rows])
+indices = np.array([t for r in rows for t in r], dtype=np.int32)
+data = np.array([p for r in rows for p in r.values()])
+np.savez(sys.argv[1], data=data, indices=indices, indptr=indptr, shape=np.array([4, 2]),
+         format="csr", phi=PHI, p0=np.array([1.0, 0.0]), gamma=0.5,
+         state_names=["a", "b"], action_names=["stay", "go"], feature_names=["cost"])
+"#;
+    let toml = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/examples/two-states.toml"
+    ))
+    .unwrap();
+    let twin = irle_simulator::Mdp::from_toml_str("two-states.toml", &toml).unwrap();
+    let phi: Vec<String> = (0..2)
+        .flat_map(|s| (0..2).map(move |a| (s, a)))
+        .map(|(s, a)| format!("[{}]", twin.features(s, a)[0]))
+        .collect();
+    let script = script.replace("PHI", &format!("np.array([{}])", phi.join(", ")));
+    let written = Command::new(&python)
+        .args(["-c", &script])
+        .arg(&model)
+        .status()
+        .expect("python runs");
+    assert!(written.success(), "the numpy script failed");
+    let read = irle_simulator::Mdp::from_file(&model).unwrap();
+    assert_eq!(read.to_toml(), twin.to_toml());
+}

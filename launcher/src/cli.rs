@@ -74,6 +74,10 @@ pub enum Command {
         /// The seed of the features.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Write the model to FILE as a NumPy .npz archive (docs/mdp-format.md) instead of
+        /// printing it as TOML.
+        #[arg(long, value_name = "FILE")]
+        npz: Option<PathBuf>,
     },
 }
 
@@ -312,5 +316,6 @@ mod tests {
             "--json",
         ]);
         round_trip(&["gridworld", "--side", "4", "--features", "9"]);
+        round_trip(&["gridworld", "--npz", "grid.npz"]);
     }
 }

@@ -395,10 +395,14 @@ fn run(cli: Args) -> Result<()> {
             side,
             features,
             seed,
+            npz,
         } => {
             let mdp =
                 irle_simulator::gridworld::gridworld(side as usize, features as usize, 0.9, seed)?;
-            print!("{}", mdp.to_toml());
+            match npz {
+                Some(path) => mdp.to_npz(&path)?,
+                None => print!("{}", mdp.to_toml()),
+            }
             Ok(())
         }
     }

@@ -295,7 +295,7 @@ fn run_vertices(
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
-        serde_json::json!({"learner": name, "state": final_report.state.name(), "weights": final_report.weights, "queries": final_report.n_queries, "iterations": final_report.iteration, "askings": learner.evaluator().askings, "outvoted": learner.evaluator().outvoted, "overruled": learner.report().map(|r| r.overruled).unwrap_or(0)})
+        serde_json::json!({"learner": name, "state": final_report.state.name(), "weights": learner.report().is_ok().then_some(&final_report.weights), "queries": final_report.n_queries, "iterations": final_report.iteration, "askings": learner.evaluator().askings, "outvoted": learner.evaluator().outvoted, "overruled": learner.report().map(|r| r.overruled).unwrap_or(0)})
     );
     linger(ports.node, cli);
     outcome.with_context(|| format!("learner {name} failed"))
@@ -414,7 +414,7 @@ fn run_vertex_free(
         .map_err(anyhow::Error::from_boxed)?;
     println!(
         "{}",
-        serde_json::json!({"learner": name, "state": state.name(), "weights": weights, "queries": questions, "iterations": rounds, "askings": evaluator.inner().askings, "outvoted": evaluator.inner().outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
+        serde_json::json!({"learner": name, "state": state.name(), "weights": (rounds > 0).then_some(&weights), "queries": questions, "iterations": rounds, "askings": evaluator.inner().askings, "outvoted": evaluator.inner().outvoted, "overruled": 0, "vertex_free": true, "certified": outcome.as_ref().is_ok_and(|r| r.certified)})
     );
     linger(node, cli);
     let report = outcome.with_context(|| format!("learner {name} failed"))?;

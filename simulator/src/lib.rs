@@ -2,7 +2,7 @@
 //! preferred optimal policy and exact feature expectations for a weight vector.
 //!
 //! - [`building`] reads building files (and the embedded default) and compiles them to MDPs;
-//! - [`mdp`] holds the general finite MDP and its file format;
+//! - [`mdp`] holds the general finite MDP and its TOML file format, [`npz`] its NumPy one;
 //! - [`solver`] is the exact RL-solver (policy iteration plus one linear solve for mu);
 //! - [`qlearning`] is the model-free RL-solver for black-box simulators, and Monte-Carlo rollouts;
 //! - [`render`] shows a building robot's policy to a person, as text and as SVG;
@@ -17,6 +17,7 @@ mod error;
 pub mod gridworld;
 pub mod ipc;
 pub mod mdp;
+pub mod npz;
 pub mod qlearning;
 pub mod render;
 pub mod solver;

@@ -144,8 +144,17 @@ impl Mdp {
         &self.features[row * k..(row + 1) * k]
     }
 
-    /// Loads an MDP from a TOML file in the documented format.
+    /// Writes the MDP as a NumPy `.npz` archive (see [`crate::npz`]).
+    pub fn to_npz(&self, path: &Path) -> Result<(), Error> {
+        crate::npz::write(self, path)
+    }
+
+    /// Loads an MDP from a file in a documented format: NumPy `.npz` if the name ends so,
+    /// else TOML.
     pub fn from_file(path: &Path) -> Result<Self, Error> {
+        if path.extension().is_some_and(|e| e == "npz") {
+            return crate::npz::read(path);
+        }
         let limit = irle_common::files::limits::MDP;
         let text = irle_common::files::read_text_limited(path, limit, "an MDP file").map_err(
             |source| Error::Io {
