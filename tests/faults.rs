@@ -415,3 +415,39 @@ fn a_missing_answer_log_with_answers_on_record_is_refused() {
     assert!(!log.exists(), "a new log was created");
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
+
+/// A simulator SIGKILLed again and again while it starts (so, now and then, while iceoryx2 is
+/// creating one of its services) never keeps the next one from serving; what a killed creator
+/// left half-created is removed, with a warning, by the next simulator.
+#[test]
+fn simulators_killed_while_they_create_their_services_never_block_the_next() {
+    let seed = 0x5eed_0003;
+    let mut rng = SplitMix64::new(seed);
+    let experiment = unique("startkill");
+    let mut processes = Processes::new("startkill");
+    let simulator = || {
+        let mut command = Command::new(binary("irle-simulator"));
+        command
+            .args(["--experiment", &experiment])
+            .stdout(Stdio::null());
+        command
+    };
+    // How long one takes to start serving here and now, so the kills fall across its start.
+    let started = Instant::now();
+    processes.start("first", &mut simulator());
+    processes.wait_for_log("first", "serving", TIMEOUT);
+    let start_up = started.elapsed();
+    processes.kill("first");
+    for round in 0..24 {
+        let label = format!("killed-{round}");
+        processes.start(&label, &mut simulator());
+        let delay = start_up.mul_f64(rng.below(1200) as f64 / 1000.0);
+        std::thread::sleep(delay);
+        processes.kill(&label);
+    }
+    processes.start("last", &mut simulator());
+    processes.wait_for_log("last", "serving", TIMEOUT);
+    let repairs = processes.all_logs().matches("left half-created").count();
+    eprintln!("seed {seed:#x}: start-up {start_up:?}; {repairs} half-created services repaired");
+    processes.kill("last");
+}

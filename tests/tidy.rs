@@ -104,7 +104,11 @@ fn is_library(name: &str) -> bool {
 fn only_common_ipc_and_wire_name_iceoryx2() {
     assert_eq!(
         users_of("iceoryx2"),
-        ["common/src/ipc.rs", "common/src/wire.rs"]
+        [
+            "common/src/ipc.rs",
+            "common/src/ipc/half_created.rs",
+            "common/src/wire.rs"
+        ]
     );
 }
 

@@ -27,6 +27,8 @@ use iceoryx2::service::port_factory::request_response::PortFactory as RequestRes
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
+mod half_created;
+
 /// The iceoryx2 service flavour irle uses between processes.
 pub type Ipc = ipc::Service;
 
@@ -98,6 +100,30 @@ fn service_name(name: &str) -> Result<ServiceName, Error> {
     Ok(try_ipc!(ServiceName::new(name), "naming service {name:?}"))
 }
 
+/// Runs `open` (an iceoryx2 `open_or_create` of the service `name`); if that fails because a
+/// process died while creating the service, removes what it left and runs `open` once more.
+fn open_repairing<S: Service, T, E: Debug>(
+    node: &Node<S>,
+    name: &str,
+    pattern: MessagingPattern,
+    what: &str,
+    mut open: impl FnMut() -> Result<T, E>,
+) -> Result<T, Error> {
+    let first = match open() {
+        Ok(factory) => return Ok(factory),
+        Err(error) => error,
+    };
+    // A dead creator's unlocked but incomplete service is iceoryx2's to remove; a locked one
+    // is irle's (see `half_created`).
+    let cleaned = node.try_cleanup_dead_nodes().cleanups > 0;
+    let repaired =
+        half_created::repair::<S>(&service_name(name)?, pattern, |wait| pause(node, wait));
+    if !(cleaned || repaired) {
+        return Err(transport(format!("{what} {name}"))(&first));
+    }
+    open().map_err(|e| transport(format!("{what} {name}"))(&e))
+}
+
 type Factory<S, Req, Resp> = RequestResponseFactory<S, Req, (), Resp, ()>;
 
 fn open_request_response<S: Service, Req, Resp>(
@@ -109,17 +135,23 @@ where
     Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
-    Ok(try_ipc!(
-        node.service_builder(&service_name(name)?)
-            .request_response::<Req, Resp>()
-            .max_clients(limits.max_clients)
-            .max_servers(4)
-            .max_nodes(limits.max_nodes)
-            .max_active_requests_per_client(MAX_IN_FLIGHT)
-            .max_response_buffer_size(16)
-            .open_or_create(),
-        "opening request-response service {name}"
-    ))
+    let service = service_name(name)?;
+    open_repairing(
+        node,
+        name,
+        MessagingPattern::RequestResponse,
+        "opening request-response service",
+        || {
+            node.service_builder(&service)
+                .request_response::<Req, Resp>()
+                .max_clients(limits.max_clients)
+                .max_servers(4)
+                .max_nodes(limits.max_nodes)
+                .max_active_requests_per_client(MAX_IN_FLIGHT)
+                .max_response_buffer_size(16)
+                .open_or_create()
+        },
+    )
 }
 
 fn open_event<S: Service>(
@@ -127,15 +159,21 @@ fn open_event<S: Service>(
     name: &str,
     limits: Limits,
 ) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, Error> {
-    Ok(try_ipc!(
-        node.service_builder(&service_name(name)?)
-            .event()
-            .max_listeners(limits.max_nodes)
-            .max_notifiers(limits.max_nodes)
-            .max_nodes(limits.max_nodes)
-            .open_or_create(),
-        "opening event service {name}"
-    ))
+    let service = service_name(name)?;
+    open_repairing(
+        node,
+        name,
+        MessagingPattern::Event,
+        "opening event service",
+        || {
+            node.service_builder(&service)
+                .event()
+                .max_listeners(limits.max_nodes)
+                .max_notifiers(limits.max_nodes)
+                .max_nodes(limits.max_nodes)
+                .open_or_create()
+        },
+    )
 }
 
 /// How long a name held by another process is waited for before it counts as in use: the
@@ -213,14 +251,14 @@ where
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     node.try_cleanup_dead_nodes();
-    let exists = try_ipc!(
-        Ipc::does_exist(
-            &service_name(name)?,
-            Config::global_config(),
-            MessagingPattern::RequestResponse
-        ),
-        "looking up {name}"
-    );
+    // A service that cannot be looked up may be half-created: the open below repairs it (or
+    // says why it cannot be opened).
+    let exists = Ipc::does_exist(
+        &service_name(name)?,
+        Config::global_config(),
+        MessagingPattern::RequestResponse,
+    )
+    .unwrap_or(true);
     if !exists {
         return Ok(false);
     }
@@ -1000,17 +1038,23 @@ fn open_publish_subscribe<T: Debug + ZeroCopySend + Copy + 'static>(
     name: &str,
     limits: Limits,
 ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, Error> {
-    Ok(try_ipc!(
-        node.service_builder(&service_name(name)?)
-            .publish_subscribe::<T>()
-            .max_publishers(2)
-            .max_subscribers(limits.max_clients)
-            .max_nodes(limits.max_nodes)
-            .history_size(1)
-            .subscriber_max_buffer_size(16)
-            .open_or_create(),
-        "opening publish-subscribe service {name}"
-    ))
+    let service = service_name(name)?;
+    open_repairing(
+        node,
+        name,
+        MessagingPattern::PublishSubscribe,
+        "opening publish-subscribe service",
+        || {
+            node.service_builder(&service)
+                .publish_subscribe::<T>()
+                .max_publishers(2)
+                .max_subscribers(limits.max_clients)
+                .max_nodes(limits.max_nodes)
+                .history_size(1)
+                .subscriber_max_buffer_size(16)
+                .open_or_create()
+        },
+    )
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressPublisher<T> {
