@@ -84,7 +84,7 @@ fn indentation(line: &str) -> usize {
 /// Files (relative to the workspace) that use the crate `name` in code, not just in prose.
 fn users_of(name: &str) -> Vec<String> {
     let needle = format!("{name}::");
-    sources(&CRATES)
+    let mut users: Vec<String> = sources(&CRATES)
         .into_iter()
         .filter(|(_, text)| {
             text.lines().any(|l| {
@@ -92,7 +92,9 @@ fn users_of(name: &str) -> Vec<String> {
             })
         })
         .map(|(name, _)| name)
-        .collect()
+        .collect();
+    users.sort();
+    users
 }
 
 /// Whether `name` is a library file (not a binary's `main.rs`, not a test or benchmark).
