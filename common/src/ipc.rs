@@ -88,12 +88,20 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     // iceoryx2 warns on stderr that it uses its default configuration; irle means to.
     set_log_level(LogLevel::Error);
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
+    // Creating a node cleans up dead ones, which an empty segment would make hang.
+    half_created::sweep_empty_segments();
     let node = try_ipc!(
         NodeBuilder::new().name(&node_name).create::<Ipc>(),
         "creating node {name:?}"
     );
-    node.try_cleanup_dead_nodes();
+    cleanup_dead_nodes(&node);
     Ok(node)
+}
+
+/// Removes the resources of dead nodes (after what would make iceoryx2's cleanup hang).
+fn cleanup_dead_nodes<S: Service>(node: &Node<S>) -> iceoryx2::node::CleanupState {
+    half_created::sweep_empty_segments();
+    node.try_cleanup_dead_nodes()
 }
 
 fn service_name(name: &str) -> Result<ServiceName, Error> {
@@ -115,7 +123,7 @@ fn open_repairing<S: Service, T, E: Debug>(
     };
     // A dead creator's unlocked but incomplete service is iceoryx2's to remove; a locked one
     // is irle's (see `half_created`).
-    let cleaned = node.try_cleanup_dead_nodes().cleanups > 0;
+    let cleaned = cleanup_dead_nodes(node).cleanups > 0;
     let repaired =
         half_created::repair::<S>(&service_name(name)?, pattern, |wait| pause(node, wait));
     if !(cleaned || repaired) {
@@ -188,7 +196,7 @@ fn wait_until_free<S: Service>(
     held: impl Fn() -> bool,
 ) -> Result<(), Error> {
     let started = Instant::now();
-    node.try_cleanup_dead_nodes();
+    cleanup_dead_nodes(node);
     if !held() {
         return Ok(());
     }
@@ -200,7 +208,7 @@ fn wait_until_free<S: Service>(
         if !pause(node, Duration::from_millis(50)) {
             return Err(Error::Interrupted(format!("{name} to be free")));
         }
-        node.try_cleanup_dead_nodes();
+        cleanup_dead_nodes(node);
         if !held() {
             tracing::info!(
                 "{name} is free after {:.1} s",
@@ -250,7 +258,7 @@ where
     Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
-    node.try_cleanup_dead_nodes();
+    cleanup_dead_nodes(node);
     // A service that cannot be looked up may be half-created: the open below repairs it (or
     // says why it cannot be opened).
     let exists = Ipc::does_exist(
@@ -515,7 +523,7 @@ where
                 // Hygiene only (clients clean up when they wait): rarely, so idle costs nothing.
                 if last_cleanup.elapsed() >= Duration::from_secs(30) {
                     last_cleanup = Instant::now();
-                    node.try_cleanup_dead_nodes();
+                    cleanup_dead_nodes(node);
                 }
                 if !tick() {
                     return Ok(ServeEnd::Stopped);
@@ -607,7 +615,7 @@ where
             }
             if last_cleanup.elapsed() >= Duration::from_secs(30) {
                 last_cleanup = Instant::now();
-                node.try_cleanup_dead_nodes();
+                cleanup_dead_nodes(node);
             }
             if !pending.is_empty() {
                 // Answers arrive from elsewhere: poll, yielding at first, then asleep for longer
@@ -676,7 +684,7 @@ where
             }
             if last_cleanup.elapsed() >= Duration::from_secs(30) {
                 last_cleanup = Instant::now();
-                node.try_cleanup_dead_nodes();
+                cleanup_dead_nodes(node);
             }
             if !self.await_requests(&waitset, tick_every)? {
                 return Ok(ServeEnd::Signal);
@@ -851,7 +859,7 @@ where
             self.name
         );
         while self.factory.dynamic_config().number_of_servers() == 0 {
-            node.try_cleanup_dead_nodes();
+            cleanup_dead_nodes(node);
             self.wait(node, &format!("{} to appear", self.peer), clock)?;
         }
         // A server that is back is a sign of life: the wait for it is not charged to the answer.
@@ -917,7 +925,7 @@ where
         if clock.checked.elapsed() >= Duration::from_secs(1) {
             // Dead servers are only noticed once someone cleans up after them.
             clock.checked = Instant::now();
-            node.try_cleanup_dead_nodes();
+            cleanup_dead_nodes(node);
         }
         let mut lost = false;
         for (index, response) in pending {

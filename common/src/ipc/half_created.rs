@@ -8,6 +8,11 @@
 //! microseconds; so a file that has stayed locked for [`STALE_AFTER`] has lost its creator.
 //! [`repair`] removes such a file, under a lock that irle's processes share, so that two of
 //! them never remove a file the other has just created in its place.
+//!
+//! A creator killed between creating a shared-memory segment and giving it its size leaves it
+//! empty; iceoryx2 0.10's dead-node cleanup, which every process runs when it opens its node,
+//! then waits on that segment for ever (an empty mapping has no timeout). [`sweep_empty_segments`]
+//! removes segments that have stayed empty for [`STALE_AFTER`], before each cleanup.
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::MessagingPattern;
@@ -17,7 +22,8 @@ use iceoryx2::service::service_name::ServiceName;
 use std::fs::{File, OpenOptions};
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, SystemTime};
+use std::sync::Mutex;
+use std::time::{Duration, Instant, SystemTime};
 
 /// How long a static config may stay locked before its creator counts as gone: iceoryx2's
 /// own creation timeout (1 s) and a margin.
@@ -58,17 +64,90 @@ fn locked_for(path: &Path) -> Option<Duration> {
     )
 }
 
-/// Opens (creating if need be) and takes irle's repair lock; `None` if it cannot be had, in
+/// Opens (creating if need be) and takes irle's repair lock, trying for up to `patience`;
+/// `None` if it cannot be had (another process holds it, or the file cannot be made), in
 /// which case nothing is removed.
-fn repair_lock(root: &Path) -> Option<File> {
+fn repair_lock(patience: Duration) -> Option<File> {
+    let root = PathBuf::from(Config::global_config().global.root_path().to_string());
     let file = OpenOptions::new()
         .create(true)
         .truncate(false)
         .write(true)
         .open(root.join(REPAIR_LOCK))
         .ok()?;
-    file.lock().ok()?;
-    Some(file)
+    let started = Instant::now();
+    loop {
+        match file.try_lock() {
+            Ok(()) => return Some(file),
+            Err(std::fs::TryLockError::WouldBlock) if started.elapsed() < patience => {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            Err(_) => return None,
+        }
+    }
+}
+
+/// Where POSIX shared memory lives on this host.
+const SHARED_MEMORY: &str = "/dev/shm";
+
+/// How often a process looks for empty segments at most (each cleanup of dead nodes asks).
+const SWEEP_EVERY: Duration = Duration::from_millis(500);
+
+/// Removes iceoryx2's shared-memory segments that have stayed empty for [`STALE_AFTER`] (see
+/// the module's documentation); at most once per [`SWEEP_EVERY`] in a process.
+pub fn sweep_empty_segments() {
+    static LAST: Mutex<Option<Instant>> = Mutex::new(None);
+    {
+        let Ok(mut last) = LAST.lock() else { return };
+        if last.is_some_and(|at| at.elapsed() < SWEEP_EVERY) {
+            return;
+        }
+        *last = Some(Instant::now());
+    }
+    sweep_now();
+}
+
+/// One sweep of [`sweep_empty_segments`].
+fn sweep_now() {
+    let prefix = Config::global_config().global.prefix.to_string();
+    let Ok(entries) = std::fs::read_dir(SHARED_MEMORY) else {
+        return;
+    };
+    let stale: Vec<PathBuf> = entries
+        .flatten()
+        .filter(|entry| entry.file_name().to_string_lossy().starts_with(&prefix))
+        .filter(|entry| entry.metadata().is_ok_and(|m| is_stale_and_empty(&m)))
+        .map(|entry| entry.path())
+        .collect();
+    if stale.is_empty() {
+        return;
+    }
+    let Some(_lock) = repair_lock(Duration::ZERO) else {
+        return; // another process is repairing; a later sweep looks again
+    };
+    for path in stale {
+        // Looked at again under the lock: it may have been removed and made anew since.
+        if std::fs::symlink_metadata(&path).is_ok_and(|m| is_stale_and_empty(&m))
+            && std::fs::remove_file(&path).is_ok()
+        {
+            tracing::warn!(
+                "removed {}: an iceoryx2 segment left empty by a process that ended while \
+                 creating it (iceoryx2 would wait on it for ever)",
+                path.display()
+            );
+        }
+    }
+}
+
+/// Whether a file is empty and was made at least [`STALE_AFTER`] ago.
+fn is_stale_and_empty(metadata: &std::fs::Metadata) -> bool {
+    metadata.is_file()
+        && metadata.len() == 0
+        && metadata
+            .modified()
+            .ok()
+            .and_then(|at| SystemTime::now().duration_since(at).ok())
+            .is_some_and(|age| age >= STALE_AFTER)
 }
 
 /// Removes the static config of `name` if its creator died while creating it, waiting up to
@@ -92,12 +171,11 @@ pub fn repair<S: Service>(
             return false;
         }
     }
-    let root = PathBuf::from(Config::global_config().global.root_path().to_string());
-    let Some(_lock) = repair_lock(&root) else {
+    let Some(_lock) = repair_lock(STALE_AFTER) else {
         tracing::warn!(
-            "{} was left half-created, but irle's repair lock in {} cannot be taken",
-            name.as_str(),
-            root.display()
+            "{} was left half-created, but irle's repair lock ({REPAIR_LOCK} in iceoryx2's \
+             directory) cannot be taken",
+            name.as_str()
         );
         return false;
     };
@@ -190,6 +268,32 @@ mod tests {
         assert!(!repair::<Ipc>(&service, MessagingPattern::Event, |_| false));
         assert!(path.exists());
         std::fs::remove_file(path).unwrap();
+    }
+
+    /// An empty file named as iceoryx2 names its segments, made `age` ago.
+    fn empty_segment(label: &str, age: Duration) -> PathBuf {
+        let prefix = Config::global_config().global.prefix.to_string();
+        let path = Path::new(SHARED_MEMORY).join(format!(
+            "{prefix}irle-unit-{}-{label}.dynamic",
+            std::process::id()
+        ));
+        let file = File::create(&path).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o200)).unwrap();
+        file.set_modified(SystemTime::now() - age).unwrap();
+        path
+    }
+
+    #[test]
+    fn segments_left_empty_are_removed_once_stale() {
+        let old = empty_segment("old", Duration::from_secs(60));
+        let young = empty_segment("young", Duration::ZERO);
+        sweep_now();
+        assert!(!old.exists(), "an empty segment left 60 s ago is removed");
+        assert!(
+            young.exists(),
+            "one made a moment ago may still be sized by its creator"
+        );
+        std::fs::remove_file(young).unwrap();
     }
 
     #[test]
