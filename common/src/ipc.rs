@@ -108,8 +108,9 @@ fn service_name(name: &str) -> Result<ServiceName, Error> {
     Ok(try_ipc!(ServiceName::new(name), "naming service {name:?}"))
 }
 
-/// Runs `open` (an iceoryx2 `open_or_create` of the service `name`); if that fails because a
-/// process died while creating the service, removes what it left and runs `open` once more.
+/// Runs `open` (an iceoryx2 `open_or_create` of the service `name`); if that fails, removes
+/// what dead processes left of the service (a process may have died while creating it) and
+/// runs `open` once more.
 fn open_repairing<S: Service, T, E: Debug>(
     node: &Node<S>,
     name: &str,
@@ -122,13 +123,11 @@ fn open_repairing<S: Service, T, E: Debug>(
         Err(error) => error,
     };
     // A dead creator's unlocked but incomplete service is iceoryx2's to remove; a locked one
-    // is irle's (see `half_created`).
-    let cleaned = cleanup_dead_nodes(node).cleanups > 0;
-    let repaired =
-        half_created::repair::<S>(&service_name(name)?, pattern, |wait| pause(node, wait));
-    if !(cleaned || repaired) {
-        return Err(transport(format!("{what} {name}"))(&first));
-    }
+    // is irle's (see `half_created`); either may also have been removed by another process
+    // since. Then once more, whatever was found: a second failure costs one more wait.
+    cleanup_dead_nodes(node);
+    half_created::repair::<S>(&service_name(name)?, pattern, |wait| pause(node, wait));
+    tracing::debug!("{what} {name} failed ({first:?}); trying once more");
     open().map_err(|e| transport(format!("{what} {name}"))(&e))
 }
 

@@ -51,7 +51,11 @@ pub fn static_config_path<S: Service>(name: &ServiceName, pattern: MessagingPatt
 
 /// How long the file at `path` has been locked, or `None` if it is not a locked static config.
 fn locked_for(path: &Path) -> Option<Duration> {
-    let metadata = std::fs::symlink_metadata(path).ok()?;
+    age_if_locked(&std::fs::symlink_metadata(path).ok()?)
+}
+
+/// How long a file has been locked (since it was last written), if it is a locked static config.
+fn age_if_locked(metadata: &std::fs::Metadata) -> Option<Duration> {
     let locked = metadata.is_file() && metadata.permissions().mode() & 0o777 == LOCKED_MODE;
     if !locked {
         return None;
@@ -109,30 +113,52 @@ pub fn sweep_empty_segments() {
 
 /// One sweep of [`sweep_empty_segments`].
 fn sweep_now() {
-    let prefix = Config::global_config().global.prefix.to_string();
-    let Ok(entries) = std::fs::read_dir(SHARED_MEMORY) else {
-        return;
+    let config = Config::global_config();
+    let services = PathBuf::from(config.global.service_dir().to_string());
+    let stale = |dir: &Path, is_stale: fn(&std::fs::Metadata) -> bool| -> Vec<PathBuf> {
+        let prefix = config.global.prefix.to_string();
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return Vec::new();
+        };
+        entries
+            .flatten()
+            .filter(|entry| entry.file_name().to_string_lossy().starts_with(&prefix))
+            .filter(|entry| entry.metadata().is_ok_and(|m| is_stale(&m)))
+            .map(|entry| entry.path())
+            .collect()
     };
-    let stale: Vec<PathBuf> = entries
-        .flatten()
-        .filter(|entry| entry.file_name().to_string_lossy().starts_with(&prefix))
-        .filter(|entry| entry.metadata().is_ok_and(|m| is_stale_and_empty(&m)))
-        .map(|entry| entry.path())
-        .collect();
-    if stale.is_empty() {
+    let segments = stale(Path::new(SHARED_MEMORY), is_stale_and_empty);
+    // Static configs left locked whose services nobody opens again: litter, not a hang.
+    let configs = stale(&services, |m| {
+        age_if_locked(m).is_some_and(|a| a >= STALE_AFTER)
+    });
+    if segments.is_empty() && configs.is_empty() {
         return;
     }
     let Some(_lock) = repair_lock(Duration::ZERO) else {
         return; // another process is repairing; a later sweep looks again
     };
-    for path in stale {
-        // Looked at again under the lock: it may have been removed and made anew since.
-        if std::fs::symlink_metadata(&path).is_ok_and(|m| is_stale_and_empty(&m))
+    remove_still(
+        segments,
+        is_stale_and_empty,
+        "an iceoryx2 segment left empty",
+    );
+    remove_still(
+        configs,
+        |m| age_if_locked(m).is_some_and(|a| a >= STALE_AFTER),
+        "an iceoryx2 service config left locked",
+    );
+}
+
+/// Removes each of `paths` that is still `stale` (looked at again under the lock: it may have
+/// been removed and made anew since), with a warning naming it as `what`.
+fn remove_still(paths: Vec<PathBuf>, stale: fn(&std::fs::Metadata) -> bool, what: &str) {
+    for path in paths {
+        if std::fs::symlink_metadata(&path).is_ok_and(|m| stale(&m))
             && std::fs::remove_file(&path).is_ok()
         {
             tracing::warn!(
-                "removed {}: an iceoryx2 segment left empty by a process that ended while \
-                 creating it (iceoryx2 would wait on it for ever)",
+                "removed {}: {what} by a process that ended while creating it",
                 path.display()
             );
         }
@@ -160,10 +186,13 @@ pub fn repair<S: Service>(
     mut keep_waiting: impl FnMut(Duration) -> bool,
 ) -> bool {
     let path = static_config_path::<S>(name, pattern);
+    let mut seen_locked = false;
     loop {
         let Some(age) = locked_for(&path) else {
-            return false;
+            // Gone while waited for: another process removed (or finished) it; open again.
+            return seen_locked;
         };
+        seen_locked = true;
         if age >= STALE_AFTER {
             break;
         }
