@@ -64,7 +64,15 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
 
 #[test]
 fn the_solver_lis_questions_features_and_noise_benchmarks_run() {
-    smoke("irle-bench", &["solver", "--sides=6,8", "--gamma=0.9"]);
+    let solver = smoke(
+        "irle-bench",
+        &["solver", "--sides=6,8", "--gamma=0.9", "--scipy"],
+    );
+    assert!(solver.contains("from .npz"), "{solver}");
+    // CI installs scipy, so there the baseline must have run (elsewhere it may be skipped).
+    if std::env::var_os("IRLE_REQUIRE_SCIPY").is_some() {
+        assert!(!solver.contains("skipped"), "{solver}");
+    }
     smoke(
         "irle-bench",
         &["lis", "--ks=3,4", "--sizes=10", "--brute-force-limit=10000"],

@@ -61,9 +61,9 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Print a random gridworld as an MDP file (docs/mdp-format.md), to try many features:
-    /// side x side states, actions up/down/left/right (0.7 where meant, 0.1 each other way),
-    /// seeded random features in [0, 1) per (state, action), a uniform start, gamma 0.9.
+    /// Print a random gridworld as an MDP file (docs/mdp-format.md), to try many features or
+    /// big models: side x side states, actions up/down/left/right (0.7 where meant, 0.1 each
+    /// other way), seeded random features in [0, 1) per (state, action), a uniform start.
     Gridworld {
         /// States per side.
         #[arg(long, default_value_t = 6, value_parser = clap::value_parser!(u64).range(1..=1000))]
@@ -74,11 +74,36 @@ pub enum Command {
         /// The seed of the features.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Write the model to FILE as a NumPy .npz archive (docs/mdp-format.md) instead of
-        /// printing it as TOML.
+        /// The discount factor, in (0, 1).
+        #[arg(long, default_value_t = 0.9, value_parser = parse_discount)]
+        gamma: f64,
+        /// The file format (docs/mdp-format.md): TOML text, or a NumPy .npz archive, which
+        /// loads about ten times faster (it needs --output).
+        #[arg(long, value_enum, default_value_t = ModelFormat::Toml)]
+        format: ModelFormat,
+        /// Write the model to FILE instead of printing it.
         #[arg(long, value_name = "FILE")]
-        npz: Option<PathBuf>,
+        output: Option<PathBuf>,
     },
+}
+
+/// The formats a model file can be written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ModelFormat {
+    /// TOML text.
+    Toml,
+    /// A NumPy .npz archive of scipy.sparse CSR arrays.
+    Npz,
+}
+
+/// A discount factor strictly between 0 and 1.
+fn parse_discount(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(gamma) if gamma > 0.0 && gamma < 1.0 => Ok(gamma),
+        Ok(gamma) => Err(format!("{gamma} is not in (0, 1)")),
+        Err(error) => Err(format!("{text:?} is not a number: {error}")),
+    }
 }
 
 /// How the paper's evaluators answer and how the learners treat their answers (across
@@ -316,6 +341,14 @@ mod tests {
             "--json",
         ]);
         round_trip(&["gridworld", "--side", "4", "--features", "9"]);
-        round_trip(&["gridworld", "--npz", "grid.npz"]);
+        round_trip(&[
+            "gridworld",
+            "--gamma",
+            "0.99",
+            "--format",
+            "npz",
+            "--output",
+            "grid.npz",
+        ]);
     }
 }

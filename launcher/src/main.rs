@@ -4,7 +4,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency};
-use irle_launcher::cli::{Args, Command, DurabilityArgs, ReproduceArgs, WeightList};
+use irle_launcher::cli::{self, Args, Command, DurabilityArgs, ReproduceArgs, WeightList};
 use irle_launcher::report::{self, LearnerRow, Report};
 use irle_launcher::reproduce::{self, TraceDir};
 use irle_launcher::{experiment, launcher};
@@ -395,17 +395,32 @@ fn run(cli: Args) -> Result<()> {
             side,
             features,
             seed,
-            npz,
-        } => {
-            let mdp =
-                irle_simulator::gridworld::gridworld(side as usize, features as usize, 0.9, seed)?;
-            match npz {
-                Some(path) => mdp.to_npz(&path)?,
-                None => print!("{}", mdp.to_toml()),
-            }
-            Ok(())
-        }
+            gamma,
+            format,
+            output,
+        } => write_gridworld(side, features, seed, gamma, (format, output)),
     }
+}
+
+/// `irle gridworld`: makes the model and prints it, or writes it to the output file.
+fn write_gridworld(
+    side: u64,
+    features: u64,
+    seed: u64,
+    gamma: f64,
+    (format, output): (cli::ModelFormat, Option<PathBuf>),
+) -> Result<()> {
+    let mdp = irle_simulator::gridworld::gridworld(side as usize, features as usize, gamma, seed)?;
+    match (format, output) {
+        (cli::ModelFormat::Npz, Some(path)) => mdp.to_npz(&path)?,
+        (cli::ModelFormat::Npz, None) => bail!(irle_common::cli::permanent(
+            "--format npz writes a binary archive: name its file with --output FILE"
+        )),
+        (cli::ModelFormat::Toml, Some(path)) => std::fs::write(&path, mdp.to_toml())
+            .with_context(|| format!("writing {}", path.display()))?,
+        (cli::ModelFormat::Toml, None) => print!("{}", mdp.to_toml()),
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {

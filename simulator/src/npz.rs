@@ -100,14 +100,15 @@ fn read_arrays<R: Read + Seek>(
     })
 }
 
-/// The header of array `name` (required) and a reader for it.
-fn open<'a, R: Read + Seek>(
-    zip: &'a mut zip::ZipArchive<R>,
+/// Array `name` (if the archive has it), read whole into memory first: element by element
+/// through the zip reader, a million states took 3 s to load, from memory 0.5 s.
+fn open<R: Read + Seek>(
+    zip: &mut zip::ZipArchive<R>,
     path: &Path,
     name: &str,
     limit: u64,
-) -> Result<Option<NpyFile<zip::read::ZipFile<'a>>>, Error> {
-    let entry = match zip.by_name(&npyz::npz::file_name_from_array_name(name)) {
+) -> Result<Option<NpyFile<std::io::Cursor<Vec<u8>>>>, Error> {
+    let mut entry = match zip.by_name(&npyz::npz::file_name_from_array_name(name)) {
         Ok(entry) => entry,
         Err(zip::result::ZipError::FileNotFound) => return Ok(None),
         Err(e) => return Err(invalid(path, format!("array {name}: {e}"))),
@@ -118,7 +119,11 @@ fn open<'a, R: Read + Seek>(
             format!("array {name} is larger than {limit} bytes"),
         ));
     }
-    NpyFile::new(entry)
+    let mut bytes = Vec::with_capacity(entry.size() as usize);
+    entry
+        .read_to_end(&mut bytes)
+        .map_err(|e| invalid(path, format!("array {name}: {e}")))?;
+    NpyFile::new(std::io::Cursor::new(bytes))
         .map(Some)
         .map_err(|e| invalid(path, format!("array {name}: not a NumPy array: {e}")))
 }
@@ -352,6 +357,9 @@ fn write_arrays<W: Write + Seek>(mdp: &Mdp, zip: &mut zip::ZipWriter<W>) -> std:
     let (states, actions, k) = (mdp.n_states(), mdp.n_actions(), mdp.n_features());
     let rows = states * actions;
     let (mut data, mut indices, mut indptr) = (Vec::new(), Vec::new(), vec![0i64]);
+    data.reserve(rows * 4);
+    indices.reserve(rows * 4);
+    indptr.reserve(rows);
     let mut phi = Vec::with_capacity(rows * k);
     for s in 0..states {
         for a in 0..actions {
@@ -364,8 +372,17 @@ fn write_arrays<W: Write + Seek>(mdp: &Mdp, zip: &mut zip::ZipWriter<W>) -> std:
     }
     let shape = [rows as i64, states as i64];
     numbers(zip, "data", &[data.len() as u64], &data)?;
-    numbers(zip, "indices", &[indices.len() as u64], &indices)?;
-    numbers(zip, "indptr", &[indptr.len() as u64], &indptr)?;
+    // int32 where it fits, as scipy.sparse writes them.
+    match (narrow(&indices), narrow(&indptr)) {
+        (Some(indices), Some(indptr)) => {
+            numbers(zip, "indices", &[indices.len() as u64], &indices)?;
+            numbers(zip, "indptr", &[indptr.len() as u64], &indptr)?;
+        }
+        _ => {
+            numbers(zip, "indices", &[indices.len() as u64], &indices)?;
+            numbers(zip, "indptr", &[indptr.len() as u64], &indptr)?;
+        }
+    }
     numbers(zip, "shape", &[2], &shape)?;
     numbers(zip, "phi", &[rows as u64, k as u64], &phi)?;
     numbers(zip, "p0", &[states as u64], mdp.initial())?;
@@ -376,6 +393,14 @@ fn write_arrays<W: Write + Seek>(mdp: &Mdp, zip: &mut zip::ZipWriter<W>) -> std:
     strings(zip, "feature_names", mdp.feature_names())
 }
 
+/// Entries are stored, not deflated, as `np.savez` writes them: an archive loads at the speed
+/// of reading it (deflate made loading a million states take 4.5 s).
+fn stored() -> zip::write::FileOptions {
+    zip::write::FileOptions::default()
+        .compression_method(zip::CompressionMethod::Stored)
+        .large_file(true)
+}
+
 /// Writes array `name` of `shape` holding `values`.
 fn numbers<W: Write + Seek, T: npyz::AutoSerialize + Clone>(
     zip: &mut zip::ZipWriter<W>,
@@ -383,10 +408,7 @@ fn numbers<W: Write + Seek, T: npyz::AutoSerialize + Clone>(
     shape: &[u64],
     values: &[T],
 ) -> std::io::Result<()> {
-    zip.start_file(
-        npyz::npz::file_name_from_array_name(name),
-        zip::write::FileOptions::default(),
-    )?;
+    zip.start_file(npyz::npz::file_name_from_array_name(name), stored())?;
     let mut writer = npyz::WriteOptions::new()
         .default_dtype()
         .shape(shape)
@@ -394,6 +416,11 @@ fn numbers<W: Write + Seek, T: npyz::AutoSerialize + Clone>(
         .begin_nd()?;
     writer.extend(values.iter().cloned())?;
     writer.finish()
+}
+
+/// The values as int32, if they all fit.
+fn narrow(values: &[i64]) -> Option<Vec<i32>> {
+    values.iter().map(|v| i32::try_from(*v).ok()).collect()
 }
 
 /// Writes array `name` of strings as NumPy unicode (`<U` as wide as the longest).
@@ -411,10 +438,7 @@ fn strings<W: Write + Seek>(
     let dtype = format!("<U{width}")
         .parse::<TypeStr>()
         .map_err(|e| std::io::Error::other(e.to_string()))?;
-    zip.start_file(
-        npyz::npz::file_name_from_array_name(name),
-        zip::write::FileOptions::default(),
-    )?;
+    zip.start_file(npyz::npz::file_name_from_array_name(name), stored())?;
     let mut writer = npyz::WriteOptions::<str>::new()
         .dtype(DType::Plain(dtype))
         .shape(&[values.len() as u64])

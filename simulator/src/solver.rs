@@ -13,6 +13,7 @@
 
 use crate::error::Error;
 use crate::mdp::Mdp;
+use crate::sparse::{self, PolicyMatrix};
 use irle_common::{FeatureExpectations, Policy, Weights, dot};
 use nalgebra::DMatrix;
 
@@ -28,8 +29,11 @@ pub struct SolverSettings {
     pub dense_limit: usize,
     /// Relative residual at which the iterative linear solver stops (exact evaluations).
     pub linear_tolerance: f64,
-    /// Relative residual of the inexact evaluations large models improve on first.
+    /// Relative residual of the inexact evaluations large models improve on first; they start
+    /// at `rough_start` and tighten a hundredfold whenever the policy holds, down to this.
     pub rough_tolerance: f64,
+    /// The first and loosest inexact evaluations' relative residual.
+    pub rough_start: f64,
 }
 
 impl Default for SolverSettings {
@@ -40,6 +44,7 @@ impl Default for SolverSettings {
             dense_limit: 64,
             linear_tolerance: 1e-13,
             rough_tolerance: 1e-6,
+            rough_start: 1e-2,
         }
     }
 }
@@ -119,26 +124,12 @@ impl<'m> ExactSolver<'m> {
             .map(|row| dot(weights.as_slice(), mdp.features(row / m, row % m)))
             .collect();
         let mut stats = SolveStats::default();
-        let (mut policy, mut values) = match &self.last {
-            Some(last) if last.policy.len() == n => {
-                stats.warm_started = true;
-                (last.policy.clone(), last.values.clone())
-            }
-            // Cold start: the preferred action with the best immediate reward.
-            _ => {
-                let policy = (0..n)
-                    .map(|s| {
-                        preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance)
-                            as u32
-                    })
-                    .collect();
-                (policy, vec![0.0; n])
-            }
-        };
+        let (mut policy, mut values) = self.start(&rewards, &mut stats);
         let mut q = vec![0.0; n * m];
         // Large models first improve on inexact (warm-started) evaluations; every answer is
         // then confirmed on exact ones, so the result does not depend on the shortcut.
         let mut prefer_rounds = 0;
+        let (mut rough, mut rough_rounds) = (self.settings.rough_start, 0);
         let mut phase = if n > self.settings.dense_limit {
             Phase::Rough
         } else {
@@ -152,14 +143,20 @@ impl<'m> ExactSolver<'m> {
                 )));
             }
             let accuracy = if phase == Phase::Rough {
-                self.settings.rough_tolerance
+                rough
             } else {
                 self.settings.linear_tolerance
             };
-            values = self.evaluate(&policy, &rewards, &values, accuracy)?;
+            let started = std::time::Instant::now();
+            let reached;
+            (values, reached) = self.evaluate(&policy, &rewards, &values, accuracy)?;
             stats.policy_evaluations += 1;
-            self.q_values(&rewards, &values, &mut q);
-            let scale = q.iter().fold(1.0f64, |acc, v| acc.max(v.abs()));
+            tracing::debug!(
+                "evaluation {} ({phase:?}, tolerance {accuracy:e}): {:.3} s",
+                stats.policy_evaluations,
+                started.elapsed().as_secs_f64()
+            );
+            let scale = self.q_values(&rewards, &values, &mut q);
             let tolerance = self.settings.tie_tolerance * scale;
             if phase == Phase::Prefer {
                 prefer_rounds += 1;
@@ -169,11 +166,28 @@ impl<'m> ExactSolver<'m> {
                     break;
                 }
             }
-            if update_policy(&mut policy, &q, m, tolerance, phase) {
+            let changed = update_policy(&mut policy, &q, m, tolerance, phase);
+            if phase == Phase::Rough {
+                rough_rounds += 1;
+                // Tighter once the policy holds (or rounds on inexact values stop paying).
+                // Values already more accurate than asked (a warm start) skip levels.
+                if !changed || rough_rounds >= MAX_ROUGH_ROUNDS {
+                    if rough <= self.settings.rough_tolerance
+                        || (!changed && reached <= self.settings.rough_tolerance)
+                    {
+                        phase = Phase::Improve;
+                    }
+                    rough = (rough * 1e-2)
+                        .min(reached)
+                        .max(self.settings.rough_tolerance);
+                    rough_rounds = 0;
+                }
+                continue;
+            }
+            if changed {
                 continue;
             }
             match phase {
-                Phase::Rough => phase = Phase::Improve,
                 // Converged: now move every state to its preferred tied action, then re-check.
                 Phase::Improve => {
                     phase = Phase::Prefer;
@@ -181,11 +195,43 @@ impl<'m> ExactSolver<'m> {
                         break;
                     }
                 }
-                Phase::Prefer => break,
+                Phase::Prefer | Phase::Rough => break,
             }
         }
 
-        // mu depends on the policy only: an unchanged policy keeps its mu.
+        self.finish(weights, policy, values, stats)
+    }
+
+    /// The policy and values policy iteration starts from: the last solve's (a warm start),
+    /// else the preferred action with the best immediate reward.
+    fn start(&self, rewards: &[f64], stats: &mut SolveStats) -> (Vec<u32>, Vec<f64>) {
+        let (n, m) = (self.mdp.n_states(), self.mdp.n_actions());
+        match &self.last {
+            Some(last) if last.policy.len() == n => {
+                stats.warm_started = true;
+                (last.policy.clone(), last.values.clone())
+            }
+            _ => {
+                let policy = (0..n)
+                    .map(|s| {
+                        preferred_best(&rewards[s * m..(s + 1) * m], self.settings.tie_tolerance)
+                            as u32
+                    })
+                    .collect();
+                (policy, vec![0.0; n])
+            }
+        }
+    }
+
+    /// The solution for the optimal `policy`: its mu (an unchanged policy keeps its mu) and
+    /// Eval; remembered for the next solve.
+    fn finish(
+        &mut self,
+        weights: &Weights,
+        policy: Vec<u32>,
+        values: Vec<f64>,
+        stats: SolveStats,
+    ) -> Result<Solution, Error> {
         let mu = match &self.last {
             Some(last) if last.policy == policy => last.mu.clone(),
             _ => self.feature_expectations(&policy)?,
@@ -230,11 +276,16 @@ impl<'m> ExactSolver<'m> {
                 .ok_or_else(|| Error::Numerical("singular system (I - gamma T)^T".into()))?;
             Ok(solution.as_slice().to_vec())
         } else {
-            let system = PolicyMatrix::transposed(mdp, policy);
-            bicgstab(
-                |x, y| system.apply(x, y),
+            // The occupancy's total is exactly 1 / (1 - gamma): p0 scaled to it is a better
+            // start than p0.
+            let guess: Vec<f64> = mdp
+                .initial()
+                .iter()
+                .map(|p| p / (1.0 - mdp.gamma()))
+                .collect();
+            PolicyMatrix::transposed(mdp, policy).solve(
                 mdp.initial(),
-                &[],
+                &guess,
                 self.settings.linear_tolerance,
             )
         }
@@ -266,7 +317,10 @@ impl<'m> ExactSolver<'m> {
                 .map(|row| mdp.features(row / m, row % m)[j])
                 .collect();
             let guess = vec![0.0; n];
-            psi.push(self.evaluate(policy, &column, &guess, self.settings.linear_tolerance)?);
+            psi.push(
+                self.evaluate(policy, &column, &guess, self.settings.linear_tolerance)?
+                    .0,
+            );
         }
         let occupancy = self.occupancy(policy)?;
         let mut advantages = Vec::with_capacity(n * (m - 1));
@@ -294,14 +348,14 @@ impl<'m> ExactSolver<'m> {
         Ok(advantages)
     }
 
-    /// V_pi: solves (I - gamma T_pi) V = r_pi.
+    /// V_pi: solves (I - gamma T_pi) V = r_pi; with the relative residual reached.
     fn evaluate(
         &self,
         policy: &[u32],
         rewards: &[f64],
         guess: &[f64],
         tolerance: f64,
-    ) -> Result<Vec<f64>, Error> {
+    ) -> Result<(Vec<f64>, f64), Error> {
         let (n, m) = (self.mdp.n_states(), self.mdp.n_actions());
         let r_pi: Vec<f64> = (0..n)
             .map(|s| rewards[s * m + policy[s] as usize])
@@ -313,10 +367,9 @@ impl<'m> ExactSolver<'m> {
                 .lu()
                 .solve(&rhs)
                 .ok_or_else(|| Error::Numerical("singular system I - gamma T".into()))?;
-            Ok(solution.as_slice().to_vec())
+            Ok((solution.as_slice().to_vec(), 0.0))
         } else {
-            let system = PolicyMatrix::new(self.mdp, policy);
-            bicgstab(|x, y| system.apply(x, y), &r_pi, guess, tolerance)
+            PolicyMatrix::new(self.mdp, policy).solve_reporting(&r_pi, guess, tolerance)
         }
     }
 
@@ -332,110 +385,38 @@ impl<'m> ExactSolver<'m> {
         matrix
     }
 
-    fn q_values(&self, rewards: &[f64], values: &[f64], q: &mut [f64]) {
-        let (n, m, gamma) = (self.mdp.n_states(), self.mdp.n_actions(), self.mdp.gamma());
-        for s in 0..n {
-            for a in 0..m {
-                let (next, p) = self.mdp.successors(s, a);
+    /// Q(s, a) = r(s, a) + gamma * sum p V(next) into `q`; returns max(1, max |Q|).
+    fn q_values(&self, rewards: &[f64], values: &[f64], q: &mut [f64]) -> f64 {
+        let (m, gamma) = (self.mdp.n_actions(), self.mdp.gamma());
+        let rows = |first_state: usize, q: &mut [f64]| {
+            let mut scale = 1.0f64;
+            for (offset, q) in q.iter_mut().enumerate() {
+                let row = first_state * m + offset;
+                let (next, p) = self.mdp.successors(row / m, row % m);
                 let expected: f64 = next
                     .iter()
                     .zip(p)
                     .map(|(t, p)| p * values[*t as usize])
                     .sum();
-                q[s * m + a] = rewards[s * m + a] + gamma * expected;
+                *q = rewards[row] + gamma * expected;
+                scale = scale.max(q.abs());
             }
-        }
-    }
-}
-
-/// I - gamma T_pi (or its transpose) as compact rows, built once per linear solve so the
-/// solver's products stream through contiguous memory.
-struct PolicyMatrix {
-    /// Row `s` spans `start[s]..start[s + 1]`.
-    start: Vec<usize>,
-    column: Vec<u32>,
-    /// gamma * p, so y = x - sum(coefficient * x[column]).
-    coefficient: Vec<f64>,
-}
-
-/// Models at least this large split each product over two threads.
-const PARALLEL_STATES: usize = 100_000;
-
-impl PolicyMatrix {
-    /// The rows of I - gamma T_pi.
-    fn new(mdp: &Mdp, policy: &[u32]) -> Self {
-        let gamma = mdp.gamma();
-        let mut matrix = Self {
-            start: Vec::with_capacity(policy.len() + 1),
-            column: Vec::new(),
-            coefficient: Vec::new(),
+            [scale, 0.0]
         };
-        matrix.start.push(0);
-        for (s, action) in policy.iter().enumerate() {
-            let (next, p) = mdp.successors(s, *action as usize);
-            matrix.column.extend_from_slice(next);
-            matrix.coefficient.extend(p.iter().map(|p| gamma * p));
-            matrix.start.push(matrix.column.len());
-        }
-        matrix
-    }
-
-    /// The rows of (I - gamma T_pi)^T.
-    fn transposed(mdp: &Mdp, policy: &[u32]) -> Self {
-        let forward = Self::new(mdp, policy);
-        let n = policy.len();
-        let mut count = vec![0usize; n + 1];
-        for c in &forward.column {
-            count[*c as usize + 1] += 1;
-        }
-        for i in 0..n {
-            count[i + 1] += count[i];
-        }
-        let mut fill = count.clone();
-        let mut column = vec![0u32; forward.column.len()];
-        let mut coefficient = vec![0.0; forward.column.len()];
-        for s in 0..n {
-            for k in forward.start[s]..forward.start[s + 1] {
-                let target = forward.column[k] as usize;
-                column[fill[target]] = s as u32;
-                coefficient[fill[target]] = forward.coefficient[k];
-                fill[target] += 1;
-            }
-        }
-        Self {
-            start: count,
-            column,
-            coefficient,
-        }
-    }
-
-    /// y = x - sum over each row; split over two threads for large models (each thread owns
-    /// half of y, so the result does not depend on scheduling).
-    fn apply(&self, x: &[f64], y: &mut [f64]) {
-        let rows = |first: usize, out: &mut [f64]| {
-            for (offset, value) in out.iter_mut().enumerate() {
-                let s = first + offset;
-                let span = self.start[s]..self.start[s + 1];
-                let sum: f64 = self.column[span.clone()]
-                    .iter()
-                    .zip(&self.coefficient[span])
-                    .map(|(c, a)| a * x[*c as usize])
-                    .sum();
-                *value = x[s] - sum;
-            }
-        };
-        if y.len() < PARALLEL_STATES {
-            rows(0, y);
-            return;
-        }
-        let half = y.len() / 2;
-        let (low, high) = y.split_at_mut(half);
-        std::thread::scope(|scope| {
-            scope.spawn(|| rows(half, high));
-            rows(0, low);
-        });
+        let half = sparse::split_point(self.mdp.n_states());
+        let (low, high) = q.split_at_mut(half * m);
+        let [scale, _] = sparse::in_halves(
+            half < self.mdp.n_states(),
+            |x, y| x.max(y),
+            || rows(0, low),
+            || rows(half, high),
+        );
+        scale
     }
 }
+
+/// Inexact evaluations at one accuracy before it is tightened.
+const MAX_ROUGH_ROUNDS: usize = 8;
 
 /// Re-evaluations allowed while moving states to their preferred tied actions.
 const MAX_PREFER_ROUNDS: usize = 8;
@@ -487,65 +468,6 @@ fn preferred_best(values: &[f64], tie_tolerance: f64) -> usize {
         .iter()
         .position(|v| *v >= best - tolerance)
         .unwrap_or(0)
-}
-
-/// Solves A x = b by BiCGSTAB, with `apply(x, y)` computing y = A x.
-fn bicgstab(
-    apply: impl Fn(&[f64], &mut [f64]),
-    b: &[f64],
-    guess: &[f64],
-    tolerance: f64,
-) -> Result<Vec<f64>, Error> {
-    let n = b.len();
-    let norm = |v: &[f64]| dot(v, v).sqrt();
-    let b_norm = norm(b).max(f64::MIN_POSITIVE);
-    // A good guess (the previous solve's values) saves most iterations.
-    let mut x = if guess.len() == n {
-        guess.to_vec()
-    } else {
-        b.to_vec()
-    };
-    let mut r = vec![0.0; n];
-    apply(&x, &mut r);
-    for (ri, bi) in r.iter_mut().zip(b) {
-        *ri = bi - *ri;
-    }
-    let r_hat = r.clone();
-    let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
-    let (mut v, mut p, mut s, mut t) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    for _ in 0..10 * n.max(100) {
-        if norm(&r) <= tolerance * b_norm {
-            return Ok(x);
-        }
-        let rho_next = dot(&r_hat, &r);
-        if rho_next == 0.0 || omega == 0.0 {
-            break;
-        }
-        let beta = (rho_next / rho) * (alpha / omega);
-        rho = rho_next;
-        for i in 0..n {
-            p[i] = r[i] + beta * (p[i] - omega * v[i]);
-        }
-        apply(&p, &mut v);
-        alpha = rho / dot(&r_hat, &v);
-        for i in 0..n {
-            s[i] = r[i] - alpha * v[i];
-        }
-        apply(&s, &mut t);
-        let tt = dot(&t, &t);
-        omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
-        for i in 0..n {
-            x[i] += alpha * p[i] + omega * s[i];
-            r[i] = s[i] - omega * t[i];
-        }
-    }
-    if norm(&r) <= tolerance * b_norm * 1e3 {
-        return Ok(x);
-    }
-    Err(Error::Numerical(format!(
-        "BiCGSTAB stalled at relative residual {:.3e}",
-        norm(&r) / b_norm
-    )))
 }
 
 #[cfg(test)]
@@ -718,5 +640,69 @@ mod tests {
                 actual: 1
             })
         ));
+    }
+
+    /// A random MDP: `n` states, 3 actions, 1 to 5 random successors per action, 3 features.
+    fn random_mdp(n: usize, gamma: f64, rng: &mut SplitMix64) -> Mdp {
+        let names =
+            |prefix: &str, count: usize| (0..count).map(|i| format!("{prefix}{i}")).collect();
+        let mut builder = crate::MdpBuilder::new(
+            "<random>",
+            gamma,
+            names("s", n),
+            names("a", 3),
+            names("f", 3),
+        );
+        for _ in 0..n * 3 {
+            let count = 1 + rng.below(5);
+            let raw: Vec<(usize, f64)> = (0..count)
+                .map(|_| (rng.below(n), 0.05 + rng.next_f64()))
+                .collect();
+            let total: f64 = raw.iter().map(|(_, p)| p).sum();
+            let mut successors: Vec<(usize, f64)> = Vec::new();
+            for (t, p) in raw {
+                match successors.iter_mut().find(|(s, _)| *s == t) {
+                    Some(entry) => entry.1 += p / total,
+                    None => successors.push((t, p / total)),
+                }
+            }
+            let phi: Vec<f64> = (0..3).map(|_| rng.next_f64()).collect();
+            builder.push_row(&successors, &phi);
+        }
+        builder.build(vec![1.0 / n as f64; n]).unwrap()
+    }
+
+    /// The sparse path (inexact rounds, then exact BiCGSTAB evaluations) finds the policy and
+    /// mu that dense LU policy iteration finds, cold and warm, on random models.
+    #[test]
+    fn the_sparse_solver_equals_dense_policy_iteration_on_random_models() {
+        let mut rng = SplitMix64::new(0x5eed_50e7);
+        for trial in 0..12 {
+            let gamma = [0.9, 0.95, 0.99][trial % 3];
+            let mdp = random_mdp(100 + rng.below(200), gamma, &mut rng);
+            let dense_settings = SolverSettings {
+                dense_limit: usize::MAX,
+                ..SolverSettings::default()
+            };
+            let mut sparse = ExactSolver::new(&mdp);
+            for _ in 0..3 {
+                let w = weights(&[
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                ]);
+                let ours = sparse.solve(&w).unwrap();
+                let dense = ExactSolver::with_settings(&mdp, dense_settings.clone())
+                    .solve(&w)
+                    .unwrap();
+                assert_eq!(ours.policy, dense.policy, "trial {trial}, gamma {gamma}");
+                for (a, b) in ours.mu.as_slice().iter().zip(dense.mu.as_slice()) {
+                    assert!(
+                        (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+                        "trial {trial}: {a} vs {b}"
+                    );
+                }
+            }
+        }
     }
 }

@@ -46,9 +46,13 @@ enum Command {
     UdsClient(ipc::ClientArgs),
     #[command(hide = true)]
     SolverOne(solver::OneArgs),
+    #[command(hide = true)]
+    SolverFile(solver::FileArgs),
 }
 
 fn main() -> Result<()> {
+    // `RUST_LOG=irle_simulator=debug` shows, e.g., the solver's work per evaluation.
+    let _telemetry = irle_common::telemetry::init("irle-bench", None)?;
     match Cli::parse().command {
         Command::Ipc(args) => ipc::run(&args),
         Command::Solver(args) => solver::run(&args),
@@ -61,6 +65,7 @@ fn main() -> Result<()> {
         Command::UdsServer(args) => ipc::uds_server(&args),
         Command::UdsClient(args) => ipc::uds_client(&args),
         Command::SolverOne(args) => solver::one(&args),
+        Command::SolverFile(args) => solver::file(&args),
     }
 }
 

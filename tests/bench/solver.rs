@@ -1,11 +1,20 @@
 //! The exact RL-solver at scale: gridworlds of 10^3..10^6 states, 4 actions, about 4 successors
-//! per action, k = 4. Baseline in the same run: value iteration to the same accuracy.
+//! per action, k = 4. Baselines in the same run: value iteration to the same accuracy and, with
+//! `--scipy`, scipy.sparse policy iteration on the same model read from the same `.npz` file.
 
 use anyhow::{Context, Result};
 use irle_common::Weights;
 use irle_simulator::gridworld::gridworld;
 use irle_simulator::{ExactSolver, Mdp};
+use std::path::{Path, PathBuf};
+use std::process::Command;
 use std::time::Instant;
+
+/// The weights every size is solved for (k = 4).
+const WEIGHTS: [f64; 4] = [-0.4, 0.3, -0.2, 0.1];
+
+/// The scipy baseline, run by the Python given with `--python`.
+const SCIPY_SCRIPT: &str = include_str!("scipy_policy_iteration.py");
 
 /// Flags of `irle-bench solver`.
 #[derive(clap::Args)]
@@ -16,9 +25,21 @@ pub struct SolverArgs {
     /// The discount factor.
     #[arg(long, default_value_t = 0.95)]
     gamma: f64,
-    /// Skip the value-iteration baseline above this many states (it is slow).
+    /// Skip the value-iteration and scipy baselines above this many states (they are slow;
+    /// scipy's sparse LU of a 10^6-state model takes minutes and gigabytes).
     #[arg(long, default_value_t = 200_000)]
     baseline_limit: usize,
+    /// Also write each model as `.npz` and time loading it and solving it cold, in a process
+    /// of its own (so its peak memory is load + solve alone).
+    #[arg(long)]
+    npz: bool,
+    /// Also run scipy.sparse policy iteration on the same `.npz` (implies `--npz`); skipped,
+    /// with a message, when the Python has no scipy.
+    #[arg(long)]
+    scipy: bool,
+    /// The Python for `--scipy` (default: the test suite's venv if built, else `python3`).
+    #[arg(long)]
+    python: Option<PathBuf>,
 }
 
 /// Flags of one size, run in its own process so peak memory is its own.
@@ -30,42 +51,169 @@ pub struct OneArgs {
     gamma: f64,
     #[arg(long)]
     baseline: bool,
+    /// Write the model here as `.npz` once measured.
+    #[arg(long)]
+    write_npz: Option<PathBuf>,
+}
+
+/// Flags of a cold solve of a model file, run in its own process.
+#[derive(clap::Args)]
+pub struct FileArgs {
+    #[arg(long)]
+    mdp: PathBuf,
 }
 
 pub fn run(args: &SolverArgs) -> Result<()> {
     let sides: Vec<String> = args.sides.iter().map(|s| s.to_string()).collect();
+    let flags = [(args.npz, " --npz"), (args.scipy, " --scipy")];
+    let extra: String = flags
+        .iter()
+        .filter(|(on, _)| *on)
+        .map(|(_, f)| *f)
+        .collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- solver --sides {} --gamma {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- solver --sides {} --gamma {}{extra}",
         sides.join(","),
         args.gamma
     );
+    let python = args
+        .scipy
+        .then(|| scipy_python(args.python.as_deref()))
+        .flatten();
+    let scratch = std::env::temp_dir().join(format!("irle-bench-solver-{}", std::process::id()));
+    std::fs::create_dir_all(&scratch)?;
     println!(
-        "{:>9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9}",
-        "states", "solve s", "warm s", "same-w s", "evals", "peak MiB", "VI s", "VI/solve"
+        "{:>9} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>9} {:>16}",
+        "states", "solve s", "warm s", "same-w s", "evals", "peak MiB", "VI s", "VI/solve", "Eval"
     );
+    let mut files = Vec::new();
     for side in &args.sides {
-        let baseline = side * side <= args.baseline_limit;
-        let output = std::process::Command::new(std::env::current_exe()?)
-            .args([
-                "solver-one",
-                "--side",
-                &side.to_string(),
-                "--gamma",
-                &args.gamma.to_string(),
-            ])
-            .args(baseline.then_some("--baseline"))
-            .output()
-            .context("running one size")?;
-        print!("{}", String::from_utf8_lossy(&output.stdout));
-        if !output.status.success() {
-            println!(
-                "{:>9} failed: {}",
-                side * side,
-                String::from_utf8_lossy(&output.stderr)
-            );
+        let npz = (args.npz || args.scipy).then(|| scratch.join(format!("grid-{side}.npz")));
+        let mut command = Command::new(std::env::current_exe()?);
+        command.args(["solver-one", "--side", &side.to_string()]);
+        command.args(["--gamma", &args.gamma.to_string()]);
+        command.args((side * side <= args.baseline_limit).then_some("--baseline"));
+        if let Some(npz) = &npz {
+            command.arg("--write-npz").arg(npz);
+        }
+        if print_child(command, side * side)? {
+            files.extend(npz.map(|npz| (side * side, npz)));
         }
     }
+    if !files.is_empty() {
+        from_files(&files, python.as_deref(), args.baseline_limit)?;
+    }
+    let _ = std::fs::remove_dir_all(&scratch);
     Ok(())
+}
+
+/// Runs one measuring child and prints its row; false if it failed (said in the row).
+fn print_child(mut command: Command, states: usize) -> Result<bool> {
+    let output = command.output().context("running one size")?;
+    print!("{}", String::from_utf8_lossy(&output.stdout));
+    if !output.status.success() {
+        println!(
+            "{states:>9} failed: {}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    Ok(output.status.success())
+}
+
+/// The second table: each model loaded from `.npz` and solved cold, by irle and by scipy.
+fn from_files(files: &[(usize, PathBuf)], python: Option<&Path>, limit: usize) -> Result<()> {
+    println!(
+        "\nfrom .npz, cold (load + solve in a fresh process; scipy: policy iteration, sparse LU)"
+    );
+    println!(
+        "{:>9} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9}",
+        "states",
+        "MB",
+        "load s",
+        "solve s",
+        "MiB",
+        "py load",
+        "py solve",
+        "py MiB",
+        "e2e ratio",
+        "Eval diff"
+    );
+    for (states, npz) in files {
+        let size = std::fs::metadata(npz)?.len() as f64 / 1e6;
+        let mut command = Command::new(std::env::current_exe()?);
+        command.arg("solver-file").arg("--mdp").arg(npz);
+        let output = command.output().context("solving a model file")?;
+        anyhow::ensure!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let ours = numbers(&String::from_utf8_lossy(&output.stdout));
+        let theirs = match python {
+            Some(python) if *states <= limit => scipy(python, npz)?,
+            _ => vec![f64::NAN; 5],
+        };
+        let ratio = (theirs[0] + theirs[1]) / (ours[0] + ours[1]);
+        println!(
+            "{states:>9} {size:>7.1} {:>8.3} {:>8.3} {:>8.0} {:>8.3} {:>8.3} {:>8.0} {:>8.1}x {:>9.1e}",
+            ours[0],
+            ours[1],
+            ours[2],
+            theirs[0],
+            theirs[1],
+            theirs[2],
+            ratio,
+            (ours[3] - theirs[4]).abs()
+        );
+    }
+    Ok(())
+}
+
+/// The whitespace-separated numbers of a child's one-line answer.
+fn numbers(line: &str) -> Vec<f64> {
+    line.split_whitespace()
+        .map(|v| v.parse().unwrap_or(f64::NAN))
+        .collect()
+}
+
+/// The Python to run the scipy baseline with, if it has scipy; else says why it is skipped.
+fn scipy_python(given: Option<&Path>) -> Option<PathBuf> {
+    let venv = crate::bin_dir().join("py-venv/bin/python");
+    let python = given.map(Path::to_path_buf).unwrap_or_else(|| {
+        if venv.exists() {
+            venv
+        } else {
+            "python3".into()
+        }
+    });
+    let has_scipy = Command::new(&python)
+        .args(["-c", "import scipy.sparse"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_scipy {
+        println!(
+            "(scipy baseline skipped: {} cannot import scipy.sparse; `pip install scipy` into it, or --python)",
+            python.display()
+        );
+    }
+    has_scipy.then_some(python)
+}
+
+/// scipy's load s, solve s, peak MiB, evaluations and Eval on `npz`.
+fn scipy(python: &Path, npz: &Path) -> Result<Vec<f64>> {
+    let weights: Vec<String> = WEIGHTS.iter().map(|w| w.to_string()).collect();
+    let output = Command::new(python)
+        .args(["-c", SCIPY_SCRIPT])
+        .arg(npz)
+        .arg(weights.join(","))
+        .output()
+        .context("running the scipy baseline")?;
+    anyhow::ensure!(
+        output.status.success(),
+        "scipy baseline: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    Ok(numbers(&String::from_utf8_lossy(&output.stdout)))
 }
 
 /// Value iteration (Gauss-Seidel free, Jacobi sweeps) until the Bellman residual is below
@@ -105,7 +253,7 @@ fn value_iteration(mdp: &Mdp, weights: &[f64], tolerance: f64) -> usize {
 
 pub fn one(args: &OneArgs) -> Result<()> {
     let mdp = gridworld(args.side, 4, args.gamma, 7)?;
-    let w = Weights::new(vec![-0.4, 0.3, -0.2, 0.1])?;
+    let w = Weights::new(WEIGHTS.to_vec())?;
     let mut solver = ExactSolver::new(&mdp);
     let started = Instant::now();
     let cold = solver.solve(&w)?;
@@ -128,7 +276,7 @@ pub fn one(args: &OneArgs) -> Result<()> {
         ("-".into(), "-".into())
     };
     println!(
-        "{:>9} {:>10.3} {:>10.3} {:>10.3} {:>10} {:>10.0} {:>10} {:>9}",
+        "{:>9} {:>10.3} {:>10.3} {:>10.3} {:>10} {:>10.0} {:>10} {:>9} {:>16.12}",
         mdp.n_states(),
         solve_s,
         warm_s,
@@ -136,7 +284,27 @@ pub fn one(args: &OneArgs) -> Result<()> {
         cold.stats.policy_evaluations,
         peak,
         vi,
-        ratio
+        ratio,
+        cold.eval
+    );
+    if let Some(path) = &args.write_npz {
+        mdp.to_npz(path)?;
+    }
+    Ok(())
+}
+
+/// Loads a model file and solves it cold; prints load s, solve s, peak MiB and Eval.
+pub fn file(args: &FileArgs) -> Result<()> {
+    let started = Instant::now();
+    let mdp = Mdp::from_file(&args.mdp)?;
+    let load_s = started.elapsed().as_secs_f64();
+    let started = Instant::now();
+    let solution = ExactSolver::new(&mdp).solve(&Weights::new(WEIGHTS.to_vec())?)?;
+    let solve_s = started.elapsed().as_secs_f64();
+    println!(
+        "{load_s:.3} {solve_s:.3} {:.0} {:.12}",
+        crate::peak_memory_mib(),
+        solution.eval
     );
     Ok(())
 }
