@@ -186,38 +186,14 @@ impl Krylov {
 
     /// p = r + beta (p - omega v).
     fn direction(&mut self, r: &[f64], beta: f64, omega: f64) {
-        let half = split_point(r.len());
-        let (low, high) = self.p.split_at_mut(half);
-        let kernel = |p: &mut [f64], r: &[f64], v: &[f64]| {
-            for ((p, r), v) in p.iter_mut().zip(r).zip(v) {
-                *p = r + beta * (*p - omega * v);
-            }
-            [0.0; 2]
-        };
-        in_halves(
-            half < r.len(),
-            add,
-            || kernel(low, &r[..half], &self.v[..half]),
-            || kernel(high, &r[half..], &self.v[half..]),
-        );
+        update(&mut self.p, r, &self.v, |p, r, v| {
+            r + beta * (p - omega * v)
+        });
     }
 
     /// s = r - alpha v.
     fn halfway(&mut self, r: &[f64], alpha: f64) {
-        let half = split_point(r.len());
-        let (low, high) = self.s.split_at_mut(half);
-        let kernel = |s: &mut [f64], r: &[f64], v: &[f64]| {
-            for ((s, r), v) in s.iter_mut().zip(r).zip(v) {
-                *s = r - alpha * v;
-            }
-            [0.0; 2]
-        };
-        in_halves(
-            half < r.len(),
-            add,
-            || kernel(low, &r[..half], &self.v[..half]),
-            || kernel(high, &r[half..], &self.v[half..]),
-        );
+        update(&mut self.s, r, &self.v, |_, r, v| r - alpha * v);
     }
 
     /// x += alpha p + omega s, r = s - omega t; returns r . r and r_hat . r.
@@ -250,6 +226,24 @@ impl Krylov {
             || kernel(half, x_high, r_high),
         )
     }
+}
+
+/// target[i] = f(target[i], r[i], v[i]) for every i, in halves.
+fn update(target: &mut [f64], r: &[f64], v: &[f64], f: impl Fn(f64, f64, f64) -> f64 + Sync) {
+    let half = split_point(r.len());
+    let (low, high) = target.split_at_mut(half);
+    let kernel = |target: &mut [f64], r: &[f64], v: &[f64]| {
+        for ((t, r), v) in target.iter_mut().zip(r).zip(v) {
+            *t = f(*t, *r, *v);
+        }
+        [0.0; 2]
+    };
+    in_halves(
+        half < r.len(),
+        add,
+        || kernel(low, &r[..half], &v[..half]),
+        || kernel(high, &r[half..], &v[half..]),
+    );
 }
 
 /// Where a pass over `n` items splits between the two threads: `n` itself (no split) for
