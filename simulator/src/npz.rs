@@ -374,14 +374,8 @@ fn write_arrays<W: Write + Seek>(mdp: &Mdp, zip: &mut zip::ZipWriter<W>) -> std:
     numbers(zip, "data", &[data.len() as u64], &data)?;
     // int32 where it fits, as scipy.sparse writes them.
     match (narrow(&indices), narrow(&indptr)) {
-        (Some(indices), Some(indptr)) => {
-            numbers(zip, "indices", &[indices.len() as u64], &indices)?;
-            numbers(zip, "indptr", &[indptr.len() as u64], &indptr)?;
-        }
-        _ => {
-            numbers(zip, "indices", &[indices.len() as u64], &indices)?;
-            numbers(zip, "indptr", &[indptr.len() as u64], &indptr)?;
-        }
+        (Some(indices), Some(indptr)) => index_arrays(zip, &indices, &indptr)?,
+        _ => index_arrays(zip, &indices, &indptr)?,
     }
     numbers(zip, "shape", &[2], &shape)?;
     numbers(zip, "phi", &[rows as u64, k as u64], &phi)?;
@@ -416,6 +410,16 @@ fn numbers<W: Write + Seek, T: npyz::AutoSerialize + Clone>(
         .begin_nd()?;
     writer.extend(values.iter().cloned())?;
     writer.finish()
+}
+
+/// Writes the CSR `indices` and `indptr` arrays.
+fn index_arrays<W: Write + Seek, T: npyz::AutoSerialize + Clone>(
+    zip: &mut zip::ZipWriter<W>,
+    indices: &[T],
+    indptr: &[T],
+) -> std::io::Result<()> {
+    numbers(zip, "indices", &[indices.len() as u64], indices)?;
+    numbers(zip, "indptr", &[indptr.len() as u64], indptr)
 }
 
 /// The values as int32, if they all fit.

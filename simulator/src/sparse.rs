@@ -9,6 +9,7 @@
 
 use crate::error::Error;
 use crate::mdp::Mdp;
+use irle_common::dot;
 
 /// Models at least this large split each pass over two threads.
 pub const PARALLEL_STATES: usize = 100_000;
@@ -276,10 +277,6 @@ pub fn in_halves(
 /// Sums the halves' results.
 fn add(a: f64, b: f64) -> f64 {
     a + b
-}
-
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    irle_common::dot(a, b)
 }
 
 #[cfg(test)]
