@@ -28,6 +28,12 @@ use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
 mod half_created;
+mod wake_words;
+
+/// The environment variable that, set to `on`, gives clients wake words (off by default).
+pub use wake_words::SWITCH as WAKE_WORDS_SWITCH;
+
+use wake_words::{End, WakeWords};
 
 /// The iceoryx2 service flavour irle uses between processes.
 pub type Ipc = ipc::Service;
@@ -61,6 +67,9 @@ pub struct WaitSettings {
     /// After sending (or answering), poll this long, yielding the CPU, before blocking; an
     /// idle process blocks, so it uses no CPU.
     pub spin: Duration,
+    /// Block at most this long at a time before looking again (for a lost server, a signal,
+    /// the deadline); no wake-up is lost, so this is not what bounds an answer's latency.
+    pub slice: Duration,
 }
 
 impl Default for WaitSettings {
@@ -69,6 +78,7 @@ impl Default for WaitSettings {
             timeout: Duration::from_secs(600),
             report_every: Duration::from_secs(5),
             spin: Duration::from_micros(50),
+            slice: Duration::from_millis(200),
         }
     }
 }
@@ -298,11 +308,31 @@ pub struct RpcServer<
     responses: Notifier<S>,
     /// Each client's own `<name>/responses/<token>`, opened on first use.
     client_notifiers: std::cell::RefCell<std::collections::HashMap<u64, Notifier<S>>>,
+    /// Each client's wake words (`None`: it has none, so it is always notified).
+    wake_words: std::cell::RefCell<std::collections::HashMap<u64, Option<WakeWords>>>,
+    /// Whether the serving loop says in the wake words when it sleeps (only `serve` and
+    /// `serve_batches` do; the other loops leave "asleep", so clients always notify).
+    says_when_asleep: std::cell::Cell<bool>,
     limits: Limits,
     /// How long to poll for the next request after answering, before blocking.
     spin: Duration,
     /// Kept so the services stay open while the server lives.
     _factory: Factory<S, Req, Resp>,
+}
+
+impl<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+    S: Service,
+> Drop for RpcServer<Req, Resp, S>
+{
+    fn drop(&mut self) {
+        // Clients wait on their wake-up events again (and notify) once this server is gone.
+        for words in self.wake_words.borrow().values().flatten() {
+            words.declare_waker(false);
+            words.set(End::Server, true);
+        }
+    }
 }
 
 impl<
@@ -335,25 +365,40 @@ where
                 .create(),
             "notifying {name}/responses"
         );
+        // A server that died may have left "awake" in its clients' words: say "asleep".
+        let wake_words = wake_words::open_all(name)
+            .into_iter()
+            .map(|(token, words)| {
+                words.declare_waker(false);
+                words.set(End::Server, true);
+                (token, Some(words))
+            })
+            .collect();
         Ok(Self {
             name: name.to_string(),
             server,
             requests,
             responses,
             client_notifiers: Default::default(),
+            wake_words: std::cell::RefCell::new(wake_words),
+            says_when_asleep: std::cell::Cell::new(false),
             limits,
             spin: spin_from_env("IRLE_SERVER_SPIN_US", 100),
             _factory: factory,
         })
     }
 
-    /// Wakes the clients that sent the answered requests: each on its own event, so the
-    /// others sleep on.
+    /// Wakes the clients that sent the answered requests and sleep: each on its own event, so
+    /// the others sleep on; a client that is awake (its wake word says so) sees its answer
+    /// without a notification.
     fn wake(&self, node: &Node<S>, tokens: &[u64]) -> Result<(), Error> {
         let mut notifiers = self.client_notifiers.borrow_mut();
         for token in tokens {
             if *token == 0 {
                 try_ipc!(self.responses.notify(), "notifying {}/responses", self.name);
+                continue;
+            }
+            if !self.needs_event(*token) {
                 continue;
             }
             if !notifiers.contains_key(token) {
@@ -369,11 +414,50 @@ where
             if let Some(notifier) = notifiers.get(token)
                 && notifier.notify().is_err()
             {
-                // The client is gone; forget its notifier.
+                // The client is gone; forget its notifier and words.
                 notifiers.remove(token);
+                self.wake_words.borrow_mut().remove(token);
             }
         }
         Ok(())
+    }
+
+    /// Wakes the client with wake-up token `token` through its wake words if it sleeps, and
+    /// says whether its wake-up event must be notified too: when it has no words, or when it
+    /// is seen for the first time (it may be waiting on the event, not yet knowing that this
+    /// server wakes by futex).
+    fn needs_event(&self, token: u64) -> bool {
+        let mut known = self.wake_words.borrow_mut();
+        let first = !known.contains_key(&token);
+        let words = known.entry(token).or_insert_with(|| {
+            let words = WakeWords::open(&self.name, token);
+            if let Some(words) = &words {
+                words.declare_waker(true);
+                if self.says_when_asleep.get() {
+                    words.set(End::Server, false);
+                }
+            }
+            words
+        });
+        match words {
+            Some(words) => words.wake(End::Client) && first,
+            None => true,
+        }
+    }
+
+    /// Tells every known client whether the server sleeps (before its last look at the queue
+    /// when it is about to block, or once it is awake again).
+    fn say_asleep(&self, asleep: bool) {
+        for words in self.wake_words.borrow().values().flatten() {
+            words.set(End::Server, asleep);
+        }
+    }
+
+    /// Forgets the wake words of clients that have left.
+    fn forget_departed(&self) {
+        self.wake_words
+            .borrow_mut()
+            .retain(|_, words| words.as_ref().is_none_or(WakeWords::exists));
     }
 
     /// Blocks until a request is announced or `tick_every` passes; false on SIGINT/SIGTERM.
@@ -501,21 +585,17 @@ where
         );
         let mut last_tick = Instant::now();
         let mut last_cleanup = Instant::now();
-        loop {
-            if answer()? > 0 {
+        self.says_when_asleep.set(true);
+        let end = loop {
+            match answer() {
+                Ok(0) => {}
                 // Busy clients ask again at once: poll briefly before blocking.
-                let spin_until = Instant::now() + self.spin;
-                let mut more = false;
-                while Instant::now() < spin_until {
-                    if try_ipc!(self.server.has_requests(), "polling {}", self.name) {
-                        more = true;
-                        break;
-                    }
-                    std::thread::yield_now();
-                }
-                if more {
-                    continue;
-                }
+                Ok(_) => match self.poll_for_requests() {
+                    Ok(true) => continue,
+                    Ok(false) => {}
+                    Err(error) => break Err(error),
+                },
+                Err(error) => break Err(error),
             }
             if last_tick.elapsed() >= tick_every {
                 last_tick = Instant::now();
@@ -523,15 +603,55 @@ where
                 if last_cleanup.elapsed() >= Duration::from_secs(30) {
                     last_cleanup = Instant::now();
                     cleanup_dead_nodes(node);
+                    self.forget_departed();
                 }
                 if !tick() {
-                    return Ok(ServeEnd::Stopped);
+                    break Ok(ServeEnd::Stopped);
                 }
             }
-            if !self.await_requests(&waitset, tick_every)? {
-                return Ok(ServeEnd::Signal);
+            match self.sleep_until_requests(&waitset, tick_every, &mut answer) {
+                Ok(true) => {}
+                Ok(false) => break Ok(ServeEnd::Signal),
+                Err(error) => break Err(error),
             }
+        };
+        // Nobody polls any more: clients notify again.
+        self.says_when_asleep.set(false);
+        self.say_asleep(true);
+        end
+    }
+
+    /// Polls for `spin`, yielding the CPU; whether a request came.
+    fn poll_for_requests(&self) -> Result<bool, Error> {
+        let spin_until = Instant::now() + self.spin;
+        while Instant::now() < spin_until {
+            if try_ipc!(self.server.has_requests(), "polling {}", self.name) {
+                return Ok(true);
+            }
+            std::thread::yield_now();
         }
+        Ok(false)
+    }
+
+    /// Blocks until a request is announced or `tick_every` passes, having said "asleep"
+    /// before a last `answer` of what waits, so that a client that sends from then on
+    /// notifies (see `wake_words`); false on SIGINT/SIGTERM.
+    fn sleep_until_requests(
+        &self,
+        waitset: &WaitSet<S>,
+        tick_every: Duration,
+        answer: &mut impl FnMut() -> Result<usize, Error>,
+    ) -> Result<bool, Error> {
+        self.say_asleep(true);
+        // The last look takes what came, as any other look does (a mere peek at the queue
+        // may miss a request on a connection the server has not taken up yet).
+        let awake = match answer() {
+            Ok(0) => self.await_requests(waitset, tick_every),
+            Ok(_) => Ok(true),
+            Err(error) => Err(error),
+        };
+        self.say_asleep(false);
+        awake
     }
 
     /// Answers each request waiting now as it is taken, sending its response at once; wakes
@@ -729,6 +849,9 @@ pub struct RpcClient<
     responses: Listener<S>,
     /// Carried in every request so the server wakes only this client.
     token: u64,
+    /// Whether this client and its server sleep (`None`: no shared memory for them, so each
+    /// side always notifies the other).
+    words: Option<WakeWords>,
     /// Kept so this client's wake-up event service stays open.
     _responses_service: iceoryx2::service::port_factory::event::PortFactory<S>,
     /// The service whose existence says a person answers (then no timeout while the server
@@ -773,6 +896,7 @@ where
             requests,
             responses,
             token,
+            words: WakeWords::create(name, token),
             _responses_service: responses_service,
             person: None,
         })
@@ -838,7 +962,10 @@ where
                     try_ipc!(self.client.send_copy(request), "sending on {}", self.name),
                 ));
             }
-            try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
+            // A server that polls sees the requests without a notification (see `wake_words`).
+            if self.words.as_ref().is_none_or(|w| w.asleep(End::Server)) {
+                try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
+            }
             self.collect(node, &pending, &mut responses, &mut clock)?;
         }
         Ok(responses.into_iter().flatten().collect())
@@ -906,9 +1033,39 @@ where
             if Instant::now() < spin_until {
                 std::thread::yield_now();
             } else {
-                self.wait(node, &format!("an answer from {}", self.peer), clock)?;
+                self.sleep_until_answered(node, pending, clock)?;
             }
         }
+    }
+
+    /// Blocks for a bounded slice (see [`RpcClient::wait`]) unless an answer has come, having
+    /// said "asleep" before the last look, so that the server notifies (see `wake_words`).
+    fn sleep_until_answered(
+        &self,
+        node: &Node<S>,
+        pending: &[(usize, PendingResponse<S, Req, Resp>)],
+        clock: &mut WaitClock,
+    ) -> Result<(), Error> {
+        if let Some(words) = &self.words {
+            words.set(End::Client, true);
+        }
+        let waited = if pending.iter().any(|(_, response)| response.has_response()) {
+            Ok(())
+        } else {
+            let futex = self.words.as_ref().filter(|words| words.has_waker());
+            let slice = clock.settings.slice;
+            self.wait_on(
+                node,
+                &format!("an answer from {}", self.peer),
+                clock,
+                futex,
+                slice,
+            )
+        };
+        if let Some(words) = &self.words {
+            words.set(End::Client, false);
+        }
+        waited
     }
 
     /// Whether a pending request was lost with its server. A request is lost only if its
@@ -941,6 +1098,21 @@ where
     /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
     /// an error once the call's time is up or a termination signal came.
     fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), Error> {
+        // Nothing announces a server that appears: look often, whatever the slice.
+        let slice = clock.settings.slice.min(Duration::from_millis(200));
+        self.wait_on(node, what, clock, None, slice)
+    }
+
+    /// [`RpcClient::wait`] for at most `slice`, blocking on the futex of `futex` (words whose
+    /// server wakes them so) instead of the wake-up event when given.
+    fn wait_on(
+        &self,
+        node: &Node<S>,
+        what: &str,
+        clock: &mut WaitClock,
+        futex: Option<&WakeWords>,
+        slice: Duration,
+    ) -> Result<(), Error> {
         let (since, total) = (clock.progress.elapsed(), clock.started.elapsed());
         let served = self.factory.dynamic_config().number_of_servers() > 0;
         let over = since > clock.settings.timeout;
@@ -972,10 +1144,21 @@ where
                 );
             }
         }
-        match self
-            .responses
-            .timed_wait(|_| {}, Duration::from_millis(200))
-        {
+        if let Some(words) = futex {
+            // Returns when woken, at once if already woken, on a signal, or after the slice.
+            words.sleep(End::Client, slice);
+        } else {
+            self.await_event(slice)?;
+        }
+        if !pause(node, Duration::ZERO) {
+            return Err(Error::Interrupted(what.to_string()));
+        }
+        Ok(())
+    }
+
+    /// Blocks on this client's wake-up event for at most `slice`.
+    fn await_event(&self, slice: Duration) -> Result<(), Error> {
+        match self.responses.timed_wait(|_| {}, slice) {
             // A signal cut the wait short (SIGCONT after Ctrl-Z too): only SIGINT/SIGTERM stop.
             Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
             Err(error) => {
@@ -983,9 +1166,6 @@ where
                     &error,
                 ));
             }
-        }
-        if !pause(node, Duration::ZERO) {
-            return Err(Error::Interrupted(what.to_string()));
         }
         Ok(())
     }

@@ -62,16 +62,24 @@ pub fn serve(
         return server.serve_batches(
             node,
             |requests| answer_batch(judge, requests),
-            Duration::from_secs(1),
+            idle_tick(),
             || true,
         );
     }
-    server.serve(
-        node,
-        |request| answer(judge, request),
-        Duration::from_secs(1),
-        || true,
-    )
+    server.serve(node, |request| answer(judge, request), idle_tick(), || true)
+}
+
+/// The environment variable that sets [`idle_tick`] in milliseconds.
+pub const IDLE_TICK_VAR: &str = "IRLE_IDLE_TICK_MS";
+
+/// How long a machine judge's server sleeps at most when no question comes (1 s unless
+/// `IRLE_IDLE_TICK_MS` says otherwise; the wake-up stress test makes it long, so that a lost
+/// wake-up would show as a stall instead of being covered by the tick).
+fn idle_tick() -> Duration {
+    std::env::var(IDLE_TICK_VAR)
+        .ok()
+        .and_then(|ms| ms.parse().ok())
+        .map_or(Duration::from_secs(1), Duration::from_millis)
 }
 
 /// The answers to a batch of requests, made durable together (`Judge::commit`, one log sync)

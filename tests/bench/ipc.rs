@@ -5,7 +5,7 @@
 
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
-use irle_common::ipc::{RpcClient, WaitSettings, open_node};
+use irle_common::ipc::{RpcClient, WAKE_WORDS_SWITCH, WaitSettings, open_node};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
     VerdictQuestion, VerdictRequest, VerdictResponse, message_bytes, message_from_bytes, status,
@@ -69,6 +69,12 @@ pub struct ClientArgs {
     /// Wall-clock start (UNIX microseconds): every client connects first, then all start together.
     #[arg(long, default_value_t = 0.0)]
     start_at: f64,
+    /// Pause at random between round trips (seeded): a sleep of up to 2 ms before one in 32.
+    #[arg(long)]
+    pause_seed: Option<u64>,
+    /// Block at most this many ms at a time while waiting (see `WaitSettings::slice`).
+    #[arg(long, default_value_t = 200)]
+    slice_ms: u64,
 }
 
 /// Sleeps until the common start time.
@@ -127,14 +133,22 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
         Limits::default(),
     )?;
     let settings = WaitSettings {
-        timeout: Duration::from_secs(60),
+        timeout: Duration::from_secs(60).max(Duration::from_millis(args.slice_ms * 2)),
+        slice: Duration::from_millis(args.slice_ms),
         ..WaitSettings::default()
     };
     wait_for_start(args.start_at);
     let mut rng = SplitMix64::new(std::process::id() as u64);
+    let mut pauses = args.pause_seed.map(SplitMix64::new);
     let mut latencies = Vec::with_capacity(args.count);
     let mut start = 0.0;
-    let warmup = args.count.min(200);
+    // Paused runs look for lost wake-ups: every round trip counts but the first, which
+    // waits for the evaluator to start.
+    let warmup = if args.pause_seed.is_some() {
+        1
+    } else {
+        args.count.min(200)
+    };
     for i in 0..warmup + args.count {
         if i == warmup {
             start = now_us();
@@ -148,6 +162,11 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
                 )?)?)
             })
             .collect::<Result<Vec<_>>>()?;
+        if let Some(pauses) = &mut pauses
+            && pauses.next_u64() % 32 == 0
+        {
+            std::thread::sleep(Duration::from_micros(pauses.next_u64() % 2000));
+        }
         let began = Instant::now();
         let responses = client.call_many(&node, &requests, &settings)?;
         let elapsed = began.elapsed().as_nanos() as u64;
@@ -170,7 +189,13 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
     let mut latencies = Vec::with_capacity(args.count);
     let mut response = vec![0u8; RESPONSE_BYTES];
     let mut start = 0.0;
-    let warmup = args.count.min(200);
+    // Paused runs look for lost wake-ups: every round trip counts but the first, which
+    // waits for the evaluator to start.
+    let warmup = if args.pause_seed.is_some() {
+        1
+    } else {
+        args.count.min(200)
+    };
     for i in 0..warmup + args.count {
         if i == warmup {
             start = now_us();
@@ -284,6 +309,7 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
 }
 
 fn spawn_clients(
+    wake_words: bool,
     mode: &str,
     target: &str,
     k: usize,
@@ -293,7 +319,11 @@ fn spawn_clients(
 ) -> Result<Vec<Child>> {
     (0..learners)
         .map(|_| {
-            Command::new(std::env::current_exe()?)
+            let mut command = Command::new(std::env::current_exe()?);
+            if wake_words {
+                command.env(WAKE_WORDS_SWITCH, "on");
+            }
+            command
                 .args([
                     mode,
                     "--target",
@@ -332,10 +362,12 @@ fn cpu_ticks(pid: u32) -> u64 {
             .unwrap_or(0)
 }
 
-fn stop(mut child: Child) {
+/// Asks a child to stop (SIGTERM), letting it go on first if it is paused, and reaps it.
+pub fn stop_child(child: &mut Child) {
     // SAFETY: kill(2) on a child this benchmark spawned and has not reaped.
     unsafe {
         libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
+        libc::kill(child.id() as libc::pid_t, libc::SIGCONT);
     }
     let _ = child.wait();
 }
@@ -347,6 +379,9 @@ struct Row {
     learners: usize,
     batch: usize,
     iceoryx2: Figures,
+    /// iceoryx2 with wake words (`IRLE_WAKE_WORDS=on`, off by default): a side notifies
+    /// its peer only when the peer sleeps, and a server wakes a sleeping client by futex.
+    iceoryx2_wake_words: Figures,
     socket: Figures,
 }
 
@@ -361,13 +396,15 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         args.idle_seconds
     );
     println!(
-        "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12}",
+        "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12}",
         "k",
         "learners",
         "batch",
         "iox p50us",
         "iox p99us",
         "iox verd/s",
+        "ww p50us",
+        "ww verd/s",
         "uds p50us",
         "uds p99us",
         "uds verd/s",
@@ -381,7 +418,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         idle_ticks = idle_ticks.max(idle);
     }
     println!(
-        "(p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better)"
+        "(ww = iceoryx2 with IRLE_WAKE_WORDS=on; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better)"
     );
     if let Some(path) = &args.json {
         let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle_ticks});
@@ -396,7 +433,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
 fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     let experiment = format!("bench-ipc-{}-{k}", std::process::id());
     let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
-    let evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
+    let mut evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
         .args([
             &format!("--experiment={experiment}"),
             "--name=bench",
@@ -407,7 +444,7 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
         .context("starting irle-evaluator")?;
     let socket = std::env::temp_dir().join(format!("irle-bench-{}-{k}.sock", std::process::id()));
     let socket = socket.display().to_string();
-    let server = Command::new(std::env::current_exe()?)
+    let mut server = Command::new(std::env::current_exe()?)
         .args(["uds-server", "--path", &socket])
         .spawn()?;
     let measured = measure_rows(args, k, &experiment, &socket);
@@ -421,8 +458,8 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
         args.idle_seconds,
         idle * 10
     );
-    stop(evaluator);
-    stop(server);
+    stop_child(&mut evaluator);
+    stop_child(&mut server);
     let _ = std::fs::remove_file(&socket);
     Ok((measured?, idle))
 }
@@ -441,6 +478,16 @@ fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Res
     for &(learners, batch) in &args.rows {
         let count = (args.count / batch).max(1);
         let iceoryx2 = collect(spawn_clients(
+            false,
+            "ipc-client",
+            experiment,
+            k,
+            learners,
+            count,
+            batch,
+        )?)?;
+        let words = collect(spawn_clients(
+            true,
             "ipc-client",
             experiment,
             k,
@@ -449,6 +496,7 @@ fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Res
             batch,
         )?)?;
         let socket = collect(spawn_clients(
+            false,
             "uds-client",
             socket,
             k,
@@ -457,10 +505,12 @@ fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Res
             batch,
         )?)?;
         println!(
-            "{k:>3} {learners:>8} {batch:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x",
+            "{k:>3} {learners:>8} {batch:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x",
             iceoryx2.p50_us,
             iceoryx2.p99_us,
             iceoryx2.verdicts_per_s,
+            words.p50_us,
+            words.verdicts_per_s,
             socket.p50_us,
             socket.p99_us,
             socket.verdicts_per_s,
@@ -472,6 +522,7 @@ fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Res
             learners,
             batch,
             iceoryx2,
+            iceoryx2_wake_words: words,
             socket,
         });
     }

@@ -1,7 +1,7 @@
 //! `irle-bench`: the benchmarks. Each prints its figures and the command that reproduces them;
 //! the figures go into BENCHMARKS.md. Nothing here is asserted.
 //!
-//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|features|noise|e2e>`
+//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|features|noise|stress|e2e>`
 
 mod features;
 mod floor;
@@ -10,6 +10,7 @@ mod lis;
 mod noise;
 mod questions;
 mod solver;
+mod stress;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -36,6 +37,8 @@ enum Command {
     Features(features::FeaturesArgs),
     /// A noisy evaluator: optimal policies recovered with and without majority voting.
     Noise(noise::NoiseArgs),
+    /// Lost wake-ups: round trips of many learners paused at random (sleeps, SIGSTOP/SIGCONT).
+    Stress(stress::StressArgs),
     /// Wall time of `irle reproduce`, in-process and across processes, by stage.
     E2e(E2eArgs),
     #[command(hide = true)]
@@ -60,6 +63,7 @@ fn main() -> Result<()> {
         Command::Questions(args) => questions::run(&args),
         Command::Features(args) => features::run(&args),
         Command::Noise(args) => noise::run(&args),
+        Command::Stress(args) => stress::run(&args),
         Command::E2e(args) => e2e(&args),
         Command::IpcClient(args) => ipc::iceoryx2_client(&args),
         Command::UdsServer(args) => ipc::uds_server(&args),

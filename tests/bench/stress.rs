@@ -1,0 +1,175 @@
+//! Lost wake-ups: many learners' round trips against one `irle-evaluator` while clients pause
+//! at random (seeded sleeps between calls, SIGSTOP/SIGCONT from here). Both sides block for a
+//! long slice (a minute) before they look again, so a wake-up that is lost shows as a round
+//! trip of a minute, not as one covered by a short timeout; the run fails if any round trip
+//! takes half a slice, or if the whole run outlives `--timeout-s`.
+
+use anyhow::{Context, Result, bail, ensure};
+use hdrhistogram::Histogram;
+use irle_common::SplitMix64;
+use irle_common::ipc::WAKE_WORDS_SWITCH;
+use irle_evaluator::ipc::IDLE_TICK_VAR;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Flags of `irle-bench stress`.
+#[derive(clap::Args)]
+pub struct StressArgs {
+    /// Learner processes asking concurrently.
+    #[arg(long, default_value_t = 16)]
+    learners: usize,
+    /// Round trips in all, shared evenly among the learners.
+    #[arg(long, default_value_t = 1_000_000)]
+    round_trips: usize,
+    /// Seed of the pauses (each learner's sleeps and the SIGSTOP/SIGCONT schedule).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Fail (and stop everything) if the run is not over after this many seconds.
+    #[arg(long, default_value_t = 900)]
+    timeout_s: u64,
+    /// Give the learners wake words (`IRLE_WAKE_WORDS=on`; off by default).
+    #[arg(long)]
+    wake_words: bool,
+}
+
+/// How long either side blocks before it looks again on its own.
+const SLICE: Duration = Duration::from_secs(60);
+
+pub fn run(args: &StressArgs) -> Result<()> {
+    ensure!(args.learners > 0, "--learners must be at least 1");
+    println!(
+        "command: cargo run --release -p irle-tests --bin irle-bench -- stress --learners {} --round-trips {} --seed {} --timeout-s {}{}",
+        args.learners,
+        args.round_trips,
+        args.seed,
+        args.timeout_s,
+        if args.wake_words { " --wake-words" } else { "" }
+    );
+    let experiment = format!("bench-stress-{}", std::process::id());
+    let out = std::env::temp_dir().join(&experiment);
+    std::fs::create_dir_all(&out)?;
+    let mut evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
+        .args([
+            &format!("--experiment={experiment}"),
+            "--name=bench",
+            "--weights=-0.3,-0.2,-0.1",
+        ])
+        .env(IDLE_TICK_VAR, SLICE.as_millis().to_string())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("starting irle-evaluator")?;
+    let outcome = drive(args, &experiment, &out);
+    crate::ipc::stop_child(&mut evaluator);
+    let _ = std::fs::remove_dir_all(&out);
+    outcome
+}
+
+/// Starts the learners, pauses them at random until they are done, and reports.
+fn drive(args: &StressArgs, experiment: &str, out: &std::path::Path) -> Result<()> {
+    let per_learner = args.round_trips.div_ceil(args.learners).max(1);
+    let mut children = Vec::new();
+    for i in 0..args.learners {
+        let path = out.join(format!("client-{i}.json"));
+        let mut child = spawn(experiment, per_learner, args.seed, i, &path)?;
+        if args.wake_words {
+            child.env(WAKE_WORDS_SWITCH, "on");
+        }
+        children.push((child.spawn().context("starting a learner")?, path));
+    }
+    let started = Instant::now();
+    let mut rng = SplitMix64::new(args.seed);
+    let mut stops = 0usize;
+    let bound = Duration::from_secs(args.timeout_s);
+    while children
+        .iter_mut()
+        .any(|(c, _)| matches!(c.try_wait(), Ok(None)))
+    {
+        if started.elapsed() > bound {
+            for (child, _) in &mut children {
+                crate::ipc::stop_child(child);
+            }
+            bail!("the run hung: not over after {} s", args.timeout_s);
+        }
+        std::thread::sleep(Duration::from_millis(5 + rng.next_u64() % 25));
+        let (child, _) = &children[(rng.next_u64() % args.learners as u64) as usize];
+        pause(child.id(), Duration::from_millis(1 + rng.next_u64() % 20));
+        stops += 1;
+    }
+    let wall = started.elapsed();
+    report(&mut children, wall, stops)
+}
+
+/// The command of learner `index`, its JSON going to `output`.
+fn spawn(
+    experiment: &str,
+    count: usize,
+    seed: u64,
+    index: usize,
+    output: &PathBuf,
+) -> Result<Command> {
+    let mut command = Command::new(std::env::current_exe()?);
+    command
+        .args([
+            "ipc-client",
+            "--target",
+            experiment,
+            "--k",
+            "3",
+            "--count",
+            &count.to_string(),
+            "--pause-seed",
+            &(seed.wrapping_mul(1_000_003) + index as u64).to_string(),
+            "--slice-ms",
+            &SLICE.as_millis().to_string(),
+        ])
+        .stdout(std::fs::File::create(output)?)
+        .stderr(Stdio::null());
+    Ok(command)
+}
+
+/// Stops the process `pid` for `for_how_long`, then lets it go on (a Ctrl-Z and `fg`).
+fn pause(pid: u32, for_how_long: Duration) {
+    // SAFETY: kill(2) on a child this benchmark spawned; it may have exited already (then
+    // the signal goes nowhere, as it is not reaped until try_wait sees it).
+    unsafe {
+        libc::kill(pid as libc::pid_t, libc::SIGSTOP);
+    }
+    std::thread::sleep(for_how_long);
+    // SAFETY: as above.
+    unsafe {
+        libc::kill(pid as libc::pid_t, libc::SIGCONT);
+    }
+}
+
+/// Prints the figures; an error if a learner failed or any round trip took half a slice.
+fn report(children: &mut [(Child, PathBuf)], wall: Duration, stops: usize) -> Result<()> {
+    let mut histogram = Histogram::<u64>::new(3)?;
+    for (child, path) in children.iter_mut() {
+        let status = child.wait()?;
+        ensure!(status.success(), "a learner failed ({status})");
+        let line: serde_json::Value = serde_json::from_slice(&std::fs::read(&*path)?)?;
+        for latency in line["latencies_ns"].as_array().into_iter().flatten() {
+            histogram.record(latency.as_u64().unwrap_or(0).max(1))?;
+        }
+    }
+    let max = Duration::from_nanos(histogram.max());
+    println!(
+        "{} round trips over {} learners in {:.1} s ({:.0}/s), {stops} SIGSTOP/SIGCONT pauses; latency p50 {:.1} us, p99 {:.1} us, max {:.1} ms",
+        histogram.len(),
+        children.len(),
+        wall.as_secs_f64(),
+        histogram.len() as f64 / wall.as_secs_f64(),
+        histogram.value_at_quantile(0.5) as f64 / 1000.0,
+        histogram.value_at_quantile(0.99) as f64 / 1000.0,
+        max.as_secs_f64() * 1000.0
+    );
+    ensure!(
+        max < SLICE / 2,
+        "a round trip took {:.1} s: a wake-up was lost (only the {} s slice ended it)",
+        max.as_secs_f64(),
+        SLICE.as_secs()
+    );
+    println!("no wake-up lost: every round trip ended well before a slice");
+    Ok(())
+}
