@@ -162,10 +162,12 @@ where
             node.service_builder(&service)
                 .request_response::<Req, Resp>()
                 .max_clients(limits.max_clients)
-                .max_servers(4)
+                // One server at a time (`wait_until_free`); a slot more would cost every
+                // response its channels (see MAX_IN_FLIGHT).
+                .max_servers(1)
                 .max_nodes(limits.max_nodes)
                 .max_active_requests_per_client(MAX_IN_FLIGHT)
-                .max_response_buffer_size(16)
+                .max_response_buffer_size(MAX_IN_FLIGHT)
                 .open_or_create()
         },
     )
@@ -365,22 +367,20 @@ where
                 .create(),
             "notifying {name}/responses"
         );
-        // A server that died may have left "awake" in its clients' words: say "asleep".
-        let wake_words = wake_words::open_all(name)
-            .into_iter()
-            .map(|(token, words)| {
-                words.declare_waker(false);
-                words.set(End::Server, true);
-                (token, Some(words))
-            })
-            .collect();
+        // A server that died may have left "awake" and its pid in its clients' words: say
+        // "asleep" and "nobody wakes you by futex". They are not kept: each client is taken
+        // up at its first answer, which also notifies its event (it may be waiting there).
+        for (_, words) in wake_words::open_all(name) {
+            words.declare_waker(false);
+            words.set(End::Server, true);
+        }
         Ok(Self {
             name: name.to_string(),
             server,
             requests,
             responses,
             client_notifiers: Default::default(),
-            wake_words: std::cell::RefCell::new(wake_words),
+            wake_words: Default::default(),
             says_when_asleep: std::cell::Cell::new(false),
             limits,
             spin: spin_from_env("IRLE_SERVER_SPIN_US", 100),
@@ -1212,7 +1212,10 @@ fn new_token() -> u64 {
 }
 
 /// Requests a client keeps in flight at once (the services' `max_active_requests_per_client`).
-pub const MAX_IN_FLIGHT: usize = 16;
+/// Few on purpose: iceoryx2 0.10's server looks at every client's `max_servers` ×
+/// 2 × this many channels on each response it sends (`retrieve_returned_chunks`), so with
+/// 16 and 4 servers a response to one of 8 learners cost about 20 µs (BENCHMARKS §1).
+pub const MAX_IN_FLIGHT: usize = 8;
 
 /// The publishing side of a learner's `progress` service.
 pub struct ProgressPublisher<T: Debug + ZeroCopySend + Copy + 'static> {

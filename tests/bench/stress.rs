@@ -1,8 +1,9 @@
 //! Lost wake-ups: many learners' round trips against one `irle-evaluator` while clients pause
 //! at random (seeded sleeps between calls, SIGSTOP/SIGCONT from here). Both sides block for a
-//! long slice (a minute) before they look again, so a wake-up that is lost shows as a round
-//! trip of a minute, not as one covered by a short timeout; the run fails if any round trip
-//! takes half a slice, or if the whole run outlives `--timeout-s`.
+//! long slice (a minute) before they look again, so a wake-up that is lost shows as a stalled
+//! round trip (until the slice ends, or until that learner's next SIGCONT ends its wait), not
+//! as one covered by a short timeout; the run fails if any round trip takes `--stall-ms`, or
+//! if the whole run outlives `--timeout-s`.
 
 use anyhow::{Context, Result, bail, ensure};
 use hdrhistogram::Histogram;
@@ -31,6 +32,11 @@ pub struct StressArgs {
     /// Give the learners wake words (`IRLE_WAKE_WORDS=on`; off by default).
     #[arg(long)]
     wake_words: bool,
+    /// Fail if a round trip takes this long: a pause lasts at most 20 ms, and a wake-up that
+    /// is lost is found again only when that learner is next stopped and continued (SIGCONT
+    /// ends its wait) or after the minute-long slice.
+    #[arg(long, default_value_t = 1500)]
+    stall_ms: u64,
 }
 
 /// How long either side blocks before it looks again on its own.
@@ -39,17 +45,35 @@ const SLICE: Duration = Duration::from_secs(60);
 pub fn run(args: &StressArgs) -> Result<()> {
     ensure!(args.learners > 0, "--learners must be at least 1");
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- stress --learners {} --round-trips {} --seed {} --timeout-s {}{}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- stress --learners {} --round-trips {} --seed {} --timeout-s {} --stall-ms {}{}",
         args.learners,
         args.round_trips,
         args.seed,
         args.timeout_s,
+        args.stall_ms,
         if args.wake_words { " --wake-words" } else { "" }
     );
     let experiment = format!("bench-stress-{}", std::process::id());
     let out = std::env::temp_dir().join(&experiment);
     std::fs::create_dir_all(&out)?;
-    let mut evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
+    let mut evaluator = None;
+    let outcome = drive(args, &experiment, &out, &mut evaluator);
+    if let Some(evaluator) = &mut evaluator {
+        crate::ipc::stop_child(evaluator);
+    }
+    match outcome {
+        Ok(()) => {
+            let _ = std::fs::remove_dir_all(&out);
+            Ok(())
+        }
+        // The learners' logs stay for whoever looks into it.
+        Err(error) => Err(error.context(format!("the learners' logs are in {}", out.display()))),
+    }
+}
+
+/// Starts the evaluator of the run.
+fn start_evaluator(experiment: &str) -> Result<Child> {
+    Command::new(crate::bin_dir().join("irle-evaluator"))
         .args([
             &format!("--experiment={experiment}"),
             "--name=bench",
@@ -58,15 +82,18 @@ pub fn run(args: &StressArgs) -> Result<()> {
         .env(IDLE_TICK_VAR, SLICE.as_millis().to_string())
         .stderr(Stdio::null())
         .spawn()
-        .context("starting irle-evaluator")?;
-    let outcome = drive(args, &experiment, &out);
-    crate::ipc::stop_child(&mut evaluator);
-    let _ = std::fs::remove_dir_all(&out);
-    outcome
+        .context("starting irle-evaluator")
 }
 
-/// Starts the learners, pauses them at random until they are done, and reports.
-fn drive(args: &StressArgs, experiment: &str, out: &std::path::Path) -> Result<()> {
+/// Starts the learners, then (once they wait for it) the evaluator, so that it meets
+/// learners already there, as after a restart; pauses the learners at random until they are
+/// done, and reports.
+fn drive(
+    args: &StressArgs,
+    experiment: &str,
+    out: &std::path::Path,
+    evaluator: &mut Option<Child>,
+) -> Result<()> {
     let per_learner = args.round_trips.div_ceil(args.learners).max(1);
     let mut children = Vec::new();
     for i in 0..args.learners {
@@ -77,6 +104,8 @@ fn drive(args: &StressArgs, experiment: &str, out: &std::path::Path) -> Result<(
         }
         children.push((child.spawn().context("starting a learner")?, path));
     }
+    std::thread::sleep(Duration::from_secs(1));
+    *evaluator = Some(start_evaluator(experiment)?);
     let started = Instant::now();
     let mut rng = SplitMix64::new(args.seed);
     let mut stops = 0usize;
@@ -97,7 +126,12 @@ fn drive(args: &StressArgs, experiment: &str, out: &std::path::Path) -> Result<(
         stops += 1;
     }
     let wall = started.elapsed();
-    report(&mut children, wall, stops)
+    report(
+        &mut children,
+        wall,
+        stops,
+        Duration::from_millis(args.stall_ms),
+    )
 }
 
 /// The command of learner `index`, its JSON going to `output`.
@@ -124,7 +158,7 @@ fn spawn(
             &SLICE.as_millis().to_string(),
         ])
         .stdout(std::fs::File::create(output)?)
-        .stderr(Stdio::null());
+        .stderr(std::fs::File::create(output.with_extension("err"))?);
     Ok(command)
 }
 
@@ -143,7 +177,12 @@ fn pause(pid: u32, for_how_long: Duration) {
 }
 
 /// Prints the figures; an error if a learner failed or any round trip took half a slice.
-fn report(children: &mut [(Child, PathBuf)], wall: Duration, stops: usize) -> Result<()> {
+fn report(
+    children: &mut [(Child, PathBuf)],
+    wall: Duration,
+    stops: usize,
+    stall: Duration,
+) -> Result<()> {
     let mut histogram = Histogram::<u64>::new(3)?;
     for (child, path) in children.iter_mut() {
         let status = child.wait()?;
@@ -165,11 +204,14 @@ fn report(children: &mut [(Child, PathBuf)], wall: Duration, stops: usize) -> Re
         max.as_secs_f64() * 1000.0
     );
     ensure!(
-        max < SLICE / 2,
-        "a round trip took {:.1} s: a wake-up was lost (only the {} s slice ended it)",
+        max < stall,
+        "a round trip took {:.1} s (over --stall-ms {}): a wake-up was lost",
         max.as_secs_f64(),
-        SLICE.as_secs()
+        stall.as_millis()
     );
-    println!("no wake-up lost: every round trip ended well before a slice");
+    println!(
+        "no wake-up lost: every round trip took less than {} ms",
+        stall.as_millis()
+    );
     Ok(())
 }

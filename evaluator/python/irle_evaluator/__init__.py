@@ -39,8 +39,8 @@ STATUS_FAILED = 5
 # open the services with the same ones.
 MAX_CLIENTS = 64
 MAX_NODES = 80
-MAX_SERVERS = 4
-MAX_IN_FLIGHT = 16
+MAX_SERVERS = 1
+MAX_IN_FLIGHT = 8
 
 
 class VerdictRequest(ctypes.Structure):
