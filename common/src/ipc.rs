@@ -285,6 +285,20 @@ where
     Ok(factory.dynamic_config().number_of_servers() > 0)
 }
 
+/// Wakes the server of the request-response service `name` as a request would (for a
+/// thread that stops and has a sibling server in the same process to stop too).
+pub fn wake_server(node: &IpcNode, name: &str, limits: Limits) -> Result<(), Error> {
+    let event = services::requests_event(name);
+    let notifier = try_ipc!(
+        open_event(node, &event, limits)?
+            .notifier_builder()
+            .create(),
+        "notifying {event}"
+    );
+    try_ipc!(notifier.notify(), "notifying {event}");
+    Ok(())
+}
+
 /// How a serving loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ServeEnd {
@@ -587,6 +601,10 @@ where
         let mut last_cleanup = Instant::now();
         self.says_when_asleep.set(true);
         let end = loop {
+            // Another thread of this process may have met SIGINT/SIGTERM and woken this one.
+            if terminating() {
+                break Ok(ServeEnd::Signal);
+            }
             match answer() {
                 Ok(0) => {}
                 // Busy clients ask again at once: poll briefly before blocking.

@@ -4,6 +4,7 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use irle_common::cli::permanent;
+use irle_common::services;
 use irle_simulator::cli::{Args, ModelArg};
 use irle_simulator::{Building, Mdp};
 use std::process::ExitCode;
@@ -42,6 +43,7 @@ fn run(cli: Args) -> Result<()> {
                         .context("serving advantages")
                 });
             stop.store(true, Ordering::Relaxed);
+            wake_sibling(experiment, &services::solve(experiment), limits);
             served
         });
         let solve = irle_common::ipc::open_node("irle-simulator")
@@ -51,6 +53,7 @@ fn run(cli: Args) -> Result<()> {
                     .context("serving solve")
             });
         stop.store(true, Ordering::Relaxed);
+        wake_sibling(experiment, &services::advantages(experiment), limits);
         let advantages = advantages
             .join()
             .unwrap_or_else(|_| Err(anyhow::anyhow!("the advantages service panicked")));
@@ -60,6 +63,16 @@ fn run(cli: Args) -> Result<()> {
     advantages?;
     tracing::info!("stopped");
     Ok(())
+}
+
+/// Wakes the other serving thread, so that it sees the stop at once rather than at its next
+/// tick; if that fails, it stops at its tick (within a second).
+fn wake_sibling(experiment: &str, service: &str, limits: irle_common::services::Limits) {
+    let woken = irle_common::ipc::open_node("irle-simulator-stop")
+        .and_then(|node| irle_common::ipc::wake_server(&node, service, limits));
+    if let Err(error) = woken {
+        tracing::debug!("could not wake the other server of {experiment}: {error}");
+    }
 }
 
 fn main() -> ExitCode {
