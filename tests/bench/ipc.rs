@@ -477,33 +477,14 @@ fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Res
     let mut rows = Vec::new();
     for &(learners, batch) in &args.rows {
         let count = (args.count / batch).max(1);
-        let iceoryx2 = collect(spawn_clients(
-            false,
-            "ipc-client",
-            experiment,
-            k,
-            learners,
-            count,
-            batch,
-        )?)?;
-        let words = collect(spawn_clients(
-            true,
-            "ipc-client",
-            experiment,
-            k,
-            learners,
-            count,
-            batch,
-        )?)?;
-        let socket = collect(spawn_clients(
-            false,
-            "uds-client",
-            socket,
-            k,
-            learners,
-            count,
-            batch,
-        )?)?;
+        let measure = |wake_words: bool, mode: &str, target: &str| {
+            collect(spawn_clients(
+                wake_words, mode, target, k, learners, count, batch,
+            )?)
+        };
+        let iceoryx2 = measure(false, "ipc-client", experiment)?;
+        let words = measure(true, "ipc-client", experiment)?;
+        let socket = measure(false, "uds-client", socket)?;
         println!(
             "{k:>3} {learners:>8} {batch:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x",
             iceoryx2.p50_us,

@@ -110,19 +110,26 @@ fn drive(
     let mut rng = SplitMix64::new(args.seed);
     let mut stops = 0usize;
     let bound = Duration::from_secs(args.timeout_s);
-    while children
-        .iter_mut()
-        .any(|(c, _)| matches!(c.try_wait(), Ok(None)))
-    {
+    loop {
+        // Only learners not yet reaped are signalled: a reaped one's pid may be another's now.
+        let running: Vec<usize> = (0..children.len())
+            .filter(|&i| matches!(children[i].0.try_wait(), Ok(None)))
+            .collect();
+        if running.is_empty() {
+            break;
+        }
         if started.elapsed() > bound {
-            for (child, _) in &mut children {
-                crate::ipc::stop_child(child);
+            for &i in &running {
+                crate::ipc::stop_child(&mut children[i].0);
             }
             bail!("the run hung: not over after {} s", args.timeout_s);
         }
         std::thread::sleep(Duration::from_millis(5 + rng.next_u64() % 25));
-        let (child, _) = &children[(rng.next_u64() % args.learners as u64) as usize];
-        pause(child.id(), Duration::from_millis(1 + rng.next_u64() % 20));
+        let pick = running[(rng.next_u64() % running.len() as u64) as usize];
+        pause(
+            &children[pick].0,
+            Duration::from_millis(1 + rng.next_u64() % 20),
+        );
         stops += 1;
     }
     let wall = started.elapsed();
@@ -162,17 +169,18 @@ fn spawn(
     Ok(command)
 }
 
-/// Stops the process `pid` for `for_how_long`, then lets it go on (a Ctrl-Z and `fg`).
-fn pause(pid: u32, for_how_long: Duration) {
-    // SAFETY: kill(2) on a child this benchmark spawned; it may have exited already (then
-    // the signal goes nowhere, as it is not reaped until try_wait sees it).
+/// Stops `child` for `for_how_long`, then lets it go on (a Ctrl-Z and `fg`).
+fn pause(child: &Child, for_how_long: Duration) {
+    let pid = child.id() as libc::pid_t;
+    // SAFETY: kill(2) on a child this benchmark spawned and has not reaped (the caller saw it
+    // running); if it has just exited, it is a zombie until reaped and the signal goes nowhere.
     unsafe {
-        libc::kill(pid as libc::pid_t, libc::SIGSTOP);
+        libc::kill(pid, libc::SIGSTOP);
     }
     std::thread::sleep(for_how_long);
-    // SAFETY: as above.
+    // SAFETY: as above: nothing reaps it between the two signals.
     unsafe {
-        libc::kill(pid as libc::pid_t, libc::SIGCONT);
+        libc::kill(pid, libc::SIGCONT);
     }
 }
 

@@ -15,6 +15,11 @@
 //! notifies). A new client's file starts with "the server sleeps", and a server that starts sets
 //! "sleeps" in every client file of its service it finds, since a server that died may have
 //! left "awake" behind.
+//!
+//! A server that has answered a client once also writes its pid in the client's file: from then
+//! on it wakes that client by `futex(2)` on the client's word instead of its wake-up event, and
+//! the client sleeps on that futex while the pid lives (on its event otherwise). The first answer
+//! notifies the event too, since the client may have gone to sleep there before it read the pid.
 
 use memmap2::{MmapOptions, MmapRaw};
 use std::fs::OpenOptions;
@@ -34,9 +39,8 @@ const FILE_SIZE: u64 = 128;
 /// Where the pid of a server that wakes this client by futex lives (0: none does).
 const WAKER_OFFSET: usize = 96;
 
-/// Set to `on` to give clients wake words. They are off by default: under the wake-up stress
-/// run (`irle-bench stress`), clients stopped and continued at random (SIGSTOP/SIGCONT) see
-/// round trips of 1-2 s with them, none without; the cause is not found yet (BENCHMARKS §1).
+/// Set to `on` to give clients wake words. They are off by default: `irle-bench ipc` measures
+/// no gain from them beyond the spread between runs on this machine (BENCHMARKS §1).
 pub const SWITCH: &str = "IRLE_WAKE_WORDS";
 
 /// Which end of the pair a word belongs to.
