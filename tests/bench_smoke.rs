@@ -49,7 +49,7 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
         .collect();
     assert_eq!(configurations, [(3, 1, 1), (3, 2, 1), (3, 2, 2)]);
     for row in rows {
-        for path in ["iceoryx2", "socket"] {
+        for path in ["iceoryx2", "iceoryx2_wake_words", "socket"] {
             for figure in ["p50_us", "p99_us", "verdicts_per_s"] {
                 let value = row[path][figure].as_f64().unwrap();
                 assert!(

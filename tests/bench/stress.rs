@@ -98,7 +98,7 @@ fn drive(
     let mut children = Vec::new();
     for i in 0..args.learners {
         let path = out.join(format!("client-{i}.json"));
-        let mut child = spawn(experiment, per_learner, args.seed, i, &path)?;
+        let mut child = learner_command(experiment, per_learner, args.seed, i, &path)?;
         if args.wake_words {
             child.env(WAKE_WORDS_SWITCH, "on");
         }
@@ -142,7 +142,7 @@ fn drive(
 }
 
 /// The command of learner `index`, its JSON going to `output`.
-fn spawn(
+fn learner_command(
     experiment: &str,
     count: usize,
     seed: u64,
