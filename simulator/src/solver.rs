@@ -13,9 +13,10 @@
 
 use crate::error::Error;
 use crate::mdp::Mdp;
-use crate::sparse::{self, PolicyMatrix};
+use crate::sparse::{self, Workspace};
 use irle_common::{FeatureExpectations, Policy, Weights, dot};
 use nalgebra::DMatrix;
+use std::sync::{Mutex, PoisonError};
 
 /// Knobs of the exact solver; the defaults reproduce the paper.
 #[derive(Debug, Clone)]
@@ -80,6 +81,8 @@ pub struct ExactSolver<'m> {
     settings: SolverSettings,
     /// The previous solve, to warm-start the next one.
     last: Option<LastSolve>,
+    /// Memory the linear solves reuse.
+    workspace: Mutex<Workspace>,
 }
 
 /// What a solve leaves for the next one.
@@ -102,6 +105,7 @@ impl<'m> ExactSolver<'m> {
             mdp,
             settings,
             last: None,
+            workspace: Mutex::default(),
         }
     }
 
@@ -283,11 +287,11 @@ impl<'m> ExactSolver<'m> {
                 .iter()
                 .map(|p| p / (1.0 - mdp.gamma()))
                 .collect();
-            PolicyMatrix::transposed(mdp, policy).solve(
-                mdp.initial(),
-                &guess,
-                self.settings.linear_tolerance,
-            )
+            let tolerance = self.settings.linear_tolerance;
+            Ok(self
+                .workspace()
+                .solve_transposed((mdp, policy), mdp.initial(), &guess, tolerance)?
+                .0)
         }
     }
 
@@ -369,8 +373,17 @@ impl<'m> ExactSolver<'m> {
                 .ok_or_else(|| Error::Numerical("singular system I - gamma T".into()))?;
             Ok((solution.as_slice().to_vec(), 0.0))
         } else {
-            PolicyMatrix::new(self.mdp, policy).solve_reporting(&r_pi, guess, tolerance)
+            self.workspace()
+                .solve((self.mdp, policy), &r_pi, guess, tolerance)
         }
+    }
+
+    /// The linear solves' scratch memory (nothing in it outlives a solve, so a lock that a
+    /// panicking solve poisoned is safe to take).
+    fn workspace(&self) -> std::sync::MutexGuard<'_, Workspace> {
+        self.workspace
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
     }
 
     fn dense_system(&self, policy: &[u32]) -> DMatrix<f64> {
