@@ -148,32 +148,43 @@ fn from_files(files: &[(usize, PathBuf)], python: Option<&Path>, limit: usize) -
             "{}",
             String::from_utf8_lossy(&output.stderr)
         );
-        let ours = numbers(&String::from_utf8_lossy(&output.stdout));
+        let ours = numbers(&String::from_utf8_lossy(&output.stdout), 4, "solver-file")?;
         let theirs = match python {
-            Some(python) if *states <= limit => scipy(python, npz)?,
-            _ => vec![f64::NAN; 5],
+            Some(python) if *states <= limit => Some(scipy(python, npz)?),
+            _ => None,
         };
-        let ratio = (theirs[0] + theirs[1]) / (ours[0] + ours[1]);
+        // Above --baseline-limit scipy is not run: its columns show "-".
+        let baseline = match &theirs {
+            Some(theirs) => format!(
+                "{:>8.3} {:>8.3} {:>8.0} {:>8.1}x {:>9.1e}",
+                theirs[0],
+                theirs[1],
+                theirs[2],
+                (theirs[0] + theirs[1]) / (ours[0] + ours[1]),
+                (ours[3] - theirs[4]).abs()
+            ),
+            None => format!("{:>8} {:>8} {:>8} {:>9} {:>9}", "-", "-", "-", "-", "-"),
+        };
         println!(
-            "{states:>9} {size:>7.1} {:>8.3} {:>8.3} {:>8.0} {:>8.3} {:>8.3} {:>8.0} {:>8.1}x {:>9.1e}",
-            ours[0],
-            ours[1],
-            ours[2],
-            theirs[0],
-            theirs[1],
-            theirs[2],
-            ratio,
-            (ours[3] - theirs[4]).abs()
+            "{states:>9} {size:>7.1} {:>8.3} {:>8.3} {:>8.0} {baseline}",
+            ours[0], ours[1], ours[2],
         );
     }
     Ok(())
 }
 
-/// The whitespace-separated numbers of a child's one-line answer.
-fn numbers(line: &str) -> Vec<f64> {
-    line.split_whitespace()
-        .map(|v| v.parse().unwrap_or(f64::NAN))
-        .collect()
+/// The whitespace-separated numbers of a child's one-line answer, at least `count` of them.
+fn numbers(line: &str, count: usize, child: &str) -> Result<Vec<f64>> {
+    let numbers = line
+        .split_whitespace()
+        .map(str::parse)
+        .collect::<Result<Vec<f64>, _>>()
+        .with_context(|| format!("{child} answered {line:?}"))?;
+    anyhow::ensure!(
+        numbers.len() >= count,
+        "{child} answered {line:?}: {count} numbers were expected"
+    );
+    Ok(numbers)
 }
 
 /// The Python to run the scipy baseline with, if it has scipy; else says why it is skipped.
@@ -213,7 +224,11 @@ fn scipy(python: &Path, npz: &Path) -> Result<Vec<f64>> {
         "scipy baseline: {}",
         String::from_utf8_lossy(&output.stderr)
     );
-    Ok(numbers(&String::from_utf8_lossy(&output.stdout)))
+    numbers(
+        &String::from_utf8_lossy(&output.stdout),
+        5,
+        "the scipy baseline",
+    )
 }
 
 /// Value iteration (Gauss-Seidel free, Jacobi sweeps) until the Bellman residual is below
