@@ -83,14 +83,13 @@ impl Default for WaitSettings {
     }
 }
 
-/// A spin duration from the environment variable `name` (microseconds), else `default_us`.
-fn spin_from_env(name: &str, default_us: u64) -> Duration {
-    Duration::from_micros(
-        std::env::var(name)
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(default_us),
-    )
+/// A duration from the environment variable `name`, a whole number read by `unit` (e.g.
+/// `Duration::from_millis`); `default` when it is unset or not a number.
+pub fn duration_from_env(name: &str, unit: fn(u64) -> Duration, default: Duration) -> Duration {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .map_or(default, unit)
 }
 
 /// Creates a node named `name` and removes the resources of dead nodes left by crashes.
@@ -397,7 +396,11 @@ where
             wake_words: Default::default(),
             says_when_asleep: std::cell::Cell::new(false),
             limits,
-            spin: spin_from_env("IRLE_SERVER_SPIN_US", 100),
+            spin: duration_from_env(
+                "IRLE_SERVER_SPIN_US",
+                Duration::from_micros,
+                Duration::from_micros(100),
+            ),
             _factory: factory,
         })
     }

@@ -1,7 +1,7 @@
 //! The evaluator's `verdict` service: validates each question and answers it with a judge.
 
 use crate::judge::{Judge, Waiting};
-use irle_common::ipc::{IpcNode, RpcServer, ServeEnd};
+use irle_common::ipc::{self, IpcNode, RpcServer, ServeEnd};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{VerdictRequest, VerdictResponse, status};
 use std::time::Duration;
@@ -76,10 +76,7 @@ pub const IDLE_TICK_VAR: &str = "IRLE_IDLE_TICK_MS";
 /// `IRLE_IDLE_TICK_MS` says otherwise; the wake-up stress test makes it long, so that a lost
 /// wake-up would show as a stall instead of being covered by the tick).
 fn idle_tick() -> Duration {
-    std::env::var(IDLE_TICK_VAR)
-        .ok()
-        .and_then(|ms| ms.parse().ok())
-        .map_or(Duration::from_secs(1), Duration::from_millis)
+    ipc::duration_from_env(IDLE_TICK_VAR, Duration::from_millis, Duration::from_secs(1))
 }
 
 /// The answers to a batch of requests, made durable together (`Judge::commit`, one log sync)
