@@ -13,7 +13,7 @@
 
 use crate::error::Error;
 use crate::mdp::Mdp;
-use crate::sparse::{self, Workspace};
+use crate::sparse::{self, System, Workspace};
 use irle_common::{FeatureExpectations, Policy, Weights, dot};
 use nalgebra::DMatrix;
 use std::sync::{Mutex, PoisonError};
@@ -288,9 +288,10 @@ impl<'m> ExactSolver<'m> {
                 .map(|p| p / (1.0 - mdp.gamma()))
                 .collect();
             let tolerance = self.settings.linear_tolerance;
+            let (system, model) = (System::Transposed, (mdp, policy));
             Ok(self
                 .workspace()
-                .solve_transposed((mdp, policy), mdp.initial(), &guess, tolerance)?
+                .solve(system, model, mdp.initial(), &guess, tolerance)?
                 .0)
         }
     }
@@ -374,7 +375,7 @@ impl<'m> ExactSolver<'m> {
             Ok((solution.as_slice().to_vec(), 0.0))
         } else {
             self.workspace()
-                .solve((self.mdp, policy), &r_pi, guess, tolerance)
+                .solve(System::Forward, (self.mdp, policy), &r_pi, guess, tolerance)
         }
     }
 

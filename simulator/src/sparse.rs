@@ -424,30 +424,32 @@ impl std::fmt::Debug for Workspace {
 }
 
 impl Workspace {
-    /// Solves (I - gamma T_pi) x = b by preconditioned BiCGSTAB from `guess` (b if it is not
-    /// of b's length) to a residual of `tolerance` relative to |b|; with the residual reached.
+    /// Solves the policy's `system` A x = b by preconditioned BiCGSTAB from `guess` (b if it
+    /// is not of b's length) to a residual of `tolerance` relative to |b|; with the residual
+    /// reached.
     pub fn solve(
         &mut self,
+        system: System,
         (mdp, policy): (&Mdp, &[u32]),
         b: &[f64],
         guess: &[f64],
         tolerance: f64,
     ) -> Result<(Vec<f64>, f64), Error> {
-        self.matrix.fill(mdp, policy)?;
+        match system {
+            System::Forward => self.matrix.fill(mdp, policy)?,
+            System::Transposed => self.matrix.fill_transposed(mdp, policy)?,
+        }
         self.matrix.bicgstab(&mut self.vectors, b, guess, tolerance)
     }
+}
 
-    /// Solves (I - gamma T_pi)^T x = b as [`Self::solve`] solves its system.
-    pub fn solve_transposed(
-        &mut self,
-        (mdp, policy): (&Mdp, &[u32]),
-        b: &[f64],
-        guess: &[f64],
-        tolerance: f64,
-    ) -> Result<(Vec<f64>, f64), Error> {
-        self.matrix.fill_transposed(mdp, policy)?;
-        self.matrix.bicgstab(&mut self.vectors, b, guess, tolerance)
-    }
+/// Which of a policy's two linear systems to solve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum System {
+    /// (I - gamma T_pi) x = b, as for the policy's values.
+    Forward,
+    /// (I - gamma T_pi)^T x = b, as for its discounted occupancy.
+    Transposed,
 }
 
 /// BiCGSTAB's work vectors besides x.
@@ -587,7 +589,9 @@ mod tests {
         let policy: Vec<u32> = (0..mdp.n_states()).map(|s| (s % 4) as u32).collect();
         let b: Vec<f64> = (0..mdp.n_states()).map(|s| ((s * 7) % 11) as f64).collect();
         let mut workspace = Workspace::default();
-        let (x, reached) = workspace.solve((&mdp, &policy), &b, &[], 1e-12).unwrap();
+        let (x, reached) = workspace
+            .solve(System::Forward, (&mdp, &policy), &b, &[], 1e-12)
+            .unwrap();
         let residual = relative_residual(&mdp, &policy, &x, &b, false);
         assert!(
             residual < 1e-12 && residual <= reached * 1.01,
@@ -595,16 +599,25 @@ mod tests {
         );
         // The transposed system, as the occupancy solve uses it, in the same memory.
         let (d, _) = workspace
-            .solve_transposed((&mdp, &policy), mdp.initial(), &[], 1e-12)
+            .solve(
+                System::Transposed,
+                (&mdp, &policy),
+                mdp.initial(),
+                &[],
+                1e-12,
+            )
             .unwrap();
         assert!(relative_residual(&mdp, &policy, &d, mdp.initial(), true) < 1e-12);
         let total: f64 = d.iter().sum();
         assert!((total - 1.0 / (1.0 - mdp.gamma())).abs() < 1e-6, "{total}");
         // Reused memory and a fresh workspace give the same bits.
-        let again = workspace.solve((&mdp, &policy), &b, &[], 1e-12).unwrap().0;
+        let again = workspace
+            .solve(System::Forward, (&mdp, &policy), &b, &[], 1e-12)
+            .unwrap()
+            .0;
         assert_eq!(x, again);
         let fresh = Workspace::default()
-            .solve((&mdp, &policy), &b, &[], 1e-12)
+            .solve(System::Forward, (&mdp, &policy), &b, &[], 1e-12)
             .unwrap()
             .0;
         assert_eq!(x, fresh);
