@@ -49,7 +49,7 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
         .collect();
     assert_eq!(configurations, [(3, 1, 1), (3, 2, 1), (3, 2, 2)]);
     for row in rows {
-        for path in ["iceoryx2", "iceoryx2_wake_words", "socket"] {
+        for path in ["iceoryx2", "iceoryx2_events_only", "socket"] {
             for figure in ["p50_us", "p99_us", "verdicts_per_s"] {
                 let value = row[path][figure].as_f64().unwrap();
                 assert!(
@@ -57,6 +57,12 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
                     "{path} {figure} = {value}"
                 );
             }
+            // CPU time comes in clock ticks: a smoke run's few questions may take none.
+            let cpu = row[path]["server_cpu_us"].as_f64().unwrap();
+            assert!(
+                cpu.is_finite() && cpu >= 0.0,
+                "{path} server_cpu_us = {cpu}"
+            );
         }
     }
     assert!(document["idle_cpu_ticks"].is_u64(), "{document}");

@@ -28,6 +28,7 @@ use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
 mod half_created;
+mod termination;
 mod wake_words;
 
 /// The environment variable that, set to `on`, gives clients wake words (off by default).
@@ -77,7 +78,11 @@ impl Default for WaitSettings {
         Self {
             timeout: Duration::from_secs(600),
             report_every: Duration::from_secs(5),
-            spin: Duration::from_micros(50),
+            spin: duration_from_env(
+                "IRLE_CLIENT_SPIN_US",
+                Duration::from_micros,
+                Duration::from_micros(50),
+            ),
             slice: Duration::from_millis(200),
         }
     }
@@ -96,6 +101,7 @@ pub fn duration_from_env(name: &str, unit: fn(u64) -> Duration, default: Duratio
 pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     // iceoryx2 warns on stderr that it uses its default configuration; irle means to.
     set_log_level(LogLevel::Error);
+    termination::install();
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
     // Creating a node cleans up dead ones, which an empty segment would make hang.
     half_created::sweep_empty_segments();
@@ -487,7 +493,7 @@ where
         );
         match outcome {
             iceoryx2::waitset::WaitSetRunResult::TerminationRequest => {
-                TERMINATING.store(true, std::sync::atomic::Ordering::SeqCst);
+                termination::remember();
                 return Ok(false);
             }
             // Any signal cuts the wait short (SIGCONT after Ctrl-Z too): only SIGINT/SIGTERM stop.
@@ -1233,10 +1239,10 @@ fn new_token() -> u64 {
 }
 
 /// Requests a client keeps in flight at once (the services' `max_active_requests_per_client`).
-/// Few on purpose: iceoryx2 0.10's server looks at every client's `max_servers` ×
-/// 2 × this many channels on each response it sends (`retrieve_returned_chunks`), so with
-/// 16 and 4 servers a response to one of 8 learners cost about 20 µs (BENCHMARKS §1).
-pub const MAX_IN_FLIGHT: usize = 8;
+/// Few on purpose: on each response it sends, iceoryx2 0.10's server looks twice at this many
+/// channels of every connected client (`retrieve_returned_chunks`). At 64 learners, 8 in
+/// flight cost the evaluator 16-21 µs of CPU per verdict and 4 cost 11-13 µs (BENCHMARKS §1).
+pub const MAX_IN_FLIGHT: usize = 4;
 
 /// The publishing side of a learner's `progress` service.
 pub struct ProgressPublisher<T: Debug + ZeroCopySend + Copy + 'static> {
@@ -1331,38 +1337,21 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> ProgressSubscriber<T> {
     }
 }
 
-/// Set once any wait of this process has seen a termination signal: iceoryx2 reports a signal
-/// to one wait only, and every later wait must end at once too (a learner that failed on
-/// SIGTERM must not then sit out its linger).
-static TERMINATING: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
-/// Whether SIGINT or SIGTERM has arrived. iceoryx2 reports any signal that cuts a wait short
-/// as an interrupt (SIGCONT after a Ctrl-Z too, which is no reason to stop), and a
-/// termination to the one call that consumes it; so the signal handler is asked, and a
-/// termination is remembered.
+/// Whether SIGINT or SIGTERM has arrived (see [`termination`]).
 fn terminating() -> bool {
-    use std::sync::atomic::Ordering;
-    if TERMINATING.load(Ordering::SeqCst) {
-        return true;
-    }
-    let requested = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
-    if requested {
-        TERMINATING.store(true, Ordering::SeqCst);
-    }
-    requested
+    termination::requested()
 }
 
 /// Sleeps up to `duration` unless a termination signal arrives (or has arrived); false on
 /// SIGINT or SIGTERM. Another signal (SIGCONT after a pause) may end the sleep early.
 pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
-    use std::sync::atomic::Ordering;
     if terminating() {
         return false;
     }
     match node.wait(duration) {
         Ok(()) => true,
         Err(NodeWaitFailure::TerminationRequest) => {
-            TERMINATING.store(true, Ordering::SeqCst);
+            termination::remember();
             false
         }
         Err(NodeWaitFailure::Interrupt) => !terminating(),

@@ -17,11 +17,12 @@ use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 use tracing::span::{Attributes, Id, Record};
 use tracing::{Subscriber, field::Field};
+use tracing_subscriber::filter::{LevelFilter, filter_fn};
 use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields, format};
 use tracing_subscriber::layer::{Context, SubscriberExt};
 use tracing_subscriber::registry::LookupSpan;
 use tracing_subscriber::util::SubscriberInitExt;
-use tracing_subscriber::{EnvFilter, Layer, filter::LevelFilter};
+use tracing_subscriber::{EnvFilter, Layer};
 
 fn now_micros() -> f64 {
     SystemTime::now()
@@ -161,7 +162,10 @@ pub fn init(program: &str, trace: Option<&Path>) -> std::io::Result<TelemetryGua
             })
             .with_filter(EnvFilter::builder().parse_lossy(
                 std::env::var("RUST_LOG").unwrap_or_else(|_| DEFAULT_LOG_FILTER.into()),
-            ));
+            ))
+            // Log lines show no span context, so the log layer takes no spans: formatting
+            // each span's fields was 18% of a busy evaluator's time (BENCHMARKS §1).
+            .with_filter(filter_fn(|metadata| metadata.is_event()));
     let (chrome, writer) = match trace {
         Some(path) => {
             let mut out = BufWriter::new(File::create(path)?);

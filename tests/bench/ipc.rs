@@ -13,7 +13,7 @@ use irle_common::wire::{
 use irle_common::{FeatureExpectations, SplitMix64, Verdict};
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 const REQUEST_BYTES: usize = std::mem::size_of::<VerdictRequest>();
@@ -22,8 +22,9 @@ const RESPONSE_BYTES: usize = std::mem::size_of::<VerdictResponse>();
 /// Flags of `irle-bench ipc`.
 #[derive(clap::Args)]
 pub struct IpcArgs {
-    /// Timed round trips per learner.
-    #[arg(long, default_value_t = 3000)]
+    /// Timed round trips per learner (enough that 8 learners take about a second: the spread
+    /// of the clients' start-up is then a small part of the throughput's window).
+    #[arg(long, default_value_t = 10_000)]
     count: usize,
     /// Feature counts.
     #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64])]
@@ -116,11 +117,12 @@ fn question(rng: &mut SplitMix64, k: usize, query_id: u64) -> Result<VerdictQues
     })
 }
 
-/// Prints one JSON line: per-round-trip latencies and the wall-clock span.
-fn report(latencies: &[u64], start: f64, end: f64, verdicts: usize) {
+/// Prints one JSON line: per-round-trip latencies, the wall-clock span, the verdicts timed in
+/// it and all questions asked (warm-up included).
+fn report(latencies: &[u64], (start, end): (f64, f64), verdicts: usize, asked: usize) {
     println!(
         "{}",
-        serde_json::json!({"latencies_ns": latencies, "start_us": start, "end_us": end, "verdicts": verdicts})
+        serde_json::json!({"latencies_ns": latencies, "start_us": start, "end_us": end, "verdicts": verdicts, "asked": asked})
     );
 }
 
@@ -177,7 +179,12 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
             latencies.push(elapsed);
         }
     }
-    report(&latencies, start, now_us(), args.count * args.batch);
+    report(
+        &latencies,
+        (start, now_us()),
+        args.count * args.batch,
+        (warmup + args.count) * args.batch,
+    );
     Ok(())
 }
 
@@ -222,7 +229,12 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
             latencies.push(elapsed);
         }
     }
-    report(&latencies, start, now_us(), args.count * args.batch);
+    report(
+        &latencies,
+        (start, now_us()),
+        args.count * args.batch,
+        (warmup + args.count) * args.batch,
+    );
     Ok(())
 }
 
@@ -280,11 +292,34 @@ struct Figures {
     p50_us: f64,
     p99_us: f64,
     verdicts_per_s: f64,
+    /// CPU time the server (evaluator or socket server) spent per verdict, in µs: its cost,
+    /// whatever share of the cores the scheduler gave it.
+    server_cpu_us: f64,
+    /// Questions the clients asked, warm-up included (what the server's CPU time served).
+    #[serde(skip)]
+    asked: usize,
+}
+
+/// Runs the clients of one configuration against the server `server_pid`, and merges their
+/// figures with the server's CPU time per verdict.
+fn measure(children: Result<Vec<Child>>, server_pid: u32) -> Result<Figures> {
+    let before = cpu_ticks(server_pid);
+    let mut figures = collect(children?)?;
+    let ticks = cpu_ticks(server_pid).saturating_sub(before);
+    figures.server_cpu_us = ticks as f64 * 1e6 / ticks_per_second() / figures.asked.max(1) as f64;
+    Ok(figures)
+}
+
+/// The clock ticks per second of `/proc/<pid>/stat`.
+fn ticks_per_second() -> f64 {
+    // SAFETY: sysconf(3) reads a constant of the system.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    if ticks > 0 { ticks as f64 } else { 100.0 }
 }
 
 fn collect(children: Vec<Child>) -> Result<Figures> {
     let mut histogram = Histogram::<u64>::new(3)?;
-    let (mut start, mut end, mut verdicts) = (f64::MAX, 0.0f64, 0usize);
+    let (mut start, mut end, mut verdicts, mut asked) = (f64::MAX, 0.0f64, 0usize, 0usize);
     for child in children {
         let output = child.wait_with_output()?;
         if !output.status.success() {
@@ -300,11 +335,14 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
         start = start.min(line["start_us"].as_f64().unwrap_or(0.0));
         end = end.max(line["end_us"].as_f64().unwrap_or(0.0));
         verdicts += line["verdicts"].as_u64().unwrap_or(0) as usize;
+        asked += line["asked"].as_u64().unwrap_or(0) as usize;
     }
     Ok(Figures {
         p50_us: histogram.value_at_quantile(0.5) as f64 / 1000.0,
         p99_us: histogram.value_at_quantile(0.99) as f64 / 1000.0,
         verdicts_per_s: verdicts as f64 / ((end - start) / 1e6).max(1e-9),
+        server_cpu_us: 0.0,
+        asked,
     })
 }
 
@@ -319,9 +357,9 @@ fn spawn_clients(
 ) -> Result<Vec<Child>> {
     (0..learners)
         .map(|_| {
-            let mut command = Command::new(std::env::current_exe()?);
-            if wake_words {
-                command.env(WAKE_WORDS_SWITCH, "on");
+            let mut command = crate::child_command(std::env::current_exe()?);
+            if !wake_words {
+                command.env(WAKE_WORDS_SWITCH, "off");
             }
             command
                 .args([
@@ -362,13 +400,26 @@ fn cpu_ticks(pid: u32) -> u64 {
             .unwrap_or(0)
 }
 
-/// Asks a child to stop (SIGTERM), letting it go on first if it is paused, and reaps it.
+/// Asks a child to stop (SIGTERM), letting it go on if it is paused, and reaps it; kills it
+/// (and says so) if it has not stopped after 10 s.
 pub fn stop_child(child: &mut Child) {
     // SAFETY: kill(2) on a child this benchmark spawned and has not reaped.
     unsafe {
         libc::kill(child.id() as libc::pid_t, libc::SIGTERM);
         libc::kill(child.id() as libc::pid_t, libc::SIGCONT);
     }
+    let started = Instant::now();
+    while started.elapsed() < Duration::from_secs(10) {
+        if !matches!(child.try_wait(), Ok(None)) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    eprintln!(
+        "irle-bench: warning: process {} ignored SIGTERM for 10 s; killed",
+        child.id()
+    );
+    let _ = child.kill();
     let _ = child.wait();
 }
 
@@ -379,9 +430,9 @@ struct Row {
     learners: usize,
     batch: usize,
     iceoryx2: Figures,
-    /// iceoryx2 with wake words (`IRLE_WAKE_WORDS=on`, off by default): a side notifies
-    /// its peer only when the peer sleeps, and a server wakes a sleeping client by futex.
-    iceoryx2_wake_words: Figures,
+    /// iceoryx2 without wake words (`IRLE_WAKE_WORDS=off`): every request and answer is
+    /// notified through iceoryx2's events, as before wake words were on by default.
+    iceoryx2_events_only: Figures,
     socket: Figures,
 }
 
@@ -395,22 +446,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         rows.join(","),
         args.idle_seconds
     );
-    println!(
-        "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12}",
-        "k",
-        "learners",
-        "batch",
-        "iox p50us",
-        "iox p99us",
-        "iox verd/s",
-        "ww p50us",
-        "ww verd/s",
-        "uds p50us",
-        "uds p99us",
-        "uds verd/s",
-        "p50 ratio",
-        "verd/s ratio"
-    );
+    print_header();
     let (mut rows, mut idle_ticks) = (Vec::new(), 0u64);
     for &k in &args.ks {
         let (figures, idle) = run_k(args, k)?;
@@ -418,7 +454,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         idle_ticks = idle_ticks.max(idle);
     }
     println!(
-        "(ww = iceoryx2 with IRLE_WAKE_WORDS=on; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better)"
+        "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked)"
     );
     if let Some(path) = &args.json {
         let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle_ticks});
@@ -433,7 +469,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
 fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     let experiment = format!("bench-ipc-{}-{k}", std::process::id());
     let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
-    let mut evaluator = Command::new(crate::bin_dir().join("irle-evaluator"))
+    let mut evaluator = crate::child_command(crate::bin_dir().join("irle-evaluator"))
         .args([
             &format!("--experiment={experiment}"),
             "--name=bench",
@@ -444,10 +480,16 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
         .context("starting irle-evaluator")?;
     let socket = std::env::temp_dir().join(format!("irle-bench-{}-{k}.sock", std::process::id()));
     let socket = socket.display().to_string();
-    let mut server = Command::new(std::env::current_exe()?)
+    let mut server = crate::child_command(std::env::current_exe()?)
         .args(["uds-server", "--path", &socket])
         .spawn()?;
-    let measured = measure_rows(args, k, &experiment, &socket);
+    let servers = Servers {
+        experiment: &experiment,
+        evaluator: evaluator.id(),
+        socket: &socket,
+        socket_server: server.id(),
+    };
+    let measured = measure_rows(args, k, &servers);
     // Let the last clients' exits settle, then watch the idle evaluator.
     std::thread::sleep(Duration::from_secs(1));
     let before = cpu_ticks(evaluator.id());
@@ -464,10 +506,66 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     Ok((measured?, idle))
 }
 
+/// The table's heading.
+fn print_header() {
+    println!(
+        "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12} | {:>7} {:>7} {:>7}",
+        "k",
+        "learners",
+        "batch",
+        "iox p50us",
+        "iox p99us",
+        "iox verd/s",
+        "ev p50us",
+        "ev verd/s",
+        "uds p50us",
+        "uds p99us",
+        "uds verd/s",
+        "p50 ratio",
+        "verd/s ratio",
+        "iox srv",
+        "ev srv",
+        "uds srv"
+    );
+}
+
+/// One configuration's line of the table.
+fn print_row(row: &Row) {
+    let (iceoryx2, events, socket) = (&row.iceoryx2, &row.iceoryx2_events_only, &row.socket);
+    println!(
+        "{:>3} {:>8} {:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x | {:>7.2} {:>7.2} {:>7.2}",
+        row.k,
+        row.learners,
+        row.batch,
+        iceoryx2.p50_us,
+        iceoryx2.p99_us,
+        iceoryx2.verdicts_per_s,
+        events.p50_us,
+        events.verdicts_per_s,
+        socket.p50_us,
+        socket.p99_us,
+        socket.verdicts_per_s,
+        iceoryx2.p50_us / socket.p50_us,
+        iceoryx2.verdicts_per_s / socket.verdicts_per_s,
+        iceoryx2.server_cpu_us,
+        events.server_cpu_us,
+        socket.server_cpu_us
+    );
+}
+
+/// What the clients of one `k` talk to: the evaluator's experiment and the socket's path, with
+/// the two servers' processes.
+struct Servers<'a> {
+    experiment: &'a str,
+    evaluator: u32,
+    socket: &'a str,
+    socket_server: u32,
+}
+
 /// The configurations of `args.rows` at `k` features, each on both paths, printed as they come.
-fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Result<Vec<Row>> {
+fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>> {
     let started = Instant::now();
-    while !std::path::Path::new(socket).exists() {
+    while !std::path::Path::new(servers.socket).exists() {
         anyhow::ensure!(
             started.elapsed() < Duration::from_secs(10),
             "no socket server"
@@ -477,35 +575,23 @@ fn measure_rows(args: &IpcArgs, k: usize, experiment: &str, socket: &str) -> Res
     let mut rows = Vec::new();
     for &(learners, batch) in &args.rows {
         let count = (args.count / batch).max(1);
-        let measure = |wake_words: bool, mode: &str, target: &str| {
-            collect(spawn_clients(
-                wake_words, mode, target, k, learners, count, batch,
-            )?)
+        let run = |wake_words: bool, mode: &str, target: &str, pid: u32| {
+            let clients = spawn_clients(wake_words, mode, target, k, learners, count, batch);
+            measure(clients, pid)
         };
-        let iceoryx2 = measure(false, "ipc-client", experiment)?;
-        let words = measure(true, "ipc-client", experiment)?;
-        let socket = measure(false, "uds-client", socket)?;
-        println!(
-            "{k:>3} {learners:>8} {batch:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x",
-            iceoryx2.p50_us,
-            iceoryx2.p99_us,
-            iceoryx2.verdicts_per_s,
-            words.p50_us,
-            words.verdicts_per_s,
-            socket.p50_us,
-            socket.p99_us,
-            socket.verdicts_per_s,
-            iceoryx2.p50_us / socket.p50_us,
-            iceoryx2.verdicts_per_s / socket.verdicts_per_s
-        );
-        rows.push(Row {
+        let iceoryx2 = run(true, "ipc-client", servers.experiment, servers.evaluator)?;
+        let events = run(false, "ipc-client", servers.experiment, servers.evaluator)?;
+        let socket = run(false, "uds-client", servers.socket, servers.socket_server)?;
+        let row = Row {
             k,
             learners,
             batch,
             iceoryx2,
-            iceoryx2_wake_words: words,
+            iceoryx2_events_only: events,
             socket,
-        });
+        };
+        print_row(&row);
+        rows.push(row);
     }
     Ok(rows)
 }

@@ -73,6 +73,21 @@ fn main() -> Result<()> {
     }
 }
 
+/// A command for `program` whose process gets SIGTERM if this benchmark dies first (killed by
+/// a test's time bound, say), so that no server outlives it holding the test's output pipe.
+pub fn child_command(program: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
+    use std::os::unix::process::CommandExt;
+    let mut command = std::process::Command::new(program);
+    // SAFETY: prctl(2) is async-signal-safe, so it may run between fork and exec.
+    unsafe {
+        command.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+            Ok(())
+        });
+    }
+    command
+}
+
 /// The directory of this executable, where the other irle binaries are.
 pub fn bin_dir() -> std::path::PathBuf {
     irle_common::cli::sibling_dir()

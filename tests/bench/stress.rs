@@ -29,9 +29,10 @@ pub struct StressArgs {
     /// Fail (and stop everything) if the run is not over after this many seconds.
     #[arg(long, default_value_t = 900)]
     timeout_s: u64,
-    /// Give the learners wake words (`IRLE_WAKE_WORDS=on`; off by default).
+    /// Give the learners no wake words (`IRLE_WAKE_WORDS=off`), so every wake-up goes through
+    /// iceoryx2's events.
     #[arg(long)]
-    wake_words: bool,
+    no_wake_words: bool,
     /// Fail if a round trip takes this long: a pause lasts at most 20 ms, and a wake-up that
     /// is lost is found again only when that learner is next stopped and continued (SIGCONT
     /// ends its wait) or after the minute-long slice.
@@ -51,7 +52,11 @@ pub fn run(args: &StressArgs) -> Result<()> {
         args.seed,
         args.timeout_s,
         args.stall_ms,
-        if args.wake_words { " --wake-words" } else { "" }
+        if args.no_wake_words {
+            " --no-wake-words"
+        } else {
+            ""
+        }
     );
     let experiment = format!("bench-stress-{}", std::process::id());
     let out = std::env::temp_dir().join(&experiment);
@@ -73,7 +78,7 @@ pub fn run(args: &StressArgs) -> Result<()> {
 
 /// Starts the evaluator of the run.
 fn start_evaluator(experiment: &str) -> Result<Child> {
-    Command::new(crate::bin_dir().join("irle-evaluator"))
+    crate::child_command(crate::bin_dir().join("irle-evaluator"))
         .args([
             &format!("--experiment={experiment}"),
             "--name=bench",
@@ -99,8 +104,8 @@ fn drive(
     for i in 0..args.learners {
         let path = out.join(format!("client-{i}.json"));
         let mut child = learner_command(experiment, per_learner, args.seed, i, &path)?;
-        if args.wake_words {
-            child.env(WAKE_WORDS_SWITCH, "on");
+        if args.no_wake_words {
+            child.env(WAKE_WORDS_SWITCH, "off");
         }
         children.push((child.spawn().context("starting a learner")?, path));
     }
@@ -149,7 +154,7 @@ fn learner_command(
     index: usize,
     output: &PathBuf,
 ) -> Result<Command> {
-    let mut command = Command::new(std::env::current_exe()?);
+    let mut command = crate::child_command(std::env::current_exe()?);
     command
         .args([
             "ipc-client",

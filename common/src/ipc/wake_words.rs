@@ -39,8 +39,8 @@ const FILE_SIZE: u64 = 128;
 /// Where the pid of a server that wakes this client by futex lives (0: none does).
 const WAKER_OFFSET: usize = 96;
 
-/// Set to `on` to give clients wake words. They are off by default: `irle-bench ipc` measures
-/// no gain from them beyond the spread between runs on this machine (BENCHMARKS §1).
+/// Set to `off` to give clients no wake words, so every request and answer is notified through
+/// iceoryx2's events (the comparison row of `irle-bench ipc`, BENCHMARKS §1).
 pub const SWITCH: &str = "IRLE_WAKE_WORDS";
 
 /// Which end of the pair a word belongs to.
@@ -73,7 +73,7 @@ impl WakeWords {
     /// Creates the words of the client with wake-up token `token` of `service` (the client
     /// awake, the server asleep); `None` if shared memory cannot be had here.
     pub fn create(service: &str, token: u64) -> Option<Self> {
-        if !std::env::var(SWITCH).is_ok_and(|value| value == "on") {
+        if std::env::var(SWITCH).is_ok_and(|value| value == "off") {
             return None;
         }
         Self::make(service, token)

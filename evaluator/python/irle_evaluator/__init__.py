@@ -40,7 +40,7 @@ STATUS_FAILED = 5
 MAX_CLIENTS = 64
 MAX_NODES = 80
 MAX_SERVERS = 1
-MAX_IN_FLIGHT = 8
+MAX_IN_FLIGHT = 4
 
 
 class VerdictRequest(ctypes.Structure):

@@ -1,0 +1,137 @@
+//! Whether this process has been asked to stop (SIGINT or SIGTERM), remembered for good.
+//!
+//! iceoryx2 records only the *last* signal a process received, and hands it to the first call
+//! that asks. A SIGTERM followed at once by a SIGCONT (what `irle` and the benchmarks send to a
+//! child that may be paused) therefore reads as a mere interrupt, and the stop is lost. So each
+//! process also puts its own handler in front of iceoryx2's for SIGINT and SIGTERM: it sets
+//! [`TERMINATING`] and then calls iceoryx2's handler, which goes on working as before.
+
+use std::sync::Once;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+/// Set once SIGINT or SIGTERM has arrived, or once any wait has been told of one.
+static TERMINATING: AtomicBool = AtomicBool::new(false);
+
+/// The handlers that were in place for SIGINT and SIGTERM (iceoryx2's), called after ours.
+static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
+
+/// The signals handled here, in the order of [`PREVIOUS`].
+const SIGNALS: [libc::c_int; 2] = [libc::SIGINT, libc::SIGTERM];
+
+/// Remembers that a termination was asked for (a wait that saw one reports it here).
+pub(super) fn remember() {
+    TERMINATING.store(true, Ordering::SeqCst);
+}
+
+/// Whether SIGINT or SIGTERM has arrived. iceoryx2 reports any signal that cuts a wait short
+/// as an interrupt (SIGCONT after a Ctrl-Z too, which is no reason to stop); its own record is
+/// asked too, for a signal that came before [`install`].
+pub(super) fn requested() -> bool {
+    if TERMINATING.load(Ordering::SeqCst) {
+        return true;
+    }
+    let requested = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+    if requested {
+        remember();
+    }
+    requested
+}
+
+/// Puts the remembering handler in front of iceoryx2's, once per process.
+pub(super) fn install() {
+    static INSTALLED: Once = Once::new();
+    INSTALLED.call_once(|| {
+        // iceoryx2 installs its handlers when first asked; ask now, so ours go in front.
+        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
+            remember();
+        }
+        for (index, signal) in SIGNALS.into_iter().enumerate() {
+            chain(index, signal);
+        }
+    });
+}
+
+/// Installs [`on_termination`] for `signal`, keeping the handler it replaces (its flags too:
+/// iceoryx2's leave out SA_RESTART, so that a blocking wait ends on the signal).
+fn chain(index: usize, signal: libc::c_int) {
+    // SAFETY: sigaction(2) with a zeroed struct to read the current action, then the same
+    // action with our handler; `on_termination` is async-signal-safe (atomics and a call of
+    // the previous handler only).
+    unsafe {
+        let mut current: libc::sigaction = std::mem::zeroed();
+        if libc::sigaction(signal, std::ptr::null(), &mut current) != 0 {
+            tracing::debug!("cannot read the action of signal {signal}");
+            return;
+        }
+        let previous = current.sa_sigaction;
+        let plain = current.sa_flags & libc::SA_SIGINFO == 0;
+        if plain && previous != libc::SIG_DFL && previous != libc::SIG_IGN {
+            PREVIOUS[index].store(previous, Ordering::SeqCst);
+        }
+        let mut ours = current;
+        ours.sa_sigaction = on_termination as *const () as libc::sighandler_t;
+        ours.sa_flags &= !libc::SA_SIGINFO;
+        if libc::sigaction(signal, &ours, std::ptr::null_mut()) != 0 {
+            tracing::debug!("cannot handle signal {signal}");
+        }
+    }
+}
+
+/// The signal handler: remembers the termination, then runs the handler it replaced.
+extern "C" fn on_termination(signal: libc::c_int) {
+    TERMINATING.store(true, Ordering::SeqCst);
+    let Some(index) = SIGNALS.iter().position(|s| *s == signal) else {
+        return;
+    };
+    let previous = PREVIOUS[index].load(Ordering::SeqCst);
+    if previous != 0 {
+        // SAFETY: `previous` is a plain (non-SA_SIGINFO) handler that was installed for this
+        // signal, so it takes the signal number.
+        let handler: extern "C" fn(libc::c_int) = unsafe { std::mem::transmute(previous) };
+        handler(signal);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Set in the child process of the test below, which raises the signals.
+    const CHILD: &str = "IRLE_TERMINATION_TEST_CHILD";
+
+    /// Raises SIGTERM then SIGCONT (their handlers run before `raise` returns, so nothing looks
+    /// in between) and exits 0 only if the termination is remembered while iceoryx2's own
+    /// record shows only the SIGCONT. Run only as the child of the test below, since a
+    /// termination stays for the life of the process.
+    #[test]
+    #[ignore = "run as a child process by a_termination_followed_by_a_continue_is_not_forgotten"]
+    fn raise_a_termination_then_a_continue() {
+        if std::env::var_os(CHILD).is_none() {
+            return;
+        }
+        install();
+        // SAFETY: raise(3) runs the handler of each signal on this thread.
+        unsafe {
+            libc::raise(libc::SIGTERM);
+            libc::raise(libc::SIGCONT);
+        }
+        let iceoryx2_saw = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
+        let code = if requested() && !iceoryx2_saw { 0 } else { 1 };
+        std::process::exit(code);
+    }
+
+    #[test]
+    fn a_termination_followed_by_a_continue_is_not_forgotten() {
+        let status = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--ignored",
+                "--exact",
+                "ipc::termination::tests::raise_a_termination_then_a_continue",
+            ])
+            .env(CHILD, "1")
+            .stdout(std::process::Stdio::null())
+            .status()
+            .unwrap();
+        assert!(status.success(), "{status}");
+    }
+}
