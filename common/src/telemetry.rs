@@ -17,7 +17,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{SystemTime, UNIX_EPOCH};
 use tracing::span::{Attributes, Id, Record};
 use tracing::{Subscriber, field::Field};
-use tracing_subscriber::filter::{LevelFilter, filter_fn};
+use tracing_subscriber::filter::LevelFilter;
 use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields, format};
 use tracing_subscriber::layer::{Context, SubscriberExt};
 use tracing_subscriber::registry::LookupSpan;
@@ -163,29 +163,50 @@ pub fn init(program: &str, trace: Option<&Path>) -> std::io::Result<TelemetryGua
             .with_filter(EnvFilter::builder().parse_lossy(
                 std::env::var("RUST_LOG").unwrap_or_else(|_| DEFAULT_LOG_FILTER.into()),
             ))
-            // Log lines show no span context, so the log layer takes no spans: formatting
-            // each span's fields was 18% of a busy evaluator's time (BENCHMARKS §1).
-            .with_filter(filter_fn(|metadata| metadata.is_event()));
-    let (chrome, writer) = match trace {
-        Some(path) => {
-            let mut out = BufWriter::new(File::create(path)?);
-            writeln!(out, "[")?;
-            let writer = Arc::new(Mutex::new(TraceWriter { out, first: true }));
-            let layer = ChromeLayer {
-                writer: writer.clone(),
-                pid: std::process::id(),
-            }
-            .with_filter(LevelFilter::INFO);
-            (Some(layer), Some(writer))
-        }
-        None => (None, None),
+            .with_filter(EventsOnly);
+    // A second init (tests, embedded use) keeps the first subscriber; that is fine. Without a
+    // trace there is no trace layer at all (an absent `Option` layer would take every span).
+    let Some(path) = trace else {
+        let _ = tracing_subscriber::registry().with(logs).try_init();
+        return Ok(TelemetryGuard { writer: None });
     };
-    // A second init (tests, embedded use) keeps the first subscriber; that is fine.
+    let mut out = BufWriter::new(File::create(path)?);
+    writeln!(out, "[")?;
+    let writer = Arc::new(Mutex::new(TraceWriter { out, first: true }));
+    let chrome = ChromeLayer {
+        writer: writer.clone(),
+        pid: std::process::id(),
+    }
+    .with_filter(LevelFilter::INFO);
     let _ = tracing_subscriber::registry()
         .with(logs)
         .with(chrome)
         .try_init();
-    Ok(TelemetryGuard { writer })
+    Ok(TelemetryGuard {
+        writer: Some(writer),
+    })
+}
+
+/// The log layer's second filter: events only. Log lines show no span context, and formatting
+/// each span's fields was 18% of a busy evaluator's time (BENCHMARKS §1); a span callsite is
+/// never of interest, so without a trace file spans cost nothing.
+struct EventsOnly;
+
+impl<S> tracing_subscriber::layer::Filter<S> for EventsOnly {
+    fn enabled(&self, metadata: &tracing::Metadata<'_>, _: &Context<'_, S>) -> bool {
+        metadata.is_event()
+    }
+
+    fn callsite_enabled(
+        &self,
+        metadata: &'static tracing::Metadata<'static>,
+    ) -> tracing::subscriber::Interest {
+        if metadata.is_event() {
+            tracing::subscriber::Interest::sometimes()
+        } else {
+            tracing::subscriber::Interest::never()
+        }
+    }
 }
 
 /// Log lines as a command-line tool writes them: `program: message`, with `warning:` or
