@@ -13,6 +13,13 @@
 //! empty; iceoryx2 0.10's dead-node cleanup, which every process runs when it opens its node,
 //! then waits on that segment for ever (an empty mapping has no timeout). [`sweep_empty_segments`]
 //! removes segments that have stayed empty for [`STALE_AFTER`], before each cleanup.
+//!
+//! A node killed while iceoryx2 removed it (or while it removed a dead one) can leave its
+//! directory holding only service and port tags: with no details and no monitor, iceoryx2 no
+//! longer sees a node there and never removes it, but every later node creation reads it
+//! again (44 of them took `irle reproduce` from 0.4 s to 1.2 s). A live node always has its
+//! details, from its creation until its own clean-up ends; so a directory of tags only, with no
+//! monitor, untouched for [`ORPHAN_AFTER`], is removed by the same sweep.
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::MessagingPattern;
@@ -94,6 +101,10 @@ fn repair_lock(patience: Duration) -> Option<File> {
 /// Where POSIX shared memory lives on this host.
 const SHARED_MEMORY: &str = "/dev/shm";
 
+/// How long a node directory of tags only must have been untouched before it is removed (a
+/// node that is removing itself takes milliseconds).
+pub const ORPHAN_AFTER: Duration = Duration::from_secs(60);
+
 /// How often a process looks for empty segments at most (each cleanup of dead nodes asks).
 const SWEEP_EVERY: Duration = Duration::from_millis(500);
 
@@ -132,7 +143,8 @@ fn sweep_now() {
     let configs = stale(&services, |m| {
         age_if_locked(m).is_some_and(|a| a >= STALE_AFTER)
     });
-    if segments.is_empty() && configs.is_empty() {
+    let orphans = orphaned_node_dirs();
+    if segments.is_empty() && configs.is_empty() && orphans.is_empty() {
         return;
     }
     let Some(_lock) = repair_lock(Duration::ZERO) else {
@@ -148,6 +160,66 @@ fn sweep_now() {
         |m| age_if_locked(m).is_some_and(|a| a >= STALE_AFTER),
         "an iceoryx2 service config left locked",
     );
+    remove_orphaned(orphans);
+}
+
+/// Removes each of `dirs` that is still an orphaned node directory; how many it removed.
+fn remove_orphaned(dirs: Vec<PathBuf>) -> usize {
+    let removed = dirs
+        .into_iter()
+        .filter(|dir| is_orphaned_node_dir(dir) && std::fs::remove_dir_all(dir).is_ok())
+        .count();
+    if removed > 0 {
+        tracing::debug!("removed {removed} iceoryx2 node directories holding only tags");
+    }
+    removed
+}
+
+/// The node directories that look orphaned now (see [`is_orphaned_node_dir`]).
+fn orphaned_node_dirs() -> Vec<PathBuf> {
+    let nodes = PathBuf::from(Config::global_config().global.node_dir().to_string());
+    let Ok(entries) = std::fs::read_dir(&nodes) else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .map(|entry| entry.path())
+        .filter(|dir| is_orphaned_node_dir(dir))
+        .collect()
+}
+
+/// Whether `dir` is a node's directory (named by its id) that holds nothing but service and
+/// port tags, has no monitor beside it, and has not changed for [`ORPHAN_AFTER`].
+fn is_orphaned_node_dir(dir: &Path) -> bool {
+    let config = Config::global_config();
+    let node = &config.global.node;
+    let Some(id) = dir.file_name().and_then(|n| n.to_str()) else {
+        return false;
+    };
+    let untouched = std::fs::symlink_metadata(dir).is_ok_and(|m| {
+        m.is_dir()
+            && m.modified()
+                .ok()
+                .and_then(|at| SystemTime::now().duration_since(at).ok())
+                .is_some_and(|age| age >= ORPHAN_AFTER)
+    });
+    if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) || !untouched {
+        return false;
+    }
+    let monitor = format!("{}{id}{}", config.global.prefix, node.monitor_suffix);
+    if dir.with_file_name(monitor).exists() {
+        return false;
+    }
+    let tags = [
+        node.service_tag_suffix.to_string(),
+        node.port_tag_suffix.to_string(),
+    ];
+    std::fs::read_dir(dir).is_ok_and(|entries| {
+        entries.flatten().all(|entry| {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            tags.iter().any(|suffix| name.ends_with(suffix.as_str()))
+        })
+    })
 }
 
 /// Removes each of `paths` that is still `stale` (looked at again under the lock: it may have
@@ -333,5 +405,52 @@ mod tests {
         let service = ServiceName::new(&name).unwrap();
         assert!(!repair::<Ipc>(&service, MessagingPattern::Event, |_| true));
         assert!(static_config_path::<Ipc>(&service, MessagingPattern::Event).exists());
+    }
+
+    /// Makes a node directory (named by a number no node has) holding `files`, last changed
+    /// `age` ago.
+    fn node_dir_with(files: &[&str], age: Duration) -> PathBuf {
+        let nodes = PathBuf::from(Config::global_config().global.node_dir().to_string());
+        let dir = nodes.join(format!("9{}{}", std::process::id(), files.len()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for file in files {
+            File::create(dir.join(file)).unwrap();
+        }
+        File::open(&dir)
+            .unwrap()
+            .set_modified(SystemTime::now() - age)
+            .unwrap();
+        dir
+    }
+
+    #[test]
+    fn only_old_node_directories_of_tags_alone_count_as_orphaned() {
+        let old = ORPHAN_AFTER + Duration::from_secs(5);
+        let tags = node_dir_with(&["iox2_1.service_tag", "iox2_2.port_tag"], old);
+        let young = node_dir_with(&["iox2_1.service_tag"], Duration::ZERO);
+        let live = node_dir_with(
+            &["iox2_1.service_tag", "iox2_2.port_tag", "node.details"],
+            old,
+        );
+        assert!(is_orphaned_node_dir(&tags));
+        assert!(!is_orphaned_node_dir(&young));
+        assert!(!is_orphaned_node_dir(&live));
+        // A monitor beside it says the node may live.
+        let monitor = tags.with_file_name(format!(
+            "iox2_{}.node_monitor",
+            tags.file_name().unwrap().to_string_lossy()
+        ));
+        File::create(&monitor).unwrap();
+        assert!(!is_orphaned_node_dir(&tags));
+        std::fs::remove_file(&monitor).unwrap();
+        assert_eq!(
+            remove_orphaned(vec![tags.clone(), young.clone(), live.clone()]),
+            1
+        );
+        assert!(!tags.exists(), "the orphaned directory is removed");
+        assert!(young.exists() && live.exists());
+        for dir in [young, live] {
+            std::fs::remove_dir_all(dir).unwrap();
+        }
     }
 }
