@@ -81,6 +81,7 @@ impl WakeWords {
 
     /// [`WakeWords::create`], whatever [`SWITCH`] says.
     fn make(service: &str, token: u64) -> Option<Self> {
+        sweep_departed();
         let path = path(service, token);
         let made = OpenOptions::new()
             .read(true)
@@ -220,29 +221,46 @@ impl Drop for WakeWords {
 /// The words of every client of `service` whose file is here, each with its token; files
 /// of processes that are gone are removed on the way.
 pub fn open_all(service: &str) -> Vec<(u64, WakeWords)> {
-    let start = format!("{PREFIX}{:016x}_", service_hash(service));
+    let start = format!("{:016x}_", service_hash(service));
+    living_tokens(|hash_and_token| hash_and_token.strip_prefix(&start))
+        .into_iter()
+        .filter_map(|token| Some((token, WakeWords::open(service, token)?)))
+        .collect()
+}
+
+/// Removes the wake-word files, of any service, of processes that are gone (killed clients
+/// cannot remove their own); once per process, when its first client makes its words.
+fn sweep_departed() {
+    static SWEPT: std::sync::Once = std::sync::Once::new();
+    SWEPT.call_once(|| {
+        living_tokens(|hash_and_token| Some(hash_and_token.split_once('_')?.1));
+    });
+}
+
+/// The tokens of the wake-word files here whose hex token `token_of` finds in the part of
+/// the name after [`PREFIX`] and whose process lives; the files of the others are removed.
+fn living_tokens(token_of: impl Fn(&str) -> Option<&str>) -> Vec<u64> {
     let Ok(entries) = std::fs::read_dir(DIRECTORY) else {
         return Vec::new();
     };
-    let mut found = Vec::new();
+    let mut living = Vec::new();
     for entry in entries.flatten() {
         let name = entry.file_name();
         let Some(token) = name
             .to_str()
-            .and_then(|n| n.strip_prefix(&start))
+            .and_then(|n| n.strip_prefix(PREFIX))
+            .and_then(&token_of)
             .and_then(|hex| u64::from_str_radix(hex, 16).ok())
         else {
             continue;
         };
-        if !process_lives(token_pid(token)) {
+        if process_lives(token_pid(token)) {
+            living.push(token);
+        } else {
             let _ = std::fs::remove_file(entry.path());
-            continue;
-        }
-        if let Some(words) = WakeWords::open(service, token) {
-            found.push((token, words));
         }
     }
-    found
+    living
 }
 
 /// The process that made the wake-up token `token` (see `ipc::new_token`).
