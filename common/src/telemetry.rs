@@ -107,6 +107,8 @@ impl<S: Subscriber + for<'a> LookupSpan<'a>> Layer<S> for ChromeLayer {
     }
 
     fn on_close(&self, id: Id, context: Context<'_, S>) {
+        // The span ends now: what this layer does to write it down is not part of it.
+        let end = now_micros();
         let Some(span) = context.span(&id) else {
             return;
         };
@@ -119,7 +121,7 @@ impl<S: Subscriber + for<'a> LookupSpan<'a>> Layer<S> for ChromeLayer {
             "cat": span.metadata().target(),
             "ph": "X",
             "ts": timing.start,
-            "dur": now_micros() - timing.start,
+            "dur": end - timing.start,
             "pid": self.pid,
             "tid": THREAD_NUMBER.with(|n| *n),
             "args": timing.fields,
