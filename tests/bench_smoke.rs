@@ -121,18 +121,19 @@ fn the_end_to_end_and_bridge_benchmarks_run() {
 
 /// Lost wake-ups: 16 learners paused at random (seeded sleeps, SIGSTOP/SIGCONT) against one
 /// evaluator, both sides blocking a minute at a time, so a lost wake-up would stall a round
-/// trip for that minute and fail the run; the run itself has a time bound.
+/// trip for that minute and fail the run; the run itself has a time bound. With wake words (as
+/// shipped) and without (every wake-up an iceoryx2 event).
 #[test]
 fn learners_paused_at_random_lose_no_wake_up() {
-    let stdout = smoke(
-        "irle-bench",
-        &[
-            "stress",
-            "--learners=16",
-            "--round-trips=16000",
-            "--seed=7",
-            "--timeout-s=150",
-        ],
-    );
-    assert!(stdout.contains("no wake-up lost"), "{stdout}");
+    let stress = [
+        "stress",
+        "--learners=16",
+        "--round-trips=16000",
+        "--seed=7",
+        "--timeout-s=150",
+    ];
+    for extra in [&[][..], &["--no-wake-words"][..]] {
+        let stdout = smoke("irle-bench", &[&stress[..], extra].concat());
+        assert!(stdout.contains("no wake-up lost"), "{stdout}");
+    }
 }
