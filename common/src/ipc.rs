@@ -31,7 +31,7 @@ mod half_created;
 mod termination;
 mod wake_words;
 
-/// The environment variable that, set to `on`, gives clients wake words (off by default).
+/// The environment variable that, set to `off`, gives clients no wake words (on by default).
 pub use wake_words::SWITCH as WAKE_WORDS_SWITCH;
 
 use wake_words::{End, WakeWords};
@@ -66,7 +66,7 @@ pub struct WaitSettings {
     /// Print a "still waiting" line this often.
     pub report_every: Duration,
     /// After sending (or answering), poll this long, yielding the CPU, before blocking; an
-    /// idle process blocks, so it uses no CPU.
+    /// idle process blocks, so it uses no CPU. Default 50 µs, or `IRLE_CLIENT_SPIN_US`.
     pub spin: Duration,
     /// Block at most this long at a time before looking again (for a lost server, a signal,
     /// the deadline); no wake-up is lost, so this is not what bounds an answer's latency.
