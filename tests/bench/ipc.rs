@@ -300,11 +300,11 @@ struct Figures {
     asked: usize,
 }
 
-/// Runs the clients of one configuration against the server `server_pid`, and merges their
-/// figures with the server's CPU time per verdict.
-fn measure(children: Result<Vec<Child>>, server_pid: u32) -> Result<Figures> {
+/// Runs the clients `spawn` starts against the server `server_pid`, and merges their figures
+/// with the server's CPU time per question (read from before the first client starts).
+fn measure(spawn: impl FnOnce() -> Result<Vec<Child>>, server_pid: u32) -> Result<Figures> {
     let before = cpu_ticks(server_pid);
-    let mut figures = collect(children?)?;
+    let mut figures = collect(spawn()?)?;
     let ticks = cpu_ticks(server_pid).saturating_sub(before);
     figures.server_cpu_us = ticks as f64 * 1e6 / ticks_per_second() / figures.asked.max(1) as f64;
     Ok(figures)
@@ -576,8 +576,8 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
     for &(learners, batch) in &args.rows {
         let count = (args.count / batch).max(1);
         let run = |wake_words: bool, mode: &str, target: &str, pid: u32| {
-            let clients = spawn_clients(wake_words, mode, target, k, learners, count, batch);
-            measure(clients, pid)
+            let spawn = || spawn_clients(wake_words, mode, target, k, learners, count, batch);
+            measure(spawn, pid)
         };
         let iceoryx2 = run(true, "ipc-client", servers.experiment, servers.evaluator)?;
         let events = run(false, "ipc-client", servers.experiment, servers.evaluator)?;
