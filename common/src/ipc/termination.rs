@@ -41,10 +41,9 @@ pub(super) fn requested() -> bool {
 pub(super) fn install() {
     static INSTALLED: Once = Once::new();
     INSTALLED.call_once(|| {
-        // iceoryx2 installs its handlers when first asked; ask now, so ours go in front.
-        if iceoryx2_bb_posix::signal::SignalHandler::termination_requested() {
-            remember();
-        }
+        // iceoryx2 installs its handlers when first asked; ask now, so ours go in front
+        // (a termination that came before is remembered on the way).
+        requested();
         for (index, signal) in SIGNALS.into_iter().enumerate() {
             chain(index, signal);
         }
