@@ -115,7 +115,7 @@ fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
         irle_common::services::verdict(&experiment, "w1"),
     ] {
         assert!(
-            !irle_common::ipc::request_response_exists(&service).unwrap(),
+            !irle_ipc::request_response_exists(&service).unwrap(),
             "{service} was left behind"
         );
     }

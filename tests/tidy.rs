@@ -3,8 +3,9 @@
 use std::path::{Path, PathBuf};
 
 /// The workspace's crates, by directory.
-const CRATES: [&str; 7] = [
+const CRATES: [&str; 8] = [
     "common",
+    "ipc",
     "simulator",
     "learner",
     "evaluator",
@@ -102,15 +103,19 @@ fn is_library(name: &str) -> bool {
     !name.starts_with("tests/") && !name.ends_with("main.rs") && !name.contains("/examples/")
 }
 
+/// iceoryx2 stays behind the transport crate; `common::wire` only derives its marker for
+/// the messages.
 #[test]
-fn only_common_ipc_and_wire_name_iceoryx2() {
-    assert_eq!(
-        users_of("iceoryx2"),
-        [
-            "common/src/ipc.rs",
-            "common/src/ipc/half_created.rs",
-            "common/src/wire.rs"
-        ]
+fn only_the_transport_crate_and_wire_name_iceoryx2() {
+    let users = users_of("iceoryx2");
+    let outside: Vec<&String> = users
+        .iter()
+        .filter(|u| !u.starts_with("ipc/src/") && *u != "common/src/wire.rs")
+        .collect();
+    assert!(outside.is_empty(), "{outside:?} name iceoryx2");
+    assert!(
+        users.contains(&"common/src/wire.rs".to_string()),
+        "{users:?}"
     );
 }
 
@@ -129,8 +134,9 @@ fn only_the_bridge_names_zenoh() {
     );
 }
 
-/// The learner library depends on `irle-common` alone of the product's crates, in its
-/// manifest and in its code; simulator and evaluator stand behind its ports.
+/// The learner library depends on no other product crate: `irle-common` (the vocabulary) and
+/// `irle-ipc` (the transport, named only by its `ipc` ports), in its manifest and in its
+/// code; simulator and evaluator stand behind its ports.
 #[test]
 fn the_learner_library_depends_on_no_other_product_crate() {
     let manifest = std::fs::read_to_string(root().join("learner/Cargo.toml")).unwrap();
@@ -144,7 +150,18 @@ fn the_learner_library_depends_on_no_other_product_crate() {
         .filter_map(|l| l.split(['.', ' ', '=']).next())
         .filter(|name| name.starts_with("irle-"))
         .collect();
-    assert_eq!(products, ["irle-common"], "{dependencies}");
+    assert_eq!(products, ["irle-common", "irle-ipc"], "{dependencies}");
+    // The transport is the process's business (its ports, its flags): the algorithm never sees it.
+    let process = [
+        "learner/src/ipc.rs",
+        "learner/src/cli.rs",
+        "learner/src/main.rs",
+    ];
+    let transport: Vec<String> = users_of("irle_ipc")
+        .into_iter()
+        .filter(|u| u.starts_with("learner/") && !process.contains(&u.as_str()))
+        .collect();
+    assert!(transport.is_empty(), "irle_ipc is named in {transport:?}");
     for other in [
         "irle_simulator",
         "irle_evaluator",

@@ -10,9 +10,9 @@
 use anyhow::{Context, Result, anyhow};
 use irle_bridge::cli::{BenchArgs, EchoArgs};
 use irle_common::FeatureExpectations;
-use irle_common::ipc::{self, RpcClient, WaitSettings};
-use irle_common::services::{self, Limits};
+use irle_common::services;
 use irle_common::wire::{VerdictQuestion, VerdictRequest, VerdictResponse};
+use irle_ipc::{self as ipc, RpcClient, Transport, WaitSettings};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
@@ -203,11 +203,14 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     delayed_throughput(args, &mut started, &node)
 }
 
-/// How long the calls of the benchmark may wait.
-fn bench_wait() -> WaitSettings {
-    WaitSettings {
-        timeout: Duration::from_secs(60),
-        ..WaitSettings::default()
+/// The benchmark's transport: its calls wait at most a minute.
+fn bench_transport() -> Transport {
+    Transport {
+        wait: WaitSettings {
+            timeout: Duration::from_secs(60),
+            ..WaitSettings::default()
+        },
+        ..Transport::default()
     }
 }
 
@@ -263,14 +266,13 @@ fn bridged_round_trips(
         node,
         &services::verdict(&host_a, "w1"),
         "evaluator \"w1\" (bridged)",
-        Limits::default(),
+        &bench_transport(),
     )?;
-    let wait = bench_wait();
-    verdicts.call(node, question(0)?, &wait)?;
+    verdicts.call(node, question(0)?)?;
     let mut bridged = Vec::with_capacity(args.requests);
     for i in 0..args.requests {
         let t = Instant::now();
-        verdicts.call(node, question(1 + i as u64)?, &wait)?;
+        verdicts.call(node, question(1 + i as u64)?)?;
         bridged.push(t.elapsed().as_secs_f64() * 1e6);
     }
     bridged.sort_by(f64::total_cmp);
@@ -289,18 +291,15 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
         Duration::from_millis(args.delay_ms),
     )?;
     bridged_evaluator(started, &host_c, &host_d, export_port, relay_port)?;
-    let (service, limits, wait) = (
-        services::verdict(&host_c, "w1"),
-        Limits::default(),
-        bench_wait(),
-    );
-    let delayed =
-        RpcClient::<VerdictRequest, VerdictResponse>::create(node, &service, "bridged", limits)?;
-    delayed.call(node, question(0)?, &wait)?;
+    let (service, transport) = (services::verdict(&host_c, "w1"), bench_transport());
+    let delayed = RpcClient::<VerdictRequest, VerdictResponse>::create(
+        node, &service, "bridged", &transport,
+    )?;
+    delayed.call(node, question(0)?)?;
     let seconds = Duration::from_secs_f64(args.seconds);
     let (t, mut one) = (Instant::now(), 0u64);
     while t.elapsed() < seconds {
-        delayed.call(node, question(10_000_000 + one)?, &wait)?;
+        delayed.call(node, question(10_000_000 + one)?)?;
         one += 1;
     }
     let sequential = one as f64 / t.elapsed().as_secs_f64();
@@ -311,7 +310,7 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
             std::thread::spawn(move || -> Result<u64> {
                 let node = ipc::open_node(&format!("irle-bridge-bench-{c}"))?;
                 let client = RpcClient::<VerdictRequest, VerdictResponse>::create(
-                    &node, &service, "bridged", limits,
+                    &node, &service, "bridged", &transport,
                 )?;
                 let mut done = 0u64;
                 let mut next = 100_000_000 * (c as u64 + 1);
@@ -319,7 +318,7 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
                     let batch: Vec<VerdictRequest> =
                         (0..16).map(|i| question(next + i)).collect::<Result<_>>()?;
                     next += 16;
-                    done += client.call_many(&node, &batch, &wait)?.len() as u64;
+                    done += client.call_many(&node, &batch)?.len() as u64;
                 }
                 Ok(done)
             })

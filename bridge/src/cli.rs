@@ -1,6 +1,6 @@
 //! The `irle-bridge` command line, typed, so the launcher builds it as a value.
 
-use irle_common::cli::ServiceArgs;
+use irle_ipc::ServiceArgs;
 
 /// Carry an irle service (an evaluator or the simulator) between hosts over zenoh.
 #[derive(Debug, Clone, PartialEq, clap::Parser, serde::Serialize)]

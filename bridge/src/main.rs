@@ -20,12 +20,12 @@ mod bench;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Parser;
 use irle_bridge::cli::{Args, BridgeArgs, Mode};
-use irle_common::ipc::{self, IpcNode, RpcClient, RpcServer};
 use irle_common::services;
 use irle_common::wire::{
     Message, Routed, SolveRequest, SolveResponse, VerdictRequest, VerdictResponse, message_bytes,
     message_from_bytes,
 };
+use irle_ipc::{self as ipc, IpcNode, RpcClient, RpcServer};
 use std::collections::HashMap;
 use std::fmt::Debug;
 use std::path::Path;
@@ -177,14 +177,13 @@ where
     Resp: Message + Debug + ipc::ZeroCopySend + 'static,
 {
     let session = open_session(args)?;
-    let client = RpcClient::<Req, Resp>::create(node, local, peer, args.service.limits())?
+    let client = RpcClient::<Req, Resp>::create(node, local, peer, &args.service.transport())?
         .with_label("import");
     let queryable = session
         .declare_queryable(key)
         .wait()
         .map_err(|e| anyhow!("cannot serve {key} on zenoh: {e}"))?;
     tracing::info!("exporting {local} as {key}");
-    let wait = args.service.wait();
     let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
     while ipc::pause(node, Duration::ZERO) {
         let Ok(Some(first)) = queryable.recv_timeout(Duration::from_millis(200)) else {
@@ -224,7 +223,7 @@ where
             continue;
         }
         let requests: Vec<Req> = to_ask.iter().map(|(_, r, _)| *r).collect();
-        match client.call_many(node, &requests, &wait) {
+        match client.call_many(node, &requests) {
             Ok(responses) => {
                 if answered.len() + responses.len() > CACHE {
                     answered.clear();
@@ -270,7 +269,7 @@ where
     Resp: Message + Debug + ipc::ZeroCopySend + 'static,
 {
     let session = open_session(args)?;
-    let server = RpcServer::<Req, Resp>::create(node, local, args.service.limits())?;
+    let server = RpcServer::<Req, Resp>::create(node, local, &args.service.transport())?;
     tracing::info!("serving {local} from {key} on the other host");
     let mut reporter = Reporter {
         last: HashMap::new(),
@@ -348,7 +347,6 @@ where
                 }
             }
         },
-        Duration::from_secs(1),
     )?;
     tracing::info!("stopped");
     Ok(())

@@ -1,68 +1,10 @@
-//! Command lines: the flags every irle process shares (the experiment namespace and service
-//! limits), and [`to_args`], which writes any typed `Args` back as the flags that parse into it.
+//! Command lines: [`to_args`], which writes any typed `Args` back as the flags that parse into
+//! it, a binary's exit ([`exit_code`], [`permanent`]), and the small parsers and words that
+//! every binary shares.
 
 use crate::Error;
-use crate::ipc::WaitSettings;
-use crate::services::Limits;
 use clap::ArgAction;
 use serde_json::Value;
-use std::time::Duration;
-
-/// Flags that say which services a process joins and how long it waits for peers.
-#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
-pub struct ServiceArgs {
-    /// The experiment: every service name is namespaced by it, so experiments never cross.
-    #[arg(long, default_value = DEFAULT_EXPERIMENT, value_parser = parse_experiment)]
-    pub experiment: String,
-    /// Clients per service (learners sharing one evaluator); must be equal in every process.
-    #[arg(long, default_value_t = Limits::default().max_clients)]
-    pub max_clients: usize,
-    /// Processes per service; must be equal in every process.
-    #[arg(long, default_value_t = Limits::default().max_nodes)]
-    pub max_nodes: usize,
-    /// Seconds to wait for a peer (a server to appear, an answer) before giving up.
-    #[arg(long, default_value_t = DEFAULT_WAIT_TIMEOUT)]
-    pub wait_timeout: u64,
-    /// Write a Chrome/Perfetto trace of this process's spans to FILE (open it in ui.perfetto.dev).
-    #[arg(long, value_name = "FILE")]
-    pub trace: Option<std::path::PathBuf>,
-}
-
-/// `--experiment`'s default.
-pub const DEFAULT_EXPERIMENT: &str = "default";
-/// `--wait-timeout`'s default, in seconds.
-pub const DEFAULT_WAIT_TIMEOUT: u64 = 600;
-
-impl Default for ServiceArgs {
-    fn default() -> Self {
-        let limits = Limits::default();
-        Self {
-            experiment: DEFAULT_EXPERIMENT.into(),
-            max_clients: limits.max_clients,
-            max_nodes: limits.max_nodes,
-            wait_timeout: DEFAULT_WAIT_TIMEOUT,
-            trace: None,
-        }
-    }
-}
-
-impl ServiceArgs {
-    /// The service limits these flags give.
-    pub fn limits(&self) -> Limits {
-        Limits {
-            max_clients: self.max_clients,
-            max_nodes: self.max_nodes,
-        }
-    }
-
-    /// The wait settings these flags give.
-    pub fn wait(&self) -> WaitSettings {
-        WaitSettings {
-            timeout: Duration::from_secs(self.wait_timeout),
-            ..WaitSettings::default()
-        }
-    }
-}
 
 /// The directory holding this executable, where the sibling irle binaries live.
 pub fn sibling_dir() -> std::path::PathBuf {

@@ -1,10 +1,9 @@
-//! The crate's one error type: invalid values, malformed messages, and transport failures.
+//! The crate's one error type: invalid values and malformed messages.
 
 use crate::wire::{ADVANTAGES_PER_PAGE, MAX_FEATURES, PROTOCOL_VERSION, status};
-use std::time::Duration;
 
-/// An invalid value (weights, feature expectations, verdict, identifier), a received message
-/// that is malformed, or a failure of the iceoryx2 transport.
+/// An invalid value (weights, feature expectations, verdict, identifier), or a received
+/// message that is malformed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -78,36 +77,6 @@ pub enum Error {
         /// The peer's message.
         message: String,
     },
-    /// iceoryx2 refused an operation.
-    #[error("iceoryx2: {operation} failed: {detail}")]
-    Transport {
-        /// What was being done.
-        operation: String,
-        /// iceoryx2's error.
-        detail: String,
-    },
-    /// A bounded wait ran out.
-    #[error(
-        "no answer or sign of life for {:.1} s while waiting for {what} (the whole call waited {:.1} s; --wait-timeout sets the limit)",
-        waited.as_secs_f64(),
-        total.as_secs_f64()
-    )]
-    Timeout {
-        /// What was awaited, in words.
-        what: String,
-        /// How long since the last answer or sign of life.
-        waited: Duration,
-        /// How long the whole call waited.
-        total: Duration,
-    },
-    /// SIGINT or SIGTERM arrived while waiting.
-    #[error("interrupted by a termination signal while waiting for {0}")]
-    Interrupted(String),
-    /// Another live process already serves (or publishes) this service.
-    #[error(
-        "{0} is already in use by another running process (another experiment of this name, or a second process with this name?)"
-    )]
-    InUse(String),
 }
 
 impl Error {

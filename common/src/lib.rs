@@ -3,15 +3,14 @@
 //! This crate holds plain domain types ([`Weights`], [`FeatureExpectations`], [`Verdict`],
 //! [`RobotId`], [`ObjectiveId`]), the typed [`Error`] for invalid values, and the seeded
 //! random-number generator every crate uses so that runs are reproducible.
-//! [`wire`] holds the `#[repr(C)]` messages that cross processes, [`services`] their names, and
-//! [`ipc`] the request-response and publish-subscribe plumbing over iceoryx2 that every process
-//! shares. It knows nothing about buildings, solvers or polytopes.
+//! [`wire`] holds the `#[repr(C)]` messages that cross processes and [`services`] their names;
+//! the transport that carries them is `irle-ipc`'s. It knows nothing about buildings, solvers
+//! or polytopes.
 #![warn(missing_docs)]
 
 pub mod cli;
 mod error;
 pub mod files;
-pub mod ipc;
 mod model;
 mod rng;
 pub mod services;

@@ -1,6 +1,6 @@
 //! The `irle-evaluator` command line, typed, so the launcher builds it as a value.
 
-use irle_common::cli::ServiceArgs;
+use irle_ipc::ServiceArgs;
 use std::path::PathBuf;
 
 /// Serve an evaluator: given two feature expectations mu' and mu'', answer 1 (prefer mu'),

@@ -1,9 +1,9 @@
 //! The evaluator's `verdict` service: validates each question and answers it with a judge.
 
 use crate::judge::{Judge, Waiting};
-use irle_common::ipc::{self, IpcNode, RpcServer, ServeEnd};
-use irle_common::services::{self, Limits};
+use irle_common::services;
 use irle_common::wire::{VerdictRequest, VerdictResponse, status};
+use irle_ipc::{IpcNode, RpcServer, ServeEnd, Transport};
 use std::time::Duration;
 
 /// Serves `verdict` as evaluator `name` of `experiment` until SIGINT/SIGTERM.
@@ -12,16 +12,16 @@ pub fn serve(
     experiment: &str,
     name: &str,
     judge: &mut dyn Judge,
-    limits: Limits,
-) -> Result<ServeEnd, irle_common::Error> {
+    transport: &Transport,
+) -> Result<ServeEnd, irle_ipc::Error> {
     let service = services::verdict(experiment, name);
-    let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, limits)?;
+    let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, transport)?;
     // Kept while serving: learners wait for a person's answers without a deadline.
     let _person = if judge.unhurried() {
-        Some(irle_common::ipc::declare(
+        Some(irle_ipc::declare(
             node,
             &services::person_answers(&service),
-            limits,
+            transport.limits,
         )?)
     } else {
         None
@@ -54,29 +54,13 @@ pub fn serve(
                 judge.waiting(&waiting());
                 respond(judge, request, &mut waiting)
             },
-            Duration::from_secs(1),
         );
     }
     if judge.durable() {
         // Group commit: the waiting questions are answered together, one log sync for all.
-        return server.serve_batches(
-            node,
-            |requests| answer_batch(judge, requests),
-            idle_tick(),
-            || true,
-        );
+        return server.serve_batches(node, |requests| answer_batch(judge, requests), || true);
     }
-    server.serve(node, |request| answer(judge, request), idle_tick(), || true)
-}
-
-/// The environment variable that sets [`idle_tick`] in milliseconds.
-pub const IDLE_TICK_VAR: &str = "IRLE_IDLE_TICK_MS";
-
-/// How long a machine judge's server sleeps at most when no question comes (1 s unless
-/// `IRLE_IDLE_TICK_MS` says otherwise; the wake-up stress test makes it long, so that a lost
-/// wake-up would show as a stall instead of being covered by the tick).
-fn idle_tick() -> Duration {
-    ipc::duration_from_env(IDLE_TICK_VAR, Duration::from_millis, Duration::from_secs(1))
+    server.serve(node, |request| answer(judge, request), || true)
 }
 
 /// The answers to a batch of requests, made durable together (`Judge::commit`, one log sync)

@@ -79,10 +79,10 @@ fn run(cli: Args) -> Result<()> {
             cli.noise
         )))?;
     }
-    let node = irle_common::ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
+    let node = irle_ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
     let (default_name, mut judge): (String, Box<dyn Judge + '_>) = if cli.human {
         let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
-        let stop = Box::new(|| !irle_common::ipc::pause(&node, std::time::Duration::ZERO));
+        let stop = Box::new(|| !irle_ipc::pause(&node, std::time::Duration::ZERO));
         let judge = irle_evaluator::human::HumanJudge::new(
             irle_evaluator::human::stdin_lines(),
             std::io::stdout(),
@@ -92,7 +92,7 @@ fn run(cli: Args) -> Result<()> {
         ("human".into(), Box::new(judge))
     } else if cli.web {
         let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
-        let stop = Box::new(|| !irle_common::ipc::pause(&node, std::time::Duration::ZERO));
+        let stop = Box::new(|| !irle_ipc::pause(&node, std::time::Duration::ZERO));
         let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, stop)?;
         tracing::info!("answer in a browser at {}", judge.url());
         ("web".into(), Box::new(judge))
@@ -130,7 +130,7 @@ fn run(cli: Args) -> Result<()> {
         &cli.service.experiment,
         &name,
         judge.as_mut(),
-        cli.service.limits(),
+        &cli.service.transport(),
     )
     .context("serving verdict")?;
     tracing::info!("stopped");

@@ -1,7 +1,7 @@
 //! The `irle` command line, typed like every binary's (`CommandLine::to_args` writes it back).
 
 use crate::launcher;
-use irle_common::cli::ServiceArgs;
+use irle_ipc::ServiceArgs;
 use irle_learner::WeightSign;
 use irle_learner::strategy::Strategy;
 use std::path::PathBuf;

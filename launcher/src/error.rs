@@ -104,7 +104,10 @@ pub enum Error {
     /// The simulator library failed (loading a building, solving for a table).
     #[error(transparent)]
     Simulator(#[from] irle_simulator::Error),
-    /// The transport failed, or a shared value is invalid.
+    /// The transport failed.
+    #[error(transparent)]
+    Transport(#[from] irle_ipc::Error),
+    /// A shared value is invalid.
     #[error(transparent)]
     Common(#[from] irle_common::Error),
 }

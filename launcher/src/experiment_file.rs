@@ -26,8 +26,8 @@
 use crate::Error;
 use crate::launcher::{EvaluatorSpec, LaunchPlan, LearnerSpec, RemoteService};
 use clap::Parser;
-use irle_common::cli::ServiceArgs;
 use irle_evaluator::cli::Args as EvaluatorArgs;
+use irle_ipc::ServiceArgs;
 use irle_learner::WeightSign;
 use irle_learner::cli::Args as LearnerArgs;
 use irle_learner::strategy::Strategy;

@@ -4,8 +4,7 @@
 
 use crate::Error;
 use irle_bridge::cli::{Args as BridgeCli, BridgeArgs, Mode as BridgeMode};
-use irle_common::cli::{CommandLine, ServiceArgs};
-use irle_common::ipc::{self, IpcNode, ProgressSubscriber};
+use irle_common::cli::CommandLine;
 use irle_common::services;
 use irle_common::telemetry::TracePart;
 use irle_common::wire::{
@@ -13,6 +12,8 @@ use irle_common::wire::{
     VerdictResponse,
 };
 use irle_evaluator::cli::Args as EvaluatorArgs;
+use irle_ipc::ServiceArgs;
+use irle_ipc::{self as ipc, IpcNode, ProgressSubscriber};
 use irle_learner::cli::Args as LearnerArgs;
 use irle_simulator::cli::Args as SimulatorArgs;
 use serde::Serialize;
@@ -834,7 +835,7 @@ fn follow_learners(
         index: vec![None; plan.learners.len()],
         results: vec![None; plan.learners.len()],
     };
-    let (timeout, started) = (plan.service.wait().timeout, Instant::now());
+    let (timeout, started) = (plan.service.transport().wait.timeout, Instant::now());
     while following.results.iter().any(Option::is_none) {
         if started.elapsed() > timeout {
             return Err(Error::Timeout(timeout));

@@ -2,8 +2,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency};
+use irle_ipc::ServiceArgs;
 use irle_launcher::cli::{self, Args, Command, DurabilityArgs, ReproduceArgs, WeightList};
 use irle_launcher::report::{self, LearnerRow, Report};
 use irle_launcher::reproduce::{self, TraceDir};
@@ -255,7 +255,7 @@ fn run_experiment(
             learner.args.plots = Some(dir.clone());
         }
     }
-    let node = irle_common::ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
+    let node = irle_ipc::open_node("irle-launcher").context("cannot join iceoryx2")?;
     let mut view =
         reproduce::ProgressView::new(plan.learners.iter().map(|l| l.name.clone()).collect());
     let outcome = launcher::launch(&node, &plan, |report| view.update(report))

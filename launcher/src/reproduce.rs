@@ -5,10 +5,10 @@ use crate::Error;
 use crate::experiment::{self, LearnedCell, Tables};
 use crate::launcher::{self, EvaluatorSpec, LaunchOutcome, LaunchPlan, LearnerSpec};
 use clap::Parser;
-use irle_common::cli::ServiceArgs;
 use irle_common::telemetry::{self, StageLatency, TracePart};
 use irle_common::wire::{ProgressReport, ProgressState};
 use irle_evaluator::cli::Args as EvaluatorArgs;
+use irle_ipc::ServiceArgs;
 use irle_learner::WeightSign;
 use irle_learner::cli::Args as LearnerArgs;
 use irle_learner::strategy::Strategy;
@@ -312,7 +312,7 @@ pub fn across_processes(
     building: &Building,
     plan: &LaunchPlan,
 ) -> Result<(Tables, LaunchOutcome), Error> {
-    let node = irle_common::ipc::open_node("irle-launcher")?;
+    let node = irle_ipc::open_node("irle-launcher")?;
     let mut view = ProgressView::new(plan.learners.iter().map(|l| l.name.clone()).collect());
     let outcome = launcher::launch(&node, plan, |report| view.update(report))?;
     let n_objectives = building.objectives().len().max(1);

@@ -2,7 +2,7 @@
 
 use crate::WeightSign;
 use crate::strategy::Strategy;
-use irle_common::cli::ServiceArgs;
+use irle_ipc::ServiceArgs;
 
 /// Learn one robot's reward weights from an evaluator's verdicts (the Incremental Feasibility
 /// Algorithm), asking the simulator for policies and the evaluator for preferences.

@@ -2,13 +2,13 @@
 //! evaluator's `verdict` services as [`RlSolver`] and [`Evaluator`], and the `progress` publisher.
 
 use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
-use irle_common::ipc::{IpcNode, ProgressPublisher, RpcClient, WaitSettings, is_served};
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
     ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, AskProgress, Progress,
     ProgressReport, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
 };
 use irle_common::{Verdict, Weights};
+use irle_ipc::{IpcNode, ProgressPublisher, RpcClient, Transport, is_served};
 
 /// The simulator's `solve` service for one robot (and its `advantages` service, if served).
 pub struct RemoteSolver<'n> {
@@ -17,10 +17,9 @@ pub struct RemoteSolver<'n> {
     /// `None` until first needed; then the client, or `None` if the simulator does not serve it.
     advantages: Option<Option<RpcClient<AdvantageRequest, AdvantageResponse>>>,
     experiment: String,
-    limits: Limits,
+    transport: Transport,
     learner: String,
     robot: String,
-    wait: WaitSettings,
     next_request: u64,
 }
 
@@ -31,21 +30,23 @@ impl<'n> RemoteSolver<'n> {
         experiment: &str,
         learner: &str,
         robot: &str,
-        limits: Limits,
-        wait: WaitSettings,
-    ) -> Result<Self, irle_common::Error> {
-        let client =
-            RpcClient::create(node, &services::solve(experiment), "the simulator", limits)?
-                .with_label(learner);
+        transport: &Transport,
+    ) -> Result<Self, irle_ipc::Error> {
+        let client = RpcClient::create(
+            node,
+            &services::solve(experiment),
+            "the simulator",
+            transport,
+        )?
+        .with_label(learner);
         Ok(Self {
             node,
             client,
             advantages: None,
             experiment: experiment.to_string(),
-            limits,
+            transport: *transport,
             learner: learner.to_string(),
             robot: robot.to_string(),
-            wait,
             next_request: 1,
         })
     }
@@ -74,7 +75,7 @@ impl RlSolver for RemoteSolver<'_> {
             count = requests.len()
         )
         .entered();
-        let responses = self.client.call_many(self.node, &requests, &self.wait)?;
+        let responses = self.client.call_many(self.node, &requests)?;
         requests
             .iter()
             .zip(responses)
@@ -97,11 +98,14 @@ impl RlSolver for RemoteSolver<'_> {
     ) -> Result<Option<OptimalityCheck>, PortError> {
         if self.advantages.is_none() {
             let name = services::advantages(&self.experiment);
-            let served =
-                is_served::<AdvantageRequest, AdvantageResponse>(self.node, &name, self.limits)?;
+            let served = is_served::<AdvantageRequest, AdvantageResponse>(
+                self.node,
+                &name,
+                self.transport.limits,
+            )?;
             self.advantages = Some(if served {
                 Some(
-                    RpcClient::create(self.node, &name, "the simulator", self.limits)?
+                    RpcClient::create(self.node, &name, "the simulator", &self.transport)?
                         .with_label(&self.learner),
                 )
             } else {
@@ -118,18 +122,13 @@ impl RlSolver for RemoteSolver<'_> {
             Ok(AdvantageRequest::new(solve, first))
         };
         let id = self.next_request;
-        let first = client
-            .call(self.node, request(id, 0)?, &self.wait)?
-            .decode()?;
+        let first = client.call(self.node, request(id, 0)?)?.decode()?;
         let pages: Vec<AdvantageRequest> = (1..first.total.div_ceil(ADVANTAGES_PER_PAGE))
             .map(|page| request(id + page as u64, page * ADVANTAGES_PER_PAGE))
             .collect::<Result<_, _>>()?;
         self.next_request += 1 + pages.len() as u64;
         let mut advantages = first.advantages;
-        for (request, response) in pages
-            .iter()
-            .zip(client.call_many(self.node, &pages, &self.wait)?)
-        {
+        for (request, response) in pages.iter().zip(client.call_many(self.node, &pages)?) {
             if response.solve.request_id != request.solve.request_id {
                 return Err(format!(
                     "the simulator answered request {} to request {}",
@@ -164,7 +163,6 @@ pub struct RemoteEvaluator<'n> {
     client: RpcClient<VerdictRequest, VerdictResponse>,
     learner: String,
     robot: String,
-    wait: WaitSettings,
     next_query: u64,
     /// How far the learner is, sent with every question.
     progress: AskProgress,
@@ -178,14 +176,13 @@ impl<'n> RemoteEvaluator<'n> {
         evaluator: &str,
         learner: &str,
         robot: &str,
-        limits: Limits,
-        wait: WaitSettings,
-    ) -> Result<Self, irle_common::Error> {
+        transport: &Transport,
+    ) -> Result<Self, irle_ipc::Error> {
         let client = RpcClient::create(
             node,
             &services::verdict(experiment, evaluator),
             &format!("evaluator {evaluator:?}"),
-            limits,
+            transport,
         )?
         .with_label(learner)
         .patient_with_people();
@@ -194,7 +191,6 @@ impl<'n> RemoteEvaluator<'n> {
             client,
             learner: learner.to_string(),
             robot: robot.to_string(),
-            wait,
             next_query: 1,
             progress: AskProgress::default(),
         })
@@ -239,7 +235,7 @@ impl Evaluator for RemoteEvaluator<'_> {
             count = requests.len()
         )
         .entered();
-        let responses = self.client.call_many(self.node, &requests, &self.wait)?;
+        let responses = self.client.call_many(self.node, &requests)?;
         requests
             .iter()
             .zip(responses)
@@ -269,7 +265,7 @@ impl ProgressSender {
         experiment: &str,
         learner: &str,
         limits: Limits,
-    ) -> Result<Self, irle_common::Error> {
+    ) -> Result<Self, irle_ipc::Error> {
         Ok(Self {
             publisher: ProgressPublisher::create(
                 node,

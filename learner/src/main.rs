@@ -4,8 +4,8 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use irle_common::cli::permanent;
-use irle_common::ipc::IpcNode;
 use irle_common::wire::{ProgressReport, ProgressState};
+use irle_ipc::IpcNode;
 use irle_learner::cli::{Args, LearnerKind};
 use irle_learner::feasibility::{Journal, Query};
 use irle_learner::ipc::{ProgressSender, RemoteEvaluator, RemoteSolver};
@@ -117,8 +117,8 @@ fn run(cli: Args) -> Result<()> {
     if cli.resume && cli.state.is_none() {
         Err(permanent("--resume needs --state FILE"))?;
     }
-    let node = irle_common::ipc::open_node(&format!("irle-learner-{name}"))
-        .context("cannot join iceoryx2")?;
+    let node =
+        irle_ipc::open_node(&format!("irle-learner-{name}")).context("cannot join iceoryx2")?;
     let ports = Ports::connect(&node, &cli, &name)?;
     let prior = shared_answers(&cli).map_err(permanent)?;
     if !cli.prior.is_empty() {
@@ -142,21 +142,16 @@ struct Ports<'n> {
 impl<'n> Ports<'n> {
     /// Connects learner `name` to the simulator and the evaluator, and publishes its progress.
     fn connect(node: &'n IpcNode, cli: &Args, name: &str) -> Result<Self> {
-        let (experiment, limits, wait) = (
-            &cli.service.experiment,
-            cli.service.limits(),
-            cli.service.wait(),
-        );
-        let progress = ProgressSender::create(node, experiment, name, limits)?;
-        let solver = RemoteSolver::connect(node, experiment, name, &cli.robot, limits, wait)?;
+        let (experiment, transport) = (&cli.service.experiment, cli.service.transport());
+        let progress = ProgressSender::create(node, experiment, name, transport.limits)?;
+        let solver = RemoteSolver::connect(node, experiment, name, &cli.robot, &transport)?;
         let evaluator = RemoteEvaluator::connect(
             node,
             experiment,
             &cli.evaluator,
             name,
             &cli.robot,
-            limits,
-            wait,
+            &transport,
         )?;
         Ok(Self {
             node,
@@ -170,7 +165,7 @@ impl<'n> Ports<'n> {
 /// Stays `cli.linger` seconds so a monitor that subscribed can read the final report (a
 /// termination signal ends it early).
 fn linger(node: &IpcNode, cli: &Args) {
-    irle_common::ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
+    irle_ipc::pause(node, Duration::from_secs_f64(cli.linger.max(0.0)));
 }
 
 /// The constraints of the answers saved by the learners of `--prior` (same evaluator and

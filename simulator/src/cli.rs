@@ -1,6 +1,6 @@
 //! The `irle-simulator` command line, typed, so the launcher builds it as a value.
 
-use irle_common::cli::ServiceArgs;
+use irle_ipc::ServiceArgs;
 use std::path::PathBuf;
 
 /// Serve the RL-solver: (robot, w) -> (policy id, mu, Eval) for every robot of a building.

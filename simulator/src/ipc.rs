@@ -6,11 +6,10 @@
 use crate::mdp::Mdp;
 use crate::solver::{ExactSolver, Solution};
 use irle_common::Weights;
-use irle_common::ipc::{IpcNode, RpcServer, ServeEnd};
-use irle_common::services::{self, Limits};
+use irle_common::services;
 use irle_common::wire::{AdvantageRequest, AdvantageResponse, SolveRequest, SolveResponse, status};
+use irle_ipc::{IpcNode, RpcServer, ServeEnd, Transport};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::Duration;
 
 /// Serves `solve` for every named model (a building's robots, or MDP files) until
 /// SIGINT/SIGTERM, or until `stop` is set.
@@ -18,11 +17,11 @@ pub fn serve(
     node: &IpcNode,
     experiment: &str,
     robots: &[(String, &Mdp)],
-    limits: Limits,
+    transport: &Transport,
     stop: &AtomicBool,
-) -> Result<ServeEnd, irle_common::Error> {
+) -> Result<ServeEnd, irle_ipc::Error> {
     let name = services::solve(experiment);
-    let server = RpcServer::<SolveRequest, SolveResponse>::create(node, &name, limits)?;
+    let server = RpcServer::<SolveRequest, SolveResponse>::create(node, &name, transport)?;
     let mut models = Models::new(robots);
     tracing::info!("serving {} robots on {name}", robots.len());
     server.serve(
@@ -31,7 +30,6 @@ pub fn serve(
             Ok((_, solution)) => respond(request.request_id, &solution),
             Err((code, message)) => SolveResponse::error(request.request_id, code, &message),
         },
-        Duration::from_secs(1),
         || !stop.load(Ordering::Relaxed),
     )
 }
@@ -41,11 +39,11 @@ pub fn serve_advantages(
     node: &IpcNode,
     experiment: &str,
     robots: &[(String, &Mdp)],
-    limits: Limits,
+    transport: &Transport,
     stop: &AtomicBool,
-) -> Result<ServeEnd, irle_common::Error> {
+) -> Result<ServeEnd, irle_ipc::Error> {
     let name = services::advantages(experiment);
-    let server = RpcServer::<AdvantageRequest, AdvantageResponse>::create(node, &name, limits)?;
+    let server = RpcServer::<AdvantageRequest, AdvantageResponse>::create(node, &name, transport)?;
     let mut models = Models::new(robots);
     // The last few policies' advantages, so the pages of one policy are computed once.
     let mut recent: Vec<Computed> = Vec::new();
@@ -97,7 +95,6 @@ pub fn serve_advantages(
             };
             AdvantageResponse::ok(solved, advantages.len(), first, &advantages[first..end])
         },
-        Duration::from_secs(1),
         || !stop.load(Ordering::Relaxed),
     )
 }

@@ -31,29 +31,35 @@ fn run(cli: Args) -> Result<()> {
         models
     };
     let robots: Vec<(String, &Mdp)> = models.iter().map(|(n, m)| (n.clone(), m)).collect();
-    let (experiment, limits) = (&cli.service.experiment, cli.service.limits());
+    let (experiment, transport) = (&cli.service.experiment, cli.service.transport());
     // `solve` here, `advantages` beside it; when one ends (a signal, an error) both stop.
     let stop = AtomicBool::new(false);
     let (solve, advantages) = std::thread::scope(|scope| {
         let advantages = scope.spawn(|| {
-            let served = irle_common::ipc::open_node("irle-simulator-advantages")
+            let served = irle_ipc::open_node("irle-simulator-advantages")
                 .context("cannot join iceoryx2")
                 .and_then(|node| {
-                    irle_simulator::ipc::serve_advantages(&node, experiment, &robots, limits, &stop)
-                        .context("serving advantages")
+                    irle_simulator::ipc::serve_advantages(
+                        &node, experiment, &robots, &transport, &stop,
+                    )
+                    .context("serving advantages")
                 });
             stop.store(true, Ordering::Relaxed);
-            wake_sibling(experiment, &services::solve(experiment), limits);
+            wake_sibling(experiment, &services::solve(experiment), transport.limits);
             served
         });
-        let solve = irle_common::ipc::open_node("irle-simulator")
+        let solve = irle_ipc::open_node("irle-simulator")
             .context("cannot join iceoryx2")
             .and_then(|node| {
-                irle_simulator::ipc::serve(&node, experiment, &robots, limits, &stop)
+                irle_simulator::ipc::serve(&node, experiment, &robots, &transport, &stop)
                     .context("serving solve")
             });
         stop.store(true, Ordering::Relaxed);
-        wake_sibling(experiment, &services::advantages(experiment), limits);
+        wake_sibling(
+            experiment,
+            &services::advantages(experiment),
+            transport.limits,
+        );
         let advantages = advantages
             .join()
             .unwrap_or_else(|_| Err(anyhow::anyhow!("the advantages service panicked")));
@@ -68,8 +74,8 @@ fn run(cli: Args) -> Result<()> {
 /// Wakes the other serving thread, so that it sees the stop at once rather than at its next
 /// tick; if that fails, it stops at its tick (within a second).
 fn wake_sibling(experiment: &str, service: &str, limits: irle_common::services::Limits) {
-    let woken = irle_common::ipc::open_node("irle-simulator-stop")
-        .and_then(|node| irle_common::ipc::wake_server(&node, service, limits));
+    let woken = irle_ipc::open_node("irle-simulator-stop")
+        .and_then(|node| irle_ipc::wake_server(&node, service, limits));
     if let Err(error) = woken {
         tracing::debug!("could not wake the other server of {experiment}: {error}");
     }

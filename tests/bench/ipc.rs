@@ -5,12 +5,12 @@
 
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
-use irle_common::ipc::{RpcClient, WAKE_WORDS_SWITCH, WaitSettings, open_node};
-use irle_common::services::{self, Limits};
+use irle_common::services;
 use irle_common::wire::{
     VerdictQuestion, VerdictRequest, VerdictResponse, message_bytes, message_from_bytes, status,
 };
 use irle_common::{FeatureExpectations, SplitMix64, Verdict};
+use irle_ipc::{RpcClient, Switch, Transport, WaitSettings, open_node};
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
 use std::process::{Child, Stdio};
@@ -76,6 +76,9 @@ pub struct ClientArgs {
     /// Block at most this many ms at a time while waiting (see `WaitSettings::slice`).
     #[arg(long, default_value_t = 200)]
     slice_ms: u64,
+    /// Whether the client shares sleep words with the evaluator (`off`: events only).
+    #[arg(long, value_enum, default_value_t = Switch::On)]
+    wake_words: Switch,
 }
 
 /// Sleeps until the common start time.
@@ -128,17 +131,21 @@ fn report(latencies: &[u64], (start, end): (f64, f64), verdicts: usize, asked: u
 
 pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
     let node = open_node("irle-bench-client")?;
+    let transport = Transport {
+        wait: WaitSettings {
+            timeout: Duration::from_secs(60).max(Duration::from_millis(args.slice_ms * 2)),
+            slice: Duration::from_millis(args.slice_ms),
+            wake_words: args.wake_words == Switch::On,
+            ..WaitSettings::default()
+        },
+        ..Transport::default()
+    };
     let client = RpcClient::<VerdictRequest, VerdictResponse>::create(
         &node,
         &services::verdict(&args.target, "bench"),
         "the bench evaluator",
-        Limits::default(),
+        &transport,
     )?;
-    let settings = WaitSettings {
-        timeout: Duration::from_secs(60).max(Duration::from_millis(args.slice_ms * 2)),
-        slice: Duration::from_millis(args.slice_ms),
-        ..WaitSettings::default()
-    };
     wait_for_start(args.start_at);
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut pauses = args.pause_seed.map(SplitMix64::new);
@@ -170,7 +177,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
             std::thread::sleep(Duration::from_micros(pauses.next_u64() % 2000));
         }
         let began = Instant::now();
-        let responses = client.call_many(&node, &requests, &settings)?;
+        let responses = client.call_many(&node, &requests)?;
         let elapsed = began.elapsed().as_nanos() as u64;
         if responses.iter().any(|r| r.decode().is_err()) {
             bail!("an error response");
@@ -358,21 +365,21 @@ fn spawn_clients(
     (0..learners)
         .map(|_| {
             let mut command = crate::child_command(std::env::current_exe()?);
+            command.args([
+                mode,
+                "--target",
+                target,
+                "--k",
+                &k.to_string(),
+                "--count",
+                &count.to_string(),
+                "--batch",
+                &batch.to_string(),
+            ]);
             if !wake_words {
-                command.env(WAKE_WORDS_SWITCH, "off");
+                command.arg("--wake-words=off");
             }
             command
-                .args([
-                    mode,
-                    "--target",
-                    target,
-                    "--k",
-                    &k.to_string(),
-                    "--count",
-                    &count.to_string(),
-                    "--batch",
-                    &batch.to_string(),
-                ])
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())
                 .spawn()

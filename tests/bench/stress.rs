@@ -8,8 +8,6 @@
 use anyhow::{Context, Result, bail, ensure};
 use hdrhistogram::Histogram;
 use irle_common::SplitMix64;
-use irle_common::ipc::WAKE_WORDS_SWITCH;
-use irle_evaluator::ipc::IDLE_TICK_VAR;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -84,7 +82,7 @@ fn start_evaluator(experiment: &str) -> Result<Child> {
             "--name=bench",
             "--weights=-0.3,-0.2,-0.1",
         ])
-        .env(IDLE_TICK_VAR, SLICE.as_millis().to_string())
+        .arg(format!("--idle-tick-ms={}", SLICE.as_millis()))
         .stderr(Stdio::null())
         .spawn()
         .context("starting irle-evaluator")
@@ -105,7 +103,7 @@ fn drive(
         let path = out.join(format!("client-{i}.json"));
         let mut child = learner_command(experiment, per_learner, args.seed, i, &path)?;
         if args.no_wake_words {
-            child.env(WAKE_WORDS_SWITCH, "off");
+            child.arg("--wake-words=off");
         }
         children.push((child.spawn().context("starting a learner")?, path));
     }

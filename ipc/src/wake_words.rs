@@ -39,10 +39,6 @@ const FILE_SIZE: u64 = 128;
 /// Where the pid of a server that wakes this client by futex lives (0: none does).
 const WAKER_OFFSET: usize = 96;
 
-/// Set to `off` to give clients no wake words, so every request and answer is notified through
-/// iceoryx2's events (the comparison row of `irle-bench ipc`, BENCHMARKS §1).
-pub const SWITCH: &str = "IRLE_WAKE_WORDS";
-
 /// Which end of the pair a word belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum End {
@@ -73,14 +69,6 @@ impl WakeWords {
     /// Creates the words of the client with wake-up token `token` of `service` (the client
     /// awake, the server asleep); `None` if shared memory cannot be had here.
     pub fn create(service: &str, token: u64) -> Option<Self> {
-        if std::env::var(SWITCH).is_ok_and(|value| value == "off") {
-            return None;
-        }
-        Self::make(service, token)
-    }
-
-    /// [`WakeWords::create`], whatever [`SWITCH`] says.
-    fn make(service: &str, token: u64) -> Option<Self> {
         sweep_departed();
         let path = path(service, token);
         let made = OpenOptions::new()
@@ -300,7 +288,7 @@ mod tests {
     #[test]
     fn a_server_sees_what_its_client_says_and_the_file_goes_with_the_client() {
         let (service, token) = ("wake-words-test/a", token());
-        let client = WakeWords::make(service, token).expect("shared memory");
+        let client = WakeWords::create(service, token).expect("shared memory");
         let server = WakeWords::open(service, token).expect("the client's file");
         assert!(
             server.asleep(End::Server),
@@ -329,7 +317,7 @@ mod tests {
     #[test]
     fn a_sleeper_is_woken_by_futex_and_not_before() {
         let (service, token) = ("wake-words-test/d", token());
-        let client = std::sync::Arc::new(WakeWords::make(service, token).expect("shared memory"));
+        let client = std::sync::Arc::new(WakeWords::create(service, token).expect("shared memory"));
         let server = WakeWords::open(service, token).expect("the client's file");
         client.set(End::Client, true);
         let sleeper = std::sync::Arc::clone(&client);
@@ -351,7 +339,7 @@ mod tests {
         let service = "wake-words-test/b";
         // Linux gives pids below 2^22 (the largest pid_max), so this one is nobody's.
         let dead = (0x40_0000u64 << 24) | 7;
-        let left = WakeWords::make(service, dead).expect("shared memory");
+        let left = WakeWords::create(service, dead).expect("shared memory");
         std::mem::forget(left);
         assert!(path(service, dead).exists());
         assert!(open_all(service).is_empty());

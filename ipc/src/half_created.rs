@@ -307,8 +307,9 @@ pub fn repair<S: Service>(
 mod tests {
     //! The state a creator killed mid-creation leaves, made from a real service's static config.
     use super::*;
-    use crate::ipc::{Ipc, open_event, open_node};
-    use crate::services::Limits;
+    use crate::Ipc;
+    use crate::node::{open_event, open_node};
+    use irle_common::services::Limits;
     use std::time::Instant;
 
     /// Creates the event service `name`, keeps its static config, ends the service and puts

@@ -1,0 +1,405 @@
+//! The client side of a request-response service: [`RpcClient`], which sends a wave of
+//! requests, polls briefly for the answers, then blocks on its own wake-up event (or on the
+//! futex of its sleep words), asks again what a vanished server lost, and bounds every wait.
+
+use crate::error::{Error, try_ipc};
+use crate::node::{
+    Factory, cleanup_dead_nodes, is_declared, open_event, open_request_response, pause,
+};
+use crate::settings::{Transport, WaitSettings};
+use crate::wake_words::{End, WakeWords};
+use crate::{Ipc, MAX_IN_FLIGHT};
+use iceoryx2::port::client::Client;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
+use irle_common::services;
+use irle_common::wire::Routed;
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// The client side of a request-response service with its wake-up events.
+pub struct RpcClient<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+    S: Service = Ipc,
+> {
+    name: String,
+    /// Who answers, in words, for messages ("evaluator w1").
+    peer: String,
+    /// Who waits, in words, at the start of messages ("irle-learner crawler-w1").
+    label: String,
+    factory: Factory<S, Req, Resp>,
+    client: Client<S, Req, (), Resp, ()>,
+    requests: Notifier<S>,
+    /// This client's own wake-up event, `<name>/responses/<token>`.
+    responses: Listener<S>,
+    /// Carried in every request so the server wakes only this client.
+    token: u64,
+    /// Whether this client and its server sleep (`None`: no shared memory for them, so each
+    /// side always notifies the other).
+    words: Option<WakeWords>,
+    /// Kept so this client's wake-up event service stays open.
+    _responses_service: iceoryx2::service::port_factory::event::PortFactory<S>,
+    /// The service whose existence says a person answers (then no timeout while the server
+    /// lives), if this client honours one.
+    person: Option<String>,
+    /// How every call waits.
+    settings: WaitSettings,
+}
+
+impl<
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+    S: Service,
+> RpcClient<Req, Resp, S>
+where
+    Listener<S>: SynchronousMultiplexing,
+{
+    /// Opens (or creates) the service `name`; `peer` names the server in messages, and the
+    /// transport's wait settings say how every call of this client waits.
+    pub fn create(
+        node: &Node<S>,
+        name: &str,
+        peer: &str,
+        transport: &Transport,
+    ) -> Result<Self, Error> {
+        let (limits, settings) = (transport.limits, transport.wait);
+        let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
+        let client = try_ipc!(
+            factory.client_builder().create(),
+            "creating a client of {name}"
+        );
+        let requests = try_ipc!(
+            open_event(node, &services::requests_event(name), limits)?
+                .notifier_builder()
+                .create(),
+            "notifying {name}/requests"
+        );
+        let token = new_token();
+        let responses_name = client_responses_event(name, token);
+        let responses_service = open_event(node, &responses_name, limits)?;
+        let responses = try_ipc!(
+            responses_service.listener_builder().create(),
+            "listening on {responses_name}"
+        );
+        Ok(Self {
+            name: name.to_string(),
+            peer: peer.to_string(),
+            label: "client".to_string(),
+            factory,
+            client,
+            requests,
+            responses,
+            token,
+            words: if settings.wake_words {
+                WakeWords::create(name, token)
+            } else {
+                None
+            },
+            settings,
+            _responses_service: responses_service,
+            person: None,
+        })
+    }
+
+    /// The same client, waiting for an answer as long as its server lives (no timeout) while
+    /// the server declares that a person answers ([`services::person_answers`]).
+    pub fn patient_with_people(mut self) -> Self {
+        self.person = Some(services::person_answers(&self.name));
+        self
+    }
+
+    /// Whether the server declares that a person answers, so there is no deadline.
+    fn person_answers(&self) -> bool {
+        self.person.as_deref().is_some_and(is_declared)
+    }
+
+    /// The same client, its log lines naming it `label` (e.g. the learner "crawler-w1").
+    pub fn with_label(mut self, label: &str) -> Self {
+        self.label = label.to_string();
+        self
+    }
+
+    /// Sends `request` and waits for its response; see [`RpcClient::call_many`].
+    pub fn call(&self, node: &Node<S>, request: Req) -> Result<Resp, Error> {
+        let mut responses = self.call_many(node, &[request])?;
+        responses.pop().ok_or_else(|| Error::Contract {
+            operation: format!("calling {}", self.name),
+            detail: "no response".into(),
+        })
+    }
+
+    /// Sends every request (up to [`MAX_IN_FLIGHT`] at once), notifies the server once per wave,
+    /// and returns the responses in request order. Waits for a server first if there is none;
+    /// requests lost with a server that went away are sent again when one is back. After
+    /// sending it polls for a short spin (`settings.spin`), then blocks on the wake-up event.
+    pub fn call_many(&self, node: &Node<S>, requests: &[Req]) -> Result<Vec<Resp>, Error> {
+        let mut clock = WaitClock::new(&self.settings);
+        let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
+        while responses.iter().any(Option::is_none) {
+            self.wait_for_server(node, &mut clock)?;
+            let mut pending = Vec::new();
+            for (index, request) in requests
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| responses[*i].is_none())
+                .take(MAX_IN_FLIGHT)
+            {
+                let mut request = *request;
+                request.set_reply_to(self.token);
+                pending.push((
+                    index,
+                    try_ipc!(self.client.send_copy(request), "sending on {}", self.name),
+                ));
+            }
+            // A server that polls sees the requests without a notification (see `wake_words`).
+            if self.words.as_ref().is_none_or(|w| w.asleep(End::Server)) {
+                try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
+            }
+            self.collect(node, &pending, &mut responses, &mut clock)?;
+        }
+        Ok(responses.into_iter().flatten().collect())
+    }
+
+    /// Returns once the service has a server, waiting (bounded) if it has none.
+    fn wait_for_server(&self, node: &Node<S>, clock: &mut WaitClock) -> Result<(), Error> {
+        if self.factory.dynamic_config().number_of_servers() > 0 {
+            return Ok(());
+        }
+        let _span =
+            tracing::info_span!("waiting_for_server", service = self.name.as_str()).entered();
+        tracing::info!(
+            "{}: waiting for {} to appear ({})",
+            self.label,
+            self.peer,
+            self.name
+        );
+        while self.factory.dynamic_config().number_of_servers() == 0 {
+            cleanup_dead_nodes(node);
+            self.wait(node, &format!("{} to appear", self.peer), clock)?;
+        }
+        // A server that is back is a sign of life: the wait for it is not charged to the answer.
+        clock.progress = Instant::now();
+        Ok(())
+    }
+
+    /// Takes the answers to a wave of `pending` requests into `responses`, until every one is
+    /// answered or their server went away (the unanswered ones are then sent again).
+    fn collect(
+        &self,
+        node: &Node<S>,
+        pending: &[(usize, PendingResponse<S, Req, Resp>)],
+        responses: &mut [Option<Resp>],
+        clock: &mut WaitClock,
+    ) -> Result<(), Error> {
+        let spin_until = Instant::now() + clock.settings.spin;
+        let answered = |responses: &[Option<Resp>]| {
+            pending.iter().all(|(index, _)| responses[*index].is_some())
+        };
+        loop {
+            for (index, response) in pending {
+                if responses[*index].is_none()
+                    && let Some(answer) = try_ipc!(response.receive(), "receiving on {}", self.name)
+                {
+                    responses[*index] = Some(*answer.payload());
+                    // An answer is progress: the deadline counts from the last one.
+                    clock.progress = Instant::now();
+                }
+            }
+            if answered(responses) {
+                return Ok(());
+            }
+            if self.lost_any(node, pending, responses, clock)? {
+                tracing::warn!(
+                    "{}: {} went away before answering; asking again when it is back",
+                    self.label,
+                    self.peer
+                );
+                return Ok(());
+            }
+            if answered(responses) {
+                return Ok(());
+            }
+            if Instant::now() < spin_until {
+                std::thread::yield_now();
+            } else {
+                self.sleep_until_answered(node, pending, clock)?;
+            }
+        }
+    }
+
+    /// Blocks for a bounded slice (see [`RpcClient::wait`]) unless an answer has come, having
+    /// said "asleep" before the last look, so that the server notifies (see `wake_words`).
+    fn sleep_until_answered(
+        &self,
+        node: &Node<S>,
+        pending: &[(usize, PendingResponse<S, Req, Resp>)],
+        clock: &mut WaitClock,
+    ) -> Result<(), Error> {
+        if let Some(words) = &self.words {
+            words.set(End::Client, true);
+        }
+        let waited = if pending.iter().any(|(_, response)| response.has_response()) {
+            Ok(())
+        } else {
+            let futex = self.words.as_ref().filter(|words| words.has_waker());
+            let slice = clock.settings.slice;
+            self.wait_on(
+                node,
+                &format!("an answer from {}", self.peer),
+                clock,
+                futex,
+                slice,
+            )
+        };
+        if let Some(words) = &self.words {
+            words.set(End::Client, false);
+        }
+        waited
+    }
+
+    /// Whether a pending request was lost with its server. A request is lost only if its
+    /// server is gone and no answer came before; an answered request also reads as
+    /// disconnected once the server is done with it, so its answer is taken here.
+    fn lost_any(
+        &self,
+        node: &Node<S>,
+        pending: &[(usize, PendingResponse<S, Req, Resp>)],
+        responses: &mut [Option<Resp>],
+        clock: &mut WaitClock,
+    ) -> Result<bool, Error> {
+        if clock.checked.elapsed() >= Duration::from_secs(1) {
+            // Dead servers are only noticed once someone cleans up after them.
+            clock.checked = Instant::now();
+            cleanup_dead_nodes(node);
+        }
+        let mut lost = false;
+        for (index, response) in pending {
+            if responses[*index].is_none() && !response.is_connected() {
+                match try_ipc!(response.receive(), "receiving on {}", self.name) {
+                    Some(answer) => responses[*index] = Some(*answer.payload()),
+                    None => lost = true,
+                }
+            }
+        }
+        Ok(lost || self.factory.dynamic_config().number_of_servers() == 0)
+    }
+
+    /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
+    /// an error once the call's time is up or a termination signal came.
+    fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), Error> {
+        // Nothing announces a server that appears: look often, whatever the slice.
+        let slice = clock.settings.slice.min(Duration::from_millis(200));
+        self.wait_on(node, what, clock, None, slice)
+    }
+
+    /// [`RpcClient::wait`] for at most `slice`, blocking on the futex of `futex` (words whose
+    /// server wakes them so) instead of the wake-up event when given.
+    fn wait_on(
+        &self,
+        node: &Node<S>,
+        what: &str,
+        clock: &mut WaitClock,
+        futex: Option<&WakeWords>,
+        slice: Duration,
+    ) -> Result<(), Error> {
+        let (since, total) = (clock.progress.elapsed(), clock.started.elapsed());
+        let served = self.factory.dynamic_config().number_of_servers() > 0;
+        let over = since > clock.settings.timeout;
+        let report = clock.reported.elapsed() >= clock.settings.report_every;
+        // No deadline on a person: while the server lives and says a person answers, wait.
+        let person = (over || report) && served && self.person_answers();
+        if over && !person {
+            return Err(Error::Timeout {
+                what: format!("{what} ({})", self.name),
+                waited: since,
+                total,
+            });
+        }
+        if report {
+            clock.reported = Instant::now();
+            if person {
+                tracing::info!(
+                    "{}: a person is answering at {}; waiting as long as it runs ({:.0} s so far)",
+                    self.label,
+                    self.peer,
+                    since.as_secs_f64()
+                );
+            } else {
+                tracing::info!(
+                    "{}: still waiting for {what} after {:.0} s ({})",
+                    self.label,
+                    since.as_secs_f64(),
+                    self.name
+                );
+            }
+        }
+        if let Some(words) = futex {
+            // Returns when woken, at once if already woken, on a signal, or after the slice.
+            words.sleep(End::Client, slice);
+        } else {
+            self.await_event(slice)?;
+        }
+        if !pause(node, Duration::ZERO) {
+            return Err(Error::Interrupted(what.to_string()));
+        }
+        Ok(())
+    }
+
+    /// Blocks on this client's wake-up event for at most `slice`.
+    fn await_event(&self, slice: Duration) -> Result<(), Error> {
+        match self.responses.timed_wait(|_| {}, slice) {
+            // A signal cut the wait short (SIGCONT after Ctrl-Z too): only SIGINT/SIGTERM stop.
+            Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+            Err(error) => {
+                return Err(crate::error::transport(format!(
+                    "waiting on {}/responses",
+                    self.name
+                ))(error));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A sent request whose response has not been taken yet.
+type PendingResponse<S, Req, Resp> =
+    iceoryx2::pending_response::PendingResponse<S, Req, (), Resp, ()>;
+
+/// The clocks of one call: since it started, since its last answer or sign of life, since it
+/// last said it waits, since it last looked for dead servers.
+struct WaitClock<'s> {
+    settings: &'s WaitSettings,
+    started: Instant,
+    /// The last answer or sign of life; the timeout counts from here.
+    progress: Instant,
+    reported: Instant,
+    checked: Instant,
+}
+
+impl<'s> WaitClock<'s> {
+    fn new(settings: &'s WaitSettings) -> Self {
+        let now = Instant::now();
+        Self {
+            settings,
+            started: now,
+            progress: now,
+            reported: now,
+            checked: now,
+        }
+    }
+}
+
+/// The event service on which the server wakes the client with wake-up token `token`.
+pub fn client_responses_event(service: &str, token: u64) -> String {
+    format!("{}/{token:016x}", services::responses_event(service))
+}
+
+/// A wake-up token unique to this client port on this host.
+fn new_token() -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(1);
+    ((std::process::id() as u64) << 24) | NEXT.fetch_add(1, Ordering::Relaxed)
+}

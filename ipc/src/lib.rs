@@ -1,0 +1,58 @@
+//! irle's transport runtime over iceoryx2: what every irle process uses to serve, ask and
+//! publish, on top of iceoryx2's zero-copy services.
+//!
+//! iceoryx2 gives request-response and publish-subscribe over shared memory, but no wake-up
+//! for request-response, no deadlines, and no repair of what a killed process leaves. This
+//! crate adds them:
+//!
+//! - [`server`]: [`RpcServer`] and its serving loops (one answer at a time, batches made
+//!   durable together, deferred answers for a bridge, a fair queue for a person);
+//! - [`client`]: [`RpcClient`], which sends, polls briefly, then blocks on its own wake-up
+//!   event (or futex), resends what a vanished server lost, and bounds every wait;
+//! - [`progress`]: publishers and subscribers of a learner's `progress`;
+//! - [`node`]: opening a process's node and its services, repairing what crashes left,
+//!   refusing a name a live process holds, declaring that a person answers, [`pause`];
+//! - [`settings`]: the flags every process shares and the typed settings they give;
+//! - `wake_words`, `half_created`, `termination`: sleep words in `/dev/shm`, the sweeps of
+//!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM handler.
+//!
+//! The service names and message layouts it carries are `irle_common`'s
+//! (`services`, `wire`); this crate knows nothing of what the messages mean.
+#![warn(missing_docs)]
+
+pub mod client;
+mod error;
+mod half_created;
+pub mod node;
+pub mod progress;
+pub mod server;
+pub mod settings;
+mod termination;
+mod wake_words;
+
+/// The marker of types iceoryx2 may share between processes (irle's messages are).
+pub use iceoryx2::prelude::ZeroCopySend;
+
+pub use client::RpcClient;
+pub use error::Error;
+pub use node::{
+    Declaration, IN_USE_GRACE, declare, is_declared, is_served, open_node, pause,
+    request_response_exists, wake_server,
+};
+pub use progress::{ProgressPublisher, ProgressSubscriber};
+pub use server::{RpcServer, ServeEnd};
+pub use settings::{ServerSettings, ServiceArgs, Switch, Transport, WaitSettings};
+
+/// The iceoryx2 service flavour irle uses between processes.
+pub type Ipc = iceoryx2::service::ipc::Service;
+
+/// A process's iceoryx2 node: one per process, opened with [`open_node`].
+pub type IpcNode = iceoryx2::node::Node<Ipc>;
+
+/// Requests a client keeps in flight at once (the services' `max_active_requests_per_client`).
+/// Few on purpose: on each response it sends, iceoryx2 0.10's server looks twice at this many
+/// channels of every connected client (`retrieve_returned_chunks`, BENCHMARKS.md §1).
+pub const MAX_IN_FLIGHT: usize = 4;
+
+#[cfg(test)]
+mod tests;

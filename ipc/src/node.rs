@@ -1,0 +1,241 @@
+//! A process's node and its services: opening them (repairing what crashed processes left),
+//! refusing a name a live process holds, declaring facts by holding a service, and pausing
+//! until a termination signal.
+
+use crate::error::{Error, try_ipc};
+use crate::{Ipc, IpcNode, half_created, termination};
+use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::prelude::*;
+use iceoryx2::service::Service;
+use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
+use irle_common::services::{self, Limits};
+use std::fmt::Debug;
+use std::time::{Duration, Instant};
+
+/// Creates a node named `name` and removes the resources of dead nodes left by crashes.
+pub fn open_node(name: &str) -> Result<IpcNode, Error> {
+    // iceoryx2 warns on stderr that it uses its default configuration; irle means to.
+    set_log_level(LogLevel::Error);
+    termination::install();
+    let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
+    // Creating a node cleans up dead ones, which an empty segment would make hang.
+    half_created::sweep_empty_segments();
+    let node = try_ipc!(
+        NodeBuilder::new().name(&node_name).create::<Ipc>(),
+        "creating node {name:?}"
+    );
+    cleanup_dead_nodes(&node);
+    Ok(node)
+}
+
+/// Removes the resources of dead nodes (after what would make iceoryx2's cleanup hang).
+pub(crate) fn cleanup_dead_nodes<S: Service>(node: &Node<S>) -> iceoryx2::node::CleanupState {
+    half_created::sweep_empty_segments();
+    node.try_cleanup_dead_nodes()
+}
+
+pub(crate) fn service_name(name: &str) -> Result<ServiceName, Error> {
+    Ok(try_ipc!(ServiceName::new(name), "naming service {name:?}"))
+}
+
+/// Runs `open` (an iceoryx2 `open_or_create` of the service `name`); if that fails, removes
+/// what dead processes left of the service (a process may have died while creating it) and
+/// runs `open` once more.
+pub(crate) fn open_repairing<S: Service, T, E: std::error::Error + Send + Sync + 'static>(
+    node: &Node<S>,
+    name: &str,
+    pattern: MessagingPattern,
+    what: &str,
+    mut open: impl FnMut() -> Result<T, E>,
+) -> Result<T, Error> {
+    let first = match open() {
+        Ok(factory) => return Ok(factory),
+        Err(error) => error,
+    };
+    // A dead creator's unlocked but incomplete service is iceoryx2's to remove; a locked one
+    // is irle's (see `half_created`); either may also have been removed by another process
+    // since. Then once more, whatever was found: a second failure costs one more wait.
+    cleanup_dead_nodes(node);
+    half_created::repair::<S>(&service_name(name)?, pattern, |wait| pause(node, wait));
+    tracing::debug!("{what} {name} failed ({first:?}); trying once more");
+    open().map_err(crate::error::transport(format!("{what} {name}")))
+}
+
+pub(crate) type Factory<S, Req, Resp> = RequestResponseFactory<S, Req, (), Resp, ()>;
+
+pub(crate) fn open_request_response<S: Service, Req, Resp>(
+    node: &Node<S>,
+    name: &str,
+    limits: Limits,
+) -> Result<Factory<S, Req, Resp>, Error>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    let service = service_name(name)?;
+    open_repairing(
+        node,
+        name,
+        MessagingPattern::RequestResponse,
+        "opening request-response service",
+        || {
+            node.service_builder(&service)
+                .request_response::<Req, Resp>()
+                .max_clients(limits.max_clients)
+                // One server at a time (`wait_until_free`); a slot more would cost every
+                // response its channels (see MAX_IN_FLIGHT).
+                .max_servers(1)
+                .max_nodes(limits.max_nodes)
+                .max_active_requests_per_client(crate::MAX_IN_FLIGHT)
+                .max_response_buffer_size(crate::MAX_IN_FLIGHT)
+                .open_or_create()
+        },
+    )
+}
+
+pub(crate) fn open_event<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    limits: Limits,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, Error> {
+    let service = service_name(name)?;
+    open_repairing(
+        node,
+        name,
+        MessagingPattern::Event,
+        "opening event service",
+        || {
+            node.service_builder(&service)
+                .event()
+                .max_listeners(limits.max_nodes)
+                .max_notifiers(limits.max_nodes)
+                .max_nodes(limits.max_nodes)
+                .open_or_create()
+        },
+    )
+}
+
+/// How long a name held by another process is waited for before it counts as in use: the
+/// children of a launcher killed a moment ago end within a second.
+pub const IN_USE_GRACE: Duration = Duration::from_secs(3);
+
+/// Returns once `held()` is false (dead nodes cleaned up first), waiting up to
+/// [`IN_USE_GRACE`] and saying so; [`Error::InUse`] if `name` stays held.
+pub(crate) fn wait_until_free<S: Service>(
+    node: &Node<S>,
+    name: &str,
+    held: impl Fn() -> bool,
+) -> Result<(), Error> {
+    let started = Instant::now();
+    cleanup_dead_nodes(node);
+    if !held() {
+        return Ok(());
+    }
+    tracing::info!(
+        "{name} is held by another process; waiting up to {} s for it to end (a run stopped a moment ago?)",
+        IN_USE_GRACE.as_secs()
+    );
+    while started.elapsed() < IN_USE_GRACE {
+        if !pause(node, Duration::from_millis(50)) {
+            return Err(Error::Interrupted(format!("{name} to be free")));
+        }
+        cleanup_dead_nodes(node);
+        if !held() {
+            tracing::info!(
+                "{name} is free after {:.1} s",
+                started.elapsed().as_secs_f64()
+            );
+            return Ok(());
+        }
+    }
+    Err(Error::InUse(name.to_string()))
+}
+
+/// What a process declares while it lives by holding an event service it opened; others see
+/// it with [`is_declared`].
+pub struct Declaration(
+    #[allow(dead_code)] iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+);
+
+/// Declares `name` (an event service) for as long as the returned value is kept.
+pub fn declare(node: &IpcNode, name: &str, limits: Limits) -> Result<Declaration, Error> {
+    Ok(Declaration(open_event(node, name, limits)?))
+}
+
+/// Whether some process declares `name` (see [`declare`]).
+pub fn is_declared(name: &str) -> bool {
+    let Ok(name) = service_name(name) else {
+        return false;
+    };
+    Ipc::does_exist(&name, Config::global_config(), MessagingPattern::Event).unwrap_or(false)
+}
+
+/// Whether the request-response service `name` has any resources on this host.
+pub fn request_response_exists(name: &str) -> Result<bool, Error> {
+    set_log_level(LogLevel::Error);
+    Ok(try_ipc!(
+        Ipc::does_exist(
+            &service_name(name)?,
+            Config::global_config(),
+            MessagingPattern::RequestResponse
+        ),
+        "looking up {name}"
+    ))
+}
+
+/// Whether some process serves the request-response service `name` right now.
+pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, Error>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    cleanup_dead_nodes(node);
+    // A service that cannot be looked up may be half-created: the open below repairs it (or
+    // says why it cannot be opened).
+    let exists = Ipc::does_exist(
+        &service_name(name)?,
+        Config::global_config(),
+        MessagingPattern::RequestResponse,
+    )
+    .unwrap_or(true);
+    if !exists {
+        return Ok(false);
+    }
+    let factory = open_request_response::<Ipc, Req, Resp>(node, name, limits)?;
+    Ok(factory.dynamic_config().number_of_servers() > 0)
+}
+
+/// Wakes the server of the request-response service `name` as a request would (for a
+/// thread that stops and has a sibling server in the same process to stop too).
+pub fn wake_server(node: &IpcNode, name: &str, limits: Limits) -> Result<(), Error> {
+    let event = services::requests_event(name);
+    let notifier = try_ipc!(
+        open_event(node, &event, limits)?
+            .notifier_builder()
+            .create(),
+        "notifying {event}"
+    );
+    try_ipc!(notifier.notify(), "notifying {event}");
+    Ok(())
+}
+
+/// Whether SIGINT or SIGTERM has arrived (see [`termination`]).
+pub(crate) fn terminating() -> bool {
+    termination::requested()
+}
+
+/// Sleeps up to `duration` unless a termination signal arrives (or has arrived); false on
+/// SIGINT or SIGTERM. Another signal (SIGCONT after a pause) may end the sleep early.
+pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
+    if terminating() {
+        return false;
+    }
+    match node.wait(duration) {
+        Ok(()) => true,
+        Err(NodeWaitFailure::TerminationRequest) => {
+            termination::remember();
+            false
+        }
+        Err(NodeWaitFailure::Interrupt) => !terminating(),
+    }
+}

@@ -1,0 +1,123 @@
+//! `RpcServer` and `RpcClient` on iceoryx2's in-process `local::Service`: the same code as
+//! between processes, with threads instead of processes.
+
+use crate::{Error, RpcClient, RpcServer, ServerSettings, Transport, WaitSettings};
+use iceoryx2::prelude::*;
+use irle_common::wire::{SolveRequest, SolveResponse};
+use irle_common::{FeatureExpectations, Weights};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+type Local = iceoryx2::service::local::Service;
+
+fn local_node(name: &str) -> Node<Local> {
+    NodeBuilder::new()
+        .name(&NodeName::new(name).unwrap())
+        .create::<Local>()
+        .unwrap()
+}
+
+fn request(id: u64) -> SolveRequest {
+    let weights = Weights::new(vec![id as f64, 1.0]).unwrap();
+    SolveRequest::new(id, "learner", "walker", &weights).unwrap()
+}
+
+/// Answers with the request's first weight as Eval, until `stop` is set.
+fn serve_until(name: &str, stop: &AtomicBool, served: &AtomicBool) {
+    let node = local_node("server");
+    let transport = Transport {
+        server: ServerSettings {
+            idle_tick: Duration::from_millis(5),
+            ..ServerSettings::default()
+        },
+        ..Transport::default()
+    };
+    let server =
+        RpcServer::<SolveRequest, SolveResponse, Local>::create(&node, name, &transport).unwrap();
+    served.store(true, Ordering::SeqCst);
+    let mu = FeatureExpectations::new(vec![0.0, 0.0]).unwrap();
+    server
+        .serve(
+            &node,
+            |r| SolveResponse::ok(r.request_id, &[0], &mu, r.weights[0], 1, false),
+            || !stop.load(Ordering::SeqCst),
+        )
+        .unwrap();
+}
+
+/// A client of `name` on `node`, its calls waiting as `settings` say.
+fn client(
+    node: &Node<Local>,
+    name: &str,
+    wait: WaitSettings,
+) -> RpcClient<SolveRequest, SolveResponse, Local> {
+    let transport = Transport {
+        wait,
+        ..Transport::default()
+    };
+    RpcClient::create(node, name, "the test server", &transport).unwrap()
+}
+
+fn quick() -> WaitSettings {
+    WaitSettings {
+        timeout: Duration::from_secs(60),
+        ..WaitSettings::default()
+    }
+}
+
+#[test]
+fn every_request_gets_its_own_answer_in_request_order() {
+    let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        scope.spawn(|| serve_until("test/rpc/order", &stop, &served));
+        let node = local_node("client");
+        let client = client(&node, "test/rpc/order", quick());
+        let requests: Vec<SolveRequest> = (1..=40).map(request).collect();
+        let answers = client.call_many(&node, &requests);
+        stop.store(true, Ordering::SeqCst);
+        let answers = answers.unwrap();
+        let ids: Vec<u64> = answers.iter().map(|a| a.request_id).collect();
+        assert_eq!(ids, (1..=40).collect::<Vec<u64>>());
+        assert!(answers.iter().all(|a| a.eval == a.request_id as f64));
+        assert!(served.load(Ordering::SeqCst));
+    });
+}
+
+#[test]
+fn a_second_server_of_a_served_name_is_refused() {
+    let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        scope.spawn(|| serve_until("test/rpc/twice", &stop, &served));
+        let node = local_node("second");
+        // The first server is up once the client's call is answered.
+        let client = client(&node, "test/rpc/twice", quick());
+        let answered = client.call(&node, request(1));
+        let second = RpcServer::<SolveRequest, SolveResponse, Local>::create(
+            &node,
+            "test/rpc/twice",
+            &Transport::default(),
+        );
+        stop.store(true, Ordering::SeqCst);
+        assert_eq!(answered.unwrap().request_id, 1);
+        assert!(matches!(second, Err(Error::InUse(_))), "{:?}", second.err());
+    });
+}
+
+#[test]
+fn a_call_without_a_server_ends_with_a_timeout_that_names_the_service() {
+    let node = local_node("alone");
+    let settings = WaitSettings {
+        timeout: Duration::from_millis(50),
+        ..WaitSettings::default()
+    };
+    let client = client(&node, "test/rpc/nobody", settings);
+    match client.call(&node, request(1)) {
+        Err(Error::Timeout { what, .. }) => {
+            assert!(
+                what.contains("nobody") && what.contains("test/rpc/nobody"),
+                "{what}"
+            )
+        }
+        other => panic!("expected a timeout, got {other:?}"),
+    }
+}
