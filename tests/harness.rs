@@ -308,14 +308,8 @@ pub fn in_process_result_with(
         .iter()
         .position(|(id, _)| id.as_str() == objective)
         .unwrap();
-    let report = irle_launcher::experiment::learn_in_process(
-        &building,
-        r,
-        o,
-        strategy,
-        &irle_learner::FeasibilitySettings::default(),
-    )
-    .unwrap();
+    let learning = irle_launcher::experiment::Learning::of(strategy);
+    let report = irle_launcher::experiment::learn_in_process(&building, r, o, &learning).unwrap();
     (report.weights.as_slice().to_vec(), report.queries.len())
 }
 

@@ -2,20 +2,41 @@
 
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
-use irle_launcher::experiment::{self, Tables};
-use irle_learner::FeasibilitySettings;
-use irle_learner::strategy::Strategy;
-use irle_simulator::{Building, ExactSolver};
+use irle_launcher::experiment::{self, Learning, Tables};
+use irle_launcher::in_process::LocalSolver;
+use irle_learner::ports::Evaluator;
+use irle_learner::{Learner, LearnerSettings, Outcome, Problem, Strategy, WeightSign};
+use irle_simulator::{Building, ExactSolver, Mdp};
 
 fn default_tables() -> (Building, Tables) {
     let building = Building::embedded_default().unwrap();
-    let tables = experiment::reproduce_in_process(
-        &building,
-        Strategy::Paper,
-        &FeasibilitySettings::default(),
-    )
-    .unwrap();
+    let tables =
+        experiment::reproduce_in_process(&building, &Learning::of(Strategy::Paper)).unwrap();
     (building, tables)
+}
+
+/// A learner of `mdp` (negative weights), asking `evaluator` as `settings` say.
+fn learner<E: Evaluator>(
+    mdp: &Mdp,
+    evaluator: E,
+    settings: LearnerSettings,
+) -> Learner<LocalSolver<'_>, E> {
+    let problem = Problem::new(mdp.n_features(), WeightSign::Negative);
+    Learner::new(
+        problem,
+        &settings,
+        LocalSolver(ExactSolver::new(mdp)),
+        evaluator,
+    )
+    .unwrap()
+}
+
+/// The contradiction a run ended with; a panic if it ended otherwise.
+fn contradiction_of(outcome: Option<Outcome>) -> String {
+    match outcome {
+        Some(Outcome::Inconsistent(contradiction)) => contradiction.to_string(),
+        other => panic!("expected an inconsistency report, got {other:?}"),
+    }
 }
 
 /// Theorem 1: at convergence, every weight vector of W (the relative interior of P_W) has the
@@ -162,21 +183,13 @@ fn an_inconsistent_evaluator_is_reported() {
     }
     let building = Building::embedded_default().unwrap();
     let mdp = building.robot("puller").unwrap();
-    let learner = irle_learner::IncrementalFeasibility::new(
-        3,
-        irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp)),
-        Contrarian(0),
-        irle_learner::strategy::PaperStrategy,
-        FeasibilitySettings::default(),
-    );
-    match learner.run() {
-        Err(irle_learner::Error::Inconsistent(message)) => {
-            // The report names the contradicting answers.
-            assert!(message.matches("question ").count() >= 1, "{message}");
-            assert!(message.contains("preferred to"), "{message}");
-        }
-        other => panic!("expected an inconsistency report, got {other:?}"),
-    }
+    let report = learner(mdp, Contrarian(0), LearnerSettings::default())
+        .run()
+        .unwrap();
+    // The report names the contradicting answers.
+    let message = contradiction_of(report.outcome);
+    assert!(message.matches("question ").count() >= 1, "{message}");
+    assert!(message.contains("preferred to"), "{message}");
 }
 
 /// Every strategy ends with the learning robot's optimal policy on all six rescue scenarios,
@@ -188,14 +201,8 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
     for strategy in Strategy::ALL {
         for (r, (robot, mdp)) in building.robots().iter().enumerate() {
             for (o, (objective, original)) in building.objectives().iter().enumerate() {
-                let report = irle_launcher::experiment::learn_in_process(
-                    &building,
-                    r,
-                    o,
-                    strategy,
-                    &FeasibilitySettings::default(),
-                )
-                .unwrap();
+                let learning = Learning::of(strategy);
+                let report = experiment::learn_in_process(&building, r, o, &learning).unwrap();
                 let mu = ExactSolver::new(mdp).solve(&report.weights).unwrap().mu;
                 let eval = original.evaluate(&mu);
                 assert!(
@@ -204,15 +211,15 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
                     optimal[r][o]
                 );
                 assert_eq!(
-                    report.certified,
+                    report.certified(),
                     strategy != Strategy::Paper,
                     "{strategy} {robot} {objective}"
                 );
                 if strategy != Strategy::Paper {
+                    let bounds = report.regret_bounds();
                     assert!(
-                        report.regret_bounds.last().copied().unwrap_or(1.0) <= 1e-6,
-                        "{strategy}: {:?}",
-                        report.regret_bounds
+                        bounds.last().copied().unwrap_or(1.0) <= 1e-6,
+                        "{strategy}: {bounds:?}"
                     );
                 }
             }
@@ -226,7 +233,7 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
 fn split_asks_fewer_questions_than_active() {
     let building = Building::embedded_default().unwrap();
     let total = |strategy: Strategy| -> usize {
-        experiment::reproduce_in_process(&building, strategy, &FeasibilitySettings::default())
+        experiment::reproduce_in_process(&building, &Learning::of(strategy))
             .unwrap()
             .learned
             .iter()
@@ -238,16 +245,10 @@ fn split_asks_fewer_questions_than_active() {
     assert!(split < active, "split {split} vs active {active}");
     let (_, mdp) = &building.robots()[1];
     let (_, weights) = &building.objectives()[0];
-    let mut learner = irle_learner::IncrementalFeasibility::new(
-        mdp.n_features(),
-        irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp)),
-        irle_launcher::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
-            weights.clone(),
-        )),
-        Strategy::Split.build(),
-        FeasibilitySettings::default(),
-    );
-    while learner.step().unwrap() == irle_learner::StepOutcome::Continue {
+    let evaluator =
+        irle_launcher::in_process::LocalEvaluator(LinearEvaluator::new(weights.clone()));
+    let mut learner = learner(mdp, evaluator, LearnerSettings::of(Strategy::Split));
+    while learner.step().unwrap() == irle_learner::Step::Continue {
         let split = learner
             .last_split()
             .expect("the split rule chose the question");
@@ -297,15 +298,9 @@ fn questions_say_how_far_the_learner_is() {
             current: Default::default(),
             seen: Vec::new(),
         };
-        let report = irle_learner::IncrementalFeasibility::new(
-            mdp.n_features(),
-            irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp)),
-            &mut recorder,
-            strategy.build(),
-            FeasibilitySettings::default(),
-        )
-        .run()
-        .unwrap();
+        let report = learner(mdp, &mut recorder, LearnerSettings::of(strategy))
+            .run()
+            .unwrap();
         assert_eq!(recorder.seen.len(), report.queries.len(), "{strategy}");
         for (i, progress) in recorder.seen.iter().enumerate() {
             match strategy {
@@ -334,22 +329,12 @@ fn the_implied_strategy_only_drops_questions() {
     let building = Building::embedded_default().unwrap();
     for r in 0..building.robots().len() {
         for o in 0..building.objectives().len() {
-            let paper = irle_launcher::experiment::learn_in_process(
-                &building,
-                r,
-                o,
-                Strategy::Paper,
-                &FeasibilitySettings::default(),
-            )
-            .unwrap();
-            let implied = irle_launcher::experiment::learn_in_process(
-                &building,
-                r,
-                o,
-                Strategy::Implied,
-                &FeasibilitySettings::default(),
-            )
-            .unwrap();
+            let paper =
+                experiment::learn_in_process(&building, r, o, &Learning::of(Strategy::Paper))
+                    .unwrap();
+            let implied =
+                experiment::learn_in_process(&building, r, o, &Learning::of(Strategy::Implied))
+                    .unwrap();
             let key = |q: &irle_learner::Query| {
                 (
                     q.first_mu.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
@@ -425,16 +410,11 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
             Strategy::Random,
             Strategy::Split,
         ] {
-            let learner = irle_learner::IncrementalFeasibility::new(
-                k,
-                irle_launcher::in_process::LocalSolver(ExactSolver::new(&mdp)),
-                irle_launcher::in_process::LocalEvaluator(irle_evaluator::LinearEvaluator::new(
-                    hidden.clone(),
-                )),
-                strategy.build(),
-                FeasibilitySettings::default(),
-            );
-            let report = learner.run().unwrap();
+            let evaluator =
+                irle_launcher::in_process::LocalEvaluator(LinearEvaluator::new(hidden.clone()));
+            let report = learner(&mdp, evaluator, LearnerSettings::of(strategy))
+                .run()
+                .unwrap();
             let current = ExactSolver::new(&mdp).solve(&report.weights).unwrap().mu;
             let eval = hidden.evaluate(&current);
             assert!(
@@ -442,7 +422,7 @@ fn the_certified_stop_agrees_with_an_exhaustive_check() {
                 "seed {seed} {strategy}: {eval} vs best {best}"
             );
             assert!(
-                report.certified,
+                report.certified(),
                 "seed {seed} {strategy} stopped without its certificate"
             );
             {
@@ -474,15 +454,9 @@ fn shared_answers_keep_policies_optimal_and_save_questions() {
         Strategy::Active,
         Strategy::Split,
     ] {
-        let alone =
-            experiment::reproduce_in_process(&building, strategy, &FeasibilitySettings::default())
-                .unwrap();
-        let shared = experiment::reproduce_with_shared_answers(
-            &building,
-            strategy,
-            &FeasibilitySettings::default(),
-        )
-        .unwrap();
+        let alone = experiment::reproduce_in_process(&building, &Learning::of(strategy)).unwrap();
+        let shared =
+            experiment::reproduce_with_shared_answers(&building, &Learning::of(strategy)).unwrap();
         let total = |t: &Tables| t.learned.iter().flatten().map(|c| c.queries).sum::<usize>();
         assert!(
             total(&shared) <= total(&alone),
@@ -506,31 +480,32 @@ fn shared_answers_keep_policies_optimal_and_save_questions() {
 fn a_contradiction_names_the_answers_that_cause_it() {
     let building = Building::embedded_default().unwrap();
     let w1 = building.objectives()[0].1.clone();
-    let learner = irle_learner::IncrementalFeasibility::new(
-        3,
-        irle_launcher::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
+    let puller = building.robot("puller").unwrap();
+    let report = learner(
+        puller,
         ChangesMind(LinearEvaluator::new(w1), 0),
-        irle_learner::strategy::PaperStrategy,
-        FeasibilitySettings::default(),
-    );
-    match learner.run() {
-        Err(irle_learner::Error::Inconsistent(message)) => {
-            let named: Vec<usize> = message
-                .match_indices("question ")
-                .filter_map(|(at, _)| message[at + 9..].split(' ').next()?.parse().ok())
-                .collect();
-            // The culprit is a reversed answer (after the 8th), alone or with honest ones.
-            assert!(
-                !named.is_empty() && named.iter().any(|q| *q > 8),
-                "{message}"
-            );
-        }
-        Ok(report) => panic!(
-            "reversed answer accepted: {} questions",
+        LearnerSettings::default(),
+    )
+    .run()
+    .unwrap();
+    let Some(Outcome::Inconsistent(contradiction)) = report.outcome else {
+        panic!(
+            "reversed answer accepted: {:?} after {} questions",
+            report.outcome,
             report.queries.len()
-        ),
-        Err(other) => panic!("unexpected {other:?}"),
-    }
+        );
+    };
+    // The culprit is a reversed answer (after the 8th), alone or with honest ones.
+    let named: Vec<usize> = contradiction.questions.iter().map(|(q, _)| *q).collect();
+    assert!(
+        !named.is_empty() && named.iter().any(|q| *q > 8),
+        "{contradiction}"
+    );
+    let message = contradiction.to_string();
+    assert!(
+        message.contains(&format!("question {} ", named[0])),
+        "{message}"
+    );
 }
 
 /// Tolerant mode: an evaluator that changes its mind is not stopped; the fewest answers that
@@ -540,18 +515,19 @@ fn a_contradiction_names_the_answers_that_cause_it() {
 fn the_tolerant_mode_overrules_contradicting_answers_and_counts_them() {
     let building = Building::embedded_default().unwrap();
     let w1 = building.objectives()[0].1.clone();
-    let settings = FeasibilitySettings {
+    let settings = LearnerSettings {
         tolerate: 100,
-        ..FeasibilitySettings::default()
+        ..LearnerSettings::default()
     };
-    let learner = irle_learner::IncrementalFeasibility::new(
-        3,
-        irle_launcher::in_process::LocalSolver(ExactSolver::new(building.robot("puller").unwrap())),
-        ChangesMind(LinearEvaluator::new(w1), 0),
-        irle_learner::strategy::PaperStrategy,
-        settings,
+    let puller = building.robot("puller").unwrap();
+    let report = learner(puller, ChangesMind(LinearEvaluator::new(w1), 0), settings)
+        .run()
+        .unwrap();
+    assert_eq!(
+        report.outcome,
+        Some(Outcome::Converged),
+        "tolerant mode goes on"
     );
-    let report = learner.run().expect("tolerant mode goes on");
     assert!(
         report.overruled > 0 && report.overruled <= report.queries.len(),
         "{} overruled of {}",
@@ -599,9 +575,12 @@ impl irle_learner::ports::Evaluator for ChangesMind {
 fn majority_voting_and_the_tolerant_mode_recover_the_optimal_policy_from_noise() {
     let building = Building::embedded_default().unwrap();
     let optimal = irle_launcher::experiment::optimal_evaluations(&building).unwrap();
-    let settings = FeasibilitySettings {
-        tolerate: 10,
-        ..FeasibilitySettings::default()
+    let learning = Learning {
+        settings: LearnerSettings {
+            tolerate: 10,
+            ..LearnerSettings::default()
+        },
+        ..Learning::of(Strategy::Paper)
     };
     let mut outvoted = 0;
     for (r, (robot, mdp)) in building.robots().iter().enumerate() {
@@ -611,23 +590,20 @@ fn majority_voting_and_the_tolerant_mode_recover_the_optimal_policy_from_noise()
                 noise: 0.1,
                 seed: 2026 + (r * 2 + o) as u64,
             };
-            let run = irle_launcher::experiment::learn_with_judge(
-                &building,
-                r,
-                Strategy::Paper,
-                &settings,
-                judge,
-                3,
-            )
-            .unwrap();
-            let mu = ExactSolver::new(mdp).solve(&run.report.weights).unwrap().mu;
+            let run = experiment::learn_with_judge(&building, r, &learning, judge, 3).unwrap();
+            assert!(
+                run.outcome.as_ref().is_some_and(|o| o.is_success()),
+                "{:?}",
+                run.outcome
+            );
+            let mu = ExactSolver::new(mdp).solve(&run.weights).unwrap().mu;
             assert!(
                 (weights.evaluate(&mu) - optimal[r][o]).abs() < 1e-9,
                 "{robot} {objective}: {} vs optimal {}",
                 weights.evaluate(&mu),
                 optimal[r][o]
             );
-            assert!(run.askings >= 3 * run.report.queries.len());
+            assert!(run.askings >= 3 * run.queries.len());
             outvoted += run.outvoted;
         }
     }

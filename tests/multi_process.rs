@@ -5,7 +5,6 @@ use crate::harness::{
     Processes, TempDir, binary, check_learner_matches_in_process, learner_result, run_with_timeout,
     unique,
 };
-use irle_learner::FeasibilitySettings;
 use irle_simulator::{Building, ExactSolver};
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
@@ -805,8 +804,7 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
     };
     let alone = irle_launcher::experiment::reproduce_in_process(
         &Building::embedded_default().unwrap(),
-        irle_learner::strategy::Strategy::Split,
-        &FeasibilitySettings::default(),
+        &irle_launcher::experiment::Learning::of(irle_learner::Strategy::Split),
     )
     .unwrap();
     let without: usize = alone.learned.iter().flatten().map(|c| c.queries).sum();
@@ -856,22 +854,22 @@ fn many_feature_learner(experiment: &str, rule: &str) -> Command {
 fn many_feature_run(
     mdp: &irle_simulator::Mdp,
     hidden: &[f64],
-    rule: irle_learner::sampled::SampledRule,
+    rule: irle_learner::Strategy,
     seed: u64,
-) -> irle_learner::sampled::SampledReport {
+) -> irle_learner::LearnerReport {
     use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
-    let settings = irle_learner::sampled::SampledSettings {
-        sign: irle_learner::WeightSign::Positive,
+    let settings = irle_learner::LearnerSettings {
+        strategy: rule,
+        backend: irle_learner::Backend::Samples,
         seed,
         ..Default::default()
     };
     let hidden = irle_common::Weights::new(hidden.to_vec()).unwrap();
-    irle_learner::sampled::learn(
-        hidden.len(),
+    irle_launcher::experiment::learn(
+        irle_learner::Problem::new(hidden.len(), irle_learner::WeightSign::Positive),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(irle_evaluator::LinearEvaluator::new(hidden)),
-        rule,
-        &settings,
+        irle_learner::RunSettings::of(settings),
     )
     .unwrap()
 }
@@ -895,7 +893,7 @@ fn result_weights(result: &serde_json::Value) -> Vec<f64> {
 #[test]
 fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
     use irle_common::{Weights, dot};
-    use irle_learner::sampled::SampledRule;
+    use irle_learner::Strategy;
     let (experiment, dir) = (unique("many"), TempDir::new("many"));
     let (path, mdp, hidden, weights) = many_feature_model(&dir);
     let mut processes = Processes::new("many");
@@ -912,7 +910,7 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
             &["--name", "hidden", "--weights", &weights],
         ),
     );
-    let rules = [SampledRule::Active, SampledRule::VolumeRemoval];
+    let rules = [Strategy::Active, Strategy::VolumeRemoval];
     for rule in rules {
         let name = format!("grid-{}", rule.name());
         processes.start(&name, &mut many_feature_learner(&experiment, rule.name()));
@@ -930,7 +928,7 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
         let alone = many_feature_run(&mdp, &hidden, rule, 7);
         let got = result_weights(&result);
         assert_eq!(got, alone.weights.as_slice(), "{rule:?}: {result}");
-        assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+        assert_eq!(result["queries"].as_u64(), Some(alone.queries.len() as u64));
         let learned = ExactSolver::new(&mdp)
             .solve(&Weights::new(got).unwrap())
             .unwrap();
@@ -1001,13 +999,13 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
     let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     let result = learner_result(&stdout);
-    let alone = many_feature_run(&mdp, &hidden, irle_learner::sampled::SampledRule::Active, 7);
+    let alone = many_feature_run(&mdp, &hidden, irle_learner::Strategy::Active, 7);
     assert_eq!(
         result_weights(&result),
         alone.weights.as_slice(),
         "{result}"
     );
-    assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+    assert_eq!(result["queries"].as_u64(), Some(alone.queries.len() as u64));
     let asked = |log: &std::path::Path| -> Vec<(Vec<f64>, Vec<f64>)> {
         irle_evaluator::log::read_log(log)
             .unwrap()
@@ -1033,7 +1031,7 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
 /// weights and (default) seed end.
 #[test]
 fn the_many_features_example_runs_through_the_launcher() {
-    use irle_learner::sampled::SampledRule;
+    use irle_learner::Strategy;
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/examples");
     let file = format!("{examples}/many-features.toml");
     let (document, _, files) = run_experiment_file(&file, "many-file");
@@ -1051,11 +1049,11 @@ fn the_many_features_example_runs_through_the_launcher() {
     let learners = document["learners"].as_array().unwrap();
     for (result, rule) in learners
         .iter()
-        .zip([SampledRule::Active, SampledRule::VolumeRemoval])
+        .zip([Strategy::Active, Strategy::VolumeRemoval])
     {
         let alone = many_feature_run(&mdp, &hidden, rule, 1);
         assert_eq!(result_weights(result), alone.weights.as_slice(), "{result}");
-        assert_eq!(result["queries"].as_u64(), Some(alone.questions as u64));
+        assert_eq!(result["queries"].as_u64(), Some(alone.queries.len() as u64));
         // Vertex-free learners draw their regret found at the samples for the report.
         let picture = format!("{}-regret.svg", result["name"].as_str().unwrap_or("?"));
         assert!(files.contains(&picture), "{picture} not in {files:?}");

@@ -3,14 +3,35 @@
 
 use irle_common::{SplitMix64, Weights, dot};
 use irle_evaluator::LinearEvaluator;
+use irle_launcher::experiment;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
-use irle_learner::WeightSign;
 use irle_learner::constraint::Constraint;
 use irle_learner::lp::{self, LpOutcome};
-use irle_learner::ports::RlSolver;
-use irle_learner::sampled::{Certificate, SampledRule, SampledSettings, certify, learn};
+use irle_learner::ports::{Evaluator, RlSolver};
+use irle_learner::samples::{Certificate, certify};
+use irle_learner::{
+    Backend, LearnerReport, LearnerSettings, Outcome, Problem, RunSettings, Strategy, WeightSign,
+};
 use irle_simulator::ExactSolver;
 use irle_simulator::gridworld::gridworld;
+
+/// The vertex-free run of `strategy` (samples seeded by `seed`) on `k` positive features.
+fn sampled_run(
+    k: usize,
+    solver: impl RlSolver,
+    evaluator: impl Evaluator,
+    strategy: Strategy,
+    seed: u64,
+) -> LearnerReport {
+    let settings = LearnerSettings {
+        strategy,
+        backend: Backend::Samples,
+        seed,
+        ..LearnerSettings::default()
+    };
+    let problem = Problem::new(k, WeightSign::Positive);
+    experiment::learn(problem, solver, evaluator, RunSettings::of(settings)).unwrap()
+}
 
 /// On small random MDPs with a hidden linear evaluator, every rule stops with a policy of
 /// zero true regret, and within the question budget.
@@ -25,28 +46,22 @@ fn every_rule_stops_with_an_optimal_policy_on_small_random_mdps() {
         let hidden = Weights::new(raw.iter().map(|w| w / total).collect()).unwrap();
         let best = ExactSolver::new(&mdp).solve(&hidden).unwrap().eval;
         for rule in [
-            SampledRule::Active,
-            SampledRule::VolumeRemoval,
-            SampledRule::Random,
-            SampledRule::Split,
+            Strategy::Active,
+            Strategy::VolumeRemoval,
+            Strategy::Random,
+            Strategy::Split,
         ] {
-            let settings = SampledSettings {
-                sign: WeightSign::Positive,
-                seed,
-                ..SampledSettings::default()
-            };
-            let report = learn(
+            let report = sampled_run(
                 k,
                 LocalSolver(ExactSolver::new(&mdp)),
                 LocalEvaluator(LinearEvaluator::new(hidden.clone())),
                 rule,
-                &settings,
-            )
-            .unwrap();
-            assert!(report.stopped, "{rule:?} seed {seed}: no stop");
-            assert!(
-                report.certified,
-                "{rule:?} seed {seed}: a sampled stop in process"
+                seed,
+            );
+            assert_eq!(
+                report.outcome,
+                Some(Outcome::Certified),
+                "{rule:?} seed {seed}: no certified stop in process"
             );
             let eval = ExactSolver::new(&mdp).solve(&report.weights).unwrap();
             let value = dot(hidden.as_slice(), eval.mu.as_slice());
@@ -67,20 +82,14 @@ fn without_advantage_features_the_stop_is_sampled() {
     let mdp = gridworld(6, k, 0.9, 40 + seed).unwrap();
     let hidden = Weights::new(vec![0.1, 0.2, 0.3, 0.4]).unwrap();
     let best = ExactSolver::new(&mdp).solve(&hidden).unwrap().eval;
-    let settings = SampledSettings {
-        sign: WeightSign::Positive,
-        seed,
-        ..SampledSettings::default()
-    };
-    let report = learn(
+    let report = sampled_run(
         k,
         irle_learner::ports::WithoutCertificate(LocalSolver(ExactSolver::new(&mdp))),
         LocalEvaluator(LinearEvaluator::new(hidden.clone())),
-        SampledRule::Active,
-        &settings,
-    )
-    .unwrap();
-    assert!(report.stopped && !report.certified, "{report:?}");
+        Strategy::Active,
+        seed,
+    );
+    assert_eq!(report.outcome, Some(Outcome::SampledStop), "{report:?}");
     let eval = ExactSolver::new(&mdp).solve(&report.weights).unwrap();
     assert!(best - dot(hidden.as_slice(), eval.mu.as_slice()) <= 1e-7 * best.abs().max(1.0));
 }

@@ -2,7 +2,7 @@
 //!
 //! `cargo run --release -p irle-launcher --example trace_run -- walker w1`
 use irle_launcher::experiment;
-use irle_learner::FeasibilitySettings;
+use irle_launcher::experiment::Learning;
 use irle_simulator::Building;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -18,13 +18,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .iter()
         .position(|(id, _)| id.as_str() == args[2])
         .ok_or("objective")?;
-    let report = experiment::learn_in_process(
-        &building,
-        robot,
-        objective,
-        irle_learner::strategy::Strategy::Paper,
-        &FeasibilitySettings::default(),
-    )?;
+    let learning = Learning::of(irle_learner::Strategy::Paper);
+    let report = experiment::learn_in_process(&building, robot, objective, &learning)?;
     for q in &report.queries {
         println!(
             "it {} {:?} vs {:?}: mu {:?} vs {:?} -> {}",

@@ -1,11 +1,15 @@
 //! The paper's experiment: every robot learns every objective, then every learned weight
 //! vector is transferred to every robot (Tables II, III and IV), and the report of it.
 
-use crate::in_process::{LocalEvaluator, LocalSolver};
+use crate::in_process::{JudgeEvaluator, LocalEvaluator, LocalSolver};
 use crate::{Error, paper};
 use irle_evaluator::LinearEvaluator;
-use irle_learner::feasibility::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility};
-use irle_learner::strategy::Strategy;
+use irle_learner::constraint::Constraint;
+use irle_learner::ports::{Evaluator, RlSolver};
+use irle_learner::{
+    LearnerReport, LearnerSettings, Ports, Problem, RunSettings, Strategy, WeightSign,
+    answer_constraints,
+};
 use irle_simulator::{Building, ExactSolver};
 use serde_json::{Map, Value, json};
 use std::fmt::Write;
@@ -18,7 +22,7 @@ pub struct LearnedCell {
     /// Distinct questions put to the evaluator.
     pub queries: usize,
     /// The full report of the run, when it ran in this process.
-    pub report: Option<FeasibilityReport>,
+    pub report: Option<LearnerReport>,
 }
 
 /// Tables II-IV of one experiment, indexed by the building's robot and objective order.
@@ -52,15 +56,33 @@ pub fn optimal_evaluations(building: &Building) -> Result<Vec<Vec<f64>>, Error> 
         .collect()
 }
 
-/// One learning run in this process: `robot` learns objective `objective` with `strategy`.
+/// How the learners of an experiment learn: their settings and the sign they are told.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Learning {
+    /// Every learner's settings.
+    pub settings: LearnerSettings,
+    /// The sign of the objectives' weights.
+    pub sign: WeightSign,
+}
+
+impl Learning {
+    /// The paper's experiment with `strategy`: negative weights, default settings.
+    pub fn of(strategy: Strategy) -> Self {
+        Self {
+            settings: LearnerSettings::of(strategy),
+            sign: WeightSign::Negative,
+        }
+    }
+}
+
+/// One learning run in this process: `robot` learns objective `objective`.
 pub fn learn_in_process(
     building: &Building,
     robot: usize,
     objective: usize,
-    strategy: Strategy,
-    settings: &FeasibilitySettings,
-) -> Result<FeasibilityReport, Error> {
-    learn_with_prior(building, robot, objective, strategy, settings, Vec::new())
+    learning: &Learning,
+) -> Result<LearnerReport, Error> {
+    learn_with_prior(building, robot, objective, learning, Vec::new())
 }
 
 /// One learning run in this process that starts from `prior` constraints (shared answers).
@@ -68,62 +90,61 @@ pub fn learn_with_prior(
     building: &Building,
     robot: usize,
     objective: usize,
-    strategy: Strategy,
-    settings: &FeasibilitySettings,
-    prior: Vec<irle_learner::constraint::Constraint>,
-) -> Result<FeasibilityReport, Error> {
+    learning: &Learning,
+    prior: Vec<Constraint>,
+) -> Result<LearnerReport, Error> {
     let (_, mdp) = &building.robots()[robot];
     let (_, weights) = &building.objectives()[objective];
-    let learner = IncrementalFeasibility::new(
-        mdp.n_features(),
-        LocalSolver(ExactSolver::new(mdp)),
-        LocalEvaluator(LinearEvaluator::new(weights.clone())),
-        strategy.build(),
-        settings.clone(),
+    let evaluator = LocalEvaluator(LinearEvaluator::new(weights.clone()));
+    let problem = Problem::new(mdp.n_features(), learning.sign).with_prior(prior);
+    let solver = LocalSolver(ExactSolver::new(mdp));
+    learn(
+        problem,
+        solver,
+        evaluator,
+        RunSettings::of(learning.settings.clone()),
     )
-    .with_prior(prior);
-    Ok(learner.run()?)
-}
-
-/// What a run against a judge with majority voting returned.
-#[derive(Debug, Clone)]
-pub struct VotedRun {
-    /// The learner's report (its questions are the distinct ones, with the winning verdicts).
-    pub report: FeasibilityReport,
-    /// Every question put to the judge, repetitions included.
-    pub askings: usize,
-    /// Questions whose first answer was outvoted.
-    pub outvoted: usize,
 }
 
 /// One learning run in this process against `judge` (noisy, logged, scripted), asking each
-/// question until one verdict leads by `lead` answers.
+/// question until one verdict leads by `lead` answers; the report counts the askings.
 pub fn learn_with_judge<J: irle_evaluator::Judge>(
     building: &Building,
     robot: usize,
-    strategy: Strategy,
-    settings: &FeasibilitySettings,
+    learning: &Learning,
     judge: J,
     lead: u32,
-) -> Result<VotedRun, Error> {
+) -> Result<LearnerReport, Error> {
     let (name, mdp) = &building.robots()[robot];
-    let mut vote = irle_learner::voting::MajorityVote::new(
-        crate::in_process::JudgeEvaluator::new(judge, name.as_str()),
-        lead,
-    );
-    let report = IncrementalFeasibility::new(
-        mdp.n_features(),
+    let problem = Problem::new(mdp.n_features(), learning.sign);
+    let settings = RunSettings {
+        confirm: lead,
+        ..RunSettings::of(learning.settings.clone())
+    };
+    let evaluator = JudgeEvaluator::new(judge, name.as_str());
+    learn(
+        problem,
         LocalSolver(ExactSolver::new(mdp)),
-        &mut vote,
-        strategy.build(),
-        settings.clone(),
+        evaluator,
+        settings,
     )
-    .run()?;
-    Ok(VotedRun {
-        report,
-        askings: vote.askings,
-        outvoted: vote.outvoted,
-    })
+}
+
+/// A whole run in this process over `solver` and `evaluator`, to its end.
+pub fn learn(
+    problem: Problem,
+    solver: impl RlSolver,
+    evaluator: impl Evaluator,
+    settings: RunSettings,
+) -> Result<LearnerReport, Error> {
+    let ports = Ports { solver, evaluator };
+    Ok(irle_learner::run(
+        problem,
+        ports,
+        settings,
+        &mut |_| {},
+        &mut || true,
+    )?)
 }
 
 /// Table IV for learned weights: `transfer[learned_by][objective][evaluated_on]`.
@@ -150,43 +171,37 @@ pub fn transfer_evaluations(
 }
 
 /// Runs the whole experiment in this process.
-pub fn reproduce_in_process(
-    building: &Building,
-    strategy: Strategy,
-    settings: &FeasibilitySettings,
-) -> Result<Tables, Error> {
-    reproduce_runs(building, strategy, settings, false)
+pub fn reproduce_in_process(building: &Building, learning: &Learning) -> Result<Tables, Error> {
+    reproduce_runs(building, learning, false)
 }
 
 /// As [`reproduce_in_process`], with one answer pool per objective: each learner starts from
 /// the answers the objective's evaluator gave the learners before it (robots in building order).
 pub fn reproduce_with_shared_answers(
     building: &Building,
-    strategy: Strategy,
-    settings: &FeasibilitySettings,
+    learning: &Learning,
 ) -> Result<Tables, Error> {
-    reproduce_runs(building, strategy, settings, true)
+    reproduce_runs(building, learning, true)
 }
 
-fn reproduce_runs(
-    building: &Building,
-    strategy: Strategy,
-    settings: &FeasibilitySettings,
-    share: bool,
-) -> Result<Tables, Error> {
-    let mut pools: Vec<Vec<irle_learner::constraint::Constraint>> =
-        vec![Vec::new(); building.objectives().len()];
+fn reproduce_runs(building: &Building, learning: &Learning, share: bool) -> Result<Tables, Error> {
+    let mut pools: Vec<Vec<Constraint>> = vec![Vec::new(); building.objectives().len()];
     let mut learned = Vec::new();
     for robot in 0..building.robots().len() {
         let mut row = Vec::new();
         for (objective, pool) in pools.iter_mut().enumerate() {
             let prior = if share { pool.clone() } else { Vec::new() };
-            let report = learn_with_prior(building, robot, objective, strategy, settings, prior)?;
+            let report = learn_with_prior(building, robot, objective, learning, prior)?;
+            if let Some(outcome) = report.outcome.as_ref().filter(|o| !o.is_success()) {
+                let (robot, _) = &building.robots()[robot];
+                let (objective, _) = &building.objectives()[objective];
+                return Err(Error::Learner {
+                    learner: format!("{robot}-{objective}"),
+                    message: outcome.to_string(),
+                });
+            }
             if share {
-                pool.extend(irle_learner::feasibility::answer_constraints(
-                    &report.queries,
-                    settings.sign,
-                ));
+                pool.extend(answer_constraints(&report.queries, learning.sign));
             }
             row.push(LearnedCell {
                 weights: report.weights.as_slice().to_vec(),

@@ -8,7 +8,6 @@ use irle_launcher::cli::{self, Args, Command, DurabilityArgs, ReproduceArgs, Wei
 use irle_launcher::report::{self, LearnerRow, Report};
 use irle_launcher::reproduce::{self, TraceDir};
 use irle_launcher::{experiment, launcher};
-use irle_learner::FeasibilitySettings;
 use irle_simulator::{Building, ExactSolver, Mdp};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -138,15 +137,17 @@ fn reproduce_in_process(
         label: "irle (in process)".into(),
     };
     let guard = telemetry::init("irle", Some(&part.path)).context("cannot open the trace file")?;
-    let settings = FeasibilitySettings {
+    let learning = experiment::Learning {
+        settings: irle_learner::LearnerSettings {
+            tolerate: args.evaluators.tolerate,
+            ..irle_learner::LearnerSettings::of(args.strategy)
+        },
         sign: args.sign,
-        tolerate: args.evaluators.tolerate,
-        ..FeasibilitySettings::default()
     };
     let tables = if args.share_answers {
-        experiment::reproduce_with_shared_answers(building, args.strategy, &settings)
+        experiment::reproduce_with_shared_answers(building, &learning)
     } else {
-        experiment::reproduce_in_process(building, args.strategy, &settings)
+        experiment::reproduce_in_process(building, &learning)
     }
     .context("the experiment failed")?;
     drop(guard);
@@ -217,7 +218,7 @@ fn write_pictures(
     for (r, (robot, mdp)) in building.robots().iter().enumerate() {
         for (o, (objective, _)) in building.objectives().iter().enumerate() {
             if let Some(report) = &tables.learned[r][o].report {
-                irle_learner::plots::learner_pictures(
+                irle_learner::plots::pictures(
                     dir,
                     &format!("{robot}-{objective}"),
                     mdp.feature_names(),

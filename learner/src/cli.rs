@@ -1,6 +1,9 @@
 //! The `irle-learner` command line, typed, so the launcher builds it as a value.
 
-use crate::WeightSign;
+use crate::problem::{Problem, WeightSign};
+use crate::run::RunSettings;
+use crate::settings::{Backend, LearnerSettings};
+use crate::state::{self, LearnerState, STATE_VERSION};
 use crate::strategy::Strategy;
 use irle_ipc::ServiceArgs;
 
@@ -27,8 +30,8 @@ pub struct Args {
     /// features: LPs and hit-and-run samples of W; the exact certificate from the simulator's
     /// advantages service, or a sampled stop without it; active, volume-removal, random or split) or
     /// `auto` (samples above 8 features for those strategies, else vertices).
-    #[arg(long, value_enum, default_value_t = LearnerKind::Auto)]
-    pub learner: LearnerKind,
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
+    pub learner: Backend,
     /// The seed of the vertex-free learner's samples.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -85,18 +88,70 @@ impl Args {
             .clone()
             .unwrap_or_else(|| format!("{}-{}", self.robot, self.evaluator))
     }
-}
 
-/// Which learner runs the strategy (`--learner`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LearnerKind {
-    /// The vertex-free learner above 8 features for the strategies it runs, else vertices.
-    Auto,
-    /// The Incremental Feasibility Algorithm over W's vertex list.
-    Vertices,
-    /// The vertex-free learner (LPs and samples of W).
-    Samples,
+    /// The problem these flags pose and how learner `name` runs it: the shared answers of
+    /// `--prior`, the state of `--state` (resumed with `--resume`), settings that can run.
+    /// Every error here is one a restart cannot change.
+    pub fn prepare(&self, name: &str) -> Result<(Problem, RunSettings), crate::Error> {
+        if self.resume && self.state.is_none() {
+            return Err(crate::Error::Unsupported(
+                "--resume needs --state FILE".into(),
+            ));
+        }
+        let prior = state::shared_answers(&self.prior, &self.evaluator, self.features, self.sign)?;
+        if !self.prior.is_empty() {
+            let shared = irle_common::cli::count(prior.len(), "shared answer");
+            tracing::info!("{name} starts from {shared}");
+        }
+        let record = match &self.state {
+            Some(path) => Some(state::open(path, self.resume, self.fresh_state(name))?),
+            None => None,
+        };
+        let learner = self.settings();
+        learner.resolve(self.features)?;
+        let problem = Problem::new(self.features, self.sign).with_prior(prior);
+        Ok((
+            problem,
+            RunSettings {
+                learner,
+                confirm: self.confirm,
+                record,
+            },
+        ))
+    }
+
+    /// The learner settings these flags give.
+    pub fn settings(&self) -> LearnerSettings {
+        LearnerSettings {
+            strategy: self.strategy,
+            backend: self.learner,
+            tolerate: self.tolerate,
+            seed: self.seed,
+            ..LearnerSettings::default()
+        }
+    }
+
+    /// What the state file (`--state`) of learner `name` records about its setup.
+    pub fn fresh_state(&self, name: &str) -> LearnerState {
+        LearnerState {
+            version: STATE_VERSION,
+            learner: name.to_string(),
+            robot: self.robot.clone(),
+            evaluator: self.evaluator.clone(),
+            strategy: self.strategy.name().to_string(),
+            n_features: self.features as u32,
+            queries: Vec::new(),
+        }
+    }
+
+    /// The feature names of the pictures: `--feature-names`, else f1, f2, ...
+    pub fn picture_names(&self) -> Vec<String> {
+        if self.feature_names.len() == self.features {
+            self.feature_names.clone()
+        } else {
+            (1..=self.features).map(|i| format!("f{i}")).collect()
+        }
+    }
 }
 
 #[cfg(test)]
@@ -109,7 +164,7 @@ mod tests {
         let mut args = Args::new("walker", "w1");
         assert_eq!(args.reparse().unwrap(), args);
         args.strategy = Strategy::VolumeRemoval;
-        args.learner = LearnerKind::Samples;
+        args.learner = Backend::Samples;
         args.sign = WeightSign::Positive;
         args.service.experiment = "x--rel".into();
         args.prior = vec!["/tmp/a.state".into(), "/tmp/b.state".into()];

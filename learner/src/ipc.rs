@@ -2,10 +2,13 @@
 //! evaluator's `verdict` services as [`RlSolver`] and [`Evaluator`], and the `progress` publisher.
 
 use crate::ports::{Evaluator, OptimalityCheck, PolicySolution, PortError, RlSolver};
+use crate::report::{LearnerReport, Snapshot};
+use crate::run::Ports;
 use irle_common::services::{self, Limits};
 use irle_common::wire::{
     ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, AskProgress, Progress,
-    ProgressReport, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
+    ProgressReport, ProgressState, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest,
+    VerdictResponse,
 };
 use irle_common::{Verdict, Weights};
 use irle_ipc::{IpcNode, ProgressPublisher, RpcClient, Transport, is_served};
@@ -253,9 +256,30 @@ impl Evaluator for RemoteEvaluator<'_> {
     }
 }
 
+/// Learner `name`'s progress publisher and its two ports, as its flags `args` say.
+pub fn connect<'n>(
+    node: &'n IpcNode,
+    args: &crate::cli::Args,
+    name: &str,
+) -> Result<(ProgressSender, Ports<RemoteSolver<'n>, RemoteEvaluator<'n>>), irle_ipc::Error> {
+    let (experiment, transport) = (&args.service.experiment, args.service.transport());
+    let progress = ProgressSender::create(node, experiment, name, transport.limits)?;
+    let solver = RemoteSolver::connect(node, experiment, name, &args.robot, &transport)?;
+    let evaluator = RemoteEvaluator::connect(
+        node,
+        experiment,
+        &args.evaluator,
+        name,
+        &args.robot,
+        &transport,
+    )?;
+    Ok((progress, Ports { solver, evaluator }))
+}
+
 /// Publishes a learner's progress.
 pub struct ProgressSender {
     publisher: ProgressPublisher<Progress>,
+    learner: String,
 }
 
 impl ProgressSender {
@@ -272,6 +296,7 @@ impl ProgressSender {
                 &services::progress(experiment, learner),
                 limits,
             )?,
+            learner: learner.to_string(),
         })
     }
 
@@ -279,6 +304,71 @@ impl ProgressSender {
     pub fn send(&self, report: &ProgressReport) -> Result<(), PortError> {
         self.publisher.publish(Progress::new(report)?)?;
         Ok(())
+    }
+
+    /// Publishes where a running learner is.
+    pub fn running(&self, snapshot: &Snapshot) -> Result<(), PortError> {
+        self.send(&self.report_of(snapshot, ProgressState::Running, String::new()))
+    }
+
+    /// Publishes how a run ended: done, or failed with its outcome.
+    pub fn finished(&self, report: &LearnerReport) -> Result<(), PortError> {
+        let outcome = report.outcome.as_ref();
+        let (state, message) = match outcome {
+            Some(outcome) if outcome.is_success() => (ProgressState::Done, String::new()),
+            Some(outcome) => (ProgressState::Failed, outcome.to_string()),
+            None => (ProgressState::Failed, "the run did not end".to_string()),
+        };
+        let snapshot = Snapshot {
+            iteration: report.iterations,
+            vertices: report.vertices.len(),
+            questions: report.queries.len(),
+            pair_visits: report.pair_visits,
+            weights: report.weights.clone(),
+        };
+        self.send(&self.report_of(&snapshot, state, message))
+    }
+
+    /// Publishes a failure of the run itself (a port) of `n_features` features, from where
+    /// it last was.
+    pub fn failed(
+        &self,
+        last: Option<&Snapshot>,
+        n_features: usize,
+        message: String,
+    ) -> Result<(), PortError> {
+        let report = match last {
+            Some(snapshot) => self.report_of(snapshot, ProgressState::Failed, message),
+            None => ProgressReport {
+                learner: self.learner.clone(),
+                state: ProgressState::Failed,
+                iteration: 0,
+                n_vertices: 0,
+                n_queries: 0,
+                pair_visits: 0,
+                weights: vec![0.0; n_features],
+                message,
+            },
+        };
+        self.send(&report)
+    }
+
+    fn report_of(
+        &self,
+        snapshot: &Snapshot,
+        state: ProgressState,
+        message: String,
+    ) -> ProgressReport {
+        ProgressReport {
+            learner: self.learner.clone(),
+            state,
+            iteration: snapshot.iteration,
+            n_vertices: snapshot.vertices as u32,
+            n_queries: snapshot.questions as u32,
+            pair_visits: snapshot.pair_visits as u64,
+            weights: snapshot.weights.as_slice().to_vec(),
+            message,
+        }
     }
 
     /// How many monitors listen.

@@ -1,42 +1,57 @@
-//! The learner: the Incremental Feasibility Algorithm and the LIS-solver, over two ports.
+//! The learner: one learning engine ([`Learner`]) over two ports, and [`run`], a whole
+//! learning run as the `irle-learner` process and the launcher's in-process mode drive it.
 //!
-//! It knows the simulator and the evaluator only through [`ports`]; [`ipc`] implements them over
-//! iceoryx2 for the `irle-learner` process, and the launcher implements them in one process.
+//! It knows the simulator and the evaluator only through [`ports`]; [`ipc`] implements them
+//! over iceoryx2 for the `irle-learner` process, and the launcher implements them in one
+//! process. Durability ([`replay`]) and majority voting ([`voting`]) are port decorators.
 //!
-//! - [`ports`]: the two oracles the algorithm talks to (RL-solver, evaluator);
-//! - [`feasibility`]: the algorithm of Table I, generic over the ports and a [`strategy`];
+//! - [`problem`]: what a run starts from (features, sign, shared answers), and [`Query`];
+//! - [`settings`]: [`LearnerSettings`], with the one [`Strategy`] and the [`settings::Backend`];
+//! - [`strategy`]: the strategies and their choice of question;
+//! - [`engine`]: [`Learner`], which runs a strategy on W's vertices or on samples of W;
+//! - [`vertices`]: the Incremental Feasibility Algorithm of Table I over the vertex list;
+//! - [`samples`]: the vertex-free learner for many features (LPs and samples of W);
+//! - [`report`]: [`Outcome`] (research outcomes are outcomes, not errors) and [`LearnerReport`];
+//! - [`run`](mod@run): a whole run with voting, durability and progress, [`run()`];
 //! - [`polytope`]: the LIS-solver (exact vertex enumeration), over [`constraint`]s;
-//! - [`lp`]: the linear programs (Clarabel);
-//! - [`voting`]: majority voting over repeated questions, against a noisy evaluator;
-//! - [`split`]: the split rule (the candidate pair whose worse answer leaves fewest live);
-//! - [`sampled`]: the vertex-free learner for many features (LPs and samples of W);
-//! - [`replay`]: answers recorded questions in order (resuming the vertex-free learner);
+//! - [`lp`]: the linear programs (Clarabel); [`split`]: the split rule;
+//! - [`contradiction`]: the answers no linear evaluator gives together, named;
+//! - [`voting`], [`replay`]: majority voting and durable answers, as evaluator ports;
 //! - [`state`]: the durable state file of a learner (its questions and answers);
 //! - [`ipc`]: the ports and the progress publisher over iceoryx2;
-//! - [`plots`]: SVG pictures of runs (`--plots DIR`);
-//! - [`cli`]: the `irle-learner` command line.
+//! - [`plots`]: SVG pictures of runs (`--plots DIR`); [`cli`]: the `irle-learner` command line.
 #![warn(missing_docs)]
 
 pub mod cli;
 pub mod constraint;
-pub mod feasibility;
+pub mod contradiction;
+pub mod engine;
 pub mod ipc;
 pub mod lp;
 pub mod plots;
 pub mod polytope;
 pub mod ports;
+pub mod problem;
 pub mod replay;
-pub mod sampled;
+pub mod report;
+pub mod run;
+pub mod samples;
+pub mod settings;
 pub mod split;
 pub mod state;
 pub mod strategy;
+mod vertices;
 pub mod voting;
 
-pub use feasibility::{
-    FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, Query, StepOutcome, WeightSign,
-};
+pub use engine::{Learner, Step};
+pub use problem::{Problem, Query, WeightSign, answer_constraints};
+pub use report::{IterationRecord, LearnerReport, Outcome, Snapshot};
+pub use run::{Ports, RunSettings, run};
+pub use settings::{Backend, LearnerSettings};
+pub use strategy::Strategy;
 
-/// Everything that can stop a learning run.
+/// Everything that can stop a learning run short of an outcome: a port that failed, settings
+/// that cannot run, a state file that cannot be used, a picture that cannot be drawn.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum Error {
@@ -46,6 +61,9 @@ pub enum Error {
     /// The evaluator port failed.
     #[error("evaluator failed: {0}")]
     Evaluator(ports::PortError),
+    /// Settings this learner cannot run (a strategy without vertices, a flag it lacks).
+    #[error("{0}")]
+    Unsupported(String),
     /// The LIS-solver's constraints leave no point at all, not even on the boundary.
     #[error("LIS-solver: the constraints are infeasible: no weights satisfy all of them")]
     Infeasible,
@@ -115,18 +133,22 @@ pub enum Error {
         /// This learner's setup.
         current: String,
     },
-    /// The evaluator's answers admit no linear evaluator.
-    #[error("the evaluator's answers are inconsistent with any linear evaluator: {0}")]
-    Inconsistent(String),
-    /// The run reached its iteration limit without converging.
-    #[error("no convergence after {0} iterations")]
-    NotConverged(u32),
-    /// The durable state could not be written.
-    #[error("cannot save the learner's state: {0}")]
-    Journal(String),
-    /// A report was asked for before the first iteration.
-    #[error("the run has not started")]
-    NotStarted,
+    /// A fresh run would overwrite a saved state.
+    #[error("{0} already holds a learner's state; pass --resume to continue it, or remove it")]
+    StateExists(std::path::PathBuf),
+    /// Shared answers of another evaluator or feature count.
+    #[error(
+        "{path} holds answers of evaluator {:?} with {} features; this learner asks {:?} with {}",
+        saved.0, saved.1, wanted.0, wanted.1
+    )]
+    SharedMismatch {
+        /// The state file of the shared answers.
+        path: std::path::PathBuf,
+        /// Its evaluator and number of features.
+        saved: (String, usize),
+        /// This learner's.
+        wanted: (String, usize),
+    },
     /// A port returned vectors of the wrong length.
     #[error("expected {expected} features, the RL-solver returned {actual}")]
     Dimension {

@@ -1,20 +1,21 @@
 //! SVG pictures of learning runs (`--plots DIR`, the report and the questions benchmark): the
-//! regret bound against questions, for k = 3 the consistent set on the weight simplex after each
-//! iteration, and a labelled heat map of a matrix (Table IV's transfer results).
+//! regret bound against questions, and for k = 3 the consistent set on the weight simplex after
+//! each iteration; and [`write_svg`], on which other pictures of irle are drawn.
 //!
 //! Drawn with `plotters`' SVG backend. Its layout measures labels with an embedded cut-down
 //! DejaVu Sans (`assets/`); the SVG names the family `sans-serif`, so viewers draw the text with
 //! their own font and nothing is looked up on the host.
 
-use crate::sampled::SampledReport;
-use crate::{Error, FeasibilityReport};
+use crate::Error;
+use crate::report::LearnerReport;
+use crate::settings::Backend;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// The font family every picture names.
-const FAMILY: &str = "sans-serif";
+pub const FAMILY: &str = "sans-serif";
 /// The glyphs used to measure labels (see `assets/FONT-LICENSE`).
 const FONT: &[u8] = include_bytes!("../assets/DejaVuSans-subset.ttf");
 /// Regret bounds below this are drawn at it, so an exact zero has a place on a log axis.
@@ -28,7 +29,8 @@ const COLOURS: [RGBColor; 5] = [
     RGBColor(0x66, 0xa6, 0x1e),
 ];
 
-type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
+/// A drawing area of an SVG picture.
+pub type Area<'a> = DrawingArea<SVGBackend<'a>, Shift>;
 
 /// Registers the measuring font with plotters once per process.
 fn register_font() -> Result<(), String> {
@@ -39,8 +41,9 @@ fn register_font() -> Result<(), String> {
         .ok_or_else(|| "the embedded font cannot be read".to_string())
 }
 
-/// Draws a picture of `size` pixels with `draw` and writes it to `path`.
-fn write_svg(
+/// Draws a picture of `size` pixels with `draw` and writes it to `path`, its labels measured
+/// with the embedded font.
+pub fn write_svg(
     path: &Path,
     size: (u32, u32),
     draw: impl FnOnce(&Area) -> Result<(), String>,
@@ -98,8 +101,9 @@ pub struct Series<'a> {
 }
 
 impl<'a> Series<'a> {
-    /// The regret bound over W at the start of each iteration of a vertex learner's run.
-    pub fn of(name: &'a str, report: &FeasibilityReport) -> Self {
+    /// The regret bound over W (or the largest gain found, without vertices) at the start of
+    /// each iteration of a run.
+    pub fn of(name: &'a str, report: &LearnerReport) -> Self {
         Self {
             name,
             points: report
@@ -256,7 +260,7 @@ pub fn simplex_plot(
     path: &Path,
     title: &str,
     features: &[String],
-    report: &FeasibilityReport,
+    report: &LearnerReport,
 ) -> Result<(), Error> {
     let panels = report.history.len().max(1);
     let columns = panels.min(5);
@@ -279,89 +283,6 @@ pub fn simplex_plot(
     })
 }
 
-/// A matrix as labelled coloured cells: `values[row][column]` printed in each, coloured from
-/// green (`badness` 0) to red (`badness` 1).
-pub struct HeatMap<'a> {
-    /// The picture's title.
-    pub title: &'a str,
-    /// One label per row.
-    pub rows: &'a [String],
-    /// One label per column.
-    pub columns: &'a [String],
-    /// The numbers printed in the cells, by row then column.
-    pub values: &'a [Vec<f64>],
-    /// How bad each cell is, in [0, 1], by row then column.
-    pub badness: &'a [Vec<f64>],
-    /// A line under the matrix that says what the colours mean.
-    pub legend: &'a str,
-}
-
-/// Draws `map` to `path`.
-pub fn heat_map(path: &Path, map: &HeatMap) -> Result<(), Error> {
-    let (cell_w, cell_h, left, top) = (110, 34, 150, 70);
-    let width = left + cell_w * map.columns.len() as i32 + 20;
-    let height = top + cell_h * map.rows.len() as i32 + 40;
-    write_svg(path, (width as u32, height as u32), |root| {
-        let text = |s: &str, at: (i32, i32), pos: Pos, colour: RGBColor| {
-            let style = TextStyle::from((FAMILY, 15).into_font())
-                .color(&colour)
-                .pos(pos);
-            root.draw(&Text::new(s.to_string(), at, style))
-                .map_err(|e| e.to_string())
-        };
-        let centre = Pos::new(HPos::Center, VPos::Center);
-        text(map.title, (width / 2, 20), centre, BLACK)?;
-        for (c, column) in map.columns.iter().enumerate() {
-            let x = left + cell_w * c as i32 + cell_w / 2;
-            text(column, (x, top - 14), centre, BLACK)?;
-        }
-        for (r, row) in map.rows.iter().enumerate() {
-            let y = top + cell_h * r as i32;
-            text(
-                row,
-                (left - 8, y + cell_h / 2),
-                Pos::new(HPos::Right, VPos::Center),
-                BLACK,
-            )?;
-            for c in 0..map.columns.len() {
-                let value = map
-                    .values
-                    .get(r)
-                    .and_then(|v| v.get(c))
-                    .copied()
-                    .unwrap_or(f64::NAN);
-                let bad = map
-                    .badness
-                    .get(r)
-                    .and_then(|v| v.get(c))
-                    .copied()
-                    .unwrap_or(1.0);
-                let bad = if bad.is_finite() {
-                    bad.clamp(0.0, 1.0)
-                } else {
-                    1.0
-                };
-                let fill = RGBColor((80.0 + 175.0 * bad) as u8, (200.0 - 120.0 * bad) as u8, 90);
-                let x = left + cell_w * c as i32;
-                root.draw(&Rectangle::new(
-                    [(x, y), (x + cell_w - 2, y + cell_h - 2)],
-                    fill.filled(),
-                ))
-                .map_err(|e| e.to_string())?;
-                let at = (x + cell_w / 2, y + cell_h / 2);
-                text(&format!("{value:.3}"), at, centre, WHITE)?;
-            }
-        }
-        let bottom = top + cell_h * map.rows.len() as i32 + 20;
-        text(
-            map.legend,
-            (left, bottom),
-            Pos::new(HPos::Left, VPos::Center),
-            RGBColor(0x55, 0x55, 0x55),
-        )
-    })
-}
-
 /// Creates the pictures' directory.
 fn picture_dir(dir: &Path) -> Result<(), Error> {
     std::fs::create_dir_all(dir).map_err(|source| Error::PictureIo {
@@ -370,32 +291,27 @@ fn picture_dir(dir: &Path) -> Result<(), Error> {
     })
 }
 
-/// The picture of a vertex-free learner's run, `<name>-regret.svg`: the largest gain over the
-/// current policy found at each round's samples (it keeps no vertex list, so no exact bound).
-pub fn sampled_pictures(dir: &Path, name: &str, report: &SampledReport) -> Result<(), Error> {
-    picture_dir(dir)?;
-    regret_plot(
-        &dir.join(format!("{name}-regret.svg")),
-        &format!("{name}: regret of the current policy found at W's samples"),
-        "largest gain found over the current policy",
-        &[Series {
-            name,
-            points: report.gains.clone(),
-            questions: report.questions,
-        }],
-    )
-}
-
-/// The pictures of one learner's run: `<name>-regret.svg` and, for k = 3, `<name>-simplex.svg`.
-pub fn learner_pictures(
+/// The pictures of one learner's run: `<name>-regret.svg` (the exact regret bound, or without
+/// vertices the largest gain over the current policy found at W's samples) and, for k = 3
+/// with vertices, `<name>-simplex.svg`.
+pub fn pictures(
     dir: &Path,
     name: &str,
     features: &[String],
-    report: &FeasibilityReport,
+    report: &LearnerReport,
 ) -> Result<(), Error> {
     picture_dir(dir)?;
+    let regret = dir.join(format!("{name}-regret.svg"));
+    if report.backend == Backend::Samples {
+        return regret_plot(
+            &regret,
+            &format!("{name}: regret of the current policy found at W's samples"),
+            "largest gain found over the current policy",
+            &[Series::of(name, report)],
+        );
+    }
     regret_plot(
-        &dir.join(format!("{name}-regret.svg")),
+        &regret,
         &format!("{name}: regret bound of the current policy against questions"),
         REGRET_BOUND,
         &[Series::of(name, report)],

@@ -33,6 +33,16 @@ pub struct Vertex {
     pub tight: Vec<usize>,
 }
 
+/// What a cut did to the polytope.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[must_use]
+pub enum Cut {
+    /// The constraint joined G and the vertices were updated.
+    Narrowed,
+    /// No point of the polytope satisfies the constraint: nothing changed.
+    Emptied,
+}
+
 /// A bounded convex polytope in vertex and constraint form.
 #[derive(Debug, Clone)]
 pub struct Polytope {
@@ -72,7 +82,9 @@ impl Polytope {
     pub fn from_constraints(dimension: usize, constraints: &[Constraint]) -> Result<Self, Error> {
         let mut polytope = Self::bounding_box(dimension);
         for constraint in constraints {
-            polytope.cut(constraint.clone())?;
+            if polytope.cut(constraint.clone())? == Cut::Emptied {
+                return Err(Error::Infeasible);
+            }
         }
         let bounded = polytope
             .vertices
@@ -170,8 +182,9 @@ impl Polytope {
         })
     }
 
-    /// Adds a constraint to G and updates the vertices; on `Infeasible` nothing changes.
-    pub fn cut(&mut self, constraint: Constraint) -> Result<(), Error> {
+    /// Adds a constraint to G and updates the vertices, unless no point satisfies it
+    /// ([`Cut::Emptied`]: nothing changes); an error only for a constraint of another dimension.
+    pub fn cut(&mut self, constraint: Constraint) -> Result<Cut, Error> {
         if constraint.normal.len() != self.dimension {
             return Err(Error::ConstraintDimension {
                 expected: self.dimension,
@@ -212,7 +225,7 @@ impl Polytope {
             }
         }
         if next.is_empty() {
-            return Err(Error::Infeasible);
+            return Ok(Cut::Emptied);
         }
         self.constraints.push(constraint);
         self.vertices = deduplicate(next)
@@ -224,7 +237,7 @@ impl Polytope {
             .collect();
         self.retighten();
         self.sort_vertices();
-        Ok(())
+        Ok(Cut::Narrowed)
     }
 
     /// Puts the vertices in the order a brute-force LIS-solver would find them: by the
@@ -431,7 +444,7 @@ mod tests {
             let constraints = random_constraints(seed, dimension, count, degenerate);
             let mut polytope = Polytope::simplex(dimension);
             for constraint in &constraints[dimension + 1..] {
-                polytope.cut(constraint.clone()).unwrap();
+                prop_assert_eq!(polytope.cut(constraint.clone()).unwrap(), Cut::Narrowed);
             }
             check_same_vertices(&polytope, &brute_force_vertices(dimension, &constraints));
             let scratch = Polytope::from_constraints(dimension, &constraints).unwrap();
@@ -443,9 +456,8 @@ mod tests {
     fn a_cut_through_a_vertex_and_an_equality_lower_the_dimension() {
         let mut polytope = Polytope::simplex(3);
         // u0 >= u1 passes through the vertex e2 = (0, 0, 1): a degenerate cut.
-        polytope
-            .cut(Constraint::at_least(vec![1.0, -1.0, 0.0], 0.0).unwrap())
-            .unwrap();
+        let cut = polytope.cut(Constraint::at_least(vec![1.0, -1.0, 0.0], 0.0).unwrap());
+        assert_eq!(cut.unwrap(), Cut::Narrowed);
         check_same_vertices(
             &polytope,
             &[
@@ -455,9 +467,8 @@ mod tests {
             ],
         );
         // u2 = u0 cuts the triangle down to a segment.
-        polytope
-            .cut(Constraint::equal(vec![1.0, 0.0, -1.0], 0.0).unwrap())
-            .unwrap();
+        let cut = polytope.cut(Constraint::equal(vec![1.0, 0.0, -1.0], 0.0).unwrap());
+        assert_eq!(cut.unwrap(), Cut::Narrowed);
         check_same_vertices(
             &polytope,
             &[vec![0.5, 0.0, 0.5], vec![1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0]],
@@ -470,10 +481,8 @@ mod tests {
     fn infeasible_cuts_leave_the_polytope_unchanged_and_unbounded_sets_are_refused() {
         let mut polytope = Polytope::simplex(2);
         let before = polytope.vertices().to_vec();
-        assert!(matches!(
-            polytope.cut(Constraint::at_least(vec![1.0, 1.0], 2.0).unwrap()),
-            Err(Error::Infeasible)
-        ));
+        let cut = polytope.cut(Constraint::at_least(vec![1.0, 1.0], 2.0).unwrap());
+        assert_eq!(cut.unwrap(), Cut::Emptied);
         assert_eq!(polytope.vertices(), &before[..]);
         let half_plane = [Constraint::at_least(vec![1.0, 0.0], 0.0).unwrap()];
         assert!(matches!(

@@ -1,11 +1,15 @@
-//! Durability for a learner that does not journal itself (the vertex-free learner): an
-//! evaluator port that answers a resumed run's questions from its record, in order, and asks
-//! and journals only what is new. A deterministic learner resumed through it asks the
-//! evaluator nothing twice.
+//! Durability as an evaluator port: [`Replayed`] answers a resumed run's questions from its
+//! record, in order, and asks and saves only what is new, one question at a time, so each
+//! answer is saved before the next question is asked. A learner is deterministic given its
+//! answers, so one resumed through it asks the evaluator nothing twice.
 
-use crate::feasibility::{Journal, Query};
 use crate::ports::{Evaluator, PolicySolution, PortError};
+use crate::problem::Query;
 use irle_common::Verdict;
+use irle_common::wire::AskProgress;
+
+/// A callback that makes the questions asked so far durable.
+pub type Journal = Box<dyn FnMut(&[Query]) -> Result<(), String>>;
 
 /// An evaluator port that replays recorded answers before asking its inner evaluator.
 pub struct Replayed<E> {
@@ -13,6 +17,8 @@ pub struct Replayed<E> {
     recorded: Vec<Query>,
     queries: Vec<Query>,
     journal: Option<Journal>,
+    /// How far the learner is, as it last said (the bound on questions to come).
+    progress: AskProgress,
 }
 
 impl<E: Evaluator> Replayed<E> {
@@ -23,6 +29,7 @@ impl<E: Evaluator> Replayed<E> {
             recorded,
             queries: Vec::new(),
             journal,
+            progress: AskProgress::default(),
         }
     }
 
@@ -38,8 +45,8 @@ impl<E: Evaluator> Replayed<E> {
 }
 
 impl<E: Evaluator> Evaluator for Replayed<E> {
-    fn set_progress(&mut self, progress: irle_common::wire::AskProgress) {
-        self.inner.set_progress(progress)
+    fn set_progress(&mut self, progress: AskProgress) {
+        self.progress = progress;
     }
 
     /// One question at a time, in order, so each is checked against the record.
@@ -76,7 +83,14 @@ impl<E: Evaluator> Replayed<E> {
                 )
                 .into());
             }
-            None => self.inner.compare(first, second)?,
+            None => {
+                // Each question is asked alone: it comes after every one answered so far.
+                self.inner.set_progress(AskProgress {
+                    answered: index as u32,
+                    ..self.progress
+                });
+                self.inner.compare(first, second)?
+            }
         };
         self.queries.push(Query {
             iteration: index as u32 + 1,

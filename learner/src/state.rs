@@ -7,9 +7,14 @@
 //! refused as [`Error::StateDamaged`], never read as answers. It is written atomically: a
 //! temporary file created owner-only (0600) is written, flushed to disk, and renamed over the
 //! old one, so a crash leaves either the old or the new state, never a torn one.
+//!
+//! [`open`] prepares a run's durability: the answers to resume from and the [`Journal`] that
+//! saves every new one; [`shared_answers`] reads the answers of finished learners.
 
 use crate::Error;
-use crate::feasibility::Query;
+use crate::constraint::Constraint;
+use crate::problem::{Query, WeightSign, answer_constraints};
+use crate::replay::Journal;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::os::unix::fs::OpenOptionsExt;
@@ -150,6 +155,109 @@ pub fn load(path: &Path) -> Result<LearnerState, Error> {
         return Err(damaged(format!("it says version {}", state.version)));
     }
     Ok(state)
+}
+
+/// The answers a run resumes from, and the journal that saves every new one to `path` as
+/// `fresh` with them.
+pub struct Record {
+    /// The answers recorded by an earlier, interrupted run, in asking order.
+    pub recorded: Vec<Query>,
+    /// Saves every question so far after each new answer.
+    pub journal: Journal,
+}
+
+/// Opens the state file `path` for a run whose setup is `fresh`: with `resume`, the answers it
+/// holds (a damaged file is set aside as `<path>.damaged` and the run starts over; a file of
+/// another setup is refused); without, nothing, and a file already there is refused, so a
+/// fresh run never overwrites a state.
+pub fn open(path: &Path, resume: bool, fresh: LearnerState) -> Result<Record, Error> {
+    let recorded = if resume {
+        match load(path) {
+            Err(Error::StateDamaged { reason, .. }) => {
+                set_aside_damaged(path, &reason)?;
+                Vec::new()
+            }
+            loaded => {
+                let saved = loaded?;
+                if saved.setup() != fresh.setup() {
+                    return Err(Error::StateMismatch {
+                        path: path.to_path_buf(),
+                        saved: saved.setup(),
+                        current: fresh.setup(),
+                    });
+                }
+                tracing::info!(
+                    "resuming with {} from {}",
+                    irle_common::cli::count(saved.queries.len(), "recorded answer"),
+                    path.display()
+                );
+                saved.queries
+            }
+        }
+    } else if path.exists() {
+        return Err(Error::StateExists(path.to_path_buf()));
+    } else {
+        Vec::new()
+    };
+    Ok(Record {
+        recorded,
+        journal: journal(path, fresh),
+    })
+}
+
+/// Saves the learner's answers to `path` after each one, as `fresh` with them.
+fn journal(path: &Path, fresh: LearnerState) -> Journal {
+    let path = path.to_path_buf();
+    Box::new(move |queries| {
+        let state = LearnerState {
+            queries: queries.to_vec(),
+            ..fresh.clone()
+        };
+        save(&path, &state).map_err(|e| e.to_string())
+    })
+}
+
+/// Keeps a damaged state file as `<path>.damaged` (never read as answers) and says what that
+/// costs: the learner starts over, and its evaluator answers every question it logged from its
+/// log (the launcher's evaluators log every answer), so a person is not asked them again.
+fn set_aside_damaged(path: &Path, reason: &str) -> Result<(), Error> {
+    let mut aside = path.as_os_str().to_owned();
+    aside.push(".damaged");
+    let aside = std::path::PathBuf::from(aside);
+    std::fs::rename(path, &aside).map_err(|source| Error::StateIo {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    tracing::warn!(
+        "{} is damaged ({reason}): none of its answers are used; kept as {}. Starting over: \
+         the evaluator answers the questions in its answer log without asking again",
+        path.display(),
+        aside.display()
+    );
+    Ok(())
+}
+
+/// The constraints of the answers saved by the finished learners of `paths` (for the same
+/// `evaluator` and `n_features`), in the order given: a shared answer pool.
+pub fn shared_answers(
+    paths: &[std::path::PathBuf],
+    evaluator: &str,
+    n_features: usize,
+    sign: WeightSign,
+) -> Result<Vec<Constraint>, Error> {
+    let mut prior = Vec::new();
+    for path in paths {
+        let saved = load(path)?;
+        if saved.evaluator != evaluator || saved.n_features as usize != n_features {
+            return Err(Error::SharedMismatch {
+                path: path.clone(),
+                saved: (saved.evaluator, saved.n_features as usize),
+                wanted: (evaluator.to_string(), n_features),
+            });
+        }
+        prior.extend(answer_constraints(&saved.queries, sign));
+    }
+    Ok(prior)
 }
 
 #[cfg(test)]

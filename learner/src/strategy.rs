@@ -1,4 +1,6 @@
-//! Query strategies: which questions to put to the evaluator, and when to stop.
+//! Query strategies: which questions to put to the evaluator, and when to stop. [`Strategy`]
+//! is the one place their names are spelt; its variants own their choice of question
+//! ([`Chooser`] holds the seeded draws a run makes).
 //!
 //! - `paper`: Table I as printed: every vertex pair each iteration, the first new constraint
 //!   enters G, stop when no pair yields a new constraint.
@@ -20,270 +22,11 @@
 //! tolerance for every w consistent with the answers. Regret is convex in w, so its maximum
 //! over the polytope is attained at a vertex, and the bound over the vertices is exact.
 
-use crate::constraint::Constraint;
 use crate::lp::{self, LpOutcome};
-use crate::polytope::{Polytope, Vertex};
+use crate::polytope::Polytope;
 use irle_common::SplitMix64;
 
-/// How a strategy uses an iteration.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Mode {
-    /// Visit a set of vertex pairs (Table I); the answers' new constraints wait in H.
-    AllPairs,
-    /// Ask one chosen question and cut W with its answer at once.
-    OneAtATime,
-    /// Ask one question between candidate policies by the split rule ([`crate::split`]); the
-    /// strategy's `pick` decides when no pair of candidates cuts W.
-    Split,
-}
-
-/// An informative question: two vertices whose policies differ, with the normal `d` (u space)
-/// of its answer's constraint (`d . u > 0` if the first is preferred).
-#[derive(Debug, Clone)]
-pub struct Candidate {
-    /// The first vertex's index.
-    pub first: usize,
-    /// The second vertex's index.
-    pub second: usize,
-    /// s (mu' - mu'') in u space.
-    pub normal: Vec<f64>,
-    /// Whether the second endpoint is the current policy (optimal at the vertex average).
-    pub involves_current: bool,
-    /// The largest |<w, mu' - mu''>| over the vertices: how much the answer can matter.
-    pub stake: f64,
-}
-
-/// A pluggable choice of questions for the Incremental Feasibility loop.
-pub trait QueryStrategy {
-    /// The strategy's name as given to `--strategy`.
-    fn name(&self) -> &'static str;
-    /// How the strategy uses an iteration.
-    fn mode(&self) -> Mode {
-        Mode::AllPairs
-    }
-    /// Whether to stop as soon as the regret bound certifies the current policy.
-    fn certified_stop(&self) -> bool {
-        false
-    }
-    /// Whether to skip questions whose answer W already implies (`AllPairs` mode).
-    fn skip_implied(&self) -> bool {
-        false
-    }
-    /// The vertex pairs (indices into `vertices`) to compare in this iteration (`AllPairs`).
-    fn pairs(&mut self, vertices: &[Vertex]) -> Vec<(usize, usize)> {
-        let n = vertices.len();
-        (0..n)
-            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
-            .collect()
-    }
-    /// Which of the non-implied candidate constraints (in generation order) enters G next.
-    fn choose(&mut self, _candidates: &[Constraint]) -> usize {
-        0
-    }
-    /// Which candidate question to ask (`OneAtATime`); `candidates` is never empty.
-    fn pick(&mut self, _candidates: &[Candidate], _polytope: &Polytope) -> usize {
-        0
-    }
-    /// Interior points of W whose policies join the candidates (`Split`).
-    fn split_samples(&mut self, _polytope: &Polytope) -> Vec<Vec<f64>> {
-        Vec::new()
-    }
-}
-
-/// Table I as printed: every unordered pair of distinct vertices, and the first new constraint.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct PaperStrategy;
-
-impl QueryStrategy for PaperStrategy {
-    fn name(&self) -> &'static str {
-        "paper"
-    }
-}
-
-/// The paper's pairs without the questions whose answers are already implied.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct ImpliedStrategy;
-
-impl QueryStrategy for ImpliedStrategy {
-    fn name(&self) -> &'static str {
-        "implied"
-    }
-    fn certified_stop(&self) -> bool {
-        true
-    }
-    fn skip_implied(&self) -> bool {
-        true
-    }
-}
-
-/// One question at a time: the hyperplane nearest the Chebyshev centre of W.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct ActiveStrategy;
-
-impl QueryStrategy for ActiveStrategy {
-    fn name(&self) -> &'static str {
-        "active"
-    }
-    fn mode(&self) -> Mode {
-        Mode::OneAtATime
-    }
-    fn certified_stop(&self) -> bool {
-        true
-    }
-    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
-        let centre = match lp::chebyshev_center(polytope.dimension(), polytope.constraints()) {
-            LpOutcome::Optimal { point, .. } => point[..polytope.dimension()].to_vec(),
-            // Without a centre, the vertex average is a point of W too.
-            _ => polytope.vertex_average(),
-        };
-        nearest(candidates, |c| {
-            let length = irle_common::dot(&c.normal, &c.normal)
-                .sqrt()
-                .max(f64::MIN_POSITIVE);
-            irle_common::dot(&c.normal, &centre).abs() / length
-        })
-    }
-}
-
-/// The index minimising `score` (the first on ties, so runs repeat).
-fn nearest(candidates: &[Candidate], score: impl Fn(&Candidate) -> f64) -> usize {
-    let mut best = (0, f64::INFINITY);
-    for (index, candidate) in candidates.iter().enumerate() {
-        let value = score(candidate);
-        if value < best.1 {
-            best = (index, value);
-        }
-    }
-    best.0
-}
-
-/// Points of W: random convex combinations of its vertices (Dirichlet(1) weights), seeded.
-///
-/// This covers W but is not uniform on it; the literature's hit-and-run sampler would be.
-pub fn sample_points(polytope: &Polytope, count: usize, rng: &mut SplitMix64) -> Vec<Vec<f64>> {
-    let vertices = polytope.vertices();
-    (0..count)
-        .map(|_| {
-            let weights: Vec<f64> = vertices
-                .iter()
-                .map(|_| -(1.0 - rng.next_f64()).ln())
-                .collect();
-            let total: f64 = weights.iter().sum();
-            let mut point = vec![0.0; polytope.dimension()];
-            for (vertex, weight) in vertices.iter().zip(&weights) {
-                for (p, v) in point.iter_mut().zip(&vertex.point) {
-                    *p += weight / total * v;
-                }
-            }
-            point
-        })
-        .collect()
-}
-
-/// The sampling baseline: the question whose worst answer removes the most samples of W.
-#[derive(Debug, Clone)]
-pub struct VolumeRemovalStrategy {
-    rng: SplitMix64,
-    samples: usize,
-}
-
-impl Default for VolumeRemovalStrategy {
-    fn default() -> Self {
-        Self {
-            rng: SplitMix64::new(17),
-            samples: 200,
-        }
-    }
-}
-
-impl QueryStrategy for VolumeRemovalStrategy {
-    fn name(&self) -> &'static str {
-        "volume-removal"
-    }
-    fn mode(&self) -> Mode {
-        Mode::OneAtATime
-    }
-    fn certified_stop(&self) -> bool {
-        true
-    }
-    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
-        let points = sample_points(polytope, self.samples, &mut self.rng);
-        // Maximising the smaller side is minimising its negative.
-        nearest(candidates, |c| {
-            let positive = points
-                .iter()
-                .filter(|p| irle_common::dot(&c.normal, p) > 0.0)
-                .count();
-            -(positive.min(points.len() - positive) as f64)
-        })
-    }
-}
-
-/// A uniformly random informative question (seeded).
-#[derive(Debug, Clone)]
-pub struct RandomStrategy {
-    rng: SplitMix64,
-}
-
-impl Default for RandomStrategy {
-    fn default() -> Self {
-        Self {
-            rng: SplitMix64::new(23),
-        }
-    }
-}
-
-impl QueryStrategy for RandomStrategy {
-    fn name(&self) -> &'static str {
-        "random"
-    }
-    fn mode(&self) -> Mode {
-        Mode::OneAtATime
-    }
-    fn certified_stop(&self) -> bool {
-        true
-    }
-    fn pick(&mut self, candidates: &[Candidate], _polytope: &Polytope) -> usize {
-        self.rng.below(candidates.len())
-    }
-}
-
-/// Candidate policies, split by the question that leaves fewest in the worse case.
-#[derive(Debug, Clone)]
-pub struct SplitStrategy {
-    rng: SplitMix64,
-    samples: usize,
-}
-
-impl Default for SplitStrategy {
-    fn default() -> Self {
-        Self {
-            rng: SplitMix64::new(29),
-            samples: 200,
-        }
-    }
-}
-
-impl QueryStrategy for SplitStrategy {
-    fn name(&self) -> &'static str {
-        "split"
-    }
-    fn mode(&self) -> Mode {
-        Mode::Split
-    }
-    fn certified_stop(&self) -> bool {
-        true
-    }
-    /// When no two candidates' hyperplane cuts W: the active rule over the vertex pairs.
-    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
-        ActiveStrategy.pick(candidates, polytope)
-    }
-    fn split_samples(&mut self, polytope: &Polytope) -> Vec<Vec<f64>> {
-        sample_points(polytope, self.samples, &mut self.rng)
-    }
-}
-
-/// A query strategy by name: the one place strategy names are spelt and parsed.
+/// A query strategy: the one place strategy names are spelt and parsed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Strategy {
     /// The paper's Table I: every pair of W's vertices.
@@ -337,15 +80,38 @@ impl Strategy {
             })
     }
 
-    /// A fresh instance of the strategy, for one run.
-    pub fn build(self) -> Box<dyn QueryStrategy> {
+    /// Whether the run stops on the regret certificate (every strategy but the paper's,
+    /// which stops when no vertex pair yields a new constraint).
+    pub fn certifies(self) -> bool {
+        self != Strategy::Paper
+    }
+
+    /// Whether a question whose answer W already implies is skipped (`implied`).
+    pub fn skips_implied(self) -> bool {
+        self == Strategy::Implied
+    }
+
+    /// Whether the vertex-free learner runs this strategy (it has no vertex pairs to visit).
+    pub fn runs_without_vertices(self) -> bool {
+        !matches!(self, Strategy::Paper | Strategy::Implied)
+    }
+
+    /// How an iteration of the vertex learner asks.
+    pub(crate) fn asking(self) -> Asking {
         match self {
-            Strategy::Paper => Box::new(PaperStrategy),
-            Strategy::Implied => Box::new(ImpliedStrategy),
-            Strategy::Active => Box::new(ActiveStrategy),
-            Strategy::VolumeRemoval => Box::new(VolumeRemovalStrategy::default()),
-            Strategy::Random => Box::new(RandomStrategy::default()),
-            Strategy::Split => Box::new(SplitStrategy::default()),
+            Strategy::Paper | Strategy::Implied => Asking::AllPairs,
+            Strategy::Active | Strategy::VolumeRemoval | Strategy::Random => Asking::OneAtATime,
+            Strategy::Split => Asking::Split,
+        }
+    }
+
+    /// The seed of the strategy's draws: fixed per strategy, so every run repeats.
+    fn seed(self) -> u64 {
+        match self {
+            Strategy::VolumeRemoval => 17,
+            Strategy::Random => 23,
+            Strategy::Split => 29,
+            Strategy::Paper | Strategy::Implied | Strategy::Active => 0,
         }
     }
 }
@@ -362,29 +128,127 @@ impl std::fmt::Display for Strategy {
     }
 }
 
-impl QueryStrategy for Box<dyn QueryStrategy> {
-    fn name(&self) -> &'static str {
-        (**self).name()
+/// How an iteration of the vertex learner uses W's vertices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Asking {
+    /// Visit every vertex pair (Table I); the answers' new constraints wait in H.
+    AllPairs,
+    /// Ask one chosen question and cut W with its answer at once.
+    OneAtATime,
+    /// Ask one question between candidate policies by the split rule ([`crate::split`]).
+    Split,
+}
+
+/// An informative question: two vertices whose policies differ, with the normal `d` (u space)
+/// of its answer's constraint (`d . u > 0` if the first is preferred).
+#[derive(Debug, Clone)]
+pub struct Candidate {
+    /// The first vertex's index.
+    pub first: usize,
+    /// The second vertex's index.
+    pub second: usize,
+    /// s (mu' - mu'') in u space.
+    pub normal: Vec<f64>,
+}
+
+/// Samples of W a sampling strategy looks at per question.
+const SAMPLES: usize = 200;
+
+/// A strategy at work in one run: its choice of question and the seeded draws it makes.
+#[derive(Debug, Clone)]
+pub struct Chooser {
+    strategy: Strategy,
+    rng: SplitMix64,
+}
+
+impl Chooser {
+    /// `strategy` at the start of a run.
+    pub fn new(strategy: Strategy) -> Self {
+        Self {
+            strategy,
+            rng: SplitMix64::new(strategy.seed()),
+        }
     }
-    fn mode(&self) -> Mode {
-        (**self).mode()
+
+    /// The strategy.
+    pub fn strategy(&self) -> Strategy {
+        self.strategy
     }
-    fn certified_stop(&self) -> bool {
-        (**self).certified_stop()
+
+    /// Which candidate question to ask; `candidates` is never empty. `split` asks so only when
+    /// no pair of its candidate policies cuts W, by the active rule.
+    pub fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
+        match self.strategy {
+            Strategy::Active | Strategy::Split | Strategy::Paper | Strategy::Implied => {
+                nearest_centre(candidates, polytope)
+            }
+            Strategy::VolumeRemoval => {
+                let points = sample_points(polytope, SAMPLES, &mut self.rng);
+                // Maximising the smaller side is minimising its negative.
+                nearest(candidates, |c| {
+                    let positive = points
+                        .iter()
+                        .filter(|p| irle_common::dot(&c.normal, p) > 0.0)
+                        .count();
+                    -(positive.min(points.len() - positive) as f64)
+                })
+            }
+            Strategy::Random => self.rng.below(candidates.len()),
+        }
     }
-    fn skip_implied(&self) -> bool {
-        (**self).skip_implied()
+
+    /// Interior points of W whose policies join the split rule's candidates.
+    pub fn split_samples(&mut self, polytope: &Polytope) -> Vec<Vec<f64>> {
+        sample_points(polytope, SAMPLES, &mut self.rng)
     }
-    fn pairs(&mut self, vertices: &[Vertex]) -> Vec<(usize, usize)> {
-        (**self).pairs(vertices)
+}
+
+/// The active rule: the candidate whose hyperplane passes nearest W's Chebyshev centre.
+fn nearest_centre(candidates: &[Candidate], polytope: &Polytope) -> usize {
+    let centre = match lp::chebyshev_center(polytope.dimension(), polytope.constraints()) {
+        LpOutcome::Optimal { point, .. } => point[..polytope.dimension()].to_vec(),
+        // Without a centre, the vertex average is a point of W too.
+        _ => polytope.vertex_average(),
+    };
+    nearest(candidates, |c| {
+        let length = irle_common::dot(&c.normal, &c.normal)
+            .sqrt()
+            .max(f64::MIN_POSITIVE);
+        irle_common::dot(&c.normal, &centre).abs() / length
+    })
+}
+
+/// The index minimising `score` (the first on ties, so runs repeat).
+fn nearest(candidates: &[Candidate], score: impl Fn(&Candidate) -> f64) -> usize {
+    let mut best = (0, f64::INFINITY);
+    for (index, candidate) in candidates.iter().enumerate() {
+        let value = score(candidate);
+        if value < best.1 {
+            best = (index, value);
+        }
     }
-    fn choose(&mut self, candidates: &[Constraint]) -> usize {
-        (**self).choose(candidates)
-    }
-    fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
-        (**self).pick(candidates, polytope)
-    }
-    fn split_samples(&mut self, polytope: &Polytope) -> Vec<Vec<f64>> {
-        (**self).split_samples(polytope)
-    }
+    best.0
+}
+
+/// Points of W: random convex combinations of its vertices (Dirichlet(1) weights), seeded.
+///
+/// This covers W but is not uniform on it; the literature's hit-and-run sampler would be.
+pub fn sample_points(polytope: &Polytope, count: usize, rng: &mut SplitMix64) -> Vec<Vec<f64>> {
+    let vertices = polytope.vertices();
+    (0..count)
+        .map(|_| {
+            let weights: Vec<f64> = vertices
+                .iter()
+                .map(|_| -(1.0 - rng.next_f64()).ln())
+                .collect();
+            let total: f64 = weights.iter().sum();
+            let mut point = vec![0.0; polytope.dimension()];
+            for (vertex, weight) in vertices.iter().zip(&weights) {
+                for (p, v) in point.iter_mut().zip(&vertex.point) {
+                    *p += weight / total * v;
+                }
+            }
+            point
+        })
+        .collect()
 }

@@ -6,10 +6,10 @@
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights, dot};
 use irle_evaluator::LinearEvaluator;
+use irle_launcher::experiment;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
-use irle_learner::WeightSign;
 use irle_learner::ports::WithoutCertificate;
-use irle_learner::sampled::{self, SampledRule, SampledSettings};
+use irle_learner::{Backend, LearnerSettings, Problem, RunSettings, Strategy, WeightSign};
 use irle_simulator::gridworld::gridworld;
 use irle_simulator::{ExactSolver, SolverSettings};
 use std::time::Instant;
@@ -72,10 +72,10 @@ pub fn run(args: &FeaturesArgs) -> Result<()> {
         );
         let mut random = None;
         for rule in [
-            SampledRule::Random,
-            SampledRule::VolumeRemoval,
-            SampledRule::Active,
-            SampledRule::Split,
+            Strategy::Random,
+            Strategy::VolumeRemoval,
+            Strategy::Active,
+            Strategy::Split,
         ] {
             let mut totals = Totals::default();
             for seed in 0..args.seeds {
@@ -116,7 +116,7 @@ fn one_run(
     args: &FeaturesArgs,
     k: usize,
     seed: u64,
-    rule: SampledRule,
+    rule: Strategy,
     solver_settings: &SolverSettings,
     totals: &mut Totals,
 ) -> Result<()> {
@@ -128,27 +128,30 @@ fn one_run(
     let best = ExactSolver::with_settings(&mdp, solver_settings.clone())
         .solve(&hidden)?
         .eval;
-    let settings = SampledSettings {
-        sign: WeightSign::Positive,
+    let settings = RunSettings::of(LearnerSettings {
+        strategy: rule,
+        backend: Backend::Samples,
         seed,
-        ..SampledSettings::default()
-    };
+        ..LearnerSettings::default()
+    });
+    let problem = Problem::new(k, WeightSign::Positive);
     let solver = LocalSolver(ExactSolver::with_settings(&mdp, solver_settings.clone()));
     let evaluator = LocalEvaluator(LinearEvaluator::new(hidden.clone()));
     let started = Instant::now();
     let report = if args.stop == "sampled" {
-        sampled::learn(k, WithoutCertificate(solver), evaluator, rule, &settings)?
+        experiment::learn(problem, WithoutCertificate(solver), evaluator, settings)?
     } else {
-        sampled::learn(k, solver, evaluator, rule, &settings)?
+        experiment::learn(problem, solver, evaluator, settings)?
     };
-    totals.millis += started.elapsed().as_secs_f64() * 1000.0 / report.questions.max(1) as f64;
+    let questions = report.queries.len();
+    totals.millis += started.elapsed().as_secs_f64() * 1000.0 / questions.max(1) as f64;
     let tolerance = 1e-9 * best.abs().max(1.0);
     let first_within = |tolerance: f64| {
         report
             .history
             .iter()
-            .find(|(_, mu)| best - dot(hidden.as_slice(), mu) <= tolerance)
-            .map_or(report.questions, |(q, _)| *q)
+            .find(|h| best - dot(hidden.as_slice(), &h.current_mu) <= tolerance)
+            .map_or(questions, |h| h.questions)
     };
     let zero = first_within(tolerance);
     totals.to_small += first_within(1e-3 * best.abs()) as f64;
@@ -156,16 +159,17 @@ fn one_run(
     eprintln!(
         "  k {k} {} seed {seed}: zero regret after {zero}, stop after {} questions",
         rule.name(),
-        report.questions
+        questions
     );
     totals.to_zero += zero as f64;
-    totals.to_stop += report.questions as f64;
-    totals.stopped += usize::from(report.stopped);
-    totals.certified += usize::from(report.certified);
+    totals.to_stop += questions as f64;
+    let stopped = report.outcome.as_ref().is_some_and(|o| o.is_success());
+    totals.stopped += usize::from(stopped);
+    totals.certified += usize::from(report.certified());
     let last = report
         .history
         .last()
-        .map(|(_, mu)| dot(hidden.as_slice(), mu));
+        .map(|h| dot(hidden.as_slice(), &h.current_mu));
     totals.optimal += usize::from(last.is_some_and(|v| best - v <= tolerance));
     Ok(())
 }

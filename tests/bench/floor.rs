@@ -9,10 +9,11 @@
 use anyhow::{Result, anyhow};
 use irle_common::{FeatureExpectations, SplitMix64, Verdict, Weights, dot};
 use irle_evaluator::LinearEvaluator;
+use irle_launcher::experiment;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
-use irle_learner::polytope::Polytope;
+use irle_learner::polytope::{Cut, Polytope};
 use irle_learner::strategy::Strategy;
-use irle_learner::{FeasibilitySettings, IncrementalFeasibility, WeightSign};
+use irle_learner::{LearnerSettings, Problem, RunSettings, WeightSign};
 use irle_simulator::{Building, ExactSolver, Mdp};
 
 /// Grid steps per unit of the simplex for the candidates (k = 3: 1,891 points).
@@ -131,7 +132,8 @@ impl Search<'_> {
         };
         branches.into_iter().any(|q| {
             let mut cut = w.clone();
-            cut.cut(self.questions[q].clone()).is_ok() && self.certifies_within(&cut, depth - 1)
+            let narrowed = matches!(cut.cut(self.questions[q].clone()), Ok(Cut::Narrowed));
+            narrowed && self.certifies_within(&cut, depth - 1)
         })
     }
 
@@ -241,14 +243,12 @@ pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Re
 /// One run of `strategy` against a linear evaluator of `secret`: questions, and whether the
 /// learned weights' policy is optimal for `secret`.
 fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy) -> Result<(usize, bool)> {
-    let learner = IncrementalFeasibility::new(
-        mdp.n_features(),
+    let report = experiment::learn(
+        Problem::new(mdp.n_features(), WeightSign::Negative),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(LinearEvaluator::new(secret.clone())),
-        strategy.build(),
-        FeasibilitySettings::default(),
-    );
-    let report = learner.run()?;
+        RunSettings::of(LearnerSettings::of(strategy)),
+    )?;
     let mut solver = ExactSolver::new(mdp);
     let best = solver.solve(secret)?.mu;
     let learned: FeatureExpectations = solver.solve(&report.weights)?.mu;

@@ -4,7 +4,7 @@
 use anyhow::Result;
 use irle_common::SplitMix64;
 use irle_learner::constraint::Constraint;
-use irle_learner::polytope::Polytope;
+use irle_learner::polytope::{Cut, Polytope};
 use nalgebra_free::brute_force_count;
 use std::time::Instant;
 
@@ -60,7 +60,9 @@ pub fn run(args: &LisArgs) -> Result<()> {
             let started = Instant::now();
             let mut polytope = Polytope::simplex(k);
             for c in &all {
-                polytope.cut(c.clone())?;
+                if polytope.cut(c.clone())? == Cut::Emptied {
+                    anyhow::bail!("the random constraints of k = {k}, m = {m} leave no point");
+                }
             }
             let cut_ms = started.elapsed().as_secs_f64() * 1000.0;
             let mut every = Constraint::simplex(k);

@@ -5,7 +5,8 @@
 use anyhow::Result;
 use irle_evaluator::{LinearEvaluator, NoisyEvaluator};
 use irle_launcher::experiment;
-use irle_learner::FeasibilitySettings;
+use irle_launcher::experiment::Learning;
+use irle_learner::LearnerSettings;
 use irle_learner::strategy::Strategy;
 use irle_simulator::{Building, ExactSolver};
 
@@ -33,9 +34,12 @@ pub fn run(args: &NoiseArgs) -> Result<()> {
     );
     let building = Building::embedded_default()?;
     let optimal = experiment::optimal_evaluations(&building)?;
-    let settings = FeasibilitySettings {
-        tolerate: args.tolerate,
-        ..FeasibilitySettings::default()
+    let learning = Learning {
+        settings: LearnerSettings {
+            tolerate: args.tolerate,
+            ..LearnerSettings::of(args.strategy)
+        },
+        ..Learning::of(args.strategy)
     };
     println!(
         "\n{} seeds x 6 scenarios, noise {}, strategy {}, --tolerate {}",
@@ -57,25 +61,19 @@ pub fn run(args: &NoiseArgs) -> Result<()> {
                         noise: args.noise,
                         seed: seed * 31 + (r * 2 + o) as u64,
                     };
-                    match experiment::learn_with_judge(
-                        &building,
-                        r,
-                        args.strategy,
-                        &settings,
-                        judge,
-                        lead,
-                    ) {
-                        Ok(run) => {
-                            let mu = ExactSolver::new(mdp).solve(&run.report.weights)?.mu;
+                    let run = experiment::learn_with_judge(&building, r, &learning, judge, lead);
+                    match run {
+                        Ok(run) if run.outcome.as_ref().is_some_and(|o| o.is_success()) => {
+                            let mu = ExactSolver::new(mdp).solve(&run.weights)?.mu;
                             if (weights.evaluate(&mu) - optimal[r][o]).abs() < 1e-9 {
                                 optimal_runs += 1;
                             }
-                            questions += run.report.queries.len();
+                            questions += run.queries.len();
                             askings += run.askings;
                             outvoted += run.outvoted;
-                            overruled += run.report.overruled;
+                            overruled += run.overruled;
                         }
-                        Err(_) => failed += 1,
+                        _ => failed += 1,
                     }
                 }
             }

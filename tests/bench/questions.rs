@@ -7,10 +7,11 @@ use anyhow::Result;
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
 use irle_launcher::experiment;
+use irle_launcher::experiment::Learning;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
 use irle_learner::plots::Series;
 use irle_learner::strategy::Strategy;
-use irle_learner::{FeasibilityReport, FeasibilitySettings, IncrementalFeasibility, WeightSign};
+use irle_learner::{Backend, LearnerReport, LearnerSettings, Problem, RunSettings, WeightSign};
 use irle_simulator::gridworld::gridworld;
 use irle_simulator::{Building, ExactSolver};
 use std::time::Instant;
@@ -99,13 +100,7 @@ fn rescue() -> Result<()> {
         let mut all_optimal = true;
         for (r, (_, mdp)) in building.robots().iter().enumerate() {
             for (o, (_, original)) in building.objectives().iter().enumerate() {
-                let report = experiment::learn_in_process(
-                    &building,
-                    r,
-                    o,
-                    name,
-                    &FeasibilitySettings::default(),
-                )?;
+                let report = experiment::learn_in_process(&building, r, o, &Learning::of(name))?;
                 let mu = ExactSolver::new(mdp).solve(&report.weights)?.mu;
                 all_optimal &= (original.evaluate(&mu) - optimal[r][o]).abs() < 1e-9;
                 counts.push(report.queries.len());
@@ -127,11 +122,7 @@ fn rescue() -> Result<()> {
         "With a shared answer pool per objective (irle reproduce --in-process --share-answers):"
     );
     for name in Strategy::ALL {
-        let tables = experiment::reproduce_with_shared_answers(
-            &building,
-            name,
-            &FeasibilitySettings::default(),
-        )?;
+        let tables = experiment::reproduce_with_shared_answers(&building, &Learning::of(name))?;
         let counts: Vec<usize> = tables.learned.iter().flatten().map(|c| c.queries).collect();
         let all_optimal = (0..tables.robots.len()).all(|r| {
             (0..tables.objectives.len())
@@ -149,7 +140,7 @@ fn rescue() -> Result<()> {
 }
 
 /// Questions until the current policy has zero true regret, and until the certified stop.
-fn milestones(report: &FeasibilityReport, hidden: &Weights, best: f64) -> (usize, usize) {
+fn milestones(report: &LearnerReport, hidden: &Weights, best: f64) -> (usize, usize) {
     let scale = best.abs().max(1.0);
     let zero_regret = report
         .history
@@ -175,20 +166,17 @@ fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
             let total: f64 = raw.iter().sum();
             let hidden = Weights::new(raw.iter().map(|w| w / total).collect())?;
             let best = ExactSolver::new(&mdp).solve(&hidden)?.eval;
-            let strategy = name.build();
-            let settings = FeasibilitySettings {
-                sign: WeightSign::Positive,
-                ..FeasibilitySettings::default()
+            let settings = LearnerSettings {
+                backend: Backend::Vertices,
+                ..LearnerSettings::of(name)
             };
-            let learner = IncrementalFeasibility::new(
-                k,
+            let started = Instant::now();
+            let report = experiment::learn(
+                Problem::new(k, WeightSign::Positive),
                 LocalSolver(ExactSolver::new(&mdp)),
                 LocalEvaluator(LinearEvaluator::new(hidden.clone())),
-                strategy,
-                settings,
-            );
-            let started = Instant::now();
-            let report = learner.run()?;
+                RunSettings::of(settings),
+            )?;
             millis += started.elapsed().as_secs_f64() * 1000.0;
             let (zero, stop) = milestones(&report, &hidden, best);
             to_zero += zero as f64;
@@ -224,7 +212,7 @@ fn pictures(dir: &std::path::Path) -> Result<()> {
     for name in Strategy::ALL {
         reports.push((
             name.name(),
-            experiment::learn_in_process(&building, 1, 0, name, &FeasibilitySettings::default())?,
+            experiment::learn_in_process(&building, 1, 0, &Learning::of(name))?,
         ));
     }
     let runs: Vec<Series> = reports.iter().map(|(n, r)| Series::of(n, r)).collect();

@@ -1,6 +1,7 @@
-//! The Incremental Feasibility Algorithm (Table I of the paper), with the readings of
-//! `docs/reading-table-1.md`: work in u = -w for negative weights, closure vertices, "not implied by G",
-//! one constraint per iteration, and every answer cached so no pair is ever asked twice.
+//! The vertex learner: the Incremental Feasibility Algorithm (Table I of the paper), with the
+//! readings of `docs/reading-table-1.md`: work in u = -w for negative weights, closure
+//! vertices, "not implied by G", one constraint per iteration, and every answer cached so no
+//! pair is ever asked twice.
 //!
 //! ```text
 //! H = {c0: sum(u) = 1}, G = {c_i: u_i >= 0}
@@ -14,194 +15,37 @@
 //! until H is empty
 //! ```
 //!
-//! This module does not know how the RL-solver or the evaluator are reached.
+//! Every strategy but the paper's also stops on the regret certificate (the exact regret
+//! bound over P_W's vertices). This module does not know how the RL-solver or the evaluator
+//! are reached, nor whether their answers are durable: that is the ports' business.
 
 use crate::Error;
+use crate::Step;
 use crate::constraint::Constraint;
+use crate::contradiction::{self, Contradiction};
 use crate::lp::{self, LpOutcome};
-use crate::polytope::Polytope;
-use crate::polytope::TIGHT_TOLERANCE;
+use crate::polytope::{Cut, Polytope, TIGHT_TOLERANCE};
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
+use crate::problem::{Problem, Query, WeightSign};
+use crate::report::{Budget, IterationRecord, LearnerReport, Outcome, Snapshot};
+use crate::settings::{Backend, LearnerSettings};
 use crate::split::{Pool, Split};
-use crate::strategy::{Candidate, Mode, QueryStrategy};
+use crate::strategy::{Asking, Candidate, Chooser};
 use irle_common::wire::AskProgress;
 use irle_common::{FeatureExpectations, Verdict, Weights};
-use serde::Serialize;
 use std::collections::HashMap;
 
-/// Which sign the evaluator's weights have; the polytope lives in u = sign * w on the simplex.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WeightSign {
-    /// w = u: all features desirable.
-    Positive,
-    /// w = -u: all features undesirable (the paper's experiment).
-    Negative,
-}
-
-impl serde::Serialize for WeightSign {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.serialize_str(self.name())
-    }
-}
-
-impl WeightSign {
-    /// The sign's name on command lines and in files: positive or negative.
-    pub fn name(self) -> &'static str {
-        match self {
-            WeightSign::Positive => "positive",
-            WeightSign::Negative => "negative",
-        }
-    }
-
-    /// The sign called `name`, or an error that names both.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        [WeightSign::Positive, WeightSign::Negative]
-            .into_iter()
-            .find(|sign| sign.name() == name)
-            .ok_or_else(|| format!("sign {name:?} is neither \"positive\" nor \"negative\""))
-    }
-
-    /// w = factor * u.
-    pub fn factor(self) -> f64 {
-        match self {
-            WeightSign::Positive => 1.0,
-            WeightSign::Negative => -1.0,
-        }
-    }
-
-    /// The u-space normal of the hyperplane where mu' and mu'' are worth the same.
-    pub fn difference(self, first: &[f64], second: &[f64]) -> Vec<f64> {
-        let factor = self.factor();
-        first
-            .iter()
-            .zip(second)
-            .map(|(a, b)| factor * (a - b))
-            .collect()
-    }
-
-    /// The constraint a verdict on (mu', mu'') puts on u; `None` if the two are the same.
-    pub fn verdict_constraint(
-        self,
-        first: &[f64],
-        second: &[f64],
-        verdict: Verdict,
-    ) -> Option<Constraint> {
-        let difference = self.difference(first, second);
-        match verdict {
-            Verdict::PreferFirst => Constraint::greater(difference, 0.0),
-            Verdict::PreferSecond => {
-                Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0)
-            }
-            Verdict::Indifferent => Constraint::equal(difference, 0.0),
-        }
-    }
-}
-
-/// Settings of one learning run.
-#[derive(Debug, Clone)]
-pub struct FeasibilitySettings {
-    /// The sign convention of the weights.
-    pub sign: WeightSign,
-    /// Iterations before the run gives up.
-    pub max_iterations: u32,
-    /// Feature-expectation pairs closer than this (max norm, relative to max(1, |mu|)) are one.
-    pub same_mu_tolerance: f64,
-    /// A regret bound at most this (relative to max(1, |mu|)) certifies the current policy.
-    pub certificate_tolerance: f64,
-    /// Answers the learner may overrule when they admit no linear evaluator (0: none; stop
-    /// and name them instead).
-    pub tolerate: usize,
-}
-
-impl Default for FeasibilitySettings {
-    fn default() -> Self {
-        Self {
-            sign: WeightSign::Negative,
-            max_iterations: 500,
-            same_mu_tolerance: 1e-12,
-            certificate_tolerance: 1e-9,
-            tolerate: 0,
-        }
-    }
-}
-
-/// One question put to the evaluator, with everything needed to audit it.
-#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
-pub struct Query {
-    /// The iteration that asked it (1-based).
-    pub iteration: u32,
-    /// The weights of the first policy (w').
-    pub first_weights: Vec<f64>,
-    /// The weights of the second policy (w'').
-    pub second_weights: Vec<f64>,
-    /// mu'.
-    pub first_mu: Vec<f64>,
-    /// mu''.
-    pub second_mu: Vec<f64>,
-    /// The verdict f_e(mu', mu''): 1, 0 or -1.
-    pub verdict: i8,
-}
-
-/// What one iteration did.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum StepOutcome {
-    /// A new constraint is waiting in H: another iteration is needed.
-    Continue,
-    /// H is empty: the run has converged.
-    Converged,
-}
-
-/// The result of a finished run.
-#[derive(Debug, Clone)]
-pub struct FeasibilityReport {
-    /// The learned weights: the average of the final vertices, in w space.
-    pub weights: Weights,
-    /// The final vertices of P_W, in w space.
-    pub vertices: Vec<Weights>,
-    /// Every distinct question asked, in order.
-    pub queries: Vec<Query>,
-    /// Vertex pairs visited over all iterations, cached answers included.
-    pub pair_visits: usize,
-    /// Pairs not asked because both policies had the same feature expectations.
-    pub identical_pairs: usize,
-    /// Iterations (LIS-solver calls) performed.
-    pub iterations: u32,
-    /// The constraints G at the end, in u space.
-    pub constraints: Vec<Constraint>,
-    /// Questions not asked because W already implied their answers (`implied`).
-    pub implied_skips: usize,
-    /// The regret bound of the current policy at the start of each iteration.
-    pub regret_bounds: Vec<f64>,
-    /// Whether the run stopped on the regret certificate (zero regret over W).
-    pub certified: bool,
-    /// Where each iteration started: questions so far, regret bound, current policy's mu.
-    pub history: Vec<IterationRecord>,
-    /// Answers overruled in tolerant mode.
-    pub overruled: usize,
-}
-
-/// The state at the start of one iteration, for plots and benchmarks.
-#[derive(Debug, Clone, Serialize)]
-pub struct IterationRecord {
-    /// Distinct questions asked before this iteration.
-    pub questions: usize,
-    /// The regret bound of the current policy over W.
-    pub regret_bound: f64,
-    /// The current policy's (optimal at the vertex average) feature expectations.
-    pub current_mu: Vec<f64>,
-    /// The vertices of P_W (u space) at this iteration, for pictures of the consistent set.
-    pub vertices: Vec<Vec<f64>>,
-}
-
-/// The stateful learner: the polytope, the pending constraints H and the answer cache.
-pub struct IncrementalFeasibility<S, E, Q> {
+/// The vertex learner's state: the polytope, the pending constraints H, the answer cache and
+/// the split rule's candidates.
+pub(crate) struct VertexLearner<S, E> {
     solver: S,
     evaluator: E,
-    strategy: Q,
-    settings: FeasibilitySettings,
+    chooser: Chooser,
+    settings: LearnerSettings,
+    sign: WeightSign,
+    dimension: usize,
     /// P_W and G; `None` until the first iteration moves c0 into G.
     polytope: Option<Polytope>,
-    dimension: usize,
     /// H: constraints not implied by G, in generation order.
     pending: Vec<Constraint>,
     /// RL-solver answers by vertex (bit pattern of u), so a vertex is solved once.
@@ -213,22 +57,14 @@ pub struct IncrementalFeasibility<S, E, Q> {
     identical_pairs: usize,
     /// Questions not asked because W implied their answers.
     implied_skips: usize,
-    /// The regret bound at the start of each iteration.
-    regret_bounds: Vec<f64>,
-    /// Whether the run stopped on the regret certificate.
-    certified: bool,
+    /// How the run ended, once it has.
+    outcome: Option<Outcome>,
     /// Where each iteration started.
     history: Vec<IterationRecord>,
     /// Constraints from answers given to other learners, entered in the first iteration.
     prior: Vec<Constraint>,
     /// Answers overruled in tolerant mode, never entered again.
     overruled: Vec<Constraint>,
-    /// Answers of an earlier, interrupted run, by (mu', mu'') bit patterns.
-    recorded: HashMap<PairKey, Verdict>,
-    /// Called with every question so far after each new answer (durable state).
-    journal: Option<Journal>,
-    /// Answers of the current batch already saved but not yet recorded in `queries`.
-    pending_journal: Vec<Query>,
     /// One point per distinct policy solved so far, in discovery order (`Split` candidates).
     found: Vec<Vec<f64>>,
     /// Which of `found` are optimal nowhere in W any more (W only shrinks, cells too).
@@ -240,16 +76,10 @@ pub struct IncrementalFeasibility<S, E, Q> {
     iteration: u32,
 }
 
-/// The constraints (u space) that a run's answers impose, for other learners of the same
-/// evaluator and features: a verdict depends only on the two feature expectations.
-pub fn answer_constraints(queries: &[Query], sign: WeightSign) -> Vec<Constraint> {
-    queries
-        .iter()
-        .filter_map(|q| {
-            let verdict = Verdict::from_code(q.verdict as i64).unwrap_or(Verdict::Indifferent);
-            sign.verdict_constraint(&q.first_mu, &q.second_mu, verdict)
-        })
-        .collect()
+/// This iteration's P_W, or the contradiction among the answers that ends the run.
+enum Settled {
+    Polytope(Polytope),
+    Contradicted(Contradiction),
 }
 
 /// Up to this many candidates not known dead, LPs decide which are live; above, the samples.
@@ -280,9 +110,6 @@ fn with_average<'a>(points: &[&'a [f64]], average: &'a [f64]) -> Vec<&'a [f64]> 
 /// Above this many vertex pairs, one-at-a-time strategies look at a sample of them.
 const MAX_CANDIDATE_PAIRS: usize = 2000;
 
-/// A callback that makes the questions asked so far durable.
-pub type Journal = Box<dyn FnMut(&[Query]) -> Result<(), String>>;
-
 /// LP values within this (times |d|) of 0 do not imply an answer.
 const IMPLIED_MARGIN: f64 = 1e-7;
 
@@ -300,23 +127,22 @@ fn either_way(answers: &HashMap<PairKey, Verdict>, (a, b): &PairKey) -> Option<V
 fn bits(values: &[f64]) -> Vec<u64> {
     values.iter().map(|v| v.to_bits()).collect()
 }
-
-impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q> {
-    /// A learner over `dimension` features.
-    pub fn new(
-        dimension: usize,
+impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
+    /// A learner of `problem` asking as `settings` say.
+    pub(crate) fn new(
+        problem: Problem,
+        settings: &LearnerSettings,
         solver: S,
         evaluator: E,
-        strategy: Q,
-        settings: FeasibilitySettings,
     ) -> Self {
         Self {
             solver,
             evaluator,
-            strategy,
-            settings,
+            chooser: Chooser::new(settings.strategy),
+            settings: settings.clone(),
+            sign: problem.sign,
+            dimension: problem.n_features,
             polytope: None,
-            dimension,
             pending: Vec::new(),
             solutions: HashMap::new(),
             answers: HashMap::new(),
@@ -324,14 +150,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             pair_visits: 0,
             identical_pairs: 0,
             implied_skips: 0,
-            regret_bounds: Vec::new(),
-            certified: false,
+            outcome: None,
             history: Vec::new(),
-            prior: Vec::new(),
+            prior: problem.prior,
             overruled: Vec::new(),
-            recorded: HashMap::new(),
-            journal: None,
-            pending_journal: Vec::new(),
             found: Vec::new(),
             dead: Vec::new(),
             witnesses: Vec::new(),
@@ -340,78 +162,55 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
     }
 
-    /// Starts from answers other learners got from the same evaluator (see [`answer_constraints`]).
-    pub fn with_prior(mut self, constraints: Vec<Constraint>) -> Self {
-        self.prior = constraints;
-        self
-    }
-
-    /// Resumes from the questions an interrupted run recorded: the run replays the same path
-    /// (it is deterministic given the answers) and asks the evaluator only what is new.
-    pub fn with_recorded(mut self, queries: &[Query]) -> Result<Self, Error> {
-        for query in queries {
-            let verdict = Verdict::from_code(query.verdict as i64)?;
-            if query.first_mu.len() != self.dimension || query.second_mu.len() != self.dimension {
-                return Err(Error::Dimension {
-                    expected: self.dimension,
-                    actual: query.first_mu.len(),
-                });
-            }
-            self.recorded
-                .insert((bits(&query.first_mu), bits(&query.second_mu)), verdict);
-        }
-        Ok(self)
-    }
-
-    /// Calls `journal` with every question so far after each batch of new answers.
-    pub fn with_journal(mut self, journal: Journal) -> Self {
-        self.journal = Some(journal);
-        self
-    }
-
     /// The current polytope P_W, after the first iteration.
-    pub fn polytope(&self) -> Option<&Polytope> {
+    pub(crate) fn polytope(&self) -> Option<&Polytope> {
         self.polytope.as_ref()
     }
 
-    /// The questions asked so far.
-    pub fn queries(&self) -> &[Query] {
-        &self.queries
-    }
-
-    /// The evaluator port (e.g. to read a voting wrapper's counts).
-    pub fn evaluator(&self) -> &E {
+    /// The evaluator port.
+    pub(crate) fn evaluator(&self) -> &E {
         &self.evaluator
     }
 
-    /// Iterations done so far.
-    pub fn iteration(&self) -> u32 {
-        self.iteration
-    }
-
     /// The last question the split rule chose, with its bound on the questions to come.
-    pub fn last_split(&self) -> Option<Split> {
+    pub(crate) fn last_split(&self) -> Option<Split> {
         self.last_split
     }
 
     /// Maps a point of u space to weights.
     fn to_weights(&self, point: &[f64]) -> Result<Weights, Error> {
-        let factor = self.settings.sign.factor();
+        let factor = self.sign.factor();
         Ok(Weights::new(
             point.iter().map(|x| factor * x + 0.0).collect(),
         )?)
     }
 
+    /// Ends the run with `outcome`.
+    fn finish(&mut self, outcome: Outcome) -> Step {
+        self.outcome = Some(outcome.clone());
+        Step::Done(outcome)
+    }
+
     /// One iteration of Table I.
-    pub fn step(&mut self) -> Result<StepOutcome, Error> {
+    pub(crate) fn step(&mut self) -> Result<Step, Error> {
+        if let Some(outcome) = &self.outcome {
+            return Ok(Step::Done(outcome.clone()));
+        }
         if self.iteration >= self.settings.max_iterations {
-            return Err(Error::NotConverged(self.settings.max_iterations));
+            let budget = Budget::Iterations(self.settings.max_iterations);
+            return Ok(self.finish(Outcome::GaveUp(budget)));
         }
         self.iteration += 1;
         let _span = tracing::info_span!("iteration", iteration = self.iteration).entered();
-        let polytope = {
+        let settled = {
             let _lis = tracing::info_span!("lis_solve", iteration = self.iteration).entered();
             self.next_polytope()?
+        };
+        let polytope = match settled {
+            Settled::Polytope(polytope) => polytope,
+            Settled::Contradicted(contradiction) => {
+                return Ok(self.finish(Outcome::Inconsistent(contradiction)));
+            }
         };
         self.pending.clear();
         let points: Vec<&[f64]> = polytope
@@ -419,95 +218,77 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             .iter()
             .map(|v| v.point.as_slice())
             .collect();
-        let pairs = match self.strategy.mode() {
-            Mode::AllPairs => self.strategy.pairs(polytope.vertices()),
-            Mode::OneAtATime | Mode::Split => Vec::new(),
-        };
         let average = polytope.vertex_average();
-        self.solve_iteration(&points, &pairs, &average)?;
+        self.solve_iteration(&points, &average)?;
         let regret = self.regret_bound(&points, &average);
-        self.regret_bounds.push(regret);
         self.history.push(IterationRecord {
             questions: self.queries.len(),
             regret_bound: regret,
             current_mu: self.solutions[&bits(&average)].mu.as_slice().to_vec(),
             vertices: points.iter().map(|p| p.to_vec()).collect(),
         });
-        if self.strategy.certified_stop() && self.is_certified(regret, &average) {
-            self.certified = true;
+        if self.chooser.strategy().certifies() && self.is_certified(regret, &average) {
             self.polytope = Some(polytope);
-            return Ok(StepOutcome::Converged);
+            return Ok(self.finish(Outcome::Certified));
         }
-        match self.strategy.mode() {
-            Mode::AllPairs => self.ask_pairs(&pairs, &points, &polytope)?,
-            // The current policy (optimal at the vertex average) is a candidate endpoint too.
-            Mode::OneAtATime => self.ask_one(&with_average(&points, &average), &polytope)?,
-            Mode::Split => self.ask_split(&with_average(&points, &average), &polytope)?,
+        // The current policy (optimal at the vertex average) is a candidate endpoint too.
+        match self.chooser.strategy().asking() {
+            Asking::AllPairs => self.ask_pairs(&points, &polytope)?,
+            Asking::OneAtATime => self.ask_one(&with_average(&points, &average), &polytope)?,
+            Asking::Split => self.ask_split(&with_average(&points, &average), &polytope)?,
         }
         self.polytope = Some(polytope);
         Ok(if self.pending.is_empty() {
-            StepOutcome::Converged
+            self.finish(Outcome::Converged)
         } else {
-            StepOutcome::Continue
+            Step::Continue
         })
     }
 
     /// This iteration's P_W: the simplex cut by the prior answers at first, then the last one
-    /// cut by the strategy's choice of the pending constraints; a contradiction is settled.
-    fn next_polytope(&mut self) -> Result<Polytope, Error> {
+    /// cut by the first pending constraint; a contradiction is settled.
+    fn next_polytope(&mut self) -> Result<Settled, Error> {
         let polytope = match self.polytope.take() {
-            // The first iteration moves c0 into G, which makes P_W the simplex.
+            // The first iteration moves c0 into G, which makes P_W the simplex; answers shared
+            // by other learners of the same evaluator are constraints too.
             None => {
-                // Answers shared by other learners of the same evaluator are constraints too.
                 let mut simplex = Polytope::simplex(self.dimension);
                 for constraint in std::mem::take(&mut self.prior) {
-                    if !simplex.implies(&constraint) {
-                        simplex.cut(constraint)?;
+                    if !simplex.implies(&constraint)
+                        && simplex.cut(constraint.clone())? == Cut::Emptied
+                    {
+                        let mut all = simplex.constraints().to_vec();
+                        all.push(constraint);
+                        return self.settle(all);
                     }
                 }
                 simplex
             }
             Some(polytope) if self.pending.is_empty() => polytope,
             Some(mut polytope) => {
-                let chosen = self.strategy.choose(&self.pending);
-                let constraint = self.pending.remove(chosen.min(self.pending.len() - 1));
-                match polytope.cut(constraint.clone()) {
-                    Ok(()) => polytope,
+                let constraint = self.pending.remove(0);
+                if polytope.cut(constraint.clone())? == Cut::Emptied {
                     // The closure itself emptied: overrule answers, or name them.
-                    Err(Error::Infeasible) => {
-                        let mut all = polytope.constraints().to_vec();
-                        all.push(constraint);
-                        self.settle(all)?
-                    }
-                    Err(error) => return Err(error),
+                    let mut all = polytope.constraints().to_vec();
+                    all.push(constraint);
+                    return self.settle(all);
                 }
+                polytope
             }
         };
-        match self.check_consistent(&polytope) {
-            Ok(()) => Ok(polytope),
-            Err(_) => self.settle(polytope.constraints().to_vec()),
+        if contradiction::consistent(self.dimension, polytope.constraints()) {
+            Ok(Settled::Polytope(polytope))
+        } else {
+            self.settle(polytope.constraints().to_vec())
         }
     }
 
-    /// Solves, as one batch, every point this iteration needs that is not solved yet: the
-    /// vertices of `pairs` (every vertex when asking one at a time) and the vertex average.
-    /// A remote simulator sees one batch per iteration instead of one round trip each.
-    fn solve_iteration(
-        &mut self,
-        points: &[&[f64]],
-        pairs: &[(usize, usize)],
-        average: &[f64],
-    ) -> Result<(), Error> {
-        let involved: Vec<usize> = match self.strategy.mode() {
-            Mode::AllPairs => pairs.iter().flat_map(|(i, j)| [*i, *j]).collect(),
-            Mode::OneAtATime | Mode::Split => (0..points.len()).collect(),
-        };
+    /// Solves, as one batch, every point this iteration needs that is not solved yet: W's
+    /// vertices and their average. A remote simulator sees one batch per iteration instead of
+    /// one round trip each.
+    fn solve_iteration(&mut self, points: &[&[f64]], average: &[f64]) -> Result<(), Error> {
         let mut needed: Vec<&[f64]> = Vec::new();
-        for point in involved
-            .iter()
-            .map(|i| points[*i])
-            .chain(std::iter::once(average))
-        {
+        for point in points.iter().copied().chain(std::iter::once(average)) {
             if !self.solutions.contains_key(&bits(point)) && !needed.contains(&point) {
                 needed.push(point);
             }
@@ -515,15 +296,15 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         self.solve_all(&needed)
     }
 
-    /// Table I's questions: every pair's verdict, as one batch; each new constraint pends.
-    fn ask_pairs(
-        &mut self,
-        pairs: &[(usize, usize)],
-        points: &[&[f64]],
-        polytope: &Polytope,
-    ) -> Result<(), Error> {
+    /// Table I's questions: every vertex pair's verdict, as one batch; each new constraint
+    /// pends.
+    fn ask_pairs(&mut self, points: &[&[f64]], polytope: &Polytope) -> Result<(), Error> {
+        let n = points.len();
+        let pairs: Vec<(usize, usize)> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .collect();
         self.pair_visits += pairs.len();
-        let verdicts = self.verdicts(pairs, points, polytope)?;
+        let verdicts = self.verdicts(&pairs, points, polytope)?;
         for (&(i, j), verdict) in pairs.iter().zip(verdicts) {
             if let Some(verdict) = verdict {
                 self.pend(points[i], points[j], verdict, polytope)?;
@@ -539,7 +320,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             return Ok(());
         }
         let chosen = self
-            .strategy
+            .chooser
             .pick(&candidates, polytope)
             .min(candidates.len() - 1);
         let (i, j) = (candidates[chosen].first, candidates[chosen].second);
@@ -554,7 +335,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     /// vertices and the current policy's point) and at the strategy's samples of W; the
     /// strategy's `pick` over the vertex pairs when no pair of candidates cuts W.
     fn ask_split(&mut self, points: &[&[f64]], polytope: &Polytope) -> Result<(), Error> {
-        let samples = self.strategy.split_samples(polytope);
+        let samples = self.chooser.split_samples(polytope);
         let unsolved: Vec<&[f64]> = samples
             .iter()
             .map(Vec::as_slice)
@@ -572,7 +353,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
         let excess = self.witnesses.len().saturating_sub(MAX_WITNESSES);
         self.witnesses.drain(..excess);
-        let factor = self.settings.sign.factor();
+        let factor = self.sign.factor();
         let values: Vec<Vec<f64>> = self
             .found
             .iter()
@@ -672,7 +453,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     /// max over vertices v of <w_v, mu_v - mu_current>, exact because regret is convex in w.
     fn regret_bound(&self, points: &[&[f64]], average: &[f64]) -> f64 {
         let current = &self.solutions[&bits(average)].mu;
-        let factor = self.settings.sign.factor();
+        let factor = self.sign.factor();
         points
             .iter()
             .filter_map(|point| self.solutions.get(&bits(point)).map(|s| (point, s)))
@@ -727,10 +508,7 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                 if self.same_mu(first, second) {
                     continue;
                 }
-                let normal = self
-                    .settings
-                    .sign
-                    .difference(first.as_slice(), second.as_slice());
+                let normal = self.sign.difference(first.as_slice(), second.as_slice());
                 let Some(unit) = Constraint::at_least(normal.clone(), 0.0) else {
                     continue;
                 };
@@ -739,18 +517,10 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
                     (l.min(x), h.max(x))
                 });
                 if low < -TIGHT_TOLERANCE && high > TIGHT_TOLERANCE {
-                    // How much the answer can matter: the largest value gap at a vertex.
-                    let stake = polytope
-                        .vertices()
-                        .iter()
-                        .map(|v| irle_common::dot(&normal, &v.point).abs())
-                        .fold(0.0, f64::max);
                     candidates.push(Candidate {
                         first: i,
                         second: j,
                         normal,
-                        involves_current: j == points.len() - 1,
-                        stake,
                     });
                 }
             }
@@ -778,62 +548,70 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             None
         }
     }
-
-    /// Iterates until H is empty and reports.
-    pub fn run(mut self) -> Result<FeasibilityReport, Error> {
-        while self.step()? == StepOutcome::Continue {}
-        self.report()
-    }
-
     /// The report of the run so far.
-    pub fn report(&self) -> Result<FeasibilityReport, Error> {
-        let polytope = self.polytope.as_ref().ok_or(Error::NotStarted)?;
-        let vertices = polytope
-            .vertices()
-            .iter()
-            .map(|v| self.to_weights(&v.point))
-            .collect::<Result<_, _>>()?;
-        Ok(FeasibilityReport {
+    pub(crate) fn report(&self) -> Result<LearnerReport, Error> {
+        let simplex;
+        let polytope = match &self.polytope {
+            Some(polytope) => polytope,
+            None => {
+                simplex = Polytope::simplex(self.dimension);
+                &simplex
+            }
+        };
+        let vertices = match &self.polytope {
+            Some(polytope) => polytope
+                .vertices()
+                .iter()
+                .map(|v| self.to_weights(&v.point))
+                .collect::<Result<_, _>>()?,
+            None => Vec::new(),
+        };
+        Ok(LearnerReport {
+            outcome: self.outcome.clone(),
+            backend: Backend::Vertices,
             weights: self.to_weights(&polytope.vertex_average())?,
             vertices,
             queries: self.queries.clone(),
+            iterations: self.iteration,
             pair_visits: self.pair_visits,
             identical_pairs: self.identical_pairs,
-            iterations: self.iteration,
-            constraints: polytope.constraints().to_vec(),
             implied_skips: self.implied_skips,
-            regret_bounds: self.regret_bounds.clone(),
-            certified: self.certified,
             history: self.history.clone(),
             overruled: self.overruled.len(),
+            constraints: polytope.constraints().to_vec(),
+            askings: self.queries.len(),
+            outvoted: 0,
         })
     }
 
-    /// Refuses to go on when the answers admit no linear evaluator (strictly).
-    fn check_consistent(&self, polytope: &Polytope) -> Result<(), Error> {
-        match lp::strict_margin(self.dimension, polytope.constraints()) {
-            LpOutcome::Optimal { value, .. } if value > 1e-9 => Ok(()),
-            LpOutcome::Optimal { .. } | LpOutcome::Infeasible => {
-                Err(self.contradiction(polytope.constraints()))
-            }
-            // An unreliable LP must not stop a run the vertex enumeration says is fine.
-            LpOutcome::Inconclusive(_) => Ok(()),
-        }
+    /// Where the run is.
+    pub(crate) fn snapshot(&self) -> Result<Snapshot, Error> {
+        let (vertices, average) = match &self.polytope {
+            Some(polytope) => (polytope.vertices().len(), polytope.vertex_average()),
+            None => (0, Polytope::simplex(self.dimension).vertex_average()),
+        };
+        Ok(Snapshot {
+            iteration: self.iteration,
+            vertices,
+            questions: self.queries.len(),
+            pair_visits: self.pair_visits,
+            weights: self.to_weights(&average)?,
+        })
     }
 
     /// Answers that admit no linear evaluator: with `tolerate` to spare, overrule the fewest
     /// (least total violation, by LP) and rebuild P_W from the rest; else name them.
-    fn settle(&mut self, constraints: Vec<Constraint>) -> Result<Polytope, Error> {
+    fn settle(&mut self, constraints: Vec<Constraint>) -> Result<Settled, Error> {
         let n_base = (self.dimension + 1).min(constraints.len());
         let (base, answers) = constraints.split_at(n_base);
         let violated: Vec<usize> = match lp::least_violation(self.dimension, base, answers, 1e-6) {
             LpOutcome::Optimal { point, .. } => (0..answers.len())
                 .filter(|i| point[self.dimension + i] > 1e-7)
                 .collect(),
-            _ => return Err(self.contradiction(&constraints)),
+            _ => return Ok(self.contradicted(&constraints)),
         };
         if violated.is_empty() || self.overruled.len() + violated.len() > self.settings.tolerate {
-            return Err(self.contradiction(&constraints));
+            return Ok(self.contradicted(&constraints));
         }
         for i in &violated {
             self.overruled.push(answers[*i].clone());
@@ -842,84 +620,35 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         for (i, constraint) in answers.iter().enumerate() {
             if !violated.contains(&i)
                 && !polytope.implies(constraint)
-                && polytope.cut(constraint.clone()).is_err()
+                && polytope.cut(constraint.clone())? == Cut::Emptied
             {
-                return Err(self.contradiction(&constraints));
+                return Ok(self.contradicted(&constraints));
             }
         }
-        self.check_consistent(&polytope)?;
+        if !contradiction::consistent(self.dimension, polytope.constraints()) {
+            return Ok(self.contradicted(polytope.constraints()));
+        }
         // W grew back: a candidate dead in the old W may be optimal somewhere in the new one.
         self.dead.iter_mut().for_each(|d| *d = false);
-        Ok(polytope)
+        Ok(Settled::Polytope(polytope))
+    }
+
+    /// The contradiction among `constraints` (the simplex's first), named by question.
+    fn contradicted(&self, constraints: &[Constraint]) -> Settled {
+        Settled::Contradicted(contradiction::find(
+            self.dimension,
+            self.dimension + 1,
+            constraints,
+            &self.queries,
+            self.sign,
+        ))
     }
 
     /// Whether `constraint` repeats an overruled answer.
     fn is_overruled(&self, constraint: &Constraint) -> bool {
-        self.overruled.iter().any(|o| {
-            o.relation == constraint.relation
-                && o.normal
-                    .iter()
-                    .zip(&constraint.normal)
-                    .all(|(a, b)| (a - b).abs() <= 1e-12)
-        })
-    }
-
-    /// The report for answers that admit no linear evaluator: a small set of them that already
-    /// contradict each other (a deletion filter: drop each answer the contradiction survives
-    /// without), named by question.
-    fn contradiction(&self, constraints: &[Constraint]) -> Error {
-        let n_base = self.dimension + 1;
-        let (base, answers) = constraints.split_at(n_base.min(constraints.len()));
-        let consistent = |set: &[Constraint]| {
-            let all: Vec<Constraint> = base.iter().chain(set).cloned().collect();
-            matches!(lp::strict_margin(self.dimension, &all), LpOutcome::Optimal { value, .. } if value > 1e-9)
-        };
-        let mut kept: Vec<Constraint> = answers.to_vec();
-        let mut index = 0;
-        while index < kept.len() {
-            let mut without = kept.clone();
-            without.remove(index);
-            if consistent(&without) {
-                index += 1;
-            } else {
-                kept = without;
-            }
-        }
-        let derived = answer_constraints(&self.queries, self.settings.sign);
-        let mut named: Vec<String> = Vec::new();
-        for constraint in &kept {
-            let same = |c: &Constraint| {
-                c.relation == constraint.relation
-                    && c.normal
-                        .iter()
-                        .zip(&constraint.normal)
-                        .all(|(a, b)| (a - b).abs() <= 1e-12)
-            };
-            if let Some(q) = derived.iter().position(same) {
-                let query = &self.queries[q];
-                let relation = match query.verdict {
-                    1 => "preferred to",
-                    -1 => "worse than",
-                    _ => "as good as",
-                };
-                named.push(format!(
-                    "question {} (iteration {}): {:?} {relation} {:?}",
-                    q + 1,
-                    query.iteration,
-                    query.first_mu,
-                    query.second_mu
-                ));
-            }
-        }
-        let sign = match self.settings.sign {
-            WeightSign::Negative => "every weight <= 0",
-            WeightSign::Positive => "every weight >= 0",
-        };
-        Error::Inconsistent(format!(
-            "no linear evaluator with {sign} gives these {} answers: {}",
-            named.len(),
-            named.join("; ")
-        ))
+        self.overruled
+            .iter()
+            .any(|o| contradiction::same(o, constraint))
     }
 
     /// Solves every point not solved before, in one batch.
@@ -955,8 +684,9 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     }
 
     /// The verdict on each pair of `points` (`None` for pairs of one policy, and for pairs
-    /// skipped as implied): from this run's answers, the recorded run, or the evaluator, which
-    /// is asked only what neither holds, as one batch.
+    /// The verdict on each pair of `points` (`None` for pairs of one policy, and for pairs
+    /// skipped as implied): from this run's answers, or from the evaluator, which is asked
+    /// only what the run has not asked yet, as one batch.
     fn verdicts(
         &mut self,
         pairs: &[(usize, usize)],
@@ -965,24 +695,8 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
     ) -> Result<Vec<Option<Verdict>>, Error> {
         let (asked, keys) = self.unanswered(pairs, points, polytope);
         if !asked.is_empty() {
-            // Answers recorded by an earlier, interrupted run are taken from the record: the
-            // evaluator is never asked the same question twice.
-            let recorded: Vec<Option<Verdict>> = keys
-                .iter()
-                .map(|key| either_way(&self.recorded, key))
-                .collect();
-            let fresh: Vec<(usize, usize)> = asked
-                .iter()
-                .zip(&recorded)
-                .filter(|(_, r)| r.is_none())
-                .map(|(p, _)| *p)
-                .collect();
-            let answers = if self.journal.is_some() {
-                self.ask_journaled(&asked, &recorded, &fresh, points)?
-            } else {
-                self.ask_batch(&fresh, points)?
-            };
-            self.record(&asked, keys, &recorded, answers, points)?;
+            let answers = self.ask_batch(&asked, points)?;
+            self.record(&asked, keys, answers, points)?;
         }
         Ok(pairs
             .iter()
@@ -1024,9 +738,8 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             if known || queued {
                 continue;
             }
-            if self.strategy.skip_implied() {
+            if self.chooser.strategy().skips_implied() {
                 let normal = self
-                    .settings
                     .sign
                     .difference(first.mu.as_slice(), second.mu.as_slice());
                 if self.implied_verdict(&normal, polytope).is_some() {
@@ -1040,26 +753,19 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         }
         (asked, keys)
     }
-
-    /// The evaluator's verdicts on `fresh`, asked as one batch.
+    /// The evaluator's verdicts on `asked`, as one batch, told how far the learner is: the
+    /// answers so far and, with the split rule, a bound on those to come.
     fn ask_batch(
         &mut self,
-        fresh: &[(usize, usize)],
+        asked: &[(usize, usize)],
         points: &[&[f64]],
     ) -> Result<Vec<Verdict>, Error> {
-        if fresh.is_empty() {
-            return Ok(Vec::new());
-        }
-        let progress = AskProgress {
-            answered: (self.queries.len() + self.pending_journal.len()) as u32,
-            at_most: match self.strategy.mode() {
-                Mode::Split => self.last_split.map(|s| s.worst as u32),
-                _ => None,
-            },
-        };
-        self.evaluator.set_progress(progress);
+        self.evaluator.set_progress(AskProgress {
+            answered: self.queries.len() as u32,
+            at_most: self.last_split.map(|s| s.worst as u32),
+        });
         let solutions = &self.solutions;
-        let questions: Vec<(&PolicySolution, &PolicySolution)> = fresh
+        let questions: Vec<(&PolicySolution, &PolicySolution)> = asked
             .iter()
             .map(|(i, j)| (&solutions[&bits(points[*i])], &solutions[&bits(points[*j])]))
             .collect();
@@ -1068,71 +774,28 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
             .map_err(Error::Evaluator)
     }
 
-    /// A durable learner asks one question at a time and saves each answer before the next
-    /// question, so a crash loses no answer (a person answers one at a time anyway). Recorded
-    /// answers of this batch stay in the file while the new ones are added.
-    fn ask_journaled(
-        &mut self,
-        asked: &[(usize, usize)],
-        recorded: &[Option<Verdict>],
-        fresh: &[(usize, usize)],
-        points: &[&[f64]],
-    ) -> Result<Vec<Verdict>, Error> {
-        for ((i, j), verdict) in asked.iter().zip(recorded) {
-            if let Some(verdict) = verdict {
-                let query = self.query(points[*i], points[*j], *verdict)?;
-                self.pending_journal.push(query);
-            }
-        }
-        let mut answers = Vec::with_capacity(fresh.len());
-        for &(i, j) in fresh {
-            let [verdict] = self.ask_batch(&[(i, j)], points)?[..] else {
-                return Err(Error::Evaluator(
-                    "the evaluator did not return one verdict for one question".into(),
-                ));
-            };
-            answers.push(verdict);
-            let partial = self.query(points[i], points[j], verdict)?;
-            let mut so_far = self.queries.clone();
-            so_far.extend(self.pending_journal.iter().cloned());
-            so_far.push(partial.clone());
-            self.pending_journal.push(partial);
-            if let Some(journal) = &mut self.journal {
-                journal(&so_far).map_err(Error::Journal)?;
-            }
-        }
-        self.pending_journal.clear();
-        Ok(answers)
-    }
-
-    /// Records the answers of `asked` (from the record where it has one, else the next fresh
-    /// answer) as this run's questions, and saves them if the evaluator was asked.
+    /// Records the answers to `asked` as this run's questions.
     fn record(
         &mut self,
         asked: &[(usize, usize)],
         keys: Vec<PairKey>,
-        recorded: &[Option<Verdict>],
-        fresh: Vec<Verdict>,
+        answers: Vec<Verdict>,
         points: &[&[f64]],
     ) -> Result<(), Error> {
-        let expected = recorded.iter().filter(|r| r.is_none()).count();
-        if fresh.len() != expected {
+        if answers.len() != asked.len() {
             return Err(Error::Evaluator(
-                format!("asked {expected} questions, got {} answers", fresh.len()).into(),
+                format!(
+                    "asked {} questions, got {} answers",
+                    asked.len(),
+                    answers.len()
+                )
+                .into(),
             ));
         }
-        let asked_evaluator = !fresh.is_empty();
-        let mut fresh = fresh.into_iter();
-        for ((&(i, j), key), recorded) in asked.iter().zip(keys).zip(recorded) {
-            let verdict = recorded
-                .or_else(|| fresh.next())
-                .ok_or_else(|| Error::Evaluator("an answer went missing".into()))?;
+        for ((&(i, j), key), verdict) in asked.iter().zip(keys).zip(answers) {
             let query = self.query(points[i], points[j], verdict)?;
             self.queries.push(query);
             self.answers.insert(key, verdict);
-        }
-        if asked_evaluator && let Some(journal) = &mut self.journal {
-            journal(&self.queries).map_err(Error::Journal)?;
         }
         Ok(())
     }
@@ -1172,10 +835,8 @@ impl<S: RlSolver, E: Evaluator, Q: QueryStrategy> IncrementalFeasibility<S, E, Q
         verdict: Verdict,
     ) -> Result<Option<Constraint>, Error> {
         first_mu.difference(second_mu)?;
-        Ok(self.settings.sign.verdict_constraint(
-            first_mu.as_slice(),
-            second_mu.as_slice(),
-            verdict,
-        ))
+        Ok(self
+            .sign
+            .verdict_constraint(first_mu.as_slice(), second_mu.as_slice(), verdict))
     }
 }

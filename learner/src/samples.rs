@@ -1,9 +1,10 @@
-//! Learning with many features (k up to 16 and more), where enumerating the vertices of the
-//! consistent set W is hopeless: every step works from linear programs and from samples of W.
+//! The vertex-free learner, for many features (k up to 16 and more), where enumerating the
+//! vertices of the consistent set W is hopeless: every step works from linear programs and
+//! from samples of W.
 //!
 //! Each round takes W's Chebyshev centre c (an LP) and its preferred optimal policy pi_c (the
 //! current policy), draws samples of W by hit-and-run from c, and solves for their policies
-//! (the candidates). Rules:
+//! (the candidates). The strategy picks the question:
 //! - `active`: the pair (among pi_c and the candidates) whose separating hyperplane passes
 //!   nearest W's Chebyshev centre, of those that split the samples: either answer removes
 //!   about half of W; when none splits them, pi_c against its strongest rival.
@@ -13,223 +14,240 @@
 //! - `split`: the pair of sampled policies whose worse answer leaves the fewest policies
 //!   optimal at some sample ([`crate::split`] with the samples as the only witnesses).
 //!
-//! Stop (the same for every rule): no candidate can beat pi_c anywhere in W by more than the
-//! tolerance, and then, when the solver gives pi_c's advantage features (in process, or the
-//! simulator's `advantages` service across processes), the exact
-//! certificate of Theorem 1's condition: pi_c is optimal for every w in W iff no advantage
-//! <w, g(s, a)> is positive on W, one LP per state and other action; a point of W where one is
-//! positive yields the rival to ask about next. Ports that cannot give advantage features (a
-//! simulator behind a bridge) get a *sampled* stop instead, after looking harder (more samples, vertices of W by LP): a
-//! policy no sample found could still beat pi_c in a sliver of W.
+//! Stop (the same for every strategy): no candidate can beat pi_c anywhere in W by more than
+//! the tolerance, and then, when the solver gives pi_c's advantage features (in process, or
+//! the simulator's `advantages` service across processes), the exact certificate of Theorem
+//! 1's condition: pi_c is optimal for every w in W iff no advantage <w, g(s, a)> is positive
+//! on W, one LP per state and other action; a point of W where one is positive yields the
+//! rival to ask about next. Ports that cannot give advantage features (a simulator behind a
+//! bridge) get a *sampled* stop instead, after looking harder (more samples, vertices of W by
+//! LP): a policy no sample found could still beat pi_c in a sliver of W.
 
 use crate::constraint::{Constraint, Relation};
+use crate::contradiction;
 use crate::lp::{self, LpOutcome};
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
+use crate::problem::{Problem, Query, WeightSign};
+use crate::report::{Budget, IterationRecord, LearnerReport, Outcome, Snapshot};
+use crate::settings::{Backend, LearnerSettings};
 use crate::split::Pool;
-use crate::{Error, WeightSign};
+use crate::strategy::Strategy;
+use crate::{Error, Step};
 use irle_common::{SplitMix64, Weights, dot};
 
-/// How the next question is chosen.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SampledRule {
-    /// The current policy against its strongest rival in W.
-    Active,
-    /// The pair whose worse answer removes most samples.
-    VolumeRemoval,
-    /// Two random sampled policies.
-    Random,
-    /// The pair whose worse answer leaves the fewest sampled policies optimal.
-    Split,
-}
+/// Maps a point of u space to weights.
+type ToWeights = dyn Fn(&[f64]) -> Result<Weights, irle_common::Error>;
 
-impl SampledRule {
-    /// The rule that runs `strategy` without vertices, if it has one.
-    pub fn of(strategy: crate::strategy::Strategy) -> Option<Self> {
-        use crate::strategy::Strategy;
-        match strategy {
-            Strategy::Active => Some(Self::Active),
-            Strategy::VolumeRemoval => Some(Self::VolumeRemoval),
-            Strategy::Random => Some(Self::Random),
-            Strategy::Split => Some(Self::Split),
-            Strategy::Paper | Strategy::Implied => None,
-        }
-    }
-
-    /// The rule's name in output.
-    pub fn name(self) -> &'static str {
-        match self {
-            SampledRule::Active => "active",
-            SampledRule::VolumeRemoval => "volume-removal",
-            SampledRule::Random => "random",
-            SampledRule::Split => "split",
-        }
-    }
-}
-
-/// Settings of a sampled run.
-#[derive(Debug, Clone)]
-pub struct SampledSettings {
-    /// The sign convention of the weights.
-    pub sign: WeightSign,
-    /// Samples of W per round.
-    pub samples: usize,
-    /// Hit-and-run steps between kept samples.
-    pub thinning: usize,
-    /// The seed of the samples (and of the random rule).
-    pub seed: u64,
-    /// Questions after which the run gives up.
-    pub max_questions: usize,
-    /// Regret below this (relative to max(1, |mu|)) counts as none.
-    pub tolerance: f64,
-}
-
-impl Default for SampledSettings {
-    fn default() -> Self {
-        Self {
-            sign: WeightSign::Negative,
-            samples: 48,
-            thinning: 8,
-            seed: 1,
-            max_questions: 400,
-            tolerance: 1e-9,
-        }
-    }
-}
-
-/// The result of a sampled run.
-#[derive(Debug, Clone)]
-pub struct SampledReport {
-    /// The learned weights: W's Chebyshev centre at the stop, in w space.
-    pub weights: Weights,
-    /// Questions asked.
-    pub questions: usize,
-    /// The current policy's mu at the start of each round, with the questions asked before it.
-    pub history: Vec<(usize, Vec<f64>)>,
-    /// The largest gain over the current policy found at each round's samples of W (a lower
-    /// bound on its regret over W, 0 at a certified stop), with the questions asked before it.
-    pub gains: Vec<(usize, f64)>,
-    /// Whether the run stopped (else `max_questions` ran out).
-    pub stopped: bool,
-    /// Whether the stop was certified exactly (the solver gave advantage features and no
-    /// advantage is positive in W); else it was a sampled stop.
-    pub certified: bool,
-}
-
-/// Learns with `rule` from `k` features.
-pub fn learn<S: RlSolver, E: Evaluator>(
-    k: usize,
+/// The vertex-free learner's state: the answers' constraints on u, and what it has asked.
+pub(crate) struct SampleLearner<S, E> {
     solver: S,
     evaluator: E,
-    rule: SampledRule,
-    settings: &SampledSettings,
-) -> Result<SampledReport, Error> {
-    learn_observed(
-        k,
-        solver,
-        evaluator,
-        rule,
-        settings,
-        Vec::new(),
-        &mut |_, _| {},
-    )
+    settings: LearnerSettings,
+    sign: WeightSign,
+    k: usize,
+    rng: SplitMix64,
+    /// The simplex, the prior answers, then this run's answers (u space).
+    constraints: Vec<Constraint>,
+    queries: Vec<Query>,
+    history: Vec<IterationRecord>,
+    /// W's Chebyshev centre in the last round: the current estimate (u space).
+    centre: Vec<f64>,
+    rounds: u32,
+    outcome: Option<Outcome>,
 }
 
-/// Learns with `rule` from `k` features, starting from the `prior` constraints on u (answers
-/// shared by other learners), and calls `observe` with the questions asked so far and W's
-/// centre (in w coordinates) at the start of every round.
-pub fn learn_observed<S: RlSolver, E: Evaluator>(
-    k: usize,
-    mut solver: S,
-    mut evaluator: E,
-    rule: SampledRule,
-    settings: &SampledSettings,
-    prior: Vec<Constraint>,
-    observe: &mut dyn FnMut(usize, &Weights),
-) -> Result<SampledReport, Error> {
-    let sign = settings.sign;
-    let to_w = |u: &[f64]| Weights::new(u.iter().map(|x| sign.factor() * x).collect());
-    let mut rng = SplitMix64::new(settings.seed);
-    let mut constraints = Constraint::simplex(k);
-    if let Some(wrong) = prior.iter().find(|c| c.normal.len() != k) {
-        return Err(Error::Dimension {
-            expected: k,
-            actual: wrong.normal.len(),
-        });
+impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
+    /// A learner of `problem` asking as `settings` say (the strategy runs without vertices).
+    pub(crate) fn new(
+        problem: Problem,
+        settings: &LearnerSettings,
+        solver: S,
+        evaluator: E,
+    ) -> Self {
+        let k = problem.n_features;
+        let mut constraints = Constraint::simplex(k);
+        constraints.extend(problem.prior);
+        Self {
+            solver,
+            evaluator,
+            settings: settings.clone(),
+            sign: problem.sign,
+            k,
+            rng: SplitMix64::new(settings.seed),
+            constraints,
+            queries: Vec::new(),
+            history: Vec::new(),
+            centre: vec![1.0 / k as f64; k],
+            rounds: 0,
+            outcome: None,
+        }
     }
-    constraints.extend(prior);
-    let (mut history, mut round_gains) = (Vec::new(), Vec::new());
-    let mut questions = 0;
-    loop {
-        let centre = match lp::chebyshev_center(k, &constraints) {
+
+    /// The evaluator port.
+    pub(crate) fn evaluator(&self) -> &E {
+        &self.evaluator
+    }
+
+    /// Ends the run with `outcome`.
+    fn finish(&mut self, outcome: Outcome) -> Step {
+        self.outcome = Some(outcome.clone());
+        Step::Done(outcome)
+    }
+
+    /// One round: the centre, its policy and the samples' policies, the stop test, and
+    /// (unless it stops) one question.
+    pub(crate) fn step(&mut self) -> Result<Step, Error> {
+        if let Some(outcome) = &self.outcome {
+            return Ok(Step::Done(outcome.clone()));
+        }
+        self.rounds += 1;
+        let k = self.k;
+        let centre = match lp::chebyshev_center(k, &self.constraints) {
             LpOutcome::Optimal { point, .. } => point[..k].to_vec(),
             _ => {
-                return Err(Error::Inconsistent(
-                    "the answers leave no weights (a non-linear or noisy evaluator?)".into(),
-                ));
+                let found =
+                    contradiction::find(k, k + 1, &self.constraints, &self.queries, self.sign);
+                return Ok(self.finish(Outcome::Inconsistent(found)));
             }
         };
-        observe(questions, &to_w(&centre)?);
-        // The current policy (index 0) is the centre's; the candidates are the samples'.
-        let mut round = Round::new(k);
-        round.add(solver.solve(&to_w(&centre)?).map_err(Error::Solver)?, None)?;
-        history.push((questions, round.policies[0].mu.as_slice().to_vec()));
-        let points = hit_and_run(&constraints, &centre, settings.samples, settings, &mut rng);
-        round.solve(&mut solver, &to_w, points)?;
-        let tolerance = settings.tolerance * round.scale(0);
-        let mut gains = round.gains(&constraints, sign, 1);
-        let mut certified = false;
-        if gains.iter().all(|g| *g <= tolerance) {
-            let certificate = certificate(
-                &mut solver,
-                &to_w,
-                &centre,
-                &mut round,
-                &mut gains,
-                &constraints,
-                settings,
-            )?;
-            match certificate {
-                Some(Certificate::Optimal) => certified = true,
-                // The witness's rival is in the round, its gain in `gains`.
-                Some(Certificate::Witness(_)) => {}
-                None => {
-                    let known = round.policies.len();
-                    let points = look_harder(&constraints, &centre, settings, &mut rng);
-                    round.solve(&mut solver, &to_w, points)?;
-                    gains.extend(round.gains(&constraints, sign, known));
-                }
-            }
-        }
+        self.centre.clone_from(&centre);
+        let sign = self.sign;
+        let to_w = move |u: &[f64]| Weights::new(u.iter().map(|x| sign.factor() * x).collect());
+        let (round, gains, certified) = self.look(&centre, &to_w)?;
+        let tolerance = self.settings.certificate_tolerance * round.scale(0);
         let best_gain = gains.iter().copied().fold(0.0f64, f64::max);
-        round_gains.push((questions, if certified { 0.0 } else { best_gain }));
-        if certified || best_gain <= tolerance || questions >= settings.max_questions {
-            return Ok(SampledReport {
-                weights: to_w(&centre)?,
-                questions,
-                history,
-                gains: round_gains,
-                stopped: certified || best_gain <= tolerance,
-                certified,
-            });
+        self.history.push(IterationRecord {
+            questions: self.queries.len(),
+            regret_bound: if certified { 0.0 } else { best_gain },
+            current_mu: round.policies[0].mu.as_slice().to_vec(),
+            vertices: Vec::new(),
+        });
+        if certified {
+            return Ok(self.finish(Outcome::Certified));
+        }
+        if best_gain <= tolerance {
+            return Ok(self.finish(Outcome::SampledStop));
+        }
+        if self.queries.len() >= self.settings.max_questions {
+            let budget = Budget::Questions(self.settings.max_questions);
+            return Ok(self.finish(Outcome::GaveUp(budget)));
         }
         // The candidate with most to gain: the question of last resort.
         let strongest = 1
             + (0..gains.len())
                 .max_by(|a, b| gains[*a].total_cmp(&gains[*b]).then(b.cmp(a)))
                 .unwrap_or(0);
-        let (first, second) = round.choose(rule, strongest, &centre, sign, &mut rng);
-        let (first, second) = (&round.policies[first], &round.policies[second]);
-        evaluator.set_progress(irle_common::wire::AskProgress {
-            answered: questions as u32,
+        let strategy = self.settings.strategy;
+        let (first, second) = round.choose(strategy, strongest, &centre, sign, &mut self.rng);
+        self.ask(&round.policies[first], &round.policies[second])?;
+        Ok(Step::Continue)
+    }
+
+    /// The round at `centre`: the current policy (index 0) and the samples' policies, the
+    /// most each could gain over it in W, and whether the exact certificate holds.
+    fn look(&mut self, centre: &[f64], to_w: &ToWeights) -> Result<(Round, Vec<f64>, bool), Error> {
+        let (sign, constraints) = (self.sign, &self.constraints);
+        let mut round = Round::new(self.k);
+        round.add(
+            self.solver.solve(&to_w(centre)?).map_err(Error::Solver)?,
+            None,
+        )?;
+        let points = hit_and_run(
+            constraints,
+            centre,
+            self.settings.samples,
+            self.settings.thinning,
+            &mut self.rng,
+        );
+        round.solve(&mut self.solver, to_w, points)?;
+        let tolerance = self.settings.certificate_tolerance * round.scale(0);
+        let mut gains = round.gains(constraints, sign, 1);
+        let mut certified = false;
+        if gains.iter().all(|g| *g <= tolerance) {
+            let check = certificate(
+                &mut self.solver,
+                to_w,
+                centre,
+                &mut round,
+                &mut gains,
+                constraints,
+                (sign, tolerance),
+            )?;
+            match check {
+                Some(Certificate::Optimal) => certified = true,
+                // The witness's rival is in the round, its gain in `gains`.
+                Some(Certificate::Witness(_)) => {}
+                None => {
+                    let known = round.policies.len();
+                    let points = look_harder(constraints, centre, &self.settings, &mut self.rng);
+                    round.solve(&mut self.solver, to_w, points)?;
+                    gains.extend(round.gains(constraints, sign, known));
+                }
+            }
+        }
+        Ok((round, gains, certified))
+    }
+
+    /// Asks the evaluator about `first` against `second` and enters the answer.
+    fn ask(&mut self, first: &PolicySolution, second: &PolicySolution) -> Result<(), Error> {
+        self.evaluator.set_progress(irle_common::wire::AskProgress {
+            answered: self.queries.len() as u32,
             at_most: None,
         });
-        let verdict = evaluator.compare(first, second).map_err(Error::Evaluator)?;
-        questions += 1;
-        constraints.extend(sign.verdict_constraint(
-            first.mu.as_slice(),
-            second.mu.as_slice(),
-            verdict,
-        ));
+        let verdict = self
+            .evaluator
+            .compare(first, second)
+            .map_err(Error::Evaluator)?;
+        let (first_mu, second_mu) = (first.mu.as_slice(), second.mu.as_slice());
+        self.constraints
+            .extend(self.sign.verdict_constraint(first_mu, second_mu, verdict));
+        self.queries.push(Query {
+            iteration: self.rounds,
+            first_weights: Vec::new(),
+            second_weights: Vec::new(),
+            first_mu: first_mu.to_vec(),
+            second_mu: second_mu.to_vec(),
+            verdict: verdict.code(),
+        });
+        Ok(())
+    }
+
+    /// The current estimate, in w space.
+    fn weights(&self) -> Result<Weights, Error> {
+        Ok(Weights::new(
+            self.centre.iter().map(|x| self.sign.factor() * x).collect(),
+        )?)
+    }
+
+    /// The report of the run so far.
+    pub(crate) fn report(&self) -> Result<LearnerReport, Error> {
+        Ok(LearnerReport {
+            outcome: self.outcome.clone(),
+            backend: Backend::Samples,
+            weights: self.weights()?,
+            vertices: Vec::new(),
+            queries: self.queries.clone(),
+            iterations: self.rounds,
+            pair_visits: self.queries.len(),
+            identical_pairs: 0,
+            implied_skips: 0,
+            history: self.history.clone(),
+            overruled: 0,
+            constraints: self.constraints.clone(),
+            askings: self.queries.len(),
+            outvoted: 0,
+        })
+    }
+
+    /// Where the run is.
+    pub(crate) fn snapshot(&self) -> Result<Snapshot, Error> {
+        Ok(Snapshot {
+            iteration: self.rounds,
+            vertices: 0,
+            questions: self.queries.len(),
+            pair_visits: 0,
+            weights: self.weights()?,
+        })
     }
 }
 
@@ -288,12 +306,12 @@ pub fn certify(
 /// set aside and the check goes on: the certificate holds to the tolerance of the gains.
 fn certificate<S: RlSolver>(
     solver: &mut S,
-    to_w: &impl Fn(&[f64]) -> Result<Weights, irle_common::Error>,
+    to_w: &ToWeights,
     centre: &[f64],
     round: &mut Round,
     gains: &mut Vec<f64>,
     constraints: &[Constraint],
-    settings: &SampledSettings,
+    (sign, tolerance): (WeightSign, f64),
 ) -> Result<Option<Certificate>, Error> {
     let check = solver
         .optimality_check(&to_w(centre)?)
@@ -301,7 +319,6 @@ fn certificate<S: RlSolver>(
     let Some(check) = check.filter(|check| round.index_of(&check.solution) == Some(0)) else {
         return Ok(None);
     };
-    let (sign, tolerance) = (settings.sign, settings.tolerance * round.scale(0));
     let mut open = check.advantages;
     loop {
         let point = match certify(&open, constraints, &round.points, sign, tolerance) {
@@ -325,11 +342,12 @@ fn certificate<S: RlSolver>(
 fn look_harder(
     constraints: &[Constraint],
     centre: &[f64],
-    settings: &SampledSettings,
+    settings: &LearnerSettings,
     rng: &mut SplitMix64,
 ) -> Vec<Vec<f64>> {
     let k = centre.len();
-    let mut points = hit_and_run(constraints, centre, settings.samples * 4, settings, rng);
+    let samples = settings.samples * 4;
+    let mut points = hit_and_run(constraints, centre, samples, settings.thinning, rng);
     for _ in 0..2 * k {
         let direction: Vec<f64> = (0..k).map(|_| gaussian(rng)).collect();
         if let LpOutcome::Optimal { point, .. } = lp::range(&direction, constraints).1 {
@@ -393,7 +411,7 @@ impl Round {
     fn solve<S: RlSolver>(
         &mut self,
         solver: &mut S,
-        to_w: &impl Fn(&[f64]) -> Result<Weights, irle_common::Error>,
+        to_w: &ToWeights,
         points: Vec<Vec<f64>>,
     ) -> Result<(), Error> {
         let weights: Vec<Weights> = points.iter().map(|p| to_w(p)).collect::<Result<_, _>>()?;
@@ -433,19 +451,19 @@ impl Round {
     /// current policy when no pair splits the samples.
     fn choose(
         &self,
-        rule: SampledRule,
+        rule: Strategy,
         strongest: usize,
         centre: &[f64],
         sign: WeightSign,
         rng: &mut SplitMix64,
     ) -> (usize, usize) {
-        if rule == SampledRule::Random {
+        if rule == Strategy::Random {
             let n = self.policies.len();
             let i = rng.below(n);
             let j = (i + 1 + rng.below(n - 1)) % n;
             return (i, j);
         }
-        if rule == SampledRule::Split {
+        if rule == Strategy::Split {
             return self.split(centre, sign).unwrap_or((0, strongest));
         }
         // Pairs among the current policy and up to 12 other policies (the most sampled), with
@@ -475,7 +493,7 @@ impl Round {
         }
         let chosen = match rule {
             // The hyperplane nearest W's centre: an answer either way removes about half of W.
-            SampledRule::Active => splitting.iter().min_by(|a, b| a.3.total_cmp(&b.3)),
+            Strategy::Active => splitting.iter().min_by(|a, b| a.3.total_cmp(&b.3)),
             // The pair whose worse answer removes most samples.
             _ => splitting.iter().max_by(|a, b| a.2.total_cmp(&b.2)),
         };
@@ -534,7 +552,7 @@ fn hit_and_run(
     constraints: &[Constraint],
     start: &[f64],
     samples: usize,
-    settings: &SampledSettings,
+    thinning: usize,
     rng: &mut SplitMix64,
 ) -> Vec<Vec<f64>> {
     let k = start.len();
@@ -553,7 +571,7 @@ fn hit_and_run(
     }
     let mut x = start.to_vec();
     let mut points = Vec::with_capacity(samples);
-    for _ in 0..samples * settings.thinning {
+    for _ in 0..samples * thinning {
         let mut d: Vec<f64> = (0..k).map(|_| gaussian(rng)).collect();
         for q in &basis {
             let along = dot(&d, q);
@@ -582,7 +600,7 @@ fn hit_and_run(
     points
         .into_iter()
         .enumerate()
-        .filter(|(i, _)| (i + 1) % settings.thinning.max(1) == 0)
+        .filter(|(i, _)| (i + 1) % thinning.max(1) == 0)
         .map(|(_, p)| p)
         .collect()
 }

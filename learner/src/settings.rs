@@ -1,0 +1,105 @@
+//! How a learner asks and when it gives up: [`LearnerSettings`], with the one [`Strategy`]
+//! that chooses the questions and, with [`Backend`], which learner runs it.
+
+use crate::Error;
+use crate::strategy::Strategy;
+
+/// Which learner runs the strategy (`--learner`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Backend {
+    /// The vertex-free learner above [`VERTEX_FREE_ABOVE`] features for the strategies it
+    /// runs, else the vertex list (never in a report: it is resolved before the run).
+    Auto,
+    /// The Incremental Feasibility Algorithm over W's vertex list: an exact regret bound
+    /// every iteration.
+    Vertices,
+    /// The vertex-free learner: LPs and hit-and-run samples of W, for many features.
+    Samples,
+}
+
+/// `Backend::Auto` runs the vertex-free learner above this many features.
+pub const VERTEX_FREE_ABOVE: usize = 8;
+
+/// Settings of one learning run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnerSettings {
+    /// How questions are chosen, and when the run stops.
+    pub strategy: Strategy,
+    /// Which learner runs the strategy.
+    pub backend: Backend,
+    /// Iterations before the vertex learner gives up.
+    pub max_iterations: u32,
+    /// Questions before the vertex-free learner gives up.
+    pub max_questions: usize,
+    /// Feature-expectation pairs closer than this (max norm, relative to max(1, |mu|)) are one.
+    pub same_mu_tolerance: f64,
+    /// A regret bound at most this (relative to max(1, |mu|)) certifies the current policy.
+    pub certificate_tolerance: f64,
+    /// Answers the vertex learner may overrule when they admit no linear evaluator (0: none;
+    /// stop and name them instead).
+    pub tolerate: usize,
+    /// Samples of W per round of the vertex-free learner.
+    pub samples: usize,
+    /// Hit-and-run steps between kept samples.
+    pub thinning: usize,
+    /// The seed of the vertex-free learner's samples (and of its random rule).
+    pub seed: u64,
+}
+
+impl Default for LearnerSettings {
+    fn default() -> Self {
+        Self {
+            strategy: Strategy::Paper,
+            backend: Backend::Auto,
+            max_iterations: 500,
+            max_questions: 400,
+            same_mu_tolerance: 1e-12,
+            certificate_tolerance: 1e-9,
+            tolerate: 0,
+            samples: 48,
+            thinning: 8,
+            seed: 1,
+        }
+    }
+}
+
+impl LearnerSettings {
+    /// The default settings with `strategy`.
+    pub fn of(strategy: Strategy) -> Self {
+        Self {
+            strategy,
+            ..Self::default()
+        }
+    }
+
+    /// The learner that runs these settings on `n_features` features (never `Auto`), or why
+    /// none can.
+    pub fn resolve(&self, n_features: usize) -> Result<Backend, Error> {
+        let wanted = match self.backend {
+            Backend::Auto
+                if n_features > VERTEX_FREE_ABOVE && self.strategy.runs_without_vertices() =>
+            {
+                Backend::Samples
+            }
+            Backend::Auto => Backend::Vertices,
+            chosen => chosen,
+        };
+        if wanted == Backend::Samples {
+            if !self.strategy.runs_without_vertices() {
+                return Err(Error::Unsupported(format!(
+                    "the vertex-free learner runs active, volume-removal, random or split; {:?} \
+                     needs the vertex list (--learner vertices)",
+                    self.strategy.name()
+                )));
+            }
+            if self.tolerate > 0 {
+                return Err(Error::Unsupported(format!(
+                    "the vertex-free learner (--learner samples, or auto above \
+                     {VERTEX_FREE_ABOVE} features) does not support --tolerate"
+                )));
+            }
+        }
+        Ok(wanted)
+    }
+}
