@@ -22,7 +22,7 @@ use zenoh::Wait;
 const ECHO_KEY: &str = "irle-bench/echo";
 
 fn session(listen: &[String], connect: &[String]) -> Result<zenoh::Session> {
-    let config = crate::quiet_config(listen, connect, &[])?;
+    let config = irle_bridge::session::quiet_config(listen, connect, &[])?;
     zenoh::open(config)
         .wait()
         .map_err(|e| anyhow!("zenoh: {e}"))

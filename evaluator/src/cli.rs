@@ -1,6 +1,10 @@
 //! The `irle-evaluator` command line, typed, so the launcher builds it as a value.
 
+use crate::judge::{Answerer, Judge};
+use crate::{Error, LinearEvaluator, NoisyEvaluator};
+use irle_common::Weights;
 use irle_ipc::ServiceArgs;
+use irle_simulator::Building;
 use std::path::PathBuf;
 
 /// Serve an evaluator: given two feature expectations mu' and mu'', answer 1 (prefer mu'),
@@ -62,12 +66,81 @@ pub struct Args {
 }
 
 impl Args {
-    /// Whether these flags make a judge whose answers are a function of the question alone
-    /// (the linear or seeded noisy evaluator, answering at once), so asking again costs
-    /// nothing and its answers need no log.
-    pub fn is_pure(&self) -> bool {
-        !(self.stdin || self.human || self.web) && self.think_ms == 0
+    /// Who answers the judge these flags make: a person (`--human`, `--web`), a stream
+    /// (`--stdin`), a costly program (`--think-ms`) or a program whose answers are a function
+    /// of the question alone (asking again costs nothing, so they need no log).
+    pub fn answerer(&self) -> Answerer {
+        if self.human || self.web {
+            Answerer::Person
+        } else if self.stdin {
+            Answerer::Stream
+        } else if self.think_ms > 0 {
+            Answerer::Costly
+        } else {
+            Answerer::Program
+        }
     }
+}
+
+impl Args {
+    /// The linear (optionally noisy) judge of `--weights` or `--objective`, and its default
+    /// name; an error names what is wrong with the flags.
+    pub fn program_judge(&self) -> Result<(String, Box<dyn Judge + 'static>), Error> {
+        let (name, weights) = match (&self.weights, &self.objective) {
+            (Some(text), None) => ("linear".to_string(), parse_weights(text)?),
+            (None, Some(objective)) => (objective.clone(), self.objective_weights(objective)?),
+            _ => {
+                return Err(Error::Judge(
+                    "give the evaluator --weights, --objective, --stdin or --human".into(),
+                ));
+            }
+        };
+        let linear = LinearEvaluator::new(weights).with_indifference(self.indifference)?;
+        if self.noise == 0.0 {
+            return Ok((name, Box::new(linear)));
+        }
+        let noisy = NoisyEvaluator {
+            inner: linear,
+            noise: self.noise,
+            seed: self.seed,
+        };
+        Ok((name, Box::new(noisy)))
+    }
+
+    /// The weights of the building's objective `objective`.
+    fn objective_weights(&self, objective: &str) -> Result<Weights, Error> {
+        let building =
+            Building::load(self.building.as_deref()).map_err(|e| Error::Judge(e.to_string()))?;
+        let found = building
+            .objectives()
+            .iter()
+            .find(|(id, _)| id.as_str() == objective)
+            .map(|(_, w)| w.clone());
+        found.ok_or_else(|| {
+            let known: Vec<String> = building
+                .objectives()
+                .iter()
+                .map(|(id, _)| id.to_string())
+                .collect();
+            Error::Judge(format!(
+                "unknown objective {objective:?}; the building has {}",
+                known.join(", ")
+            ))
+        })
+    }
+}
+
+/// `--weights`: comma-separated numbers.
+fn parse_weights(text: &str) -> Result<Weights, Error> {
+    let values = text
+        .split(',')
+        .map(|part| {
+            part.trim()
+                .parse::<f64>()
+                .map_err(|_| Error::Judge(format!("--weights: {part:?} is not a number")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Weights::new(values).map_err(|e| Error::Judge(format!("invalid --weights: {e}")))
 }
 
 #[cfg(test)]

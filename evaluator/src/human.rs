@@ -158,10 +158,6 @@ impl<W: Write> Judge for HumanJudge<'_, W> {
         Some(self.n_features)
     }
 
-    fn interactive(&self) -> bool {
-        true
-    }
-
     fn waiting(&mut self, waiting: &[Waiting]) {
         self.waiting = waiting.to_vec();
     }

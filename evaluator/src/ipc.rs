@@ -1,10 +1,20 @@
 //! The evaluator's `verdict` service: validates each question and answers it with a judge.
 
-use crate::judge::{Judge, Waiting};
+use crate::judge::{Answerer, Judge, Waiting};
 use irle_common::services;
 use irle_common::wire::{VerdictRequest, VerdictResponse, status};
 use irle_ipc::{IpcNode, RpcServer, ServeEnd, Transport};
 use std::time::Duration;
+
+/// How the `verdict` service serves its judge: chosen once, where the judge is set up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Serving {
+    /// Who answers.
+    pub answerer: Answerer,
+    /// Whether the judge logs its answers: the waiting questions are then answered together
+    /// and made durable with one log sync (`Judge::commit`) before any is sent.
+    pub logged: bool,
+}
 
 /// Serves `verdict` as evaluator `name` of `experiment` until SIGINT/SIGTERM.
 pub fn serve(
@@ -12,55 +22,65 @@ pub fn serve(
     experiment: &str,
     name: &str,
     judge: &mut dyn Judge,
+    serving: Serving,
     transport: &Transport,
 ) -> Result<ServeEnd, irle_ipc::Error> {
     let service = services::verdict(experiment, name);
     let server = RpcServer::<VerdictRequest, VerdictResponse>::create(node, &service, transport)?;
     // Kept while serving: learners wait for a person's answers without a deadline.
-    let _person = if judge.unhurried() {
-        Some(irle_ipc::declare(
-            node,
-            &services::person_answers(&service),
-            transport.limits,
-        )?)
+    let _person = if serving.answerer.takes_any_time() {
+        let declared = services::person_answers(&service);
+        Some(irle_ipc::declare(node, &declared, transport.limits)?)
     } else {
         None
     };
     tracing::info!("serving {service}");
-    if judge.interactive() {
-        // A person: one question at a time, learners taking turns, the queue on screen.
-        let mut queue = crate::queue::FairQueue::default();
-        let waiting_of = |r: &VerdictRequest, waited: Duration| {
-            let (learner, robot) = r.names();
-            Waiting {
-                learner,
-                robot,
-                waited,
-            }
-        };
-        return server.serve_queued(
-            node,
-            |waiting| {
-                let learners: Vec<String> = waiting.iter().map(|r| r.names().0).collect();
-                queue.pick(&learners.iter().map(String::as_str).collect::<Vec<_>>())
-            },
-            |request, backlog| {
-                let mut waiting = || -> Vec<Waiting> {
-                    backlog()
-                        .iter()
-                        .map(|(r, waited)| waiting_of(r, *waited))
-                        .collect()
-                };
-                judge.waiting(&waiting());
-                respond(judge, request, &mut waiting)
-            },
-        );
+    match serving {
+        Serving {
+            answerer: Answerer::Person,
+            ..
+        } => serve_person(&server, node, judge),
+        Serving { logged: true, .. } => {
+            server.serve_batches(node, |requests| answer_batch(judge, requests), || true)
+        }
+        Serving { logged: false, .. } => {
+            server.serve(node, |request| answer(judge, request), || true)
+        }
     }
-    if judge.durable() {
-        // Group commit: the waiting questions are answered together, one log sync for all.
-        return server.serve_batches(node, |requests| answer_batch(judge, requests), || true);
-    }
-    server.serve(node, |request| answer(judge, request), || true)
+}
+
+/// A person: one question at a time, learners taking turns, the queue on screen.
+fn serve_person(
+    server: &RpcServer<VerdictRequest, VerdictResponse>,
+    node: &IpcNode,
+    judge: &mut dyn Judge,
+) -> Result<ServeEnd, irle_ipc::Error> {
+    let mut queue = crate::queue::FairQueue::default();
+    let waiting_of = |r: &VerdictRequest, waited: Duration| {
+        let (learner, robot) = r.names();
+        Waiting {
+            learner,
+            robot,
+            waited,
+        }
+    };
+    server.serve_queued(
+        node,
+        |waiting| {
+            let learners: Vec<String> = waiting.iter().map(|r| r.names().0).collect();
+            queue.pick(&learners.iter().map(String::as_str).collect::<Vec<_>>())
+        },
+        |request, backlog| {
+            let mut waiting = || -> Vec<Waiting> {
+                backlog()
+                    .iter()
+                    .map(|(r, waited)| waiting_of(r, *waited))
+                    .collect()
+            };
+            judge.waiting(&waiting());
+            respond(judge, request, &mut waiting)
+        },
+    )
 }
 
 /// The answers to a batch of requests, made durable together (`Judge::commit`, one log sync)

@@ -13,18 +13,6 @@ pub trait Judge {
     /// The verdict on `question`, or why there is none.
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error>;
 
-    /// Whether a person answers: the service then queues questions fairly and tells the
-    /// judge what waits (see [`Judge::waiting`]).
-    fn interactive(&self) -> bool {
-        false
-    }
-
-    /// Whether answers may take any time (a person, at a screen or behind a terminal's
-    /// lines): the service then declares it, and learners put no deadline on its answers.
-    fn unhurried(&self) -> bool {
-        self.interactive()
-    }
-
     /// The questions waiting behind the next one, by asking learner and robot.
     fn waiting(&mut self, waiting: &[Waiting]) {
         let _ = waiting;
@@ -41,21 +29,40 @@ pub trait Judge {
         self.judge(question)
     }
 
-    /// Whether the verdict is a function of the question alone (the linear and the seeded
-    /// noisy evaluators), so asking again costs nothing; a person is not.
-    fn pure(&self) -> bool {
-        false
-    }
-
     /// Makes every answer given so far durable; called before any of them is sent.
     fn commit(&mut self) -> Result<(), Error> {
         Ok(())
     }
+}
 
-    /// Whether its answers are written to a log that [`Judge::commit`] makes durable (then
-    /// the service answers waiting questions as one batch, committed before any is sent).
-    fn durable(&self) -> bool {
-        false
+/// Who answers a judge's questions. Chosen once, where the judge is set up, it decides how
+/// the `verdict` service serves the judge and how the judge's answer log syncs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Answerer {
+    /// A program whose verdict is a function of the question (the linear and the seeded
+    /// noisy evaluators): asking again costs nothing.
+    Program,
+    /// A program whose answers cost time (`--think-ms`, a person's pace for demos and tests).
+    Costly,
+    /// Whoever answers on a stream at their own pace (`--stdin`): one question at a time,
+    /// no deadline.
+    Stream,
+    /// A person at a screen (`--human`, `--web`): questions queued fairly, the queue shown,
+    /// no deadline.
+    Person,
+}
+
+impl Answerer {
+    /// Whether answers may take any time: the service declares it, and learners put no
+    /// deadline on them.
+    pub fn takes_any_time(self) -> bool {
+        matches!(self, Answerer::Stream | Answerer::Person)
+    }
+
+    /// Whether each answer costs something to get again, so a log makes it durable at once
+    /// rather than with its batch.
+    pub fn is_costly(self) -> bool {
+        self != Answerer::Program
     }
 }
 
@@ -78,10 +85,6 @@ impl Judge for LinearEvaluator {
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         self.verdict(&question.first, &question.second)
     }
-
-    fn pure(&self) -> bool {
-        true
-    }
 }
 
 /// A linear evaluator that answers wrongly with a given probability.
@@ -102,10 +105,6 @@ pub struct NoisyEvaluator {
 impl Judge for NoisyEvaluator {
     fn n_features(&self) -> Option<usize> {
         self.inner.n_features()
-    }
-
-    fn pure(&self) -> bool {
-        true
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -145,14 +144,6 @@ impl<J: Judge> Judge for Paced<J> {
         self.inner.n_features()
     }
 
-    fn interactive(&self) -> bool {
-        self.inner.interactive()
-    }
-
-    fn unhurried(&self) -> bool {
-        self.inner.unhurried()
-    }
-
     fn waiting(&mut self, waiting: &[Waiting]) {
         self.inner.waiting(waiting)
     }
@@ -171,17 +162,8 @@ impl<J: Judge> Judge for Paced<J> {
         self.inner.judge_watching(question, waiting)
     }
 
-    /// A paced judge stands for a person, whose answers cost time: never pure.
-    fn pure(&self) -> bool {
-        false
-    }
-
     fn commit(&mut self) -> Result<(), Error> {
         self.inner.commit()
-    }
-
-    fn durable(&self) -> bool {
-        self.inner.durable()
     }
 }
 
@@ -207,10 +189,6 @@ impl<R: BufRead, W: Write> StreamJudge<R, W> {
 impl<R: BufRead, W: Write> Judge for StreamJudge<R, W> {
     fn n_features(&self) -> Option<usize> {
         self.n_features
-    }
-
-    fn unhurried(&self) -> bool {
-        true
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -262,27 +240,11 @@ impl<'a> Judge for Box<dyn Judge + 'a> {
         (**self).judge_watching(question, waiting)
     }
 
-    fn interactive(&self) -> bool {
-        (**self).interactive()
-    }
-
-    fn unhurried(&self) -> bool {
-        (**self).unhurried()
-    }
-
     fn waiting(&mut self, waiting: &[Waiting]) {
         (**self).waiting(waiting)
     }
 
-    fn pure(&self) -> bool {
-        (**self).pure()
-    }
-
     fn commit(&mut self) -> Result<(), Error> {
         (**self).commit()
-    }
-
-    fn durable(&self) -> bool {
-        (**self).durable()
     }
 }

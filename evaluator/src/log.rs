@@ -11,7 +11,7 @@
 //! header in one step, so an empty log is damage, refused with its path.
 
 use crate::Error;
-use crate::judge::Judge;
+use crate::judge::{Answerer, Judge};
 use irle_common::Verdict;
 use irle_common::wire::VerdictQuestion;
 use serde::{Deserialize, Serialize};
@@ -127,6 +127,8 @@ fn key(first: &[f64], second: &[f64], attempt: u32) -> Key {
 /// A judge whose answers are logged and, for questions answered before, replayed.
 pub struct LoggedJudge<J: Judge> {
     inner: J,
+    /// Who answers: a costly answer is synced at once, a program's with its batch.
+    answerer: Answerer,
     file: File,
     /// Answers by (mu', mu'', attempt), from the log and this session.
     known: HashMap<Key, Verdict>,
@@ -136,7 +138,7 @@ pub struct LoggedJudge<J: Judge> {
     pub dropped_torn_record: bool,
     /// Bytes of damage skipped in the middle of the log when it was opened (0: none).
     pub damaged_bytes: usize,
-    /// Records written since the last sync (a pure judge's answers are synced per batch).
+    /// Records written since the last sync (a program's answers are synced per batch).
     unsynced: bool,
 }
 
@@ -221,10 +223,10 @@ pub fn read_log(path: &Path) -> Result<Vec<AnsweredQuestion>, Error> {
 }
 
 impl<J: Judge> LoggedJudge<J> {
-    /// Opens (or creates, owner-only) the log at `path`, replays it, and wraps `inner`.
-    /// Damage in the middle is reported, the damaged original kept beside it as
-    /// `<path>.damaged`, and the log rewritten with every whole record.
-    pub fn open(inner: J, path: &Path) -> Result<Self, Error> {
+    /// Opens (or creates, owner-only) the log at `path`, replays it, and wraps `inner`, whose
+    /// answers come from `answerer`. Damage in the middle is reported, the damaged original
+    /// kept beside it as `<path>.damaged`, and the log rewritten with every whole record.
+    pub fn open(inner: J, path: &Path, answerer: Answerer) -> Result<Self, Error> {
         let io = |e: std::io::Error| Error::Judge(format!("answer log {}: {e}", path.display()));
         if !path.exists() {
             create(path).map_err(io)?;
@@ -266,6 +268,7 @@ impl<J: Judge> LoggedJudge<J> {
         }
         Ok(Self {
             inner,
+            answerer,
             file,
             known,
             replayed: parsed.records.len(),
@@ -286,11 +289,11 @@ impl<J: Judge> LoggedJudge<J> {
             .write_all(&frame)
             .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
         self.unsynced = true;
-        // A person's answer is durable at once; a pure judge's with its batch (`commit`).
-        if self.inner.pure() {
-            Ok(())
-        } else {
+        // A costly answer is durable at once; a program's with its batch (`commit`).
+        if self.answerer.is_costly() {
             self.sync()
+        } else {
+            Ok(())
         }
     }
 
@@ -311,29 +314,13 @@ impl<J: Judge> Judge for LoggedJudge<J> {
         self.inner.n_features()
     }
 
-    fn interactive(&self) -> bool {
-        self.inner.interactive()
-    }
-
-    fn unhurried(&self) -> bool {
-        self.inner.unhurried()
-    }
-
     fn waiting(&mut self, waiting: &[crate::judge::Waiting]) {
         self.inner.waiting(waiting)
-    }
-
-    fn pure(&self) -> bool {
-        self.inner.pure()
     }
 
     fn commit(&mut self) -> Result<(), Error> {
         self.inner.commit()?;
         self.sync()
-    }
-
-    fn durable(&self) -> bool {
-        true
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -443,7 +430,7 @@ mod tests {
     fn answers_survive_a_restart_and_a_torn_record_is_dropped() {
         let (dir, path) = fresh("restart");
         let evaluator = counting;
-        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        let mut judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         for (id, (a, b)) in [(1.0, 2.0), (3.0, 1.0), (5.0, 4.0)].into_iter().enumerate() {
             judge.judge(&question(id as u64, a, b)).unwrap();
         }
@@ -456,7 +443,7 @@ mod tests {
             .unwrap();
         file.write_all(&[40, 0, 0, 0, 1, 2, 3]).unwrap();
         drop(file);
-        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        let mut judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         assert_eq!((judge.replayed, judge.dropped_torn_record), (3, true));
         // Repeated questions, in either order, are answered from the log.
         assert_eq!(
@@ -477,7 +464,7 @@ mod tests {
         );
         assert_eq!(judge.inner.1, 1, "only the new question reached the judge");
         drop(judge);
-        let judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        let judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         assert_eq!(
             (judge.replayed, judge.dropped_torn_record),
             (4, false),
@@ -497,7 +484,7 @@ mod tests {
     fn damage_in_the_middle_costs_only_the_record_it_touched() {
         let (dir, path) = fresh("damage");
         let evaluator = counting;
-        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        let mut judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         for id in 0..6 {
             judge.judge(&question(id, id as f64, 10.0)).unwrap();
         }
@@ -506,7 +493,7 @@ mod tests {
         let middle = bytes.len() / 2;
         bytes[middle] ^= 0x40;
         std::fs::write(&path, &bytes).unwrap();
-        let mut judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        let mut judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         assert_eq!(judge.replayed, 5, "one record lost, the others kept");
         assert!(judge.damaged_bytes > 0);
         assert!(dir.join("answers.log.damaged").exists());
@@ -515,7 +502,7 @@ mod tests {
         }
         assert_eq!(judge.inner.1, 1, "only the lost answer is asked again");
         drop(judge);
-        let judge = LoggedJudge::open(evaluator(), &path).unwrap();
+        let judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         assert_eq!((judge.replayed, judge.damaged_bytes), (6, 0), "repaired");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -525,31 +512,37 @@ mod tests {
     fn an_emptied_log_is_refused() {
         let (dir, path) = fresh("empty");
         std::fs::write(&path, b"").unwrap();
-        let error = LoggedJudge::open(counting(), &path).err().expect("refused");
+        let error = LoggedJudge::open(counting(), &path, Answerer::Costly)
+            .err()
+            .expect("refused");
         assert!(error.to_string().contains("is empty"), "{error}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// A pure judge's answers are written as they come and synced once per batch (`commit`);
-    /// a restart replays them all.
+    /// A program's answers are written as they come and synced once per batch (`commit`); a
+    /// costly answer is synced at once; a restart replays them all.
     #[test]
-    fn a_pure_judges_batch_is_committed_together_and_replayed() {
+    fn a_programs_batch_is_committed_together_and_replayed() {
         let (dir, path) = fresh("pure");
         let linear = || LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap());
-        let mut judge = LoggedJudge::open(linear(), &path).unwrap();
-        assert!(judge.pure());
+        let mut judge = LoggedJudge::open(linear(), &path, Answerer::Program).unwrap();
         for id in 0..3 {
             judge.judge(&question(id, id as f64, 1.5)).unwrap();
         }
         assert!(
             judge.unsynced,
-            "a pure judge's answers wait for the batch's commit"
+            "a program's answers wait for the batch's commit"
         );
         judge.commit().unwrap();
         assert!(!judge.unsynced);
         drop(judge);
-        let judge = LoggedJudge::open(linear(), &path).unwrap();
+        let mut judge = LoggedJudge::open(linear(), &path, Answerer::Costly).unwrap();
         assert_eq!((judge.replayed, judge.dropped_torn_record), (3, false));
+        judge.judge(&question(3, 3.0, 1.5)).unwrap();
+        assert!(
+            !judge.unsynced,
+            "a costly answer is synced before it is told"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -1,72 +1,45 @@
-//! `irle-evaluator`: serves the `verdict` service with a linear, noisy or stdin/stdout judge.
-//! It parses the command line and hands off to `irle_evaluator::ipc::serve`.
+//! `irle-evaluator`: serves the `verdict` service with a linear, noisy, stdin/stdout, terminal
+//! or browser judge. It parses the command line, sets the judge up once (who answers, whether
+//! it logs) and hands off to `irle_evaluator::ipc::serve`.
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use irle_common::Weights;
 use irle_common::cli::permanent;
 use irle_evaluator::cli::Args;
-use irle_evaluator::{Judge, LinearEvaluator, NoisyEvaluator, StreamJudge};
+use irle_evaluator::ipc::Serving;
+use irle_evaluator::judge::{Answerer, Paced};
+use irle_evaluator::log::LoggedJudge;
+use irle_evaluator::{Judge, StreamJudge};
 use irle_simulator::Building;
 use std::process::ExitCode;
+use std::time::Duration;
 
-fn parse_weights(text: &str) -> Result<Weights> {
-    let values = text
-        .split(',')
-        .map(|part| {
-            part.trim()
-                .parse::<f64>()
-                .with_context(|| format!("--weights: {part:?} is not a number"))
-        })
-        .collect::<Result<Vec<_>>>()?;
-    Weights::new(values).context("invalid --weights")
-}
-
-/// The linear (optionally noisy) judge of `--weights` or `--objective`, and its default name.
-fn linear_judge(cli: &Args) -> Result<(String, Box<dyn Judge + 'static>)> {
-    let (name, weights) = match (&cli.weights, &cli.objective) {
-        (Some(text), None) => (
-            "linear".to_string(),
-            parse_weights(text).map_err(permanent)?,
-        ),
-        (None, Some(objective)) => {
+/// The judge the flags ask for, and its default name.
+fn judge<'n>(cli: &Args, node: &'n irle_ipc::IpcNode) -> Result<(String, Box<dyn Judge + 'n>)> {
+    let stop = move || !irle_ipc::pause(node, Duration::ZERO);
+    Ok(match cli.answerer() {
+        Answerer::Person if cli.human => {
             let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
-            let known: Vec<String> = building
-                .objectives()
-                .iter()
-                .map(|(id, _)| id.to_string())
-                .collect();
-            let weights = building
-                .objectives()
-                .iter()
-                .find(|(id, _)| id.as_str() == objective)
-                .map(|(_, w)| w.clone());
-            let weights = weights.ok_or_else(|| {
-                permanent(format!(
-                    "unknown objective {objective:?}; the building has {}",
-                    known.join(", ")
-                ))
-            })?;
-            (objective.clone(), weights)
+            let lines = irle_evaluator::human::stdin_lines();
+            let judge = irle_evaluator::human::HumanJudge::new(
+                lines,
+                std::io::stdout(),
+                building,
+                Box::new(stop),
+            );
+            ("human".into(), Box::new(judge))
         }
-        _ => Err(permanent(
-            "give the evaluator --weights, --objective, --stdin or --human",
-        ))?,
-    };
-    let linear = LinearEvaluator::new(weights)
-        .with_indifference(cli.indifference)
-        .map_err(permanent)?;
-    Ok(if cli.noise > 0.0 {
-        (
-            name,
-            Box::new(NoisyEvaluator {
-                inner: linear,
-                noise: cli.noise,
-                seed: cli.seed,
-            }),
-        )
-    } else {
-        (name, Box::new(linear))
+        Answerer::Person => {
+            let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
+            let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, Box::new(stop))?;
+            tracing::info!("answer in a browser at {}", judge.url());
+            ("web".into(), Box::new(judge))
+        }
+        Answerer::Stream => {
+            let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
+            ("stdin".into(), Box::new(judge))
+        }
+        Answerer::Costly | Answerer::Program => cli.program_judge().map_err(permanent)?,
     })
 }
 
@@ -74,63 +47,45 @@ fn run(cli: Args) -> Result<()> {
     let _telemetry = irle_common::telemetry::init("irle-evaluator", cli.service.trace.as_deref())
         .context("cannot open the trace file")?;
     if !(0.0..=1.0).contains(&cli.noise) {
-        Err(permanent(format!(
-            "--noise {} is not a probability in [0, 1]",
-            cli.noise
-        )))?;
+        let message = format!("--noise {} is not a probability in [0, 1]", cli.noise);
+        Err(permanent(message))?;
     }
     let node = irle_ipc::open_node("irle-evaluator").context("cannot join iceoryx2")?;
-    let (default_name, mut judge): (String, Box<dyn Judge + '_>) = if cli.human {
-        let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
-        let stop = Box::new(|| !irle_ipc::pause(&node, std::time::Duration::ZERO));
-        let judge = irle_evaluator::human::HumanJudge::new(
-            irle_evaluator::human::stdin_lines(),
-            std::io::stdout(),
-            building,
-            stop,
-        );
-        ("human".into(), Box::new(judge))
-    } else if cli.web {
-        let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
-        let stop = Box::new(|| !irle_ipc::pause(&node, std::time::Duration::ZERO));
-        let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, stop)?;
-        tracing::info!("answer in a browser at {}", judge.url());
-        ("web".into(), Box::new(judge))
-    } else if cli.stdin {
-        let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
-        ("stdin".into(), Box::new(judge))
-    } else {
-        linear_judge(&cli)?
-    };
+    let (default_name, mut judge) = judge(&cli, &node)?;
     if cli.think_ms > 0 {
-        judge = Box::new(irle_evaluator::judge::Paced {
+        let think = Duration::from_millis(cli.think_ms);
+        judge = Box::new(Paced {
             inner: judge,
-            think: std::time::Duration::from_millis(cli.think_ms),
+            think,
         });
     }
+    let answerer = cli.answerer();
     if let Some(path) = &cli.log {
-        let logged = irle_evaluator::log::LoggedJudge::open(judge, path).map_err(permanent)?;
-        tracing::info!(
-            "{} replayed from {}{}",
-            irle_common::cli::count(logged.replayed, "answer"),
-            path.display(),
-            if logged.dropped_torn_record {
-                "; a torn last record was dropped"
-            } else {
-                ""
-            }
-        );
+        let logged = LoggedJudge::open(judge, path, answerer).map_err(permanent)?;
+        let torn = if logged.dropped_torn_record {
+            "; a torn last record was dropped"
+        } else {
+            ""
+        };
+        let replayed = irle_common::cli::count(logged.replayed, "answer");
+        tracing::info!("{replayed} replayed from {}{torn}", path.display());
         judge = Box::new(logged);
     }
     let name = cli.name.clone().unwrap_or(default_name);
     irle_common::cli::parse_experiment(&name)
         .map_err(|m| permanent(format!("invalid --name: {m}")))?;
+    let serving = Serving {
+        answerer,
+        logged: cli.log.is_some(),
+    };
+    let (experiment, transport) = (&cli.service.experiment, cli.service.transport());
     irle_evaluator::ipc::serve(
         &node,
-        &cli.service.experiment,
+        experiment,
         &name,
         judge.as_mut(),
-        &cli.service.transport(),
+        serving,
+        &transport,
     )
     .context("serving verdict")?;
     tracing::info!("stopped");

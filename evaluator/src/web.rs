@@ -155,10 +155,6 @@ impl Judge for WebJudge<'_> {
         Some(self.n_features)
     }
 
-    fn interactive(&self) -> bool {
-        true
-    }
-
     fn waiting(&mut self, waiting: &[Waiting]) {
         lock(&self.shared).waiting = entries(waiting);
     }

@@ -107,6 +107,26 @@ pub enum Error {
     /// The transport failed.
     #[error(transparent)]
     Transport(#[from] irle_ipc::Error),
+    /// Flags the subcommand does not offer together (or lacks one it needs).
+    #[error("{0}")]
+    Usage(String),
+    /// A trace file or its directory could not be written or read.
+    #[error("cannot trace the run: {0}")]
+    Trace(std::io::Error),
+    /// An output file (JSON, a model, a picture directory) could not be written.
+    #[error("cannot write {path}: {source}")]
+    Output {
+        /// The file or directory.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The results could not be written to standard output.
+    #[error("cannot write the results: {0}")]
+    Write(std::io::Error),
+    /// A JSON document could not be made.
+    #[error("cannot write JSON: {0}")]
+    Json(serde_json::Error),
     /// A shared value is invalid.
     #[error(transparent)]
     Common(#[from] irle_common::Error),

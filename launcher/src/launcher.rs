@@ -727,7 +727,7 @@ fn start_local_services(
         args.name = Some(evaluator.name.clone());
         // Answers that cost something (a person's, a paced judge's) are logged; a pure judge
         // is simply asked again.
-        if !args.is_pure()
+        if args.answerer().is_costly()
             && let Some(d) = &plan.durability
         {
             let log = d.evaluator_log(&evaluator.name);

@@ -1,6 +1,7 @@
 //! The `irle` launcher: plans an experiment, starts the processes it needs (reusing services
 //! already served), follows the learners, and assembles the paper's tables.
 //!
+//! - [`commands`]: what each subcommand of `irle` does;
 //! - [`launcher`]: the plan, the children, the lock and the state directory;
 //! - [`reproduce`]: the paper's experiment across processes, and the live progress view;
 //! - [`experiment_file`]: user-defined experiments from TOML files;
@@ -13,6 +14,7 @@
 #![warn(missing_docs)]
 
 pub mod cli;
+pub mod commands;
 pub mod error;
 pub mod experiment;
 pub mod experiment_file;

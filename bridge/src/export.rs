@@ -1,0 +1,110 @@
+//! `export`, on the host that has the service: answers zenoh queries on the service's key by
+//! calling the local iceoryx2 service; repeated requests (a retry after a lost reply) are
+//! answered from a cache, so no question reaches the evaluator twice.
+
+use crate::Error;
+use crate::cli::BridgeArgs;
+use crate::session::open_session;
+use irle_common::wire::{Message, Routed, message_bytes, message_from_bytes};
+use irle_ipc::{IpcNode, RpcClient, ZeroCopySend};
+use std::collections::HashMap;
+use std::fmt::Debug;
+use std::time::Duration;
+use zenoh::Wait;
+
+/// The request as a cache key: its bytes with the transport's wake-up token cleared.
+fn cache_key<Req: Message + Routed>(request: &Req) -> Vec<u8> {
+    let mut keyed = *request;
+    keyed.set_reply_to(0);
+    message_bytes(&keyed).to_vec()
+}
+
+/// Cached answers kept for repeated requests.
+const CACHE: usize = 65_536;
+/// Requests passed to the local service at once.
+const BATCH: usize = 16;
+
+/// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in
+/// messages), repeated requests from a cache, until a termination signal.
+pub fn export<Req, Resp>(
+    args: &BridgeArgs,
+    node: &IpcNode,
+    local: &str,
+    key: &str,
+    peer: &str,
+) -> Result<(), Error>
+where
+    Req: Message + Routed + Debug + ZeroCopySend + 'static,
+    Resp: Message + Debug + ZeroCopySend + 'static,
+{
+    let session = open_session(args)?;
+    let client = RpcClient::<Req, Resp>::create(node, local, peer, &args.service.transport())?
+        .with_label("import");
+    let queryable = session
+        .declare_queryable(key)
+        .wait()
+        .map_err(|e| Error::Zenoh(format!("cannot serve {key}: {e}")))?;
+    tracing::info!("exporting {local} as {key}");
+    let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
+    while irle_ipc::pause(node, Duration::ZERO) {
+        let Ok(Some(first)) = queryable.recv_timeout(Duration::from_millis(200)) else {
+            continue;
+        };
+        let mut batch = vec![first];
+        while batch.len() < BATCH {
+            match queryable.try_recv() {
+                Ok(Some(query)) => batch.push(query),
+                _ => break,
+            }
+        }
+        let mut to_ask = Vec::new();
+        for query in batch {
+            let bytes = query
+                .payload()
+                .map(|p| p.to_bytes().into_owned())
+                .unwrap_or_default();
+            let Some(request) = message_from_bytes::<Req>(&bytes) else {
+                let message = format!(
+                    "a request of {} bytes; {peer} takes {}",
+                    bytes.len(),
+                    std::mem::size_of::<Req>()
+                );
+                tracing::warn!("refused {message}");
+                let _ = query.reply_err(message).wait();
+                continue;
+            };
+            let cache = cache_key(&request);
+            if let Some(reply) = answered.get(&cache) {
+                let _ = query.reply(query.key_expr().clone(), reply.clone()).wait();
+                continue;
+            }
+            to_ask.push((query, request, cache));
+        }
+        if to_ask.is_empty() {
+            continue;
+        }
+        let requests: Vec<Req> = to_ask.iter().map(|(_, r, _)| *r).collect();
+        match client.call_many(node, &requests) {
+            Ok(responses) => {
+                if answered.len() + responses.len() > CACHE {
+                    answered.clear();
+                }
+                for ((query, _, cache), response) in to_ask.into_iter().zip(responses) {
+                    let reply = message_bytes(&response).to_vec();
+                    answered.insert(cache, reply.clone());
+                    let _ = query.reply(query.key_expr().clone(), reply).wait();
+                }
+            }
+            Err(error) => {
+                tracing::warn!("{peer} could not answer: {error}");
+                for (query, _, _) in to_ask {
+                    let _ = query
+                        .reply_err(format!("{peer} could not answer: {error}"))
+                        .wait();
+                }
+            }
+        }
+    }
+    tracing::info!("stopped");
+    Ok(())
+}
