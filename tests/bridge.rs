@@ -3,19 +3,80 @@
 //! link). Learners on host A reach their optimal policy through it, also when the evaluator's
 //! bridge is killed and restarted, and when it is stopped for longer than the lease; the
 //! evaluator's answer log shows no question reached it twice.
-//!
-//! The bridge is built with the workspace; if its binary is missing the test says so and
-//! passes, unless `IRLE_REQUIRE_BRIDGE` is set (as `.ci/run` sets it).
+//! The bridge is built with the workspace, so every test here runs it.
 
 use crate::harness::{
-    Processes, TempDir, binary, binary_if_built, check_learner_matches_in_process, free_port,
-    in_process_result, learner_result, unique,
+    self, Processes, TempDir, binary, check_learner_matches_in_process, free_port,
+    in_process_result, learner_args, learner_result, objective_args, reproduce_args,
+    simulator_args, unique,
 };
+use irle_bridge::cli::{Args as BridgeCommand, BridgeArgs, Mode};
+use irle_common::cli::CommandLine;
+use irle_launcher::cli::{Command as Subcommand, RemoteArg};
 use std::collections::HashSet;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const TIMEOUT: Duration = Duration::from_secs(120);
+
+/// What an `irle-bridge` of `experiment` carries: evaluator `evaluator`'s service (the
+/// simulator's if `None`), under `network` on the network if given.
+fn carry(experiment: &str, evaluator: Option<&str>, network: Option<&str>) -> BridgeArgs {
+    BridgeArgs {
+        service: harness::service(experiment),
+        network: network.map(str::to_string),
+        connect: Vec::new(),
+        ..BridgeArgs::carrying(evaluator.map(str::to_string), "", "")
+    }
+}
+
+/// The flags of a bridge exporting `carry`, listening on `endpoint`.
+fn export_flags(mut carry: BridgeArgs, endpoint: &str) -> Vec<String> {
+    carry.listen = vec![endpoint.to_string()];
+    bridge_flags(Mode::Export(carry))
+}
+
+/// The flags of a bridge importing `carry`, connecting to `endpoint`.
+fn import_flags(mut carry: BridgeArgs, endpoint: &str) -> Vec<String> {
+    carry.connect = vec![endpoint.to_string()];
+    bridge_flags(Mode::Import(carry))
+}
+
+fn bridge_flags(mode: Mode) -> Vec<String> {
+    BridgeCommand { mode }.to_args().unwrap()
+}
+
+/// An `irle-bridge` with `flags`, its stdout dropped.
+fn bridge(flags: Vec<String>) -> Command {
+    let mut command = Command::new(binary("irle-bridge"));
+    command.args(flags).stdout(Stdio::null());
+    command
+}
+
+/// An evaluator of `experiment` judging as objective `objective`.
+fn evaluator(experiment: &str, objective: &str) -> Command {
+    harness::server("irle-evaluator", &objective_args(experiment, objective))
+}
+
+/// The simulator of `experiment`.
+fn simulator(experiment: &str) -> Command {
+    harness::server("irle-simulator", &simulator_args(experiment))
+}
+
+/// `irle reproduce` as `host_a`, reaching the `remotes` (`NAME=ENDPOINT`) of `host_b`.
+fn remote_reproduce(
+    host_a: &str,
+    host_b: &str,
+    remotes: &[String],
+) -> irle_launcher::cli::ReproduceArgs {
+    let mut args = reproduce_args(host_a);
+    args.remote_network = Some(host_b.to_string());
+    args.remote_evaluator = remotes
+        .iter()
+        .map(|r| RemoteArg::parse(r).unwrap())
+        .collect();
+    args
+}
 
 fn log_records(path: &std::path::Path) -> usize {
     irle_evaluator::log::read_log(path).map_or(0, |r| r.len())
@@ -31,109 +92,46 @@ fn wait_for_records(path: &std::path::Path, at_least: usize, processes: &Process
 
 #[test]
 fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
-    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!(
-            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
-        );
-        return;
-    };
     let (host_a, host_b, network) = (unique("host-a"), unique("host-b"), unique("net"));
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let dir = TempDir::new(&unique("bridge"));
     let log = dir.0.join("answers.log");
     let mut processes = Processes::new("bridge");
     // Host B: the evaluator and its bridge, listening.
-    processes.start(
-        "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args([
-                "--experiment",
-                &host_b,
-                "--objective",
-                "w1",
-                "--think-ms",
-                "15",
-                "--log",
-            ])
-            .arg(&log)
-            .stdout(Stdio::null()),
-    );
+    let logged = irle_evaluator::cli::Args {
+        think_ms: 15,
+        log: Some(log.clone()),
+        ..objective_args(&host_b, "w1")
+    };
+    processes.start("evaluator", &mut harness::server("irle-evaluator", &logged));
     let export = |processes: &mut Processes, label: &str| {
-        processes.start(
-            label,
-            Command::new(&bridge)
-                .args(["export", "--experiment", &host_b, "--network", &network])
-                .args(["--evaluator", "w1", "--listen", &endpoint])
-                .stdout(Stdio::null()),
-        );
+        let carried = carry(&host_b, Some("w1"), Some(&network));
+        processes.start(label, &mut bridge(export_flags(carried, &endpoint)));
     };
     export(&mut processes, "export-1");
     // The simulator too lives on B, behind a bridge of its own.
     let simulator_endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    processes.start(
-        "simulator",
-        Command::new(binary("irle-simulator"))
-            .args(["--experiment", &host_b])
-            .stdout(Stdio::null()),
-    );
+    processes.start("simulator", &mut simulator(&host_b));
+    let carried = carry(&host_b, None, Some(&network));
     processes.start(
         "export-simulator",
-        Command::new(&bridge)
-            .args([
-                "export",
-                "--experiment",
-                &host_b,
-                "--network",
-                &network,
-                "--simulator",
-            ])
-            .args(["--listen", &simulator_endpoint])
-            .stdout(Stdio::null()),
+        &mut bridge(export_flags(carried, &simulator_endpoint)),
     );
     // Host A: the bridges connecting to B, and two learners.
+    let carried = carry(&host_a, None, Some(&network));
     processes.start(
         "import-simulator",
-        Command::new(&bridge)
-            .args([
-                "import",
-                "--experiment",
-                &host_a,
-                "--network",
-                &network,
-                "--simulator",
-            ])
-            .args(["--connect", &simulator_endpoint])
-            .stdout(Stdio::null()),
+        &mut bridge(import_flags(carried, &simulator_endpoint)),
     );
-    processes.start(
-        "import",
-        Command::new(&bridge)
-            .args(["import", "--experiment", &host_a, "--network", &network])
-            .args([
-                "--evaluator",
-                "w1",
-                "--connect",
-                &endpoint,
-                "--answer-timeout",
-                "2",
-            ])
-            .stdout(Stdio::null()),
-    );
+    let carried = BridgeArgs {
+        answer_timeout: Some(2.0),
+        ..carry(&host_a, Some("w1"), Some(&network))
+    };
+    processes.start("import", &mut bridge(import_flags(carried, &endpoint)));
     for robot in ["puller", "crawler"] {
-        processes.start(
-            robot,
-            Command::new(binary("irle-learner"))
-                .args([
-                    "--experiment",
-                    &host_a,
-                    "--robot",
-                    robot,
-                    "--evaluator",
-                    "w1",
-                ])
-                .args(["--name", robot, "--linger", "0", "--wait-timeout", "90"])
-                .stdout(Stdio::piped()),
-        );
+        let mut args = learner_args(&host_a, robot, "w1", robot);
+        args.service.wait_timeout = 90;
+        processes.start(robot, &mut harness::learner(&args));
     }
     // A crash of B's bridge, a restart, then a stop longer than the lease.
     wait_for_records(&log, 5, &processes);
@@ -180,12 +178,6 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
 /// host A (`irle reproduce --remote-evaluator --remote-simulator`): the same tables as one host.
 #[test]
 fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
-    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!(
-            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
-        );
-        return;
-    };
     let (host_a, host_b) = (unique("paper-a"), unique("paper-b"));
     let dir = TempDir::new(&unique("remote-paper"));
     let mut processes = Processes::new("remote-paper");
@@ -193,57 +185,27 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
     for objective in ["w1", "w2"] {
         processes.start(
             &format!("evaluator-{objective}"),
-            Command::new(binary("irle-evaluator"))
-                .args(["--experiment", &host_b, "--objective", objective])
-                .stdout(Stdio::null()),
+            &mut evaluator(&host_b, objective),
         );
         let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+        let carried = carry(&host_b, Some(objective), None);
         processes.start(
             &format!("export-{objective}"),
-            Command::new(&bridge)
-                .args(["export", "--experiment", &host_b, "--evaluator", objective])
-                .args(["--listen", &endpoint])
-                .stdout(Stdio::null()),
+            &mut bridge(export_flags(carried, &endpoint)),
         );
         remotes.push(format!("{objective}={endpoint}"));
     }
     // The simulator is on B too.
-    processes.start(
-        "simulator",
-        Command::new(binary("irle-simulator"))
-            .args(["--experiment", &host_b])
-            .stdout(Stdio::null()),
-    );
-    let simulator = format!("tcp/127.0.0.1:{}", free_port());
+    processes.start("simulator", &mut simulator(&host_b));
+    let simulator_endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let carried = carry(&host_b, None, None);
     processes.start(
         "export-simulator",
-        Command::new(&bridge)
-            .args([
-                "export",
-                "--experiment",
-                &host_b,
-                "--simulator",
-                "--listen",
-                &simulator,
-            ])
-            .stdout(Stdio::null()),
+        &mut bridge(export_flags(carried, &simulator_endpoint)),
     );
-    let mut command = Command::new(binary("irle"));
-    command
-        .args([
-            "reproduce",
-            "--experiment",
-            &host_a,
-            "--remote-network",
-            &host_b,
-        ])
-        .args(["--remote-simulator", &simulator])
-        .args(
-            remotes
-                .iter()
-                .flat_map(|r| ["--remote-evaluator", r.as_str()]),
-        );
-    let remote = equals_one_host(command, &dir.0, &processes);
+    let mut args = remote_reproduce(&host_a, &host_b, &remotes);
+    args.remote_simulator = Some(simulator_endpoint);
+    let remote = equals_one_host(args, |flags| harness::irle_with(flags), &dir.0, &processes);
     let bridges = remote["processes"]
         .as_array()
         .unwrap()
@@ -253,27 +215,30 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
     assert_eq!(bridges, 3, "{}", remote["processes"]);
 }
 
-/// Runs `command` (an `irle reproduce` with remote services, given `--json` here) and checks its
-/// tables equal the one-host in-process run's; returns its JSON.
+/// Runs `args` (an `irle reproduce` with remote services, its JSON written here) as the
+/// command `run` makes of its flags, and checks its tables equal the one-host in-process run's;
+/// returns its JSON.
 fn equals_one_host(
-    mut command: Command,
+    mut args: irle_launcher::cli::ReproduceArgs,
+    run: impl FnOnce(Vec<String>) -> Command,
     dir: &std::path::Path,
     processes: &Processes,
 ) -> serde_json::Value {
     let (remote, local) = (dir.join("remote.json"), dir.join("local.json"));
-    let output = crate::harness::run_with_timeout(command.arg("--json").arg(&remote), TIMEOUT);
+    args.json = Some(remote.clone());
+    let flags = irle_launcher::cli::Args {
+        command: Subcommand::Reproduce(args),
+    };
+    let output = harness::run_with_timeout(&mut run(flags.to_args().unwrap()), TIMEOUT);
     assert!(
         output.status.success(),
         "{}\n{}",
         String::from_utf8_lossy(&output.stderr),
         processes.all_logs()
     );
-    let output = crate::harness::run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["reproduce", "--in-process", "--json"])
-            .arg(&local),
-        TIMEOUT,
-    );
+    let mut args = reproduce_args(harness::DEFAULT_EXPERIMENT);
+    (args.in_process, args.json) = (true, Some(local.clone()));
+    let output = harness::run_with_timeout(&mut harness::reproduce(args), TIMEOUT);
     assert!(output.status.success());
     let read = |path: &std::path::Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
@@ -356,12 +321,6 @@ impl Drop for TwoHosts {
 /// passes; the loopback tests above cover the same path.
 #[test]
 fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables() {
-    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!(
-            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
-        );
-        return;
-    };
     let subnet = (std::process::id() % 250) as u8;
     let hosts = match TwoHosts::create(subnet) {
         Ok(hosts) => hosts,
@@ -377,36 +336,22 @@ fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables
     for (i, objective) in ["w1", "w2"].into_iter().enumerate() {
         processes.start(
             &format!("evaluator-{objective}"),
-            Command::new(binary("irle-evaluator"))
-                .args(["--experiment", &host_b, "--objective", objective])
-                .stdout(Stdio::null()),
+            &mut evaluator(&host_b, objective),
         );
         let endpoint = format!("tcp/10.200.{subnet}.2:{}", 17447 + i);
-        processes.start(
-            &format!("export-{objective}"),
-            hosts
-                .command(1, &bridge)
-                .args(["export", "--experiment", &host_b, "--evaluator", objective])
-                .args(["--listen", &endpoint])
-                .stdout(Stdio::null()),
-        );
+        let flags = export_flags(carry(&host_b, Some(objective), None), &endpoint);
+        let mut export = hosts.command(1, &binary("irle-bridge"));
+        export.args(flags).stdout(Stdio::null());
+        processes.start(&format!("export-{objective}"), &mut export);
         remotes.push(format!("{objective}={endpoint}"));
     }
-    let mut command = hosts.command(0, &binary("irle"));
-    command
-        .args([
-            "reproduce",
-            "--experiment",
-            &host_a,
-            "--remote-network",
-            &host_b,
-        ])
-        .args(
-            remotes
-                .iter()
-                .flat_map(|r| ["--remote-evaluator", r.as_str()]),
-        );
-    equals_one_host(command, &dir.0, &processes);
+    let args = remote_reproduce(&host_a, &host_b, &remotes);
+    let run = |flags: Vec<String>| {
+        let mut command = hosts.command(0, &binary("irle"));
+        command.args(flags);
+        command
+    };
+    equals_one_host(args, run, &dir.0, &processes);
     drop(processes);
     drop(hosts);
 }
@@ -415,42 +360,18 @@ fn the_papers_experiment_across_two_network_namespaces_gives_the_one_host_tables
 /// reaches it through a bridge, and the learner ends where the local evaluator leads.
 #[test]
 fn an_experiment_file_places_an_evaluator_on_another_host() {
-    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!(
-            "skipped: build the workspace (cargo build --release --workspace) to test irle-bridge"
-        );
-        return;
-    };
     let (host_a, host_b) = (unique("file-a"), unique("file-b"));
     let dir = TempDir::new(&unique("remote-file"));
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let mut processes = Processes::new("remote-file");
-    processes.start(
-        "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args([
-                "--experiment",
-                &host_b,
-                "--objective",
-                "w1",
-                "--name",
-                "far",
-            ])
-            .stdout(Stdio::null()),
-    );
+    let far = irle_evaluator::cli::Args {
+        name: Some("far".into()),
+        ..objective_args(&host_b, "w1")
+    };
+    processes.start("evaluator", &mut harness::server("irle-evaluator", &far));
     processes.start(
         "export",
-        Command::new(&bridge)
-            .args([
-                "export",
-                "--experiment",
-                &host_b,
-                "--evaluator",
-                "far",
-                "--listen",
-                &endpoint,
-            ])
-            .stdout(Stdio::null()),
+        &mut bridge(export_flags(carry(&host_b, Some("far"), None), &endpoint)),
     );
     let file = dir.0.join("placed.toml");
     std::fs::write(
@@ -462,14 +383,10 @@ fn an_experiment_file_places_an_evaluator_on_another_host() {
     )
     .unwrap();
     let json = dir.0.join("out.json");
-    let output = crate::harness::run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["experiment"])
-            .arg(&file)
-            .args(["--experiment", &host_a, "--json"])
-            .arg(&json),
-        TIMEOUT,
-    );
+    let command = harness::experiment_command(&file, &host_a, |json_file, _, _| {
+        *json_file = Some(json.clone());
+    });
+    let output = harness::run_with_timeout(&mut harness::irle(command), TIMEOUT);
     assert!(
         output.status.success(),
         "{}\n{}",
@@ -533,10 +450,6 @@ fn make_tls_dir(dir: &std::path::Path, label: &str) {
 /// a host whose certificate comes from another authority gets no answer at all.
 #[test]
 fn bridges_with_tls_answer_only_hosts_of_the_same_authority() {
-    let Some(bridge) = binary_if_built("irle-bridge", "IRLE_REQUIRE_BRIDGE") else {
-        eprintln!("skipped: build the workspace to test irle-bridge");
-        return;
-    };
     let (host_a, host_b, rogue, network) = (
         unique("tls-a"),
         unique("tls-b"),
@@ -549,53 +462,27 @@ fn bridges_with_tls_answer_only_hosts_of_the_same_authority() {
     make_tls_dir(&theirs, "theirs");
     let endpoint = format!("tls/127.0.0.1:{}", free_port());
     let mut processes = Processes::new("tls");
-    processes.start(
-        "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args(["--experiment", &host_b, "--objective", "w1"])
-            .stdout(Stdio::null()),
-    );
+    processes.start("evaluator", &mut evaluator(&host_b, "w1"));
+    let tls = |experiment: &str, certificates: &std::path::Path| BridgeArgs {
+        tls: Some(certificates.to_path_buf()),
+        ..carry(experiment, Some("w1"), Some(&network))
+    };
     processes.start(
         "export",
-        Command::new(&bridge)
-            .args(["export", "--experiment", &host_b, "--network", &network])
-            .args(["--evaluator", "w1", "--listen", &endpoint, "--tls"])
-            .arg(&ours)
-            .stdout(Stdio::null()),
+        &mut bridge(export_flags(tls(&host_b, &ours), &endpoint)),
     );
     for (host, certificates) in [(&host_a, &ours), (&rogue, &theirs)] {
-        processes.start(
-            &format!("simulator-{host}"),
-            Command::new(binary("irle-simulator"))
-                .args(["--experiment", host])
-                .stdout(Stdio::null()),
-        );
-        processes.start(
-            &format!("import-{host}"),
-            Command::new(&bridge)
-                .args(["import", "--experiment", host, "--network", &network])
-                .args(["--evaluator", "w1", "--connect", &endpoint, "--tls"])
-                .arg(certificates)
-                .stdout(Stdio::null()),
-        );
+        processes.start(&format!("simulator-{host}"), &mut simulator(host));
+        let flags = import_flags(tls(host, certificates), &endpoint);
+        processes.start(&format!("import-{host}"), &mut bridge(flags));
     }
-    let learner = |host: &str, wait: &str| {
-        let mut command = Command::new(binary("irle-learner"));
-        command
-            .args([
-                "--experiment",
-                host,
-                "--robot",
-                "crawler",
-                "--evaluator",
-                "w1",
-            ])
-            .args(["--linger", "0", "--wait-timeout", wait])
-            .stdout(Stdio::piped());
-        command
+    let learner = |host: &str, wait: u64| {
+        let mut args = learner_args(host, "crawler", "w1", "crawler-w1");
+        args.service.wait_timeout = wait;
+        harness::learner(&args)
     };
-    processes.start("learner", &mut learner(&host_a, "60"));
-    processes.start("rogue-learner", &mut learner(&rogue, "4"));
+    processes.start("learner", &mut learner(&host_a, 60));
+    processes.start("rogue-learner", &mut learner(&rogue, 4));
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     check_learner_matches_in_process(&learner_result(&stdout), "crawler", "w1");

@@ -1,5 +1,8 @@
-//! Shared helpers: finding the workspace's binaries and running them with a timeout.
+//! Shared helpers: finding the workspace's binaries, starting them from typed command lines,
+//! and running them with a timeout.
 
+use irle_common::cli::CommandLine;
+use irle_ipc::ServiceArgs;
 use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -23,20 +26,151 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
-/// A workspace binary that only some builds have (behind a cargo feature): its path, or `None`
-/// when it is missing, unless the environment variable `require` is set, where it must exist.
-pub fn binary_if_built(name: &str, require: &str) -> Option<PathBuf> {
-    let exe = std::env::current_exe().ok()?;
-    let path = exe.parent()?.parent()?.join(name);
-    if path.exists() {
-        return Some(path);
+/// A command running the workspace binary `name` with the flags that parse into `args`.
+pub fn typed(name: &str, args: &impl CommandLine) -> Command {
+    let mut command = Command::new(binary(name));
+    command.args(args.to_args().expect("typed arguments write as flags"));
+    command
+}
+
+/// The flags every process of a test shares: its experiment, the rest at the defaults.
+pub fn service(experiment: &str) -> ServiceArgs {
+    ServiceArgs {
+        experiment: experiment.to_string(),
+        ..ServiceArgs::default()
     }
-    assert!(
-        require.is_empty() || std::env::var_os(require).is_none(),
-        "{require} is set but {} is missing",
-        path.display()
-    );
-    None
+}
+
+/// An `irle-simulator` of `experiment` serving the embedded building.
+pub fn simulator_args(experiment: &str) -> irle_simulator::cli::Args {
+    irle_simulator::cli::Args {
+        service: service(experiment),
+        building: None,
+        mdp: Vec::new(),
+    }
+}
+
+/// An `irle-evaluator` of `experiment` with every flag at its default (no judge chosen yet).
+pub fn evaluator_args(experiment: &str) -> irle_evaluator::cli::Args {
+    let mut args: irle_evaluator::cli::Args = clap::Parser::parse_from(["irle-evaluator"]);
+    args.service = service(experiment);
+    args
+}
+
+/// An `irle-evaluator` of `experiment` judging as the building's objective `objective`.
+pub fn objective_args(experiment: &str, objective: &str) -> irle_evaluator::cli::Args {
+    irle_evaluator::cli::Args {
+        objective: Some(objective.to_string()),
+        ..evaluator_args(experiment)
+    }
+}
+
+/// An `irle-evaluator` of `experiment` judging with `weights`.
+pub fn weights_args(experiment: &str, weights: &[f64]) -> irle_evaluator::cli::Args {
+    let text: Vec<String> = weights.iter().map(f64::to_string).collect();
+    irle_evaluator::cli::Args {
+        weights: Some(text.join(",")),
+        ..evaluator_args(experiment)
+    }
+}
+
+/// An `irle-learner` called `name` of `experiment` learning `robot` from `evaluator`, that
+/// waits a minute at most for a peer and does not linger.
+pub fn learner_args(
+    experiment: &str,
+    robot: &str,
+    evaluator: &str,
+    name: &str,
+) -> irle_learner::cli::Args {
+    let mut args = irle_learner::cli::Args::new(robot, evaluator);
+    args.service = ServiceArgs {
+        wait_timeout: 60,
+        ..service(experiment)
+    };
+    args.name = Some(name.to_string());
+    args.linger = 0.0;
+    args
+}
+
+/// The command of the learner `args`, its result line on a pipe.
+pub fn learner(args: &irle_learner::cli::Args) -> Command {
+    let mut command = typed("irle-learner", args);
+    command.stdout(Stdio::piped());
+    command
+}
+
+/// The command of a server (simulator, evaluator) `name` with `args`, its stdout dropped.
+pub fn server(name: &str, args: &impl CommandLine) -> Command {
+    let mut command = typed(name, args);
+    command.stdout(Stdio::null());
+    command
+}
+
+/// `irle reproduce` of `experiment` with every other flag at its default.
+pub fn reproduce_args(experiment: &str) -> irle_launcher::cli::ReproduceArgs {
+    let irle_launcher::cli::Args { command } = clap::Parser::parse_from(["irle", "reproduce"]);
+    let irle_launcher::cli::Command::Reproduce(mut args) = command else {
+        unreachable!("irle reproduce parses as reproduce");
+    };
+    args.service = service(experiment);
+    args
+}
+
+/// The experiment name a process has without `--experiment`.
+pub const DEFAULT_EXPERIMENT: &str = irle_ipc::settings::DEFAULT_EXPERIMENT;
+
+/// `irle experiment FILE` as `experiment`, its JSON file, report directory and durability
+/// flags set by `set`.
+pub fn experiment_command(
+    file: impl Into<PathBuf>,
+    experiment: &str,
+    set: impl FnOnce(
+        &mut Option<PathBuf>,
+        &mut Option<PathBuf>,
+        &mut irle_launcher::cli::DurabilityArgs,
+    ),
+) -> irle_launcher::cli::Command {
+    let path = file.into();
+    let parsed: irle_launcher::cli::Args = clap::Parser::parse_from([
+        std::ffi::OsString::from("irle"),
+        "experiment".into(),
+        path.into(),
+    ]);
+    let irle_launcher::cli::Command::Experiment {
+        file,
+        mut json,
+        mut report,
+        mut durability,
+        ..
+    } = parsed.command
+    else {
+        unreachable!("irle experiment parses as experiment");
+    };
+    set(&mut json, &mut report, &mut durability);
+    irle_launcher::cli::Command::Experiment {
+        file,
+        service: service(experiment),
+        json,
+        report,
+        durability,
+    }
+}
+
+/// The `irle` command with `flags`.
+pub fn irle_with(flags: Vec<String>) -> Command {
+    let mut command = Command::new(binary("irle"));
+    command.args(flags);
+    command
+}
+
+/// The `irle` command running `command`.
+pub fn irle(command: irle_launcher::cli::Command) -> Command {
+    typed("irle", &irle_launcher::cli::Args { command })
+}
+
+/// The `irle` command running `irle reproduce` with `args`.
+pub fn reproduce(args: irle_launcher::cli::ReproduceArgs) -> Command {
+    irle(irle_launcher::cli::Command::Reproduce(args))
 }
 
 /// Runs a command to completion, killing it if it takes longer than `timeout`.
@@ -260,16 +394,14 @@ pub fn learner_result(stdout: &str) -> serde_json::Value {
 pub fn start_web_evaluator(processes: &mut Processes, experiment: &str) -> String {
     processes.start(
         "simulator",
-        Command::new(binary("irle-simulator"))
-            .args(["--experiment", experiment])
-            .stdout(Stdio::null()),
+        &mut server("irle-simulator", &simulator_args(experiment)),
     );
-    processes.start(
-        "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args(["--experiment", experiment, "--web", "--port", "0"])
-            .stdout(Stdio::null()),
-    );
+    let web = irle_evaluator::cli::Args {
+        web: true,
+        port: 0,
+        ..evaluator_args(experiment)
+    };
+    processes.start("evaluator", &mut server("irle-evaluator", &web));
     processes.wait_for_log(
         "evaluator",
         "answer in a browser at",

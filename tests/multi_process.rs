@@ -2,8 +2,8 @@
 //! Every test has its own experiment name, so tests run in parallel without crossing.
 
 use crate::harness::{
-    Processes, TempDir, binary, check_learner_matches_in_process, learner_result, run_with_timeout,
-    unique,
+    self, Processes, TempDir, check_learner_matches_in_process, learner_args, learner_result,
+    objective_args, reproduce, reproduce_args, run_with_timeout, simulator_args, unique,
 };
 use irle_simulator::{Building, ExactSolver};
 use std::io::{BufRead, BufReader, Write};
@@ -13,33 +13,30 @@ use std::time::Duration;
 const TIMEOUT: Duration = Duration::from_secs(120);
 
 fn learner(experiment: &str, robot: &str, evaluator: &str, name: &str) -> Command {
-    let mut command = Command::new(binary("irle-learner"));
-    command
-        .args([
-            "--experiment",
-            experiment,
-            "--robot",
-            robot,
-            "--evaluator",
-            evaluator,
-            "--name",
-            name,
-            "--linger",
-            "0",
-            "--wait-timeout",
-            "60",
-        ])
-        .stdout(Stdio::piped());
+    harness::learner(&learner_args(experiment, robot, evaluator, name))
+}
+
+/// A `--stdin` evaluator of 3 features called `name`, its input on a pipe.
+fn stdin_evaluator(experiment: &str, name: &str) -> Command {
+    let args = irle_evaluator::cli::Args {
+        stdin: true,
+        features: Some(3),
+        name: Some(name.into()),
+        ..harness::evaluator_args(experiment)
+    };
+    let mut command = harness::typed("irle-evaluator", &args);
+    command.stdin(Stdio::piped());
     command
 }
 
-fn server(name: &str, experiment: &str, args: &[&str]) -> Command {
-    let mut command = Command::new(binary(name));
-    command
-        .args(["--experiment", experiment])
-        .args(args)
-        .stdout(Stdio::null());
-    command
+/// The simulator of `experiment`, serving the embedded building.
+fn simulator(experiment: &str) -> Command {
+    harness::server("irle-simulator", &simulator_args(experiment))
+}
+
+/// The evaluator of `experiment` judging as the building's objective `objective`.
+fn objective(experiment: &str, objective: &str) -> Command {
+    harness::server("irle-evaluator", &objective_args(experiment, objective))
 }
 
 #[test]
@@ -48,26 +45,19 @@ fn reproduce_across_processes_equals_in_process_and_leaves_nothing_behind() {
     let experiment = unique("paper");
     let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
     let trace = dir.0.join("trace.json");
-    let output = run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["reproduce", "--experiment", &experiment, "--json"])
-            .arg(&multi)
-            .arg("--trace")
-            .arg(&trace),
-        TIMEOUT,
-    );
+    let mut args = reproduce_args(&experiment);
+    args.json = Some(multi.clone());
+    args.service.trace = Some(trace.clone());
+    let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
     assert!(
         output.status.success(),
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
     check_trace_follows_queries(&trace);
-    let reference = run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["reproduce", "--in-process", "--json"])
-            .arg(&single),
-        TIMEOUT,
-    );
+    let mut args = reproduce_args(harness::DEFAULT_EXPERIMENT);
+    (args.in_process, args.json) = (true, Some(single.clone()));
+    let reference = run_with_timeout(&mut reproduce(args), TIMEOUT);
     assert!(reference.status.success());
     // The tables must be identical; the latency summary after them naturally differs.
     let tables = |stdout: &[u8]| {
@@ -161,19 +151,13 @@ fn is_zombie_free(pid: u64) -> bool {
 fn an_evaluator_that_is_already_served_is_used_not_replaced() {
     let experiment = unique("external");
     let mut processes = Processes::new("external");
-    processes.start(
-        "w1",
-        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
-    );
+    processes.start("w1", &mut objective(&experiment, "w1"));
     processes.wait_for_log("w1", "serving", TIMEOUT);
     let dir = TempDir::new(&unique("external-json"));
     let json = dir.0.join("out.json");
-    let output = run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["reproduce", "--experiment", &experiment, "--json"])
-            .arg(&json),
-        TIMEOUT,
-    );
+    let mut args = reproduce_args(&experiment);
+    args.json = Some(json.clone());
+    let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
     assert!(
         output.status.success(),
         "{}",
@@ -201,11 +185,8 @@ fn an_evaluator_that_is_already_served_is_used_not_replaced() {
 fn sixteen_learners_share_one_evaluator_without_lost_or_misrouted_verdicts() {
     let experiment = unique("sixteen");
     let mut processes = Processes::new("sixteen");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
-    processes.start(
-        "evaluator",
-        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
-    );
+    processes.start("simulator", &mut simulator(&experiment));
+    processes.start("evaluator", &mut objective(&experiment, "w1"));
     let robots = ["walker", "puller", "crawler"];
     for i in 0..16 {
         let robot = robots[i % 3];
@@ -229,16 +210,13 @@ fn sixteen_learners_share_one_evaluator_without_lost_or_misrouted_verdicts() {
 fn a_learner_started_before_its_evaluator_waits_says_so_and_proceeds() {
     let experiment = unique("late");
     let mut processes = Processes::new("late");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     processes.start(
         "learner",
         &mut learner(&experiment, "puller", "w2", "puller-w2"),
     );
     processes.wait_for_log("learner", "waiting for evaluator \"w2\"", TIMEOUT);
-    processes.start(
-        "evaluator",
-        &mut server("irle-evaluator", &experiment, &["--objective", "w2"]),
-    );
+    processes.start("evaluator", &mut objective(&experiment, "w2"));
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     check_learner_matches_in_process(&learner_result(&stdout), "puller", "w2");
@@ -248,21 +226,10 @@ fn a_learner_started_before_its_evaluator_waits_says_so_and_proceeds() {
 fn the_stdin_evaluator_takes_verdicts_from_a_script() {
     let experiment = unique("stdin");
     let mut processes = Processes::new("stdin");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     let evaluator = processes.start(
         "evaluator",
-        Command::new(binary("irle-evaluator"))
-            .args([
-                "--experiment",
-                &experiment,
-                "--stdin",
-                "--features",
-                "3",
-                "--name",
-                "person",
-            ])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped()),
+        stdin_evaluator(&experiment, "person").stdout(Stdio::piped()),
     );
     // The script answers as the paper's w1 evaluator would.
     let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -285,46 +252,24 @@ fn the_stdin_evaluator_takes_verdicts_from_a_script() {
 fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not() {
     let experiment = unique("slow-person");
     let mut processes = Processes::new("slow-person");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     let evaluator = processes.start(
         "person",
-        Command::new(binary("irle-evaluator"))
-            .args(["--experiment", &experiment, "--stdin", "--features", "3"])
-            .args(["--name", "person"])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped()),
+        stdin_evaluator(&experiment, "person").stdout(Stdio::piped()),
     );
     let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let script = scripted_person(evaluator, never, Duration::from_secs(6));
-    processes.start(
-        "program",
-        &mut server(
-            "irle-evaluator",
-            &experiment,
-            &[
-                "--weights=-0.10,-0.15,-0.75",
-                "--think-ms",
-                "4000",
-                "--name",
-                "slow",
-            ],
-        ),
-    );
+    let slow = irle_evaluator::cli::Args {
+        think_ms: 4000,
+        name: Some("slow".into()),
+        ..harness::weights_args(&experiment, &[-0.10, -0.15, -0.75])
+    };
+    processes.start("program", &mut harness::server("irle-evaluator", &slow));
     let impatient = |evaluator: &str, name: &str| {
-        let mut command = Command::new(binary("irle-learner"));
-        command
-            .args(["--experiment", &experiment, "--robot", "walker"])
-            .args([
-                "--evaluator",
-                evaluator,
-                "--name",
-                name,
-                "--strategy",
-                "split",
-            ])
-            .args(["--linger", "0", "--wait-timeout", "1"])
-            .stdout(Stdio::piped());
-        command
+        let mut args = learner_args(&experiment, "walker", evaluator, name);
+        args.strategy = irle_learner::Strategy::Split;
+        args.service.wait_timeout = 1;
+        harness::learner(&args)
     };
     processes.start("learner", &mut impatient("person", "walker-person"));
     processes.start("hasty", &mut impatient("slow", "walker-slow"));
@@ -355,7 +300,7 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     let experiment = unique("python");
     let weights = [-0.10, -0.30, -0.60];
     let mut processes = Processes::new("python");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     // Only the installed package: `python -m irle_evaluator` is its linear evaluator.
     let weights_flag = format!("--weights={},{},{}", weights[0], weights[1], weights[2]);
     processes.start(
@@ -415,14 +360,11 @@ fn run_experiment_file(file: &str, label: &str) -> (serde_json::Value, String, V
     let experiment = unique(label);
     let dir = TempDir::new(&unique(label));
     let (json, report) = (dir.0.join("out.json"), dir.0.join("report"));
-    let output = run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["experiment", file, "--experiment", &experiment, "--json"])
-            .arg(&json)
-            .arg("--report")
-            .arg(&report),
-        TIMEOUT,
-    );
+    let command = harness::experiment_command(file, &experiment, |json_file, report_dir, _| {
+        *json_file = Some(json.clone());
+        *report_dir = Some(report.clone());
+    });
+    let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{stderr}");
     let page = std::fs::read_to_string(report.join("index.html")).unwrap();
@@ -523,30 +465,16 @@ fn a_killed_learner_resumes_from_its_state_without_asking_anything_twice() {
     let experiment = unique("resume");
     let mut processes = Processes::new("resume");
     let state = processes.log_path("learner").with_extension("state");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     let stdin_evaluator = || {
-        let mut command = Command::new(binary("irle-evaluator"));
-        command
-            .args([
-                "--experiment",
-                &experiment,
-                "--stdin",
-                "--features",
-                "3",
-                "--name",
-                "person",
-            ])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped());
+        let mut command = stdin_evaluator(&experiment, "person");
+        command.stdout(Stdio::piped());
         command
     };
     let durable_learner = |resume: bool| {
-        let mut command = learner(&experiment, "puller", "person", "puller-person");
-        command.arg("--state").arg(&state);
-        if resume {
-            command.arg("--resume");
-        }
-        command
+        let mut args = learner_args(&experiment, "puller", "person", "puller-person");
+        (args.state, args.resume) = (Some(state.clone()), resume);
+        harness::learner(&args)
     };
     // First session: the person answers until the state holds a few answers, then walks away.
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -620,14 +548,16 @@ fn a_restarted_evaluator_answers_repeated_questions_from_its_log() {
     let experiment = unique("log");
     let mut processes = Processes::new("log");
     let log = processes.log_path("answers").with_extension("log");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     let evaluator = |processes: &mut Processes, label: &str| {
         processes.start(
             label,
-            &mut server(
+            &mut harness::server(
                 "irle-evaluator",
-                &experiment,
-                &["--objective", "w1", "--log", log.to_str().unwrap()],
+                &irle_evaluator::cli::Args {
+                    log: Some(log.clone()),
+                    ..objective_args(&experiment, "w1")
+                },
             ),
         );
     };
@@ -665,15 +595,9 @@ fn a_restarted_evaluator_answers_repeated_questions_from_its_log() {
 fn a_name_already_in_use_is_refused_at_start() {
     let experiment = unique("in-use");
     let mut processes = Processes::new("in-use");
-    processes.start(
-        "first",
-        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
-    );
+    processes.start("first", &mut objective(&experiment, "w1"));
     processes.wait_for_log("first", "serving", TIMEOUT);
-    let second = run_with_timeout(
-        &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
-        TIMEOUT,
-    );
+    let second = run_with_timeout(&mut objective(&experiment, "w1"), TIMEOUT);
     let message = String::from_utf8_lossy(&second.stderr);
     assert!(
         !second.status.success() && message.contains("already in use"),
@@ -710,10 +634,7 @@ fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
     let experiment = unique("security");
     let mut processes = Processes::new("security");
     let evaluator = processes
-        .start(
-            "evaluator",
-            &mut server("irle-evaluator", &experiment, &["--objective", "w1"]),
-        )
+        .start("evaluator", &mut objective(&experiment, "w1"))
         .id();
     processes.wait_for_log("evaluator", "serving", TIMEOUT);
     let maps = std::fs::read_to_string(format!("/proc/{evaluator}/maps")).unwrap();
@@ -767,19 +688,11 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
     let dir = TempDir::new(&unique("shared"));
     let experiment = unique("shared");
     let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
-    let common = ["--share-answers", "--strategy", "split", "--json"];
-    for (path, extra) in [
-        (&multi, vec!["--experiment", experiment.as_str()]),
-        (&single, vec!["--in-process"]),
-    ] {
-        let output = run_with_timeout(
-            Command::new(binary("irle"))
-                .arg("reproduce")
-                .args(extra)
-                .args(common)
-                .arg(path),
-            TIMEOUT,
-        );
+    for (path, in_process) in [(&multi, false), (&single, true)] {
+        let mut args = reproduce_args(&experiment);
+        (args.share_answers, args.strategy) = (true, irle_learner::Strategy::Split);
+        (args.json, args.in_process) = (Some(path.clone()), in_process);
+        let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
         assert!(
             output.status.success(),
             "{}",
@@ -832,21 +745,36 @@ fn many_feature_model(
     (path, mdp, hidden, flag.join(","))
 }
 
+/// The simulator of `experiment` serving the MDP file of `model` (`NAME=FILE`).
+fn grid_simulator(experiment: &str, model: &str) -> Command {
+    let args = irle_simulator::cli::Args {
+        mdp: vec![irle_simulator::cli::ModelArg::parse(model).unwrap()],
+        ..simulator_args(experiment)
+    };
+    harness::server("irle-simulator", &args)
+}
+
+/// The evaluator `hidden` of `experiment` judging with the comma-separated `weights`.
+fn hidden_args(experiment: &str, weights: &str) -> irle_evaluator::cli::Args {
+    irle_evaluator::cli::Args {
+        name: Some("hidden".into()),
+        weights: Some(weights.to_string()),
+        ..harness::evaluator_args(experiment)
+    }
+}
+
 /// A vertex-free learner of `many_feature_model` with `rule` (10 features, so `--learner auto`
 /// is vertex-free).
-fn many_feature_learner(experiment: &str, rule: &str) -> Command {
-    let mut command = learner(experiment, "grid", "hidden", &format!("grid-{rule}"));
-    command.args([
-        "--strategy",
-        rule,
-        "--features",
-        "10",
-        "--sign",
-        "positive",
-        "--seed",
-        "7",
-    ]);
-    command
+fn many_feature_learner(experiment: &str, rule: irle_learner::Strategy) -> Command {
+    harness::learner(&many_feature_args(experiment, rule))
+}
+
+/// The arguments of [`many_feature_learner`].
+fn many_feature_args(experiment: &str, rule: irle_learner::Strategy) -> irle_learner::cli::Args {
+    let mut args = learner_args(experiment, "grid", "hidden", &format!("grid-{rule}"));
+    (args.strategy, args.features) = (rule, 10);
+    (args.sign, args.seed) = (irle_learner::WeightSign::Positive, 7);
+    args
 }
 
 /// The in-process vertex-free run (active or volume removal, samples seeded by `seed`) the
@@ -898,22 +826,15 @@ fn many_features_across_processes_equal_the_in_process_vertex_free_learner() {
     let (path, mdp, hidden, weights) = many_feature_model(&dir);
     let mut processes = Processes::new("many");
     let model = format!("grid={}", path.display());
-    processes.start(
-        "simulator",
-        &mut server("irle-simulator", &experiment, &["--mdp", &model]),
-    );
+    processes.start("simulator", &mut grid_simulator(&experiment, &model));
     processes.start(
         "evaluator",
-        &mut server(
-            "irle-evaluator",
-            &experiment,
-            &["--name", "hidden", "--weights", &weights],
-        ),
+        &mut harness::server("irle-evaluator", &hidden_args(&experiment, &weights)),
     );
     let rules = [Strategy::Active, Strategy::VolumeRemoval];
     for rule in rules {
         let name = format!("grid-{}", rule.name());
-        processes.start(&name, &mut many_feature_learner(&experiment, rule.name()));
+        processes.start(&name, &mut many_feature_learner(&experiment, rule));
     }
     let best = ExactSolver::new(&mdp)
         .solve(&Weights::new(hidden.clone()).unwrap())
@@ -951,33 +872,21 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
     let state = dir.0.join("learner.state");
     let logs = [dir.0.join("answers-1.log"), dir.0.join("answers-2.log")];
     let model = format!("grid={}", path.display());
-    processes.start(
-        "simulator",
-        &mut server("irle-simulator", &experiment, &["--mdp", &model]),
-    );
-    let evaluator = |log: &std::path::Path, think: &str| {
-        let args = [
-            "--name",
-            "hidden",
-            "--weights",
-            &weights,
-            "--think-ms",
-            think,
-            "--log",
-        ];
-        let mut command = server("irle-evaluator", &experiment, &args);
-        command.arg(log);
-        command
+    processes.start("simulator", &mut grid_simulator(&experiment, &model));
+    let evaluator = |log: &std::path::Path, think_ms: u64| {
+        let args = irle_evaluator::cli::Args {
+            think_ms,
+            log: Some(log.to_path_buf()),
+            ..hidden_args(&experiment, &weights)
+        };
+        harness::server("irle-evaluator", &args)
     };
     let durable = |resume: bool| {
-        let mut command = many_feature_learner(&experiment, "active");
-        command.arg("--state").arg(&state);
-        if resume {
-            command.arg("--resume");
-        }
-        command
+        let mut args = many_feature_args(&experiment, irle_learner::Strategy::Active);
+        (args.state, args.resume) = (Some(state.clone()), resume);
+        harness::learner(&args)
     };
-    processes.start("evaluator-1", &mut evaluator(&logs[0], "20"));
+    processes.start("evaluator-1", &mut evaluator(&logs[0], 20));
     processes.start("learner-1", &mut durable(false));
     let started = std::time::Instant::now();
     while irle_learner::state::load(&state).map_or(0, |s| s.queries.len()) < 5 {
@@ -994,7 +903,7 @@ fn a_killed_vertex_free_learner_resumes_without_asking_anything_twice() {
     processes.kill("learner-1");
     processes.kill("evaluator-1");
     let in_state = irle_learner::state::load(&state).unwrap().queries.len();
-    processes.start("evaluator-2", &mut evaluator(&logs[1], "0"));
+    processes.start("evaluator-2", &mut evaluator(&logs[1], 0));
     processes.start("learner-2", &mut durable(true));
     let (status, stdout) = processes.wait_exit("learner-2", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
@@ -1068,13 +977,15 @@ fn the_many_features_example_runs_through_the_launcher() {
 fn a_pause_is_not_a_stop() {
     let experiment = unique("pause");
     let mut processes = Processes::new("pause");
-    processes.start("simulator", &mut server("irle-simulator", &experiment, &[]));
+    processes.start("simulator", &mut simulator(&experiment));
     processes.start(
         "evaluator",
-        &mut server(
+        &mut harness::server(
             "irle-evaluator",
-            &experiment,
-            &["--objective", "w1", "--think-ms", "15"],
+            &irle_evaluator::cli::Args {
+                think_ms: 15,
+                ..objective_args(&experiment, "w1")
+            },
         ),
     );
     processes.start(
