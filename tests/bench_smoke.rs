@@ -2,14 +2,26 @@
 //! has a time bound) fails the test suite. Nothing about speed is asserted.
 
 use crate::harness::{TempDir, binary, run_with_timeout, unique};
+use irle_common::cli::CommandLine;
+use irle_tests::bench::{Cli, Command as Bench, ipc::Shape};
 use std::process::Command;
 use std::time::Duration;
 
 /// The bound on one benchmark's smoke run.
 const TIMEOUT: Duration = Duration::from_secs(180);
 
+/// The arguments of the benchmark `name` at their defaults.
+fn defaults(name: &str) -> Bench {
+    <Cli as clap::Parser>::parse_from(["irle-bench", name]).command
+}
+
+/// Runs `irle-bench` with `bench`; it must succeed and print the command that reproduces it.
+fn bench(bench: Bench) -> String {
+    smoke("irle-bench", &Cli::flags(bench))
+}
+
 /// Runs `program` with `args`; it must succeed and print the command that reproduces it.
-fn smoke(program: &str, args: &[&str]) -> String {
+fn smoke(program: &str, args: &[String]) -> String {
     let output = run_with_timeout(Command::new(binary(program)).args(args), TIMEOUT);
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     assert!(
@@ -28,15 +40,15 @@ fn smoke(program: &str, args: &[&str]) -> String {
 fn the_ipc_benchmark_runs_and_writes_its_json() {
     let dir = TempDir::new(&unique("bench-ipc"));
     let json = dir.0.join("ipc.json");
-    let json_arg = format!("--json={}", json.display());
-    let args = [
-        "ipc",
-        "--count=30",
-        "--ks=3",
-        "--rows=1x1,2x1,2x2",
-        "--idle-seconds=0.2",
-    ];
-    smoke("irle-bench", &[&args[..], &[json_arg.as_str()]].concat());
+    let Bench::Ipc(mut args) = defaults("ipc") else {
+        unreachable!("ipc parses as ipc")
+    };
+    (args.count, args.ks, args.idle_seconds) = (30, vec![3], 0.2);
+    args.rows = ["1x1", "2x1", "2x2"]
+        .map(|r| Shape::parse(r).unwrap())
+        .to_vec();
+    args.json = Some(json.clone());
+    bench(Bench::Ipc(args));
     let document: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let rows = document["rows"].as_array().expect("rows");
@@ -70,52 +82,52 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
 
 #[test]
 fn the_solver_lis_questions_features_and_noise_benchmarks_run() {
-    let solver = smoke(
-        "irle-bench",
-        &["solver", "--sides=6,8", "--gamma=0.9", "--scipy"],
-    );
+    let Bench::Solver(mut solver) = defaults("solver") else {
+        unreachable!("solver parses as solver")
+    };
+    (solver.sides, solver.gamma, solver.scipy) = (vec![6, 8], 0.9, true);
+    let solver = bench(Bench::Solver(solver));
     assert!(solver.contains("from .npz"), "{solver}");
     // CI installs scipy, so there the baseline must have run (elsewhere it may be skipped).
-    if std::env::var_os("IRLE_REQUIRE_SCIPY").is_some() {
+    if crate::harness::required(crate::harness::REQUIRE_SCIPY) {
         assert!(!solver.contains("skipped"), "{solver}");
     }
-    smoke(
-        "irle-bench",
-        &["lis", "--ks=3,4", "--sizes=10", "--brute-force-limit=10000"],
-    );
+    let Bench::Lis(mut lis) = defaults("lis") else {
+        unreachable!("lis parses as lis")
+    };
+    (lis.ks, lis.sizes, lis.brute_force_limit) = (vec![3, 4], vec![10], 10_000);
+    bench(Bench::Lis(lis));
     let dir = TempDir::new(&unique("bench-questions"));
-    let plots = format!("--plots={}", dir.0.display());
-    smoke(
-        "irle-bench",
-        &[
-            "questions",
-            "--seeds=1",
-            "--features=4",
-            "--side=4",
-            "--study=2",
-            &plots,
-        ],
-    );
-    smoke(
-        "irle-bench",
-        &["features", "--seeds=1", "--features=4", "--side=4"],
-    );
-    smoke("irle-bench", &["noise", "--seeds=1"]);
+    let Bench::Questions(mut questions) = defaults("questions") else {
+        unreachable!("questions parses as questions")
+    };
+    (questions.seeds, questions.features, questions.side) = (1, vec![4], 4);
+    (questions.study, questions.plots) = (2, Some(dir.0.clone()));
+    bench(Bench::Questions(questions));
+    let Bench::Features(mut features) = defaults("features") else {
+        unreachable!("features parses as features")
+    };
+    (features.seeds, features.features, features.side) = (1, vec![4], 4);
+    bench(Bench::Features(features));
+    let Bench::Noise(mut noise) = defaults("noise") else {
+        unreachable!("noise parses as noise")
+    };
+    noise.seeds = 1;
+    bench(Bench::Noise(noise));
 }
 
 #[test]
 fn the_end_to_end_and_bridge_benchmarks_run() {
-    smoke("irle-bench", &["e2e", "--runs=1"]);
-    let stdout = smoke(
-        "irle-bridge",
-        &[
-            "bench",
-            "--requests=20",
-            "--delay-ms=1",
-            "--clients=2",
-            "--seconds=0.2",
-        ],
-    );
+    bench(Bench::E2e(irle_tests::bench::E2eArgs { runs: 1 }));
+    let bridge_bench = irle_bridge::cli::BenchArgs {
+        requests: 20,
+        delay_ms: 1,
+        clients: 2,
+        seconds: 0.2,
+    };
+    let mode = irle_bridge::cli::Mode::Bench(bridge_bench);
+    let flags = irle_bridge::cli::Args { mode }.to_args().unwrap();
+    let stdout = smoke("irle-bridge", &flags);
     assert!(stdout.contains("bridge / raw at p50"), "{stdout}");
 }
 
@@ -125,15 +137,14 @@ fn the_end_to_end_and_bridge_benchmarks_run() {
 /// shipped) and without (every wake-up an iceoryx2 event).
 #[test]
 fn learners_paused_at_random_lose_no_wake_up() {
-    let stress = [
-        "stress",
-        "--learners=16",
-        "--round-trips=16000",
-        "--seed=7",
-        "--timeout-s=150",
-    ];
-    for extra in [&[][..], &["--no-wake-words"][..]] {
-        let stdout = smoke("irle-bench", &[&stress[..], extra].concat());
+    let Bench::Stress(mut stress) = defaults("stress") else {
+        unreachable!("stress parses as stress")
+    };
+    (stress.learners, stress.round_trips) = (16, 16_000);
+    (stress.seed, stress.timeout_s) = (7, 150);
+    for no_wake_words in [false, true] {
+        stress.no_wake_words = no_wake_words;
+        let stdout = bench(Bench::Stress(stress.clone()));
         assert!(stdout.contains("no wake-up lost"), "{stdout}");
     }
 }

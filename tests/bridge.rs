@@ -205,7 +205,7 @@ fn the_papers_experiment_with_remote_evaluators_gives_the_one_host_tables() {
     );
     let mut args = remote_reproduce(&host_a, &host_b, &remotes);
     args.remote_simulator = Some(simulator_endpoint);
-    let remote = equals_one_host(args, |flags| harness::irle_with(flags), &dir.0, &processes);
+    let remote = equals_one_host(args, harness::irle_with, &dir.0, &processes);
     let bridges = remote["processes"]
         .as_array()
         .unwrap()

@@ -94,8 +94,9 @@ fn browser_present() -> bool {
         return true;
     }
     assert!(
-        std::env::var_os("IRLE_REQUIRE_BROWSER").is_none(),
-        "IRLE_REQUIRE_BROWSER is set but {CHROMIUM} or {CHROMEDRIVER} is missing"
+        !crate::harness::required(crate::harness::REQUIRE_BROWSER),
+        "{} is set but {CHROMIUM} or {CHROMEDRIVER} is missing",
+        crate::harness::REQUIRE_BROWSER
     );
     eprintln!("skipped: install Debian's chromium and chromium-driver to run the browser test");
     false
@@ -146,22 +147,9 @@ fn a_person_clicking_in_the_browser_leads_a_learner_to_the_optimal_policy() {
     let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
     let (browser, _profile) = start_browser(&mut processes);
     browser.post("/url", json!({"url": page}));
-    processes.start(
-        "learner",
-        Command::new(binary("irle-learner"))
-            .args([
-                "--experiment",
-                &experiment,
-                "--robot",
-                "puller",
-                "--evaluator",
-                "web",
-                "--strategy",
-                "split",
-            ])
-            .args(["--linger", "0", "--wait-timeout", "60"])
-            .stdout(Stdio::piped()),
-    );
+    let mut args = crate::harness::learner_args(&experiment, "puller", "web", "puller-web");
+    args.strategy = irle_learner::Strategy::Split;
+    processes.start("learner", &mut crate::harness::learner(&args));
     let shots = screenshots();
     let (mut answered, mut last) = (0, None);
     let started = Instant::now();
@@ -249,18 +237,10 @@ fn the_report_and_every_picture_open_in_the_browser() {
     }
     let dir = TempDir::new(&unique("report"));
     let report = dir.0.join("report");
-    let output = crate::harness::run_with_timeout(
-        Command::new(binary("irle"))
-            .args([
-                "reproduce",
-                "--in-process",
-                "--strategy",
-                "split",
-                "--report",
-            ])
-            .arg(&report),
-        TIMEOUT,
-    );
+    let mut args = crate::harness::reproduce_args(crate::harness::DEFAULT_EXPERIMENT);
+    (args.in_process, args.strategy) = (true, irle_learner::Strategy::Split);
+    args.report = Some(report.clone());
+    let output = crate::harness::run_with_timeout(&mut crate::harness::reproduce(args), TIMEOUT);
     assert!(
         output.status.success(),
         "{}",

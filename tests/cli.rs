@@ -1,21 +1,31 @@
 //! The `irle` binary as a user runs it.
 
-use crate::harness::{TempDir, binary, run_with_timeout, unique};
+use crate::harness::{self, TempDir, binary, reproduce, reproduce_args, run_with_timeout, unique};
+use irle_launcher::cli::{Command as Subcommand, WeightList};
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::Duration;
 
 const TIMEOUT: Duration = Duration::from_secs(120);
 
+/// `irle solve --json` of `weights` for the building's `robot`, or of the MDP file `mdp`.
+fn solve(robot: Option<&str>, weights: &str, mdp: Option<PathBuf>) -> Command {
+    harness::irle(Subcommand::Solve {
+        robot: robot.map(str::to_string),
+        weights: WeightList::parse(weights).unwrap(),
+        building: None,
+        mdp,
+        json: true,
+    })
+}
+
 #[test]
 fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
     let dir = TempDir::new("reproduce");
     let json_path = dir.0.join("tables.json");
-    let output = run_with_timeout(
-        Command::new(binary("irle"))
-            .args(["reproduce", "--in-process", "--json"])
-            .arg(&json_path),
-        TIMEOUT,
-    );
+    let mut args = reproduce_args(harness::DEFAULT_EXPERIMENT);
+    (args.in_process, args.json) = (true, Some(json_path.clone()));
+    let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
     assert!(
         output.status.success(),
         "{}",
@@ -61,17 +71,7 @@ fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
 
 #[test]
 fn solve_prints_policy_mu_and_eval_as_json() {
-    let output = run_with_timeout(
-        Command::new(binary("irle")).args([
-            "solve",
-            "--robot",
-            "crawler",
-            "--weights",
-            "-0.1,-0.3,-0.6",
-            "--json",
-        ]),
-        TIMEOUT,
-    );
+    let output = run_with_timeout(&mut solve(Some("crawler"), "-0.1,-0.3,-0.6", None), TIMEOUT);
     assert!(
         output.status.success(),
         "{}",
@@ -88,12 +88,7 @@ fn solve_prints_policy_mu_and_eval_as_json() {
 #[test]
 fn solve_gives_the_same_policy_at_every_scale_of_the_weights() {
     let solve = |weights: &str| -> serde_json::Value {
-        let output = run_with_timeout(
-            Command::new(binary("irle"))
-                .args(["solve", "--robot", "crawler", "--json"])
-                .arg(format!("--weights={weights}")),
-            TIMEOUT,
-        );
+        let output = run_with_timeout(&mut solve(Some("crawler"), weights, None), TIMEOUT);
         assert!(
             output.status.success(),
             "{}",
@@ -126,10 +121,7 @@ fn solve_loads_a_general_mdp_file() {
         env!("CARGO_MANIFEST_DIR"),
         "/../docs/examples/two-states.toml"
     );
-    let output = run_with_timeout(
-        Command::new(binary("irle")).args(["solve", "--mdp", mdp, "--weights", "1", "--json"]),
-        TIMEOUT,
-    );
+    let output = run_with_timeout(&mut solve(None, "1", Some(mdp.into())), TIMEOUT);
     assert!(
         output.status.success(),
         "{}",
@@ -140,151 +132,68 @@ fn solve_loads_a_general_mdp_file() {
     assert!((json["eval"].as_f64().unwrap() - 1.5).abs() < 1e-12);
 }
 
+/// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
+/// stand for a broken building file and a missing one), with what the refusal must say.
+const BAD_INPUT: [(&str, &str); 13] = [
+    (
+        "irle solve --robot flyer --weights -1,0,0",
+        "unknown robot \"flyer\"",
+    ),
+    (
+        "irle solve --robot walker --weights -1,0",
+        "2 components but the model has 3 features",
+    ),
+    ("irle solve --robot walker --weights NaN,0,0", "non-finite"),
+    (
+        "irle solve --robot walker --weights -1,0,0 --building BUILDING",
+        "broken.toml",
+    ),
+    (
+        "irle reproduce --in-process --strategy psychic",
+        "unknown strategy \"psychic\"",
+    ),
+    ("irle reproduce --experiment=-rel", "not starting with -"),
+    (
+        "irle solve --robot walker --weights=0,0,0",
+        "every policy is optimal",
+    ),
+    (
+        "irle solve --robot walker --weights=-1.79e308,-1.79e308,-1.79e308",
+        "overflows",
+    ),
+    (
+        "irle solve --mdp /dev/zero --weights=1",
+        "the limit for an MDP file",
+    ),
+    (
+        "irle-learner --robot r --evaluator e --learner samples",
+        "\"paper\" needs the vertex list",
+    ),
+    (
+        "irle-learner --robot r --evaluator e --strategy active --features 12 --tolerate 2",
+        "does not support --tolerate",
+    ),
+    ("irle-simulator --mdp grid", "is not NAME=FILE"),
+    ("irle-simulator --mdp grid=MISSING", "missing.toml"),
+];
+
 #[test]
 fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
     let dir = TempDir::new("bad-input");
     let building = dir.0.join("broken.toml");
     std::fs::write(&building, "name = \"x\"\ngamma = 2.0\n").unwrap();
-    let cases: Vec<(Vec<String>, &str)> = vec![
-        (
-            vec![
-                "solve".into(),
-                "--robot".into(),
-                "flyer".into(),
-                "--weights".into(),
-                "-1,0,0".into(),
-            ],
-            "unknown robot \"flyer\"",
-        ),
-        (
-            vec![
-                "solve".into(),
-                "--robot".into(),
-                "walker".into(),
-                "--weights".into(),
-                "-1,0".into(),
-            ],
-            "2 components but the model has 3 features",
-        ),
-        (
-            vec![
-                "solve".into(),
-                "--robot".into(),
-                "walker".into(),
-                "--weights".into(),
-                "NaN,0,0".into(),
-            ],
-            "non-finite",
-        ),
-        (
-            vec![
-                "solve".into(),
-                "--robot".into(),
-                "walker".into(),
-                "--weights".into(),
-                "-1,0,0".into(),
-                "--building".into(),
-                building.display().to_string(),
-            ],
-            "broken.toml",
-        ),
-        (
-            vec![
-                "reproduce".into(),
-                "--in-process".into(),
-                "--strategy".into(),
-                "psychic".into(),
-            ],
-            "unknown strategy \"psychic\"",
-        ),
-        (
-            vec!["reproduce".into(), "--experiment=-rel".into()],
-            "not starting with -",
-        ),
-        (
-            vec![
-                "solve".into(),
-                "--robot".into(),
-                "walker".into(),
-                "--weights=0,0,0".into(),
-            ],
-            "every policy is optimal",
-        ),
-        (
-            vec![
-                "solve".into(),
-                "--robot".into(),
-                "walker".into(),
-                "--weights=-1.79e308,-1.79e308,-1.79e308".into(),
-            ],
-            "overflows",
-        ),
-        (
-            vec![
-                "solve".into(),
-                "--mdp".into(),
-                "/dev/zero".into(),
-                "--weights=1".into(),
-            ],
-            "the limit for an MDP file",
-        ),
-    ];
-    let program = |args: &[&str]| -> (String, Vec<String>) {
-        (
-            args[0].to_string(),
-            args[1..].iter().map(|a| a.to_string()).collect(),
-        )
-    };
-    let mut cases: Vec<((String, Vec<String>), &str)> = cases
-        .into_iter()
-        .map(|(args, expected)| (("irle".to_string(), args), expected))
-        .collect();
     let missing = dir.0.join("missing.toml");
-    let model = format!("grid={}", missing.display());
-    cases.extend([
-        (
-            program(&[
-                "irle-learner",
-                "--robot",
-                "r",
-                "--evaluator",
-                "e",
-                "--learner",
-                "samples",
-            ]),
-            "\"paper\" needs the vertex list",
-        ),
-        (
-            program(&[
-                "irle-learner",
-                "--robot",
-                "r",
-                "--evaluator",
-                "e",
-                "--strategy",
-                "active",
-                "--features",
-                "12",
-                "--tolerate",
-                "2",
-            ]),
-            "does not support --tolerate",
-        ),
-        (
-            program(&["irle-simulator", "--mdp", "grid"]),
-            "is not NAME=FILE",
-        ),
-        (
-            program(&["irle-simulator", "--mdp", &model]),
-            "missing.toml",
-        ),
-    ]);
-    for ((program, args), expected) in cases {
-        let output = run_with_timeout(Command::new(binary(&program)).args(&args), TIMEOUT);
+    for (line, expected) in BAD_INPUT {
+        let line = line
+            .replace("BUILDING", &building.display().to_string())
+            .replace("MISSING", &missing.display().to_string());
+        let mut words = line.split_whitespace();
+        let program = words.next().expect("a program");
+        let output = run_with_timeout(Command::new(binary(program)).args(words), TIMEOUT);
         let stderr = String::from_utf8_lossy(&output.stderr);
-        assert!(!output.status.success(), "{args:?} succeeded");
-        assert!(stderr.contains(expected), "{args:?}: {stderr}");
-        assert!(!stderr.contains("panicked"), "{args:?} panicked: {stderr}");
+        assert!(!output.status.success(), "{line} succeeded");
+        assert!(stderr.contains(expected), "{line}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{line} panicked: {stderr}");
     }
 }
 
@@ -295,14 +204,10 @@ fn reproduce_plots_the_same_pictures_in_process_and_across_processes() {
     let dir = TempDir::new(&crate::harness::unique("plots"));
     let (single, multi) = (dir.0.join("single"), dir.0.join("multi"));
     let experiment = crate::harness::unique("plots");
-    for (args, out) in [
-        (vec!["reproduce", "--in-process", "--plots"], &single),
-        (
-            vec!["reproduce", "--experiment", &experiment, "--plots"],
-            &multi,
-        ),
-    ] {
-        let output = run_with_timeout(Command::new(binary("irle")).args(args).arg(out), TIMEOUT);
+    for (in_process, out) in [(true, &single), (false, &multi)] {
+        let mut args = reproduce_args(&experiment);
+        (args.in_process, args.plots) = (in_process, Some(out.clone()));
+        let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
         assert!(
             output.status.success(),
             "{}",
@@ -390,13 +295,8 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
     for (name, evaluators, expected) in cases {
         let file = dir.0.join(name);
         std::fs::write(&file, format!("{evaluators}{learner}")).unwrap();
-        let experiment = format!("--experiment={}", unique("bad"));
-        let output = run_with_timeout(
-            Command::new(binary("irle"))
-                .args(["experiment", &experiment])
-                .arg(&file),
-            TIMEOUT,
-        );
+        let command = harness::experiment_command(&file, &unique("bad"), |_, _, _| {});
+        let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert!(!output.status.success(), "{name} was accepted");
         assert!(
@@ -412,11 +312,11 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
         env!("CARGO_MANIFEST_DIR"),
         "/../docs/examples/experiment.toml"
     );
-    let experiment = format!("--experiment={}", unique("few-clients"));
-    let output = run_with_timeout(
-        Command::new(binary("irle")).args(["experiment", &experiment, "--max-clients=1", example]),
-        TIMEOUT,
-    );
+    let mut command = harness::experiment_command(example, &unique("few-clients"), |_, _, _| {});
+    if let Subcommand::Experiment { service, .. } = &mut command {
+        service.max_clients = 1;
+    }
+    let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
         !output.status.success() && stderr.contains("--max-clients is 1"),
@@ -428,10 +328,10 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
 /// its JSON line: `"weights": null`, not zeros that read as learned weights.
 #[test]
 fn a_learner_that_learned_nothing_reports_no_weights() {
+    let mut args = harness::learner_args(&unique("nobody"), "walker", "w1", "walker-w1");
+    args.service.wait_timeout = 1;
     let output = run_with_timeout(
-        Command::new(binary("irle-learner"))
-            .args(["--experiment", &unique("nobody"), "--robot", "walker"])
-            .args(["--evaluator", "w1", "--linger", "0", "--wait-timeout", "1"]),
+        &mut harness::typed("irle-learner", &args),
         Duration::from_secs(60),
     );
     assert!(!output.status.success());

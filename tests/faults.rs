@@ -4,8 +4,9 @@
 //! each question once, and exactly as many as the undisturbed run asks), and nothing may be
 //! left running.
 
-use crate::harness::{Processes, TempDir, binary, run_with_timeout, unique};
+use crate::harness::{self, Processes, TempDir, run_with_timeout, unique};
 use irle_common::SplitMix64;
+use irle_launcher::cli::ReproduceArgs;
 use std::collections::HashSet;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -35,13 +36,8 @@ fn pids_of(binary: &str, experiment: &str) -> Vec<i32> {
                 .next()
                 .is_some_and(|s| s.trim_start().starts_with('Z'))
         });
-        if is_binary
-            && !zombie
-            && (args
-                .windows(2)
-                .any(|w| w[0] == "--experiment" && w[1] == experiment)
-                || args.contains(&format!("--experiment={experiment}")))
-        {
+        // Every process started from typed arguments names its experiment this way.
+        if is_binary && !zombie && args.contains(&format!("--experiment={experiment}")) {
             pids.push(pid);
         }
     }
@@ -132,12 +128,9 @@ fn undisturbed() -> &'static RunRecord {
             "{}",
             String::from_utf8_lossy(&output.stderr)
         );
-        let output = run_with_timeout(
-            Command::new(binary("irle"))
-                .args(["reproduce", "--in-process", "--json"])
-                .arg(&single),
-            TIMEOUT,
-        );
+        let mut args = harness::reproduce_args(harness::DEFAULT_EXPERIMENT);
+        (args.in_process, args.json) = (true, Some(single.clone()));
+        let output = run_with_timeout(&mut harness::reproduce(args), TIMEOUT);
         assert!(output.status.success());
         let record = record_of(&json, &state_dir);
         let single: serde_json::Value =
@@ -174,17 +167,30 @@ fn check_run(json: &Path, state_dir: &Path) {
     }
 }
 
+/// `irle reproduce` of `experiment` with evaluators at a person's pace, its state kept in
+/// `state_dir` (10 restarts a process), its JSON written to `json`.
+fn reproduce_paced(experiment: &str, state_dir: &Path, json: &Path) -> ReproduceArgs {
+    let mut args = harness::reproduce_args(experiment);
+    args.evaluators.think_ms = 30;
+    args.durability.keep_state = true;
+    args.durability.max_restarts = 10;
+    args.durability.state_dir = Some(state_dir.to_path_buf());
+    args.json = Some(json.to_path_buf());
+    args
+}
+
+/// The command of [`reproduce_paced`], resuming the state if `resume`.
+fn reproduce_with(experiment: &str, state_dir: &Path, json: &Path, resume: bool) -> Command {
+    let mut args = reproduce_paced(experiment, state_dir, json);
+    args.durability.resume = resume;
+    let mut command = harness::reproduce(args);
+    command.stdout(Stdio::null());
+    command
+}
+
+/// The command of [`reproduce_paced`].
 fn reproduce(experiment: &str, state_dir: &Path, json: &Path) -> Command {
-    let mut command = Command::new(binary("irle"));
-    command
-        .args(["reproduce", "--experiment", experiment])
-        .args(["--think-ms", "30", "--keep-state", "--max-restarts", "10"])
-        .arg("--state-dir")
-        .arg(state_dir)
-        .arg("--json")
-        .arg(json)
-        .stdout(Stdio::null());
-    command
+    reproduce_with(experiment, state_dir, json, false)
 }
 
 #[test]
@@ -260,7 +266,7 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
         "an unfinished run was not protected: {message}"
     );
     let resumed = run_with_timeout(
-        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+        &mut reproduce_with(&experiment, &state_dir, &json, true),
         TIMEOUT,
     );
     assert!(
@@ -315,7 +321,7 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
     };
     irle_learner::state::save(&state_dir.join("learner-walker-w1.state"), &other).unwrap();
     let output = run_with_timeout(
-        reproduce(&experiment, &state_dir, &dir.0.join("run.json")).arg("--resume"),
+        &mut reproduce_with(&experiment, &state_dir, &dir.0.join("run.json"), true),
         TIMEOUT,
     );
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -376,7 +382,7 @@ fn a_damaged_learner_state_is_set_aside_and_recovered_from_the_evaluator_log() {
     *bytes.last_mut().unwrap() ^= 1;
     std::fs::write(&state, &bytes).unwrap();
     let resumed = run_with_timeout(
-        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+        &mut reproduce_with(&experiment, &state_dir, &json, true),
         TIMEOUT,
     );
     let stderr = String::from_utf8_lossy(&resumed.stderr);
@@ -402,7 +408,7 @@ fn a_missing_answer_log_with_answers_on_record_is_refused() {
     let log = state_dir.join("evaluator-w1.log");
     std::fs::remove_file(&log).unwrap();
     let resumed = run_with_timeout(
-        reproduce(&experiment, &state_dir, &json).arg("--resume"),
+        &mut reproduce_with(&experiment, &state_dir, &json, true),
         TIMEOUT,
     );
     let stderr = String::from_utf8_lossy(&resumed.stderr);
@@ -425,13 +431,7 @@ fn simulators_killed_while_they_create_their_services_never_block_the_next() {
     let mut rng = SplitMix64::new(seed);
     let experiment = unique("startkill");
     let mut processes = Processes::new("startkill");
-    let simulator = || {
-        let mut command = Command::new(binary("irle-simulator"));
-        command
-            .args(["--experiment", &experiment])
-            .stdout(Stdio::null());
-        command
-    };
+    let simulator = || harness::server("irle-simulator", &harness::simulator_args(&experiment));
     // How long one takes to start serving here and now, so the kills fall across its start.
     let started = Instant::now();
     processes.start("first", &mut simulator());

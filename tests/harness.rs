@@ -26,6 +26,17 @@ pub fn binary(name: &str) -> PathBuf {
     path
 }
 
+/// Set (as `.ci/run` sets it), the browser test fails instead of skipping without Chromium.
+pub const REQUIRE_BROWSER: &str = "IRLE_REQUIRE_BROWSER";
+
+/// Set (as `.ci/run` sets it), the solver benchmark's smoke run must run its scipy baseline.
+pub const REQUIRE_SCIPY: &str = "IRLE_REQUIRE_SCIPY";
+
+/// Whether the environment variable `switch` (one of the `REQUIRE_*` above) is set.
+pub fn required(switch: &str) -> bool {
+    std::env::var_os(switch).is_some()
+}
+
 /// A command running the workspace binary `name` with the flags that parse into `args`.
 pub fn typed(name: &str, args: &impl CommandLine) -> Command {
     let mut command = Command::new(binary(name));

@@ -2,7 +2,7 @@
 //! script that reads the screen and answers as the paper's w1 evaluator would.
 
 use crate::harness::{
-    Processes, binary, check_learner_matches_in_process, in_process_result, learner_result, unique,
+    Processes, check_learner_matches_in_process, in_process_result, learner_result, unique,
 };
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Command, Stdio};
@@ -61,13 +61,10 @@ fn w1_person(evaluator: &mut std::process::Child) -> std::thread::JoinHandle<Vec
 }
 
 fn learner(experiment: &str, robot: &str) -> Command {
-    let mut command = Command::new(binary("irle-learner"));
-    command
-        .args(["--experiment", experiment, "--robot", robot])
-        .args(["--evaluator", "human", "--name", &format!("{robot}-human")])
-        .args(["--linger", "0", "--wait-timeout", "60"])
-        .stdout(Stdio::piped());
-    command
+    let name = format!("{robot}-human");
+    crate::harness::learner(&crate::harness::learner_args(
+        experiment, robot, "human", &name,
+    ))
 }
 
 /// Two learners ask one person concurrently; both end where the linear w1 evaluator leads.
@@ -75,16 +72,18 @@ fn learner(experiment: &str, robot: &str) -> Command {
 fn a_scripted_person_at_the_terminal_gives_the_linear_evaluators_result() {
     let experiment = unique("human");
     let mut processes = Processes::new("human");
+    let simulator = crate::harness::simulator_args(&experiment);
     processes.start(
         "simulator",
-        Command::new(binary("irle-simulator"))
-            .args(["--experiment", &experiment])
-            .stdout(Stdio::null()),
+        &mut crate::harness::server("irle-simulator", &simulator),
     );
+    let human = irle_evaluator::cli::Args {
+        human: true,
+        ..crate::harness::evaluator_args(&experiment)
+    };
     let evaluator = processes.start(
         "person",
-        Command::new(binary("irle-evaluator"))
-            .args(["--experiment", &experiment, "--human"])
+        crate::harness::typed("irle-evaluator", &human)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped()),
     );
@@ -138,11 +137,11 @@ fn the_web_queue_shows_newcomers_while_a_question_is_open() {
             .expect("the state is JSON")
     };
     let web_learner = |robot: &str| {
-        let mut command = Command::new(binary("irle-learner"));
-        command
-            .args(["--experiment", &experiment, "--robot", robot])
-            .args(["--evaluator", "web", "--linger", "0"])
-            .stdout(Stdio::null());
+        let mut args =
+            crate::harness::learner_args(&experiment, robot, "web", &format!("{robot}-web"));
+        args.service.wait_timeout = irle_ipc::settings::DEFAULT_WAIT_TIMEOUT;
+        let mut command = crate::harness::typed("irle-learner", &args);
+        command.stdout(Stdio::null());
         command
     };
     let until = |what: &str, done: &dyn Fn(&serde_json::Value) -> bool| {

@@ -14,6 +14,17 @@ const CRATES: [&str; 8] = [
     "tests",
 ];
 
+/// The product's crates (every one but the tests).
+const LIBRARIES: [&str; 7] = [
+    "common",
+    "ipc",
+    "simulator",
+    "learner",
+    "evaluator",
+    "launcher",
+    "bridge",
+];
+
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
@@ -181,7 +192,7 @@ fn the_learner_library_depends_on_no_other_product_crate() {
 #[test]
 fn no_function_outside_tests_is_longer_than_100_lines() {
     let mut long = Vec::new();
-    for (name, text) in sources(&CRATES[..6]) {
+    for (name, text) in sources(&CRATES) {
         let lines = code_lines(&text);
         for (k, (number, line)) in lines.iter().enumerate() {
             let words: Vec<&str> = line.split_whitespace().collect();
@@ -214,7 +225,7 @@ fn no_function_outside_tests_is_longer_than_100_lines() {
 /// Libraries log through `tracing`, so RUST_LOG filters all they say.
 #[test]
 fn libraries_log_through_tracing_not_stderr() {
-    let printing: Vec<String> = sources(&CRATES[..6])
+    let printing: Vec<String> = sources(&LIBRARIES)
         .into_iter()
         .filter(|(name, _)| is_library(name))
         .filter(|(_, text)| {
@@ -266,7 +277,7 @@ fn the_launcher_writes_no_flag_literals() {
 /// Each library crate has one error enum; binaries add context to it.
 #[test]
 fn each_crate_has_one_error_enum() {
-    for krate in &CRATES[..6] {
+    for krate in &LIBRARIES {
         let enums: Vec<String> = sources(&[krate])
             .into_iter()
             .flat_map(|(name, text)| {
@@ -285,4 +296,142 @@ fn each_crate_has_one_error_enum() {
             .collect();
         assert!(enums.len() <= 1, "{krate}: {enums:#?}");
     }
+}
+
+/// The non-blank lines of `path` (relative to the workspace).
+fn non_blank_lines(path: &str) -> usize {
+    let text = std::fs::read_to_string(root().join(path)).unwrap_or_default();
+    text.lines().filter(|l| !l.trim().is_empty()).count()
+}
+
+/// `common` is the vocabulary (model, wire, services): the transport is `irle-ipc`'s.
+#[test]
+fn common_holds_the_vocabulary_and_no_transport() {
+    let files = sources(&["common"]);
+    let names: Vec<&String> = files.iter().map(|(name, _)| name).collect();
+    assert!(
+        !names.iter().any(|n| n.starts_with("common/src/ipc")),
+        "{names:?}"
+    );
+    let lines: usize = files.iter().map(|(_, text)| text.lines().count()).sum();
+    assert!(lines <= 2500, "common has {lines} lines");
+}
+
+/// Each binary is a thin shell over its library (`run` there), the learner's a screen.
+#[test]
+fn the_binaries_are_thin_shells() {
+    let limits = [
+        ("learner/src/main.rs", 80),
+        ("simulator/src/main.rs", 150),
+        ("evaluator/src/main.rs", 150),
+        ("launcher/src/main.rs", 150),
+        ("bridge/src/main.rs", 150),
+    ];
+    for (path, limit) in limits {
+        let lines = non_blank_lines(path);
+        assert!(
+            lines <= limit,
+            "{path}: {lines} non-blank lines, at most {limit}"
+        );
+    }
+}
+
+/// The `IRLE_*` environment variables (the transport's tuning knobs, the CI switches, a test's
+/// child marker) are read in few places: the knobs fill typed flags in one place.
+#[test]
+fn environment_variables_are_read_in_at_most_three_files() {
+    let readers: Vec<String> = sources(&CRATES)
+        .into_iter()
+        .filter(|(_, text)| {
+            code_lines(text)
+                .iter()
+                .any(|(_, l)| !l.trim_start().starts_with("//") && l.contains("\"IRLE_"))
+        })
+        .map(|(name, _)| name)
+        .collect();
+    assert!(readers.len() <= 3, "IRLE_ variables in {readers:?}");
+}
+
+/// The tests start the binaries from their typed `Args`: flag literals remain only where a
+/// test types what a user would (refused flags too) or runs another program.
+#[test]
+fn the_tests_write_few_flag_literals() {
+    let mut found = Vec::new();
+    for (name, text) in sources(&["tests"]) {
+        for (number, line) in code_lines(&text) {
+            if !line.trim_start().starts_with("//") && has_flag_literal(line) {
+                found.push(format!("{name}:{number}"));
+            }
+        }
+    }
+    assert!(
+        found.len() <= 60,
+        "{} lines with flag literals: {found:#?}",
+        found.len()
+    );
+}
+
+/// ARCHITECTURE.md is written one sentence per line, none of them long.
+#[test]
+fn architecture_lines_are_short() {
+    let text = std::fs::read_to_string(root().join("ARCHITECTURE.md")).unwrap();
+    let long: Vec<usize> = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| l.chars().count() > 240)
+        .map(|(i, _)| i + 1)
+        .collect();
+    assert!(
+        long.is_empty(),
+        "ARCHITECTURE.md lines over 240 characters: {long:?}"
+    );
+}
+
+/// The product crates each library depends on, as ARCHITECTURE.md draws them.
+#[test]
+fn the_crate_graph_is_the_documented_one() {
+    let expected = [
+        ("common", vec![]),
+        ("ipc", vec!["irle-common"]),
+        ("simulator", vec!["irle-common", "irle-ipc"]),
+        ("learner", vec!["irle-common", "irle-ipc"]),
+        (
+            "evaluator",
+            vec!["irle-common", "irle-ipc", "irle-simulator"],
+        ),
+        ("bridge", vec!["irle-common", "irle-ipc"]),
+        (
+            "launcher",
+            vec![
+                "irle-common",
+                "irle-ipc",
+                "irle-simulator",
+                "irle-evaluator",
+                "irle-learner",
+                "irle-bridge",
+            ],
+        ),
+    ];
+    for (krate, mut products) in expected {
+        let manifest = std::fs::read_to_string(root().join(krate).join("Cargo.toml")).unwrap();
+        let dependencies = manifest
+            .split("[dependencies]")
+            .nth(1)
+            .and_then(|rest| rest.split("\n[").next())
+            .unwrap_or("");
+        let mut found: Vec<&str> = dependencies
+            .lines()
+            .filter_map(|l| l.split(['.', ' ', '=']).next())
+            .filter(|name| name.starts_with("irle-"))
+            .collect();
+        found.sort();
+        products.sort();
+        assert_eq!(found, products, "{krate}/Cargo.toml");
+    }
+    // The launcher needs the bridge's command line, not its engine: no zenoh in its build.
+    let workspace = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    assert!(
+        workspace.contains("irle-bridge = { path = \"bridge\", default-features = false }"),
+        "the bridge's engine is a default feature the launcher must not get"
+    );
 }

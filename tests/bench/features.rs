@@ -15,25 +15,25 @@ use irle_simulator::{ExactSolver, SolverSettings};
 use std::time::Instant;
 
 /// Flags of `irle-bench features`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct FeaturesArgs {
     /// Random MDPs per feature count.
     #[arg(long, default_value_t = 20)]
-    seeds: u64,
+    pub seeds: u64,
     /// Feature counts.
     #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 12, 16])]
-    features: Vec<usize>,
+    pub features: Vec<usize>,
     /// Grid side (|S| = side^2).
     #[arg(long, default_value_t = 17)]
-    side: usize,
+    pub side: usize,
     /// How runs stop: `certified` (the exact certificate from the advantage features the
     /// in-process solver gives) or `sampled` (what a port over IPC gets).
     #[arg(long, default_value = "certified", value_parser = ["certified", "sampled"])]
-    stop: String,
+    pub stop: String,
     /// Models with more states than this are solved by sparse iteration (0: always; dense
     /// LU at 289 states is about 12x slower for these gridworlds).
     #[arg(long, default_value_t = 0)]
-    dense_limit: usize,
+    pub dense_limit: usize,
 }
 
 /// What one rule's runs add up to at one k.

@@ -5,6 +5,7 @@
 
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
+use irle_common::cli::CommandLine;
 use irle_common::services;
 use irle_common::wire::{
     VerdictQuestion, VerdictRequest, VerdictResponse, message_bytes, message_from_bytes, status,
@@ -20,65 +21,85 @@ const REQUEST_BYTES: usize = std::mem::size_of::<VerdictRequest>();
 const RESPONSE_BYTES: usize = std::mem::size_of::<VerdictResponse>();
 
 /// Flags of `irle-bench ipc`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct IpcArgs {
     /// Timed round trips per learner (enough that 8 learners take about a second: the spread
     /// of the clients' start-up is then a small part of the throughput's window).
     #[arg(long, default_value_t = 10_000)]
-    count: usize,
+    pub count: usize,
     /// Feature counts.
     #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64])]
-    ks: Vec<usize>,
+    pub ks: Vec<usize>,
     /// Configurations as LEARNERSxBATCH (learners in parallel, questions per round trip).
-    #[arg(long, value_delimiter = ',', default_value = "1x1,8x1,16x1,64x1,1x8,8x8", value_parser = parse_row)]
-    rows: Vec<(usize, usize)>,
+    #[arg(long, value_delimiter = ',', default_value = "1x1,8x1,16x1,64x1,1x8,8x8", value_parser = Shape::parse)]
+    pub rows: Vec<Shape>,
     /// Seconds to watch the idle evaluator's CPU time.
     #[arg(long, default_value_t = 2.0)]
-    idle_seconds: f64,
+    pub idle_seconds: f64,
     /// Also write the figures as JSON to FILE.
     #[arg(long, value_name = "FILE")]
-    json: Option<std::path::PathBuf>,
+    pub json: Option<std::path::PathBuf>,
 }
 
-/// `LEARNERSxBATCH` of `--rows`.
-fn parse_row(text: &str) -> Result<(usize, usize), String> {
-    let (learners, batch) = text
-        .split_once('x')
-        .ok_or_else(|| format!("{text:?} is not LEARNERSxBATCH"))?;
-    let number = |part: &str| {
-        part.parse::<usize>()
-            .ok()
-            .filter(|n| *n > 0)
-            .ok_or_else(|| format!("{part:?} in {text:?} is not a positive number"))
-    };
-    Ok((number(learners)?, number(batch)?))
+/// One configuration of `--rows`: learners in parallel, questions per round trip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shape {
+    /// Learners in parallel.
+    pub learners: usize,
+    /// Questions per round trip.
+    pub batch: usize,
+}
+
+impl Shape {
+    /// Parses `LEARNERSxBATCH`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let (learners, batch) = text
+            .split_once('x')
+            .ok_or_else(|| format!("{text:?} is not LEARNERSxBATCH"))?;
+        let number = |part: &str| {
+            part.parse::<usize>()
+                .ok()
+                .filter(|n| *n > 0)
+                .ok_or_else(|| format!("{part:?} in {text:?} is not a positive number"))
+        };
+        Ok(Self {
+            learners: number(learners)?,
+            batch: number(batch)?,
+        })
+    }
+}
+
+impl serde::Serialize for Shape {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_str(&format_args!("{}x{}", self.learners, self.batch))
+    }
 }
 
 /// Flags of a client process.
-#[derive(clap::Args, Clone)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct ClientArgs {
     /// iceoryx2 experiment name, or the socket path for UDS.
     #[arg(long)]
-    target: String,
+    pub target: String,
     #[arg(long)]
-    k: usize,
+    pub k: usize,
     #[arg(long)]
-    count: usize,
+    pub count: usize,
     /// Questions sent together per round trip.
     #[arg(long, default_value_t = 1)]
-    batch: usize,
+    pub batch: usize,
     /// Wall-clock start (UNIX microseconds): every client connects first, then all start together.
     #[arg(long, default_value_t = 0.0)]
-    start_at: f64,
+    pub start_at: f64,
     /// Pause at random between round trips (seeded): a sleep of up to 2 ms before one in 32.
     #[arg(long)]
-    pause_seed: Option<u64>,
+    pub pause_seed: Option<u64>,
     /// Block at most this many ms at a time while waiting (see `WaitSettings::slice`).
     #[arg(long, default_value_t = 200)]
-    slice_ms: u64,
+    pub slice_ms: u64,
     /// Whether the client shares sleep words with the evaluator (`off`: events only).
     #[arg(long, value_enum, default_value_t = Switch::On)]
-    wake_words: Switch,
+    pub wake_words: Switch,
 }
 
 /// Sleeps until the common start time.
@@ -90,10 +111,10 @@ fn wait_for_start(start_at: f64) {
 }
 
 /// Flags of the socket server.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct UdsServerArgs {
     #[arg(long)]
-    path: String,
+    pub path: String,
 }
 
 fn now_us() -> f64 {
@@ -353,39 +374,34 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
     })
 }
 
-fn spawn_clients(
-    wake_words: bool,
-    mode: &str,
-    target: &str,
-    k: usize,
-    learners: usize,
-    count: usize,
-    batch: usize,
-) -> Result<Vec<Child>> {
+fn spawn_clients(client: &super::Command, learners: usize) -> Result<Vec<Child>> {
     (0..learners)
         .map(|_| {
-            let mut command = crate::child_command(std::env::current_exe()?);
-            command.args([
-                mode,
-                "--target",
-                target,
-                "--k",
-                &k.to_string(),
-                "--count",
-                &count.to_string(),
-                "--batch",
-                &batch.to_string(),
-            ]);
-            if !wake_words {
-                command.arg("--wake-words=off");
-            }
-            command
+            super::child_command(std::env::current_exe()?)
+                .args(super::Cli::flags(client.clone()))
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())
                 .spawn()
                 .context("starting a client")
         })
         .collect()
+}
+
+/// The evaluator `bench` of `experiment` judging with `weights` (comma-separated), its idle
+/// tick `idle_tick_ms` if given.
+pub fn bench_evaluator(
+    experiment: &str,
+    weights: &str,
+    idle_tick_ms: Option<u64>,
+) -> irle_evaluator::cli::Args {
+    let mut args: irle_evaluator::cli::Args = clap::Parser::parse_from(["irle-evaluator"]);
+    args.service.experiment = experiment.to_string();
+    args.name = Some("bench".into());
+    args.weights = Some(weights.to_string());
+    if let Some(tick) = idle_tick_ms {
+        args.service.idle_tick_ms = tick;
+    }
+    args
 }
 
 /// CPU time (user + system) a process has used, in clock ticks.
@@ -444,7 +460,11 @@ struct Row {
 }
 
 pub fn run(args: &IpcArgs) -> Result<()> {
-    let rows: Vec<String> = args.rows.iter().map(|(l, b)| format!("{l}x{b}")).collect();
+    let rows: Vec<String> = args
+        .rows
+        .iter()
+        .map(|s| format!("{}x{}", s.learners, s.batch))
+        .collect();
     let ks: Vec<String> = args.ks.iter().map(usize::to_string).collect();
     println!(
         "command: cargo run --release -p irle-tests --bin irle-bench -- ipc --count {} --ks {} --rows {} --idle-seconds {}",
@@ -476,19 +496,18 @@ pub fn run(args: &IpcArgs) -> Result<()> {
 fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     let experiment = format!("bench-ipc-{}-{k}", std::process::id());
     let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
-    let mut evaluator = crate::child_command(crate::bin_dir().join("irle-evaluator"))
-        .args([
-            &format!("--experiment={experiment}"),
-            "--name=bench",
-            &format!("--weights={}", weights.join(",")),
-        ])
+    let mut evaluator = super::child_command(super::bin_dir().join("irle-evaluator"))
+        .args(bench_evaluator(&experiment, &weights.join(","), None).to_args()?)
         .stderr(Stdio::null())
         .spawn()
         .context("starting irle-evaluator")?;
     let socket = std::env::temp_dir().join(format!("irle-bench-{}-{k}.sock", std::process::id()));
     let socket = socket.display().to_string();
-    let mut server = crate::child_command(std::env::current_exe()?)
-        .args(["uds-server", "--path", &socket])
+    let uds = super::Command::UdsServer(UdsServerArgs {
+        path: socket.clone(),
+    });
+    let mut server = super::child_command(std::env::current_exe()?)
+        .args(super::Cli::flags(uds))
         .spawn()?;
     let servers = Servers {
         experiment: &experiment,
@@ -580,15 +599,33 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
         std::thread::sleep(Duration::from_millis(10));
     }
     let mut rows = Vec::new();
-    for &(learners, batch) in &args.rows {
+    for &Shape { learners, batch } in &args.rows {
         let count = (args.count / batch).max(1);
-        let run = |wake_words: bool, mode: &str, target: &str, pid: u32| {
-            let spawn = || spawn_clients(wake_words, mode, target, k, learners, count, batch);
-            measure(spawn, pid)
+        let client = |target: &str, wake_words: Switch| ClientArgs {
+            target: target.to_string(),
+            k,
+            count,
+            batch,
+            start_at: 0.0,
+            pause_seed: None,
+            slice_ms: 200,
+            wake_words,
         };
-        let iceoryx2 = run(true, "ipc-client", servers.experiment, servers.evaluator)?;
-        let events = run(false, "ipc-client", servers.experiment, servers.evaluator)?;
-        let socket = run(false, "uds-client", servers.socket, servers.socket_server)?;
+        let run =
+            |client: super::Command, pid: u32| measure(|| spawn_clients(&client, learners), pid);
+        let experiment = servers.experiment;
+        let iceoryx2 = run(
+            super::Command::IpcClient(client(experiment, Switch::On)),
+            servers.evaluator,
+        )?;
+        let events = run(
+            super::Command::IpcClient(client(experiment, Switch::Off)),
+            servers.evaluator,
+        )?;
+        let socket = run(
+            super::Command::UdsClient(client(servers.socket, Switch::Off)),
+            servers.socket_server,
+        )?;
         let row = Row {
             k,
             learners,

@@ -9,17 +9,17 @@ use nalgebra_free::brute_force_count;
 use std::time::Instant;
 
 /// Flags of `irle-bench lis`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct LisArgs {
     /// Brute force only while C(m + k + 1, k) is at most this.
     #[arg(long, default_value_t = 2_000_000)]
-    brute_force_limit: u64,
+    pub brute_force_limit: u64,
     /// Feature counts.
     #[arg(long, value_delimiter = ',', default_values_t = [3usize, 4, 5, 6, 7, 8])]
-    ks: Vec<usize>,
+    pub ks: Vec<usize>,
     /// Constraint counts.
     #[arg(long, value_delimiter = ',', default_values_t = [10usize, 50, 100, 200])]
-    sizes: Vec<usize>,
+    pub sizes: Vec<usize>,
 }
 
 /// Random constraints through points near the simplex's centre, like a learner's answers.

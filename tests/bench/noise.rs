@@ -11,20 +11,20 @@ use irle_learner::strategy::Strategy;
 use irle_simulator::{Building, ExactSolver};
 
 /// Flags of `irle-bench noise`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct NoiseArgs {
     /// Evaluator seeds (each a different pattern of wrong answers).
     #[arg(long, default_value_t = 20)]
-    seeds: u64,
+    pub seeds: u64,
     /// Probability that the evaluator answers wrongly.
     #[arg(long, default_value_t = 0.1)]
-    noise: f64,
+    pub noise: f64,
     /// The query strategy.
     #[arg(long, value_parser = Strategy::parse, default_value = "active")]
-    strategy: Strategy,
+    pub strategy: Strategy,
     /// Answers the tolerant mode may overrule per run.
     #[arg(long, default_value_t = 10)]
-    tolerate: usize,
+    pub tolerate: usize,
 }
 
 pub fn run(args: &NoiseArgs) -> Result<()> {

@@ -2,7 +2,7 @@
 //! random linear evaluator, k = 4 and 8 (more with `--features`). Baseline in the same run: the
 //! paper's strategy on the rescue scenarios, and random pairs on the MDPs.
 
-use crate::floor;
+use super::floor;
 use anyhow::Result;
 use irle_common::{SplitMix64, Weights};
 use irle_evaluator::LinearEvaluator;
@@ -17,23 +17,23 @@ use irle_simulator::{Building, ExactSolver};
 use std::time::Instant;
 
 /// Flags of `irle-bench questions`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct QuestionsArgs {
     /// Random MDPs per feature count.
     #[arg(long, default_value_t = 5)]
-    seeds: u64,
+    pub seeds: u64,
     /// Feature counts of the random MDPs.
     #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8])]
-    features: Vec<usize>,
+    pub features: Vec<usize>,
     /// Grid side of the random MDPs (|S| = side^2).
     #[arg(long, default_value_t = 15)]
-    side: usize,
+    pub side: usize,
     /// Random secret weights per robot in the study of the building (0: no study).
     #[arg(long, default_value_t = 200)]
-    study: usize,
+    pub study: usize,
     /// Write SVG pictures (regret bound per strategy, the consistent set on the simplex) here.
     #[arg(long, value_name = "DIR")]
-    plots: Option<std::path::PathBuf>,
+    pub plots: Option<std::path::PathBuf>,
 }
 
 /// The strategies compared on random MDPs; `implied` (all vertex pairs, as the paper) only

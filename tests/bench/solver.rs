@@ -17,50 +17,50 @@ const WEIGHTS: [f64; 4] = [-0.4, 0.3, -0.2, 0.1];
 const SCIPY_SCRIPT: &str = include_str!("scipy_policy_iteration.py");
 
 /// Flags of `irle-bench solver`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct SolverArgs {
     /// Grid sides to run (|S| = side^2).
     #[arg(long, value_delimiter = ',', default_values_t = [32usize, 100, 317, 1000])]
-    sides: Vec<usize>,
+    pub sides: Vec<usize>,
     /// The discount factor.
     #[arg(long, default_value_t = 0.95)]
-    gamma: f64,
+    pub gamma: f64,
     /// Skip the value-iteration and scipy baselines above this many states (they are slow;
     /// scipy's sparse LU of a 10^6-state model takes minutes and gigabytes).
     #[arg(long, default_value_t = 200_000)]
-    baseline_limit: usize,
+    pub baseline_limit: usize,
     /// Also write each model as `.npz` and time loading it and solving it cold, in a process
     /// of its own (so its peak memory is load + solve alone).
     #[arg(long)]
-    npz: bool,
+    pub npz: bool,
     /// Also run scipy.sparse policy iteration on the same `.npz` (implies `--npz`); skipped,
     /// with a message, when the Python has no scipy.
     #[arg(long)]
-    scipy: bool,
+    pub scipy: bool,
     /// The Python for `--scipy` (default: the test suite's venv if built, else `python3`).
     #[arg(long)]
-    python: Option<PathBuf>,
+    pub python: Option<PathBuf>,
 }
 
 /// Flags of one size, run in its own process so peak memory is its own.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct OneArgs {
     #[arg(long)]
-    side: usize,
+    pub side: usize,
     #[arg(long)]
-    gamma: f64,
+    pub gamma: f64,
     #[arg(long)]
-    baseline: bool,
+    pub baseline: bool,
     /// Write the model here as `.npz` once measured.
     #[arg(long)]
-    write_npz: Option<PathBuf>,
+    pub write_npz: Option<PathBuf>,
 }
 
 /// Flags of a cold solve of a model file, run in its own process.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct FileArgs {
     #[arg(long)]
-    mdp: PathBuf,
+    pub mdp: PathBuf,
 }
 
 pub fn run(args: &SolverArgs) -> Result<()> {
@@ -89,13 +89,14 @@ pub fn run(args: &SolverArgs) -> Result<()> {
     let mut files = Vec::new();
     for side in &args.sides {
         let npz = (args.npz || args.scipy).then(|| scratch.join(format!("grid-{side}.npz")));
+        let one = OneArgs {
+            side: *side,
+            gamma: args.gamma,
+            baseline: side * side <= args.baseline_limit,
+            write_npz: npz.clone(),
+        };
         let mut command = Command::new(std::env::current_exe()?);
-        command.args(["solver-one", "--side", &side.to_string()]);
-        command.args(["--gamma", &args.gamma.to_string()]);
-        command.args((side * side <= args.baseline_limit).then_some("--baseline"));
-        if let Some(npz) = &npz {
-            command.arg("--write-npz").arg(npz);
-        }
+        command.args(super::Cli::flags(super::Command::SolverOne(one)));
         if print_child(command, side * side)? {
             files.extend(npz.map(|npz| (side * side, npz)));
         }
@@ -140,8 +141,9 @@ fn from_files(files: &[(usize, PathBuf)], python: Option<&Path>, limit: usize) -
     );
     for (states, npz) in files {
         let size = std::fs::metadata(npz)?.len() as f64 / 1e6;
+        let file = super::Command::SolverFile(FileArgs { mdp: npz.clone() });
         let mut command = Command::new(std::env::current_exe()?);
-        command.arg("solver-file").arg("--mdp").arg(npz);
+        command.args(super::Cli::flags(file));
         let output = command.output().context("solving a model file")?;
         anyhow::ensure!(
             output.status.success(),
@@ -189,7 +191,7 @@ fn numbers(line: &str, count: usize, child: &str) -> Result<Vec<f64>> {
 
 /// The Python to run the scipy baseline with, if it has scipy; else says why it is skipped.
 fn scipy_python(given: Option<&Path>) -> Option<PathBuf> {
-    let venv = crate::bin_dir().join("py-venv/bin/python");
+    let venv = super::bin_dir().join("py-venv/bin/python");
     let python = given.map(Path::to_path_buf).unwrap_or_else(|| {
         if venv.exists() {
             venv
@@ -281,7 +283,7 @@ pub fn one(args: &OneArgs) -> Result<()> {
     let started = Instant::now();
     solver.solve(&nearby)?;
     let same_s = started.elapsed().as_secs_f64();
-    let peak = crate::peak_memory_mib();
+    let peak = super::peak_memory_mib();
     let (vi, ratio) = if args.baseline {
         let started = Instant::now();
         value_iteration(&mdp, w.as_slice(), 1e-8);
@@ -318,7 +320,7 @@ pub fn file(args: &FileArgs) -> Result<()> {
     let solve_s = started.elapsed().as_secs_f64();
     println!(
         "{load_s:.3} {solve_s:.3} {:.0} {:.12}",
-        crate::peak_memory_mib(),
+        super::peak_memory_mib(),
         solution.eval
     );
     Ok(())

@@ -8,34 +8,36 @@
 use anyhow::{Context, Result, bail, ensure};
 use hdrhistogram::Histogram;
 use irle_common::SplitMix64;
+use irle_common::cli::CommandLine;
+use irle_ipc::Switch;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 /// Flags of `irle-bench stress`.
-#[derive(clap::Args)]
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct StressArgs {
     /// Learner processes asking concurrently.
     #[arg(long, default_value_t = 16)]
-    learners: usize,
+    pub learners: usize,
     /// Round trips in all, shared evenly among the learners.
     #[arg(long, default_value_t = 1_000_000)]
-    round_trips: usize,
+    pub round_trips: usize,
     /// Seed of the pauses (each learner's sleeps and the SIGSTOP/SIGCONT schedule).
     #[arg(long, default_value_t = 1)]
-    seed: u64,
+    pub seed: u64,
     /// Fail (and stop everything) if the run is not over after this many seconds.
     #[arg(long, default_value_t = 900)]
-    timeout_s: u64,
+    pub timeout_s: u64,
     /// Give the learners no wake words (`IRLE_WAKE_WORDS=off`), so every wake-up goes through
     /// iceoryx2's events.
     #[arg(long)]
-    no_wake_words: bool,
+    pub no_wake_words: bool,
     /// Fail if a round trip takes this long: a pause lasts at most 20 ms, and a wake-up that
     /// is lost is found again only when that learner is next stopped and continued (SIGCONT
     /// ends its wait) or after the minute-long slice.
     #[arg(long, default_value_t = 1500)]
-    stall_ms: u64,
+    pub stall_ms: u64,
 }
 
 /// How long either side blocks before it looks again on its own.
@@ -62,7 +64,7 @@ pub fn run(args: &StressArgs) -> Result<()> {
     let mut evaluator = None;
     let outcome = drive(args, &experiment, &out, &mut evaluator);
     if let Some(evaluator) = &mut evaluator {
-        crate::ipc::stop_child(evaluator);
+        super::ipc::stop_child(evaluator);
     }
     match outcome {
         Ok(()) => {
@@ -76,13 +78,10 @@ pub fn run(args: &StressArgs) -> Result<()> {
 
 /// Starts the evaluator of the run.
 fn start_evaluator(experiment: &str) -> Result<Child> {
-    crate::child_command(crate::bin_dir().join("irle-evaluator"))
-        .args([
-            &format!("--experiment={experiment}"),
-            "--name=bench",
-            "--weights=-0.3,-0.2,-0.1",
-        ])
-        .arg(format!("--idle-tick-ms={}", SLICE.as_millis()))
+    let slice = SLICE.as_millis() as u64;
+    let args = super::ipc::bench_evaluator(experiment, "-0.3,-0.2,-0.1", Some(slice));
+    super::child_command(super::bin_dir().join("irle-evaluator"))
+        .args(args.to_args()?)
         .stderr(Stdio::null())
         .spawn()
         .context("starting irle-evaluator")
@@ -101,10 +100,9 @@ fn drive(
     let mut children = Vec::new();
     for i in 0..args.learners {
         let path = out.join(format!("client-{i}.json"));
-        let mut child = learner_command(experiment, per_learner, args.seed, i, &path)?;
-        if args.no_wake_words {
-            child.arg("--wake-words=off");
-        }
+        let wake_words = !args.no_wake_words;
+        let mut child =
+            learner_command(experiment, per_learner, (args.seed, i), wake_words, &path)?;
         children.push((child.spawn().context("starting a learner")?, path));
     }
     std::thread::sleep(Duration::from_secs(1));
@@ -123,7 +121,7 @@ fn drive(
         }
         if started.elapsed() > bound {
             for &i in &running {
-                crate::ipc::stop_child(&mut children[i].0);
+                super::ipc::stop_child(&mut children[i].0);
             }
             bail!("the run hung: not over after {} s", args.timeout_s);
         }
@@ -148,25 +146,23 @@ fn drive(
 fn learner_command(
     experiment: &str,
     count: usize,
-    seed: u64,
-    index: usize,
+    (seed, index): (u64, usize),
+    wake_words: bool,
     output: &PathBuf,
 ) -> Result<Command> {
-    let mut command = crate::child_command(std::env::current_exe()?);
+    let client = super::ipc::ClientArgs {
+        target: experiment.to_string(),
+        k: 3,
+        count,
+        batch: 1,
+        start_at: 0.0,
+        pause_seed: Some(seed.wrapping_mul(1_000_003) + index as u64),
+        slice_ms: SLICE.as_millis() as u64,
+        wake_words: if wake_words { Switch::On } else { Switch::Off },
+    };
+    let mut command = super::child_command(std::env::current_exe()?);
     command
-        .args([
-            "ipc-client",
-            "--target",
-            experiment,
-            "--k",
-            "3",
-            "--count",
-            &count.to_string(),
-            "--pause-seed",
-            &(seed.wrapping_mul(1_000_003) + index as u64).to_string(),
-            "--slice-ms",
-            &SLICE.as_millis().to_string(),
-        ])
+        .args(super::Cli::flags(super::Command::IpcClient(client)))
         .stdout(std::fs::File::create(output)?)
         .stderr(std::fs::File::create(output.with_extension("err"))?);
     Ok(command)
