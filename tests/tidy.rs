@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-/// The workspace's crates, by directory.
+/// The workspace's crates, by directory: the product's, then the tests.
 const CRATES: [&str; 8] = [
     "common",
     "ipc",
@@ -15,15 +15,7 @@ const CRATES: [&str; 8] = [
 ];
 
 /// The product's crates (every one but the tests).
-const LIBRARIES: [&str; 7] = [
-    "common",
-    "ipc",
-    "simulator",
-    "learner",
-    "evaluator",
-    "launcher",
-    "bridge",
-];
+const LIBRARIES: &[&str] = CRATES.split_last().expect("crates").1;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -225,7 +217,7 @@ fn no_function_outside_tests_is_longer_than_100_lines() {
 /// Libraries log through `tracing`, so RUST_LOG filters all they say.
 #[test]
 fn libraries_log_through_tracing_not_stderr() {
-    let printing: Vec<String> = sources(&LIBRARIES)
+    let printing: Vec<String> = sources(LIBRARIES)
         .into_iter()
         .filter(|(name, _)| is_library(name))
         .filter(|(_, text)| {
@@ -277,7 +269,7 @@ fn the_launcher_writes_no_flag_literals() {
 /// Each library crate has one error enum; binaries add context to it.
 #[test]
 fn each_crate_has_one_error_enum() {
-    for krate in &LIBRARIES {
+    for krate in LIBRARIES {
         let enums: Vec<String> = sources(&[krate])
             .into_iter()
             .flat_map(|(name, text)| {
