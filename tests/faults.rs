@@ -317,6 +317,7 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
         evaluator: "w1".into(),
         strategy: "paper".into(),
         n_features: 3,
+        sign: Some("negative".into()),
         queries: Vec::new(),
     };
     irle_learner::state::save(&state_dir.join("learner-walker-w1.state"), &other).unwrap();

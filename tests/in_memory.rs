@@ -21,7 +21,7 @@ fn learner<E: Evaluator>(
     evaluator: E,
     settings: LearnerSettings,
 ) -> Learner<LocalSolver<'_>, E> {
-    let problem = Problem::new(mdp.n_features(), WeightSign::Negative);
+    let problem = Problem::new(mdp.n_features(), WeightSign::NEGATIVE);
     Learner::new(
         problem,
         &settings,

@@ -773,7 +773,7 @@ fn many_feature_learner(experiment: &str, rule: irle_learner::Strategy) -> Comma
 fn many_feature_args(experiment: &str, rule: irle_learner::Strategy) -> irle_learner::cli::Args {
     let mut args = learner_args(experiment, "grid", "hidden", &format!("grid-{rule}"));
     (args.strategy, args.features) = (rule, 10);
-    (args.sign, args.seed) = (irle_learner::WeightSign::Positive, 7);
+    (args.sign, args.seed) = (irle_learner::WeightSign::POSITIVE, 7);
     args
 }
 
@@ -794,7 +794,7 @@ fn many_feature_run(
     };
     let hidden = irle_common::Weights::new(hidden.to_vec()).unwrap();
     irle_launcher::experiment::learn(
-        irle_learner::Problem::new(hidden.len(), irle_learner::WeightSign::Positive),
+        irle_learner::Problem::new(hidden.len(), irle_learner::WeightSign::POSITIVE),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(irle_evaluator::LinearEvaluator::new(hidden)),
         irle_learner::RunSettings::of(settings),

@@ -29,7 +29,7 @@ fn sampled_run(
         seed,
         ..LearnerSettings::default()
     };
-    let problem = Problem::new(k, WeightSign::Positive);
+    let problem = Problem::new(k, WeightSign::POSITIVE);
     experiment::learn(problem, solver, evaluator, RunSettings::of(settings)).unwrap()
 }
 
@@ -101,7 +101,8 @@ fn without_advantage_features_the_stop_is_sampled() {
 #[test]
 fn the_certificate_agrees_with_an_exhaustive_check_on_a_small_mdp() {
     use irle_learner::polytope::Polytope;
-    let (k, sign) = (3, WeightSign::Positive);
+    let k = 3;
+    let signs = irle_learner::Signs::uniform(irle_learner::FeatureSign::Positive, k);
     let (mut certified, mut refuted) = (0, 0);
     for seed in 0..6 {
         let mdp = gridworld(2, k, 0.9, 7 + seed).unwrap();
@@ -136,7 +137,7 @@ fn the_certificate_agrees_with_an_exhaustive_check_on_a_small_mdp() {
             };
             let vertices = Polytope::from_constraints(k, &constraints).unwrap();
             let exhaustive = vertices.vertices().iter().any(|v| beats(&v.point));
-            match certify(&check.advantages, &constraints, &[], sign, 1e-10).unwrap() {
+            match certify(&check.advantages, &constraints, &[], &signs, 1e-10).unwrap() {
                 Certificate::Optimal => {
                     assert!(!exhaustive, "seed {seed}: certified, but a policy beats it");
                     certified += 1;
@@ -152,7 +153,7 @@ fn the_certificate_agrees_with_an_exhaustive_check_on_a_small_mdp() {
             let judge = LinearEvaluator::new(Weights::new(hidden.clone()).unwrap());
             let mu = |v: &Vec<f64>| irle_common::FeatureExpectations::new(v.clone()).unwrap();
             let verdict = judge.verdict(&mu(a), &mu(b)).unwrap();
-            constraints.extend(sign.verdict_constraint(a, b, verdict));
+            constraints.extend(signs.verdict_constraint(a, b, verdict));
         }
     }
     assert!(

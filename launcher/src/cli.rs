@@ -245,8 +245,10 @@ pub struct ReproduceArgs {
     /// pair of candidate policies whose worse answer leaves fewest, the fewest questions).
     #[arg(long, value_parser = Strategy::parse, default_value = "paper")]
     pub strategy: Strategy,
-    /// The sign of the objectives' weights: negative (every feature undesirable) or positive.
-    #[arg(long, value_parser = WeightSign::parse, default_value = "negative")]
+    /// Which way the features count: `negative` (the paper's: every weight at most 0),
+    /// `positive`, `any` (unknown: the learners find out; not with --strategy paper), or one
+    /// of +, - and ? per feature (e.g. --sign=-,-,?).
+    #[arg(long, value_parser = WeightSign::parse, default_value = "negative", allow_hyphen_values = true)]
     pub sign: WeightSign,
     /// Let the learners of one objective start from each other's answers: each robot's
     /// learner starts from the answers its evaluator gave the robots before it (building

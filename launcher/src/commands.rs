@@ -193,7 +193,7 @@ fn reproduce_in_process(
             tolerate: args.evaluators.tolerate,
             ..irle_learner::LearnerSettings::of(args.strategy)
         },
-        sign: args.sign,
+        sign: args.sign.clone(),
     };
     let tables = if args.share_answers {
         experiment::reproduce_with_shared_answers(building, &learning)
@@ -215,7 +215,7 @@ fn reproduce_across_processes(
     let (service, evaluators) = (&args.service, &args.evaluators);
     let options = reproduce::PaperOptions {
         strategy: args.strategy,
-        sign: args.sign,
+        sign: args.sign.clone(),
         noise: evaluators.noise,
         noise_seed: evaluators.noise_seed,
         think_ms: evaluators.think_ms,

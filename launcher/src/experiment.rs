@@ -70,7 +70,7 @@ impl Learning {
     pub fn of(strategy: Strategy) -> Self {
         Self {
             settings: LearnerSettings::of(strategy),
-            sign: WeightSign::Negative,
+            sign: WeightSign::NEGATIVE,
         }
     }
 }
@@ -96,7 +96,7 @@ pub fn learn_with_prior(
     let (_, mdp) = &building.robots()[robot];
     let (_, weights) = &building.objectives()[objective];
     let evaluator = LocalEvaluator(LinearEvaluator::new(weights.clone()));
-    let problem = Problem::new(mdp.n_features(), learning.sign).with_prior(prior);
+    let problem = Problem::new(mdp.n_features(), learning.sign.clone()).with_prior(prior);
     let solver = LocalSolver(ExactSolver::new(mdp));
     learn(
         problem,
@@ -116,7 +116,7 @@ pub fn learn_with_judge<J: irle_evaluator::Judge>(
     lead: u32,
 ) -> Result<LearnerReport, Error> {
     let (name, mdp) = &building.robots()[robot];
-    let problem = Problem::new(mdp.n_features(), learning.sign);
+    let problem = Problem::new(mdp.n_features(), learning.sign.clone());
     let settings = RunSettings {
         confirm: lead,
         ..RunSettings::of(learning.settings.clone())
@@ -201,7 +201,9 @@ fn reproduce_runs(building: &Building, learning: &Learning, share: bool) -> Resu
                 });
             }
             if share {
-                pool.extend(answer_constraints(&report.queries, learning.sign));
+                let signs = learning.sign.of(building.robots()[robot].1.n_features());
+                let signs = signs.map_err(|m| Error::Learn(irle_learner::Error::Unsupported(m)))?;
+                pool.extend(answer_constraints(&report.queries, &signs));
             }
             row.push(LearnedCell {
                 weights: report.weights.as_slice().to_vec(),

@@ -20,7 +20,8 @@
 //! ```
 //!
 //! Instead of a building, `[[models]]` (name, file) serve general MDP files as robots, with any
-//! number of features; `sign = "positive"` says the weights are positive (default negative).
+//! number of features. `sign` (top level, or on a learner) says which way the features count:
+//! `"negative"` (the default), `"positive"`, `"any"`, or one of `+`, `-`, `?` per feature.
 //! Relative paths are relative to the experiment file.
 
 use crate::Error;
@@ -76,6 +77,7 @@ struct RawLearner {
     evaluator: String,
     strategy: Option<String>,
     name: Option<String>,
+    sign: Option<String>,
 }
 
 /// A parsed, checked experiment: the launch plan.
@@ -112,7 +114,10 @@ pub fn load(
     let raw: RawExperiment = toml::from_str(&text).map_err(|e| fail(e.to_string()))?;
     let base = path.parent().unwrap_or(Path::new("."));
     let robots = robots(&raw, base).map_err(fail)?;
-    let sign = WeightSign::parse(raw.sign.as_deref().unwrap_or("negative")).map_err(fail)?;
+    let sign = match &raw.sign {
+        Some(text) => WeightSign::parse(text).map_err(fail)?,
+        None => WeightSign::NEGATIVE,
+    };
     let mut evaluators = Vec::new();
     let mut remote_evaluators = Vec::new();
     for e in &raw.evaluators {
@@ -124,7 +129,7 @@ pub fn load(
             evaluators.push(local_evaluator(e, &raw.learners, &robots).map_err(fail)?);
         }
     }
-    let learners = learners(&raw.learners, &robots, sign).map_err(fail)?;
+    let learners = learners(&raw.learners, &robots, &sign).map_err(fail)?;
     let plan = LaunchPlan {
         service: service.clone(),
         bin_dir,
@@ -318,7 +323,7 @@ fn check_weight_count(
 fn learners(
     raw: &[RawLearner],
     robots: &Robots,
-    sign: WeightSign,
+    sign: &WeightSign,
 ) -> Result<Vec<LearnerSpec>, String> {
     let mut learners: Vec<LearnerSpec> = Vec::new();
     for l in raw {
@@ -340,7 +345,17 @@ fn learners(
         args.strategy = Strategy::parse(l.strategy.as_deref().unwrap_or(Strategy::Split.name()))?;
         args.features = feature_names.len();
         args.feature_names = feature_names.clone();
-        args.sign = sign;
+        args.sign = match &l.sign {
+            Some(text) => WeightSign::parse(text)?,
+            None => sign.clone(),
+        };
+        let signs = args.sign.of(args.features)?;
+        if args.strategy == Strategy::Paper && !signs.all_known() {
+            return Err(format!(
+                "learner of {}: the paper's strategy needs every feature's sign, not {}",
+                l.robot, args.sign
+            ));
+        }
         let name = l.name.clone().unwrap_or_else(|| args.learner_name());
         irle_common::cli::parse_experiment(&name).map_err(|m| format!("learner name: {m}"))?;
         if learners.iter().any(|other| other.name == name) {

@@ -225,7 +225,7 @@ impl Default for PaperOptions {
     fn default() -> Self {
         Self {
             strategy: Strategy::Paper,
-            sign: WeightSign::Negative,
+            sign: WeightSign::NEGATIVE,
             noise: 0.0,
             noise_seed: 1,
             think_ms: 0,
@@ -276,7 +276,7 @@ pub fn paper_plan(
             };
             let mut args = LearnerArgs::new(robot.as_str(), objective.as_str());
             args.strategy = options.strategy;
-            args.sign = options.sign;
+            args.sign = options.sign.clone();
             args.features = mdp.n_features();
             args.confirm = options.confirm;
             args.tolerate = options.tolerate;

@@ -1,8 +1,9 @@
 //! The `irle-learner` command line, typed, so the launcher builds it as a value.
 
-use crate::problem::{Problem, WeightSign};
+use crate::problem::Problem;
 use crate::run::RunSettings;
 use crate::settings::{Backend, LearnerSettings};
+use crate::sign::WeightSign;
 use crate::state::{self, LearnerState, STATE_VERSION};
 use crate::strategy::Strategy;
 use irle_ipc::ServiceArgs;
@@ -38,8 +39,10 @@ pub struct Args {
     /// The number of features.
     #[arg(long, default_value_t = 3)]
     pub features: usize,
-    /// The sign of the weights: negative (every feature undesirable) or positive.
-    #[arg(long, value_parser = WeightSign::parse, default_value = "negative")]
+    /// Which way the features count: `negative` (every weight at most 0, the paper's),
+    /// `positive`, `any` (unknown: the learner finds out), or one of +, - and ? per feature
+    /// (e.g. --sign=+,-,?).
+    #[arg(long, value_parser = WeightSign::parse, default_value = "negative", allow_hyphen_values = true)]
     pub sign: WeightSign,
     /// This learner's name in service names and questions (default: <robot>-<evaluator>).
     #[arg(long)]
@@ -98,7 +101,7 @@ impl Args {
                 "--resume needs --state FILE".into(),
             ));
         }
-        let prior = state::shared_answers(&self.prior, &self.evaluator, self.features, self.sign)?;
+        let prior = state::shared_answers(&self.prior, &self.evaluator, self.features, &self.sign)?;
         if !self.prior.is_empty() {
             let shared = irle_common::cli::count(prior.len(), "shared answer");
             tracing::info!("{name} starts from {shared}");
@@ -108,8 +111,12 @@ impl Args {
             None => None,
         };
         let learner = self.settings();
-        learner.resolve(self.features)?;
-        let problem = Problem::new(self.features, self.sign).with_prior(prior);
+        let signs = self
+            .sign
+            .of(self.features)
+            .map_err(crate::Error::Unsupported)?;
+        learner.resolve(&signs)?;
+        let problem = Problem::new(self.features, self.sign.clone()).with_prior(prior);
         Ok((
             problem,
             RunSettings {
@@ -140,6 +147,7 @@ impl Args {
             evaluator: self.evaluator.clone(),
             strategy: self.strategy.name().to_string(),
             n_features: self.features as u32,
+            sign: Some(self.sign.name()),
             queries: Vec::new(),
         }
     }
@@ -165,7 +173,7 @@ mod tests {
         assert_eq!(args.reparse().unwrap(), args);
         args.strategy = Strategy::VolumeRemoval;
         args.learner = Backend::Samples;
-        args.sign = WeightSign::Positive;
+        args.sign = WeightSign::parse("+,-,?").unwrap();
         args.service.experiment = "x--rel".into();
         args.prior = vec!["/tmp/a.state".into(), "/tmp/b.state".into()];
         args.state = Some("/tmp/c.state".into());

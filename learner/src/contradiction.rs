@@ -3,7 +3,8 @@
 
 use crate::constraint::Constraint;
 use crate::lp::{self, LpOutcome};
-use crate::problem::{Query, WeightSign, answer_constraints};
+use crate::problem::{Query, answer_constraints};
+use crate::sign::Signs;
 
 /// A margin above this makes a set of strict answers satisfiable.
 const MARGIN: f64 = 1e-9;
@@ -12,7 +13,7 @@ const MARGIN: f64 = 1e-9;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Contradiction {
     /// The signs every weight vector was to have.
-    pub sign: WeightSign,
+    pub signs: Signs,
     /// A small set of the run's questions that already contradict each other: their number
     /// (1-based, in asking order) and their record.
     pub questions: Vec<(usize, Query)>,
@@ -35,13 +36,29 @@ impl std::fmt::Display for Contradiction {
                 )
             })
             .collect();
-        write!(
-            f,
-            "no linear evaluator with {} gives these {} answers: {}",
-            self.sign.describe(),
-            named.len(),
-            named.join("; ")
-        )
+        let signs = self.signs.describe();
+        if named.is_empty() {
+            write!(
+                f,
+                "no linear evaluator with {signs} gives these answers together with the ones \
+                 shared from other learners"
+            )?;
+        } else {
+            write!(
+                f,
+                "no linear evaluator with {signs} gives these {} answers: {}",
+                named.len(),
+                named.join("; ")
+            )?;
+        }
+        if self.signs.all_known() {
+            // The answers may be consistent once a feature may count the other way.
+            write!(
+                f,
+                "; if a feature may count either way, learn with --sign any (or ? for it)"
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -62,17 +79,20 @@ pub(crate) fn find(
     n_base: usize,
     constraints: &[Constraint],
     queries: &[Query],
-    sign: WeightSign,
+    signs: &Signs,
 ) -> Contradiction {
     let (base, answers) = constraints.split_at(n_base.min(constraints.len()));
     let kept = deletion_filter(dimension, base, answers);
-    let derived = answer_constraints(queries, sign);
+    let derived = answer_constraints(queries, signs);
     let questions = kept
         .iter()
         .filter_map(|constraint| derived.iter().position(|c| same(c, constraint)))
         .map(|q| (q + 1, queries[q].clone()))
         .collect();
-    Contradiction { sign, questions }
+    Contradiction {
+        signs: signs.clone(),
+        questions,
+    }
 }
 
 /// A small subset of `answers` that with `base` is already unsatisfiable: each answer the

@@ -47,18 +47,20 @@ impl<S: RlSolver, E: Evaluator> Learner<S, E> {
                 "a learner needs at least one feature".into(),
             ));
         }
-        if let Some(wrong) = problem.prior.iter().find(|c| c.normal.len() != k) {
+        let signs = problem.sign.of(k).map_err(Error::Unsupported)?;
+        let m = signs.dimension();
+        if let Some(wrong) = problem.prior.iter().find(|c| c.normal.len() != m) {
             return Err(Error::Dimension {
-                expected: k,
+                expected: m,
                 actual: wrong.normal.len(),
             });
         }
-        let backend = match settings.resolve(k)? {
+        let backend = match settings.resolve(&signs)? {
             Backend::Samples => Engine::Samples(Box::new(SampleLearner::new(
-                problem, settings, solver, evaluator,
+                problem, signs, settings, solver, evaluator,
             ))),
             Backend::Vertices | Backend::Auto => Engine::Vertices(Box::new(VertexLearner::new(
-                problem, settings, solver, evaluator,
+                problem, signs, settings, solver, evaluator,
             ))),
         };
         Ok(Self { backend })

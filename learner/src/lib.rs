@@ -6,6 +6,7 @@
 //! process. Durability ([`replay`]) and majority voting ([`voting`]) are port decorators.
 //!
 //! - [`problem`]: what a run starts from (features, sign, shared answers), and [`Query`];
+//! - [`sign`]: which way each feature counts, and the map between the learner's space and w;
 //! - [`settings`]: [`LearnerSettings`], with the one [`Strategy`] and the [`settings::Backend`];
 //! - [`strategy`]: the strategies and their choice of question;
 //! - [`engine`]: [`Learner`], which runs a strategy on W's vertices or on samples of W;
@@ -37,6 +38,7 @@ pub mod report;
 pub mod run;
 pub mod samples;
 pub mod settings;
+pub mod sign;
 pub mod split;
 pub mod state;
 pub mod strategy;
@@ -44,10 +46,11 @@ mod vertices;
 pub mod voting;
 
 pub use engine::{Learner, Step};
-pub use problem::{Problem, Query, WeightSign, answer_constraints};
+pub use problem::{Problem, Query, answer_constraints};
 pub use report::{IterationRecord, LearnerReport, Outcome, Snapshot};
 pub use run::{Ports, RunSettings, run};
 pub use settings::{Backend, LearnerSettings};
+pub use sign::{FeatureSign, Signs, WeightSign};
 pub use strategy::Strategy;
 
 /// Everything that can stop a learning run short of an outcome: a port that failed, settings

@@ -1,94 +1,18 @@
-//! The problem a learner solves: how many features, which sign the evaluator's weights have,
-//! and what is already known (answers the same evaluator gave other learners); and the record
-//! of one question and its answer.
+//! The problem a learner solves: how many features, which way each counts, and what is
+//! already known (answers the same evaluator gave other learners); and the record of one
+//! question and its answer.
 
 use crate::constraint::Constraint;
+use crate::sign::{Signs, WeightSign};
 use irle_common::Verdict;
 use serde::Serialize;
-
-/// Which sign the evaluator's weights have; the learner works in u = sign * w on the simplex.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WeightSign {
-    /// w = u: all features desirable.
-    Positive,
-    /// w = -u: all features undesirable (the paper's experiment).
-    Negative,
-}
-
-impl serde::Serialize for WeightSign {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        serializer.serialize_str(self.name())
-    }
-}
-
-impl WeightSign {
-    /// The sign's name on command lines and in files: positive or negative.
-    pub fn name(self) -> &'static str {
-        match self {
-            WeightSign::Positive => "positive",
-            WeightSign::Negative => "negative",
-        }
-    }
-
-    /// The sign called `name`, or an error that names both.
-    pub fn parse(name: &str) -> Result<Self, String> {
-        [WeightSign::Positive, WeightSign::Negative]
-            .into_iter()
-            .find(|sign| sign.name() == name)
-            .ok_or_else(|| format!("sign {name:?} is neither \"positive\" nor \"negative\""))
-    }
-
-    /// w = factor * u.
-    pub fn factor(self) -> f64 {
-        match self {
-            WeightSign::Positive => 1.0,
-            WeightSign::Negative => -1.0,
-        }
-    }
-
-    /// What every consistent weight vector looks like, in words (for messages).
-    pub fn describe(self) -> &'static str {
-        match self {
-            WeightSign::Negative => "every weight <= 0",
-            WeightSign::Positive => "every weight >= 0",
-        }
-    }
-
-    /// The u-space normal of the hyperplane where mu' and mu'' are worth the same.
-    pub fn difference(self, first: &[f64], second: &[f64]) -> Vec<f64> {
-        let factor = self.factor();
-        first
-            .iter()
-            .zip(second)
-            .map(|(a, b)| factor * (a - b))
-            .collect()
-    }
-
-    /// The constraint a verdict on (mu', mu'') puts on u; `None` if the two are the same.
-    /// This is the one place a verdict becomes a constraint.
-    pub fn verdict_constraint(
-        self,
-        first: &[f64],
-        second: &[f64],
-        verdict: Verdict,
-    ) -> Option<Constraint> {
-        let difference = self.difference(first, second);
-        match verdict {
-            Verdict::PreferFirst => Constraint::greater(difference, 0.0),
-            Verdict::PreferSecond => {
-                Constraint::greater(difference.iter().map(|d| -d).collect(), 0.0)
-            }
-            Verdict::Indifferent => Constraint::equal(difference, 0.0),
-        }
-    }
-}
 
 /// What a learning run starts from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Problem {
     /// The number of features k.
     pub n_features: usize,
-    /// The sign of the evaluator's weights.
+    /// The signs of the evaluator's weights.
     pub sign: WeightSign,
     /// Constraints (u space) from answers the same evaluator gave other learners
     /// ([`answer_constraints`]); they narrow W before the first question.
@@ -136,14 +60,15 @@ impl Query {
     }
 }
 
-/// The constraints (u space) that a run's answers impose, for other learners of the same
-/// evaluator and features: a verdict depends only on the two feature expectations.
-pub fn answer_constraints(queries: &[Query], sign: WeightSign) -> Vec<Constraint> {
+/// The constraints (u space, for `signs`) that a run's answers impose, for other learners of
+/// the same evaluator and features: a verdict depends only on the two feature expectations, so
+/// answers given to a learner of other signs count too.
+pub fn answer_constraints(queries: &[Query], signs: &Signs) -> Vec<Constraint> {
     queries
         .iter()
         .filter_map(|q| {
             let verdict = q.verdict().unwrap_or(Verdict::Indifferent);
-            sign.verdict_constraint(&q.first_mu, &q.second_mu, verdict)
+            signs.verdict_constraint(&q.first_mu, &q.second_mu, verdict)
         })
         .collect()
 }

@@ -27,9 +27,10 @@ use crate::constraint::{Constraint, Relation};
 use crate::contradiction;
 use crate::lp::{self, LpOutcome};
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
-use crate::problem::{Problem, Query, WeightSign};
+use crate::problem::{Problem, Query};
 use crate::report::{Budget, IterationRecord, LearnerReport, Outcome, Snapshot};
 use crate::settings::{Backend, LearnerSettings};
+use crate::sign::Signs;
 use crate::split::Pool;
 use crate::strategy::Strategy;
 use crate::{Error, Step};
@@ -43,8 +44,12 @@ pub(crate) struct SampleLearner<S, E> {
     solver: S,
     evaluator: E,
     settings: LearnerSettings,
-    sign: WeightSign,
+    /// Which way each feature counts, and the map from u to w.
+    signs: Signs,
+    /// The number of features.
     k: usize,
+    /// The number of coordinates of u.
+    dimension: usize,
     rng: SplitMix64,
     /// The simplex, the prior answers, then this run's answers (u space).
     constraints: Vec<Constraint>,
@@ -60,24 +65,26 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
     /// A learner of `problem` asking as `settings` say (the strategy runs without vertices).
     pub(crate) fn new(
         problem: Problem,
+        signs: Signs,
         settings: &LearnerSettings,
         solver: S,
         evaluator: E,
     ) -> Self {
-        let k = problem.n_features;
-        let mut constraints = Constraint::simplex(k);
+        let (k, dimension) = (problem.n_features, signs.dimension());
+        let mut constraints = Constraint::simplex(dimension);
         constraints.extend(problem.prior);
         Self {
             solver,
             evaluator,
             settings: settings.clone(),
-            sign: problem.sign,
+            signs,
             k,
+            dimension,
             rng: SplitMix64::new(settings.seed),
             constraints,
             queries: Vec::new(),
             history: Vec::new(),
-            centre: vec![1.0 / k as f64; k],
+            centre: vec![1.0 / dimension as f64; dimension],
             rounds: 0,
             outcome: None,
         }
@@ -101,18 +108,18 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
             return Ok(Step::Done(outcome.clone()));
         }
         self.rounds += 1;
-        let k = self.k;
-        let centre = match lp::chebyshev_center(k, &self.constraints) {
-            LpOutcome::Optimal { point, .. } => point[..k].to_vec(),
+        let m = self.dimension;
+        let centre = match lp::chebyshev_center(m, &self.constraints) {
+            LpOutcome::Optimal { point, .. } => point[..m].to_vec(),
             _ => {
-                let found =
-                    contradiction::find(k, k + 1, &self.constraints, &self.queries, self.sign);
+                let (constraints, queries) = (&self.constraints, &self.queries);
+                let found = contradiction::find(m, m + 1, constraints, queries, &self.signs);
                 return Ok(self.finish(Outcome::Inconsistent(found)));
             }
         };
         self.centre.clone_from(&centre);
-        let sign = self.sign;
-        let to_w = move |u: &[f64]| Weights::new(u.iter().map(|x| sign.factor() * x).collect());
+        let signs = self.signs.clone();
+        let to_w = move |u: &[f64]| Weights::new(signs.solving_weights(u));
         let (round, gains, certified) = self.look(&centre, &to_w)?;
         let tolerance = self.settings.certificate_tolerance * round.scale(0);
         let best_gain = gains.iter().copied().fold(0.0f64, f64::max);
@@ -138,7 +145,8 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
                 .max_by(|a, b| gains[*a].total_cmp(&gains[*b]).then(b.cmp(a)))
                 .unwrap_or(0);
         let strategy = self.settings.strategy;
-        let (first, second) = round.choose(strategy, strongest, &centre, sign, &mut self.rng);
+        let (first, second) =
+            round.choose(strategy, strongest, &centre, &self.signs, &mut self.rng);
         self.ask(&round.policies[first], &round.policies[second])?;
         Ok(Step::Continue)
     }
@@ -146,7 +154,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
     /// The round at `centre`: the current policy (index 0) and the samples' policies, the
     /// most each could gain over it in W, and whether the exact certificate holds.
     fn look(&mut self, centre: &[f64], to_w: &ToWeights) -> Result<(Round, Vec<f64>, bool), Error> {
-        let (sign, constraints) = (self.sign, &self.constraints);
+        let (signs, constraints) = (&self.signs, &self.constraints);
         let mut round = Round::new(self.k);
         round.add(
             self.solver.solve(&to_w(centre)?).map_err(Error::Solver)?,
@@ -161,7 +169,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
         );
         round.solve(&mut self.solver, to_w, points)?;
         let tolerance = self.settings.certificate_tolerance * round.scale(0);
-        let mut gains = round.gains(constraints, sign, 1);
+        let mut gains = round.gains(constraints, signs, 1);
         let mut certified = false;
         if gains.iter().all(|g| *g <= tolerance) {
             let check = certificate(
@@ -171,7 +179,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
                 &mut round,
                 &mut gains,
                 constraints,
-                (sign, tolerance),
+                (signs, tolerance),
             )?;
             match check {
                 Some(Certificate::Optimal) => certified = true,
@@ -181,7 +189,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
                     let known = round.policies.len();
                     let points = look_harder(constraints, centre, &self.settings, &mut self.rng);
                     round.solve(&mut self.solver, to_w, points)?;
-                    gains.extend(round.gains(constraints, sign, known));
+                    gains.extend(round.gains(constraints, signs, known));
                 }
             }
         }
@@ -200,7 +208,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
             .map_err(Error::Evaluator)?;
         let (first_mu, second_mu) = (first.mu.as_slice(), second.mu.as_slice());
         self.constraints
-            .extend(self.sign.verdict_constraint(first_mu, second_mu, verdict));
+            .extend(self.signs.verdict_constraint(first_mu, second_mu, verdict));
         self.queries.push(Query {
             iteration: self.rounds,
             first_weights: Vec::new(),
@@ -214,9 +222,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
 
     /// The current estimate, in w space.
     fn weights(&self) -> Result<Weights, Error> {
-        Ok(Weights::new(
-            self.centre.iter().map(|x| self.sign.factor() * x).collect(),
-        )?)
+        Ok(Weights::new(self.signs.reported_weights(&self.centre))?)
     }
 
     /// The report of the run so far.
@@ -266,13 +272,10 @@ pub fn certify(
     advantages: &[Vec<f64>],
     constraints: &[Constraint],
     points: &[Vec<f64>],
-    sign: WeightSign,
+    signs: &Signs,
     tolerance: f64,
 ) -> Option<Certificate> {
-    let directions: Vec<Vec<f64>> = advantages
-        .iter()
-        .map(|g| g.iter().map(|x| sign.factor() * x).collect())
-        .collect();
+    let directions: Vec<Vec<f64>> = advantages.iter().map(|g| signs.values(g)).collect();
     // The largest value of each advantage at the points; the LPs then go from the advantages
     // nearest to positive there, where a witness is likeliest, so a refuted policy costs few.
     let mut nearest: Vec<(f64, usize)> = Vec::with_capacity(directions.len());
@@ -311,7 +314,7 @@ fn certificate<S: RlSolver>(
     round: &mut Round,
     gains: &mut Vec<f64>,
     constraints: &[Constraint],
-    (sign, tolerance): (WeightSign, f64),
+    (signs, tolerance): (&Signs, f64),
 ) -> Result<Option<Certificate>, Error> {
     let check = solver
         .optimality_check(&to_w(centre)?)
@@ -321,19 +324,19 @@ fn certificate<S: RlSolver>(
     };
     let mut open = check.advantages;
     loop {
-        let point = match certify(&open, constraints, &round.points, sign, tolerance) {
+        let point = match certify(&open, constraints, &round.points, signs, tolerance) {
             Some(Certificate::Witness(point)) => point,
             decided => return Ok(decided),
         };
         let known = round.policies.len();
         round.solve(solver, to_w, vec![point.clone()])?;
-        let new = round.gains(constraints, sign, known);
+        let new = round.gains(constraints, signs, known);
         let gainful = new.iter().any(|g| *g > tolerance);
         gains.extend(new);
         if gainful {
             return Ok(Some(Certificate::Witness(point)));
         }
-        open.retain(|g| sign.factor() * dot(g, &point) <= tolerance);
+        open.retain(|g| dot(&signs.values(g), &point) <= tolerance);
     }
 }
 
@@ -433,12 +436,12 @@ impl Round {
 
     /// The most each policy from index `from` on could gain over the current policy somewhere
     /// in W (an LP each).
-    fn gains(&self, constraints: &[Constraint], sign: WeightSign, from: usize) -> Vec<f64> {
+    fn gains(&self, constraints: &[Constraint], signs: &Signs, from: usize) -> Vec<f64> {
         let current = self.policies[0].mu.as_slice();
         self.policies[from.max(1)..]
             .iter()
             .map(|policy| {
-                let direction = sign.difference(policy.mu.as_slice(), current);
+                let direction = signs.difference(policy.mu.as_slice(), current);
                 match lp::range(&direction, constraints).1 {
                     LpOutcome::Optimal { value, .. } => value,
                     _ => 0.0,
@@ -454,7 +457,7 @@ impl Round {
         rule: Strategy,
         strongest: usize,
         centre: &[f64],
-        sign: WeightSign,
+        signs: &Signs,
         rng: &mut SplitMix64,
     ) -> (usize, usize) {
         if rule == Strategy::Random {
@@ -464,7 +467,7 @@ impl Round {
             return (i, j);
         }
         if rule == Strategy::Split {
-            return self.split(centre, sign).unwrap_or((0, strongest));
+            return self.split(centre, signs).unwrap_or((0, strongest));
         }
         // Pairs among the current policy and up to 12 other policies (the most sampled), with
         // the smaller share of samples on either side of their hyperplane and its distance
@@ -478,7 +481,7 @@ impl Round {
         let mut splitting = Vec::new();
         for (a, i) in pool.iter().enumerate() {
             for j in &pool[a + 1..] {
-                let d = sign.difference(
+                let d = signs.difference(
                     self.policies[*i].mu.as_slice(),
                     self.policies[*j].mu.as_slice(),
                 );
@@ -503,11 +506,11 @@ impl Round {
 
 impl Round {
     /// The split rule over the round's policies, the samples as witnesses.
-    fn split(&self, centre: &[f64], sign: WeightSign) -> Option<(usize, usize)> {
+    fn split(&self, centre: &[f64], signs: &Signs) -> Option<(usize, usize)> {
         let values: Vec<Vec<f64>> = self
             .policies
             .iter()
-            .map(|p| p.mu.as_slice().iter().map(|m| sign.factor() * m).collect())
+            .map(|p| signs.values(p.mu.as_slice()))
             .collect();
         // The centre is a point of W too, with the current policy (index 0) optimal there.
         let witnesses: Vec<(Vec<f64>, usize)> = self

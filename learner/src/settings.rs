@@ -2,6 +2,7 @@
 //! that chooses the questions and, with [`Backend`], which learner runs it.
 
 use crate::Error;
+use crate::sign::Signs;
 use crate::strategy::Strategy;
 
 /// Which learner runs the strategy (`--learner`).
@@ -73,9 +74,18 @@ impl LearnerSettings {
         }
     }
 
-    /// The learner that runs these settings on `n_features` features (never `Auto`), or why
+    /// The learner that runs these settings on features of `signs` (never `Auto`), or why
     /// none can.
-    pub fn resolve(&self, n_features: usize) -> Result<Backend, Error> {
+    pub fn resolve(&self, signs: &Signs) -> Result<Backend, Error> {
+        let n_features = signs.n_features();
+        if self.strategy == Strategy::Paper && !signs.all_known() {
+            return Err(Error::Unsupported(format!(
+                "the paper's strategy keeps the paper's simplex, which needs every feature's sign \
+                 (the sign is {}): give them (--sign negative, positive, or a list of + and -), \
+                 or use another strategy (--strategy split)",
+                signs.given()
+            )));
+        }
         let wanted = match self.backend {
             Backend::Auto
                 if n_features > VERTEX_FREE_ABOVE && self.strategy.runs_without_vertices() =>

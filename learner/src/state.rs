@@ -13,15 +13,20 @@
 
 use crate::Error;
 use crate::constraint::Constraint;
-use crate::problem::{Query, WeightSign, answer_constraints};
+use crate::problem::{Query, answer_constraints};
 use crate::replay::Journal;
+use crate::sign::WeightSign;
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 
-/// The state file format this build writes and reads.
-pub const STATE_VERSION: u32 = 2;
+/// The state file format this build writes.
+pub const STATE_VERSION: u32 = 3;
+
+/// The format before the sign was recorded, still read: an answer does not depend on the
+/// sign the learner assumed, so its answers resume any learner of the same setup.
+const UNSIGNED_VERSION: u32 = 2;
 
 /// The first bytes of every state file of this format.
 const MAGIC: &[u8; 8] = b"IRLESTAT";
@@ -48,15 +53,53 @@ pub struct LearnerState {
     pub strategy: String,
     /// Its number of features.
     pub n_features: u32,
+    /// The signs it was told (`WeightSign::name`); `None` in a file of the older format.
+    pub sign: Option<String>,
     /// Every question asked so far, with its answer, in order.
     pub queries: Vec<Query>,
 }
 
+/// [`LearnerState`] as format 2 wrote it, without the sign.
+#[derive(Deserialize)]
+struct UnsignedState {
+    version: u32,
+    learner: String,
+    robot: String,
+    evaluator: String,
+    strategy: String,
+    n_features: u32,
+    queries: Vec<Query>,
+}
+
 impl LearnerState {
+    /// Whether a run of `other`'s setup may resume from this state (the sign is compared only
+    /// where both record one).
+    pub fn same_setup(&self, other: &LearnerState) -> bool {
+        let signs = match (&self.sign, &other.sign) {
+            (Some(a), Some(b)) => a == b,
+            _ => true,
+        };
+        signs
+            && (
+                &self.learner,
+                &self.robot,
+                &self.evaluator,
+                &self.strategy,
+                self.n_features,
+            ) == (
+                &other.learner,
+                &other.robot,
+                &other.evaluator,
+                &other.strategy,
+                other.n_features,
+            )
+    }
+
     /// A short description of the setup, for mismatch messages.
     pub fn setup(&self) -> String {
+        let sign = self.sign.as_deref().unwrap_or("not recorded");
         format!(
-            "learner {} (robot {}, evaluator {}, strategy {}, {} features)",
+            "learner {} (robot {}, evaluator {}, strategy {}, {} features, sign {sign})",
             self.learner, self.robot, self.evaluator, self.strategy, self.n_features
         )
     }
@@ -75,12 +118,7 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
                 reason: e.to_string(),
             }
         })?;
-    let mut bytes = Vec::with_capacity(HEADER_LEN + payload.len());
-    bytes.extend_from_slice(MAGIC);
-    bytes.extend_from_slice(&STATE_VERSION.to_le_bytes());
-    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    bytes.extend_from_slice(&checksum(&payload).to_le_bytes());
-    bytes.extend_from_slice(&payload);
+    let bytes = frame(STATE_VERSION, &payload);
     let temporary = path.with_extension("tmp");
     let mut file = std::fs::OpenOptions::new()
         .write(true)
@@ -101,6 +139,17 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
     Ok(())
 }
 
+/// The file's bytes: the header for `payload` of format `version`, then the payload.
+fn frame(version: u32, payload: &[u8]) -> Vec<u8> {
+    let mut bytes = Vec::with_capacity(HEADER_LEN + payload.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(&version.to_le_bytes());
+    bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    bytes.extend_from_slice(&checksum(payload).to_le_bytes());
+    bytes.extend_from_slice(payload);
+    bytes
+}
+
 /// The `N` bytes of `bytes` at `at` (the caller has checked the length).
 fn word<const N: usize>(bytes: &[u8], at: usize) -> [u8; N] {
     let mut word = [0u8; N];
@@ -108,13 +157,13 @@ fn word<const N: usize>(bytes: &[u8], at: usize) -> [u8; N] {
     word
 }
 
-/// The payload of a state file's bytes, or what is wrong with them.
-fn payload(bytes: &[u8]) -> Result<&[u8], String> {
+/// The format version and payload of a state file's bytes, or what is wrong with them.
+fn payload(bytes: &[u8]) -> Result<(u32, &[u8]), String> {
     if bytes.len() < HEADER_LEN || &bytes[..8] != MAGIC {
         return Err("no irle learner state header (an older irle's file, or another file)".into());
     }
     let version = u32::from_le_bytes(word(bytes, 8));
-    if version != STATE_VERSION {
+    if version != STATE_VERSION && version != UNSIGNED_VERSION {
         return Err(format!("it is version {version}"));
     }
     let length = u64::from_le_bytes(word(bytes, 12));
@@ -128,7 +177,31 @@ fn payload(bytes: &[u8]) -> Result<&[u8], String> {
     if u64::from_le_bytes(word(bytes, 20)) != checksum(body) {
         return Err("its checksum does not match (a changed or damaged byte)".into());
     }
-    Ok(body)
+    Ok((version, body))
+}
+
+/// The state in `body`, a payload of format `version`, and the bytes it used.
+fn decode(version: u32, body: &[u8]) -> Result<(LearnerState, usize), String> {
+    let config = bincode::config::standard();
+    if version == STATE_VERSION {
+        return bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string());
+    }
+    let (old, used): (UnsignedState, usize) =
+        bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string())?;
+    if old.version != UNSIGNED_VERSION {
+        return Err(format!("it says version {}", old.version));
+    }
+    let state = LearnerState {
+        version: STATE_VERSION,
+        learner: old.learner,
+        robot: old.robot,
+        evaluator: old.evaluator,
+        strategy: old.strategy,
+        n_features: old.n_features,
+        sign: None,
+        queries: old.queries,
+    };
+    Ok((state, used))
 }
 
 /// Reads a state file written by [`save`]: a damaged one is [`Error::StateDamaged`].
@@ -144,10 +217,8 @@ pub fn load(path: &Path) -> Result<LearnerState, Error> {
         path: path.to_path_buf(),
         reason,
     };
-    let body = payload(&bytes).map_err(damaged)?;
-    let (state, used): (LearnerState, usize) =
-        bincode::serde::decode_from_slice(body, bincode::config::standard())
-            .map_err(|e| damaged(e.to_string()))?;
+    let (version, body) = payload(&bytes).map_err(damaged)?;
+    let (state, used) = decode(version, body).map_err(damaged)?;
     if used != body.len() {
         return Err(damaged(format!("{} trailing bytes", body.len() - used)));
     }
@@ -179,7 +250,7 @@ pub fn open(path: &Path, resume: bool, fresh: LearnerState) -> Result<Record, Er
             }
             loaded => {
                 let saved = loaded?;
-                if saved.setup() != fresh.setup() {
+                if !saved.same_setup(&fresh) {
                     return Err(Error::StateMismatch {
                         path: path.to_path_buf(),
                         saved: saved.setup(),
@@ -243,8 +314,9 @@ pub fn shared_answers(
     paths: &[std::path::PathBuf],
     evaluator: &str,
     n_features: usize,
-    sign: WeightSign,
+    sign: &WeightSign,
 ) -> Result<Vec<Constraint>, Error> {
+    let signs = sign.of(n_features).map_err(Error::Unsupported)?;
     let mut prior = Vec::new();
     for path in paths {
         let saved = load(path)?;
@@ -255,7 +327,7 @@ pub fn shared_answers(
                 wanted: (evaluator.to_string(), n_features),
             });
         }
-        prior.extend(answer_constraints(&saved.queries, sign));
+        prior.extend(answer_constraints(&saved.queries, &signs));
     }
     Ok(prior)
 }
@@ -280,8 +352,42 @@ mod tests {
             evaluator: "e".into(),
             strategy: "paper".into(),
             n_features: 2,
+            sign: Some("negative".into()),
             queries: vec![query],
         }
+    }
+
+    /// A file of format 2 (no sign) is read, and resumes a learner of any sign of its setup.
+    #[test]
+    fn a_state_of_the_older_format_is_read_without_its_sign() {
+        #[derive(Serialize)]
+        struct Unsigned(u32, String, String, String, String, u32, Vec<Query>);
+        let saved = state();
+        let old = Unsigned(
+            UNSIGNED_VERSION,
+            saved.learner.clone(),
+            saved.robot.clone(),
+            saved.evaluator.clone(),
+            saved.strategy.clone(),
+            saved.n_features,
+            saved.queries.clone(),
+        );
+        let payload = bincode::serde::encode_to_vec(&old, bincode::config::standard()).unwrap();
+        let dir = std::env::temp_dir().join(format!("irle-state-v2-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("old.state");
+        std::fs::write(&path, frame(UNSIGNED_VERSION, &payload)).unwrap();
+        let loaded = load(&path).unwrap();
+        assert_eq!(
+            (loaded.sign.as_deref(), &loaded.queries),
+            (None, &saved.queries)
+        );
+        let any = LearnerState {
+            sign: Some("any".into()),
+            ..saved.clone()
+        };
+        assert!(loaded.same_setup(&any) && !saved.same_setup(&any));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

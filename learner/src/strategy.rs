@@ -176,14 +176,20 @@ impl Chooser {
     }
 
     /// Which candidate question to ask; `candidates` is never empty. `split` asks so only when
-    /// no pair of its candidate policies cuts W, by the active rule.
-    pub fn pick(&mut self, candidates: &[Candidate], polytope: &Polytope) -> usize {
+    /// no pair of its candidate policies cuts W, by the active rule. `points` are W's vertices
+    /// that stand for distinct weights (`Signs::distinct`), where samples of W are drawn.
+    pub fn pick(
+        &mut self,
+        candidates: &[Candidate],
+        polytope: &Polytope,
+        points: &[&[f64]],
+    ) -> usize {
         match self.strategy {
             Strategy::Active | Strategy::Split | Strategy::Paper | Strategy::Implied => {
                 nearest_centre(candidates, polytope)
             }
             Strategy::VolumeRemoval => {
-                let points = sample_points(polytope, SAMPLES, &mut self.rng);
+                let points = sample_points(points, SAMPLES, &mut self.rng);
                 // Maximising the smaller side is minimising its negative.
                 nearest(candidates, |c| {
                     let positive = points
@@ -197,9 +203,10 @@ impl Chooser {
         }
     }
 
-    /// Interior points of W whose policies join the split rule's candidates.
-    pub fn split_samples(&mut self, polytope: &Polytope) -> Vec<Vec<f64>> {
-        sample_points(polytope, SAMPLES, &mut self.rng)
+    /// Interior points of W whose policies join the split rule's candidates, drawn over
+    /// `points` (W's vertices that stand for distinct weights).
+    pub fn split_samples(&mut self, points: &[&[f64]]) -> Vec<Vec<f64>> {
+        sample_points(points, SAMPLES, &mut self.rng)
     }
 }
 
@@ -230,11 +237,12 @@ fn nearest(candidates: &[Candidate], score: impl Fn(&Candidate) -> f64) -> usize
     best.0
 }
 
-/// Points of W: random convex combinations of its vertices (Dirichlet(1) weights), seeded.
+/// Points of W: random convex combinations of `vertices`, some of its vertices (Dirichlet(1)
+/// weights), seeded.
 ///
 /// This covers W but is not uniform on it; the literature's hit-and-run sampler would be.
-pub fn sample_points(polytope: &Polytope, count: usize, rng: &mut SplitMix64) -> Vec<Vec<f64>> {
-    let vertices = polytope.vertices();
+pub fn sample_points(vertices: &[&[f64]], count: usize, rng: &mut SplitMix64) -> Vec<Vec<f64>> {
+    let dimension = vertices.first().map_or(0, |v| v.len());
     (0..count)
         .map(|_| {
             let weights: Vec<f64> = vertices
@@ -242,9 +250,9 @@ pub fn sample_points(polytope: &Polytope, count: usize, rng: &mut SplitMix64) ->
                 .map(|_| -(1.0 - rng.next_f64()).ln())
                 .collect();
             let total: f64 = weights.iter().sum();
-            let mut point = vec![0.0; polytope.dimension()];
+            let mut point = vec![0.0; dimension];
             for (vertex, weight) in vertices.iter().zip(&weights) {
-                for (p, v) in point.iter_mut().zip(&vertex.point) {
+                for (p, v) in point.iter_mut().zip(vertex.iter()) {
                     *p += weight / total * v;
                 }
             }

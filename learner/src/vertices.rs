@@ -26,9 +26,10 @@ use crate::contradiction::{self, Contradiction};
 use crate::lp::{self, LpOutcome};
 use crate::polytope::{Cut, Polytope, TIGHT_TOLERANCE};
 use crate::ports::{Evaluator, PolicySolution, RlSolver};
-use crate::problem::{Problem, Query, WeightSign};
+use crate::problem::{Problem, Query};
 use crate::report::{Budget, IterationRecord, LearnerReport, Outcome, Snapshot};
 use crate::settings::{Backend, LearnerSettings};
+use crate::sign::Signs;
 use crate::split::{Pool, Split};
 use crate::strategy::{Asking, Candidate, Chooser};
 use irle_common::wire::AskProgress;
@@ -42,7 +43,9 @@ pub(crate) struct VertexLearner<S, E> {
     evaluator: E,
     chooser: Chooser,
     settings: LearnerSettings,
-    sign: WeightSign,
+    /// Which way each feature counts, and the map from u to w.
+    signs: Signs,
+    /// The number of coordinates of u.
     dimension: usize,
     /// P_W and G; `None` until the first iteration moves c0 into G.
     polytope: Option<Polytope>,
@@ -128,9 +131,10 @@ fn bits(values: &[f64]) -> Vec<u64> {
     values.iter().map(|v| v.to_bits()).collect()
 }
 impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
-    /// A learner of `problem` asking as `settings` say.
+    /// A learner of `problem`, whose signs are `signs`, asking as `settings` say.
     pub(crate) fn new(
         problem: Problem,
+        signs: Signs,
         settings: &LearnerSettings,
         solver: S,
         evaluator: E,
@@ -140,8 +144,8 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             evaluator,
             chooser: Chooser::new(settings.strategy),
             settings: settings.clone(),
-            sign: problem.sign,
-            dimension: problem.n_features,
+            dimension: signs.dimension(),
+            signs,
             polytope: None,
             pending: Vec::new(),
             solutions: HashMap::new(),
@@ -179,10 +183,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
 
     /// Maps a point of u space to weights.
     fn to_weights(&self, point: &[f64]) -> Result<Weights, Error> {
-        let factor = self.sign.factor();
-        Ok(Weights::new(
-            point.iter().map(|x| factor * x + 0.0).collect(),
-        )?)
+        Ok(Weights::new(self.signs.to_weights(point))?)
     }
 
     /// Ends the run with `outcome`.
@@ -321,7 +322,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         }
         let chosen = self
             .chooser
-            .pick(&candidates, polytope)
+            .pick(&candidates, polytope, &points[..points.len() - 1])
             .min(candidates.len() - 1);
         let (i, j) = (candidates[chosen].first, candidates[chosen].second);
         self.pair_visits += 1;
@@ -335,7 +336,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
     /// vertices and the current policy's point) and at the strategy's samples of W; the
     /// strategy's `pick` over the vertex pairs when no pair of candidates cuts W.
     fn ask_split(&mut self, points: &[&[f64]], polytope: &Polytope) -> Result<(), Error> {
-        let samples = self.chooser.split_samples(polytope);
+        let samples = self.chooser.split_samples(&points[..points.len() - 1]);
         let unsolved: Vec<&[f64]> = samples
             .iter()
             .map(Vec::as_slice)
@@ -353,18 +354,10 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         }
         let excess = self.witnesses.len().saturating_sub(MAX_WITNESSES);
         self.witnesses.drain(..excess);
-        let factor = self.sign.factor();
         let values: Vec<Vec<f64>> = self
             .found
             .iter()
-            .map(|p| {
-                self.solutions[&bits(p)]
-                    .mu
-                    .as_slice()
-                    .iter()
-                    .map(|m| factor * m)
-                    .collect()
-            })
+            .map(|p| self.signs.values(self.solutions[&bits(p)].mu.as_slice()))
             .collect();
         let centre = match lp::chebyshev_center(self.dimension, polytope.constraints()) {
             LpOutcome::Optimal { point, .. } => point[..self.dimension].to_vec(),
@@ -390,6 +383,13 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             ..pool
         };
         let live = pool.live(&among);
+        tracing::debug!(
+            "split: {} found, {} among, {} live, exact {}",
+            self.found.len(),
+            among.len(),
+            live.len(),
+            pool.exact
+        );
         let chosen = pool.choose(&live);
         if pool.exact {
             for c in among.into_iter().filter(|c| !live.contains(c)) {
@@ -453,17 +453,14 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
     /// max over vertices v of <w_v, mu_v - mu_current>, exact because regret is convex in w.
     fn regret_bound(&self, points: &[&[f64]], average: &[f64]) -> f64 {
         let current = &self.solutions[&bits(average)].mu;
-        let factor = self.sign.factor();
         points
             .iter()
             .filter_map(|point| self.solutions.get(&bits(point)).map(|s| (point, s)))
             .map(|(point, solution)| {
-                let gain: f64 = point
-                    .iter()
-                    .zip(solution.mu.as_slice().iter().zip(current.as_slice()))
-                    .map(|(u, (a, b))| factor * u * (a - b))
-                    .sum();
-                gain.max(0.0)
+                let gain = self
+                    .signs
+                    .difference(solution.mu.as_slice(), current.as_slice());
+                irle_common::dot(&gain, point).max(0.0)
             })
             .fold(0.0, f64::max)
     }
@@ -508,7 +505,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
                 if self.same_mu(first, second) {
                     continue;
                 }
-                let normal = self.sign.difference(first.as_slice(), second.as_slice());
+                let normal = self.signs.difference(first.as_slice(), second.as_slice());
                 let Some(unit) = Constraint::at_least(normal.clone(), 0.0) else {
                     continue;
                 };
@@ -569,7 +566,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         Ok(LearnerReport {
             outcome: self.outcome.clone(),
             backend: Backend::Vertices,
-            weights: self.to_weights(&polytope.vertex_average())?,
+            weights: Weights::new(self.signs.reported_weights(&polytope.vertex_average()))?,
             vertices,
             queries: self.queries.clone(),
             iterations: self.iteration,
@@ -595,7 +592,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             vertices,
             questions: self.queries.len(),
             pair_visits: self.pair_visits,
-            weights: self.to_weights(&average)?,
+            weights: Weights::new(self.signs.reported_weights(&average))?,
         })
     }
 
@@ -640,7 +637,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             self.dimension + 1,
             constraints,
             &self.queries,
-            self.sign,
+            &self.signs,
         ))
     }
 
@@ -658,7 +655,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         }
         let weights = points
             .iter()
-            .map(|p| self.to_weights(p))
+            .map(|p| Weights::new(self.signs.solving_weights(p)))
             .collect::<Result<Vec<_>, _>>()?;
         let solutions = self.solver.solve_many(&weights).map_err(Error::Solver)?;
         if solutions.len() != points.len() {
@@ -672,9 +669,9 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             ));
         }
         for (point, solution) in points.iter().zip(solutions) {
-            if solution.mu.len() != self.dimension {
+            if solution.mu.len() != self.signs.n_features() {
                 return Err(Error::Dimension {
-                    expected: self.dimension,
+                    expected: self.signs.n_features(),
                     actual: solution.mu.len(),
                 });
             }
@@ -740,7 +737,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             }
             if self.chooser.strategy().skips_implied() {
                 let normal = self
-                    .sign
+                    .signs
                     .difference(first.mu.as_slice(), second.mu.as_slice());
                 if self.implied_verdict(&normal, polytope).is_some() {
                     // Its constraint would be implied too, so the answer changes nothing.
@@ -836,7 +833,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
     ) -> Result<Option<Constraint>, Error> {
         first_mu.difference(second_mu)?;
         Ok(self
-            .sign
+            .signs
             .verdict_constraint(first_mu.as_slice(), second_mu.as_slice(), verdict))
     }
 }

@@ -134,7 +134,7 @@ fn one_run(
         seed,
         ..LearnerSettings::default()
     });
-    let problem = Problem::new(k, WeightSign::Positive);
+    let problem = Problem::new(k, WeightSign::POSITIVE);
     let solver = LocalSolver(ExactSolver::with_settings(&mdp, solver_settings.clone()));
     let evaluator = LocalEvaluator(LinearEvaluator::new(hidden.clone()));
     let started = Instant::now();

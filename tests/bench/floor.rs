@@ -13,25 +13,32 @@ use irle_launcher::experiment;
 use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
 use irle_learner::polytope::{Cut, Polytope};
 use irle_learner::strategy::Strategy;
-use irle_learner::{LearnerSettings, Problem, RunSettings, WeightSign};
+use irle_learner::{FeatureSign, LearnerSettings, Problem, RunSettings, Signs, WeightSign};
 use irle_simulator::{Building, ExactSolver, Mdp};
 
 /// Grid steps per unit of the simplex for the candidates (k = 3: 1,891 points).
 const GRID_STEPS: usize = 60;
 
+/// Grid steps per coordinate of the u simplex when some sign is unknown (k + unknown + 1
+/// coordinates: a finer grid would have millions of points).
+const LIFTED_GRID_STEPS: usize = 12;
+
 /// Deepest search for the floor; a run whose floor is deeper reports "more than" this.
 const MAX_DEPTH: usize = 6;
 
-/// The distinct preferred optimal policies (their mu) on a grid of the u simplex.
-pub fn grid_candidates(mdp: &Mdp, sign: WeightSign) -> Result<Vec<Vec<f64>>> {
-    let k = mdp.n_features();
+/// The distinct preferred optimal policies (their mu) on a grid of the u simplex of `signs`
+/// (finer for known signs, whose simplex has fewer coordinates).
+pub fn grid_candidates(mdp: &Mdp, signs: &Signs) -> Result<Vec<Vec<f64>>> {
+    let steps = if signs.all_known() {
+        GRID_STEPS
+    } else {
+        LIFTED_GRID_STEPS
+    };
     let mut solver = ExactSolver::new(mdp);
     let mut found: Vec<Vec<f64>> = Vec::new();
-    for point in compositions(k, GRID_STEPS) {
-        let w: Vec<f64> = point
-            .iter()
-            .map(|c| sign.factor() * *c as f64 / GRID_STEPS as f64 + 0.0)
-            .collect();
+    for point in compositions(signs.dimension(), steps) {
+        let u: Vec<f64> = point.iter().map(|c| *c as f64 / steps as f64).collect();
+        let w = signs.solving_weights(&u);
         let mu = solver.solve(&Weights::new(w)?)?.mu;
         if !found.iter().any(|known| same(known, mu.as_slice())) {
             found.push(mu.as_slice().to_vec());
@@ -64,7 +71,7 @@ fn same(a: &[f64], b: &[f64]) -> bool {
 
 /// The fewest answers (by `secret`) to questions between `candidates` that certify the
 /// candidate optimal at `secret`; `None` when more than [`MAX_DEPTH`] are needed.
-pub fn floor(candidates: &[Vec<f64>], secret: &Weights, sign: WeightSign) -> Option<usize> {
+pub fn floor(candidates: &[Vec<f64>], secret: &Weights, signs: &Signs) -> Option<usize> {
     let values: Vec<f64> = candidates
         .iter()
         .map(|mu| dot(secret.as_slice(), mu))
@@ -81,16 +88,16 @@ pub fn floor(candidates: &[Vec<f64>], secret: &Weights, sign: WeightSign) -> Opt
             } else {
                 Verdict::PreferSecond
             };
-            questions.extend(sign.verdict_constraint(&candidates[a], &candidates[b], verdict));
+            questions.extend(signs.verdict_constraint(&candidates[a], &candidates[b], verdict));
         }
     }
     let search = Search {
         candidates,
         best,
         questions: &questions,
-        sign,
+        signs,
     };
-    let simplex = Polytope::simplex(secret.len());
+    let simplex = Polytope::simplex(signs.dimension());
     (0..=MAX_DEPTH).find(|&depth| search.certifies_within(&simplex, depth))
 }
 
@@ -99,7 +106,7 @@ struct Search<'a> {
     candidates: &'a [Vec<f64>],
     best: usize,
     questions: &'a [irle_learner::constraint::Constraint],
-    sign: WeightSign,
+    signs: &'a Signs,
 }
 
 impl Search<'_> {
@@ -139,8 +146,7 @@ impl Search<'_> {
 
     /// Whether the best candidate is optimal among the candidates at `point`.
     fn optimal_at(&self, point: &[f64]) -> bool {
-        let factor = self.sign.factor();
-        let value = |mu: &[f64]| factor * dot(point, mu);
+        let value = |mu: &[f64]| dot(point, &self.signs.values(mu));
         let own = value(&self.candidates[self.best]);
         self.candidates
             .iter()
@@ -151,13 +157,15 @@ impl Search<'_> {
 /// An answer cuts a vertex off when the vertex violates it by more than this.
 const CUT: f64 = 1e-9;
 
-/// The floor of each of the six rescue runs (robot-major, as `irle-bench questions` lists).
-pub fn rescue_floors(building: &Building) -> Result<Vec<Option<usize>>> {
+/// The floor of each of the six rescue runs (robot-major, as `irle-bench questions` lists),
+/// for learners told `sign`.
+pub fn rescue_floors(building: &Building, sign: &WeightSign) -> Result<Vec<Option<usize>>> {
     let mut floors = Vec::new();
     for (_, mdp) in building.robots() {
-        let candidates = grid_candidates(mdp, WeightSign::Negative)?;
+        let signs = sign.of(mdp.n_features()).map_err(anyhow::Error::msg)?;
+        let candidates = grid_candidates(mdp, &signs)?;
         for (_, secret) in building.objectives() {
-            floors.push(floor(&candidates, secret, WeightSign::Negative));
+            floors.push(floor(&candidates, secret, &signs));
         }
     }
     Ok(floors)
@@ -211,14 +219,21 @@ pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Re
     let (mut floors, mut deeper) = (Tally::default(), 0);
     let mut rng = SplitMix64::new(2026);
     for (_, mdp) in building.robots() {
-        let candidates = grid_candidates(mdp, WeightSign::Negative)?;
+        let candidates = grid_candidates(
+            mdp,
+            &Signs::uniform(FeatureSign::Negative, mdp.n_features()),
+        )?;
         for _ in 0..secrets {
             let raw: Vec<f64> = (0..mdp.n_features())
                 .map(|_| -(1.0 - rng.next_f64()).ln())
                 .collect();
             let total: f64 = raw.iter().sum();
             let secret = Weights::new(raw.iter().map(|x| -x / total).collect())?;
-            match floor(&candidates, &secret, WeightSign::Negative) {
+            match floor(
+                &candidates,
+                &secret,
+                &Signs::uniform(FeatureSign::Negative, secret.len()),
+            ) {
                 Some(depth) => floors.add(depth, true),
                 None => deeper += 1,
             }
@@ -244,7 +259,7 @@ pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Re
 /// learned weights' policy is optimal for `secret`.
 fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy) -> Result<(usize, bool)> {
     let report = experiment::learn(
-        Problem::new(mdp.n_features(), WeightSign::Negative),
+        Problem::new(mdp.n_features(), WeightSign::NEGATIVE),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(LinearEvaluator::new(secret.clone())),
         RunSettings::of(LearnerSettings::of(strategy)),

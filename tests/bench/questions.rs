@@ -66,7 +66,8 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
         args.side,
         args.study
     );
-    rescue()?;
+    rescue(&WeightSign::NEGATIVE)?;
+    rescue(&WeightSign::ANY)?;
     if args.study > 0 {
         floor::study(&Building::embedded_default()?, args.study, &Strategy::ALL)?;
     }
@@ -79,11 +80,15 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
     Ok(())
 }
 
-fn rescue() -> Result<()> {
+/// The six rescue scenarios with every strategy, for learners told `sign` (the paper's
+/// strategy only when every sign is known); with shared answers too for the known signs.
+fn rescue(sign: &WeightSign) -> Result<()> {
     let building = Building::embedded_default()?;
     let optimal = experiment::optimal_evaluations(&building)?;
-    println!("\nThe six rescue scenarios (questions per run; all final policies checked optimal):");
-    let floors = floor::rescue_floors(&building)?;
+    println!(
+        "\nThe six rescue scenarios, --sign {sign} (questions per run; all final policies checked optimal):"
+    );
+    let floors = floor::rescue_floors(&building, sign)?;
     let floor_total: usize = floors.iter().map(|f| f.unwrap_or(0)).sum();
     let shown: Vec<String> = floors
         .iter()
@@ -94,35 +99,52 @@ fn rescue() -> Result<()> {
         "floor",
         shown.join(", ")
     );
-    let mut paper_total = 0;
-    for name in Strategy::ALL {
+    let known = sign.of(3).map_err(anyhow::Error::msg)?.all_known();
+    let strategies: Vec<Strategy> = Strategy::ALL
+        .into_iter()
+        .filter(|s| known || *s != Strategy::Paper)
+        .collect();
+    let mut baseline = None;
+    for name in &strategies {
+        let learning = Learning {
+            sign: sign.clone(),
+            ..Learning::of(*name)
+        };
         let mut counts = Vec::new();
         let mut all_optimal = true;
         for (r, (_, mdp)) in building.robots().iter().enumerate() {
             for (o, (_, original)) in building.objectives().iter().enumerate() {
-                let report = experiment::learn_in_process(&building, r, o, &Learning::of(name))?;
+                let report = experiment::learn_in_process(&building, r, o, &learning)?;
                 let mu = ExactSolver::new(mdp).solve(&report.weights)?.mu;
                 all_optimal &= (original.evaluate(&mu) - optimal[r][o]).abs() < 1e-9;
                 counts.push(report.queries.len());
             }
         }
         let total: usize = counts.iter().sum();
-        if name == Strategy::Paper {
-            paper_total = total;
-        }
+        let baseline = *baseline.get_or_insert((name.name(), total));
         let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
         println!(
-            "  {name:<15} total {total:>3} ({}) = {:.2}x paper, {:.2}x floor; optimal: {all_optimal}",
+            "  {name:<15} total {total:>3} ({}) = {:.2}x {}, {:.2}x floor; optimal: {all_optimal}",
             shown.join(", "),
-            total as f64 / paper_total.max(1) as f64,
+            total as f64 / baseline.1.max(1) as f64,
+            baseline.0,
             total as f64 / floor_total.max(1) as f64
         );
     }
+    if let (true, Some((_, paper_alone))) = (known, baseline) {
+        shared_rescue(&building, paper_alone)?;
+    }
+    Ok(())
+}
+
+/// The six rescue scenarios with a shared answer pool per objective, against the paper
+/// strategy's `paper_alone` questions without it.
+fn shared_rescue(building: &Building, paper_alone: usize) -> Result<()> {
     println!(
         "With a shared answer pool per objective (irle reproduce --in-process --share-answers):"
     );
     for name in Strategy::ALL {
-        let tables = experiment::reproduce_with_shared_answers(&building, &Learning::of(name))?;
+        let tables = experiment::reproduce_with_shared_answers(building, &Learning::of(name))?;
         let counts: Vec<usize> = tables.learned.iter().flatten().map(|c| c.queries).collect();
         let all_optimal = (0..tables.robots.len()).all(|r| {
             (0..tables.objectives.len())
@@ -133,7 +155,7 @@ fn rescue() -> Result<()> {
         println!(
             "  {name:<15} total {total:>3} ({}) = {:.2}x paper alone; optimal: {all_optimal}",
             shown.join(", "),
-            total as f64 / paper_total.max(1) as f64
+            total as f64 / paper_alone.max(1) as f64
         );
     }
     Ok(())
@@ -172,7 +194,7 @@ fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
             };
             let started = Instant::now();
             let report = experiment::learn(
-                Problem::new(k, WeightSign::Positive),
+                Problem::new(k, WeightSign::POSITIVE),
                 LocalSolver(ExactSolver::new(&mdp)),
                 LocalEvaluator(LinearEvaluator::new(hidden.clone())),
                 RunSettings::of(settings),
