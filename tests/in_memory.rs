@@ -227,6 +227,97 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
     }
 }
 
+/// With no sign known (`--sign any`), every strategy but the paper's still ends with the
+/// optimal policy on the six rescue runs, certified, its weights reported with |w|_1 = 1; the
+/// paper's strategy refuses, since Tables II-IV are defined on its simplex.
+#[test]
+fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
+    let building = Building::embedded_default().unwrap();
+    let optimal = irle_launcher::experiment::optimal_evaluations(&building).unwrap();
+    for strategy in Strategy::ALL {
+        let learning = Learning {
+            sign: WeightSign::ANY,
+            ..Learning::of(strategy)
+        };
+        if strategy == Strategy::Paper {
+            let error = experiment::learn_in_process(&building, 0, 0, &learning).unwrap_err();
+            assert!(error.to_string().contains("--sign"), "{error}");
+            continue;
+        }
+        for (r, (robot, mdp)) in building.robots().iter().enumerate() {
+            for (o, (objective, original)) in building.objectives().iter().enumerate() {
+                let report = experiment::learn_in_process(&building, r, o, &learning).unwrap();
+                let mu = ExactSolver::new(mdp).solve(&report.weights).unwrap().mu;
+                let eval = original.evaluate(&mu);
+                assert!(
+                    (eval - optimal[r][o]).abs() < 1e-9,
+                    "{strategy} {robot} {objective}: {eval} vs {}",
+                    optimal[r][o]
+                );
+                assert!(report.certified(), "{strategy} {robot} {objective}");
+                let norm: f64 = report.weights.as_slice().iter().map(|w| w.abs()).sum();
+                assert!((norm - 1.0).abs() < 1e-9, "{strategy}: |w|_1 = {norm}");
+            }
+        }
+    }
+}
+
+/// A seeded secret of `k` weights of random signs, |w|_1 = 1.
+fn mixed_secret(k: usize, rng: &mut SplitMix64) -> Weights {
+    let raw: Vec<f64> = (0..k).map(|_| 0.05 + rng.next_f64()).collect();
+    let total: f64 = raw.iter().sum();
+    let signed = raw.iter().map(|x| match rng.below(2) {
+        0 => x / total,
+        _ => -x / total,
+    });
+    Weights::new(signed.collect()).unwrap()
+}
+
+/// Secret weights of mixed signs, learned without the signs by `split` with either backend
+/// (the vertex learner and the vertex-free one): every run certified, its policy optimal for
+/// the secret, and the learned weights in the secret's half-space of policies.
+#[test]
+fn mixed_sign_secrets_are_learned_without_the_signs_by_either_backend() {
+    let building = Building::embedded_default().unwrap();
+    let mut rng = SplitMix64::new(28);
+    for backend in [
+        irle_learner::Backend::Vertices,
+        irle_learner::Backend::Samples,
+    ] {
+        for (robot, mdp) in building.robots() {
+            for _ in 0..4 {
+                let secret = mixed_secret(mdp.n_features(), &mut rng);
+                let settings = LearnerSettings {
+                    backend,
+                    ..LearnerSettings::of(Strategy::Split)
+                };
+                let report = experiment::learn(
+                    Problem::new(mdp.n_features(), WeightSign::ANY),
+                    LocalSolver(ExactSolver::new(mdp)),
+                    irle_launcher::in_process::LocalEvaluator(LinearEvaluator::new(secret.clone())),
+                    irle_learner::RunSettings::of(settings),
+                )
+                .unwrap();
+                let mut solver = ExactSolver::new(mdp);
+                let best = solver.solve(&secret).unwrap().mu;
+                let learned = solver.solve(&report.weights).unwrap().mu;
+                let value = |mu: &irle_common::FeatureExpectations| {
+                    irle_common::dot(secret.as_slice(), mu.as_slice())
+                };
+                let label = format!("{backend:?} {robot} {:?}", secret.as_slice());
+                assert!(report.certified(), "{label}: {:?}", report.outcome);
+                assert!(
+                    value(&best) - value(&learned) <= 1e-9 * value(&best).abs().max(1.0),
+                    "{label}: the learned policy is not optimal"
+                );
+                let alignment =
+                    irle_common::alignment(report.weights.as_slice(), secret.as_slice());
+                assert!(alignment > 0.0, "{label}: alignment {alignment}");
+            }
+        }
+    }
+}
+
 /// `split` asks fewer questions than `active` on the six rescue runs, each stop certified (the
 /// test above), and says how many candidates each question leaves at worst.
 #[test]

@@ -680,6 +680,60 @@ fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
     }
 }
 
+/// Without the signs (`--sign any`), the six learners across processes learn exactly what
+/// they learn in one process, their weights reported with |w|_1 = 1; so do they from a
+/// shared answer pool.
+#[test]
+fn unknown_signs_across_processes_equal_in_process() {
+    let dir = TempDir::new(&unique("any"));
+    for share in [false, true] {
+        let experiment = unique("any");
+        let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
+        for (path, in_process) in [(&multi, false), (&single, true)] {
+            let mut args = reproduce_args(&experiment);
+            (args.sign, args.strategy) =
+                (irle_learner::WeightSign::ANY, irle_learner::Strategy::Split);
+            (args.json, args.in_process, args.share_answers) =
+                (Some(path.clone()), in_process, share);
+            let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
+            assert!(
+                output.status.success(),
+                "{}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+        }
+        let read = |path: &std::path::Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+        };
+        let (multi, single) = (read(&multi), read(&single));
+        for table in ["table2", "table3", "table4"] {
+            assert_eq!(
+                multi[table], single[table],
+                "{table} differs (shared: {share})"
+            );
+        }
+        for cell in multi["table3"]
+            .as_object()
+            .unwrap()
+            .values()
+            .flat_map(|r| r.as_object().unwrap().values())
+        {
+            let norm: f64 = cell["weights"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|w| w.as_f64().unwrap().abs())
+                .sum();
+            assert!((norm - 1.0).abs() < 1e-9, "|w|_1 = {norm} in {cell}");
+            // The field's measures against the objective: the learned policy is optimal, and
+            // the weights point into the objective's half of the sphere.
+            let (alignment, regret) = (cell["alignment"].as_f64(), cell["regret"].as_f64());
+            assert!(alignment.is_some_and(|a| a > 0.0), "{cell}");
+            assert!(regret.is_some_and(|r| r.abs() < 1e-9), "{cell}");
+        }
+    }
+}
+
 /// The shared answer pool across processes: each robot's learner starts from the answers its
 /// evaluator gave the robots before it; the tables equal the in-process pool's, with fewer
 /// questions than without the pool.

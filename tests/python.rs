@@ -42,6 +42,28 @@ pub fn venv_with_iceoryx2() -> PathBuf {
         .clone()
 }
 
+/// The venv's python with the PyPI `packages` installed too (each module named as its package).
+pub fn venv_with(packages: &[&str]) -> PathBuf {
+    // Two tests installing into one venv at once would race; one installs at a time.
+    static INSTALLING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let python = venv_with_iceoryx2();
+    let _one = INSTALLING.lock().unwrap_or_else(|e| e.into_inner());
+    for package in packages {
+        let present = Command::new(&python)
+            .args(["-c", &format!("import {package}")])
+            .status()
+            .is_ok_and(|s| s.success());
+        if !present {
+            let installed = Command::new(&python)
+                .args(["-m", "pip", "install", "--quiet", package])
+                .status()
+                .expect("pip runs");
+            assert!(installed.success(), "pip install {package} failed");
+        }
+    }
+    python
+}
+
 /// Installs this checkout's `irle_evaluator` package into the venv of `python` (anew, so the
 /// test runs the package as it is now).
 fn install_package(python: &std::path::Path) {
@@ -117,18 +139,7 @@ fn the_python_packages_layouts_are_rusts() {
 /// hand, as scipy's csr_matrix holds them) solves exactly as the same model in TOML does.
 #[test]
 fn a_model_numpy_writes_solves_as_its_toml_twin() {
-    let python = venv_with_iceoryx2();
-    let has_numpy = Command::new(&python)
-        .args(["-c", "import numpy"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !has_numpy {
-        let installed = Command::new(&python)
-            .args(["-m", "pip", "install", "--quiet", "numpy"])
-            .status()
-            .expect("pip runs");
-        assert!(installed.success(), "pip install numpy failed");
-    }
+    let python = venv_with(&["numpy"]);
     let dir = crate::harness::TempDir::new(&crate::harness::unique("numpy-model"));
     let model = dir.0.join("two.npz");
     // docs/examples/two-states.toml: states a, b; actions stay, go; one feature.

@@ -7,6 +7,7 @@ mod bridge;
 mod browser;
 mod cli;
 mod faults;
+mod gym;
 mod harness;
 mod human;
 mod in_memory;

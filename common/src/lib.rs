@@ -18,5 +18,7 @@ pub mod telemetry;
 pub mod wire;
 
 pub use error::Error;
-pub use model::{FeatureExpectations, ObjectiveId, Policy, RobotId, Verdict, Weights, dot};
+pub use model::{
+    FeatureExpectations, ObjectiveId, Policy, RobotId, Verdict, Weights, alignment, dot,
+};
 pub use rng::SplitMix64;

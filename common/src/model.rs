@@ -10,6 +10,13 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
+/// The alignment of two weight vectors, cos(a, b): 1 when they point the same way (the
+/// preference-learning literature's measure of learned against true weights); 0 if either is 0.
+pub fn alignment(a: &[f64], b: &[f64]) -> f64 {
+    let norms = dot(a, a).sqrt() * dot(b, b).sqrt();
+    if norms > 0.0 { dot(a, b) / norms } else { 0.0 }
+}
+
 fn check_finite(what: &'static str, values: &[f64]) -> Result<(), Error> {
     if values.is_empty() {
         return Err(Error::Empty { what });

@@ -32,6 +32,8 @@ pub struct Tables {
     pub robots: Vec<String>,
     /// Objective names, in building order.
     pub objectives: Vec<String>,
+    /// Each objective's weights (its evaluator's, when the evaluator is linear).
+    pub objective_weights: Vec<Vec<f64>>,
     /// Table II: `optimal[robot][objective]`, Eval of the optimal policy.
     pub optimal: Vec<Vec<f64>>,
     /// Table III: `learned[robot][objective]`.
@@ -233,6 +235,11 @@ pub fn assemble(building: &Building, learned: Vec<Vec<LearnedCell>>) -> Result<T
             .iter()
             .map(|(id, _)| id.to_string())
             .collect(),
+        objective_weights: building
+            .objectives()
+            .iter()
+            .map(|(_, w)| w.as_slice().to_vec())
+            .collect(),
         optimal: optimal_evaluations(building)?,
         transfer: transfer_evaluations(building, &weights)?,
         learned,
@@ -247,7 +254,10 @@ fn round(value: f64, decimals: i32) -> f64 {
 impl Tables {
     /// The JSON document of `--json`: `table2[robot][objective]`, `table3[robot][objective]`,
     /// `table4[learned_by][objective][evaluated_on]`, every number at full precision (the
-    /// shortest text that reads back as the same f64); only the printed tables round.
+    /// shortest text that reads back as the same f64); only the printed tables round. Each
+    /// Table III cell also has the field's measures against the objective's weights:
+    /// `alignment`, cos(learned, objective), and `regret`, the objective's Eval of its optimal
+    /// policy less that of the learned weights' policy on the same robot.
     pub fn to_json(&self) -> Value {
         let mut table2 = Map::new();
         let mut table3 = Map::new();
@@ -259,9 +269,12 @@ impl Tables {
             for (o, objective) in self.objectives.iter().enumerate() {
                 t2.insert(objective.clone(), json!(self.optimal[r][o]));
                 let cell = &self.learned[r][o];
+                let alignment = irle_common::alignment(&cell.weights, &self.objective_weights[o]);
+                let regret = self.optimal[r][o] - self.transfer[r][o][r];
                 t3.insert(
                     objective.clone(),
-                    json!({"weights": cell.weights, "queries": cell.queries}),
+                    json!({"weights": cell.weights, "queries": cell.queries,
+                           "alignment": alignment, "regret": regret}),
                 );
                 let mut on = Map::new();
                 for (e, evaluated_on) in self.robots.iter().enumerate() {

@@ -35,6 +35,7 @@ pub mod ports;
 pub mod problem;
 pub mod replay;
 pub mod report;
+pub mod rollout;
 pub mod run;
 pub mod samples;
 pub mod settings;

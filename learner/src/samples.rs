@@ -527,6 +527,7 @@ impl Round {
             span: &self.points,
             centre,
             exact: false,
+            by_information: false,
         };
         let all: Vec<usize> = (0..values.len()).collect();
         pool.choose(&pool.live(&all)).map(|s| (s.first, s.second))

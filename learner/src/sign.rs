@@ -245,6 +245,58 @@ impl Signs {
         self.solving_weights(u)
     }
 
+    /// The points of `points` (u space) that stand for distinct weights: without those whose
+    /// weights are 0 or repeat an earlier point's. With every sign known each point of u is its
+    /// own weights, and all are kept; the lifted coordinates of unknown signs give many
+    /// vertices of the same weights (0 above all), which would crowd a sample toward them.
+    pub fn distinct<'a>(&self, points: &[&'a [f64]]) -> Vec<&'a [f64]> {
+        if self.all_known() {
+            return points.to_vec();
+        }
+        let mut seen: Vec<Vec<f64>> = Vec::new();
+        let mut kept = Vec::new();
+        for point in points {
+            let w = self.reported_weights(point);
+            let zero = w.iter().all(|x| x.abs() <= 1e-12);
+            let repeated = seen
+                .iter()
+                .any(|s| s.iter().zip(&w).all(|(a, b)| (a - b).abs() <= 1e-9));
+            if !zero && !repeated {
+                seen.push(w);
+                kept.push(*point);
+            }
+        }
+        if kept.is_empty() {
+            points.to_vec()
+        } else {
+            kept
+        }
+    }
+
+    /// A point of u whose weights are uniform on the unit L1 sphere of these signs (magnitudes
+    /// Dirichlet(1), each unknown sign even odds), from the uniform draws of `draw`.
+    pub fn sphere_point(&self, mut draw: impl FnMut() -> f64) -> Vec<f64> {
+        let mut w: Vec<f64> = self
+            .each
+            .iter()
+            .map(|sign| {
+                let magnitude = -(1.0 - draw()).ln();
+                match sign {
+                    FeatureSign::Positive => magnitude,
+                    FeatureSign::Negative => -magnitude,
+                    FeatureSign::Unknown if draw() < 0.5 => -magnitude,
+                    FeatureSign::Unknown => magnitude,
+                }
+            })
+            .collect();
+        let norm: f64 = w.iter().map(|x| x.abs()).sum();
+        w.iter_mut().for_each(|x| *x /= norm.max(f64::MIN_POSITIVE));
+        self.columns
+            .iter()
+            .map(|c| c.feature.map_or(0.0, |i| (c.factor * w[i]).max(0.0)))
+            .collect()
+    }
+
     /// A^T v: the u-space direction of the w-space direction `v` (<v, A u> = <A^T v, u>).
     pub fn values(&self, v: &[f64]) -> Vec<f64> {
         self.columns

@@ -11,6 +11,7 @@
 
 use crate::constraint::Constraint;
 use crate::lp::{self, LpOutcome};
+use crate::rollout::Rollout;
 use irle_common::dot;
 
 /// A candidate is live when its cell's Chebyshev depth exceeds this (u is on the simplex).
@@ -31,6 +32,10 @@ pub struct Pool<'a> {
     pub centre: &'a [f64],
     /// Whether LPs decide what the witnesses do not show (else the witnesses alone decide).
     pub exact: bool,
+    /// Whether pairs are ranked first by what the answer leaves unknown of the witnesses'
+    /// labels (their expected entropy), and the best few by a rollout of further questions,
+    /// rather than by the live candidates the worse answer leaves (used with unknown signs).
+    pub by_information: bool,
 }
 
 /// The chosen question: two candidates and how many stay live after the worse answer.
@@ -47,11 +52,20 @@ pub struct Split {
     pub live: usize,
 }
 
+/// A pair of candidates with its score.
+type Ranked = (Score, usize, usize);
+
 /// Candidates a question may compare, when more are live (pairs grow with the square).
 const MAX_ENDPOINTS: usize = 24;
 
+/// Pairs re-ranked by a rollout of further questions (with unknown signs).
+const LOOKED_AHEAD: usize = 12;
+
 /// Pairs whose split the LPs check, after ranking every pair by its witnesses alone.
 const CHECKED_PAIRS: usize = 6;
+
+/// Questions a rollout follows before it estimates the rest.
+const ROLLOUT_DEPTH: usize = 6;
 
 impl Pool<'_> {
     /// The candidates of `among` optimal somewhere in W (a positive-volume cell), in order.
@@ -80,7 +94,7 @@ impl Pool<'_> {
     /// Every pair is ranked by its witnesses; with `exact`, LPs then count the best few.
     pub fn choose(&self, live: &[usize]) -> Option<Split> {
         let ends = self.endpoints(live);
-        let mut ranked: Vec<(Score, usize, usize)> = Vec::new();
+        let mut ranked: Vec<Ranked> = Vec::new();
         for (n, &a) in ends.iter().enumerate() {
             for &b in &ends[n + 1..] {
                 let normal = difference(&self.values[a], &self.values[b]);
@@ -93,22 +107,11 @@ impl Pool<'_> {
             }
         }
         ranked.sort_by_key(|x| x.0);
+        if self.by_information {
+            self.look_ahead(&ends, &mut ranked);
+        }
         if self.exact {
-            ranked.truncate(CHECKED_PAIRS);
-            let mut checked: Vec<(Score, usize, usize)> = Vec::new();
-            for (_, a, b) in ranked {
-                let bound = checked
-                    .iter()
-                    .map(|c| c.0.worst)
-                    .min()
-                    .unwrap_or(usize::MAX);
-                let normal = difference(&self.values[a], &self.values[b]);
-                if let Some(score) = self.score(live, &normal, true, bound) {
-                    checked.push((score, a, b));
-                }
-            }
-            checked.sort_by_key(|x| x.0);
-            ranked = checked;
+            ranked = self.checked(live, ranked);
         }
         ranked.first().map(|(score, a, b)| Split {
             first: *a,
@@ -116,6 +119,64 @@ impl Pool<'_> {
             worst: score.worst,
             live: live.len(),
         })
+    }
+
+    /// The best [`CHECKED_PAIRS`] of `ranked`, their scores counted by LPs, best first.
+    fn checked(&self, live: &[usize], mut ranked: Vec<Ranked>) -> Vec<Ranked> {
+        ranked.truncate(CHECKED_PAIRS);
+        let mut checked: Vec<Ranked> = Vec::new();
+        for (_, a, b) in ranked {
+            // A pair whose worse answer leaves more cannot win on the worst case (it may on
+            // information).
+            let bound = match self.by_information {
+                true => usize::MAX,
+                false => checked
+                    .iter()
+                    .map(|c| c.0.worst)
+                    .min()
+                    .unwrap_or(usize::MAX),
+            };
+            let normal = difference(&self.values[a], &self.values[b]);
+            if let Some(score) = self.score(live, &normal, true, bound) {
+                checked.push((score, a, b));
+            }
+        }
+        checked.sort_by_key(|x| x.0);
+        checked
+    }
+
+    /// Re-ranks the best few of `ranked` by a rollout: the questions a greedy rule would still
+    /// ask after each, on average over the witnesses (a rule that looks further is less greedy).
+    fn look_ahead(&self, ends: &[usize], ranked: &mut [Ranked]) {
+        let pairs: Vec<Vec<f64>> = ends
+            .iter()
+            .enumerate()
+            .flat_map(|(n, &a)| ends[n + 1..].iter().map(move |&b| (a, b)))
+            .map(|(a, b)| difference(&self.values[a], &self.values[b]))
+            .collect();
+        let Some(tree) = Rollout::new(self.witnesses, &pairs) else {
+            return;
+        };
+        let n = ranked.len().min(LOOKED_AHEAD);
+        let all: Vec<usize> = (0..self.witnesses.len()).collect();
+        let mut keyed: Vec<(f64, Ranked)> = ranked[..n]
+            .iter()
+            .map(|&(score, a, b)| {
+                let normal = difference(&self.values[a], &self.values[b]);
+                let (ahead, behind): (Vec<usize>, Vec<usize>) = all
+                    .iter()
+                    .partition(|&&i| dot(&normal, &self.witnesses[i].0) > 0.0);
+                let total = all.len().max(1) as f64;
+                let rest = (ahead.len() as f64 * tree.questions(&ahead, ROLLOUT_DEPTH)
+                    + behind.len() as f64 * tree.questions(&behind, ROLLOUT_DEPTH))
+                    / total;
+                (rest, (score, a, b))
+            })
+            .collect();
+        keyed.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.0.cmp(&y.1.0)));
+        for (slot, (_, scored)) in ranked.iter_mut().zip(keyed) {
+            *slot = scored;
+        }
     }
 
     /// The candidates a question may compare: every live one, or with many, the
@@ -147,10 +208,35 @@ impl Pool<'_> {
             .filter(|(point, _)| dot(normal, point) > 0.0)
             .count();
         Some(Score {
+            entropy: match self.by_information {
+                true => self.entropy(normal),
+                false => 0,
+            },
             worst: ahead.max(behind),
             uneven: mass.abs_diff(self.witnesses.len() - mass),
             distance: dot(normal, self.centre).abs() / norm(normal).max(1e-300),
         })
+    }
+
+    /// Expected entropy (milli-nats) of the witnesses' labels after the answer.
+    fn entropy(&self, normal: &[f64]) -> usize {
+        let mut sides = [
+            vec![0usize; self.values.len()],
+            vec![0usize; self.values.len()],
+        ];
+        for (point, label) in self.witnesses {
+            sides[usize::from(dot(normal, point) > 0.0)][*label] += 1;
+        }
+        let total = self.witnesses.len().max(1) as f64;
+        let mut h = 0.0;
+        for side in &sides {
+            let n: usize = side.iter().sum();
+            for &c in side.iter().filter(|&&c| c > 0) {
+                let p = c as f64 / n as f64;
+                h -= n as f64 / total * p * p.ln();
+            }
+        }
+        (h * 1000.0) as usize
     }
 
     /// The live candidates still live on the side `normal . u >= 0`; `None` as soon as more
@@ -221,6 +307,8 @@ impl Pool<'_> {
 /// even split, then the hyperplane nearest the centre.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Score {
+    /// The witnesses' label entropy the answer leaves (milli-nats), when the pool ranks so.
+    entropy: usize,
     worst: usize,
     uneven: usize,
     distance: f64,
@@ -236,8 +324,8 @@ impl PartialOrd for Score {
 
 impl Ord for Score {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        (self.worst, self.uneven)
-            .cmp(&(other.worst, other.uneven))
+        (self.entropy, self.worst, self.uneven)
+            .cmp(&(other.entropy, other.worst, other.uneven))
             .then(self.distance.total_cmp(&other.distance))
     }
 }
@@ -275,6 +363,7 @@ mod tests {
             span: &span,
             centre: &[0.5, 0.5],
             exact,
+            by_information: false,
         });
     }
 

@@ -24,6 +24,7 @@
 
 use crate::lp::{self, LpOutcome};
 use crate::polytope::Polytope;
+use crate::sign::Signs;
 use irle_common::SplitMix64;
 
 /// A query strategy: the one place strategy names are spelt and parsed.
@@ -203,12 +204,37 @@ impl Chooser {
         }
     }
 
+    /// Up to `count` points of W whose weights are uniform over W's directions: uniform
+    /// points of the unit L1 sphere of `signs`, kept when `within` W; `None` when fewer than
+    /// one draw in [`MAX_DRAWS_PER_SAMPLE`] is kept (W is too small a part of the sphere).
+    pub fn sphere_samples(
+        &mut self,
+        signs: &Signs,
+        count: usize,
+        within: impl Fn(&[f64]) -> bool,
+    ) -> Option<Vec<Vec<f64>>> {
+        let mut kept = Vec::with_capacity(count);
+        for _ in 0..count * MAX_DRAWS_PER_SAMPLE {
+            let point = signs.sphere_point(|| self.rng.next_f64());
+            if within(&point) {
+                kept.push(point);
+                if kept.len() == count {
+                    return Some(kept);
+                }
+            }
+        }
+        None
+    }
+
     /// Interior points of W whose policies join the split rule's candidates, drawn over
     /// `points` (W's vertices that stand for distinct weights).
-    pub fn split_samples(&mut self, points: &[&[f64]]) -> Vec<Vec<f64>> {
-        sample_points(points, SAMPLES, &mut self.rng)
+    pub fn split_samples(&mut self, points: &[&[f64]], count: usize) -> Vec<Vec<f64>> {
+        sample_points(points, count, &mut self.rng)
     }
 }
+
+/// Draws per sample kept before direction sampling gives way to vertex combinations.
+const MAX_DRAWS_PER_SAMPLE: usize = 200;
 
 /// The active rule: the candidate whose hyperplane passes nearest W's Chebyshev centre.
 fn nearest_centre(candidates: &[Candidate], polytope: &Polytope) -> usize {

@@ -91,6 +91,12 @@ const EXACT_POOL: usize = 48;
 /// Samples of W the split rule keeps as witnesses (the newest).
 const MAX_WITNESSES: usize = 480;
 
+/// Witnesses drawn for each split question with every sign known.
+const KNOWN_SAMPLES: usize = 200;
+
+/// Witnesses drawn for each split question with unknown signs (W has more corners to tell).
+const LIFTED_SAMPLES: usize = 1000;
+
 /// Whether `point` lies in W (inside every inequality, on every equality).
 fn inside(polytope: &Polytope, point: &[f64]) -> bool {
     polytope.constraints().iter().all(|c| {
@@ -99,6 +105,18 @@ fn inside(polytope: &Polytope, point: &[f64]) -> bool {
             slack.abs() <= TIGHT_TOLERANCE
         } else {
             slack > 0.0
+        }
+    })
+}
+
+/// Whether `point` lies in the closure of W.
+fn on_or_inside(polytope: &Polytope, point: &[f64]) -> bool {
+    polytope.constraints().iter().all(|c| {
+        let slack = c.slack(point);
+        if c.is_equality() {
+            slack.abs() <= TIGHT_TOLERANCE
+        } else {
+            slack >= 0.0
         }
     })
 }
@@ -332,11 +350,29 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         Ok(())
     }
 
+    /// Points of W for the split rule's witnesses: with every sign known, combinations of
+    /// W's vertices; with unknown signs, weights uniform over W's directions (W's vertices
+    /// crowd toward 0 there), or combinations of its distinct vertices when W is too small
+    /// a part of the sphere for rejection.
+    fn split_samples(&mut self, points: &[&[f64]], polytope: &Polytope) -> Vec<Vec<f64>> {
+        let vertices = &points[..points.len() - 1];
+        if self.signs.all_known() {
+            return self.chooser.split_samples(vertices, KNOWN_SAMPLES);
+        }
+        let signs = &self.signs;
+        self.chooser
+            .sphere_samples(signs, LIFTED_SAMPLES, |p| on_or_inside(polytope, p))
+            .unwrap_or_else(|| {
+                let spread = signs.distinct(vertices);
+                self.chooser.split_samples(&spread, LIFTED_SAMPLES)
+            })
+    }
+
     /// One question by the split rule among every policy found so far, at `points` (W's
     /// vertices and the current policy's point) and at the strategy's samples of W; the
     /// strategy's `pick` over the vertex pairs when no pair of candidates cuts W.
     fn ask_split(&mut self, points: &[&[f64]], polytope: &Polytope) -> Result<(), Error> {
-        let samples = self.chooser.split_samples(&points[..points.len() - 1]);
+        let samples = self.split_samples(points, polytope);
         let unsolved: Vec<&[f64]> = samples
             .iter()
             .map(Vec::as_slice)
@@ -347,7 +383,12 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             self.discover(point);
         }
         // Earlier samples still inside W stay witnesses; the newest are kept when there are many.
-        self.witnesses.retain(|(p, _)| inside(polytope, p));
+        // With unknown signs, W holds 0 and many samples lie on its boundary.
+        let lifted = !self.signs.all_known();
+        self.witnesses.retain(|(p, _)| match lifted {
+            true => on_or_inside(polytope, p),
+            false => inside(polytope, p),
+        });
         for point in samples {
             let label = self.discover(&point);
             self.witnesses.push((point, label));
@@ -375,6 +416,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             span: &span,
             centre: &centre,
             exact: true,
+            by_information: lifted,
         };
         let among: Vec<usize> = (0..self.found.len()).filter(|c| !self.dead[*c]).collect();
         // With many candidates (many features), the samples alone tell which are live.

@@ -239,9 +239,9 @@ pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Re
             }
             for (strategy, tally) in strategies.iter().zip(&mut tallies) {
                 let started = std::time::Instant::now();
-                let (questions, optimal) = one_run(mdp, &secret, *strategy)?;
+                let run = one_run(mdp, &secret, *strategy, &WeightSign::NEGATIVE)?;
                 tally.seconds += started.elapsed().as_secs_f64();
-                tally.add(questions, optimal);
+                tally.add(run.questions, run.optimal);
             }
         }
     }
@@ -255,11 +255,26 @@ pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Re
     Ok(())
 }
 
-/// One run of `strategy` against a linear evaluator of `secret`: questions, and whether the
-/// learned weights' policy is optimal for `secret`.
-fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy) -> Result<(usize, bool)> {
+/// What one run against a known secret gave.
+#[derive(Debug, Clone, Copy)]
+pub struct Run {
+    /// Distinct questions asked.
+    pub questions: usize,
+    /// Whether the learned weights' policy is optimal for the secret.
+    pub optimal: bool,
+    /// Whether the run stopped on its certificate.
+    pub certified: bool,
+    /// cos(learned weights, secret).
+    pub alignment: f64,
+    /// The secret's value of its optimal policy less that of the learned weights' policy,
+    /// the secret at |w|_1 = 1.
+    pub regret: f64,
+}
+
+/// One run of `strategy`, told `sign`, against a linear evaluator of `secret`.
+pub fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy, sign: &WeightSign) -> Result<Run> {
     let report = experiment::learn(
-        Problem::new(mdp.n_features(), WeightSign::NEGATIVE),
+        Problem::new(mdp.n_features(), sign.clone()),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(LinearEvaluator::new(secret.clone())),
         RunSettings::of(LearnerSettings::of(strategy)),
@@ -267,15 +282,127 @@ fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy) -> Result<(usize, bo
     let mut solver = ExactSolver::new(mdp);
     let best = solver.solve(secret)?.mu;
     let learned: FeatureExpectations = solver.solve(&report.weights)?.mu;
+    let scale: f64 = secret
+        .as_slice()
+        .iter()
+        .map(|w| w.abs())
+        .sum::<f64>()
+        .max(1e-300);
     let (best, learned) = (
-        dot(secret.as_slice(), best.as_slice()),
-        dot(secret.as_slice(), learned.as_slice()),
+        dot(secret.as_slice(), best.as_slice()) / scale,
+        dot(secret.as_slice(), learned.as_slice()) / scale,
     );
     if !best.is_finite() {
         return Err(anyhow!("the optimal value is not finite"));
     }
-    Ok((
-        report.queries.len(),
-        best - learned <= 1e-9 * best.abs().max(1.0),
-    ))
+    Ok(Run {
+        questions: report.queries.len(),
+        optimal: best - learned <= 1e-9 * best.abs().max(1.0),
+        certified: report.certified(),
+        alignment: irle_common::alignment(report.weights.as_slice(), secret.as_slice()),
+        regret: best - learned,
+    })
+}
+
+/// What one strategy's runs of the mixed-sign study add up to, for one sign told.
+#[derive(Default)]
+struct Mixed {
+    questions: Tally,
+    certified: usize,
+    alignment: f64,
+    worst_regret: f64,
+}
+
+impl Mixed {
+    fn add(&mut self, run: Run) {
+        self.questions.add(run.questions, run.optimal);
+        self.certified += usize::from(run.certified);
+        self.alignment += run.alignment;
+        self.worst_regret = self.worst_regret.max(run.regret);
+    }
+
+    fn mean(&self) -> f64 {
+        self.questions.total as f64 / self.questions.runs.max(1) as f64
+    }
+
+    fn line(&self, label: &str) -> String {
+        format!(
+            "{}  certified {}/{}  alignment {:.3}  worst regret {:.1e}",
+            self.questions.line(label),
+            self.certified,
+            self.questions.runs,
+            self.alignment / self.questions.runs.max(1) as f64,
+            self.worst_regret
+        )
+    }
+}
+
+/// A seeded random secret of `k` features: magnitudes Dirichlet(1) (|w|_1 = 1), each sign +
+/// or - with even odds.
+fn mixed_secret(k: usize, rng: &mut SplitMix64) -> Result<Weights> {
+    let raw: Vec<f64> = (0..k).map(|_| -(1.0 - rng.next_f64()).ln()).collect();
+    let total: f64 = raw.iter().sum();
+    let signed = raw
+        .iter()
+        .map(|x| {
+            if rng.below(2) == 0 {
+                x / total
+            } else {
+                -x / total
+            }
+        })
+        .collect();
+    Ok(Weights::new(signed)?)
+}
+
+/// The signs of `secret`, one per feature (+ for a zero weight).
+fn signs_of(secret: &Weights) -> WeightSign {
+    let each = secret
+        .as_slice()
+        .iter()
+        .map(|w| {
+            if *w < 0.0 {
+                FeatureSign::Negative
+            } else {
+                FeatureSign::Positive
+            }
+        })
+        .collect();
+    WeightSign::Each(each)
+}
+
+/// `secrets` seeded random secret weights of random signs per robot of the building: each
+/// learned by every strategy told the signs (`+,-,...`) and told nothing (`--sign any`), with
+/// the ratio of their mean questions, and APReL's measures beside them.
+pub fn mixed_study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Result<()> {
+    println!(
+        "\n{secrets} random secret weights of random signs per robot ({} runs per strategy; known signs / --sign any):",
+        secrets * building.robots().len()
+    );
+    let strategies: Vec<Strategy> = strategies
+        .iter()
+        .copied()
+        .filter(|s| *s != Strategy::Paper)
+        .collect();
+    let mut known: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
+    let mut any: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
+    let mut rng = SplitMix64::new(2028);
+    for (_, mdp) in building.robots() {
+        for _ in 0..secrets {
+            let secret = mixed_secret(mdp.n_features(), &mut rng)?;
+            for (i, strategy) in strategies.iter().enumerate() {
+                known[i].add(one_run(mdp, &secret, *strategy, &signs_of(&secret))?);
+                any[i].add(one_run(mdp, &secret, *strategy, &WeightSign::ANY)?);
+            }
+        }
+    }
+    for (i, strategy) in strategies.iter().enumerate() {
+        println!("{}", known[i].line(&format!("{strategy} known")));
+        println!(
+            "{}  = {:.2}x known",
+            any[i].line(&format!("{strategy} any")),
+            any[i].mean() / known[i].mean().max(1e-9)
+        );
+    }
+    Ok(())
 }

@@ -70,12 +70,16 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
     rescue(&WeightSign::ANY)?;
     if args.study > 0 {
         floor::study(&Building::embedded_default()?, args.study, &Strategy::ALL)?;
+        floor::mixed_study(&Building::embedded_default()?, args.study, &Strategy::ALL)?;
     }
     if let Some(dir) = &args.plots {
         pictures(dir)?;
     }
     for k in args.features.iter().filter(|_| args.seeds > 0) {
-        random_mdps(*k, args)?;
+        random_mdps(*k, args, &WeightSign::POSITIVE)?;
+    }
+    for k in args.features.iter().filter(|_| args.seeds > 0) {
+        random_mdps(*k, args, &WeightSign::ANY)?;
     }
     Ok(())
 }
@@ -173,20 +177,40 @@ fn milestones(report: &LearnerReport, hidden: &Weights, best: f64) -> (usize, us
     (zero_regret, report.queries.len())
 }
 
-fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
+/// The hidden weights of seed `seed`: uniform magnitudes at |w|_1 = 1, all positive when
+/// `sign` is, else each sign + or - with even odds.
+fn hidden_weights(k: usize, seed: u64, sign: &WeightSign) -> Result<Weights> {
+    let mut rng = SplitMix64::new(seed);
+    let raw: Vec<f64> = (0..k).map(|_| rng.next_f64()).collect();
+    let total: f64 = raw.iter().sum();
+    let mixed = *sign == WeightSign::ANY;
+    let signed = raw
+        .iter()
+        .map(|w| match mixed && rng.below(2) == 0 {
+            true => -w / total,
+            false => w / total,
+        })
+        .collect();
+    Ok(Weights::new(signed)?)
+}
+
+/// Random gridworlds with `k` features against hidden weights the learners are told `sign`
+/// of (`positive`, or `any` with weights of random signs).
+fn random_mdps(k: usize, args: &QuestionsArgs, sign: &WeightSign) -> Result<()> {
     println!(
-        "\nRandom {0}x{0} gridworlds, k = {k}, {1} seeds (mean questions to zero regret / to the certified stop, ms per question):",
+        "\nRandom {0}x{0} gridworlds, k = {k}, --sign {sign}, {1} seeds (mean questions to zero regret / to the certified stop, ms per question):",
         args.side, args.seeds
     );
+    let strategies: Vec<Strategy> = compared(k)
+        .into_iter()
+        .filter(|s| *sign != WeightSign::ANY || *s != Strategy::Implied)
+        .collect();
     let mut baseline = None;
-    for name in compared(k) {
+    for name in strategies {
         let (mut to_zero, mut to_stop, mut millis, mut questions) = (0.0, 0.0, 0.0, 0usize);
         for seed in 0..args.seeds {
             let mdp = gridworld(args.side, k, 0.9, 100 + seed)?;
-            let mut rng = SplitMix64::new(seed);
-            let raw: Vec<f64> = (0..k).map(|_| rng.next_f64()).collect();
-            let total: f64 = raw.iter().sum();
-            let hidden = Weights::new(raw.iter().map(|w| w / total).collect())?;
+            let hidden = hidden_weights(k, seed, sign)?;
             let best = ExactSolver::new(&mdp).solve(&hidden)?.eval;
             let settings = LearnerSettings {
                 backend: Backend::Vertices,
@@ -194,7 +218,7 @@ fn random_mdps(k: usize, args: &QuestionsArgs) -> Result<()> {
             };
             let started = Instant::now();
             let report = experiment::learn(
-                Problem::new(k, WeightSign::POSITIVE),
+                Problem::new(k, sign.clone()),
                 LocalSolver(ExactSolver::new(&mdp)),
                 LocalEvaluator(LinearEvaluator::new(hidden.clone())),
                 RunSettings::of(settings),
