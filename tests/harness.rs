@@ -429,6 +429,14 @@ pub fn start_web_evaluator(processes: &mut Processes, experiment: &str) -> Strin
         .expect("the evaluator names its page")
 }
 
+/// The page's base address (ending in `/`) and its token, from the URL the evaluator printed.
+pub fn page_parts(page: &str) -> (String, String) {
+    let (base, token) = page
+        .split_once("?token=")
+        .expect("the printed URL carries the page's token");
+    (base.to_string(), token.to_string())
+}
+
 /// What the same learner computes in one process (paper strategy).
 pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
     in_process_result_with(robot, objective, irle_learner::strategy::Strategy::Paper)

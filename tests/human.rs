@@ -128,8 +128,10 @@ fn the_web_queue_shows_newcomers_while_a_question_is_open() {
     let experiment = unique("web-queue");
     let mut processes = Processes::new("web-queue");
     let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
+    let (base, token) = crate::harness::page_parts(&page);
     let state = || -> serde_json::Value {
-        ureq::get(&format!("{page}api/state"))
+        ureq::get(&format!("{base}api/state"))
+            .header("X-Irle-Token", &token)
             .call()
             .expect("the page answers")
             .body_mut()
@@ -177,4 +179,104 @@ fn the_web_queue_shows_newcomers_while_a_question_is_open() {
         .unwrap();
     assert!(entry["waited_s"].as_u64().is_some(), "{entry}");
     assert_eq!(entry["robot"], "puller");
+}
+
+/// One raw HTTP/1.1 request to the page at `base` (`http://HOST:PORT/`): its status code.
+fn status_of(base: &str, method: &str, path: &str, headers: &[(&str, &str)], body: &str) -> u16 {
+    let host = base.trim_start_matches("http://").trim_end_matches('/');
+    let mut stream = std::net::TcpStream::connect(host).expect("the page listens");
+    stream.set_read_timeout(Some(TIMEOUT)).unwrap();
+    let mut request = format!("{method} {path} HTTP/1.1\r\nHost: {host}\r\nConnection: close\r\n");
+    for (name, value) in headers {
+        request.push_str(&format!("{name}: {value}\r\n"));
+    }
+    request.push_str(&format!("Content-Length: {}\r\n\r\n{body}", body.len()));
+    stream.write_all(request.as_bytes()).unwrap();
+    let mut response = String::new();
+    let _ = std::io::Read::read_to_string(&mut stream, &mut response);
+    let status = response.split_whitespace().nth(1).unwrap_or("");
+    status
+        .parse()
+        .unwrap_or_else(|_| panic!("no status: {response}"))
+}
+
+/// With a question open, only the page's own requests are let in: they carry the token of the
+/// printed URL, come from its origin (or none), and answer in JSON. Others are refused (4xx)
+/// and answer nothing.
+#[test]
+fn the_page_lets_in_only_its_token_its_origin_and_json() {
+    let experiment = unique("web-token");
+    let mut processes = Processes::new("web-token");
+    let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
+    let (base, token) = crate::harness::page_parts(&page);
+    let mut args = crate::harness::learner_args(&experiment, "walker", "web", "walker-web");
+    args.service.wait_timeout = irle_ipc::settings::DEFAULT_WAIT_TIMEOUT;
+    let mut learner = crate::harness::typed("irle-learner", &args);
+    processes.start("walker", learner.stdout(Stdio::null()));
+    let state = || -> serde_json::Value {
+        ureq::get(&format!("{base}api/state"))
+            .header("X-Irle-Token", &token)
+            .call()
+            .expect("the page answers its token")
+            .body_mut()
+            .read_json()
+            .expect("the state is JSON")
+    };
+    let started = std::time::Instant::now();
+    let serial = loop {
+        if let Some(serial) = state()["question"]["serial"].as_u64() {
+            break serial;
+        }
+        assert!(started.elapsed() < TIMEOUT, "no question opened");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let answer = format!(r#"{{"serial":{serial},"answer":"1"}}"#);
+    let (json, with_token) = (
+        ("Content-Type", "application/json"),
+        ("X-Irle-Token", token.as_str()),
+    );
+    let wrong = ("X-Irle-Token", "00000000000000000000000000000000");
+    let ask = |method, path: &str, headers: &[(&str, &str)], body| {
+        status_of(&base, method, path, headers, body)
+    };
+    assert_eq!(
+        ask("GET", "/api/state", &[], ""),
+        403,
+        "state without the token"
+    );
+    assert_eq!(ask("GET", "/api/state", &[wrong], ""), 403, "a wrong token");
+    assert_eq!(ask("GET", "/", &[], ""), 403, "the page without the token");
+    assert_eq!(ask("GET", &format!("/?token={token}"), &[], ""), 200);
+    assert_eq!(ask("POST", "/api/answer", &[json], &answer), 403);
+    let foreign = ("Origin", "http://evil.example");
+    assert_eq!(
+        ask("POST", "/api/answer", &[json, with_token, foreign], &answer),
+        403,
+        "a foreign origin"
+    );
+    for kind in ["application/jsonfoo", "text/plain"] {
+        let typed = ("Content-Type", kind);
+        assert_eq!(
+            ask("POST", "/api/answer", &[typed, with_token], &answer),
+            415,
+            "{kind}"
+        );
+    }
+    let now = state();
+    assert_eq!(now["question"]["serial"].as_u64(), Some(serial), "{now}");
+    assert_eq!(now["history"].as_array().map(Vec::len), Some(0), "{now}");
+    // The page's own answer: its origin, its token, JSON.
+    let origin = format!(
+        "http://{}",
+        base.trim_start_matches("http://").trim_end_matches('/')
+    );
+    assert_eq!(
+        ask(
+            "POST",
+            "/api/answer",
+            &[json, with_token, ("Origin", &origin)],
+            &answer
+        ),
+        200
+    );
 }

@@ -4,7 +4,10 @@
 //! learners, and the answers so far. Answers go back over the same `verdict` service.
 //!
 //! The page polls `GET /api/state` and answers with `POST /api/answer` (`{"serial": n,
-//! "answer": "1" | "2" | "="}`, JSON only, so another site's form cannot answer for the person).
+//! "answer": "1" | "2" | "="}`). Only the person with the printed URL may do either, as with
+//! Jupyter: each start makes a random 128-bit token, printed in the URL (`/?token=...`); the page
+//! sends it with every request (`X-Irle-Token`), and a request without it, from a foreign
+//! `Origin` or `Host`, or (for an answer) whose content type is not exactly JSON is refused.
 
 use crate::Error;
 use crate::judge::{Judge, Waiting};
@@ -81,6 +84,7 @@ pub struct WebJudge<'a> {
     building: Building,
     n_features: usize,
     address: SocketAddr,
+    token: Token,
     stop: Box<dyn FnMut() -> bool + 'a>,
 }
 
@@ -98,11 +102,16 @@ impl<'a> WebJudge<'a> {
             .server_addr()
             .to_ip()
             .ok_or_else(|| Error::Judge("the page's address is not an IP address".into()))?;
+        let token = Token::new()?;
         let shared: Shared = Arc::default();
         let for_http = shared.clone();
+        let gate = Gate {
+            address,
+            token: token.clone(),
+        };
         std::thread::spawn(move || {
             for request in server.incoming_requests() {
-                respond(&for_http, request, address);
+                respond(&for_http, request, &gate);
             }
         });
         let n_features = building.robots().first().map_or(0, |(_, m)| m.n_features());
@@ -111,13 +120,14 @@ impl<'a> WebJudge<'a> {
             building,
             n_features,
             address,
+            token,
             stop,
         })
     }
 
-    /// Where the page is.
+    /// Where the page is, with its token: the one address that opens it.
     pub fn url(&self) -> String {
-        format!("http://{}/", self.address)
+        format!("http://{}/?token={}", self.address, self.token.0)
     }
 
     fn shown(&self, serial: u64, question: &VerdictQuestion) -> Shown {
@@ -239,8 +249,91 @@ impl WebJudge<'_> {
     }
 }
 
+/// A random secret of 128 bits, in hex.
+#[derive(Debug, Clone)]
+struct Token(String);
+
+impl Token {
+    /// A fresh token from the kernel's random source.
+    fn new() -> Result<Self, Error> {
+        let mut bytes = [0u8; 16];
+        std::fs::File::open("/dev/urandom")
+            .and_then(|mut f| f.read_exact(&mut bytes))
+            .map_err(|e| {
+                Error::Judge(format!("cannot make the page's token: /dev/urandom: {e}"))
+            })?;
+        Ok(Self(bytes.iter().map(|b| format!("{b:02x}")).collect()))
+    }
+
+    /// Whether `given` is this token (in time independent of where they differ).
+    fn is(&self, given: &str) -> bool {
+        let (a, b) = (self.0.as_bytes(), given.as_bytes());
+        a.len() == b.len() && a.iter().zip(b).fold(0u8, |d, (x, y)| d | (x ^ y)) == 0
+    }
+}
+
+/// What a request must show to be let in: this page's address and its token.
+struct Gate {
+    address: SocketAddr,
+    token: Token,
+}
+
+impl Gate {
+    /// The names this page answers to (`Host`), and with a scheme the origins (`Origin`).
+    fn hosts(&self) -> [String; 2] {
+        [
+            self.address.to_string(),
+            format!("localhost:{}", self.address.port()),
+        ]
+    }
+
+    /// Why `request` for `path` (with `query`) is refused, if it is: a foreign host or origin,
+    /// no token or a wrong one.
+    fn refusal(&self, request: &tiny_http::Request, path: &str, query: &str) -> Option<String> {
+        let header = |name: &'static str| {
+            request
+                .headers()
+                .iter()
+                .find(|h| h.field.equiv(name))
+                .map(|h| h.value.as_str().to_string())
+        };
+        let hosts = self.hosts();
+        // Only this machine's names: a page elsewhere cannot reach us by rebinding a DNS name.
+        if !header("Host").is_some_and(|h| hosts.contains(&h)) {
+            return Some("forbidden host".into());
+        }
+        if let Some(origin) = header("Origin") {
+            if !hosts.iter().any(|h| origin == format!("http://{h}")) {
+                return Some(format!("forbidden origin {origin:?}"));
+            }
+        }
+        let given = match path {
+            "/" => query_token(query),
+            _ => header("X-Irle-Token"),
+        };
+        match given {
+            Some(token) if self.token.is(&token) => None,
+            _ => Some("no token or a wrong one: open the address irle-evaluator printed".into()),
+        }
+    }
+}
+
+/// The `token` parameter of a URL's query.
+fn query_token(query: &str) -> Option<String> {
+    query
+        .split('&')
+        .find_map(|pair| pair.strip_prefix("token="))
+        .map(str::to_string)
+}
+
+/// Whether a `Content-Type` is exactly JSON (parameters such as a charset allowed).
+fn is_json(content_type: &str) -> bool {
+    let kind = content_type.split(';').next().unwrap_or("");
+    kind.trim().eq_ignore_ascii_case("application/json")
+}
+
 /// Answers one HTTP request; failures to reply (a closed tab) are ignored.
-fn respond(shared: &Shared, mut request: tiny_http::Request, address: SocketAddr) {
+fn respond(shared: &Shared, mut request: tiny_http::Request, gate: &Gate) {
     let header = |name: &str, value: &str| {
         tiny_http::Header::from_bytes(name.as_bytes(), value.as_bytes()).ok()
     };
@@ -254,18 +347,13 @@ fn respond(shared: &Shared, mut request: tiny_http::Request, address: SocketAddr
         }
         let _ = request.respond(response);
     };
-    // Only this machine's names: a page elsewhere cannot reach us by rebinding a DNS name.
-    let host_ok = request.headers().iter().any(|h| {
-        h.field.equiv("Host") && {
-            let host = h.value.as_str();
-            host == address.to_string() || host == format!("localhost:{}", address.port())
-        }
-    });
-    if !host_ok {
-        return reply(request, 403, "text/plain", "forbidden host\n".into());
+    let full = request.url().to_string();
+    let (url, query) = full.split_once('?').unwrap_or((full.as_str(), ""));
+    if let Some(why) = gate.refusal(&request, url, query) {
+        tracing::warn!(url, "web page: refused a request: {why}");
+        return reply(request, 403, "text/plain", format!("{why}\n"));
     }
-    let url = request.url().to_string();
-    match (request.method(), url.as_str()) {
+    match (request.method(), url) {
         (tiny_http::Method::Get, "/") => {
             reply(request, 200, "text/html; charset=utf-8", PAGE.into())
         }
@@ -274,9 +362,10 @@ fn respond(shared: &Shared, mut request: tiny_http::Request, address: SocketAddr
             reply(request, 200, "application/json", body)
         }
         (tiny_http::Method::Post, "/api/answer") => {
-            let json = request.headers().iter().any(|h| {
-                h.field.equiv("Content-Type") && h.value.as_str().starts_with("application/json")
-            });
+            let json = request
+                .headers()
+                .iter()
+                .any(|h| h.field.equiv("Content-Type") && is_json(h.value.as_str()));
             let mut body = String::new();
             if !json
                 || request
@@ -343,5 +432,27 @@ mod tests {
         assert!(parse_answer(r#"{"serial": 1, "answer": "yes"}"#).is_err());
         assert!(parse_answer(r#"{"answer": "1"}"#).is_err());
         assert!(parse_answer("1").is_err());
+    }
+
+    #[test]
+    fn only_json_is_json() {
+        assert!(is_json("application/json"));
+        assert!(is_json("application/json; charset=utf-8"));
+        assert!(!is_json("application/jsonfoo"));
+        assert!(!is_json("text/plain"));
+        assert!(!is_json("application/x-www-form-urlencoded"));
+    }
+
+    #[test]
+    fn tokens_are_random_and_compared_whole() {
+        let (a, b) = (Token::new().unwrap(), Token::new().unwrap());
+        assert_eq!(a.0.len(), 32, "128 bits in hex");
+        assert_ne!(a.0, b.0);
+        assert!(a.is(&a.0.clone()));
+        assert!(!a.is(&b.0));
+        assert!(!a.is(&a.0[..31]));
+        assert!(!a.is(""));
+        assert_eq!(query_token("a=1&token=xyz"), Some("xyz".into()));
+        assert_eq!(query_token("tokens=xyz"), None);
     }
 }
