@@ -278,6 +278,33 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
 
+/// `--resume` of a state directory that is missing (a mistyped `--state-dir`) or holds nothing
+/// saved exits 2 with a message naming the directory, and starts nothing (a new run would put
+/// every question to the person again).
+#[test]
+fn resuming_nothing_is_an_error_naming_the_directory() {
+    let experiment = unique("nothing");
+    let dir = TempDir::new(&experiment);
+    let (missing, empty) = (dir.0.join("missing"), dir.0.join("empty"));
+    std::fs::create_dir_all(&empty).unwrap();
+    for state_dir in [&missing, &empty] {
+        let json = dir.0.join("run.json");
+        let output = run_with_timeout(
+            &mut reproduce_with(&experiment, state_dir, &json, true),
+            TIMEOUT,
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains(&state_dir.display().to_string())
+                && stderr.contains("nothing was started"),
+            "{stderr}"
+        );
+        assert!(!json.exists(), "a run was started: {stderr}");
+    }
+    assert!(!missing.exists(), "the missing directory was created");
+}
+
 #[test]
 fn a_second_launcher_of_a_running_experiment_is_refused() {
     let experiment = unique("twice");
@@ -319,6 +346,7 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
         n_features: 3,
         sign: Some("negative".into()),
         queries: Vec::new(),
+        judge: None,
     };
     irle_learner::state::save(&state_dir.join("learner-walker-w1.state"), &other).unwrap();
     let output = run_with_timeout(

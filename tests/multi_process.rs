@@ -18,12 +18,21 @@ fn learner(experiment: &str, robot: &str, evaluator: &str, name: &str) -> Comman
 
 /// A `--stdin` evaluator of 3 features called `name`, its input on a pipe.
 fn stdin_evaluator(experiment: &str, name: &str) -> Command {
-    let args = irle_evaluator::cli::Args {
+    stdin_evaluator_with(stdin_evaluator_args(experiment, name))
+}
+
+/// The arguments of [`stdin_evaluator`].
+fn stdin_evaluator_args(experiment: &str, name: &str) -> irle_evaluator::cli::Args {
+    irle_evaluator::cli::Args {
         stdin: true,
         features: Some(3),
         name: Some(name.into()),
         ..harness::evaluator_args(experiment)
-    };
+    }
+}
+
+/// The `--stdin` evaluator of `args`, its standard input a pipe.
+fn stdin_evaluator_with(args: irle_evaluator::cli::Args) -> Command {
     let mut command = harness::typed("irle-evaluator", &args);
     command.stdin(Stdio::piped());
     command
@@ -1065,4 +1074,188 @@ fn a_pause_is_not_a_stop() {
             processes.all_logs()
         );
     }
+}
+
+/// An evaluator replaced mid-run under its name by another judge (other weights) never ends
+/// the run "done" on mixed answers: the learner stops at the first answer of the new judge
+/// (exit 2, both judges named) and saves none of its answers; resumed against the new judge it
+/// stops again; with the first judge back, it finishes as an undisturbed run does.
+#[test]
+fn a_judge_replaced_mid_run_is_never_taken_for_the_same_one() {
+    let experiment = unique("judge");
+    let mut processes = Processes::new("judge");
+    let state = processes.log_path("learner").with_extension("state");
+    processes.start("simulator", &mut simulator(&experiment));
+    let paper_w1 = || {
+        let mut args = harness::objective_args(&experiment, "w1");
+        (args.name, args.think_ms) = (Some("w1".into()), 200);
+        harness::server("irle-evaluator", &args)
+    };
+    let durable = |resume: bool| {
+        let mut args = learner_args(&experiment, "puller", "w1", "puller-w1");
+        (args.state, args.resume) = (Some(state.clone()), resume);
+        harness::learner(&args)
+    };
+    let saved = || irle_learner::state::load(&state).ok();
+    processes.start("w1", &mut paper_w1());
+    processes.start("learner", &mut durable(false));
+    let started = std::time::Instant::now();
+    while saved().is_none_or(|s| s.queries.len() < 2) {
+        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    processes.kill("w1");
+    let mut other = harness::weights_args(&experiment, &[-0.7, -0.2, -0.1]);
+    other.name = Some("w1".into());
+    processes.start("other", &mut harness::server("irle-evaluator", &other));
+    let stopped = |label: &str, processes: &mut Processes| {
+        let (status, _) = processes.wait_exit(label, TIMEOUT);
+        let log = processes.log(label);
+        assert_eq!(status.code(), Some(2), "{}", processes.all_logs());
+        assert!(log.contains("is now another judge"), "{log}");
+    };
+    stopped("learner", &mut processes);
+    let first = saved().expect("the state is kept");
+    assert!(first.judge.is_some(), "the judge is recorded");
+    processes.start("learner-2", &mut durable(true));
+    stopped("learner-2", &mut processes);
+    let second = saved().unwrap();
+    assert_eq!((second.judge, second.queries), (first.judge, first.queries));
+    processes.kill("other");
+    processes.start("w1-again", &mut paper_w1());
+    processes.start("learner-3", &mut durable(true));
+    let (status, stdout) = processes.wait_exit("learner-3", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+}
+
+/// Sets the largest file `pid` may write to `bytes` (as a full disk would stop its writes).
+fn limit_file_size(pid: u32, bytes: u64) {
+    let limit = libc::rlimit {
+        rlim_cur: bytes,
+        rlim_max: libc::RLIM_INFINITY,
+    };
+    // SAFETY: prlimit(2) on a child of this test, with a valid limit and no old value.
+    let set = unsafe {
+        libc::prlimit(
+            pid as libc::pid_t,
+            libc::RLIMIT_FSIZE,
+            &limit,
+            std::ptr::null_mut(),
+        )
+    };
+    assert_eq!(set, 0, "prlimit: {}", std::io::Error::last_os_error());
+}
+
+/// A person's answer the answer log cannot take (its file size limit is reached, as on a full
+/// disk) is reported to the person at once, naming the log, and the question is asked again;
+/// the learner waits and does not fail. With room again, the run completes, every answer in
+/// the log and nothing lost.
+#[test]
+fn an_answer_that_cannot_be_saved_is_reported_and_asked_again() {
+    let experiment = unique("full");
+    let mut processes = Processes::new("full");
+    let log = processes.log_path("person").with_extension("answers");
+    processes.start("simulator", &mut simulator(&experiment));
+    let mut person = stdin_evaluator_with(irle_evaluator::cli::Args {
+        log: Some(log.clone()),
+        ..stdin_evaluator_args(&experiment, "person")
+    });
+    person.stdout(Stdio::piped());
+    // A write beyond the limit then fails (EFBIG) instead of killing the process.
+    // SAFETY: signal(2) in the child before exec; the disposition SIG_IGN survives exec.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut person, || {
+            libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+            Ok(())
+        });
+    }
+    let child = processes.start("person", &mut person);
+    let pid = child.id();
+    let (mut to_person, from_person) = (child.stdin.take().unwrap(), child.stdout.take().unwrap());
+    processes.wait_for_log("person", "serving", TIMEOUT);
+    // The log holds its header; no record fits any more.
+    limit_file_size(pid, std::fs::metadata(&log).unwrap().len());
+    let script = std::thread::spawn(move || {
+        let mut notices = Vec::new();
+        for line in BufReader::new(from_person).lines() {
+            let Ok(line) = line else { break };
+            let shown: serde_json::Value = serde_json::from_str(&line).unwrap();
+            if let Some(notice) = shown["not_saved"].as_str() {
+                notices.push(notice.to_string());
+                limit_file_size(pid, libc::RLIM_INFINITY);
+                continue;
+            }
+            let value = |key: &str| -> f64 {
+                let mu = shown[key].as_array().unwrap().iter();
+                mu.zip([-0.10, -0.15, -0.75])
+                    .map(|(m, w)| m.as_f64().unwrap() * w)
+                    .sum()
+            };
+            let answer = if value("first") >= value("second") {
+                "1"
+            } else {
+                "2"
+            };
+            if writeln!(to_person, "{answer}").is_err() {
+                break;
+            }
+        }
+        notices
+    });
+    processes.start(
+        "learner",
+        &mut harness::learner(&learner_args(
+            &experiment,
+            "walker",
+            "person",
+            "walker-person",
+        )),
+    );
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = learner_result(&stdout);
+    processes.kill("person");
+    let notices = script.join().unwrap();
+    assert_eq!(notices.len(), 1, "{notices:?}");
+    assert!(
+        notices[0].starts_with("not saved: answer log ")
+            && notices[0].contains(&log.display().to_string())
+            && notices[0].ends_with("you will be asked again"),
+        "{notices:?}"
+    );
+    let logged = irle_evaluator::log::read_log(&log).unwrap();
+    assert_eq!(
+        Some(logged.len() as u64),
+        result["queries"].as_u64(),
+        "{result}"
+    );
+}
+
+/// SIGTERM ends a `--stdin` evaluator at once while a question waits for its answer on a
+/// silent standard input; it reads nothing that was not there.
+#[test]
+fn sigterm_ends_a_stdin_evaluator_mid_question_at_once() {
+    let experiment = unique("term");
+    let mut processes = Processes::new("term");
+    processes.start("simulator", &mut simulator(&experiment));
+    let mut person = stdin_evaluator(&experiment, "person");
+    person.stdout(Stdio::piped());
+    let child = processes.start("person", &mut person);
+    let (_to_person, from_person) = (child.stdin.take().unwrap(), child.stdout.take().unwrap());
+    processes.start(
+        "learner",
+        &mut harness::learner(&learner_args(
+            &experiment,
+            "walker",
+            "person",
+            "walker-person",
+        )),
+    );
+    let mut shown = String::new();
+    BufReader::new(from_person).read_line(&mut shown).unwrap();
+    assert!(shown.contains("\"query_id\""), "{shown}");
+    processes.signal("person", libc::SIGTERM);
+    let (status, _) = processes.wait_exit("person", Duration::from_secs(10));
+    assert!(status.success(), "{}", processes.all_logs());
 }

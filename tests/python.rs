@@ -106,7 +106,7 @@ fn the_python_packages_layouts_are_rusts() {
             "size": std::mem::size_of::<VerdictResponse>(),
             "align": std::mem::align_of::<VerdictResponse>(),
             "offsets": offsets!(VerdictResponse, version, status, query_id, verdict, n_features,
-                message),
+                judge, message),
         },
     });
     let output = Command::new(venv_with_iceoryx2())

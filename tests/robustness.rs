@@ -86,7 +86,7 @@ proptest! {
 
     #[test]
     fn verdict_responses_and_progress_decode_or_refuse(version in prop_oneof![Just(PROTOCOL_VERSION), any::<u32>()], status in prop_oneof![Just(0i32), any::<i32>()], verdict in prop_oneof![-1i32..=1, any::<i32>()], n in count(), state in prop_oneof![0u32..=2, any::<u32>()], learner in name(), weights in floats(), text in message()) {
-        let response = VerdictResponse { version, status, query_id: 1, verdict, n_features: n, message: text };
+        let response = VerdictResponse { version, status, query_id: 1, verdict, n_features: n, judge: 0, message: text };
         if response.decode().is_ok() {
             prop_assert!(status == 0 && (-1..=1).contains(&verdict));
         }

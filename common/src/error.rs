@@ -33,6 +33,9 @@ pub enum Error {
         /// The length received.
         actual: usize,
     },
+    /// A response that does not answer the request it came for.
+    #[error("the evaluator's response does not answer its question: {0}")]
+    Mismatch(String),
     /// A verdict code outside {-1, 0, 1}.
     #[error("verdict {0} is not one of -1, 0, 1")]
     BadVerdict(i64),

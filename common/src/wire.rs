@@ -19,7 +19,7 @@ use crate::{Error, FeatureExpectations, Verdict, Weights};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// The protocol version every message carries; receivers refuse any other.
-pub const PROTOCOL_VERSION: u32 = 4;
+pub const PROTOCOL_VERSION: u32 = 5;
 /// The largest number of features a message can carry.
 pub const MAX_FEATURES: usize = 64;
 /// The size of name fields (robot, learner).
@@ -258,6 +258,9 @@ pub struct VerdictResponse {
     pub verdict: i32,
     /// The evaluator's number of features (lets a learner detect a mismatch on the first reply).
     pub n_features: u32,
+    /// Who gave the verdict: a fingerprint of a program judge, a person's answer log; 0 when
+    /// the evaluator declares no identity. A learner never mixes two judges' answers.
+    pub judge: u64,
     /// Empty on success, else the error, UTF-8, zero-padded.
     pub message: [u8; MESSAGE_LEN],
 }
@@ -655,8 +658,14 @@ impl VerdictResponse {
             query_id,
             verdict: verdict.code() as i32,
             n_features: n_features as u32,
+            judge: 0,
             message: [0; MESSAGE_LEN],
         }
+    }
+
+    /// This response, as given by the judge of identity `judge`.
+    pub fn from_judge(self, judge: u64) -> Self {
+        Self { judge, ..self }
     }
 
     /// An error response.
@@ -667,8 +676,28 @@ impl VerdictResponse {
             query_id,
             verdict: 0,
             n_features: n_features as u32,
+            judge: 0,
             message: write_text(message),
         }
+    }
+
+    /// The verdict, validated as the answer to `request`: its query id and its feature count
+    /// (a response for another question or another number of features is refused).
+    pub fn answer_to(&self, request: &VerdictRequest) -> Result<Verdict, Error> {
+        if self.query_id != request.query_id {
+            return Err(Error::Mismatch(format!(
+                "it answers query {} to query {}",
+                self.query_id, request.query_id
+            )));
+        }
+        let verdict = self.decode()?;
+        if self.n_features != request.n_features {
+            return Err(Error::Mismatch(format!(
+                "it is for {} features, the question has {}",
+                self.n_features, request.n_features
+            )));
+        }
+        Ok(verdict)
     }
 
     /// The verdict, validated; an error status becomes [`Error::Remote`].
@@ -896,6 +925,30 @@ mod tests {
         let mut response = VerdictResponse::ok(1, Verdict::Indifferent, 3);
         response.verdict = 2;
         assert_eq!(response.decode().unwrap_err(), Error::BadVerdict(2));
+        response.verdict = 1;
+        let question = VerdictQuestion {
+            learner: "walker-w1".into(),
+            robot: "walker".into(),
+            query_id: 1,
+            first: mu(&[1.0, 2.0, 3.0]),
+            second: mu(&[3.0, 2.0, 1.0]),
+            policy_ids: (1, 2),
+            attempt: 0,
+            actions: (vec![0], vec![1]),
+            progress: AskProgress::default(),
+        };
+        let mut request = VerdictRequest::new(&question).unwrap();
+        assert_eq!(response.answer_to(&request), Ok(Verdict::PreferFirst));
+        request.n_features = 4;
+        assert!(
+            matches!(response.answer_to(&request), Err(Error::Mismatch(m)) if m.contains("3 features"))
+        );
+        (request.query_id, request.n_features) = (2, 3);
+        assert!(
+            matches!(response.answer_to(&request), Err(Error::Mismatch(m)) if m.contains("query 1 to query 2"))
+        );
+        response.verdict = 2;
+        assert_eq!(response.decode().unwrap_err(), Error::BadVerdict(2));
         let error = VerdictResponse::error(1, status::BAD_LENGTH, 3, "expected 3 features");
         assert!(matches!(
             error.decode(),
@@ -954,7 +1007,7 @@ mod tests {
             std::mem::size_of::<VerdictRequest>(),
             56 + 2 * NAME_LEN + 16 * MAX_FEATURES + 4 * MAX_SHOWN_STATES
         );
-        assert_eq!(std::mem::size_of::<VerdictResponse>(), 24 + MESSAGE_LEN);
+        assert_eq!(std::mem::size_of::<VerdictResponse>(), 32 + MESSAGE_LEN);
         assert_eq!(
             std::mem::size_of::<AdvantageRequest>(),
             std::mem::size_of::<SolveRequest>() + 8

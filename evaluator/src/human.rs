@@ -158,6 +158,14 @@ impl<W: Write> Judge for HumanJudge<'_, W> {
         Some(self.n_features)
     }
 
+    fn not_saved(&mut self, message: &str) {
+        self.asked = self.asked.saturating_sub(1);
+        let said = writeln!(self.output, "\n!! {message}").and_then(|()| self.output.flush());
+        if let Err(error) = said {
+            tracing::warn!("cannot tell the person an answer was not saved: {error}");
+        }
+    }
+
     fn waiting(&mut self, waiting: &[Waiting]) {
         self.waiting = waiting.to_vec();
     }

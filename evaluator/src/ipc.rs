@@ -167,7 +167,9 @@ fn decide(
         None => judge.judge(&question),
     };
     match verdict {
-        Ok(verdict) => VerdictResponse::ok(question.query_id, verdict, k),
+        Ok(verdict) => {
+            VerdictResponse::ok(question.query_id, verdict, k).from_judge(judge.identity())
+        }
         Err(crate::Error::Stopped) => VerdictResponse::error(
             question.query_id,
             status::STOPPED,

@@ -4,7 +4,6 @@
 use crate::{Error, LinearEvaluator};
 use irle_common::wire::VerdictQuestion;
 use irle_common::{SplitMix64, Verdict};
-use std::io::{BufRead, Write};
 
 /// Decides verdicts for the `verdict` service.
 pub trait Judge {
@@ -33,6 +32,23 @@ pub trait Judge {
     fn commit(&mut self) -> Result<(), Error> {
         Ok(())
     }
+
+    /// Who this judge is, the same across restarts: a fingerprint of a program's parameters,
+    /// of a person's answer log; 0 when there is nothing to tell one judge from another.
+    fn identity(&self) -> u64 {
+        0
+    }
+
+    /// Tells whoever answers that their last answer could not be saved (`message` says why
+    /// and where) and that the question is asked again; a program has no one to tell.
+    fn not_saved(&mut self, message: &str) {
+        let _ = message;
+    }
+}
+
+/// A judge's identity from the words that make it what it is (never 0, which declares none).
+pub fn fingerprint(words: &[u64]) -> u64 {
+    irle_common::wire::fnv1a64(words.iter().flat_map(|w| w.to_le_bytes())).max(1)
 }
 
 /// Who answers a judge's questions. Chosen once, where the judge is set up, it decides how
@@ -85,6 +101,15 @@ impl Judge for LinearEvaluator {
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
         self.verdict(&question.first, &question.second)
     }
+
+    fn identity(&self) -> u64 {
+        let mut words = vec![
+            u64::from_le_bytes(*b"linear\0\0"),
+            self.indifference().to_bits(),
+        ];
+        words.extend(self.weights().as_slice().iter().map(|w| w.to_bits()));
+        fingerprint(&words)
+    }
 }
 
 /// A linear evaluator that answers wrongly with a given probability.
@@ -105,6 +130,10 @@ pub struct NoisyEvaluator {
 impl Judge for NoisyEvaluator {
     fn n_features(&self) -> Option<usize> {
         self.inner.n_features()
+    }
+
+    fn identity(&self) -> u64 {
+        fingerprint(&[self.inner.identity(), self.noise.to_bits(), self.seed])
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -165,61 +194,13 @@ impl<J: Judge> Judge for Paced<J> {
     fn commit(&mut self) -> Result<(), Error> {
         self.inner.commit()
     }
-}
 
-/// A judge that shows each question on a writer (one JSON line) and reads the verdict from a
-/// reader: `1` (prefer the first), `-1` or `2` (prefer the second), `0` or `=` (indifferent).
-pub struct StreamJudge<R: BufRead, W: Write> {
-    input: R,
-    output: W,
-    n_features: Option<usize>,
-}
-
-impl<R: BufRead, W: Write> StreamJudge<R, W> {
-    /// A judge over `input` and `output`; `n_features` is checked when given.
-    pub fn new(input: R, output: W, n_features: Option<usize>) -> Self {
-        Self {
-            input,
-            output,
-            n_features,
-        }
-    }
-}
-
-impl<R: BufRead, W: Write> Judge for StreamJudge<R, W> {
-    fn n_features(&self) -> Option<usize> {
-        self.n_features
+    fn identity(&self) -> u64 {
+        self.inner.identity()
     }
 
-    fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
-        let shown = serde_json::json!({
-            "learner": question.learner,
-            "robot": question.robot,
-            "query_id": question.query_id,
-            "first": question.first.as_slice(),
-            "second": question.second.as_slice(),
-            "answer": "1 = first, -1 or 2 = second, 0 or = indifferent",
-        });
-        let io = |e: std::io::Error| Error::Judge(format!("terminal: {e}"));
-        writeln!(self.output, "{shown}").map_err(io)?;
-        self.output.flush().map_err(io)?;
-        loop {
-            let mut line = String::new();
-            if self.input.read_line(&mut line).map_err(io)? == 0 {
-                return Err(Error::Judge(
-                    "standard input closed before an answer".into(),
-                ));
-            }
-            match line.trim() {
-                "1" => return Ok(Verdict::PreferFirst),
-                "-1" | "2" => return Ok(Verdict::PreferSecond),
-                "0" | "=" => return Ok(Verdict::Indifferent),
-                other => {
-                    writeln!(self.output, "{}", serde_json::json!({"error": format!("{other:?} is not 1, -1, 2, 0 or =; answer again")})).map_err(io)?;
-                    self.output.flush().map_err(io)?;
-                }
-            }
-        }
+    fn not_saved(&mut self, message: &str) {
+        self.inner.not_saved(message)
     }
 }
 
@@ -246,5 +227,13 @@ impl<'a> Judge for Box<dyn Judge + 'a> {
 
     fn commit(&mut self) -> Result<(), Error> {
         (**self).commit()
+    }
+
+    fn identity(&self) -> u64 {
+        (**self).identity()
+    }
+
+    fn not_saved(&mut self, message: &str) {
+        (**self).not_saved(message)
     }
 }

@@ -1,7 +1,7 @@
 //! Evaluators: given the feature expectations of two policies, say which one is preferred.
 //!
 //! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
-//! tolerance; [`judge`] has the noisy and the stdin/stdout judges, [`human`] and [`web`] the terminal and
+//! tolerance; [`judge`] has the judge trait and the noisy judge, [`stream`] the stdin/stdout one, [`human`] and [`web`] the terminal and
 //! browser front ends for a person, [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
 //! as the `verdict` service; [`cli`] is the `irle-evaluator` command line. An evaluator sees only feature expectations, never a learner's polytope.
 
@@ -12,10 +12,12 @@ pub mod judge;
 mod linear;
 pub mod log;
 pub mod queue;
+pub mod stream;
 pub mod web;
 
-pub use judge::{Judge, NoisyEvaluator, StreamJudge, Waiting};
+pub use judge::{Judge, NoisyEvaluator, Waiting};
 pub use linear::{DEFAULT_INDIFFERENCE, LinearEvaluator};
+pub use stream::StreamJudge;
 
 /// Errors of an evaluator.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

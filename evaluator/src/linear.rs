@@ -36,6 +36,11 @@ impl LinearEvaluator {
         &self.weights
     }
 
+    /// Margins below this are indifference.
+    pub fn indifference(&self) -> f64 {
+        self.indifference
+    }
+
     /// f_e(first, second).
     pub fn verdict(
         &self,

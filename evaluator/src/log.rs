@@ -48,6 +48,9 @@ fn checksum(bytes: &[u8]) -> u64 {
 /// The first bytes of every answer log; a file without them is not one (or is older).
 const MAGIC: &[u8; 8] = b"IRLELOG2";
 
+/// The pause after an answer that could not be saved, before the question is asked again.
+const NOT_SAVED_PAUSE: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// The largest answer log read (a person answers far fewer questions).
 const ANSWER_LOG_LIMIT: u64 = 1 << 30;
 
@@ -129,6 +132,8 @@ pub struct LoggedJudge<J: Judge> {
     inner: J,
     /// Who answers: a costly answer is synced at once, a program's with its batch.
     answerer: Answerer,
+    /// The log's absolute path, named in every error and the source of a person's identity.
+    path: std::path::PathBuf,
     file: File,
     /// Answers by (mu', mu'', attempt), from the log and this session.
     known: HashMap<Key, Verdict>,
@@ -266,9 +271,11 @@ impl<J: Judge> LoggedJudge<J> {
         for (record, verdict) in &parsed.records {
             known.insert(key(&record.first, &record.second, record.attempt), *verdict);
         }
+        let absolute = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf());
         Ok(Self {
             inner,
             answerer,
+            path: absolute,
             file,
             known,
             replayed: parsed.records.len(),
@@ -278,31 +285,44 @@ impl<J: Judge> LoggedJudge<J> {
         })
     }
 
+    /// An error of this log's file: its path and the operating system's reason.
+    fn failed(&self, e: impl std::fmt::Display) -> Error {
+        Error::Judge(format!("answer log {}: {e}", self.path.display()))
+    }
+
     fn append(&mut self, record: &AnsweredQuestion) -> Result<(), Error> {
         let payload = bincode::serde::encode_to_vec(record, bincode::config::standard())
-            .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
+            .map_err(|e| self.failed(e))?;
         let mut frame = Vec::with_capacity(12 + payload.len());
         frame.extend((payload.len() as u32).to_le_bytes());
         frame.extend(checksum(&payload).to_le_bytes());
         frame.extend(payload);
-        self.file
-            .write_all(&frame)
-            .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
-        self.unsynced = true;
-        // A costly answer is durable at once; a program's with its batch (`commit`).
-        if self.answerer.is_costly() {
-            self.sync()
-        } else {
-            Ok(())
+        let before = self.file.metadata().map(|m| m.len());
+        let written = match self.file.write_all(&frame) {
+            Err(e) => Err(self.failed(e)),
+            Ok(()) => {
+                self.unsynced = true;
+                // A costly answer is durable at once; a program's with its batch (`commit`).
+                match self.answerer.is_costly() {
+                    true => self.sync(),
+                    false => Ok(()),
+                }
+            }
+        };
+        if let (Err(_), Ok(length)) = (&written, before) {
+            // Whatever part of the record reached the file is cut off again, so the log
+            // holds whole records only.
+            let _ = self.file.set_len(length);
         }
+        written
     }
 
     /// Syncs the records written since the last sync.
     fn sync(&mut self) -> Result<(), Error> {
         if self.unsynced {
-            self.file
-                .sync_data()
-                .map_err(|e| Error::Judge(format!("answer log: {e}")))?;
+            if let Err(e) = self.file.sync_data() {
+                return Err(self.failed(e));
+            }
             self.unsynced = false;
         }
         Ok(())
@@ -321,6 +341,16 @@ impl<J: Judge> Judge for LoggedJudge<J> {
     fn commit(&mut self) -> Result<(), Error> {
         self.inner.commit()?;
         self.sync()
+    }
+
+    /// A program judge's own identity (its log only repeats it); a person's is the log's.
+    fn identity(&self) -> u64 {
+        match self.inner.identity() {
+            0 => crate::judge::fingerprint(&[irle_common::wire::fnv1a64(
+                self.path.as_os_str().as_encoded_bytes().iter().copied(),
+            )]),
+            program => program,
+        }
     }
 
     fn judge(&mut self, question: &VerdictQuestion) -> Result<Verdict, Error> {
@@ -355,24 +385,43 @@ impl<J: Judge> LoggedJudge<J> {
         if let Some(verdict) = self.known.get(&(b.clone(), a.clone(), attempt)) {
             return Ok(verdict.reversed());
         }
-        let started = Instant::now();
-        let verdict = match waiting {
-            Some(waiting) => self.inner.judge_watching(question, waiting)?,
-            None => self.inner.judge(question)?,
-        };
-        let record = AnsweredQuestion {
-            learner: question.learner.clone(),
-            query_id: question.query_id,
-            first: question.first.as_slice().to_vec(),
-            second: question.second.as_slice().to_vec(),
-            attempt,
-            verdict: verdict.code(),
-            micros: started.elapsed().as_micros() as u64,
-        };
-        // Written now; durable before anyone is told it (at once, or at `commit`).
-        self.append(&record)?;
-        self.known.insert((a, b, attempt), verdict);
-        Ok(verdict)
+        let mut waiting = waiting;
+        loop {
+            let started = Instant::now();
+            let verdict = match waiting.as_mut() {
+                Some(waiting) => self.inner.judge_watching(question, &mut **waiting)?,
+                None => self.inner.judge(question)?,
+            };
+            let record = AnsweredQuestion {
+                learner: question.learner.clone(),
+                query_id: question.query_id,
+                first: question.first.as_slice().to_vec(),
+                second: question.second.as_slice().to_vec(),
+                attempt,
+                verdict: verdict.code(),
+                micros: started.elapsed().as_micros() as u64,
+            };
+            // Written now; durable before anyone is told it (at once, or at `commit`).
+            match self.append(&record) {
+                Ok(()) => {
+                    self.known.insert((a, b, attempt), verdict);
+                    return Ok(verdict);
+                }
+                // A costly answer is never lost without a word: whoever gave it is told, and
+                // the question stays open until an answer is saved.
+                Err(error) if self.answerer.is_costly() => self.not_saved_again(&error),
+                Err(error) => return Err(error),
+            }
+        }
+    }
+
+    /// Tells the judge its answer was not saved (`error` names the log) before it is asked
+    /// again, after a pause, so a full disk is not asked in a tight loop.
+    fn not_saved_again(&mut self, error: &Error) {
+        let message = format!("not saved: {error}; you will be asked again");
+        tracing::warn!("{message}");
+        self.inner.not_saved(&message);
+        std::thread::sleep(NOT_SAVED_PAUSE);
     }
 }
 

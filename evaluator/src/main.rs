@@ -36,7 +36,7 @@ fn judge<'n>(cli: &Args, node: &'n irle_ipc::IpcNode) -> Result<(String, Box<dyn
             ("web".into(), Box::new(judge))
         }
         Answerer::Stream => {
-            let judge = StreamJudge::new(std::io::stdin().lock(), std::io::stdout(), cli.features);
+            let judge = StreamJudge::on_stdin(std::io::stdout(), cli.features, stop);
             ("stdin".into(), Box::new(judge))
         }
         Answerer::Costly | Answerer::Program => cli.program_judge().map_err(permanent)?,

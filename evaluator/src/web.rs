@@ -57,6 +57,8 @@ struct Board {
     question: Option<Shown>,
     waiting: Vec<WaitingEntry>,
     history: Vec<Answered>,
+    /// Why the last answer was not saved (shown until the next answer), if it was not.
+    notice: Option<String>,
     #[serde(skip)]
     answer: Option<(u64, Verdict)>,
     #[serde(skip)]
@@ -182,6 +184,12 @@ impl Judge for WebJudge<'_> {
     ) -> Result<Verdict, Error> {
         self.answer_on_page(question, Some(waiting))
     }
+
+    fn not_saved(&mut self, message: &str) {
+        let mut board = lock(&self.shared);
+        board.history.pop();
+        board.notice = Some(message.to_string());
+    }
 }
 
 /// The queue as the page shows it.
@@ -224,6 +232,7 @@ impl WebJudge<'_> {
             {
                 board.question = None;
                 board.answer = None;
+                board.notice = None;
                 board.history.push(Answered {
                     serial,
                     learner: question.learner.clone(),

@@ -51,6 +51,16 @@ pub enum Error {
         /// The lock file.
         lock: PathBuf,
     },
+    /// --resume was given, and the state directory holds nothing to resume.
+    #[error(
+        "--resume: {dir} holds no saved run of this experiment ({why}); nothing was started, so no question is asked again. Check --experiment and --state-dir, or drop --resume to start a new run"
+    )]
+    NothingToResume {
+        /// The state directory.
+        dir: PathBuf,
+        /// What is there instead: no directory, or no state file and no answer log.
+        why: &'static str,
+    },
     /// The state directory holds an unfinished run and --resume was not given.
     #[error(
         "{dir} holds the saved state of an unfinished run of this experiment; pass --resume to continue it, or remove the directory to start over"

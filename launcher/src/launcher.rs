@@ -447,10 +447,16 @@ fn tighten(dir: &Path) -> Result<(), Error> {
 }
 
 /// Prepares the state directory: created owner-only; refused if it holds an unfinished run
-/// and `resume` is off.
+/// and `resume` is off, or holds none (or is missing) and `resume` is on.
 fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
     use std::os::unix::fs::DirBuilderExt;
     let dir = &durability.state_dir;
+    if durability.resume && !dir.is_dir() {
+        return Err(Error::NothingToResume {
+            dir: dir.clone(),
+            why: "it does not exist",
+        });
+    }
     std::fs::DirBuilder::new()
         .recursive(true)
         .mode(0o700)
@@ -472,6 +478,12 @@ fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
         });
     if holds_state && !durability.resume {
         return Err(Error::Unfinished { dir: dir.clone() });
+    }
+    if !holds_state && durability.resume {
+        return Err(Error::NothingToResume {
+            dir: dir.clone(),
+            why: "it has no state file and no answer log",
+        });
     }
     Ok(())
 }

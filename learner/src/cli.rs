@@ -101,15 +101,21 @@ impl Args {
                 "--resume needs --state FILE".into(),
             ));
         }
-        let prior = state::shared_answers(&self.prior, &self.evaluator, self.features, &self.sign)?;
+        let mut record = match &self.state {
+            Some(path) => Some(state::open(path, self.resume, self.fresh_state(name))?),
+            None => None,
+        };
+        let own = record.as_ref().and_then(|r| r.judge);
+        let (prior, judge) =
+            state::shared_answers(&self.prior, &self.evaluator, self.features, &self.sign, own)?;
+        if let Some(record) = &mut record {
+            // The first live answer must come from the judge of the shared answers too.
+            record.judge = judge;
+        }
         if !self.prior.is_empty() {
             let shared = irle_common::cli::count(prior.len(), "shared answer");
             tracing::info!("{name} starts from {shared}");
         }
-        let record = match &self.state {
-            Some(path) => Some(state::open(path, self.resume, self.fresh_state(name))?),
-            None => None,
-        };
         let learner = self.settings();
         let signs = self
             .sign
@@ -149,6 +155,7 @@ impl Args {
             n_features: self.features as u32,
             sign: Some(self.sign.name()),
             queries: Vec::new(),
+            judge: None,
         }
     }
 

@@ -169,6 +169,10 @@ pub struct RemoteEvaluator<'n> {
     next_query: u64,
     /// How far the learner is, sent with every question.
     progress: AskProgress,
+    /// The evaluator's name, for messages.
+    evaluator: String,
+    /// The identity of the judge that has answered so far (none declared yet).
+    judge: Option<u64>,
 }
 
 impl<'n> RemoteEvaluator<'n> {
@@ -196,13 +200,33 @@ impl<'n> RemoteEvaluator<'n> {
             robot: robot.to_string(),
             next_query: 1,
             progress: AskProgress::default(),
+            evaluator: format!("evaluator {evaluator:?}"),
+            judge: None,
         })
+    }
+
+    /// Notes the judge of `response`: an error if it is another than the one so far.
+    fn same_judge(&mut self, response: &VerdictResponse) -> Result<(), PortError> {
+        match (self.judge, response.judge) {
+            (_, 0) => Ok(()),
+            (Some(before), now) if before != now => {
+                Err(crate::ports::judge_changed(&self.evaluator, before, now))
+            }
+            (_, now) => {
+                self.judge = Some(now);
+                Ok(())
+            }
+        }
     }
 }
 
 impl Evaluator for RemoteEvaluator<'_> {
     fn set_progress(&mut self, progress: AskProgress) {
         self.progress = progress;
+    }
+
+    fn judge(&self) -> Option<u64> {
+        self.judge
     }
 
     fn compare_attempt(
@@ -243,14 +267,9 @@ impl Evaluator for RemoteEvaluator<'_> {
             .iter()
             .zip(responses)
             .map(|(request, response)| {
-                if response.query_id != request.query_id {
-                    return Err(format!(
-                        "the evaluator answered query {} to query {}",
-                        response.query_id, request.query_id
-                    )
-                    .into());
-                }
-                Ok(response.decode()?)
+                let verdict = response.answer_to(request)?;
+                self.same_judge(&response)?;
+                Ok(verdict)
             })
             .collect()
     }

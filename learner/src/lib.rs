@@ -153,6 +153,18 @@ pub enum Error {
         /// This learner's.
         wanted: (String, usize),
     },
+    /// Shared answers, or shared and saved ones, from two judges.
+    #[error(
+        "the answers in {path} came from judge {theirs:016x}, the others from judge {ours:016x}: answers of two judges are never mixed; start the learners of this evaluator over"
+    )]
+    SharedJudges {
+        /// The state file whose judge differs.
+        path: std::path::PathBuf,
+        /// Its judge.
+        theirs: u64,
+        /// The judge of the answers before it.
+        ours: u64,
+    },
     /// A port returned vectors of the wrong length.
     #[error("expected {expected} features, the RL-solver returned {actual}")]
     Dimension {
@@ -164,4 +176,14 @@ pub enum Error {
     /// An invalid shared value.
     #[error(transparent)]
     Common(#[from] irle_common::Error),
+}
+
+impl Error {
+    /// Whether a restart cannot change this error (a port said so: another judge answers).
+    pub fn is_permanent(&self) -> bool {
+        match self {
+            Error::Solver(e) | Error::Evaluator(e) => e.is::<irle_common::cli::Permanent>(),
+            _ => false,
+        }
+    }
 }

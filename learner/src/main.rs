@@ -47,7 +47,11 @@ fn run(cli: Args) -> Result<()> {
                 .map_err(anyhow::Error::from_boxed)?;
             println!("{}", report::failure_summary(&name, last.as_ref()));
             linger();
-            return Err(error).with_context(|| format!("learner {name} failed"));
+            let context = format!("learner {name} failed");
+            return Err(match error.is_permanent() {
+                true => anyhow::Error::new(permanent(format!("{context}: {error}"))),
+                false => anyhow::Error::new(error).context(context),
+            });
         }
     };
     let outcome = report

@@ -70,6 +70,11 @@ pub trait Evaluator {
     /// sees it); transports that cannot carry it ignore it.
     fn set_progress(&mut self, _progress: AskProgress) {}
 
+    /// The identity of the judge that has answered so far, if the evaluator declares one.
+    fn judge(&self) -> Option<u64> {
+        None
+    }
+
     /// Compares several pairs, asked for the first time.
     fn compare_many(
         &mut self,
@@ -116,6 +121,22 @@ impl<T: Evaluator + ?Sized> Evaluator for &mut T {
     fn set_progress(&mut self, progress: AskProgress) {
         (**self).set_progress(progress)
     }
+    fn judge(&self) -> Option<u64> {
+        (**self).judge()
+    }
+}
+
+/// The error of an answer from another judge than the one that gave the answers so far
+/// (`before`): it is not entered, and the run stops rather than mix two judges' answers. A
+/// restart cannot change that, so it is permanent.
+pub fn judge_changed(evaluator: &str, before: u64, now: u64) -> PortError {
+    Box::new(irle_common::cli::permanent(format!(
+        "{evaluator} is now another judge: the answers so far came from judge {before:016x}, \
+         this answer from judge {now:016x}. Answers of two judges are never mixed, and this one \
+         is not recorded. Bring back the judge that answered before (the same weights, noise \
+         and seed, or the same answer log) and run again (with --resume), or remove this \
+         learner's saved state to start over with the new judge"
+    )))
 }
 
 /// A solver port that withholds advantage features, as a simulator reached through a bridge

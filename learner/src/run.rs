@@ -56,7 +56,12 @@ pub fn run<S: RlSolver, E: Evaluator>(
     let mut voted = MajorityVote::new(evaluator, settings.confirm);
     let mut report = match settings.record {
         Some(record) => {
-            let replayed = Replayed::new(&mut voted, record.recorded, Some(record.journal));
+            let replayed = Replayed::new(
+                &mut voted,
+                record.recorded,
+                record.judge,
+                Some(record.journal),
+            );
             let learner = Learner::new(problem, &settings.learner, solver, replayed)?;
             drive(learner, observe, keep_going)?
         }

@@ -22,7 +22,11 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 
 /// The state file format this build writes.
-pub const STATE_VERSION: u32 = 3;
+pub const STATE_VERSION: u32 = 4;
+
+/// The format before the judge was recorded, still read (its answers' judge is then unknown,
+/// and the first live answer's judge is taken for it).
+const UNJUDGED_VERSION: u32 = 3;
 
 /// The format before the sign was recorded, still read: an answer does not depend on the
 /// sign the learner assumed, so its answers resume any learner of the same setup.
@@ -57,6 +61,21 @@ pub struct LearnerState {
     pub sign: Option<String>,
     /// Every question asked so far, with its answer, in order.
     pub queries: Vec<Query>,
+    /// The identity of the judge that gave those answers, if it declared one.
+    pub judge: Option<u64>,
+}
+
+/// [`LearnerState`] as format 3 wrote it, without the judge.
+#[derive(Deserialize)]
+struct UnjudgedState {
+    version: u32,
+    learner: String,
+    robot: String,
+    evaluator: String,
+    strategy: String,
+    n_features: u32,
+    sign: Option<String>,
+    queries: Vec<Query>,
 }
 
 /// [`LearnerState`] as format 2 wrote it, without the sign.
@@ -69,6 +88,22 @@ struct UnsignedState {
     strategy: String,
     n_features: u32,
     queries: Vec<Query>,
+}
+
+impl UnsignedState {
+    /// The same state in format 3's shape, its sign unknown.
+    fn signed(self) -> UnjudgedState {
+        UnjudgedState {
+            version: self.version,
+            learner: self.learner,
+            robot: self.robot,
+            evaluator: self.evaluator,
+            strategy: self.strategy,
+            n_features: self.n_features,
+            sign: None,
+            queries: self.queries,
+        }
+    }
 }
 
 impl LearnerState {
@@ -163,7 +198,7 @@ fn payload(bytes: &[u8]) -> Result<(u32, &[u8]), String> {
         return Err("no irle learner state header (an older irle's file, or another file)".into());
     }
     let version = u32::from_le_bytes(word(bytes, 8));
-    if version != STATE_VERSION && version != UNSIGNED_VERSION {
+    if ![STATE_VERSION, UNJUDGED_VERSION, UNSIGNED_VERSION].contains(&version) {
         return Err(format!("it is version {version}"));
     }
     let length = u64::from_le_bytes(word(bytes, 12));
@@ -186,9 +221,14 @@ fn decode(version: u32, body: &[u8]) -> Result<(LearnerState, usize), String> {
     if version == STATE_VERSION {
         return bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string());
     }
-    let (old, used): (UnsignedState, usize) =
-        bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string())?;
-    if old.version != UNSIGNED_VERSION {
+    let (old, used) = if version == UNJUDGED_VERSION {
+        bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string())?
+    } else {
+        let (old, used): (UnsignedState, usize) =
+            bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string())?;
+        (old.signed(), used)
+    };
+    if old.version != version {
         return Err(format!("it says version {}", old.version));
     }
     let state = LearnerState {
@@ -198,8 +238,9 @@ fn decode(version: u32, body: &[u8]) -> Result<(LearnerState, usize), String> {
         evaluator: old.evaluator,
         strategy: old.strategy,
         n_features: old.n_features,
-        sign: None,
+        sign: old.sign,
         queries: old.queries,
+        judge: None,
     };
     Ok((state, used))
 }
@@ -233,6 +274,8 @@ pub fn load(path: &Path) -> Result<LearnerState, Error> {
 pub struct Record {
     /// The answers recorded by an earlier, interrupted run, in asking order.
     pub recorded: Vec<Query>,
+    /// The identity of the judge that gave them, if it declared one.
+    pub judge: Option<u64>,
     /// Saves every question so far after each new answer.
     pub journal: Journal,
 }
@@ -242,11 +285,11 @@ pub struct Record {
 /// another setup is refused); without, nothing, and a file already there is refused, so a
 /// fresh run never overwrites a state.
 pub fn open(path: &Path, resume: bool, fresh: LearnerState) -> Result<Record, Error> {
-    let recorded = if resume {
+    let (recorded, judge) = if resume {
         match load(path) {
             Err(Error::StateDamaged { reason, .. }) => {
                 set_aside_damaged(path, &reason)?;
-                Vec::new()
+                (Vec::new(), None)
             }
             loaded => {
                 let saved = loaded?;
@@ -262,16 +305,17 @@ pub fn open(path: &Path, resume: bool, fresh: LearnerState) -> Result<Record, Er
                     irle_common::cli::count(saved.queries.len(), "recorded answer"),
                     path.display()
                 );
-                saved.queries
+                (saved.queries, saved.judge)
             }
         }
     } else if path.exists() {
         return Err(Error::StateExists(path.to_path_buf()));
     } else {
-        Vec::new()
+        (Vec::new(), None)
     };
     Ok(Record {
         recorded,
+        judge,
         journal: journal(path, fresh),
     })
 }
@@ -279,9 +323,10 @@ pub fn open(path: &Path, resume: bool, fresh: LearnerState) -> Result<Record, Er
 /// Saves the learner's answers to `path` after each one, as `fresh` with them.
 fn journal(path: &Path, fresh: LearnerState) -> Journal {
     let path = path.to_path_buf();
-    Box::new(move |queries| {
+    Box::new(move |queries, judge| {
         let state = LearnerState {
             queries: queries.to_vec(),
+            judge,
             ..fresh.clone()
         };
         save(&path, &state).map_err(|e| e.to_string())
@@ -309,17 +354,30 @@ fn set_aside_damaged(path: &Path, reason: &str) -> Result<(), Error> {
 }
 
 /// The constraints of the answers saved by the finished learners of `paths` (for the same
-/// `evaluator` and `n_features`), in the order given: a shared answer pool.
+/// `evaluator` and `n_features`), in the order given: a shared answer pool; and the judge that
+/// gave them, which must be `judge` (this learner's own saved answers') when both are known.
 pub fn shared_answers(
     paths: &[std::path::PathBuf],
     evaluator: &str,
     n_features: usize,
     sign: &WeightSign,
-) -> Result<Vec<Constraint>, Error> {
+    judge: Option<u64>,
+) -> Result<(Vec<Constraint>, Option<u64>), Error> {
     let signs = sign.of(n_features).map_err(Error::Unsupported)?;
-    let mut prior = Vec::new();
+    let (mut prior, mut judge) = (Vec::new(), judge);
     for path in paths {
         let saved = load(path)?;
+        match (judge, saved.judge) {
+            (Some(ours), Some(theirs)) if ours != theirs => {
+                return Err(Error::SharedJudges {
+                    path: path.clone(),
+                    theirs,
+                    ours,
+                });
+            }
+            (None, theirs) => judge = theirs,
+            _ => {}
+        }
         if saved.evaluator != evaluator || saved.n_features as usize != n_features {
             return Err(Error::SharedMismatch {
                 path: path.clone(),
@@ -329,7 +387,7 @@ pub fn shared_answers(
         }
         prior.extend(answer_constraints(&saved.queries, &signs));
     }
-    Ok(prior)
+    Ok((prior, judge))
 }
 
 #[cfg(test)]
@@ -354,7 +412,49 @@ mod tests {
             n_features: 2,
             sign: Some("negative".into()),
             queries: vec![query],
+            judge: Some(0x1234),
         }
+    }
+
+    /// A file of format 3 (no judge) is read, its judge unknown.
+    #[test]
+    fn a_state_of_format_3_is_read_without_its_judge() {
+        #[derive(Serialize)]
+        struct Unjudged(
+            u32,
+            String,
+            String,
+            String,
+            String,
+            u32,
+            Option<String>,
+            Vec<Query>,
+        );
+        let saved = state();
+        let old = Unjudged(
+            UNJUDGED_VERSION,
+            saved.learner.clone(),
+            saved.robot.clone(),
+            saved.evaluator.clone(),
+            saved.strategy.clone(),
+            saved.n_features,
+            saved.sign.clone(),
+            saved.queries.clone(),
+        );
+        let payload = bincode::serde::encode_to_vec(&old, bincode::config::standard()).unwrap();
+        let dir = std::env::temp_dir().join(format!("irle-state-v3-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("old.state");
+        std::fs::write(&path, frame(UNJUDGED_VERSION, &payload)).unwrap();
+        let loaded = load(&path).unwrap();
+        assert_eq!(
+            loaded,
+            LearnerState {
+                judge: None,
+                ..saved
+            }
+        );
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// A file of format 2 (no sign) is read, and resumes a learner of any sign of its setup.

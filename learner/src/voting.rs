@@ -74,6 +74,10 @@ impl<E: Evaluator> Evaluator for MajorityVote<E> {
         self.inner.set_progress(progress)
     }
 
+    fn judge(&self) -> Option<u64> {
+        self.inner.judge()
+    }
+
     /// One vote per pair; the vote numbers its own askings, so a repeated vote (an outer
     /// `attempt`) is the same vote.
     fn compare_attempt(

@@ -1,7 +1,7 @@
 """Serve an irle evaluator from Python.
 
 An irle learner asks an evaluator which of two feature expectations, mu' and mu'', it prefers.
-This package holds the protocol's message layouts (protocol version 4, docs/protocol.md) and
+This package holds the protocol's message layouts (protocol version 5, docs/protocol.md) and
 `serve`, which answers every question with a function of yours:
 
     import irle_evaluator
@@ -24,7 +24,7 @@ from typing import Callable, Dict, List, Optional
 
 import iceoryx2 as iox2
 
-PROTOCOL_VERSION = 4
+PROTOCOL_VERSION = 5
 MAX_FEATURES = 64
 NAME_LEN = 64
 MAX_SHOWN_STATES = 256
@@ -80,6 +80,7 @@ class VerdictResponse(ctypes.Structure):
         ("query_id", ctypes.c_uint64),
         ("verdict", ctypes.c_int32),
         ("n_features", ctypes.c_uint32),
+        ("judge", ctypes.c_uint64),
         ("message", ctypes.c_uint8 * MESSAGE_LEN),
     ]
 
@@ -155,13 +156,23 @@ def decode(request: VerdictRequest, n_features: Optional[int] = None) -> Questio
     )
 
 
-def response(query_id: int, n_features: int, verdict: int = 0, status: int = STATUS_OK, message: str = "") -> VerdictResponse:
-    """A response to `query_id`: a verdict, or an error status with a message."""
+def response(query_id: int, n_features: int, verdict: int = 0, status: int = STATUS_OK, message: str = "", identity: int = 0) -> VerdictResponse:
+    """A response to `query_id`: a verdict (from the judge of `identity`), or an error status
+    with a message."""
     text = (ctypes.c_uint8 * MESSAGE_LEN)(*message.encode()[: MESSAGE_LEN - 1])
-    return VerdictResponse(PROTOCOL_VERSION, status, query_id, verdict, n_features, text)
+    return VerdictResponse(PROTOCOL_VERSION, status, query_id, verdict, n_features, identity, text)
 
 
-def answer(request: VerdictRequest, judge: Callable[[Question], int], n_features: Optional[int] = None) -> VerdictResponse:
+def fingerprint(*parts) -> int:
+    """A judge's identity from what makes it what it is (its weights, noise, seed...): a
+    nonzero 64-bit number, the same in every run (docs/protocol.md, "Judge identity")."""
+    import hashlib
+
+    digest = hashlib.blake2b(repr(parts).encode(), digest_size=8).digest()
+    return int.from_bytes(digest, "little") or 1
+
+
+def answer(request: VerdictRequest, judge: Callable[[Question], int], n_features: Optional[int] = None, identity: int = 0) -> VerdictResponse:
     """The response to one request: the judge's verdict, or an error status."""
     k = n_features if n_features is not None else request.n_features
     try:
@@ -174,7 +185,7 @@ def answer(request: VerdictRequest, judge: Callable[[Question], int], n_features
         return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge failed: {error}")
     if verdict not in (1, 0, -1):
         return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge answered {verdict}, not 1, 0 or -1")
-    return response(request.query_id, k, verdict)
+    return response(request.query_id, k, verdict, identity=identity)
 
 
 def service_name(experiment: str, name: str) -> str:
@@ -193,18 +204,20 @@ def _event(node, name: str):
     )
 
 
-def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False) -> None:
+def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False, identity: int = 0, max_clients: int = MAX_CLIENTS) -> None:
     """Answers every question put to evaluator `name` of `experiment` with `judge` until SIGINT
     or SIGTERM; `n_features`, if given, refuses questions of another length; `ready` is called
     with the service name once it is served. With `person`, the service declares that a person
     answers (the event service `<service>/person`), so learners wait for each answer as long as
-    this process runs instead of giving up after their --wait-timeout."""
+    this process runs instead of giving up after their --wait-timeout. `identity` (see
+    `fingerprint`) tells learners who answers, so a learner never mixes two judges' answers
+    under one name; 0 declares nothing. `max_clients` must be the learners' --max-clients."""
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
     service_id = service_name(experiment, name)
     service = (
         node.service_builder(iox2.ServiceName.new(service_id))
         .request_response(VerdictRequest, VerdictResponse)
-        .max_clients(MAX_CLIENTS)
+        .max_clients(max_clients)
         .max_servers(MAX_SERVERS)
         .max_nodes(MAX_NODES)
         .max_active_requests_per_client(MAX_IN_FLIGHT)
@@ -236,7 +249,7 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
                 if active is None:
                     break
                 request = active.payload().contents
-                active.send_copy(answer(request, judge, n_features))
+                active.send_copy(answer(request, judge, n_features, identity))
                 tokens.add(request.reply_to)
                 active.delete()
             for token in sorted(tokens):
@@ -261,6 +274,7 @@ def main() -> int:
     parser.add_argument("--name", default="python")
     parser.add_argument("--weights", required=True, help="comma-separated, e.g. -0.1,-0.15,-0.75")
     parser.add_argument("--indifference", type=float, default=1e-10)
+    parser.add_argument("--max-clients", type=int, default=MAX_CLIENTS, help="the learners' --max-clients (default 64)")
     args = parser.parse_args()
     weights = [float(w) for w in args.weights.split(",")]
 
@@ -269,6 +283,8 @@ def main() -> int:
         return 0 if abs(margin) < args.indifference else (1 if margin > 0 else -1)
 
     iox2.set_log_level(iox2.LogLevel.Error)
-    serve(args.experiment, args.name, linear, len(weights), lambda s: print(f"python evaluator: serving {s}", file=sys.stderr, flush=True))
+    ready = lambda s: print(f"python evaluator: serving {s}", file=sys.stderr, flush=True)
+    identity = fingerprint("linear", weights, args.indifference)
+    serve(args.experiment, args.name, linear, len(weights), ready, identity=identity, max_clients=args.max_clients)
     print("python evaluator: stopped", file=sys.stderr, flush=True)
     return 0
