@@ -44,7 +44,8 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
         unreachable!("ipc parses as ipc")
     };
     (args.count, args.ks, args.idle_seconds) = (30, vec![3], 0.2);
-    args.rows = ["1x1", "2x1", "2x2"]
+    // 256 learners: beyond the default 64 clients, so the limits follow the largest row.
+    args.rows = ["1x1", "2x1", "2x2", "256x1"]
         .map(|r| Shape::parse(r).unwrap())
         .to_vec();
     args.json = Some(json.clone());
@@ -59,10 +60,13 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
             (field("k"), field("learners"), field("batch"))
         })
         .collect();
-    assert_eq!(configurations, [(3, 1, 1), (3, 2, 1), (3, 2, 2)]);
+    assert_eq!(
+        configurations,
+        [(3, 1, 1), (3, 2, 1), (3, 2, 2), (3, 256, 1)]
+    );
     for row in rows {
         for path in ["iceoryx2", "iceoryx2_events_only", "socket"] {
-            for figure in ["p50_us", "p99_us", "verdicts_per_s"] {
+            for figure in ["p50_us", "p99_us", "verdicts_per_s", "total_cpu_us"] {
                 let value = row[path][figure].as_f64().unwrap();
                 assert!(
                     value.is_finite() && value > 0.0,

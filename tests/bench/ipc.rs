@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
 use irle_common::cli::CommandLine;
-use irle_common::services;
+use irle_common::services::{self, Limits};
 use irle_common::wire::{
     VerdictQuestion, VerdictRequest, VerdictResponse, message_bytes, message_from_bytes, status,
 };
@@ -39,6 +39,29 @@ pub struct IpcArgs {
     /// Also write the figures as JSON to FILE.
     #[arg(long, value_name = "FILE")]
     pub json: Option<std::path::PathBuf>,
+    /// Clients per service for the evaluator and every client (`--max-clients`); default: 64,
+    /// or the largest row's learners if more.
+    #[arg(long)]
+    pub max_clients: Option<usize>,
+}
+
+impl IpcArgs {
+    /// The service limits of every process of the run: enough clients (and nodes) for the
+    /// largest row unless `--max-clients` says otherwise.
+    pub fn limits(&self) -> Limits {
+        let largest = self.rows.iter().map(|r| r.learners).max().unwrap_or(1);
+        limits_for(self.max_clients.unwrap_or(largest))
+    }
+}
+
+/// Service limits for `learners` clients of one evaluator (at least the defaults).
+pub fn limits_for(learners: usize) -> Limits {
+    let max_clients = Limits::default().max_clients.max(learners);
+    Limits {
+        max_clients,
+        // Every client is a process of its own, beside the evaluator and the bench.
+        max_nodes: Limits::default().max_nodes.max(max_clients + 16),
+    }
 }
 
 /// One configuration of `--rows`: learners in parallel, questions per round trip.
@@ -100,6 +123,12 @@ pub struct ClientArgs {
     /// Whether the client shares sleep words with the evaluator (`off`: events only).
     #[arg(long, value_enum, default_value_t = Switch::On)]
     pub wake_words: Switch,
+    /// Clients per service, as the evaluator's.
+    #[arg(long, default_value_t = Limits::default().max_clients)]
+    pub max_clients: usize,
+    /// Processes per service, as the evaluator's.
+    #[arg(long, default_value_t = Limits::default().max_nodes)]
+    pub max_nodes: usize,
 }
 
 /// Sleeps until the common start time.
@@ -158,6 +187,10 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
             slice: Duration::from_millis(args.slice_ms),
             wake_words: args.wake_words == Switch::On,
             ..WaitSettings::default()
+        },
+        limits: Limits {
+            max_clients: args.max_clients,
+            max_nodes: args.max_nodes,
         },
         ..Transport::default()
     };
@@ -323,6 +356,9 @@ struct Figures {
     /// CPU time the server (evaluator or socket server) spent per verdict, in µs: its cost,
     /// whatever share of the cores the scheduler gave it.
     server_cpu_us: f64,
+    /// CPU time the server and every client spent per verdict, in µs: the whole machine's
+    /// cost of a verdict, which a noisy baseline's wall-clock figures cannot hide.
+    total_cpu_us: f64,
     /// Questions the clients asked, warm-up included (what the server's CPU time served).
     #[serde(skip)]
     asked: usize,
@@ -331,11 +367,25 @@ struct Figures {
 /// Runs the clients `spawn` starts against the server `server_pid`, and merges their figures
 /// with the server's CPU time per question (read from before the first client starts).
 fn measure(spawn: impl FnOnce() -> Result<Vec<Child>>, server_pid: u32) -> Result<Figures> {
-    let before = cpu_ticks(server_pid);
+    let (before, children_before) = (cpu_ticks(server_pid), children_cpu_us());
     let mut figures = collect(spawn()?)?;
     let ticks = cpu_ticks(server_pid).saturating_sub(before);
-    figures.server_cpu_us = ticks as f64 * 1e6 / ticks_per_second() / figures.asked.max(1) as f64;
+    let server_us = ticks as f64 * 1e6 / ticks_per_second();
+    // The clients are waited for in `collect`, so their CPU time is in RUSAGE_CHILDREN.
+    let clients_us = children_cpu_us() - children_before;
+    let asked = figures.asked.max(1) as f64;
+    figures.server_cpu_us = server_us / asked;
+    figures.total_cpu_us = (server_us + clients_us) / asked;
     Ok(figures)
+}
+
+/// CPU time (user + system) of this process's children that have been waited for, in µs.
+fn children_cpu_us() -> f64 {
+    // SAFETY: getrusage(2) fills the zeroed struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
+    let us = |t: libc::timeval| t.tv_sec as f64 * 1e6 + t.tv_usec as f64;
+    us(usage.ru_utime) + us(usage.ru_stime)
 }
 
 /// The clock ticks per second of `/proc/<pid>/stat`.
@@ -370,6 +420,7 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
         p99_us: histogram.value_at_quantile(0.99) as f64 / 1000.0,
         verdicts_per_s: verdicts as f64 / ((end - start) / 1e6).max(1e-9),
         server_cpu_us: 0.0,
+        total_cpu_us: 0.0,
         asked,
     })
 }
@@ -467,11 +518,12 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         .collect();
     let ks: Vec<String> = args.ks.iter().map(usize::to_string).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- ipc --count {} --ks {} --rows {} --idle-seconds {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- ipc --count {} --ks {} --rows {} --idle-seconds {} --max-clients {}",
         args.count,
         ks.join(","),
         rows.join(","),
-        args.idle_seconds
+        args.idle_seconds,
+        args.limits().max_clients
     );
     print_header();
     let (mut rows, mut idle_ticks) = (Vec::new(), 0u64);
@@ -481,7 +533,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         idle_ticks = idle_ticks.max(idle);
     }
     println!(
-        "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked)"
+        "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked; tot = the server's and every client's CPU µs per question, tot rat = iceoryx2 / socket, lower is better)"
     );
     if let Some(path) = &args.json {
         let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle_ticks});
@@ -496,8 +548,14 @@ pub fn run(args: &IpcArgs) -> Result<()> {
 fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     let experiment = format!("bench-ipc-{}-{k}", std::process::id());
     let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
+    let mut evaluator_args = bench_evaluator(&experiment, &weights.join(","), None);
+    let limits = args.limits();
+    (
+        evaluator_args.service.max_clients,
+        evaluator_args.service.max_nodes,
+    ) = (limits.max_clients, limits.max_nodes);
     let mut evaluator = super::child_command(super::bin_dir().join("irle-evaluator"))
-        .args(bench_evaluator(&experiment, &weights.join(","), None).to_args()?)
+        .args(evaluator_args.to_args()?)
         .stderr(Stdio::null())
         .spawn()
         .context("starting irle-evaluator")?;
@@ -535,7 +593,7 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
 /// The table's heading.
 fn print_header() {
     println!(
-        "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12} | {:>7} {:>7} {:>7}",
+        "{:>3} {:>8} {:>5} | {:>9} {:>9} {:>11} | {:>9} {:>11} | {:>9} {:>9} {:>11} | {:>10} {:>12} | {:>7} {:>7} {:>7} | {:>7} {:>7} {:>7}",
         "k",
         "learners",
         "batch",
@@ -551,7 +609,10 @@ fn print_header() {
         "verd/s ratio",
         "iox srv",
         "ev srv",
-        "uds srv"
+        "uds srv",
+        "iox tot",
+        "uds tot",
+        "tot rat"
     );
 }
 
@@ -559,7 +620,7 @@ fn print_header() {
 fn print_row(row: &Row) {
     let (iceoryx2, events, socket) = (&row.iceoryx2, &row.iceoryx2_events_only, &row.socket);
     println!(
-        "{:>3} {:>8} {:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x | {:>7.2} {:>7.2} {:>7.2}",
+        "{:>3} {:>8} {:>5} | {:>9.1} {:>9.1} {:>11.0} | {:>9.1} {:>11.0} | {:>9.1} {:>9.1} {:>11.0} | {:>9.2}x {:>11.2}x | {:>7.2} {:>7.2} {:>7.2} | {:>7.2} {:>7.2} {:>6.2}x",
         row.k,
         row.learners,
         row.batch,
@@ -575,7 +636,10 @@ fn print_row(row: &Row) {
         iceoryx2.verdicts_per_s / socket.verdicts_per_s,
         iceoryx2.server_cpu_us,
         events.server_cpu_us,
-        socket.server_cpu_us
+        socket.server_cpu_us,
+        iceoryx2.total_cpu_us,
+        socket.total_cpu_us,
+        iceoryx2.total_cpu_us / socket.total_cpu_us.max(1e-9)
     );
 }
 
@@ -598,7 +662,7 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
         );
         std::thread::sleep(Duration::from_millis(10));
     }
-    let mut rows = Vec::new();
+    let (mut rows, limits) = (Vec::new(), args.limits());
     for &Shape { learners, batch } in &args.rows {
         let count = (args.count / batch).max(1);
         let client = |target: &str, wake_words: Switch| ClientArgs {
@@ -610,6 +674,8 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
             pause_seed: None,
             slice_ms: 200,
             wake_words,
+            max_clients: limits.max_clients,
+            max_nodes: limits.max_nodes,
         };
         let run =
             |client: super::Command, pid: u32| measure(|| spawn_clients(&client, learners), pid);

@@ -9,6 +9,7 @@ use anyhow::{Context, Result, bail, ensure};
 use hdrhistogram::Histogram;
 use irle_common::SplitMix64;
 use irle_common::cli::CommandLine;
+use irle_common::services::Limits;
 use irle_ipc::Switch;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -77,9 +78,10 @@ pub fn run(args: &StressArgs) -> Result<()> {
 }
 
 /// Starts the evaluator of the run.
-fn start_evaluator(experiment: &str) -> Result<Child> {
+fn start_evaluator(experiment: &str, limits: Limits) -> Result<Child> {
     let slice = SLICE.as_millis() as u64;
-    let args = super::ipc::bench_evaluator(experiment, "-0.3,-0.2,-0.1", Some(slice));
+    let mut args = super::ipc::bench_evaluator(experiment, "-0.3,-0.2,-0.1", Some(slice));
+    (args.service.max_clients, args.service.max_nodes) = (limits.max_clients, limits.max_nodes);
     super::child_command(super::bin_dir().join("irle-evaluator"))
         .args(args.to_args()?)
         .stderr(Stdio::null())
@@ -97,16 +99,17 @@ fn drive(
     evaluator: &mut Option<Child>,
 ) -> Result<()> {
     let per_learner = args.round_trips.div_ceil(args.learners).max(1);
+    let limits = super::ipc::limits_for(args.learners);
     let mut children = Vec::new();
     for i in 0..args.learners {
         let path = out.join(format!("client-{i}.json"));
         let wake_words = !args.no_wake_words;
-        let mut child =
-            learner_command(experiment, per_learner, (args.seed, i), wake_words, &path)?;
+        let who = (args.seed, i, limits);
+        let mut child = learner_command(experiment, per_learner, who, wake_words, &path)?;
         children.push((child.spawn().context("starting a learner")?, path));
     }
     std::thread::sleep(Duration::from_secs(1));
-    *evaluator = Some(start_evaluator(experiment)?);
+    *evaluator = Some(start_evaluator(experiment, limits)?);
     let started = Instant::now();
     let mut rng = SplitMix64::new(args.seed);
     let mut stops = 0usize;
@@ -146,7 +149,7 @@ fn drive(
 fn learner_command(
     experiment: &str,
     count: usize,
-    (seed, index): (u64, usize),
+    (seed, index, limits): (u64, usize, Limits),
     wake_words: bool,
     output: &PathBuf,
 ) -> Result<Command> {
@@ -159,6 +162,8 @@ fn learner_command(
         pause_seed: Some(seed.wrapping_mul(1_000_003) + index as u64),
         slice_ms: SLICE.as_millis() as u64,
         wake_words: if wake_words { Switch::On } else { Switch::Off },
+        max_clients: limits.max_clients,
+        max_nodes: limits.max_nodes,
     };
     let mut command = super::child_command(std::env::current_exe()?);
     command

@@ -193,25 +193,26 @@ def service_name(experiment: str, name: str) -> str:
     return f"irle/{experiment}/evaluator/{name}/verdict"
 
 
-def _event(node, name: str):
+def _event(node, name: str, max_nodes: int = MAX_NODES):
     return (
         node.service_builder(iox2.ServiceName.new(name))
         .event()
-        .max_listeners(MAX_NODES)
-        .max_notifiers(MAX_NODES)
-        .max_nodes(MAX_NODES)
+        .max_listeners(max_nodes)
+        .max_notifiers(max_nodes)
+        .max_nodes(max_nodes)
         .open_or_create()
     )
 
 
-def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False, identity: int = 0, max_clients: int = MAX_CLIENTS) -> None:
+def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False, identity: int = 0, max_clients: int = MAX_CLIENTS, max_nodes: int = MAX_NODES) -> None:
     """Answers every question put to evaluator `name` of `experiment` with `judge` until SIGINT
     or SIGTERM; `n_features`, if given, refuses questions of another length; `ready` is called
     with the service name once it is served. With `person`, the service declares that a person
     answers (the event service `<service>/person`), so learners wait for each answer as long as
     this process runs instead of giving up after their --wait-timeout. `identity` (see
     `fingerprint`) tells learners who answers, so a learner never mixes two judges' answers
-    under one name; 0 declares nothing. `max_clients` must be the learners' --max-clients."""
+    under one name; 0 declares nothing. `max_clients` and `max_nodes` must be the learners'
+    --max-clients and --max-nodes."""
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
     service_id = service_name(experiment, name)
     service = (
@@ -219,21 +220,21 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
         .request_response(VerdictRequest, VerdictResponse)
         .max_clients(max_clients)
         .max_servers(MAX_SERVERS)
-        .max_nodes(MAX_NODES)
+        .max_nodes(max_nodes)
         .max_active_requests_per_client(MAX_IN_FLIGHT)
         .max_response_buffer_size(MAX_IN_FLIGHT)
         .open_or_create()
     )
     server = service.server_builder().create()
     # Held while serving: its existence is the declaration.
-    declared = _event(node, service_id + "/person") if person else None
-    requests = _event(node, service_id + "/requests").listener_builder().create()
+    declared = _event(node, service_id + "/person", max_nodes) if person else None
+    requests = _event(node, service_id + "/requests", max_nodes).listener_builder().create()
     # Each client names its own wake-up event in `reply_to`; 0 means the shared one.
-    wake_ups = {0: _event(node, service_id + "/responses").notifier_builder().create()}
+    wake_ups = {0: _event(node, service_id + "/responses", max_nodes).notifier_builder().create()}
 
     def wake(token: int) -> None:
         if token not in wake_ups:
-            event = _event(node, f"{service_id}/responses/{token:016x}")
+            event = _event(node, f"{service_id}/responses/{token:016x}", max_nodes)
             wake_ups[token] = event.notifier_builder().create()
         wake_ups[token].notify()
 
@@ -275,6 +276,7 @@ def main() -> int:
     parser.add_argument("--weights", required=True, help="comma-separated, e.g. -0.1,-0.15,-0.75")
     parser.add_argument("--indifference", type=float, default=1e-10)
     parser.add_argument("--max-clients", type=int, default=MAX_CLIENTS, help="the learners' --max-clients (default 64)")
+    parser.add_argument("--max-nodes", type=int, default=MAX_NODES, help="the learners' --max-nodes (default 80)")
     args = parser.parse_args()
     weights = [float(w) for w in args.weights.split(",")]
 
@@ -285,6 +287,6 @@ def main() -> int:
     iox2.set_log_level(iox2.LogLevel.Error)
     ready = lambda s: print(f"python evaluator: serving {s}", file=sys.stderr, flush=True)
     identity = fingerprint("linear", weights, args.indifference)
-    serve(args.experiment, args.name, linear, len(weights), ready, identity=identity, max_clients=args.max_clients)
+    serve(args.experiment, args.name, linear, len(weights), ready, identity=identity, max_clients=args.max_clients, max_nodes=args.max_nodes)
     print("python evaluator: stopped", file=sys.stderr, flush=True)
     return 0
