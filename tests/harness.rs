@@ -437,6 +437,17 @@ pub fn page_parts(page: &str) -> (String, String) {
     (base.to_string(), token.to_string())
 }
 
+/// The page's state (`GET /api/state` with its token), from its base address and token.
+pub fn page_state(base: &str, token: &str) -> serde_json::Value {
+    ureq::get(&format!("{base}api/state"))
+        .header("X-Irle-Token", token)
+        .call()
+        .expect("the page answers its token")
+        .body_mut()
+        .read_json()
+        .expect("the state is JSON")
+}
+
 /// What the same learner computes in one process (paper strategy).
 pub fn in_process_result(robot: &str, objective: &str) -> (Vec<f64>, usize) {
     in_process_result_with(robot, objective, irle_learner::strategy::Strategy::Paper)

@@ -129,15 +129,7 @@ fn the_web_queue_shows_newcomers_while_a_question_is_open() {
     let mut processes = Processes::new("web-queue");
     let page = crate::harness::start_web_evaluator(&mut processes, &experiment);
     let (base, token) = crate::harness::page_parts(&page);
-    let state = || -> serde_json::Value {
-        ureq::get(&format!("{base}api/state"))
-            .header("X-Irle-Token", &token)
-            .call()
-            .expect("the page answers")
-            .body_mut()
-            .read_json()
-            .expect("the state is JSON")
-    };
+    let state = || crate::harness::page_state(&base, &token);
     let web_learner = |robot: &str| {
         let mut args =
             crate::harness::learner_args(&experiment, robot, "web", &format!("{robot}-web"));
@@ -213,15 +205,7 @@ fn the_page_lets_in_only_its_token_its_origin_and_json() {
     args.service.wait_timeout = irle_ipc::settings::DEFAULT_WAIT_TIMEOUT;
     let mut learner = crate::harness::typed("irle-learner", &args);
     processes.start("walker", learner.stdout(Stdio::null()));
-    let state = || -> serde_json::Value {
-        ureq::get(&format!("{base}api/state"))
-            .header("X-Irle-Token", &token)
-            .call()
-            .expect("the page answers its token")
-            .body_mut()
-            .read_json()
-            .expect("the state is JSON")
-    };
+    let state = || crate::harness::page_state(&base, &token);
     let started = std::time::Instant::now();
     let serial = loop {
         if let Some(serial) = state()["question"]["serial"].as_u64() {

@@ -689,6 +689,31 @@ fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
     }
 }
 
+/// `irle reproduce` of `experiment` as `configure` sets it, across processes and in one
+/// process, both succeeding: their JSON documents (written in `dir`), in that order.
+fn across_and_in_process(
+    dir: &TempDir,
+    experiment: &str,
+    configure: impl Fn(&mut irle_launcher::cli::ReproduceArgs),
+) -> (serde_json::Value, serde_json::Value) {
+    let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
+    for (path, in_process) in [(&multi, false), (&single, true)] {
+        let mut args = reproduce_args(experiment);
+        configure(&mut args);
+        (args.json, args.in_process) = (Some(path.clone()), in_process);
+        let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+    }
+    let read = |path: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    };
+    (read(&multi), read(&single))
+}
+
 /// Without the signs (`--sign any`), the six learners across processes learn exactly what
 /// they learn in one process, their weights reported with |w|_1 = 1; so do they from a
 /// shared answer pool.
@@ -696,25 +721,11 @@ fn shared_memory_is_owner_only_and_nothing_listens_on_the_network() {
 fn unknown_signs_across_processes_equal_in_process() {
     let dir = TempDir::new(&unique("any"));
     for share in [false, true] {
-        let experiment = unique("any");
-        let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
-        for (path, in_process) in [(&multi, false), (&single, true)] {
-            let mut args = reproduce_args(&experiment);
+        let (multi, single) = across_and_in_process(&dir, &unique("any"), |args| {
             (args.sign, args.strategy) =
                 (irle_learner::WeightSign::ANY, irle_learner::Strategy::Split);
-            (args.json, args.in_process, args.share_answers) =
-                (Some(path.clone()), in_process, share);
-            let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
-            assert!(
-                output.status.success(),
-                "{}",
-                String::from_utf8_lossy(&output.stderr)
-            );
-        }
-        let read = |path: &std::path::Path| -> serde_json::Value {
-            serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-        };
-        let (multi, single) = (read(&multi), read(&single));
+            args.share_answers = share;
+        });
         for table in ["table2", "table3", "table4"] {
             assert_eq!(
                 multi[table], single[table],
@@ -749,23 +760,9 @@ fn unknown_signs_across_processes_equal_in_process() {
 #[test]
 fn shared_answers_across_processes_equal_the_in_process_pool() {
     let dir = TempDir::new(&unique("shared"));
-    let experiment = unique("shared");
-    let (multi, single) = (dir.0.join("multi.json"), dir.0.join("single.json"));
-    for (path, in_process) in [(&multi, false), (&single, true)] {
-        let mut args = reproduce_args(&experiment);
+    let (multi, single) = across_and_in_process(&dir, &unique("shared"), |args| {
         (args.share_answers, args.strategy) = (true, irle_learner::Strategy::Split);
-        (args.json, args.in_process) = (Some(path.clone()), in_process);
-        let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
-        assert!(
-            output.status.success(),
-            "{}",
-            String::from_utf8_lossy(&output.stderr)
-        );
-    }
-    let read = |path: &std::path::Path| -> serde_json::Value {
-        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-    };
-    let (multi, single) = (read(&multi), read(&single));
+    });
     for table in ["table2", "table3", "table4"] {
         assert_eq!(multi[table], single[table], "{table} differs");
     }

@@ -311,10 +311,10 @@ impl Gate {
         if !header("Host").is_some_and(|h| hosts.contains(&h)) {
             return Some("forbidden host".into());
         }
-        if let Some(origin) = header("Origin") {
-            if !hosts.iter().any(|h| origin == format!("http://{h}")) {
-                return Some(format!("forbidden origin {origin:?}"));
-            }
+        if let Some(origin) = header("Origin")
+            && !hosts.iter().any(|h| origin == format!("http://{h}"))
+        {
+            return Some(format!("forbidden origin {origin:?}"));
         }
         let given = match path {
             "/" => query_token(query),

@@ -441,12 +441,7 @@ mod tests {
             saved.sign.clone(),
             saved.queries.clone(),
         );
-        let payload = bincode::serde::encode_to_vec(&old, bincode::config::standard()).unwrap();
-        let dir = std::env::temp_dir().join(format!("irle-state-v3-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("old.state");
-        std::fs::write(&path, frame(UNJUDGED_VERSION, &payload)).unwrap();
-        let loaded = load(&path).unwrap();
+        let loaded = load_written(UNJUDGED_VERSION, &old);
         assert_eq!(
             loaded,
             LearnerState {
@@ -454,7 +449,19 @@ mod tests {
                 ..saved
             }
         );
+    }
+
+    /// `old` written as a state file of format `version`, and read back.
+    fn load_written(version: u32, old: &impl Serialize) -> LearnerState {
+        let payload = bincode::serde::encode_to_vec(old, bincode::config::standard()).unwrap();
+        let dir =
+            std::env::temp_dir().join(format!("irle-state-v{version}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("old.state");
+        std::fs::write(&path, frame(version, &payload)).unwrap();
+        let loaded = load(&path).unwrap();
         let _ = std::fs::remove_dir_all(&dir);
+        loaded
     }
 
     /// A file of format 2 (no sign) is read, and resumes a learner of any sign of its setup.
@@ -472,12 +479,7 @@ mod tests {
             saved.n_features,
             saved.queries.clone(),
         );
-        let payload = bincode::serde::encode_to_vec(&old, bincode::config::standard()).unwrap();
-        let dir = std::env::temp_dir().join(format!("irle-state-v2-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("old.state");
-        std::fs::write(&path, frame(UNSIGNED_VERSION, &payload)).unwrap();
-        let loaded = load(&path).unwrap();
+        let loaded = load_written(UNSIGNED_VERSION, &old);
         assert_eq!(
             (loaded.sign.as_deref(), &loaded.queries),
             (None, &saved.queries)
@@ -487,7 +489,6 @@ mod tests {
             ..saved.clone()
         };
         assert!(loaded.same_setup(&any) && !saved.same_setup(&any));
-        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
