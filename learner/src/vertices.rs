@@ -99,24 +99,21 @@ const LIFTED_SAMPLES: usize = 1000;
 
 /// Whether `point` lies in W (inside every inequality, on every equality).
 fn inside(polytope: &Polytope, point: &[f64]) -> bool {
-    polytope.constraints().iter().all(|c| {
-        let slack = c.slack(point);
-        if c.is_equality() {
-            slack.abs() <= TIGHT_TOLERANCE
-        } else {
-            slack > 0.0
-        }
-    })
+    within(polytope, point, |slack| slack > 0.0)
 }
 
 /// Whether `point` lies in the closure of W.
 fn on_or_inside(polytope: &Polytope, point: &[f64]) -> bool {
+    within(polytope, point, |slack| slack >= 0.0)
+}
+
+/// Whether `point` is on every equality of W and its slack in every inequality is `enough`.
+fn within(polytope: &Polytope, point: &[f64], enough: impl Fn(f64) -> bool) -> bool {
     polytope.constraints().iter().all(|c| {
         let slack = c.slack(point);
-        if c.is_equality() {
-            slack.abs() <= TIGHT_TOLERANCE
-        } else {
-            slack >= 0.0
+        match c.is_equality() {
+            true => slack.abs() <= TIGHT_TOLERANCE,
+            false => enough(slack),
         }
     })
 }
