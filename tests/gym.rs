@@ -7,7 +7,7 @@
 
 use crate::harness::{self, Processes, TempDir, learner_result, run_with_timeout, unique};
 use irle_learner::{Strategy, WeightSign};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 const TIMEOUT: Duration = Duration::from_secs(300);
@@ -47,20 +47,9 @@ fn learn_environment(name: &str) {
         &mut harness::server("irle-simulator", &simulator),
     );
     // The package's own evaluator: `python -m irle_evaluator` judges by these weights.
-    let flag: Vec<String> = weights.iter().map(f64::to_string).collect();
     processes.start(
         "evaluator",
-        Command::new(&python)
-            .args([
-                "-m",
-                "irle_evaluator",
-                "--experiment",
-                &experiment,
-                "--name",
-                "env",
-            ])
-            .arg(format!("--weights={}", flag.join(",")))
-            .stdout(Stdio::null()),
+        &mut crate::python::linear_evaluator(&python, &experiment, "env", &weights),
     );
     let mut args = harness::learner_args(&experiment, name, "env", name);
     (args.features, args.sign, args.strategy) = (3, WeightSign::ANY, Strategy::Split);

@@ -192,38 +192,47 @@ fn an_inconsistent_evaluator_is_reported() {
     assert!(message.contains("preferred to"), "{message}");
 }
 
+/// Learns each of the six rescue runs with `learning`, checks that its final policy is the
+/// learning robot's optimal one, and hands the report to `check` with the run's label.
+fn each_rescue_run(
+    building: &Building,
+    learning: &Learning,
+    mut check: impl FnMut(&str, &irle_learner::LearnerReport),
+) {
+    let optimal = irle_launcher::experiment::optimal_evaluations(building).unwrap();
+    let strategy = learning.settings.strategy;
+    for (r, (robot, mdp)) in building.robots().iter().enumerate() {
+        for (o, (objective, original)) in building.objectives().iter().enumerate() {
+            let report = experiment::learn_in_process(building, r, o, learning).unwrap();
+            let mu = ExactSolver::new(mdp).solve(&report.weights).unwrap().mu;
+            let eval = original.evaluate(&mu);
+            let label = format!("{strategy} {robot} {objective}");
+            assert!(
+                (eval - optimal[r][o]).abs() < 1e-9,
+                "{label}: {eval} vs {}",
+                optimal[r][o]
+            );
+            check(&label, &report);
+        }
+    }
+}
+
 /// Every strategy ends with the learning robot's optimal policy on all six rescue scenarios,
 /// and every strategy but the paper's stops on the regret certificate.
 #[test]
 fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
     let building = Building::embedded_default().unwrap();
-    let optimal = irle_launcher::experiment::optimal_evaluations(&building).unwrap();
     for strategy in Strategy::ALL {
-        for (r, (robot, mdp)) in building.robots().iter().enumerate() {
-            for (o, (objective, original)) in building.objectives().iter().enumerate() {
-                let learning = Learning::of(strategy);
-                let report = experiment::learn_in_process(&building, r, o, &learning).unwrap();
-                let mu = ExactSolver::new(mdp).solve(&report.weights).unwrap().mu;
-                let eval = original.evaluate(&mu);
+        each_rescue_run(&building, &Learning::of(strategy), |label, report| {
+            assert_eq!(report.certified(), strategy != Strategy::Paper, "{label}");
+            if strategy != Strategy::Paper {
+                let bounds = report.regret_bounds();
                 assert!(
-                    (eval - optimal[r][o]).abs() < 1e-9,
-                    "{strategy} {robot} {objective}: {eval} vs {}",
-                    optimal[r][o]
+                    bounds.last().copied().unwrap_or(1.0) <= 1e-6,
+                    "{label}: {bounds:?}"
                 );
-                assert_eq!(
-                    report.certified(),
-                    strategy != Strategy::Paper,
-                    "{strategy} {robot} {objective}"
-                );
-                if strategy != Strategy::Paper {
-                    let bounds = report.regret_bounds();
-                    assert!(
-                        bounds.last().copied().unwrap_or(1.0) <= 1e-6,
-                        "{strategy}: {bounds:?}"
-                    );
-                }
             }
-        }
+        });
     }
 }
 
@@ -233,7 +242,6 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
 #[test]
 fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
     let building = Building::embedded_default().unwrap();
-    let optimal = irle_launcher::experiment::optimal_evaluations(&building).unwrap();
     for strategy in Strategy::ALL {
         let learning = Learning {
             sign: WeightSign::ANY,
@@ -244,21 +252,11 @@ fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
             assert!(error.to_string().contains("--sign"), "{error}");
             continue;
         }
-        for (r, (robot, mdp)) in building.robots().iter().enumerate() {
-            for (o, (objective, original)) in building.objectives().iter().enumerate() {
-                let report = experiment::learn_in_process(&building, r, o, &learning).unwrap();
-                let mu = ExactSolver::new(mdp).solve(&report.weights).unwrap().mu;
-                let eval = original.evaluate(&mu);
-                assert!(
-                    (eval - optimal[r][o]).abs() < 1e-9,
-                    "{strategy} {robot} {objective}: {eval} vs {}",
-                    optimal[r][o]
-                );
-                assert!(report.certified(), "{strategy} {robot} {objective}");
-                let norm: f64 = report.weights.as_slice().iter().map(|w| w.abs()).sum();
-                assert!((norm - 1.0).abs() < 1e-9, "{strategy}: |w|_1 = {norm}");
-            }
-        }
+        each_rescue_run(&building, &learning, |label, report| {
+            assert!(report.certified(), "{label}");
+            let norm: f64 = report.weights.as_slice().iter().map(|w| w.abs()).sum();
+            assert!((norm - 1.0).abs() < 1e-9, "{label}: |w|_1 = {norm}");
+        });
     }
 }
 

@@ -311,20 +311,9 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     let mut processes = Processes::new("python");
     processes.start("simulator", &mut simulator(&experiment));
     // Only the installed package: `python -m irle_evaluator` is its linear evaluator.
-    let weights_flag = format!("--weights={},{},{}", weights[0], weights[1], weights[2]);
     processes.start(
         "python",
-        Command::new(&python)
-            .args([
-                "-m",
-                "irle_evaluator",
-                "--experiment",
-                &experiment,
-                "--name",
-                "py",
-                &weights_flag,
-            ])
-            .stdout(Stdio::null()),
+        &mut crate::python::linear_evaluator(&python, &experiment, "py", &weights),
     );
     processes.wait_for_log("python", "serving", TIMEOUT);
     processes.start(

@@ -64,6 +64,30 @@ pub fn venv_with(packages: &[&str]) -> PathBuf {
     python
 }
 
+/// The package's own linear evaluator (`python -m irle_evaluator`) of `experiment`, serving as
+/// `name` and judging by `weights`, with `python`.
+pub fn linear_evaluator(
+    python: &std::path::Path,
+    experiment: &str,
+    name: &str,
+    weights: &[f64],
+) -> Command {
+    let flag: Vec<String> = weights.iter().map(f64::to_string).collect();
+    let mut command = Command::new(python);
+    command
+        .args([
+            "-m",
+            "irle_evaluator",
+            "--experiment",
+            experiment,
+            "--name",
+            name,
+        ])
+        .arg(format!("--weights={}", flag.join(",")))
+        .stdout(std::process::Stdio::null());
+    command
+}
+
 /// Installs this checkout's `irle_evaluator` package into the venv of `python` (anew, so the
 /// test runs the package as it is now).
 fn install_package(python: &std::path::Path) {

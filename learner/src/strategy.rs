@@ -152,8 +152,9 @@ pub struct Candidate {
     pub normal: Vec<f64>,
 }
 
-/// Samples of W a sampling strategy looks at per question.
-const SAMPLES: usize = 200;
+/// Samples of W a sampling strategy looks at per question (and the split rule's witnesses with
+/// every sign known).
+pub(crate) const SAMPLES: usize = 200;
 
 /// A strategy at work in one run: its choice of question and the seeded draws it makes.
 #[derive(Debug, Clone)]

@@ -91,9 +91,6 @@ const EXACT_POOL: usize = 48;
 /// Samples of W the split rule keeps as witnesses (the newest).
 const MAX_WITNESSES: usize = 480;
 
-/// Witnesses drawn for each split question with every sign known.
-const KNOWN_SAMPLES: usize = 200;
-
 /// Witnesses drawn for each split question with unknown signs (W has more corners to tell).
 const LIFTED_SAMPLES: usize = 1000;
 
@@ -354,7 +351,9 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
     fn split_samples(&mut self, points: &[&[f64]], polytope: &Polytope) -> Vec<Vec<f64>> {
         let vertices = &points[..points.len() - 1];
         if self.signs.all_known() {
-            return self.chooser.split_samples(vertices, KNOWN_SAMPLES);
+            return self
+                .chooser
+                .split_samples(vertices, crate::strategy::SAMPLES);
         }
         let signs = &self.signs;
         self.chooser
