@@ -3,8 +3,10 @@
 //! futex of its sleep words), asks again what a vanished server lost, and bounds every wait.
 
 use crate::error::{Error, try_ipc};
+use crate::lanes;
 use crate::node::{
-    Factory, cleanup_dead_nodes, is_declared, open_event, open_request_response, pause,
+    Factory, cleanup_dead_nodes, is_declared, open_event, open_existing_request_response,
+    open_request_response, pause,
 };
 use crate::settings::{Transport, WaitSettings};
 use crate::wake_words::{End, WakeWords};
@@ -14,8 +16,9 @@ use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
-use irle_common::services;
+use irle_common::services::{self, Limits};
 use irle_common::wire::Routed;
+use std::cell::{Cell, RefCell};
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
@@ -30,8 +33,14 @@ pub struct RpcClient<
     peer: String,
     /// Who waits, in words, at the start of messages ("irle-learner crawler-w1").
     label: String,
-    factory: Factory<S, Req, Resp>,
-    client: Client<S, Req, (), Resp, ()>,
+    /// The service `name` itself, whose server is asked when this client's lane is not served.
+    main: Factory<S, Req, Resp>,
+    /// Where this client asks now: its lane (see `lanes`) when that is served, else `name`.
+    port: RefCell<Port<S, Req, Resp>>,
+    /// The lane this client takes when it is served.
+    lane: String,
+    /// When this client, asking on `name`, last looked whether its lane is served.
+    lane_looked: Cell<Instant>,
     requests: Notifier<S>,
     /// This client's own wake-up event, `<name>/responses/<token>`.
     responses: Listener<S>,
@@ -47,6 +56,10 @@ pub struct RpcClient<
     person: Option<String>,
     /// How every call waits.
     settings: WaitSettings,
+    /// The limits the services are opened with.
+    limits: Limits,
+    /// What recent answers took, for deciding whether to poll for the next one.
+    answer_time: AnswerTime,
 }
 
 impl<
@@ -66,11 +79,7 @@ where
         transport: &Transport,
     ) -> Result<Self, Error> {
         let (limits, settings) = (transport.limits, transport.wait);
-        let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
-        let client = try_ipc!(
-            factory.client_builder().create(),
-            "creating a client of {name}"
-        );
+        let main = open_request_response::<S, Req, Resp>(node, name, limits)?;
         let requests = try_ipc!(
             open_event(node, &services::requests_event(name), limits)?
                 .notifier_builder()
@@ -78,6 +87,11 @@ where
             "notifying {name}/requests"
         );
         let token = new_token();
+        let lane = lanes::name(name, lanes::of_token(token, lanes::count(limits)));
+        let port = match Port::open_lane(node, &lane, limits) {
+            Some(port) => port,
+            None => Port::create(&main, name)?,
+        };
         let responses_name = client_responses_event(name, token);
         let responses_service = open_event(node, &responses_name, limits)?;
         let responses = try_ipc!(
@@ -88,8 +102,12 @@ where
             name: name.to_string(),
             peer: peer.to_string(),
             label: "client".to_string(),
-            factory,
-            client,
+            main,
+            port: RefCell::new(port),
+            lane,
+            lane_looked: Cell::new(Instant::now()),
+            limits,
+            answer_time: AnswerTime::default(),
             requests,
             responses,
             token,
@@ -140,6 +158,7 @@ where
         let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
         while responses.iter().any(Option::is_none) {
             self.wait_for_server(node, &mut clock)?;
+            let port = self.port.borrow();
             let mut pending = Vec::new();
             for (index, request) in requests
                 .iter()
@@ -151,21 +170,73 @@ where
                 request.set_reply_to(self.token);
                 pending.push((
                     index,
-                    try_ipc!(self.client.send_copy(request), "sending on {}", self.name),
+                    try_ipc!(port.client.send_copy(request), "sending on {}", port.name),
                 ));
             }
             // A server that polls sees the requests without a notification (see `wake_words`).
             if self.words.as_ref().is_none_or(|w| w.asleep(End::Server)) {
                 try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
             }
+            drop(port);
             self.collect(node, &pending, &mut responses, &mut clock)?;
         }
         Ok(responses.into_iter().flatten().collect())
     }
 
+    /// How long to poll for an answer before blocking: `limit`, unless recent answers took
+    /// many times longer. Then the server has many requests before this one (many learners),
+    /// and a poller would only take the CPU from it; else polling is the cheaper wait, since
+    /// a wake-up onto an idle core costs tens of microseconds on a virtual machine
+    /// (BENCHMARKS.md §1).
+    fn spin(&self, limit: Duration) -> Duration {
+        if self.answer_time.typical() > limit * SPIN_WORTH {
+            Duration::ZERO
+        } else {
+            limit
+        }
+    }
+
+    /// How many servers the service this client asks on has now.
+    fn servers(&self) -> usize {
+        self.port
+            .borrow()
+            .factory
+            .dynamic_config()
+            .number_of_servers()
+    }
+
+    /// Moves this client to where it should ask (between calls): to its lane when that is
+    /// served (looked at now and then while asking on `name`), else to `name` while that is
+    /// served; stays put when neither is.
+    fn settle(&self, node: &Node<S>) -> Result<(), Error> {
+        let (on_lane, served) = {
+            let port = self.port.borrow();
+            (port.name == self.lane, port.served())
+        };
+        let look = !on_lane && self.lane_looked.get().elapsed() >= Duration::from_secs(1);
+        if served && !look {
+            return Ok(());
+        }
+        self.lane_looked.set(Instant::now());
+        if !on_lane && let Some(lane) = Port::open_lane(node, &self.lane, self.limits) {
+            tracing::debug!("{}: asking on {} from now on", self.label, self.lane);
+            *self.port.borrow_mut() = lane;
+        } else if on_lane && !served && self.main.dynamic_config().number_of_servers() > 0 {
+            tracing::debug!(
+                "{}: {} is not served; asking on {}",
+                self.label,
+                self.lane,
+                self.name
+            );
+            *self.port.borrow_mut() = Port::create(&self.main, &self.name)?;
+        }
+        Ok(())
+    }
+
     /// Returns once the service has a server, waiting (bounded) if it has none.
     fn wait_for_server(&self, node: &Node<S>, clock: &mut WaitClock) -> Result<(), Error> {
-        if self.factory.dynamic_config().number_of_servers() > 0 {
+        self.settle(node)?;
+        if self.servers() > 0 {
             return Ok(());
         }
         let _span =
@@ -176,9 +247,10 @@ where
             self.peer,
             self.name
         );
-        while self.factory.dynamic_config().number_of_servers() == 0 {
+        while self.servers() == 0 {
             cleanup_dead_nodes(node);
             self.wait(node, &format!("{} to appear", self.peer), clock)?;
+            self.settle(node)?;
         }
         // A server that is back is a sign of life: the wait for it is not charged to the answer.
         clock.progress = Instant::now();
@@ -194,7 +266,8 @@ where
         responses: &mut [Option<Resp>],
         clock: &mut WaitClock,
     ) -> Result<(), Error> {
-        let spin_until = Instant::now() + clock.settings.spin;
+        let sent = Instant::now();
+        let spin_until = sent + self.spin(clock.settings.spin);
         let answered = |responses: &[Option<Resp>]| {
             pending.iter().all(|(index, _)| responses[*index].is_some())
         };
@@ -209,6 +282,7 @@ where
                 }
             }
             if answered(responses) {
+                self.answer_time.record(sent.elapsed(), clock.settings.spin);
                 return Ok(());
             }
             if self.lost_any(node, pending, responses, clock)? {
@@ -284,7 +358,7 @@ where
                 }
             }
         }
-        Ok(lost || self.factory.dynamic_config().number_of_servers() == 0)
+        Ok(lost || self.servers() == 0)
     }
 
     /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
@@ -306,7 +380,7 @@ where
         slice: Duration,
     ) -> Result<(), Error> {
         let (since, total) = (clock.progress.elapsed(), clock.started.elapsed());
-        let served = self.factory.dynamic_config().number_of_servers() > 0;
+        let served = self.servers() > 0;
         let over = since > clock.settings.timeout;
         let report = clock.reported.elapsed() >= clock.settings.report_every;
         // No deadline on a person: while the server lives and says a person answers, wait.
@@ -361,6 +435,75 @@ where
             }
         }
         Ok(())
+    }
+}
+
+/// How many times the spin a typical answer may take for polling to be worth it.
+const SPIN_WORTH: u32 = 4;
+
+/// An average of how long this client's recent calls waited for their answers (an
+/// exponentially weighted mean over about the last 8), starting at zero.
+#[derive(Default)]
+struct AnswerTime {
+    nanos: Cell<u64>,
+}
+
+impl AnswerTime {
+    /// Adds one call's wait, counted as at most twice what polling is worth, so that a long
+    /// one (a person's) is soon forgotten.
+    fn record(&self, waited: Duration, spin: Duration) {
+        let cap = spin * (2 * SPIN_WORTH);
+        let new = u64::try_from(waited.min(cap).as_nanos()).unwrap_or(u64::MAX);
+        let old = self.nanos.get();
+        self.nanos.set((old - old / 8).saturating_add(new / 8));
+    }
+
+    /// The recent typical wait.
+    fn typical(&self) -> Duration {
+        Duration::from_nanos(self.nanos.get())
+    }
+}
+
+/// A client port of one service (`name` itself or a lane of it).
+struct Port<S: Service, Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopySend + Copy> {
+    name: String,
+    factory: Factory<S, Req, Resp>,
+    client: Client<S, Req, (), Resp, ()>,
+}
+
+impl<
+    S: Service,
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+> Port<S, Req, Resp>
+{
+    /// A client port of the service `factory` opened as `name`.
+    fn create(factory: &Factory<S, Req, Resp>, name: &str) -> Result<Self, Error> {
+        let client = try_ipc!(
+            factory.client_builder().create(),
+            "creating a client of {name}"
+        );
+        Ok(Self {
+            name: name.to_string(),
+            factory: factory.clone(),
+            client,
+        })
+    }
+
+    /// A client port of the lane `lane` if it exists, is served and has room (a lane is only
+    /// ever created by its server, never by a client).
+    fn open_lane(node: &Node<S>, lane: &str, limits: Limits) -> Option<Self> {
+        let factory =
+            open_existing_request_response::<S, Req, Resp>(node, lane, lanes::limits(limits))?;
+        if factory.dynamic_config().number_of_servers() == 0 {
+            return None;
+        }
+        Self::create(&factory, lane).ok()
+    }
+
+    /// Whether the service has a server now.
+    fn served(&self) -> bool {
+        self.factory.dynamic_config().number_of_servers() > 0
     }
 }
 

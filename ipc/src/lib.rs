@@ -13,6 +13,8 @@
 //! - [`node`]: opening a process's node and its services, repairing what crashes left,
 //!   refusing a name a live process holds, declaring that a person answers, [`pause`];
 //! - [`settings`]: the flags every process shares and the typed settings they give;
+//! - `lanes`: the services beside each service that irle's server also answers on, a few
+//!   clients each, so that a response's cost does not grow with the clients;
 //! - `wake_words`, `half_created`, `termination`: sleep words in `/dev/shm`, the sweeps of
 //!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM handler.
 //!
@@ -23,6 +25,7 @@
 pub mod client;
 mod error;
 mod half_created;
+mod lanes;
 pub mod node;
 pub mod progress;
 pub mod server;

@@ -78,19 +78,45 @@ where
         name,
         MessagingPattern::RequestResponse,
         "opening request-response service",
-        || {
-            node.service_builder(&service)
-                .request_response::<Req, Resp>()
-                .max_clients(limits.max_clients)
-                // One server at a time (`wait_until_free`); a slot more would cost every
-                // response its channels (see MAX_IN_FLIGHT).
-                .max_servers(1)
-                .max_nodes(limits.max_nodes)
-                .max_active_requests_per_client(crate::MAX_IN_FLIGHT)
-                .max_response_buffer_size(crate::MAX_IN_FLIGHT)
-                .open_or_create()
-        },
+        || request_response_builder::<S, Req, Resp>(node, &service, limits).open_or_create(),
     )
+}
+
+/// The request-response service `name` if it exists and can be opened; never creates it.
+pub(crate) fn open_existing_request_response<S: Service, Req, Resp>(
+    node: &Node<S>,
+    name: &str,
+    limits: Limits,
+) -> Option<Factory<S, Req, Resp>>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    let service = service_name(name).ok()?;
+    request_response_builder::<S, Req, Resp>(node, &service, limits)
+        .open()
+        .ok()
+}
+
+/// The builder of a request-response service with irle's settings.
+fn request_response_builder<'n, S: Service, Req, Resp>(
+    node: &'n Node<S>,
+    service: &ServiceName,
+    limits: Limits,
+) -> iceoryx2::service::builder::request_response::Builder<Req, (), Resp, (), S>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    node.service_builder(service)
+        .request_response::<Req, Resp>()
+        .max_clients(limits.max_clients)
+        // One server at a time (`wait_until_free`); a slot more would cost every
+        // response its channels (see MAX_IN_FLIGHT).
+        .max_servers(1)
+        .max_nodes(limits.max_nodes)
+        .max_active_requests_per_client(crate::MAX_IN_FLIGHT)
+        .max_response_buffer_size(crate::MAX_IN_FLIGHT)
 }
 
 pub(crate) fn open_event<S: Service>(
@@ -229,6 +255,10 @@ pub(crate) fn terminating() -> bool {
 pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
     if terminating() {
         return false;
+    }
+    if duration.is_zero() {
+        // iceoryx2's own record of a signal; no sleep (a system call) to learn it.
+        return !termination::requested();
     }
     match node.wait(duration) {
         Ok(()) => true,

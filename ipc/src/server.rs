@@ -22,6 +22,36 @@ use irle_common::wire::Routed;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
+/// Opens the lanes of the service `name` (see `lanes`) and a server port of each; a lane that
+/// cannot be had is left out (its clients then use `name` itself).
+fn open_lanes<S: Service, Req, Resp>(
+    node: &Node<S>,
+    name: &str,
+    limits: Limits,
+) -> Vec<(Factory<S, Req, Resp>, Server<S, Req, (), Resp, ()>)>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    let (mut lanes, lane_limits) = (Vec::new(), crate::lanes::limits(limits));
+    for index in 0..crate::lanes::count(limits) {
+        let lane = crate::lanes::name(name, index);
+        let opened =
+            open_request_response::<S, Req, Resp>(node, &lane, lane_limits).and_then(|factory| {
+                let port = try_ipc!(
+                    factory.server_builder().create(),
+                    "creating a server of {lane}"
+                );
+                Ok((factory, port))
+            });
+        match opened {
+            Ok(served) => lanes.push(served),
+            Err(error) => tracing::debug!("{name}: lane {index} left out: {error}"),
+        }
+    }
+    lanes
+}
+
 /// How a serving loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ServeEnd {
@@ -41,7 +71,10 @@ pub struct RpcServer<
     S: Service = Ipc,
 > {
     name: String,
-    server: Server<S, Req, (), Resp, ()>,
+    /// The server's ports: `name`'s first, then one per served lane (see `lanes`).
+    ports: Vec<Server<S, Req, (), Resp, ()>>,
+    /// The port whose requests are taken first next time, so that no lane waits on another.
+    next_port: std::cell::Cell<usize>,
     requests: Listener<S>,
     /// The shared `<name>/responses`, for clients without a token.
     responses: Notifier<S>,
@@ -55,8 +88,8 @@ pub struct RpcServer<
     limits: Limits,
     /// How long to poll after answering, and how often to look around when idle.
     settings: ServerSettings,
-    /// Kept so the services stay open while the server lives.
-    _factory: Factory<S, Req, Resp>,
+    /// The services of `ports`, in the same order (kept so they stay open while it lives).
+    factories: Vec<Factory<S, Req, Resp>>,
 }
 
 impl<
@@ -93,6 +126,11 @@ where
             factory.server_builder().create(),
             "creating a server of {name}"
         );
+        let (mut ports, mut factories) = (vec![server], vec![factory]);
+        for (lane, port) in open_lanes::<S, Req, Resp>(node, name, limits) {
+            ports.push(port);
+            factories.push(lane);
+        }
         let requests = try_ipc!(
             open_event(node, &services::requests_event(name), limits)?
                 .listener_builder()
@@ -114,7 +152,8 @@ where
         }
         Ok(Self {
             name: name.to_string(),
-            server,
+            ports,
+            next_port: std::cell::Cell::new(0),
             requests,
             responses,
             client_notifiers: Default::default(),
@@ -122,8 +161,41 @@ where
             says_when_asleep: std::cell::Cell::new(false),
             limits,
             settings,
-            _factory: factory,
+            factories: factories,
         })
+    }
+
+    /// Takes one waiting request from any port, the ports taken in turn; `None` if none waits.
+    fn receive(&self) -> Result<Option<Active<S, Req, Resp>>, Error> {
+        let (ports, first) = (self.ports.len(), self.next_port.get());
+        for offset in 0..ports {
+            let index = (first + offset) % ports;
+            if !self.has_clients(index) {
+                continue;
+            }
+            let received = try_ipc!(self.ports[index].receive(), "receiving on {}", self.name);
+            if received.is_some() {
+                self.next_port.set((index + 1) % ports);
+                return Ok(received);
+            }
+        }
+        Ok(None)
+    }
+
+    /// Whether a request waits on any port.
+    fn has_requests(&self) -> Result<bool, Error> {
+        for (index, port) in self.ports.iter().enumerate() {
+            if self.has_clients(index) && try_ipc!(port.has_requests(), "polling {}", self.name) {
+                return Ok(true);
+            }
+        }
+        Ok(false)
+    }
+
+    /// Whether port `index` has clients (a port without any is not looked at: every look at
+    /// a port goes over all its client slots).
+    fn has_clients(&self, index: usize) -> bool {
+        self.factories[index].dynamic_config().number_of_clients() > 0
     }
 
     /// Wakes the clients that sent the answered requests and sleep: each on its own event, so
@@ -231,7 +303,7 @@ where
         handle: &mut impl FnMut(&[&Req]) -> Vec<Resp>,
     ) -> Result<usize, Error> {
         let mut received: Vec<Active<S, Req, Resp>> = Vec::new();
-        while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+        while let Some(active) = self.receive()? {
             received.push(active);
         }
         if received.is_empty() {
@@ -349,7 +421,7 @@ where
     fn poll_for_requests(&self) -> Result<bool, Error> {
         let spin_until = Instant::now() + self.settings.spin;
         while Instant::now() < spin_until {
-            if try_ipc!(self.server.has_requests(), "polling {}", self.name) {
+            if self.has_requests()? {
                 return Ok(true);
             }
             std::thread::yield_now();
@@ -386,7 +458,7 @@ where
         handle: &mut impl FnMut(&Req) -> Resp,
     ) -> Result<usize, Error> {
         let (mut answered, mut wake) = (0usize, Vec::new());
-        while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+        while let Some(active) = self.receive()? {
             let response = handle(active.payload());
             let token = active.payload().reply_to();
             if !wake.contains(&token) {
@@ -433,7 +505,7 @@ where
         let mut last_cleanup = Instant::now();
         let mut idle_polls = 0usize;
         loop {
-            while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+            while let Some(active) = self.receive()? {
                 let work = begin(active.payload());
                 pending.push((active, work));
             }
@@ -507,7 +579,7 @@ where
         let mut queue: Vec<(Active<S, Req, Resp>, Instant)> = Vec::new();
         let mut last_cleanup = Instant::now();
         loop {
-            while let Some(active) = try_ipc!(self.server.receive(), "receiving on {}", self.name) {
+            while let Some(active) = self.receive()? {
                 queue.push((active, Instant::now()));
             }
             if !queue.is_empty() {
@@ -539,7 +611,7 @@ where
     /// with how long it has waited; a failure to receive is logged and leaves the queue as is.
     fn backlog(&self, queue: &mut Vec<(Active<S, Req, Resp>, Instant)>) -> Vec<(Req, Duration)> {
         loop {
-            match self.server.receive() {
+            match self.receive() {
                 Ok(Some(active)) => queue.push((active, Instant::now())),
                 Ok(None) => break,
                 Err(error) => {

@@ -111,9 +111,10 @@ pub struct ClientArgs {
     /// Questions sent together per round trip.
     #[arg(long, default_value_t = 1)]
     pub batch: usize,
-    /// Wall-clock start (UNIX microseconds): every client connects first, then all start together.
-    #[arg(long, default_value_t = 0.0)]
-    pub start_at: f64,
+    /// Start together: connect, say `ready` on stdout, and start once a line comes on stdin
+    /// (so that the others' start-up is not in the figures).
+    #[arg(long)]
+    pub together: bool,
     /// Pause at random between round trips (seeded): a sleep of up to 2 ms before one in 32.
     #[arg(long)]
     pub pause_seed: Option<u64>,
@@ -131,12 +132,18 @@ pub struct ClientArgs {
     pub max_nodes: usize,
 }
 
-/// Sleeps until the common start time.
-fn wait_for_start(start_at: f64) {
-    let remaining = start_at - now_us();
-    if remaining > 0.0 {
-        std::thread::sleep(Duration::from_micros(remaining as u64));
+/// Says `ready` and waits for the go (a line on stdin) if the client starts `together`;
+/// returns this process's CPU time until then, in µs.
+fn start(together: bool) -> Result<f64> {
+    if together {
+        use std::io::BufRead;
+        println!("ready");
+        std::io::stdout().flush()?;
+        let mut go = String::new();
+        std::io::stdin().lock().read_line(&mut go)?;
+        anyhow::ensure!(!go.is_empty(), "no go on stdin");
     }
+    Ok(cpu_us(libc::RUSAGE_SELF))
 }
 
 /// Flags of the socket server.
@@ -171,11 +178,19 @@ fn question(rng: &mut SplitMix64, k: usize, query_id: u64) -> Result<VerdictQues
 }
 
 /// Prints one JSON line: per-round-trip latencies, the wall-clock span, the verdicts timed in
-/// it and all questions asked (warm-up included).
-fn report(latencies: &[u64], (start, end): (f64, f64), verdicts: usize, asked: usize) {
+/// it, all questions asked (warm-up included) and the CPU time spent asking them (µs, since
+/// `cpu_before`).
+fn report(
+    latencies: &[u64],
+    (start, end): (f64, f64),
+    verdicts: usize,
+    asked: usize,
+    cpu_before: f64,
+) {
+    let cpu = cpu_us(libc::RUSAGE_SELF) - cpu_before;
     println!(
         "{}",
-        serde_json::json!({"latencies_ns": latencies, "start_us": start, "end_us": end, "verdicts": verdicts, "asked": asked})
+        serde_json::json!({"latencies_ns": latencies, "start_us": start, "end_us": end, "verdicts": verdicts, "asked": asked, "cpu_us": cpu})
     );
 }
 
@@ -200,7 +215,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
         "the bench evaluator",
         &transport,
     )?;
-    wait_for_start(args.start_at);
+    let cpu_before = start(args.together)?;
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut pauses = args.pause_seed.map(SplitMix64::new);
     let mut latencies = Vec::with_capacity(args.count);
@@ -245,6 +260,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
         (start, now_us()),
         args.count * args.batch,
         (warmup + args.count) * args.batch,
+        cpu_before,
     );
     Ok(())
 }
@@ -252,7 +268,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
 pub fn uds_client(args: &ClientArgs) -> Result<()> {
     let mut stream =
         UnixStream::connect(&args.target).context("connecting to the socket server")?;
-    wait_for_start(args.start_at);
+    let cpu_before = start(args.together)?;
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut latencies = Vec::with_capacity(args.count);
     let mut response = vec![0u8; RESPONSE_BYTES];
@@ -295,6 +311,7 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
         (start, now_us()),
         args.count * args.batch,
         (warmup + args.count) * args.batch,
+        cpu_before,
     );
     Ok(())
 }
@@ -357,33 +374,62 @@ struct Figures {
     /// whatever share of the cores the scheduler gave it.
     server_cpu_us: f64,
     /// CPU time the server and every client spent per verdict, in µs: the whole machine's
-    /// cost of a verdict, which a noisy baseline's wall-clock figures cannot hide.
+    /// cost of a verdict, which a noisy baseline's wall-clock figures cannot hide. Counted
+    /// from the moment all clients start together, so process start-up is not in it.
     total_cpu_us: f64,
+    /// CPU time a client process spent starting and ending (everything but asking), in ms.
+    startup_cpu_ms: f64,
     /// Questions the clients asked, warm-up included (what the server's CPU time served).
     #[serde(skip)]
     asked: usize,
+    /// CPU time the clients spent asking, in µs.
+    #[serde(skip)]
+    clients_cpu_us: f64,
+    /// How many clients there were.
+    #[serde(skip)]
+    clients: usize,
 }
 
-/// Runs the clients `spawn` starts against the server `server_pid`, and merges their figures
-/// with the server's CPU time per question (read from before the first client starts).
+/// Runs the clients `spawn` starts against the server `server_pid`: waits until every one is
+/// ready, starts them together, and merges their figures with the server's CPU time per
+/// question (from the start until the last client is done).
 fn measure(spawn: impl FnOnce() -> Result<Vec<Child>>, server_pid: u32) -> Result<Figures> {
-    let (before, children_before) = (cpu_ticks(server_pid), children_cpu_us());
-    let mut figures = collect(spawn()?)?;
+    let children_before = cpu_us(libc::RUSAGE_CHILDREN);
+    let mut clients = Vec::new();
+    for mut child in spawn()? {
+        let stdout = child.stdout.take().context("a client's stdout")?;
+        clients.push((child, std::io::BufReader::new(stdout)));
+    }
+    for (_, stdout) in &mut clients {
+        let mut ready = String::new();
+        std::io::BufRead::read_line(stdout, &mut ready)?;
+        anyhow::ensure!(ready.trim() == "ready", "a client did not start: {ready:?}");
+    }
+    let before = cpu_ticks(server_pid);
+    for (child, _) in &mut clients {
+        let stdin = child.stdin.as_mut().context("a client's stdin")?;
+        stdin.write_all(b"go\n")?;
+        stdin.flush()?;
+    }
+    let mut figures = collect(clients)?;
     let ticks = cpu_ticks(server_pid).saturating_sub(before);
     let server_us = ticks as f64 * 1e6 / ticks_per_second();
     // The clients are waited for in `collect`, so their CPU time is in RUSAGE_CHILDREN.
-    let clients_us = children_cpu_us() - children_before;
+    let whole_lives = cpu_us(libc::RUSAGE_CHILDREN) - children_before;
     let asked = figures.asked.max(1) as f64;
     figures.server_cpu_us = server_us / asked;
-    figures.total_cpu_us = (server_us + clients_us) / asked;
+    figures.total_cpu_us = (server_us + figures.clients_cpu_us) / asked;
+    figures.startup_cpu_ms =
+        (whole_lives - figures.clients_cpu_us) / 1000.0 / figures.clients.max(1) as f64;
     Ok(figures)
 }
 
-/// CPU time (user + system) of this process's children that have been waited for, in µs.
-fn children_cpu_us() -> f64 {
+/// CPU time (user + system) of this process (`RUSAGE_SELF`) or of its children that have been
+/// waited for (`RUSAGE_CHILDREN`), in µs.
+fn cpu_us(who: libc::c_int) -> f64 {
     // SAFETY: getrusage(2) fills the zeroed struct it is given.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
+    unsafe { libc::getrusage(who, &mut usage) };
     let us = |t: libc::timeval| t.tv_sec as f64 * 1e6 + t.tv_usec as f64;
     us(usage.ru_utime) + us(usage.ru_stime)
 }
@@ -395,10 +441,16 @@ fn ticks_per_second() -> f64 {
     if ticks > 0 { ticks as f64 } else { 100.0 }
 }
 
-fn collect(children: Vec<Child>) -> Result<Figures> {
+/// Reads each client's figures (the rest of its stdout) once it ends, and merges them.
+fn collect(
+    clients: Vec<(Child, std::io::BufReader<std::process::ChildStdout>)>,
+) -> Result<Figures> {
     let mut histogram = Histogram::<u64>::new(3)?;
     let (mut start, mut end, mut verdicts, mut asked) = (f64::MAX, 0.0f64, 0usize, 0usize);
-    for child in children {
+    let (mut clients_cpu_us, count) = (0.0, clients.len());
+    for (child, mut stdout) in clients {
+        let mut line = String::new();
+        std::io::Read::read_to_string(&mut stdout, &mut line)?;
         let output = child.wait_with_output()?;
         if !output.status.success() {
             bail!(
@@ -406,7 +458,7 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
                 String::from_utf8_lossy(&output.stderr)
             );
         }
-        let line: serde_json::Value = serde_json::from_slice(&output.stdout)?;
+        let line: serde_json::Value = serde_json::from_str(&line)?;
         for latency in line["latencies_ns"].as_array().into_iter().flatten() {
             histogram.record(latency.as_u64().unwrap_or(0).max(1))?;
         }
@@ -414,6 +466,7 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
         end = end.max(line["end_us"].as_f64().unwrap_or(0.0));
         verdicts += line["verdicts"].as_u64().unwrap_or(0) as usize;
         asked += line["asked"].as_u64().unwrap_or(0) as usize;
+        clients_cpu_us += line["cpu_us"].as_f64().unwrap_or(0.0);
     }
     Ok(Figures {
         p50_us: histogram.value_at_quantile(0.5) as f64 / 1000.0,
@@ -421,7 +474,10 @@ fn collect(children: Vec<Child>) -> Result<Figures> {
         verdicts_per_s: verdicts as f64 / ((end - start) / 1e6).max(1e-9),
         server_cpu_us: 0.0,
         total_cpu_us: 0.0,
+        startup_cpu_ms: 0.0,
         asked,
+        clients_cpu_us,
+        clients: count,
     })
 }
 
@@ -430,6 +486,7 @@ fn spawn_clients(client: &super::Command, learners: usize) -> Result<Vec<Child>>
         .map(|_| {
             super::child_command(std::env::current_exe()?)
                 .args(super::Cli::flags(client.clone()))
+                .stdin(Stdio::piped())
                 .stdout(Stdio::piped())
                 .stderr(Stdio::piped())
                 .spawn()
@@ -641,6 +698,10 @@ fn print_row(row: &Row) {
         socket.total_cpu_us,
         iceoryx2.total_cpu_us / socket.total_cpu_us.max(1e-9)
     );
+    println!(
+        "{:>18} | start-up and exit CPU per client: iox {:.1} ms, ev {:.1} ms, uds {:.1} ms (not in tot)",
+        "", iceoryx2.startup_cpu_ms, events.startup_cpu_ms, socket.startup_cpu_ms
+    );
 }
 
 /// What the clients of one `k` talk to: the evaluator's experiment and the socket's path, with
@@ -670,7 +731,7 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
             k,
             count,
             batch,
-            start_at: 0.0,
+            together: true,
             pause_seed: None,
             slice_ms: 200,
             wake_words,

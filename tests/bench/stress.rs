@@ -158,7 +158,7 @@ fn learner_command(
         k: 3,
         count,
         batch: 1,
-        start_at: 0.0,
+        together: false,
         pause_seed: Some(seed.wrapping_mul(1_000_003) + index as u64),
         slice_ms: SLICE.as_millis() as u64,
         wake_words: if wake_words { Switch::On } else { Switch::Off },
