@@ -196,6 +196,12 @@ where
         }
     }
 
+    /// The service this client asks on now (its lane's or `name`).
+    #[cfg(test)]
+    pub(crate) fn asking_on(&self) -> String {
+        self.port.borrow().name.clone()
+    }
+
     /// How many servers the service this client asks on has now.
     fn servers(&self) -> usize {
         self.port

@@ -127,9 +127,11 @@ where
             "creating a server of {name}"
         );
         let (mut ports, mut factories) = (vec![server], vec![factory]);
-        for (lane, port) in open_lanes::<S, Req, Resp>(node, name, limits) {
-            ports.push(port);
-            factories.push(lane);
+        if settings.lanes {
+            for (lane, port) in open_lanes::<S, Req, Resp>(node, name, limits) {
+                ports.push(port);
+                factories.push(lane);
+            }
         }
         let requests = try_ipc!(
             open_event(node, &services::requests_event(name), limits)?

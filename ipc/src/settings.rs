@@ -59,6 +59,11 @@ pub struct ServiceArgs {
     #[arg(long, env = "IRLE_WAKE_WORDS", value_enum, default_value_t = Switch::On,
           help_heading = "Transport tuning (for measuring; BENCHMARKS.md §1)")]
     pub wake_words: Switch,
+    /// Whether a server also answers on lanes of its service, a few clients each, so that a
+    /// response's cost does not grow with the clients (`off`: one port for all).
+    #[arg(long, env = "IRLE_LANES", value_enum, default_value_t = Switch::On,
+          help_heading = "Transport tuning (for measuring; BENCHMARKS.md §1)")]
+    pub lanes: Switch,
 }
 
 /// `--experiment`'s default.
@@ -90,6 +95,7 @@ impl Default for ServiceArgs {
             server_spin_us: server.spin.as_micros() as u64,
             idle_tick_ms: server.idle_tick.as_millis() as u64,
             wake_words: Switch::On,
+            lanes: Switch::On,
         }
     }
 }
@@ -116,6 +122,7 @@ impl ServiceArgs {
             server: ServerSettings {
                 spin: Duration::from_micros(self.server_spin_us),
                 idle_tick: Duration::from_millis(self.idle_tick_ms.max(1)),
+                lanes: self.lanes == Switch::On,
             },
         }
     }
@@ -169,6 +176,8 @@ pub struct ServerSettings {
     /// Sleep at most this long when no request comes, then look around (the serving loop's
     /// tick: a stop asked for, dead clients); a request wakes the server at once.
     pub idle_tick: Duration,
+    /// Whether to answer on the service's lanes too (see `lanes`).
+    pub lanes: bool,
 }
 
 impl Default for ServerSettings {
@@ -176,6 +185,7 @@ impl Default for ServerSettings {
         Self {
             spin: Duration::from_micros(100),
             idle_tick: Duration::from_secs(1),
+            lanes: true,
         }
     }
 }

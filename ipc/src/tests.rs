@@ -24,10 +24,16 @@ fn request(id: u64) -> SolveRequest {
 
 /// Answers with the request's first weight as Eval, until `stop` is set.
 fn serve_until(name: &str, stop: &AtomicBool, served: &AtomicBool) {
+    serve_on(name, true, stop, served);
+}
+
+/// [`serve_until`], on the service's lanes too if `lanes`.
+fn serve_on(name: &str, lanes: bool, stop: &AtomicBool, served: &AtomicBool) {
     let node = local_node("server");
     let transport = Transport {
         server: ServerSettings {
             idle_tick: Duration::from_millis(5),
+            lanes,
             ..ServerSettings::default()
         },
         ..Transport::default()
@@ -120,4 +126,69 @@ fn a_call_without_a_server_ends_with_a_timeout_that_names_the_service() {
         }
         other => panic!("expected a timeout, got {other:?}"),
     }
+}
+
+/// Waits (bounded) until `served` says a server is up.
+fn until_served(served: &AtomicBool) {
+    let started = std::time::Instant::now();
+    while !served.load(Ordering::SeqCst) {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "no server came up"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[test]
+fn a_client_asks_on_its_lane_when_it_is_served_and_on_the_service_when_not() {
+    for (lanes, name) in [(true, "test/rpc/laned"), (false, "test/rpc/unlaned")] {
+        let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+        std::thread::scope(|scope| {
+            scope.spawn(|| serve_on(name, lanes, &stop, &served));
+            until_served(&served);
+            let node = local_node("client");
+            let client = client(&node, name, quick());
+            let answered = client.call(&node, request(7));
+            let on = client.asking_on();
+            stop.store(true, Ordering::SeqCst);
+            assert_eq!(answered.unwrap().eval, 7.0);
+            if lanes {
+                assert!(on.starts_with(&format!("{name}/lane/")), "{on}");
+            } else {
+                assert_eq!(on, name);
+            }
+        });
+    }
+}
+
+#[test]
+fn a_client_follows_its_server_between_the_lane_and_the_service() {
+    let name = "test/rpc/moves";
+    let node = local_node("client");
+    // Before any server: on the service itself.
+    let client = client(&node, name, quick());
+    assert_eq!(client.asking_on(), name);
+    let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        scope.spawn(|| serve_on(name, true, &stop, &served));
+        until_served(&served);
+        assert_eq!(client.call(&node, request(1)).unwrap().eval, 1.0);
+        // It looks for its lane about once a second while it asks on the service.
+        std::thread::sleep(Duration::from_millis(1100));
+        assert_eq!(client.call(&node, request(2)).unwrap().eval, 2.0);
+        stop.store(true, Ordering::SeqCst);
+    });
+    let on_lane = client.asking_on();
+    assert!(on_lane.starts_with(&format!("{name}/lane/")), "{on_lane}");
+    // Its lane's server gone and one of the service alone up: back on the service.
+    let (stop, served) = (AtomicBool::new(false), AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        scope.spawn(|| serve_on(name, false, &stop, &served));
+        until_served(&served);
+        let answered = client.call(&node, request(3));
+        stop.store(true, Ordering::SeqCst);
+        assert_eq!(answered.unwrap().eval, 3.0);
+    });
+    assert_eq!(client.asking_on(), name);
 }
