@@ -255,7 +255,7 @@ where
         );
         while self.servers() == 0 {
             cleanup_dead_nodes(node);
-            self.wait(node, &format!("{} to appear", self.peer), clock)?;
+            self.wait(node, &|| format!("{} to appear", self.peer), clock)?;
             self.settle(node)?;
         }
         // A server that is back is a sign of life: the wait for it is not charged to the answer.
@@ -328,7 +328,7 @@ where
             let slice = clock.settings.slice;
             self.wait_on(
                 node,
-                &format!("an answer from {}", self.peer),
+                &|| format!("an answer from {}", self.peer),
                 clock,
                 futex,
                 slice,
@@ -369,7 +369,12 @@ where
 
     /// Blocks on the wake-up event for a bounded slice, saying what it waits for now and then;
     /// an error once the call's time is up or a termination signal came.
-    fn wait(&self, node: &Node<S>, what: &str, clock: &mut WaitClock) -> Result<(), Error> {
+    fn wait(
+        &self,
+        node: &Node<S>,
+        what: &dyn Fn() -> String,
+        clock: &mut WaitClock,
+    ) -> Result<(), Error> {
         // Nothing announces a server that appears: look often, whatever the slice.
         let slice = clock.settings.slice.min(Duration::from_millis(200));
         self.wait_on(node, what, clock, None, slice)
@@ -380,7 +385,7 @@ where
     fn wait_on(
         &self,
         node: &Node<S>,
-        what: &str,
+        what: &dyn Fn() -> String,
         clock: &mut WaitClock,
         futex: Option<&WakeWords>,
         slice: Duration,
@@ -393,7 +398,7 @@ where
         let person = (over || report) && served && self.person_answers();
         if over && !person {
             return Err(Error::Timeout {
-                what: format!("{what} ({})", self.name),
+                what: format!("{} ({})", what(), self.name),
                 waited: since,
                 total,
             });
@@ -409,8 +414,9 @@ where
                 );
             } else {
                 tracing::info!(
-                    "{}: still waiting for {what} after {:.0} s ({})",
+                    "{}: still waiting for {} after {:.0} s ({})",
                     self.label,
+                    what(),
                     since.as_secs_f64(),
                     self.name
                 );
@@ -423,7 +429,7 @@ where
             self.await_event(slice)?;
         }
         if !pause(node, Duration::ZERO) {
-            return Err(Error::Interrupted(what.to_string()));
+            return Err(Error::Interrupted(what()));
         }
         Ok(())
     }

@@ -39,6 +39,10 @@ const FILE_SIZE: u64 = 128;
 /// Where the pid of a server that wakes this client by futex lives (0: none does).
 const WAKER_OFFSET: usize = 96;
 
+/// How long a waker found alive is taken to live without asking again. A waker that died
+/// meanwhile costs its client at most one sleep slice (it also waits on its event after that).
+const WAKER_TRUSTED: std::time::Duration = std::time::Duration::from_millis(100);
+
 /// Which end of the pair a word belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum End {
@@ -63,6 +67,9 @@ pub struct WakeWords {
     map: MmapRaw,
     path: PathBuf,
     owned: bool,
+    /// The waker last found alive, and when (so that a client asleep again at once does not
+    /// ask the kernel again).
+    waker_seen: std::cell::Cell<(u32, Option<std::time::Instant>)>,
 }
 
 impl WakeWords {
@@ -104,7 +111,12 @@ impl WakeWords {
 
     fn map(file: std::fs::File, path: PathBuf, owned: bool) -> Option<Self> {
         match MmapOptions::new().len(FILE_SIZE as usize).map_raw(&file) {
-            Ok(map) => Some(Self { map, path, owned }),
+            Ok(map) => Some(Self {
+                map,
+                path,
+                owned,
+                waker_seen: std::cell::Cell::new((0, None)),
+            }),
             Err(error) => {
                 tracing::debug!("cannot map wake words {}: {error}", path.display());
                 if owned {
@@ -133,11 +145,23 @@ impl WakeWords {
         self.at(WAKER_OFFSET).store(pid, Ordering::SeqCst);
     }
 
-    /// Whether a live server has said it wakes this client by futex.
+    /// Whether a live server has said it wakes this client by futex (a waker found alive is
+    /// taken to live for the next 100 ms).
     pub fn has_waker(&self) -> bool {
         let pid = self.at(WAKER_OFFSET).load(Ordering::SeqCst);
+        if pid == 0 {
+            return false;
+        }
+        let (seen, at) = self.waker_seen.get();
+        if seen == pid && at.is_some_and(|at| at.elapsed() < WAKER_TRUSTED) {
+            return true;
+        }
         // SAFETY: kill(2) with signal 0 sends nothing; it only asks whether `pid` exists.
-        pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) } == 0
+        let alive = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0;
+        if alive {
+            self.waker_seen.set((pid, Some(std::time::Instant::now())));
+        }
+        alive
     }
 
     /// Blocks while `end`'s word still says "asleep", for at most `timeout` (or until a
