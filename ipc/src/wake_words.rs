@@ -43,6 +43,15 @@ const WAKER_OFFSET: usize = 96;
 /// meanwhile costs its client at most one sleep slice (it also waits on its event after that).
 const WAKER_TRUSTED: std::time::Duration = std::time::Duration::from_millis(100);
 
+/// Microseconds since this process first asked.
+fn process_clock() -> u64 {
+    static START: std::sync::OnceLock<std::time::Instant> = std::sync::OnceLock::new();
+    START
+        .get_or_init(std::time::Instant::now)
+        .elapsed()
+        .as_micros() as u64
+}
+
 /// Which end of the pair a word belongs to.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum End {
@@ -67,9 +76,10 @@ pub struct WakeWords {
     map: MmapRaw,
     path: PathBuf,
     owned: bool,
-    /// The waker last found alive, and when (so that a client asleep again at once does not
-    /// ask the kernel again).
-    waker_seen: std::cell::Cell<(u32, Option<std::time::Instant>)>,
+    /// The waker last found alive (so that a client asleep again at once does not ask the
+    /// kernel again), and until when it is trusted (µs on [`process_clock`]).
+    waker_seen: AtomicU32,
+    waker_trusted_until: std::sync::atomic::AtomicU64,
 }
 
 impl WakeWords {
@@ -115,7 +125,8 @@ impl WakeWords {
                 map,
                 path,
                 owned,
-                waker_seen: std::cell::Cell::new((0, None)),
+                waker_seen: AtomicU32::new(0),
+                waker_trusted_until: std::sync::atomic::AtomicU64::new(0),
             }),
             Err(error) => {
                 tracing::debug!("cannot map wake words {}: {error}", path.display());
@@ -152,14 +163,18 @@ impl WakeWords {
         if pid == 0 {
             return false;
         }
-        let (seen, at) = self.waker_seen.get();
-        if seen == pid && at.is_some_and(|at| at.elapsed() < WAKER_TRUSTED) {
+        let now = process_clock();
+        if self.waker_seen.load(Ordering::Relaxed) == pid
+            && now < self.waker_trusted_until.load(Ordering::Relaxed)
+        {
             return true;
         }
         // SAFETY: kill(2) with signal 0 sends nothing; it only asks whether `pid` exists.
         let alive = unsafe { libc::kill(pid as libc::pid_t, 0) } == 0;
         if alive {
-            self.waker_seen.set((pid, Some(std::time::Instant::now())));
+            self.waker_seen.store(pid, Ordering::Relaxed);
+            let until = now + WAKER_TRUSTED.as_micros() as u64;
+            self.waker_trusted_until.store(until, Ordering::Relaxed);
         }
         alive
     }
