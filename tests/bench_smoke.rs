@@ -152,3 +152,17 @@ fn learners_paused_at_random_lose_no_wake_up() {
         assert!(stdout.contains("no wake-up lost"), "{stdout}");
     }
 }
+
+/// A few real learners on one evaluator, as the 256-learner run does.
+#[test]
+fn the_many_learners_benchmark_runs_every_learner_to_the_end() {
+    let Bench::Learners(mut learners) = defaults("learners") else {
+        unreachable!("learners parses as learners")
+    };
+    (learners.learners, learners.timeout_s) = (4, 150);
+    let stdout = bench(Bench::Learners(learners));
+    assert!(
+        stdout.contains("4 learners on one evaluator: 4 done (4 certified"),
+        "{stdout}"
+    );
+}

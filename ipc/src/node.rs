@@ -99,8 +99,8 @@ where
 }
 
 /// The builder of a request-response service with irle's settings.
-fn request_response_builder<'n, S: Service, Req, Resp>(
-    node: &'n Node<S>,
+fn request_response_builder<S: Service, Req, Resp>(
+    node: &Node<S>,
     service: &ServiceName,
     limits: Limits,
 ) -> iceoryx2::service::builder::request_response::Builder<Req, (), Resp, (), S>

@@ -28,7 +28,7 @@ fn open_lanes<S: Service, Req, Resp>(
     node: &Node<S>,
     name: &str,
     limits: Limits,
-) -> Vec<(Factory<S, Req, Resp>, Server<S, Req, (), Resp, ()>)>
+) -> Vec<ServedLane<S, Req, Resp>>
 where
     Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
@@ -61,6 +61,12 @@ pub enum ServeEnd {
     Stopped,
 }
 
+/// A server port of a request-response service of irle's (no user headers).
+type ServerPort<S, Req, Resp> = Server<S, Req, (), Resp, ()>;
+
+/// A lane's service and this server's port of it.
+type ServedLane<S, Req, Resp> = (Factory<S, Req, Resp>, ServerPort<S, Req, Resp>);
+
 /// A received request not yet answered.
 type Active<S, Req, Resp> = ActiveRequest<S, Req, (), Resp, ()>;
 
@@ -72,7 +78,7 @@ pub struct RpcServer<
 > {
     name: String,
     /// The server's ports: `name`'s first, then one per served lane (see `lanes`).
-    ports: Vec<Server<S, Req, (), Resp, ()>>,
+    ports: Vec<ServerPort<S, Req, Resp>>,
     /// The port whose requests are taken first next time, so that no lane waits on another.
     next_port: std::cell::Cell<usize>,
     requests: Listener<S>,
@@ -163,7 +169,7 @@ where
             says_when_asleep: std::cell::Cell::new(false),
             limits,
             settings,
-            factories: factories,
+            factories,
         })
     }
 

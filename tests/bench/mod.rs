@@ -3,11 +3,12 @@
 //! typed ([`Cli`]), so the smoke runs of the test suite and the benchmarks' own child
 //! processes are started from values, not flag strings.
 //!
-//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|solver|lis|questions|features|noise|stress|e2e>`
+//! `cargo run --release -p irle-tests --bin irle-bench -- <ipc|learners|solver|lis|questions|features|noise|stress|e2e>`
 
 pub mod features;
 pub mod floor;
 pub mod ipc;
+pub mod learners;
 pub mod lis;
 pub mod noise;
 pub mod questions;
@@ -42,6 +43,8 @@ impl Cli {
 pub enum Command {
     /// Verdict round trips over irle's iceoryx2 services vs a blocking Unix socket.
     Ipc(ipc::IpcArgs),
+    /// Many real learners on one evaluator and one simulator: do all complete, in what time.
+    Learners(learners::LearnersArgs),
     /// The exact RL-solver on gridworlds of 10^3 to 10^6 states vs plain value iteration.
     Solver(solver::SolverArgs),
     /// Vertex enumeration (LIS-solver) vs brute force.
@@ -74,6 +77,7 @@ pub fn main() -> Result<()> {
     let _telemetry = irle_common::telemetry::init("irle-bench", None)?;
     match Cli::parse().command {
         Command::Ipc(args) => ipc::run(&args),
+        Command::Learners(args) => learners::run(&args),
         Command::Solver(args) => solver::run(&args),
         Command::Lis(args) => lis::run(&args),
         Command::Questions(args) => questions::run(&args),
