@@ -278,6 +278,18 @@ where
             .retain(|_, words| words.as_ref().is_none_or(WakeWords::exists));
     }
 
+    /// Attaches the requests event to `waitset`, so that a request announced wakes it.
+    fn attach_requests<'w>(
+        &'w self,
+        waitset: &'w WaitSet<S>,
+    ) -> Result<iceoryx2::waitset::WaitSetGuard<'w, 'w, S>, Error> {
+        Ok(try_ipc!(
+            waitset.attach_notification(&self.requests),
+            "attaching {}/requests",
+            self.name
+        ))
+    }
+
     /// Blocks until a request is announced or `tick_every` passes; false on SIGINT/SIGTERM.
     fn await_requests(&self, waitset: &WaitSet<S>, tick_every: Duration) -> Result<bool, Error> {
         let outcome = try_ipc!(
@@ -378,11 +390,7 @@ where
     ) -> Result<ServeEnd, Error> {
         let tick_every = self.settings.idle_tick;
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
-        let _requests_guard = try_ipc!(
-            waitset.attach_notification(&self.requests),
-            "attaching {}/requests",
-            self.name
-        );
+        let _requests_guard = self.attach_requests(&waitset)?;
         let mut last_tick = Instant::now();
         let mut last_cleanup = Instant::now();
         self.says_when_asleep.set(true);
@@ -504,11 +512,7 @@ where
     ) -> Result<ServeEnd, Error> {
         let tick_every = self.settings.idle_tick;
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
-        let _requests_guard = try_ipc!(
-            waitset.attach_notification(&self.requests),
-            "attaching {}/requests",
-            self.name
-        );
+        let _requests_guard = self.attach_requests(&waitset)?;
         let mut pending: Vec<(Active<S, Req, Resp>, T)> = Vec::new();
         let mut last_cleanup = Instant::now();
         let mut idle_polls = 0usize;
@@ -579,11 +583,7 @@ where
     ) -> Result<ServeEnd, Error> {
         let tick_every = self.settings.idle_tick;
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
-        let _requests_guard = try_ipc!(
-            waitset.attach_notification(&self.requests),
-            "attaching {}/requests",
-            self.name
-        );
+        let _requests_guard = self.attach_requests(&waitset)?;
         let mut queue: Vec<(Active<S, Req, Resp>, Instant)> = Vec::new();
         let mut last_cleanup = Instant::now();
         loop {
