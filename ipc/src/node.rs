@@ -257,8 +257,8 @@ pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
         return false;
     }
     if duration.is_zero() {
-        // iceoryx2's own record of a signal; no sleep (a system call) to learn it.
-        return !termination::requested();
+        // `terminating` has asked iceoryx2's record too: no sleep (a system call) is needed.
+        return true;
     }
     match node.wait(duration) {
         Ok(()) => true,

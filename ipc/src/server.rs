@@ -64,7 +64,7 @@ pub enum ServeEnd {
 /// A server port of a request-response service of irle's (no user headers).
 type ServerPort<S, Req, Resp> = Server<S, Req, (), Resp, ()>;
 
-/// A lane's service and this server's port of it.
+/// A service (`name`'s or a lane's) and this server's port of it.
 type ServedLane<S, Req, Resp> = (Factory<S, Req, Resp>, ServerPort<S, Req, Resp>);
 
 /// A received request not yet answered.
@@ -77,8 +77,9 @@ pub struct RpcServer<
     S: Service = Ipc,
 > {
     name: String,
-    /// The server's ports: `name`'s first, then one per served lane (see `lanes`).
-    ports: Vec<ServerPort<S, Req, Resp>>,
+    /// The server's services and its port of each: `name`'s first, then one per served lane
+    /// (see `lanes`); the services are kept so that they stay open while it lives.
+    ports: Vec<ServedLane<S, Req, Resp>>,
     /// The port whose requests are taken first next time, so that no lane waits on another.
     next_port: std::cell::Cell<usize>,
     requests: Listener<S>,
@@ -94,8 +95,6 @@ pub struct RpcServer<
     limits: Limits,
     /// How long to poll after answering, and how often to look around when idle.
     settings: ServerSettings,
-    /// The services of `ports`, in the same order (kept so they stay open while it lives).
-    factories: Vec<Factory<S, Req, Resp>>,
 }
 
 impl<
@@ -132,12 +131,9 @@ where
             factory.server_builder().create(),
             "creating a server of {name}"
         );
-        let (mut ports, mut factories) = (vec![server], vec![factory]);
+        let mut ports = vec![(factory, server)];
         if settings.lanes {
-            for (lane, port) in open_lanes::<S, Req, Resp>(node, name, limits) {
-                ports.push(port);
-                factories.push(lane);
-            }
+            ports.extend(open_lanes::<S, Req, Resp>(node, name, limits));
         }
         let requests = try_ipc!(
             open_event(node, &services::requests_event(name), limits)?
@@ -169,7 +165,6 @@ where
             says_when_asleep: std::cell::Cell::new(false),
             limits,
             settings,
-            factories,
         })
     }
 
@@ -181,7 +176,7 @@ where
             if !self.has_clients(index) {
                 continue;
             }
-            let received = try_ipc!(self.ports[index].receive(), "receiving on {}", self.name);
+            let received = try_ipc!(self.ports[index].1.receive(), "receiving on {}", self.name);
             if received.is_some() {
                 self.next_port.set((index + 1) % ports);
                 return Ok(received);
@@ -192,7 +187,7 @@ where
 
     /// Whether a request waits on any port.
     fn has_requests(&self) -> Result<bool, Error> {
-        for (index, port) in self.ports.iter().enumerate() {
+        for (index, (_, port)) in self.ports.iter().enumerate() {
             if self.has_clients(index) && try_ipc!(port.has_requests(), "polling {}", self.name) {
                 return Ok(true);
             }
@@ -203,7 +198,7 @@ where
     /// Whether port `index` has clients (a port without any is not looked at: every look at
     /// a port goes over all its client slots).
     fn has_clients(&self, index: usize) -> bool {
-        self.factories[index].dynamic_config().number_of_clients() > 0
+        self.ports[index].0.dynamic_config().number_of_clients() > 0
     }
 
     /// Wakes the clients that sent the answered requests and sleep: each on its own event, so
