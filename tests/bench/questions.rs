@@ -34,12 +34,15 @@ pub struct QuestionsArgs {
     /// Write SVG pictures (regret bound per strategy, the consistent set on the simplex) here.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<std::path::PathBuf>,
+    /// The strategies to compare (all by default), e.g. `--strategies paper,split`.
+    #[arg(long, value_delimiter = ',', value_parser = Strategy::parse, default_values_t = Strategy::ALL)]
+    pub strategies: Vec<Strategy>,
 }
 
 /// The strategies compared on random MDPs; `implied` (all vertex pairs, as the paper) only
 /// while k is small, since its questions grow with the square of the vertex count.
-fn compared(k: usize) -> Vec<Strategy> {
-    if k <= 4 {
+fn compared(k: usize, chosen: &[Strategy]) -> Vec<Strategy> {
+    let all = if k <= 4 {
         vec![
             Strategy::Random,
             Strategy::VolumeRemoval,
@@ -54,23 +57,26 @@ fn compared(k: usize) -> Vec<Strategy> {
             Strategy::Active,
             Strategy::Split,
         ]
-    }
+    };
+    all.into_iter().filter(|s| chosen.contains(s)).collect()
 }
 
 pub fn run(args: &QuestionsArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
+    let strategies: Vec<String> = args.strategies.iter().map(|s| s.to_string()).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --strategies {}",
         args.seeds,
         features.join(","),
         args.side,
-        args.study
+        args.study,
+        strategies.join(",")
     );
-    rescue(&WeightSign::NEGATIVE)?;
-    rescue(&WeightSign::ANY)?;
+    rescue(&WeightSign::NEGATIVE, &args.strategies)?;
+    rescue(&WeightSign::ANY, &args.strategies)?;
     if args.study > 0 {
-        floor::study(&Building::embedded_default()?, args.study, &Strategy::ALL)?;
-        floor::mixed_study(&Building::embedded_default()?, args.study, &Strategy::ALL)?;
+        floor::study(&Building::embedded_default()?, args.study, &args.strategies)?;
+        floor::mixed_study(&Building::embedded_default()?, args.study, &args.strategies)?;
     }
     if let Some(dir) = &args.plots {
         pictures(dir)?;
@@ -85,8 +91,9 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
 }
 
 /// The six rescue scenarios with every strategy, for learners told `sign` (the paper's
-/// strategy only when every sign is known); with shared answers too for the known signs.
-fn rescue(sign: &WeightSign) -> Result<()> {
+/// strategy only when every sign is known) of `chosen`; with shared answers too for the known
+/// signs.
+fn rescue(sign: &WeightSign, chosen: &[Strategy]) -> Result<()> {
     let building = Building::embedded_default()?;
     let optimal = experiment::optimal_evaluations(&building)?;
     println!(
@@ -104,8 +111,9 @@ fn rescue(sign: &WeightSign) -> Result<()> {
         shown.join(", ")
     );
     let known = sign.of(3).map_err(anyhow::Error::msg)?.all_known();
-    let strategies: Vec<Strategy> = Strategy::ALL
-        .into_iter()
+    let strategies: Vec<Strategy> = chosen
+        .iter()
+        .copied()
         .filter(|s| known || *s != Strategy::Paper)
         .collect();
     let mut baseline = None;
@@ -135,19 +143,19 @@ fn rescue(sign: &WeightSign) -> Result<()> {
             total as f64 / floor_total.max(1) as f64
         );
     }
-    if let (true, Some((_, paper_alone))) = (known, baseline) {
-        shared_rescue(&building, paper_alone)?;
+    if let (true, Some((_, alone))) = (known, baseline) {
+        shared_rescue(&building, alone, chosen)?;
     }
     Ok(())
 }
 
-/// The six rescue scenarios with a shared answer pool per objective, against the paper
-/// strategy's `paper_alone` questions without it.
-fn shared_rescue(building: &Building, paper_alone: usize) -> Result<()> {
+/// The six rescue scenarios with a shared answer pool per objective for each of `chosen`,
+/// against the first strategy's `alone` questions without it.
+fn shared_rescue(building: &Building, alone: usize, chosen: &[Strategy]) -> Result<()> {
     println!(
         "With a shared answer pool per objective (irle reproduce --in-process --share-answers):"
     );
-    for name in Strategy::ALL {
+    for &name in chosen {
         let tables = experiment::reproduce_with_shared_answers(building, &Learning::of(name))?;
         let counts: Vec<usize> = tables.learned.iter().flatten().map(|c| c.queries).collect();
         let all_optimal = (0..tables.robots.len()).all(|r| {
@@ -157,9 +165,10 @@ fn shared_rescue(building: &Building, paper_alone: usize) -> Result<()> {
         let total: usize = counts.iter().sum();
         let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
         println!(
-            "  {name:<15} total {total:>3} ({}) = {:.2}x paper alone; optimal: {all_optimal}",
+            "  {name:<15} total {total:>3} ({}) = {:.2}x {} alone; optimal: {all_optimal}",
             shown.join(", "),
-            total as f64 / paper_alone.max(1) as f64
+            total as f64 / alone.max(1) as f64,
+            chosen[0]
         );
     }
     Ok(())
@@ -201,7 +210,7 @@ fn random_mdps(k: usize, args: &QuestionsArgs, sign: &WeightSign) -> Result<()> 
         "\nRandom {0}x{0} gridworlds, k = {k}, --sign {sign}, {1} seeds (mean questions to zero regret / to the certified stop, ms per question):",
         args.side, args.seeds
     );
-    let strategies: Vec<Strategy> = compared(k)
+    let strategies: Vec<Strategy> = compared(k, &args.strategies)
         .into_iter()
         .filter(|s| *sign != WeightSign::ANY || *s != Strategy::Implied)
         .collect();
