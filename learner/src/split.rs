@@ -35,6 +35,7 @@ pub struct Pool<'a> {
     /// Whether pairs are ranked first by what the answer leaves unknown of the witnesses'
     /// labels (their expected entropy), and the best few by a rollout of further questions,
     /// rather than by the live candidates the worse answer leaves (used with unknown signs).
+    /// With `exact`, each live cell no witness shows then gets one at its centre.
     pub by_information: bool,
 }
 
@@ -93,6 +94,32 @@ impl Pool<'_> {
     /// cuts W. Ties go to the more even split, then to the hyperplane nearest the centre.
     /// Every pair is ranked by its witnesses; with `exact`, LPs then count the best few.
     pub fn choose(&self, live: &[usize]) -> Option<Split> {
+        if !(self.by_information && self.exact) {
+            return self.ranked_choice(live);
+        }
+        let shown = self.with_slivers(live);
+        Pool {
+            witnesses: &shown,
+            ..*self
+        }
+        .ranked_choice(live)
+    }
+
+    /// The witnesses, and one more at the centre of each live cell no witness shows (a sliver
+    /// the samples missed): the certificate must rule out every live cell whatever its size, so
+    /// a ranking by information must see each one.
+    fn with_slivers(&self, live: &[usize]) -> Vec<(Vec<f64>, usize)> {
+        let mut shown = self.witnesses.to_vec();
+        for &c in live.iter().filter(|&&c| !self.witnessed(c, None)) {
+            if let Some(centre) = self.deepest(c, live, None) {
+                shown.push((centre, c));
+            }
+        }
+        shown
+    }
+
+    /// [`Pool::choose`] by these witnesses as they are.
+    fn ranked_choice(&self, live: &[usize]) -> Option<Split> {
         let ends = self.endpoints(live);
         let mut ranked: Vec<Ranked> = Vec::new();
         for (n, &a) in ends.iter().enumerate() {
@@ -277,16 +304,26 @@ impl Pool<'_> {
 
     /// Whether `c`'s cell among `rivals` has an interior in W (on `normal`'s side, if given).
     fn has_cell(&self, c: usize, rivals: &[usize], normal: Option<&[f64]>) -> bool {
+        self.deepest(c, rivals, normal).is_some()
+    }
+
+    /// The deepest point of `c`'s cell among `rivals` in W (on `normal`'s side, if given);
+    /// `None` when the cell has no interior.
+    fn deepest(&self, c: usize, rivals: &[usize], normal: Option<&[f64]>) -> Option<Vec<f64>> {
         let mut constraints = self.constraints.to_vec();
         constraints.extend(normal.and_then(|n| Constraint::at_least(n.to_vec(), 0.0)));
         for &x in rivals.iter().filter(|&&x| x != c) {
             let gap = difference(&self.values[c], &self.values[x]);
             constraints.extend(Constraint::at_least(gap, 0.0));
         }
-        matches!(
-            lp::chebyshev_center(self.centre.len(), &constraints),
-            LpOutcome::Optimal { value, .. } if value > DEPTH
-        )
+        let dimension = self.centre.len();
+        match lp::chebyshev_center(dimension, &constraints) {
+            LpOutcome::Optimal { value, mut point } if value > DEPTH => {
+                point.truncate(dimension);
+                Some(point)
+            }
+            _ => None,
+        }
     }
 
     /// Whether the hyperplane `normal . u = 0` leaves points of W strictly on both sides.
@@ -394,6 +431,32 @@ mod tests {
             assert_eq!(pool.live(&[0, 1, 2]), vec![0, 1]);
             let split = pool.choose(&[0, 1]).expect("a pair cuts W");
             assert_eq!((split.first, split.second, split.worst), (0, 1, 1));
+        });
+    }
+
+    #[test]
+    fn a_live_cell_no_witness_shows_gets_one_at_its_centre() {
+        let witnesses = vec![(vec![0.9, 0.1], 0), (vec![0.1, 0.9], 2)];
+        on_segment(&THIRDS, &witnesses, true, |pool| {
+            let shown = Pool {
+                by_information: true,
+                ..pool
+            }
+            .with_slivers(&[0, 1, 2]);
+            assert_eq!(shown.len(), 3);
+            let (point, label) = &shown[2];
+            assert_eq!(*label, 1);
+            // b's cell is t in (0.467, 0.533); its centre is its middle.
+            assert!((point[0] - 0.5).abs() < 0.02, "{point:?}");
+        });
+        // Every live cell shown: nothing added.
+        let all = vec![
+            (vec![0.9, 0.1], 0),
+            (vec![0.5, 0.5], 1),
+            (vec![0.1, 0.9], 2),
+        ];
+        on_segment(&THIRDS, &all, true, |pool| {
+            assert_eq!(pool.with_slivers(&[0, 1, 2]).len(), 3);
         });
     }
 

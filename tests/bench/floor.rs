@@ -371,10 +371,18 @@ fn signs_of(secret: &Weights) -> WeightSign {
     WeightSign::Each(each)
 }
 
-/// `secrets` seeded random secret weights of random signs per robot of the building: each
+/// The default seed of the mixed-sign study's secrets.
+pub const MIXED_SEED: u64 = 2028;
+
+/// `secrets` random secret weights of random signs (from `seed`) per robot of the building: each
 /// learned by every strategy told the signs (`+,-,...`) and told nothing (`--sign any`), with
 /// the ratio of their mean questions, and APReL's measures beside them.
-pub fn mixed_study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Result<()> {
+pub fn mixed_study(
+    building: &Building,
+    secrets: usize,
+    seed: u64,
+    strategies: &[Strategy],
+) -> Result<()> {
     println!(
         "\n{secrets} random secret weights of random signs per robot ({} runs per strategy; known signs / --sign any):",
         secrets * building.robots().len()
@@ -386,7 +394,7 @@ pub fn mixed_study(building: &Building, secrets: usize, strategies: &[Strategy])
         .collect();
     let mut known: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
     let mut any: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
-    let mut rng = SplitMix64::new(2028);
+    let mut rng = SplitMix64::new(seed);
     for (_, mdp) in building.robots() {
         for _ in 0..secrets {
             let secret = mixed_secret(mdp.n_features(), &mut rng)?;

@@ -34,6 +34,9 @@ pub struct QuestionsArgs {
     /// Write SVG pictures (regret bound per strategy, the consistent set on the simplex) here.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<std::path::PathBuf>,
+    /// Seed of the secret weights of the mixed-sign study (another seed: another 200 per robot).
+    #[arg(long, default_value_t = floor::MIXED_SEED)]
+    pub mixed_seed: u64,
     /// The strategies to compare (all by default), e.g. `--strategies paper,split`.
     #[arg(long, value_delimiter = ',', value_parser = Strategy::parse, default_values_t = Strategy::ALL)]
     pub strategies: Vec<Strategy>,
@@ -65,18 +68,20 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
     let strategies: Vec<String> = args.strategies.iter().map(|s| s.to_string()).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --strategies {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --mixed-seed {} --strategies {}",
         args.seeds,
         features.join(","),
         args.side,
         args.study,
+        args.mixed_seed,
         strategies.join(",")
     );
     rescue(&WeightSign::NEGATIVE, &args.strategies)?;
     rescue(&WeightSign::ANY, &args.strategies)?;
     if args.study > 0 {
         floor::study(&Building::embedded_default()?, args.study, &args.strategies)?;
-        floor::mixed_study(&Building::embedded_default()?, args.study, &args.strategies)?;
+        let building = Building::embedded_default()?;
+        floor::mixed_study(&building, args.study, args.mixed_seed, &args.strategies)?;
     }
     if let Some(dir) = &args.plots {
         pictures(dir)?;
