@@ -70,6 +70,8 @@ pub(crate) struct VertexLearner<S, E> {
     overruled: Vec<Constraint>,
     /// One point per distinct policy solved so far, in discovery order (`Split` candidates).
     found: Vec<Vec<f64>>,
+    /// The feature expectations of each of `found`, which every new sample is matched against.
+    found_mu: Vec<FeatureExpectations>,
     /// Which of `found` are optimal nowhere in W any more (W only shrinks, cells too).
     dead: Vec<bool>,
     /// Interior points of W solved so far, with the index in `found` of their policy.
@@ -171,6 +173,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             prior: problem.prior,
             overruled: Vec::new(),
             found: Vec::new(),
+            found_mu: Vec::new(),
             dead: Vec::new(),
             witnesses: Vec::new(),
             last_split: None,
@@ -453,13 +456,10 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
     /// The index in `found` of the policy solved at `point`, added if it is new.
     fn discover(&mut self, point: &[f64]) -> usize {
         let mu = &self.solutions[&bits(point)].mu;
-        match self
-            .found
-            .iter()
-            .position(|p| self.same_mu(&self.solutions[&bits(p)].mu, mu))
-        {
+        match self.found_mu.iter().position(|m| self.same_mu(m, mu)) {
             Some(index) => index,
             None => {
+                self.found_mu.push(mu.clone());
                 self.found.push(point.to_vec());
                 self.dead.push(false);
                 self.found.len() - 1
