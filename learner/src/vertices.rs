@@ -395,9 +395,9 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         let excess = self.witnesses.len().saturating_sub(MAX_WITNESSES);
         self.witnesses.drain(..excess);
         let values: Vec<Vec<f64>> = self
-            .found
+            .found_mu
             .iter()
-            .map(|p| self.signs.values(self.solutions[&bits(p)].mu.as_slice()))
+            .map(|mu| self.signs.values(mu.as_slice()))
             .collect();
         let centre = match lp::chebyshev_center(self.dimension, polytope.constraints()) {
             LpOutcome::Optimal { point, .. } => point[..self.dimension].to_vec(),

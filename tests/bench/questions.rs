@@ -79,8 +79,8 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
     rescue(&WeightSign::NEGATIVE, &args.strategies)?;
     rescue(&WeightSign::ANY, &args.strategies)?;
     if args.study > 0 {
-        floor::study(&Building::embedded_default()?, args.study, &args.strategies)?;
         let building = Building::embedded_default()?;
+        floor::study(&building, args.study, &args.strategies)?;
         floor::mixed_study(&building, args.study, args.mixed_seed, &args.strategies)?;
     }
     if let Some(dir) = &args.plots {
