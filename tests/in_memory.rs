@@ -316,6 +316,50 @@ fn mixed_sign_secrets_are_learned_without_the_signs_by_either_backend() {
     }
 }
 
+/// A solver port whose every policy has the same id (an external simulator may fingerprint
+/// policies badly): the learner matches policies by their feature expectations, not the id.
+struct OneId<'m>(LocalSolver<'m>);
+
+impl irle_learner::ports::RlSolver for OneId<'_> {
+    fn solve(
+        &mut self,
+        weights: &Weights,
+    ) -> Result<irle_learner::ports::PolicySolution, irle_learner::ports::PortError> {
+        let solution = self.0.solve(weights)?;
+        Ok(irle_learner::ports::PolicySolution {
+            policy_id: 7,
+            ..solution
+        })
+    }
+}
+
+/// The same questions and weights whether the solver's policy ids are fingerprints or all one.
+#[test]
+fn policies_are_told_apart_by_their_features_not_their_ids() {
+    let building = Building::embedded_default().unwrap();
+    let (_, mdp) = &building.robots()[1];
+    let (_, secret) = &building.objectives()[1];
+    let run = |solver: &mut dyn irle_learner::ports::RlSolver| {
+        experiment::learn(
+            Problem::new(mdp.n_features(), WeightSign::ANY),
+            solver,
+            irle_launcher::in_process::LocalEvaluator(LinearEvaluator::new(secret.clone())),
+            irle_learner::RunSettings::of(LearnerSettings::of(Strategy::Split)),
+        )
+        .unwrap()
+    };
+    let fingerprinted = run(&mut LocalSolver(ExactSolver::new(mdp)));
+    let one_id = run(&mut OneId(LocalSolver(ExactSolver::new(mdp))));
+    assert!(fingerprinted.certified() && one_id.certified());
+    assert!(
+        fingerprinted.queries.len() > 2,
+        "{}",
+        fingerprinted.queries.len()
+    );
+    assert_eq!(fingerprinted.queries.len(), one_id.queries.len());
+    assert_eq!(fingerprinted.weights, one_id.weights);
+}
+
 /// `split` asks fewer questions than `active` on the six rescue runs, each stop certified (the
 /// test above), and says how many candidates each question leaves at worst.
 #[test]

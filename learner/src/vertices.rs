@@ -72,6 +72,9 @@ pub(crate) struct VertexLearner<S, E> {
     found: Vec<Vec<f64>>,
     /// The feature expectations of each of `found`, which every new sample is matched against.
     found_mu: Vec<FeatureExpectations>,
+    /// The index in `found` each policy id was last matched to: a sample of a policy seen
+    /// before is then matched by one comparison, not a scan of `found_mu`.
+    found_ids: HashMap<u64, usize>,
     /// Which of `found` are optimal nowhere in W any more (W only shrinks, cells too).
     dead: Vec<bool>,
     /// Interior points of W solved so far, with the index in `found` of their policy.
@@ -174,6 +177,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
             overruled: Vec::new(),
             found: Vec::new(),
             found_mu: Vec::new(),
+            found_ids: HashMap::new(),
             dead: Vec::new(),
             witnesses: Vec::new(),
             last_split: None,
@@ -455,8 +459,15 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
 
     /// The index in `found` of the policy solved at `point`, added if it is new.
     fn discover(&mut self, point: &[f64]) -> usize {
-        let mu = &self.solutions[&bits(point)].mu;
-        match self.found_mu.iter().position(|m| self.same_mu(m, mu)) {
+        let solution = &self.solutions[&bits(point)];
+        let (id, mu) = (solution.policy_id, &solution.mu);
+        // The id is a fingerprint from another process, so its match is checked, not trusted.
+        let seen = self
+            .found_ids
+            .get(&id)
+            .copied()
+            .filter(|&index| self.same_mu(&self.found_mu[index], mu));
+        let index = match seen.or_else(|| self.found_mu.iter().position(|m| self.same_mu(m, mu))) {
             Some(index) => index,
             None => {
                 self.found_mu.push(mu.clone());
@@ -464,7 +475,9 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
                 self.dead.push(false);
                 self.found.len() - 1
             }
-        }
+        };
+        self.found_ids.insert(id, index);
+        index
     }
 
     /// The verdict on the policies at `first` and `second` as a constraint, kept pending
