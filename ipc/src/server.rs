@@ -461,36 +461,30 @@ where
         awake
     }
 
-    /// Answers requests while any waits, sending each response and waking its client at once,
-    /// so an answered client asks again while the server answers the others, in fair rounds
-    /// (see [`in_rounds`]); returns how many were answered.
+    /// Answers each request waiting now as it is taken, sending its response at once; wakes
+    /// the clients answered; returns how many were answered.
     fn answer_each(
         &self,
         node: &Node<S>,
         handle: &mut impl FnMut(&Req) -> Resp,
     ) -> Result<usize, Error> {
-        in_rounds(
-            || self.receive(),
-            |active| active.payload().reply_to(),
-            |active| self.answer_one(node, active, handle),
-        )
-    }
-
-    /// Answers `active` with `handle` and wakes its client.
-    fn answer_one(
-        &self,
-        node: &Node<S>,
-        active: Active<S, Req, Resp>,
-        handle: &mut impl FnMut(&Req) -> Resp,
-    ) -> Result<(), Error> {
-        let response = handle(active.payload());
-        let token = active.payload().reply_to();
-        // A client that vanished after asking is no reason to stop serving the others.
-        if let Err(error) = active.send_copy(response) {
-            tracing::warn!("could not answer a request on {}: {error:?}", self.name);
+        let (mut answered, mut wake) = (0usize, Vec::new());
+        while let Some(active) = self.receive()? {
+            let response = handle(active.payload());
+            let token = active.payload().reply_to();
+            if !wake.contains(&token) {
+                wake.push(token);
+            }
+            // A client that vanished after asking is no reason to stop serving the others.
+            if let Err(error) = active.send_copy(response) {
+                tracing::warn!("could not answer a request on {}: {error:?}", self.name);
+            }
+            answered += 1;
         }
-        // A client that is awake costs nothing here (its wake words say so).
-        self.wake(node, &[token])
+        if answered > 0 {
+            self.wake(node, &wake)?;
+        }
+        Ok(answered)
     }
 }
 
@@ -633,77 +627,5 @@ where
             .iter()
             .map(|(active, since)| (*active.payload(), since.elapsed()))
             .collect()
-    }
-}
-
-/// Answers what `receive` gives with `answer` until nothing waits, in rounds: a client
-/// (`token`) answered in this round that asks again waits for the next round, which starts
-/// when nothing else waits. iceoryx2 takes a port's clients in slot order, so without rounds
-/// the first clients, answered and woken at once, could be served again and again.
-fn in_rounds<T, E>(
-    mut receive: impl FnMut() -> Result<Option<T>, E>,
-    token: impl Fn(&T) -> u64,
-    mut answer: impl FnMut(T) -> Result<(), E>,
-) -> Result<usize, E> {
-    let (mut answered, mut round, mut next_round) = (0usize, Vec::new(), Vec::new());
-    loop {
-        let item = match receive()? {
-            Some(item) if round.contains(&token(&item)) => {
-                next_round.push(item);
-                continue;
-            }
-            Some(item) => item,
-            None if next_round.is_empty() => return Ok(answered),
-            None => {
-                round.clear();
-                for item in std::mem::take(&mut next_round) {
-                    round.push(token(&item));
-                    answer(item)?;
-                    answered += 1;
-                }
-                continue;
-            }
-        };
-        round.push(token(&item));
-        answer(item)?;
-        answered += 1;
-    }
-}
-
-#[cfg(test)]
-mod round_tests {
-    use super::in_rounds;
-    use std::cell::RefCell;
-    use std::collections::VecDeque;
-
-    /// Clients 1, 2 and 3 ask once each; an answered client asks again at once, up to three
-    /// times, and the queue hands out the lowest client first (as iceoryx2 takes its slots).
-    #[test]
-    fn a_client_that_asks_again_at_once_waits_for_the_others() {
-        let queue = RefCell::new(VecDeque::from([(1u64, 0u32), (2, 0), (3, 0)]));
-        let mut order = Vec::new();
-        let answered = in_rounds(
-            || -> Result<_, ()> {
-                let mut queue = queue.borrow_mut();
-                let lowest = queue
-                    .iter()
-                    .enumerate()
-                    .min_by_key(|(_, r)| r.0)
-                    .map(|(i, _)| i);
-                Ok(lowest.and_then(|i| queue.remove(i)))
-            },
-            |request| request.0,
-            |(client, asked)| {
-                order.push((client, asked));
-                if asked < 2 {
-                    queue.borrow_mut().push_back((client, asked + 1));
-                }
-                Ok(())
-            },
-        )
-        .unwrap();
-        assert_eq!(answered, 9);
-        let rounds: Vec<u32> = order.iter().map(|r| r.1).collect();
-        assert_eq!(rounds, [0, 0, 0, 1, 1, 1, 2, 2, 2], "{order:?}");
     }
 }
