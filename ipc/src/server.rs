@@ -52,6 +52,9 @@ where
     lanes
 }
 
+/// How often a serving loop tidies up after dead nodes and departed clients.
+const TIDY_EVERY: Duration = Duration::from_secs(30);
+
 /// How a serving loop ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ServeEnd {
@@ -266,6 +269,29 @@ where
         }
     }
 
+    /// Sends `response` to the client that asked `active` and adds its wake-up token to `wake`;
+    /// a client that vanished after asking is logged, no reason to stop serving the others.
+    fn reply(&self, active: Active<S, Req, Resp>, response: Resp, wake: &mut Vec<u64>) {
+        let token = active.payload().reply_to();
+        if let Err(error) = active.send_copy(response) {
+            tracing::warn!("could not answer a request on {}: {error:?}", self.name);
+        }
+        if !wake.contains(&token) {
+            wake.push(token);
+        }
+    }
+
+    /// Every [`TIDY_EVERY`] since `last`: removes what dead nodes left and forgets the wake
+    /// words of clients that have left. Hygiene only (clients clean up when they wait), so rare
+    /// that an idle server costs nothing.
+    fn tidy(&self, node: &Node<S>, last: &mut Instant) {
+        if last.elapsed() >= TIDY_EVERY {
+            *last = Instant::now();
+            cleanup_dead_nodes(node);
+            self.forget_departed();
+        }
+    }
+
     /// Forgets the wake words of clients that have left.
     fn forget_departed(&self) {
         self.wake_words
@@ -338,14 +364,7 @@ where
         }
         let (answered, mut wake) = (received.len(), Vec::new());
         for (active, response) in received.into_iter().zip(responses) {
-            let token = active.payload().reply_to();
-            if !wake.contains(&token) {
-                wake.push(token);
-            }
-            // A client that vanished after asking is no reason to stop serving the others.
-            if let Err(error) = active.send_copy(response) {
-                tracing::warn!("could not answer a request on {}: {error:?}", self.name);
-            }
+            self.reply(active, response, &mut wake);
         }
         self.wake(node, &wake)?;
         Ok(answered)
@@ -406,12 +425,7 @@ where
             }
             if last_tick.elapsed() >= tick_every {
                 last_tick = Instant::now();
-                // Hygiene only (clients clean up when they wait): rarely, so idle costs nothing.
-                if last_cleanup.elapsed() >= Duration::from_secs(30) {
-                    last_cleanup = Instant::now();
-                    cleanup_dead_nodes(node);
-                    self.forget_departed();
-                }
+                self.tidy(node, &mut last_cleanup);
                 if !tick() {
                     break Ok(ServeEnd::Stopped);
                 }
@@ -471,14 +485,7 @@ where
         let (mut answered, mut wake) = (0usize, Vec::new());
         while let Some(active) = self.receive()? {
             let response = handle(active.payload());
-            let token = active.payload().reply_to();
-            if !wake.contains(&token) {
-                wake.push(token);
-            }
-            // A client that vanished after asking is no reason to stop serving the others.
-            if let Err(error) = active.send_copy(response) {
-                tracing::warn!("could not answer a request on {}: {error:?}", self.name);
-            }
+            self.reply(active, response, &mut wake);
             answered += 1;
         }
         if answered > 0 {
@@ -524,21 +531,12 @@ where
                     continue;
                 };
                 let (active, _) = pending.swap_remove(index);
-                let token = active.payload().reply_to();
-                if let Err(error) = active.send_copy(response) {
-                    tracing::warn!("could not answer a request on {}: {error:?}", self.name);
-                }
-                if !wake.contains(&token) {
-                    wake.push(token);
-                }
+                self.reply(active, response, &mut wake);
             }
             if !wake.is_empty() {
                 self.wake(node, &wake)?;
             }
-            if last_cleanup.elapsed() >= Duration::from_secs(30) {
-                last_cleanup = Instant::now();
-                cleanup_dead_nodes(node);
-            }
+            self.tidy(node, &mut last_cleanup);
             if !pending.is_empty() {
                 // Answers arrive from elsewhere: poll, yielding at first, then asleep for longer
                 // the longer nothing comes (a person may take minutes), watching for signals.
@@ -593,17 +591,12 @@ where
                 let Some(response) = handle(active.payload(), &mut backlog) else {
                     return Ok(ServeEnd::Stopped);
                 };
-                let token = active.payload().reply_to();
-                if let Err(error) = active.send_copy(response) {
-                    tracing::warn!("could not answer a request on {}: {error:?}", self.name);
-                }
-                self.wake(node, &[token])?;
+                let mut wake = Vec::new();
+                self.reply(active, response, &mut wake);
+                self.wake(node, &wake)?;
                 continue;
             }
-            if last_cleanup.elapsed() >= Duration::from_secs(30) {
-                last_cleanup = Instant::now();
-                cleanup_dead_nodes(node);
-            }
+            self.tidy(node, &mut last_cleanup);
             if !self.await_requests(&waitset, tick_every)? {
                 return Ok(ServeEnd::Signal);
             }
