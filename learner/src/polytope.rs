@@ -8,18 +8,18 @@
 //! stays exact for degenerate vertices where more than dim constraints meet.
 //!
 //! Tolerances: normals have unit length; a point is on a hyperplane when its slack is within
-//! [`TIGHT_TOLERANCE`]; two vertices closer than [`MERGE_TOLERANCE`] (max norm) are one; ranks
-//! use singular values above [`RANK_TOLERANCE`]. Strict constraints are entered by closure.
+//! [`TIGHT_TOLERANCE`]; two vertices closer than [`MERGE_TOLERANCE`] (max norm) are one; a row
+//! adds to a rank when its part outside the span of the rows before it is longer than
+//! [`RANK_TOLERANCE`]. Strict constraints are entered by closure.
 
 use crate::Error;
 use crate::constraint::Constraint;
-use nalgebra::DMatrix;
 
 /// |a . v - b| at or below this puts v on the hyperplane of a (unit-length) constraint.
 pub const TIGHT_TOLERANCE: f64 = 1e-9;
 /// Vertices closer than this in every coordinate are merged.
 pub const MERGE_TOLERANCE: f64 = 1e-9;
-/// Singular values at or below this count as zero in the adjacency rank test.
+/// A row whose part outside a span is no longer than this adds nothing to its rank.
 pub const RANK_TOLERANCE: f64 = 1e-9;
 /// Half the side of the box that bounds a polytope while it is built from scratch.
 pub const BOUNDING_BOX: f64 = 1e6;
@@ -257,13 +257,10 @@ impl Polytope {
     /// The greedy (hence lexicographically smallest) basis among the tight constraints.
     fn smallest_basis(&self, tight: &[usize]) -> Vec<usize> {
         let mut basis: Vec<usize> = Vec::with_capacity(self.dimension);
+        let mut span = Span::new(self.dimension);
         for &index in tight {
-            basis.push(index);
-            let rows = DMatrix::from_fn(basis.len(), self.dimension, |r, c| {
-                self.constraints[basis[r]].normal[c]
-            });
-            if rows.rank(RANK_TOLERANCE) < basis.len() {
-                basis.pop();
+            if span.add(&self.constraints[index].normal) {
+                basis.push(index);
             }
             if basis.len() == self.dimension {
                 break;
@@ -300,10 +297,60 @@ impl Polytope {
         if needed == 0 {
             return true;
         }
-        let rows = DMatrix::from_fn(common.len(), self.dimension, |r, c| {
-            self.constraints[common[r]].normal[c]
-        });
-        rows.rank(RANK_TOLERANCE) == needed
+        let mut span = Span::new(self.dimension);
+        for &index in &common {
+            span.add(&self.constraints[index].normal);
+            if span.rank() > needed {
+                return false;
+            }
+        }
+        span.rank() == needed
+    }
+}
+
+/// An orthonormal basis of the span of the rows added so far, to tell whether one more row is
+/// independent of them: the rank test of the vertex enumeration without a decomposition each.
+struct Span {
+    /// Orthonormal rows, one per independent row added.
+    rows: Vec<Vec<f64>>,
+    dimension: usize,
+}
+
+impl Span {
+    /// The span of no rows, in `dimension` coordinates.
+    fn new(dimension: usize) -> Self {
+        Self {
+            rows: Vec::with_capacity(dimension),
+            dimension,
+        }
+    }
+
+    /// How many independent rows were added.
+    fn rank(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Adds `row` (unit length) if its part outside the span is longer than
+    /// [`RANK_TOLERANCE`], as a singular value of the stacked rows would be; whether it was.
+    fn add(&mut self, row: &[f64]) -> bool {
+        if self.rows.len() == self.dimension {
+            return false;
+        }
+        let mut rest = row.to_vec();
+        // Gram-Schmidt twice over: one pass leaves rounding of the size of the projections.
+        for _ in 0..2 {
+            for basis in &self.rows {
+                let along: f64 = rest.iter().zip(basis).map(|(a, b)| a * b).sum();
+                rest.iter_mut().zip(basis).for_each(|(a, b)| *a -= along * b);
+            }
+        }
+        let length = rest.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if length <= RANK_TOLERANCE {
+            return false;
+        }
+        rest.iter_mut().for_each(|a| *a /= length);
+        self.rows.push(rest);
+        true
     }
 }
 
@@ -327,6 +374,7 @@ fn deduplicate(points: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
 mod tests {
     use super::*;
     use irle_common::SplitMix64;
+    use nalgebra::DMatrix;
     use proptest::prelude::*;
 
     const CHECK_TOLERANCE: f64 = 1e-7;
@@ -438,6 +486,30 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn span_rank_equals_the_singular_value_rank(seed in any::<u64>(), dimension in 1usize..=7, count in 1usize..10) {
+            let mut rng = SplitMix64::new(seed);
+            let mut rows: Vec<Vec<f64>> = Vec::new();
+            let mut span = Span::new(dimension);
+            for _ in 0..count {
+                // Half the rows are combinations of earlier ones (dependent up to rounding).
+                let row: Vec<f64> = match rows.len() > 1 && rng.below(2) == 0 {
+                    true => {
+                        let (a, b) = (rng.next_f64(), rng.next_f64() - 0.5);
+                        let (x, y) = (&rows[rng.below(rows.len())], &rows[0]);
+                        x.iter().zip(y).map(|(p, q)| a * p + b * q).collect()
+                    }
+                    false => (0..dimension).map(|_| 2.0 * rng.next_f64() - 1.0).collect(),
+                };
+                let length = row.iter().map(|x| x * x).sum::<f64>().sqrt();
+                prop_assume!(length > 1e-6);
+                rows.push(row.iter().map(|x| x / length).collect());
+                span.add(&rows[rows.len() - 1]);
+                let stacked = DMatrix::from_fn(rows.len(), dimension, |r, c| rows[r][c]);
+                prop_assert_eq!(span.rank(), stacked.rank(RANK_TOLERANCE));
+            }
+        }
 
         #[test]
         fn incremental_vertices_equal_brute_force(seed in any::<u64>(), dimension in 2usize..=4, count in 0usize..7, degenerate in any::<bool>()) {
