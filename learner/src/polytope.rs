@@ -14,6 +14,7 @@
 
 use crate::Error;
 use crate::constraint::Constraint;
+use irle_common::dot;
 
 /// |a . v - b| at or below this puts v on the hyperplane of a (unit-length) constraint.
 pub const TIGHT_TOLERANCE: f64 = 1e-9;
@@ -340,11 +341,13 @@ impl Span {
         // Gram-Schmidt twice over: one pass leaves rounding of the size of the projections.
         for _ in 0..2 {
             for basis in &self.rows {
-                let along: f64 = rest.iter().zip(basis).map(|(a, b)| a * b).sum();
-                rest.iter_mut().zip(basis).for_each(|(a, b)| *a -= along * b);
+                let along = dot(&rest, basis);
+                rest.iter_mut()
+                    .zip(basis)
+                    .for_each(|(a, b)| *a -= along * b);
             }
         }
-        let length = rest.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let length = dot(&rest, &rest).sqrt();
         if length <= RANK_TOLERANCE {
             return false;
         }
@@ -466,7 +469,7 @@ mod tests {
         let mut constraints = Constraint::simplex(dimension);
         for index in 0..count {
             let normal: Vec<f64> = (0..dimension).map(|_| 2.0 * rng.next_f64() - 1.0).collect();
-            let through_centre = irle_common::dot(&normal, &centre);
+            let through_centre = dot(&normal, &centre);
             let slack = if degenerate && rng.below(2) == 0 {
                 0.0
             } else {
