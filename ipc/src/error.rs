@@ -59,10 +59,11 @@ pub(crate) fn transport<E: std::error::Error + Send + Sync + 'static>(
     }
 }
 
-/// `$expr`, or the [`Error::Transport`] of the operation the format arguments name.
+/// `$expr`, or the [`Error::Transport`] of the operation the format arguments name (put into
+/// words only on failure: these wrap every send and receive of the hot path).
 macro_rules! try_ipc {
     ($expr:expr, $($what:tt)+) => {
-        $expr.map_err($crate::error::transport(format!($($what)+)))?
+        $expr.map_err(|source| $crate::error::transport(format!($($what)+))(source))?
     };
 }
 pub(crate) use try_ipc;
