@@ -9,6 +9,11 @@
 //! records it touched: the reader skips to the next whole record, the damaged file is kept as
 //! `<log>.damaged` and the log rewritten with every whole record. A new log is created with its
 //! header in one step, so an empty log is damage, refused with its path.
+//!
+//! The header is `IRLELOG3`, the identity of the judge whose answers the log holds (0 for a
+//! person or another judge without a fingerprint of its own) and a checksum of both, so a log is
+//! never replayed as the answers of another judge. A log of the version before (`IRLELOG2`,
+//! no judge recorded) is taken as the opening judge's and rewritten with its identity.
 
 use crate::Error;
 use crate::judge::{Answerer, Judge};
@@ -46,7 +51,67 @@ fn checksum(bytes: &[u8]) -> u64 {
 }
 
 /// The first bytes of every answer log; a file without them is not one (or is older).
-const MAGIC: &[u8; 8] = b"IRLELOG2";
+const MAGIC: &[u8; 8] = b"IRLELOG3";
+
+/// The first bytes of the answer logs of the version before, which record no judge.
+const MAGIC_NO_JUDGE: &[u8; 8] = b"IRLELOG2";
+
+/// The header's length: the magic, the judge's identity and the checksum of both.
+const HEADER_LEN: usize = 24;
+
+/// The header of a log of `judge`'s answers.
+fn header(judge: u64) -> [u8; HEADER_LEN] {
+    let mut bytes = [0u8; HEADER_LEN];
+    bytes[..8].copy_from_slice(MAGIC);
+    bytes[8..16].copy_from_slice(&judge.to_le_bytes());
+    let sum = checksum(&bytes[..16]);
+    bytes[16..].copy_from_slice(&sum.to_le_bytes());
+    bytes
+}
+
+/// What a log's header says: the judge whose answers it holds (`None` for a log of the
+/// version before, which records none) and where its records start.
+fn read_header(bytes: &[u8], path: &Path) -> Result<(Option<u64>, usize), Error> {
+    if bytes.starts_with(MAGIC_NO_JUDGE) {
+        return Ok((None, MAGIC_NO_JUDGE.len()));
+    }
+    let refused = |what: String| {
+        Error::Judge(format!(
+            "{} {what}; move it aside to start a new one",
+            path.display()
+        ))
+    };
+    if !bytes.starts_with(MAGIC) {
+        return Err(refused(match bytes.is_empty() {
+            true => "is empty, but a new log is created with its header in one step, so \
+                     answers it held are gone"
+                .to_string(),
+            false => format!(
+                "is not an irle answer log of this version (it does not start with {:?})",
+                String::from_utf8_lossy(MAGIC)
+            ),
+        }));
+    }
+    let damaged = || refused("has a damaged header: whose answers it holds cannot be told".into());
+    let Some(head) = bytes.get(..HEADER_LEN) else {
+        return Err(damaged());
+    };
+    let mut judge = [0u8; 8];
+    judge.copy_from_slice(&head[8..16]);
+    let judge = u64::from_le_bytes(judge);
+    match head == header(judge) {
+        true => Ok((Some(judge), HEADER_LEN)),
+        false => Err(damaged()),
+    }
+}
+
+/// A judge's identity in words for a message.
+fn describe(judge: u64) -> String {
+    match judge {
+        0 => "a person (or a judge with no fingerprint of its own)".to_string(),
+        judge => format!("judge {judge:016x}"),
+    }
+}
 
 /// The pause after an answer that could not be saved, before the question is asked again.
 const NOT_SAVED_PAUSE: std::time::Duration = std::time::Duration::from_secs(1);
@@ -54,10 +119,10 @@ const NOT_SAVED_PAUSE: std::time::Duration = std::time::Duration::from_secs(1);
 /// The largest answer log read (a person answers far fewer questions).
 const ANSWER_LOG_LIMIT: u64 = 1 << 30;
 
-/// Creates a new log at `path` holding only its header, in one step, so an empty log is
-/// never one this code made.
-fn create(path: &Path) -> std::io::Result<()> {
-    write_in_one_step(path, &[MAGIC])
+/// Creates a new log of `judge`'s answers at `path` holding only its header, in one step, so
+/// an empty log is never one this code made.
+fn create(path: &Path, judge: u64) -> std::io::Result<()> {
+    write_in_one_step(path, &[&header(judge)])
 }
 
 /// Writes `parts` as the file at `path` in one step: into a file beside it (owner-only),
@@ -92,9 +157,18 @@ fn sync_directory(path: &Path) -> std::io::Result<()> {
     }
 }
 
-/// Keeps the damaged log as `<path>.damaged` and writes in its place the header and every whole
-/// record, in one step; the damage is logged with where it was.
-fn repair(path: &Path, bytes: &[u8], parsed: &Parsed) -> std::io::Result<()> {
+/// Writes the log at `path` anew, in one step: the header of `judge` and every whole record of
+/// `parsed` (read from `bytes`).
+fn rewrite(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Result<()> {
+    let header = header(judge);
+    let mut parts: Vec<&[u8]> = vec![&header];
+    parts.extend(parsed.frames.iter().map(|frame| &bytes[frame.clone()]));
+    write_in_one_step(path, &parts)
+}
+
+/// Keeps the damaged log as `<path>.damaged` and writes in its place the header of `judge` and
+/// every whole record, in one step; the damage is logged with where it was.
+fn repair(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Result<()> {
     let where_: Vec<String> = parsed
         .damaged
         .iter()
@@ -102,9 +176,7 @@ fn repair(path: &Path, bytes: &[u8], parsed: &Parsed) -> std::io::Result<()> {
         .collect();
     let kept = sibling(path, "damaged");
     std::fs::write(&kept, bytes)?;
-    let mut parts: Vec<&[u8]> = vec![MAGIC];
-    parts.extend(parsed.frames.iter().map(|frame| &bytes[frame.clone()]));
-    write_in_one_step(path, &parts)?;
+    rewrite(path, bytes, parsed, judge)?;
     tracing::warn!(
         "answer log {}: damaged at {}; the records there are lost (their questions may be asked \
          again), the {} whole records around them are kept; the damaged file is kept as {}",
@@ -172,17 +244,17 @@ fn frame_at(bytes: &[u8], offset: usize) -> Option<(&[u8], usize)> {
 /// only the records it touched; a torn or damaged last record ends the list. A record with a
 /// good checksum that does not decode is an error, not damage: answers are never dropped
 /// because they were misread.
-fn parse_records(bytes: &[u8], path: &Path) -> Result<Parsed, Error> {
+fn parse_records(bytes: &[u8], start: usize, path: &Path) -> Result<Parsed, Error> {
     let mut parsed = Parsed {
         records: Vec::new(),
         frames: Vec::new(),
-        end: MAGIC.len(),
+        end: start,
         damaged: Vec::new(),
     };
     let bad = |n: usize, e: &dyn std::fmt::Display| {
         Error::Judge(format!("answer log {}: record {n}: {e}", path.display()))
     };
-    let mut offset = MAGIC.len();
+    let mut offset = start;
     while offset < bytes.len() {
         let Some((payload, end)) = frame_at(bytes, offset) else {
             // Damage: the next offset where a whole record starts, if any.
@@ -214,13 +286,8 @@ fn parse_records(bytes: &[u8], path: &Path) -> Result<Parsed, Error> {
 pub fn read_log(path: &Path) -> Result<Vec<AnsweredQuestion>, Error> {
     let bytes = std::fs::read(path)
         .map_err(|e| Error::Judge(format!("answer log {}: {e}", path.display())))?;
-    if !bytes.starts_with(MAGIC) {
-        return Err(Error::Judge(format!(
-            "{} is not an irle answer log of this version",
-            path.display()
-        )));
-    }
-    Ok(parse_records(&bytes, path)?
+    let (_, start) = read_header(&bytes, path)?;
+    Ok(parse_records(&bytes, start, path)?
         .records
         .into_iter()
         .map(|(record, _)| record)
@@ -233,37 +300,44 @@ impl<J: Judge> LoggedJudge<J> {
     /// kept beside it as `<path>.damaged`, and the log rewritten with every whole record.
     pub fn open(inner: J, path: &Path, answerer: Answerer) -> Result<Self, Error> {
         let io = |e: std::io::Error| Error::Judge(format!("answer log {}: {e}", path.display()));
+        let judge = inner.identity();
         if !path.exists() {
-            create(path).map_err(io)?;
+            create(path, judge).map_err(io)?;
         }
         let bytes = irle_common::files::read_limited(path, ANSWER_LOG_LIMIT, "an answer log")
             .map_err(io)?;
-        if !bytes.starts_with(MAGIC) {
-            let what = if bytes.is_empty() {
-                "is empty, but a new log is created with its header in one step, so answers \
-                 it held are gone"
-                    .to_string()
-            } else {
-                format!(
-                    "is not an irle answer log of this version (it does not start with {:?})",
-                    String::from_utf8_lossy(MAGIC)
-                )
-            };
+        let (recorded, start) = read_header(&bytes, path)?;
+        if let Some(recorded) = recorded.filter(|r| *r != judge) {
             return Err(Error::Judge(format!(
-                "{} {what}; move it aside to start a new one",
+                "answer log {} holds the answers of {}, but this evaluator is {} (other \
+                 weights, noise or seed, or a person where a program answered, or the \
+                 reverse): one judge's answers are never given as another's. Give this \
+                 evaluator a log of its own (--log), or move {} aside to start a new one",
+                path.display(),
+                describe(recorded),
+                describe(judge),
                 path.display()
             )));
         }
-        let parsed = parse_records(&bytes, path)?;
+        let parsed = parse_records(&bytes, start, path)?;
         let dropped_torn_record = parsed.end < bytes.len();
         if !parsed.damaged.is_empty() {
-            repair(path, &bytes, &parsed).map_err(io)?;
+            repair(path, &bytes, &parsed, judge).map_err(io)?;
+        } else if recorded.is_none() {
+            rewrite(path, &bytes, &parsed, judge).map_err(io)?;
+            tracing::info!(
+                "answer log {}: an older irle's, which records no judge; its {} answers are \
+                 taken as those of {}, and the log now says so",
+                path.display(),
+                parsed.records.len(),
+                describe(judge)
+            );
         }
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(path)
             .map_err(io)?;
-        if parsed.damaged.is_empty() && parsed.end < bytes.len() {
+        if parsed.damaged.is_empty() && recorded.is_some() && parsed.end < bytes.len() {
             // A torn last record (a crash mid-append): cut it off.
             file.set_len(parsed.end as u64).map_err(io)?;
         }
@@ -565,6 +639,77 @@ mod tests {
             .err()
             .expect("refused");
         assert!(error.to_string().contains("is empty"), "{error}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A log holds one judge's answers: another judge (other weights, or a person) is refused
+    /// it, with both identities named, and the log is left as it was.
+    #[test]
+    fn a_log_is_never_replayed_as_another_judges_answers() {
+        let (dir, path) = fresh("judge");
+        let linear = |w: f64| LinearEvaluator::new(Weights::new(vec![w, -1.0]).unwrap());
+        let mut judge = LoggedJudge::open(linear(1.0), &path, Answerer::Program).unwrap();
+        judge.judge(&question(1, 1.0, 2.0)).unwrap();
+        judge.commit().unwrap();
+        drop(judge);
+        let before = std::fs::read(&path).unwrap();
+        let error = LoggedJudge::open(linear(2.0), &path, Answerer::Program)
+            .err()
+            .expect("another judge is refused");
+        assert!(
+            error.to_string().contains("holds the answers of judge"),
+            "{error}"
+        );
+        let error = LoggedJudge::open(counting(), &path, Answerer::Costly)
+            .err()
+            .expect("a person is refused a program's log");
+        assert!(
+            error.to_string().contains("this evaluator is a person"),
+            "{error}"
+        );
+        assert_eq!(
+            std::fs::read(&path).unwrap(),
+            before,
+            "the log is untouched"
+        );
+        let judge = LoggedJudge::open(linear(1.0), &path, Answerer::Program).unwrap();
+        assert_eq!(judge.replayed, 1, "its own judge replays it");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A log of the version before (no judge recorded) is taken as the opening judge's and
+    /// rewritten to say so; from then on another judge is refused it. A damaged header is
+    /// refused, since whose answers the log holds cannot be told.
+    #[test]
+    fn an_older_log_is_adopted_and_a_damaged_header_refused() {
+        let (dir, path) = fresh("older");
+        let mut judge = LoggedJudge::open(counting(), &path, Answerer::Costly).unwrap();
+        judge.judge(&question(1, 1.0, 2.0)).unwrap();
+        judge.judge(&question(2, 3.0, 2.0)).unwrap();
+        drop(judge);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut older = MAGIC_NO_JUDGE.to_vec();
+        older.extend(&bytes[HEADER_LEN..]);
+        std::fs::write(&path, &older).unwrap();
+        let linear = LinearEvaluator::new(Weights::new(vec![1.0, 0.0]).unwrap());
+        let judge = LoggedJudge::open(linear.clone(), &path, Answerer::Program).unwrap();
+        assert_eq!((judge.replayed, judge.dropped_torn_record), (2, false));
+        drop(judge);
+        assert!(std::fs::read(&path).unwrap().starts_with(MAGIC));
+        let error = LoggedJudge::open(counting(), &path, Answerer::Costly)
+            .err()
+            .expect("the adopted log is the linear judge's now");
+        assert!(
+            error.to_string().contains("holds the answers of judge"),
+            "{error}"
+        );
+        let mut bytes = std::fs::read(&path).unwrap();
+        bytes[9] ^= 0x01;
+        std::fs::write(&path, &bytes).unwrap();
+        let error = LoggedJudge::open(linear, &path, Answerer::Program)
+            .err()
+            .expect("a damaged header is refused");
+        assert!(error.to_string().contains("damaged header"), "{error}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
