@@ -13,7 +13,8 @@
 //! The header is `IRLELOG3`, the identity of the judge whose answers the log holds (0 for a
 //! person or another judge without a fingerprint of its own) and a checksum of both, so a log is
 //! never replayed as the answers of another judge. A log of the version before (`IRLELOG2`,
-//! no judge recorded) is taken as the opening judge's and rewritten with its identity.
+//! no judge recorded), or one whose header is damaged (the damaged file kept beside it), is
+//! taken as the opening judge's and rewritten with its identity.
 
 use crate::Error;
 use crate::judge::{Answerer, Judge};
@@ -69,11 +70,21 @@ fn header(judge: u64) -> [u8; HEADER_LEN] {
     bytes
 }
 
-/// What a log's header says: the judge whose answers it holds (`None` for a log of the
-/// version before, which records none) and where its records start.
-fn read_header(bytes: &[u8], path: &Path) -> Result<(Option<u64>, usize), Error> {
+/// Whose answers a log's header says the log holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Recorded {
+    /// This judge's.
+    Judge(u64),
+    /// It does not say: a log of the version before.
+    NoJudge,
+    /// It cannot say: the header is damaged (the records after it may be whole).
+    Damaged,
+}
+
+/// What a log's header says, and where its records start.
+fn read_header(bytes: &[u8], path: &Path) -> Result<(Recorded, usize), Error> {
     if bytes.starts_with(MAGIC_NO_JUDGE) {
-        return Ok((None, MAGIC_NO_JUDGE.len()));
+        return Ok((Recorded::NoJudge, MAGIC_NO_JUDGE.len()));
     }
     let refused = |what: String| {
         Error::Judge(format!(
@@ -92,16 +103,15 @@ fn read_header(bytes: &[u8], path: &Path) -> Result<(Option<u64>, usize), Error>
             ),
         }));
     }
-    let damaged = || refused("has a damaged header: whose answers it holds cannot be told".into());
     let Some(head) = bytes.get(..HEADER_LEN) else {
-        return Err(damaged());
+        return Ok((Recorded::Damaged, bytes.len()));
     };
     let mut judge = [0u8; 8];
     judge.copy_from_slice(&head[8..16]);
     let judge = u64::from_le_bytes(judge);
     match head == header(judge) {
-        true => Ok((Some(judge), HEADER_LEN)),
-        false => Err(damaged()),
+        true => Ok((Recorded::Judge(judge), HEADER_LEN)),
+        false => Ok((Recorded::Damaged, HEADER_LEN)),
     }
 }
 
@@ -167,7 +177,7 @@ fn rewrite(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::R
 }
 
 /// Keeps the damaged log as `<path>.damaged` and writes in its place the header of `judge` and
-/// every whole record, in one step; the damage is logged with where it was.
+/// every whole record, in one step; damage between the records is logged with where it was.
 fn repair(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Result<()> {
     let where_: Vec<String> = parsed
         .damaged
@@ -177,14 +187,17 @@ fn repair(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Re
     let kept = sibling(path, "damaged");
     std::fs::write(&kept, bytes)?;
     rewrite(path, bytes, parsed, judge)?;
-    tracing::warn!(
-        "answer log {}: damaged at {}; the records there are lost (their questions may be asked \
-         again), the {} whole records around them are kept; the damaged file is kept as {}",
-        path.display(),
-        where_.join(", "),
-        parsed.records.len(),
-        kept.display()
-    );
+    if !where_.is_empty() {
+        tracing::warn!(
+            "answer log {}: damaged at {}; the records there are lost (their questions may be \
+             asked again), the {} whole records around them are kept; the damaged file is kept \
+             as {}",
+            path.display(),
+            where_.join(", "),
+            parsed.records.len(),
+            kept.display()
+        );
+    }
     Ok(())
 }
 
@@ -307,7 +320,9 @@ impl<J: Judge> LoggedJudge<J> {
         let bytes = irle_common::files::read_limited(path, ANSWER_LOG_LIMIT, "an answer log")
             .map_err(io)?;
         let (recorded, start) = read_header(&bytes, path)?;
-        if let Some(recorded) = recorded.filter(|r| *r != judge) {
+        if let Recorded::Judge(recorded) = recorded
+            && recorded != judge
+        {
             return Err(Error::Judge(format!(
                 "answer log {} holds the answers of {}, but this evaluator is {} (other \
                  weights, noise or seed, or a person where a program answered, or the \
@@ -321,23 +336,12 @@ impl<J: Judge> LoggedJudge<J> {
         }
         let parsed = parse_records(&bytes, start, path)?;
         let dropped_torn_record = parsed.end < bytes.len();
-        if !parsed.damaged.is_empty() {
-            repair(path, &bytes, &parsed, judge).map_err(io)?;
-        } else if recorded.is_none() {
-            rewrite(path, &bytes, &parsed, judge).map_err(io)?;
-            tracing::info!(
-                "answer log {}: an older irle's, which records no judge; its {} answers are \
-                 taken as those of {}, and the log now says so",
-                path.display(),
-                parsed.records.len(),
-                describe(judge)
-            );
-        }
+        let rewritten = Self::mend(path, &bytes, &parsed, recorded, judge).map_err(io)?;
         let file = std::fs::OpenOptions::new()
             .append(true)
             .open(path)
             .map_err(io)?;
-        if parsed.damaged.is_empty() && recorded.is_some() && parsed.end < bytes.len() {
+        if !rewritten && parsed.end < bytes.len() {
             // A torn last record (a crash mid-append): cut it off.
             file.set_len(parsed.end as u64).map_err(io)?;
         }
@@ -357,6 +361,44 @@ impl<J: Judge> LoggedJudge<J> {
             damaged_bytes: parsed.damaged.iter().map(|r| r.len()).sum(),
             unsynced: false,
         })
+    }
+
+    /// Rewrites the log at `path` when it must be (damage in the middle or in the header, or
+    /// a log of the version before), with the header of `judge`; whether it did. Whatever the
+    /// header no longer tells is the opening judge's, said in the log.
+    fn mend(
+        path: &Path,
+        bytes: &[u8],
+        parsed: &Parsed,
+        recorded: Recorded,
+        judge: u64,
+    ) -> std::io::Result<bool> {
+        if recorded == Recorded::Damaged {
+            tracing::warn!(
+                "answer log {}: its header is damaged, so it cannot tell whose answers it holds; \
+                 its {} whole answers are taken as those of {} (this evaluator); the damaged \
+                 file is kept as {}",
+                path.display(),
+                parsed.records.len(),
+                describe(judge),
+                sibling(path, "damaged").display()
+            );
+        }
+        if !parsed.damaged.is_empty() || recorded == Recorded::Damaged {
+            repair(path, bytes, parsed, judge)?;
+        } else if recorded == Recorded::NoJudge {
+            rewrite(path, bytes, parsed, judge)?;
+            tracing::info!(
+                "answer log {}: an older irle's, which records no judge; its {} answers are \
+                 taken as those of {}, and the log now says so",
+                path.display(),
+                parsed.records.len(),
+                describe(judge)
+            );
+        } else {
+            return Ok(false);
+        }
+        Ok(true)
     }
 
     /// An error of this log's file: its path and the operating system's reason.
@@ -678,10 +720,11 @@ mod tests {
     }
 
     /// A log of the version before (no judge recorded) is taken as the opening judge's and
-    /// rewritten to say so; from then on another judge is refused it. A damaged header is
-    /// refused, since whose answers the log holds cannot be told.
+    /// rewritten to say so; from then on another judge is refused it. A damaged header costs
+    /// only what it held: the answers after it are kept, taken as the opening judge's, and the
+    /// damaged file is kept beside.
     #[test]
-    fn an_older_log_is_adopted_and_a_damaged_header_refused() {
+    fn an_older_log_or_a_damaged_header_is_taken_as_the_opening_judges() {
         let (dir, path) = fresh("older");
         let mut judge = LoggedJudge::open(counting(), &path, Answerer::Costly).unwrap();
         judge.judge(&question(1, 1.0, 2.0)).unwrap();
@@ -706,10 +749,24 @@ mod tests {
         let mut bytes = std::fs::read(&path).unwrap();
         bytes[9] ^= 0x01;
         std::fs::write(&path, &bytes).unwrap();
+        let judge = LoggedJudge::open(counting(), &path, Answerer::Costly).unwrap();
+        assert_eq!(
+            (judge.replayed, judge.damaged_bytes),
+            (2, 0),
+            "the answers are kept"
+        );
+        drop(judge);
+        assert_eq!(
+            std::fs::read(dir.join("answers.log.damaged")).unwrap(),
+            bytes
+        );
         let error = LoggedJudge::open(linear, &path, Answerer::Program)
             .err()
-            .expect("a damaged header is refused");
-        assert!(error.to_string().contains("damaged header"), "{error}");
+            .expect("the mended log is the person's now");
+        assert!(
+            error.to_string().contains("this evaluator is judge"),
+            "{error}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 
