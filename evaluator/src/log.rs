@@ -576,6 +576,14 @@ mod tests {
         (dir, path)
     }
 
+    /// The message with which opening the log at `path` for `judge` is refused.
+    fn refusal<J: Judge>(judge: J, path: &Path, answerer: Answerer) -> String {
+        match LoggedJudge::open(judge, path, answerer) {
+            Ok(_) => panic!("{} was opened, not refused", path.display()),
+            Err(error) => error.to_string(),
+        }
+    }
+
     fn question(id: u64, a: f64, b: f64) -> VerdictQuestion {
         let mu = |v: f64| FeatureExpectations::new(vec![v, 1.0]).unwrap();
         VerdictQuestion {
@@ -677,10 +685,8 @@ mod tests {
     fn an_emptied_log_is_refused() {
         let (dir, path) = fresh("empty");
         std::fs::write(&path, b"").unwrap();
-        let error = LoggedJudge::open(counting(), &path, Answerer::Costly)
-            .err()
-            .expect("refused");
-        assert!(error.to_string().contains("is empty"), "{error}");
+        let error = refusal(counting(), &path, Answerer::Costly);
+        assert!(error.contains("is empty"), "{error}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 
@@ -695,20 +701,10 @@ mod tests {
         judge.commit().unwrap();
         drop(judge);
         let before = std::fs::read(&path).unwrap();
-        let error = LoggedJudge::open(linear(2.0), &path, Answerer::Program)
-            .err()
-            .expect("another judge is refused");
-        assert!(
-            error.to_string().contains("holds the answers of judge"),
-            "{error}"
-        );
-        let error = LoggedJudge::open(counting(), &path, Answerer::Costly)
-            .err()
-            .expect("a person is refused a program's log");
-        assert!(
-            error.to_string().contains("this evaluator is a person"),
-            "{error}"
-        );
+        let error = refusal(linear(2.0), &path, Answerer::Program);
+        assert!(error.contains("holds the answers of judge"), "{error}");
+        let error = refusal(counting(), &path, Answerer::Costly);
+        assert!(error.contains("this evaluator is a person"), "{error}");
         assert_eq!(
             std::fs::read(&path).unwrap(),
             before,
@@ -739,12 +735,10 @@ mod tests {
         assert_eq!((judge.replayed, judge.dropped_torn_record), (2, false));
         drop(judge);
         assert!(std::fs::read(&path).unwrap().starts_with(MAGIC));
-        let error = LoggedJudge::open(counting(), &path, Answerer::Costly)
-            .err()
-            .expect("the adopted log is the linear judge's now");
+        let error = refusal(counting(), &path, Answerer::Costly);
         assert!(
-            error.to_string().contains("holds the answers of judge"),
-            "{error}"
+            error.contains("holds the answers of judge"),
+            "the adopted log is the linear judge's: {error}"
         );
         let mut bytes = std::fs::read(&path).unwrap();
         bytes[9] ^= 0x01;
@@ -760,12 +754,10 @@ mod tests {
             std::fs::read(dir.join("answers.log.damaged")).unwrap(),
             bytes
         );
-        let error = LoggedJudge::open(linear, &path, Answerer::Program)
-            .err()
-            .expect("the mended log is the person's now");
+        let error = refusal(linear, &path, Answerer::Program);
         assert!(
-            error.to_string().contains("this evaluator is judge"),
-            "{error}"
+            error.contains("this evaluator is judge"),
+            "the mended log is the person's: {error}"
         );
         let _ = std::fs::remove_dir_all(&dir);
     }
