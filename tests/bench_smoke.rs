@@ -73,12 +73,15 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
                     "{path} {figure} = {value}"
                 );
             }
-            // CPU time comes in clock ticks: a smoke run's few questions may take none.
-            let cpu = row[path]["server_cpu_us"].as_f64().unwrap();
-            assert!(
-                cpu.is_finite() && cpu >= 0.0,
-                "{path} server_cpu_us = {cpu}"
-            );
+            // CPU time comes in clock ticks: a smoke run's few questions may take none; a
+            // client that polls may never block nor be preempted.
+            for figure in ["server_cpu_us", "client_blocks", "client_preemptions"] {
+                let value = row[path][figure].as_f64().unwrap();
+                assert!(
+                    value.is_finite() && value >= 0.0,
+                    "{path} {figure} = {value}"
+                );
+            }
         }
     }
     assert!(document["idle_cpu_ticks"].is_u64(), "{document}");

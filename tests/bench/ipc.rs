@@ -146,6 +146,15 @@ fn start(together: bool) -> Result<f64> {
     Ok(cpu_us(libc::RUSAGE_SELF))
 }
 
+/// This process's context switches so far: (voluntary, involuntary), that is, (times it
+/// blocked, times it was preempted).
+fn switches() -> (u64, u64) {
+    // SAFETY: getrusage(2) fills the zeroed struct it is given.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut usage) };
+    (usage.ru_nvcsw.max(0) as u64, usage.ru_nivcsw.max(0) as u64)
+}
+
 /// Flags of the socket server.
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct UdsServerArgs {
@@ -178,19 +187,20 @@ fn question(rng: &mut SplitMix64, k: usize, query_id: u64) -> Result<VerdictQues
 }
 
 /// Prints one JSON line: per-round-trip latencies, the wall-clock span, the verdicts timed in
-/// it, all questions asked (warm-up included) and the CPU time spent asking them (µs, since
-/// `cpu_before`).
+/// it, all questions asked (warm-up included), the CPU time spent asking them (µs, since
+/// `cpu_before`) and the context switches since `switches_before`.
 fn report(
     latencies: &[u64],
     (start, end): (f64, f64),
     verdicts: usize,
     asked: usize,
-    cpu_before: f64,
+    (cpu_before, switches_before): (f64, (u64, u64)),
 ) {
     let cpu = cpu_us(libc::RUSAGE_SELF) - cpu_before;
+    let (blocked, preempted) = switches();
     println!(
         "{}",
-        serde_json::json!({"latencies_ns": latencies, "start_us": start, "end_us": end, "verdicts": verdicts, "asked": asked, "cpu_us": cpu})
+        serde_json::json!({"latencies_ns": latencies, "start_us": start, "end_us": end, "verdicts": verdicts, "asked": asked, "cpu_us": cpu, "blocked": blocked - switches_before.0, "preempted": preempted - switches_before.1})
     );
 }
 
@@ -216,6 +226,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
         &transport,
     )?;
     let cpu_before = start(args.together)?;
+    let switches_before = switches();
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut pauses = args.pause_seed.map(SplitMix64::new);
     let mut latencies = Vec::with_capacity(args.count);
@@ -260,7 +271,7 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
         (start, now_us()),
         args.count * args.batch,
         (warmup + args.count) * args.batch,
-        cpu_before,
+        (cpu_before, switches_before),
     );
     Ok(())
 }
@@ -269,6 +280,7 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
     let mut stream =
         UnixStream::connect(&args.target).context("connecting to the socket server")?;
     let cpu_before = start(args.together)?;
+    let switches_before = switches();
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut latencies = Vec::with_capacity(args.count);
     let mut response = vec![0u8; RESPONSE_BYTES];
@@ -311,7 +323,7 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
         (start, now_us()),
         args.count * args.batch,
         (warmup + args.count) * args.batch,
-        cpu_before,
+        (cpu_before, switches_before),
     );
     Ok(())
 }
@@ -379,6 +391,11 @@ struct Figures {
     total_cpu_us: f64,
     /// CPU time a client process spent starting and ending (everything but asking), in ms.
     startup_cpu_ms: f64,
+    /// Times a client blocked (voluntary context switches) per question it asked: about 1
+    /// when each answer costs one wake-up, near 0 when clients poll.
+    client_blocks: f64,
+    /// Times a client was preempted (involuntary context switches) per question it asked.
+    client_preemptions: f64,
     /// Questions the clients asked, warm-up included (what the server's CPU time served).
     #[serde(skip)]
     asked: usize,
@@ -448,6 +465,7 @@ fn collect(
     let mut histogram = Histogram::<u64>::new(3)?;
     let (mut start, mut end, mut verdicts, mut asked) = (f64::MAX, 0.0f64, 0usize, 0usize);
     let (mut clients_cpu_us, count) = (0.0, clients.len());
+    let (mut blocked, mut preempted) = (0u64, 0u64);
     for (child, mut stdout) in clients {
         let mut line = String::new();
         std::io::Read::read_to_string(&mut stdout, &mut line)?;
@@ -467,7 +485,10 @@ fn collect(
         verdicts += line["verdicts"].as_u64().unwrap_or(0) as usize;
         asked += line["asked"].as_u64().unwrap_or(0) as usize;
         clients_cpu_us += line["cpu_us"].as_f64().unwrap_or(0.0);
+        blocked += line["blocked"].as_u64().unwrap_or(0);
+        preempted += line["preempted"].as_u64().unwrap_or(0);
     }
+    let per_question = |n: u64| n as f64 / asked.max(1) as f64;
     Ok(Figures {
         p50_us: histogram.value_at_quantile(0.5) as f64 / 1000.0,
         p99_us: histogram.value_at_quantile(0.99) as f64 / 1000.0,
@@ -475,6 +496,8 @@ fn collect(
         server_cpu_us: 0.0,
         total_cpu_us: 0.0,
         startup_cpu_ms: 0.0,
+        client_blocks: per_question(blocked),
+        client_preemptions: per_question(preempted),
         asked,
         clients_cpu_us,
         clients: count,
@@ -701,6 +724,16 @@ fn print_row(row: &Row) {
     println!(
         "{:>18} | start-up and exit CPU per client: iox {:.1} ms, ev {:.1} ms, uds {:.1} ms (not in tot)",
         "", iceoryx2.startup_cpu_ms, events.startup_cpu_ms, socket.startup_cpu_ms
+    );
+    println!(
+        "{:>18} | a client's blocks / preemptions per question: iox {:.2} / {:.2}, ev {:.2} / {:.2}, uds {:.2} / {:.2}",
+        "",
+        iceoryx2.client_blocks,
+        iceoryx2.client_preemptions,
+        events.client_blocks,
+        events.client_preemptions,
+        socket.client_blocks,
+        socket.client_preemptions
     );
 }
 
