@@ -227,7 +227,7 @@ fn equals_one_host(
     let (remote, local) = (dir.join("remote.json"), dir.join("local.json"));
     args.json = Some(remote.clone());
     let flags = irle_launcher::cli::Args {
-        command: Subcommand::Reproduce(args),
+        command: Subcommand::Reproduce(Box::new(args)),
     };
     let output = harness::run_with_timeout(&mut run(flags.to_args().unwrap()), TIMEOUT);
     assert!(

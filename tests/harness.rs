@@ -124,7 +124,7 @@ pub fn reproduce_args(experiment: &str) -> irle_launcher::cli::ReproduceArgs {
         unreachable!("irle reproduce parses as reproduce");
     };
     args.service = service(experiment);
-    args
+    *args
 }
 
 /// The experiment name a process has without `--experiment`.
@@ -181,7 +181,7 @@ pub fn irle(command: irle_launcher::cli::Command) -> Command {
 
 /// The `irle` command running `irle reproduce` with `args`.
 pub fn reproduce(args: irle_launcher::cli::ReproduceArgs) -> Command {
-    irle(irle_launcher::cli::Command::Reproduce(args))
+    irle(irle_launcher::cli::Command::Reproduce(Box::new(args)))
 }
 
 /// Runs a command to completion, killing it if it takes longer than `timeout`.

@@ -260,6 +260,36 @@ fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
     }
 }
 
+/// A strategy's seed (`--seed`) changes only its draws: no seed is the strategy's own (split:
+/// 29), other seeds ask other questions somewhere in the six runs, and every run still ends
+/// certified with the optimal policy.
+#[test]
+fn another_strategy_seed_draws_other_questions_and_still_certifies() {
+    let building = Building::embedded_default().unwrap();
+    let with_seed = |seed| Learning {
+        sign: WeightSign::ANY,
+        settings: LearnerSettings {
+            seed,
+            ..LearnerSettings::of(Strategy::Split)
+        },
+    };
+    let questions = |seed| {
+        let mut asked = Vec::new();
+        each_rescue_run(&building, &with_seed(seed), |label, report| {
+            assert!(report.certified(), "{label}, seed {seed:?}");
+            asked.push(report.queries.clone());
+        });
+        asked
+    };
+    let own = questions(None);
+    assert_eq!(own, questions(Some(29)), "split's own seed is 29");
+    let others: Vec<_> = (1..=3).map(|seed| questions(Some(seed))).collect();
+    assert!(
+        others.iter().any(|asked| *asked != own),
+        "seeds 1-3 asked what split's own seed asks"
+    );
+}
+
 /// A seeded secret of `k` weights of random signs, |w|_1 = 1.
 fn mixed_secret(k: usize, rng: &mut SplitMix64) -> Weights {
     let raw: Vec<f64> = (0..k).map(|_| 0.05 + rng.next_f64()).collect();

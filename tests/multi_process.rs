@@ -822,7 +822,7 @@ fn many_feature_learner(experiment: &str, rule: irle_learner::Strategy) -> Comma
 fn many_feature_args(experiment: &str, rule: irle_learner::Strategy) -> irle_learner::cli::Args {
     let mut args = learner_args(experiment, "grid", "hidden", &format!("grid-{rule}"));
     (args.strategy, args.features) = (rule, 10);
-    (args.sign, args.seed) = (irle_learner::WeightSign::POSITIVE, 7);
+    (args.sign, args.seed) = (irle_learner::WeightSign::POSITIVE, Some(7));
     args
 }
 
@@ -838,7 +838,7 @@ fn many_feature_run(
     let settings = irle_learner::LearnerSettings {
         strategy: rule,
         backend: irle_learner::Backend::Samples,
-        seed,
+        seed: Some(seed),
         ..Default::default()
     };
     let hidden = irle_common::Weights::new(hidden.to_vec()).unwrap();

@@ -26,7 +26,7 @@ fn sampled_run(
     let settings = LearnerSettings {
         strategy,
         backend: Backend::Samples,
-        seed,
+        seed: Some(seed),
         ..LearnerSettings::default()
     };
     let problem = Problem::new(k, WeightSign::POSITIVE);

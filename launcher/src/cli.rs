@@ -21,7 +21,7 @@ pub struct Args {
 #[serde(rename_all = "kebab-case")]
 pub enum Command {
     /// Reproduce the paper's experiment (Tables II, III and IV) and print it beside the paper's values.
-    Reproduce(ReproduceArgs),
+    Reproduce(Box<ReproduceArgs>),
     /// Run a user-defined set of (robot, evaluator, strategy) learners from a TOML file, each as
     /// its own process (format: docs/experiment-format.md).
     Experiment {
@@ -250,6 +250,11 @@ pub struct ReproduceArgs {
     /// of +, - and ? per feature (e.g. --sign=-,-,?).
     #[arg(long, value_parser = WeightSign::parse, default_value = "negative", allow_hyphen_values = true)]
     pub sign: WeightSign,
+    /// The seed of every learner's random draws (the samples of W that volume-removal, random
+    /// and split draw). Default: each strategy's own, so the tables repeat; other seeds show
+    /// how much a question count owes to the draws.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Let the learners of one objective start from each other's answers: each robot's
     /// learner starts from the answers its evaluator gave the robots before it (building
     /// order), which therefore run first.

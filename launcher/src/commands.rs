@@ -191,6 +191,7 @@ fn reproduce_in_process(
     let learning = experiment::Learning {
         settings: irle_learner::LearnerSettings {
             tolerate: args.evaluators.tolerate,
+            seed: args.seed,
             ..irle_learner::LearnerSettings::of(args.strategy)
         },
         sign: args.sign.clone(),
@@ -216,6 +217,7 @@ fn reproduce_across_processes(
     let options = reproduce::PaperOptions {
         strategy: args.strategy,
         sign: args.sign.clone(),
+        seed: args.seed,
         noise: evaluators.noise,
         noise_seed: evaluators.noise_seed,
         think_ms: evaluators.think_ms,

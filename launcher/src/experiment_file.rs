@@ -16,7 +16,8 @@
 //! [[learners]]
 //! robot = "crawler"
 //! evaluator = "careful"
-//! # strategy = "paper", name = "crawler-careful" (optional; the strategy defaults to split)
+//! # strategy = "paper", name = "crawler-careful", seed = 3 (optional; the strategy defaults
+//! # to split; seed: of the learner's draws, default the strategy's own)
 //! ```
 //!
 //! Instead of a building, `[[models]]` (name, file) serve general MDP files as robots, with any
@@ -78,6 +79,7 @@ struct RawLearner {
     strategy: Option<String>,
     name: Option<String>,
     sign: Option<String>,
+    seed: Option<u64>,
 }
 
 /// A parsed, checked experiment: the launch plan.
@@ -345,6 +347,7 @@ fn learners(
         args.strategy = Strategy::parse(l.strategy.as_deref().unwrap_or(Strategy::Split.name()))?;
         args.features = feature_names.len();
         args.feature_names = feature_names.clone();
+        args.seed = l.seed;
         args.sign = match &l.sign {
             Some(text) => WeightSign::parse(text)?,
             None => sign.clone(),
@@ -373,4 +376,32 @@ fn learners(
         return Err("an experiment needs at least one [[learners]] entry".into());
     }
     Ok(learners)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A learner's `seed` reaches its arguments; a learner without one draws from its
+    /// strategy's own seed.
+    #[test]
+    fn a_learners_seed_reaches_its_arguments() {
+        let dir = std::env::temp_dir().join(format!("irle-seed-file-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("experiment.toml");
+        let text = "[[evaluators]]\nname = \"e\"\nobjective = \"w1\"\n\n\
+                    [[learners]]\nrobot = \"walker\"\nevaluator = \"e\"\nseed = 3\n\n\
+                    [[learners]]\nrobot = \"puller\"\nevaluator = \"e\"\n";
+        std::fs::write(&path, text).unwrap();
+        let loaded = load(&path, &ServiceArgs::default(), dir.clone(), dir.clone());
+        std::fs::remove_dir_all(&dir).unwrap();
+        let seeds: Vec<Option<u64>> = loaded
+            .unwrap()
+            .plan
+            .learners
+            .iter()
+            .map(|l| l.args.seed)
+            .collect();
+        assert_eq!(seeds, [Some(3), None]);
+    }
 }

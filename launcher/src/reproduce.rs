@@ -204,6 +204,8 @@ pub struct PaperOptions {
     pub strategy: Strategy,
     /// The sign of the objectives' weights.
     pub sign: WeightSign,
+    /// The seed of every learner's draws (`None`: each strategy's own).
+    pub seed: Option<u64>,
     /// The evaluators' probability of a wrong answer (0: honest).
     pub noise: f64,
     /// The seed of the evaluators' wrong answers.
@@ -226,6 +228,7 @@ impl Default for PaperOptions {
         Self {
             strategy: Strategy::Paper,
             sign: WeightSign::NEGATIVE,
+            seed: None,
             noise: 0.0,
             noise_seed: 1,
             think_ms: 0,
@@ -277,6 +280,7 @@ pub fn paper_plan(
             let mut args = LearnerArgs::new(robot.as_str(), objective.as_str());
             args.strategy = options.strategy;
             args.sign = options.sign.clone();
+            args.seed = options.seed;
             args.features = mdp.n_features();
             args.confirm = options.confirm;
             args.tolerate = options.tolerate;
@@ -355,6 +359,25 @@ mod tests {
         let path = first.0.clone();
         drop(first);
         assert!(!path.exists());
+    }
+
+    /// `irle reproduce --seed` reaches every learner process's arguments.
+    #[test]
+    fn the_seed_reaches_every_learner() {
+        let building = Building::embedded_default().unwrap();
+        let options = PaperOptions {
+            seed: Some(5),
+            ..PaperOptions::default()
+        };
+        let plan = paper_plan(
+            &building,
+            None,
+            &ServiceArgs::default(),
+            &options,
+            std::env::temp_dir(),
+        );
+        assert_eq!(plan.learners.len(), 6);
+        assert!(plan.learners.iter().all(|l| l.args.seed == Some(5)));
     }
 
     /// A directory whose launcher is gone is swept; a running launcher's is not.

@@ -33,9 +33,11 @@ pub struct Args {
     /// `auto` (samples above 8 features for those strategies, else vertices).
     #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub learner: Backend,
-    /// The seed of the vertex-free learner's samples.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    /// The seed of the learner's random draws: the samples of W that volume-removal, random
+    /// and split draw, and the vertex-free learner's. Default: each strategy's own, so a run
+    /// repeats; another seed shows how much a result owes to the draws.
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// The number of features.
     #[arg(long, default_value_t = 3)]
     pub features: usize,

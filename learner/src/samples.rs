@@ -80,7 +80,7 @@ impl<S: RlSolver, E: Evaluator> SampleLearner<S, E> {
             signs,
             k,
             dimension,
-            rng: SplitMix64::new(settings.seed),
+            rng: SplitMix64::new(settings.seed.unwrap_or(crate::settings::SAMPLES_SEED)),
             constraints,
             queries: Vec::new(),
             history: Vec::new(),

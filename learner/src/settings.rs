@@ -22,6 +22,9 @@ pub enum Backend {
 /// `Backend::Auto` runs the vertex-free learner above this many features.
 pub const VERTEX_FREE_ABOVE: usize = 8;
 
+/// The vertex-free learner's seed when the settings give none.
+pub const SAMPLES_SEED: u64 = 1;
+
 /// Settings of one learning run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnerSettings {
@@ -44,8 +47,11 @@ pub struct LearnerSettings {
     pub samples: usize,
     /// Hit-and-run steps between kept samples.
     pub thinning: usize,
-    /// The seed of the vertex-free learner's samples (and of its random rule).
-    pub seed: u64,
+    /// The seed of the run's random draws: the strategy's samples and random picks, and the
+    /// vertex-free learner's samples of W. `None`: each strategy's own fixed seed (the
+    /// vertex-free learner's [`SAMPLES_SEED`]), so every run repeats; another seed shows how
+    /// much a result owes to the draws.
+    pub seed: Option<u64>,
 }
 
 impl Default for LearnerSettings {
@@ -60,7 +66,7 @@ impl Default for LearnerSettings {
             tolerate: 0,
             samples: 48,
             thinning: 8,
-            seed: 1,
+            seed: None,
         }
     }
 }

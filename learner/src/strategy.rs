@@ -106,7 +106,8 @@ impl Strategy {
         }
     }
 
-    /// The seed of the strategy's draws: fixed per strategy, so every run repeats.
+    /// The seed of the strategy's draws unless the settings give one: fixed per strategy, so
+    /// every run repeats.
     fn seed(self) -> u64 {
         match self {
             Strategy::VolumeRemoval => 17,
@@ -164,11 +165,11 @@ pub struct Chooser {
 }
 
 impl Chooser {
-    /// `strategy` at the start of a run.
-    pub fn new(strategy: Strategy) -> Self {
+    /// `strategy` at the start of a run, drawing from `seed` (`None`: the strategy's own).
+    pub fn new(strategy: Strategy, seed: Option<u64>) -> Self {
         Self {
             strategy,
-            rng: SplitMix64::new(strategy.seed()),
+            rng: SplitMix64::new(seed.unwrap_or(strategy.seed())),
         }
     }
 

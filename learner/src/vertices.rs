@@ -159,7 +159,7 @@ impl<S: RlSolver, E: Evaluator> VertexLearner<S, E> {
         Self {
             solver,
             evaluator,
-            chooser: Chooser::new(settings.strategy),
+            chooser: Chooser::new(settings.strategy, settings.seed),
             settings: settings.clone(),
             dimension: signs.dimension(),
             signs,

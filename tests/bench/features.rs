@@ -131,7 +131,7 @@ fn one_run(
     let settings = RunSettings::of(LearnerSettings {
         strategy: rule,
         backend: Backend::Samples,
-        seed,
+        seed: Some(seed),
         ..LearnerSettings::default()
     });
     let problem = Problem::new(k, WeightSign::POSITIVE);

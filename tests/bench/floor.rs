@@ -210,7 +210,12 @@ impl Tally {
 
 /// `secrets` seeded random secret weights per robot of the building (negative, on the
 /// simplex): questions per run of every strategy, beside the floor.
-pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Result<()> {
+pub fn study(
+    building: &Building,
+    secrets: usize,
+    strategies: &[Strategy],
+    seed: Option<u64>,
+) -> Result<()> {
     println!(
         "\n{secrets} random secret weights per robot ({} runs per strategy; questions per run):",
         secrets * building.robots().len()
@@ -239,7 +244,11 @@ pub fn study(building: &Building, secrets: usize, strategies: &[Strategy]) -> Re
             }
             for (strategy, tally) in strategies.iter().zip(&mut tallies) {
                 let started = std::time::Instant::now();
-                let run = one_run(mdp, &secret, *strategy, &WeightSign::NEGATIVE)?;
+                let settings = LearnerSettings {
+                    seed,
+                    ..LearnerSettings::of(*strategy)
+                };
+                let run = one_run(mdp, &secret, &settings, &WeightSign::NEGATIVE)?;
                 tally.seconds += started.elapsed().as_secs_f64();
                 tally.add(run.questions, run.optimal);
             }
@@ -271,13 +280,18 @@ pub struct Run {
     pub regret: f64,
 }
 
-/// One run of `strategy`, told `sign`, against a linear evaluator of `secret`.
-pub fn one_run(mdp: &Mdp, secret: &Weights, strategy: Strategy, sign: &WeightSign) -> Result<Run> {
+/// One run with `settings`, told `sign`, against a linear evaluator of `secret`.
+pub fn one_run(
+    mdp: &Mdp,
+    secret: &Weights,
+    settings: &LearnerSettings,
+    sign: &WeightSign,
+) -> Result<Run> {
     let report = experiment::learn(
         Problem::new(mdp.n_features(), sign.clone()),
         LocalSolver(ExactSolver::new(mdp)),
         LocalEvaluator(LinearEvaluator::new(secret.clone())),
-        RunSettings::of(LearnerSettings::of(strategy)),
+        RunSettings::of(settings.clone()),
     )?;
     let mut solver = ExactSolver::new(mdp);
     let best = solver.solve(secret)?.mu;
@@ -374,14 +388,15 @@ fn signs_of(secret: &Weights) -> WeightSign {
 /// The default seed of the mixed-sign study's secrets.
 pub const MIXED_SEED: u64 = 2028;
 
-/// `secrets` random secret weights of random signs (from `seed`) per robot of the building: each
-/// learned by every strategy told the signs (`+,-,...`) and told nothing (`--sign any`), with
-/// the ratio of their mean questions, and APReL's measures beside them.
+/// `secrets` random secret weights of random signs (from `secret_seed`) per robot of the
+/// building: each learned by every strategy told the signs (`+,-,...`) and told nothing
+/// (`--sign any`), drawing from `seed`, with the ratio of their mean questions, and APReL's
+/// measures beside them.
 pub fn mixed_study(
     building: &Building,
-    secrets: usize,
-    seed: u64,
+    (secrets, secret_seed): (usize, u64),
     strategies: &[Strategy],
+    seed: Option<u64>,
 ) -> Result<()> {
     println!(
         "\n{secrets} random secret weights of random signs per robot ({} runs per strategy; known signs / --sign any):",
@@ -394,13 +409,17 @@ pub fn mixed_study(
         .collect();
     let mut known: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
     let mut any: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
-    let mut rng = SplitMix64::new(seed);
+    let mut rng = SplitMix64::new(secret_seed);
     for (_, mdp) in building.robots() {
         for _ in 0..secrets {
             let secret = mixed_secret(mdp.n_features(), &mut rng)?;
             for (i, strategy) in strategies.iter().enumerate() {
-                known[i].add(one_run(mdp, &secret, *strategy, &signs_of(&secret))?);
-                any[i].add(one_run(mdp, &secret, *strategy, &WeightSign::ANY)?);
+                let settings = LearnerSettings {
+                    seed,
+                    ..LearnerSettings::of(*strategy)
+                };
+                known[i].add(one_run(mdp, &secret, &settings, &signs_of(&secret))?);
+                any[i].add(one_run(mdp, &secret, &settings, &WeightSign::ANY)?);
             }
         }
     }

@@ -40,6 +40,22 @@ pub struct QuestionsArgs {
     /// The strategies to compare (all by default), e.g. `--strategies paper,split`.
     #[arg(long, value_delimiter = ',', value_parser = Strategy::parse, default_values_t = Strategy::ALL)]
     pub strategies: Vec<Strategy>,
+    /// The seed of every learner's random draws (`irle reproduce --seed`); default: each
+    /// strategy's own.
+    #[arg(long)]
+    pub strategy_seed: Option<u64>,
+    /// Also run the six rescue scenarios at the strategy seeds 1 to N of each strategy compared
+    /// that draws at random (volume-removal, random, split), signs known and unknown, and print
+    /// each total with their mean and range: how much a count owes to the draws (0: not).
+    #[arg(long, default_value_t = 0)]
+    pub spread: u64,
+}
+
+/// How the learners of strategy `name` told `sign` learn, drawing from `seed`.
+fn learning(name: Strategy, sign: &WeightSign, seed: Option<u64>) -> Learning {
+    let mut learning = Learning::of(name);
+    (learning.sign, learning.settings.seed) = (sign.clone(), seed);
+    learning
 }
 
 /// The strategies compared on random MDPs; `implied` (all vertex pairs, as the paper) only
@@ -68,20 +84,32 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
     let strategies: Vec<String> = args.strategies.iter().map(|s| s.to_string()).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --mixed-seed {} --strategies {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --mixed-seed {} --strategies {}{} --spread {}",
         args.seeds,
         features.join(","),
         args.side,
         args.study,
         args.mixed_seed,
-        strategies.join(",")
+        strategies.join(","),
+        args.strategy_seed
+            .map_or(String::new(), |s| format!(" --strategy-seed {s}")),
+        args.spread
     );
-    rescue(&WeightSign::NEGATIVE, &args.strategies)?;
-    rescue(&WeightSign::ANY, &args.strategies)?;
+    let seed = args.strategy_seed;
+    rescue(&WeightSign::NEGATIVE, &args.strategies, seed)?;
+    rescue(&WeightSign::ANY, &args.strategies, seed)?;
+    if args.spread > 0 {
+        spread(args.spread, &args.strategies)?;
+    }
     if args.study > 0 {
         let building = Building::embedded_default()?;
-        floor::study(&building, args.study, &args.strategies)?;
-        floor::mixed_study(&building, args.study, args.mixed_seed, &args.strategies)?;
+        floor::study(&building, args.study, &args.strategies, seed)?;
+        floor::mixed_study(
+            &building,
+            (args.study, args.mixed_seed),
+            &args.strategies,
+            seed,
+        )?;
     }
     if let Some(dir) = &args.plots {
         pictures(dir)?;
@@ -96,9 +124,9 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
 }
 
 /// The six rescue scenarios with every strategy, for learners told `sign` (the paper's
-/// strategy only when every sign is known) of `chosen`; with shared answers too for the known
-/// signs.
-fn rescue(sign: &WeightSign, chosen: &[Strategy]) -> Result<()> {
+/// strategy only when every sign is known) of `chosen`, drawing from `seed`; with shared
+/// answers too for the known signs.
+fn rescue(sign: &WeightSign, chosen: &[Strategy], seed: Option<u64>) -> Result<()> {
     let building = Building::embedded_default()?;
     let optimal = experiment::optimal_evaluations(&building)?;
     println!(
@@ -123,20 +151,7 @@ fn rescue(sign: &WeightSign, chosen: &[Strategy]) -> Result<()> {
         .collect();
     let mut baseline = None;
     for name in &strategies {
-        let learning = Learning {
-            sign: sign.clone(),
-            ..Learning::of(*name)
-        };
-        let mut counts = Vec::new();
-        let mut all_optimal = true;
-        for (r, (_, mdp)) in building.robots().iter().enumerate() {
-            for (o, (_, original)) in building.objectives().iter().enumerate() {
-                let report = experiment::learn_in_process(&building, r, o, &learning)?;
-                let mu = ExactSolver::new(mdp).solve(&report.weights)?.mu;
-                all_optimal &= (original.evaluate(&mu) - optimal[r][o]).abs() < 1e-9;
-                counts.push(report.queries.len());
-            }
-        }
+        let (counts, all_optimal) = six_runs(&building, &optimal, &learning(*name, sign, seed))?;
         let total: usize = counts.iter().sum();
         let baseline = *baseline.get_or_insert((name.name(), total));
         let shown: Vec<String> = counts.iter().map(|c| c.to_string()).collect();
@@ -149,19 +164,86 @@ fn rescue(sign: &WeightSign, chosen: &[Strategy]) -> Result<()> {
         );
     }
     if let (true, Some((_, alone))) = (known, baseline) {
-        shared_rescue(&building, alone, chosen)?;
+        shared_rescue(&building, alone, chosen, seed)?;
+    }
+    Ok(())
+}
+
+/// Each rescue run's questions as `learning` says (robot-major), and whether every final
+/// policy is optimal (`optimal`: each run's optimal evaluation).
+fn six_runs(
+    building: &Building,
+    optimal: &[Vec<f64>],
+    learning: &Learning,
+) -> Result<(Vec<usize>, bool)> {
+    let mut counts = Vec::new();
+    let mut all_optimal = true;
+    for (r, (_, mdp)) in building.robots().iter().enumerate() {
+        for (o, (_, original)) in building.objectives().iter().enumerate() {
+            let report = experiment::learn_in_process(building, r, o, learning)?;
+            let mu = ExactSolver::new(mdp).solve(&report.weights)?.mu;
+            all_optimal &= (original.evaluate(&mu) - optimal[r][o]).abs() < 1e-9;
+            counts.push(report.queries.len());
+        }
+    }
+    Ok((counts, all_optimal))
+}
+
+/// The six rescue runs' total questions at strategy seeds 1 to `seeds`, for each of `chosen`
+/// that draws at random, with the signs known (negative) and unknown (`any`).
+fn spread(seeds: u64, chosen: &[Strategy]) -> Result<()> {
+    let building = Building::embedded_default()?;
+    let optimal = experiment::optimal_evaluations(&building)?;
+    println!(
+        "
+The six rescue scenarios at strategy seeds 1-{seeds} (--seed; total questions per seed, then mean [min-max]):"
+    );
+    let drawing = [Strategy::VolumeRemoval, Strategy::Random, Strategy::Split];
+    for &name in chosen.iter().filter(|s| drawing.contains(s)) {
+        let mut means = Vec::new();
+        for sign in [WeightSign::NEGATIVE, WeightSign::ANY] {
+            let mut totals = Vec::new();
+            for seed in 1..=seeds {
+                let (counts, all_optimal) =
+                    six_runs(&building, &optimal, &learning(name, &sign, Some(seed)))?;
+                anyhow::ensure!(
+                    all_optimal,
+                    "{name} --sign {sign} --seed {seed}: not optimal"
+                );
+                totals.push(counts.iter().sum::<usize>());
+            }
+            let mean = totals.iter().sum::<usize>() as f64 / totals.len().max(1) as f64;
+            let shown: Vec<String> = totals.iter().map(usize::to_string).collect();
+            println!(
+                "  {name:<15} --sign {sign:<8} {} = {mean:.2} [{}-{}]; every final policy optimal",
+                shown.join(" "),
+                totals.iter().min().unwrap_or(&0),
+                totals.iter().max().unwrap_or(&0)
+            );
+            means.push(mean);
+        }
+        println!(
+            "  {name:<15} unknown / known signs: {:.2}x",
+            means[1] / means[0].max(1e-9)
+        );
     }
     Ok(())
 }
 
 /// The six rescue scenarios with a shared answer pool per objective for each of `chosen`,
 /// against the first strategy's `alone` questions without it.
-fn shared_rescue(building: &Building, alone: usize, chosen: &[Strategy]) -> Result<()> {
+fn shared_rescue(
+    building: &Building,
+    alone: usize,
+    chosen: &[Strategy],
+    seed: Option<u64>,
+) -> Result<()> {
     println!(
         "With a shared answer pool per objective (irle reproduce --in-process --share-answers):"
     );
     for &name in chosen {
-        let tables = experiment::reproduce_with_shared_answers(building, &Learning::of(name))?;
+        let learning = learning(name, &WeightSign::NEGATIVE, seed);
+        let tables = experiment::reproduce_with_shared_answers(building, &learning)?;
         let counts: Vec<usize> = tables.learned.iter().flatten().map(|c| c.queries).collect();
         let all_optimal = (0..tables.robots.len()).all(|r| {
             (0..tables.objectives.len())
@@ -228,6 +310,7 @@ fn random_mdps(k: usize, args: &QuestionsArgs, sign: &WeightSign) -> Result<()> 
             let best = ExactSolver::new(&mdp).solve(&hidden)?.eval;
             let settings = LearnerSettings {
                 backend: Backend::Vertices,
+                seed: args.strategy_seed,
                 ..LearnerSettings::of(name)
             };
             let started = Instant::now();
