@@ -24,7 +24,7 @@ fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
     let dir = TempDir::new("reproduce");
     let json_path = dir.0.join("tables.json");
     let mut args = reproduce_args(harness::DEFAULT_EXPERIMENT);
-    (args.in_process, args.json) = (true, Some(json_path.clone()));
+    (args.in_process, args.json, args.seed) = (true, Some(json_path.clone()), Some(29));
     let output = run_with_timeout(&mut reproduce(args), TIMEOUT);
     assert!(
         output.status.success(),
@@ -55,6 +55,10 @@ fn reproduce_in_process_prints_the_tables_and_writes_the_json() {
             .is_some()
     );
     assert!((json["table4"]["walker"]["w2"]["puller"].as_f64().unwrap() + 0.870).abs() < 5e-4);
+    // The settings the run was told, as given.
+    let settings = &json["settings"];
+    assert_eq!(settings["strategy"], "paper", "{settings}");
+    assert_eq!(settings["seed"], 29, "{settings}");
     // A script can check optimality exactly: each robot's own learned policy (Table IV's
     // diagonal) evaluates to its optimum (Table II).
     for robot in ["walker", "puller", "crawler"] {

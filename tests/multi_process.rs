@@ -383,6 +383,11 @@ fn an_experiment_file_runs_its_learners_as_processes() {
     let (document, page, files) = run_experiment_file(file, "file");
     let learners = document["learners"].as_array().unwrap();
     assert_eq!(learners.len(), 4);
+    // Each row says how its learner asked: split by default, the file's sign, its own seed.
+    let first = &learners[0];
+    assert_eq!(first["strategy"], "split", "{first}");
+    assert_eq!(first["sign"], "negative", "{first}");
+    assert!(first["seed"].is_null(), "{first}");
     // The report shows each learner's pictures, which its process drew beside the page.
     for learner in learners {
         let picture = format!("{}-regret.svg", learner["name"].as_str().unwrap());

@@ -232,7 +232,7 @@ pub struct ReproduceArgs {
     #[command(flatten)]
     #[serde(flatten)]
     pub service: ServiceArgs,
-    /// Also write the tables (and processes, latency) as JSON to this file, every number at
+    /// Also write the tables (and processes, latency, the settings given) as JSON to this file, every number at
     /// full precision (the printed tables round to 3 decimals).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,

@@ -89,6 +89,8 @@ fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> Result<(), Error> {
             document["processes"] = serde_json::to_value(processes).map_err(Error::Json)?;
         }
         document["latency"] = serde_json::to_value(stages).map_err(Error::Json)?;
+        // What the run was told, so a result file says how to repeat it.
+        document["settings"] = serde_json::to_value(args).map_err(Error::Json)?;
         write_json(path, &document)?;
     }
     Ok(())
@@ -313,7 +315,8 @@ fn run_experiment(
         let rows: Vec<serde_json::Value> = learners
             .iter()
             .zip(&outcome.results)
-            .map(|(row, report)| serde_json::json!({"name": row.name, "robot": row.robot, "evaluator": row.evaluator, "weights": row.weights, "queries": row.questions, "iterations": report.iteration}))
+            .zip(&plan.learners)
+            .map(|((row, report), spec)| serde_json::json!({"name": row.name, "robot": row.robot, "evaluator": row.evaluator, "strategy": spec.args.strategy, "sign": spec.args.sign, "seed": spec.args.seed, "weights": row.weights, "queries": row.questions, "iterations": report.iteration}))
             .collect();
         let document = serde_json::json!({"learners": rows, "processes": outcome.processes, "latency": stages});
         write_json(&path, &document)?;
