@@ -347,6 +347,7 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
         sign: Some("negative".into()),
         queries: Vec::new(),
         judge: None,
+        seed: None,
     };
     irle_learner::state::save(&state_dir.join("learner-walker-w1.state"), &other).unwrap();
     let output = run_with_timeout(

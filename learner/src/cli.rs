@@ -158,6 +158,7 @@ impl Args {
             sign: Some(self.sign.name()),
             queries: Vec::new(),
             judge: None,
+            seed: self.seed,
         }
     }
 

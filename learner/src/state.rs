@@ -22,7 +22,11 @@ use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 
 /// The state file format this build writes.
-pub const STATE_VERSION: u32 = 4;
+pub const STATE_VERSION: u32 = 5;
+
+/// The format before the seed was recorded, still read: its runs drew from each strategy's
+/// own seed, which a seed of `None` still means.
+const UNSEEDED_VERSION: u32 = 4;
 
 /// The format before the judge was recorded, still read (its answers' judge is then unknown,
 /// and the first live answer's judge is taken for it).
@@ -63,6 +67,40 @@ pub struct LearnerState {
     pub queries: Vec<Query>,
     /// The identity of the judge that gave those answers, if it declared one.
     pub judge: Option<u64>,
+    /// The seed of the learner's draws it was given (`None`: its strategy's own).
+    pub seed: Option<u64>,
+}
+
+/// [`LearnerState`] as format 4 wrote it, without the seed.
+#[derive(Deserialize)]
+struct UnseededState {
+    version: u32,
+    learner: String,
+    robot: String,
+    evaluator: String,
+    strategy: String,
+    n_features: u32,
+    sign: Option<String>,
+    queries: Vec<Query>,
+    judge: Option<u64>,
+}
+
+impl UnseededState {
+    /// The same state in this format, drawn from its strategy's own seed.
+    fn seeded(self) -> LearnerState {
+        LearnerState {
+            version: STATE_VERSION,
+            learner: self.learner,
+            robot: self.robot,
+            evaluator: self.evaluator,
+            strategy: self.strategy,
+            n_features: self.n_features,
+            sign: self.sign,
+            queries: self.queries,
+            judge: self.judge,
+            seed: None,
+        }
+    }
 }
 
 /// [`LearnerState`] as format 3 wrote it, without the judge.
@@ -88,6 +126,23 @@ struct UnsignedState {
     strategy: String,
     n_features: u32,
     queries: Vec<Query>,
+}
+
+impl UnjudgedState {
+    /// The same state in format 4's shape, its judge unknown.
+    fn judged(self) -> UnseededState {
+        UnseededState {
+            version: self.version,
+            learner: self.learner,
+            robot: self.robot,
+            evaluator: self.evaluator,
+            strategy: self.strategy,
+            n_features: self.n_features,
+            sign: self.sign,
+            queries: self.queries,
+            judge: None,
+        }
+    }
 }
 
 impl UnsignedState {
@@ -121,20 +176,25 @@ impl LearnerState {
                 &self.evaluator,
                 &self.strategy,
                 self.n_features,
+                self.seed,
             ) == (
                 &other.learner,
                 &other.robot,
                 &other.evaluator,
                 &other.strategy,
                 other.n_features,
+                other.seed,
             )
     }
 
     /// A short description of the setup, for mismatch messages.
     pub fn setup(&self) -> String {
         let sign = self.sign.as_deref().unwrap_or("not recorded");
+        let seed = self
+            .seed
+            .map_or("the strategy's own".to_string(), |s| s.to_string());
         format!(
-            "learner {} (robot {}, evaluator {}, strategy {}, {} features, sign {sign})",
+            "learner {} (robot {}, evaluator {}, strategy {}, {} features, sign {sign}, seed {seed})",
             self.learner, self.robot, self.evaluator, self.strategy, self.n_features
         )
     }
@@ -198,7 +258,14 @@ fn payload(bytes: &[u8]) -> Result<(u32, &[u8]), String> {
         return Err("no irle learner state header (an older irle's file, or another file)".into());
     }
     let version = u32::from_le_bytes(word(bytes, 8));
-    if ![STATE_VERSION, UNJUDGED_VERSION, UNSIGNED_VERSION].contains(&version) {
+    if ![
+        STATE_VERSION,
+        UNSEEDED_VERSION,
+        UNJUDGED_VERSION,
+        UNSIGNED_VERSION,
+    ]
+    .contains(&version)
+    {
         return Err(format!("it is version {version}"));
     }
     let length = u64::from_le_bytes(word(bytes, 12));
@@ -221,28 +288,24 @@ fn decode(version: u32, body: &[u8]) -> Result<(LearnerState, usize), String> {
     if version == STATE_VERSION {
         return bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string());
     }
-    let (old, used) = if version == UNJUDGED_VERSION {
-        bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string())?
-    } else {
-        let (old, used): (UnsignedState, usize) =
-            bincode::serde::decode_from_slice(body, config).map_err(|e| e.to_string())?;
-        (old.signed(), used)
+    let decoded = |e: bincode::error::DecodeError| e.to_string();
+    let (old, used): (UnseededState, usize) = match version {
+        UNSEEDED_VERSION => bincode::serde::decode_from_slice(body, config).map_err(decoded)?,
+        UNJUDGED_VERSION => {
+            let (old, used): (UnjudgedState, usize) =
+                bincode::serde::decode_from_slice(body, config).map_err(decoded)?;
+            (old.judged(), used)
+        }
+        _ => {
+            let (old, used): (UnsignedState, usize) =
+                bincode::serde::decode_from_slice(body, config).map_err(decoded)?;
+            (old.signed().judged(), used)
+        }
     };
     if old.version != version {
         return Err(format!("it says version {}", old.version));
     }
-    let state = LearnerState {
-        version: STATE_VERSION,
-        learner: old.learner,
-        robot: old.robot,
-        evaluator: old.evaluator,
-        strategy: old.strategy,
-        n_features: old.n_features,
-        sign: old.sign,
-        queries: old.queries,
-        judge: None,
-    };
-    Ok((state, used))
+    Ok((old.seeded(), used))
 }
 
 /// Reads a state file written by [`save`]: a damaged one is [`Error::StateDamaged`].
@@ -413,6 +476,7 @@ mod tests {
             sign: Some("negative".into()),
             queries: vec![query],
             judge: Some(0x1234),
+            seed: Some(3),
         }
     }
 
@@ -446,9 +510,48 @@ mod tests {
             loaded,
             LearnerState {
                 judge: None,
+                seed: None,
                 ..saved
             }
         );
+    }
+
+    /// A file of format 4 (no seed) is read as drawn from its strategy's own seed, so it
+    /// resumes a learner given no seed and is refused to one given another.
+    #[test]
+    fn a_state_of_format_4_is_read_as_drawn_from_the_strategys_own_seed() {
+        #[derive(Serialize)]
+        struct Unseeded(
+            u32,
+            String,
+            String,
+            String,
+            String,
+            u32,
+            Option<String>,
+            Vec<Query>,
+            Option<u64>,
+        );
+        let saved = state();
+        let old = Unseeded(
+            UNSEEDED_VERSION,
+            saved.learner.clone(),
+            saved.robot.clone(),
+            saved.evaluator.clone(),
+            saved.strategy.clone(),
+            saved.n_features,
+            saved.sign.clone(),
+            saved.queries.clone(),
+            saved.judge,
+        );
+        let loaded = load_written(UNSEEDED_VERSION, &old);
+        let own = LearnerState {
+            seed: None,
+            ..saved.clone()
+        };
+        assert_eq!(loaded, own);
+        assert!(loaded.same_setup(&own) && !loaded.same_setup(&saved));
+        assert!(saved.setup().contains("seed 3"), "{}", saved.setup());
     }
 
     /// `old` written as a state file of format `version`, and read back.
@@ -484,11 +587,17 @@ mod tests {
             (loaded.sign.as_deref(), &loaded.queries),
             (None, &saved.queries)
         );
+        // Format 2 drew from the strategy's own seed, as a learner given none does.
         let any = LearnerState {
             sign: Some("any".into()),
+            seed: None,
             ..saved.clone()
         };
-        assert!(loaded.same_setup(&any) && !saved.same_setup(&any));
+        let negative = LearnerState {
+            seed: None,
+            ..saved.clone()
+        };
+        assert!(loaded.same_setup(&any) && !negative.same_setup(&any));
     }
 
     #[test]
