@@ -232,8 +232,8 @@ pub struct ReproduceArgs {
     #[command(flatten)]
     #[serde(flatten)]
     pub service: ServiceArgs,
-    /// Also write the tables (and processes, latency, the settings given) as JSON to this file, every number at
-    /// full precision (the printed tables round to 3 decimals).
+    /// Also write the tables (and processes, latency, the settings given) as JSON to this
+    /// file, every number at full precision (the printed tables round to 3 decimals).
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
     /// A building file to use instead of the embedded default (see docs/building-format.md).

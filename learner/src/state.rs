@@ -480,23 +480,24 @@ mod tests {
         }
     }
 
-    /// A file of format 3 (no judge) is read, its judge unknown.
-    #[test]
-    fn a_state_of_format_3_is_read_without_its_judge() {
-        #[derive(Serialize)]
-        struct Unjudged(
-            u32,
-            String,
-            String,
-            String,
-            String,
-            u32,
-            Option<String>,
-            Vec<Query>,
-        );
-        let saved = state();
-        let old = Unjudged(
-            UNJUDGED_VERSION,
+    /// The fields of format 3 (no judge, no seed), saying `version`; format 4 adds the judge
+    /// after them.
+    #[derive(Serialize)]
+    struct Unjudged(
+        u32,
+        String,
+        String,
+        String,
+        String,
+        u32,
+        Option<String>,
+        Vec<Query>,
+    );
+
+    /// `saved`'s fields of format 3, saying `version`.
+    fn unjudged(saved: &LearnerState, version: u32) -> Unjudged {
+        Unjudged(
+            version,
             saved.learner.clone(),
             saved.robot.clone(),
             saved.evaluator.clone(),
@@ -504,8 +505,14 @@ mod tests {
             saved.n_features,
             saved.sign.clone(),
             saved.queries.clone(),
-        );
-        let loaded = load_written(UNJUDGED_VERSION, &old);
+        )
+    }
+
+    /// A file of format 3 (no judge) is read, its judge unknown.
+    #[test]
+    fn a_state_of_format_3_is_read_without_its_judge() {
+        let saved = state();
+        let loaded = load_written(UNJUDGED_VERSION, &unjudged(&saved, UNJUDGED_VERSION));
         assert_eq!(
             loaded,
             LearnerState {
@@ -520,30 +527,8 @@ mod tests {
     /// resumes a learner given no seed and is refused to one given another.
     #[test]
     fn a_state_of_format_4_is_read_as_drawn_from_the_strategys_own_seed() {
-        #[derive(Serialize)]
-        struct Unseeded(
-            u32,
-            String,
-            String,
-            String,
-            String,
-            u32,
-            Option<String>,
-            Vec<Query>,
-            Option<u64>,
-        );
         let saved = state();
-        let old = Unseeded(
-            UNSEEDED_VERSION,
-            saved.learner.clone(),
-            saved.robot.clone(),
-            saved.evaluator.clone(),
-            saved.strategy.clone(),
-            saved.n_features,
-            saved.sign.clone(),
-            saved.queries.clone(),
-            saved.judge,
-        );
+        let old = (unjudged(&saved, UNSEEDED_VERSION), saved.judge);
         let loaded = load_written(UNSEEDED_VERSION, &old);
         let own = LearnerState {
             seed: None,
