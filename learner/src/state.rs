@@ -71,30 +71,52 @@ pub struct LearnerState {
     pub seed: Option<u64>,
 }
 
-/// [`LearnerState`] as format 4 wrote it, without the seed.
+/// The fields every format of the file begins with.
 #[derive(Deserialize)]
-struct UnseededState {
+struct Setup {
     version: u32,
     learner: String,
     robot: String,
     evaluator: String,
     strategy: String,
     n_features: u32,
+}
+
+/// [`LearnerState`] as format 4 wrote it, without the seed.
+#[derive(Deserialize)]
+struct UnseededState {
+    setup: Setup,
     sign: Option<String>,
     queries: Vec<Query>,
     judge: Option<u64>,
 }
 
+/// [`LearnerState`] as format 3 wrote it, without the judge.
+#[derive(Deserialize)]
+struct UnjudgedState {
+    setup: Setup,
+    sign: Option<String>,
+    queries: Vec<Query>,
+}
+
+/// [`LearnerState`] as format 2 wrote it, without the sign.
+#[derive(Deserialize)]
+struct UnsignedState {
+    setup: Setup,
+    queries: Vec<Query>,
+}
+
 impl UnseededState {
     /// The same state in this format, drawn from its strategy's own seed.
     fn seeded(self) -> LearnerState {
+        let setup = self.setup;
         LearnerState {
             version: STATE_VERSION,
-            learner: self.learner,
-            robot: self.robot,
-            evaluator: self.evaluator,
-            strategy: self.strategy,
-            n_features: self.n_features,
+            learner: setup.learner,
+            robot: setup.robot,
+            evaluator: setup.evaluator,
+            strategy: setup.strategy,
+            n_features: setup.n_features,
             sign: self.sign,
             queries: self.queries,
             judge: self.judge,
@@ -103,41 +125,11 @@ impl UnseededState {
     }
 }
 
-/// [`LearnerState`] as format 3 wrote it, without the judge.
-#[derive(Deserialize)]
-struct UnjudgedState {
-    version: u32,
-    learner: String,
-    robot: String,
-    evaluator: String,
-    strategy: String,
-    n_features: u32,
-    sign: Option<String>,
-    queries: Vec<Query>,
-}
-
-/// [`LearnerState`] as format 2 wrote it, without the sign.
-#[derive(Deserialize)]
-struct UnsignedState {
-    version: u32,
-    learner: String,
-    robot: String,
-    evaluator: String,
-    strategy: String,
-    n_features: u32,
-    queries: Vec<Query>,
-}
-
 impl UnjudgedState {
     /// The same state in format 4's shape, its judge unknown.
     fn judged(self) -> UnseededState {
         UnseededState {
-            version: self.version,
-            learner: self.learner,
-            robot: self.robot,
-            evaluator: self.evaluator,
-            strategy: self.strategy,
-            n_features: self.n_features,
+            setup: self.setup,
             sign: self.sign,
             queries: self.queries,
             judge: None,
@@ -149,12 +141,7 @@ impl UnsignedState {
     /// The same state in format 3's shape, its sign unknown.
     fn signed(self) -> UnjudgedState {
         UnjudgedState {
-            version: self.version,
-            learner: self.learner,
-            robot: self.robot,
-            evaluator: self.evaluator,
-            strategy: self.strategy,
-            n_features: self.n_features,
+            setup: self.setup,
             sign: None,
             queries: self.queries,
         }
@@ -302,8 +289,8 @@ fn decode(version: u32, body: &[u8]) -> Result<(LearnerState, usize), String> {
             (old.signed().judged(), used)
         }
     };
-    if old.version != version {
-        return Err(format!("it says version {}", old.version));
+    if old.setup.version != version {
+        return Err(format!("it says version {}", old.setup.version));
     }
     Ok((old.seeded(), used))
 }
