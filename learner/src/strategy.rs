@@ -92,6 +92,11 @@ impl Strategy {
         self == Strategy::Implied
     }
 
+    /// Whether the vertex learner draws at random for this strategy, so its seed matters.
+    pub fn draws(self) -> bool {
+        self.seed() != 0
+    }
+
     /// Whether the vertex-free learner runs this strategy (it has no vertex pairs to visit).
     pub fn runs_without_vertices(self) -> bool {
         !matches!(self, Strategy::Paper | Strategy::Implied)
@@ -107,7 +112,7 @@ impl Strategy {
     }
 
     /// The seed of the strategy's draws unless the settings give one: fixed per strategy, so
-    /// every run repeats.
+    /// every run repeats (0 for the strategies that draw nothing on the vertex list).
     fn seed(self) -> u64 {
         match self {
             Strategy::VolumeRemoval => 17,

@@ -195,11 +195,9 @@ fn spread(seeds: u64, chosen: &[Strategy]) -> Result<()> {
     let building = Building::embedded_default()?;
     let optimal = experiment::optimal_evaluations(&building)?;
     println!(
-        "
-The six rescue scenarios at strategy seeds 1-{seeds} (--seed; total questions per seed, then mean [min-max]):"
+        "\nThe six rescue scenarios at strategy seeds 1-{seeds} (--seed; total questions per seed, then mean [min-max]):"
     );
-    let drawing = [Strategy::VolumeRemoval, Strategy::Random, Strategy::Split];
-    for &name in chosen.iter().filter(|s| drawing.contains(s)) {
+    for &name in chosen.iter().filter(|s| s.draws()) {
         let mut means = Vec::new();
         for sign in [WeightSign::NEGATIVE, WeightSign::ANY] {
             let mut totals = Vec::new();
