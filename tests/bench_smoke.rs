@@ -110,12 +110,13 @@ fn the_solver_lis_questions_features_and_noise_benchmarks_run() {
     };
     (questions.seeds, questions.features, questions.side) = (1, vec![4], 4);
     (questions.study, questions.plots) = (2, Some(dir.0.clone()));
-    questions.spread = 1;
+    (questions.spread, questions.mixed_floors) = (1, true);
     let questions = bench(Bench::Questions(questions));
     assert!(
         questions.contains("split           unknown / known signs:"),
         "{questions}"
     );
+    assert!(questions.contains("floor any"), "{questions}");
     let Bench::Features(mut features) = defaults("features") else {
         unreachable!("features parses as features")
     };

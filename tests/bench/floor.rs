@@ -391,12 +391,13 @@ pub const MIXED_SEED: u64 = 2028;
 /// `secrets` random secret weights of random signs (from `secret_seed`) per robot of the
 /// building: each learned by every strategy told the signs (`+,-,...`) and told nothing
 /// (`--sign any`), drawing from `seed`, with the ratio of their mean questions, and APReL's
-/// measures beside them.
+/// measures beside them; with `with_floors`, each secret's floor either way too.
 pub fn mixed_study(
     building: &Building,
     (secrets, secret_seed): (usize, u64),
     strategies: &[Strategy],
     seed: Option<u64>,
+    with_floors: bool,
 ) -> Result<()> {
     println!(
         "\n{secrets} random secret weights of random signs per robot ({} runs per strategy; known signs / --sign any):",
@@ -410,9 +411,14 @@ pub fn mixed_study(
     let mut known: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
     let mut any: Vec<Mixed> = strategies.iter().map(|_| Mixed::default()).collect();
     let mut rng = SplitMix64::new(secret_seed);
+    let mut floors = Floors::default();
     for (_, mdp) in building.robots() {
+        let mut candidates = SignCandidates::new(mdp);
         for _ in 0..secrets {
             let secret = mixed_secret(mdp.n_features(), &mut rng)?;
+            if with_floors {
+                floors.add(&mut candidates, &secret)?;
+            }
             for (i, strategy) in strategies.iter().enumerate() {
                 let settings = LearnerSettings {
                     seed,
@@ -423,6 +429,9 @@ pub fn mixed_study(
             }
         }
     }
+    if with_floors {
+        println!("{}", floors.line());
+    }
     for (i, strategy) in strategies.iter().enumerate() {
         println!("{}", known[i].line(&format!("{strategy} known")));
         println!(
@@ -432,4 +441,70 @@ pub fn mixed_study(
         );
     }
     Ok(())
+}
+
+/// One robot's candidate policies for the floor, per sign told (found on first use).
+struct SignCandidates<'a> {
+    mdp: &'a Mdp,
+    found: Vec<(Signs, Vec<Vec<f64>>)>,
+}
+
+impl<'a> SignCandidates<'a> {
+    fn new(mdp: &'a Mdp) -> Self {
+        Self {
+            mdp,
+            found: Vec::new(),
+        }
+    }
+
+    /// The floor of `secret` for a learner told `sign`.
+    fn floor(&mut self, secret: &Weights, sign: &WeightSign) -> Result<Option<usize>> {
+        let signs = sign.of(self.mdp.n_features()).map_err(anyhow::Error::msg)?;
+        let index = match self.found.iter().position(|(s, _)| *s == signs) {
+            Some(index) => index,
+            None => {
+                let candidates = grid_candidates(self.mdp, &signs)?;
+                self.found.push((signs.clone(), candidates));
+                self.found.len() - 1
+            }
+        };
+        Ok(floor(&self.found[index].1, secret, &signs))
+    }
+}
+
+/// The mixed-sign study's floors, told the signs and told nothing.
+#[derive(Default)]
+struct Floors {
+    known: Tally,
+    any: Tally,
+    deeper: usize,
+}
+
+impl Floors {
+    fn add(&mut self, candidates: &mut SignCandidates, secret: &Weights) -> Result<()> {
+        let known = candidates.floor(secret, &signs_of(secret))?;
+        let any = candidates.floor(secret, &WeightSign::ANY)?;
+        match (known, any) {
+            (Some(known), Some(any)) => {
+                self.known.add(known, true);
+                self.any.add(any, true);
+            }
+            _ => self.deeper += 1,
+        }
+        Ok(())
+    }
+
+    fn line(&self) -> String {
+        let mean = |t: &Tally| t.total as f64 / t.runs.max(1) as f64;
+        let deeper = match self.deeper {
+            0 => String::new(),
+            n => format!(" ({n} runs deeper than {MAX_DEPTH}, not counted)"),
+        };
+        format!(
+            "{}\n{}  = {:.2}x known{deeper}",
+            self.known.line("floor known"),
+            self.any.line("floor any"),
+            mean(&self.any) / mean(&self.known).max(1e-9)
+        )
+    }
 }

@@ -49,6 +49,10 @@ pub struct QuestionsArgs {
     /// each total with their mean and range: how much a count owes to the draws (0: not).
     #[arg(long, default_value_t = 0)]
     pub spread: u64,
+    /// Also find the floor of every secret of the mixed-sign study, told the signs and told
+    /// nothing (exhaustive search: about 2 s per secret).
+    #[arg(long)]
+    pub mixed_floors: bool,
 }
 
 /// How the learners of strategy `name` told `sign` learn, drawing from `seed`.
@@ -84,7 +88,7 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
     let features: Vec<String> = args.features.iter().map(|k| k.to_string()).collect();
     let strategies: Vec<String> = args.strategies.iter().map(|s| s.to_string()).collect();
     println!(
-        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --mixed-seed {} --strategies {}{} --spread {}",
+        "command: cargo run --release -p irle-tests --bin irle-bench -- questions --seeds {} --features {} --side {} --study {} --mixed-seed {} --strategies {}{} --spread {}{}",
         args.seeds,
         features.join(","),
         args.side,
@@ -93,7 +97,8 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
         strategies.join(","),
         args.strategy_seed
             .map_or(String::new(), |s| format!(" --strategy-seed {s}")),
-        args.spread
+        args.spread,
+        if args.mixed_floors { " --mixed-floors" } else { "" }
     );
     let seed = args.strategy_seed;
     rescue(&WeightSign::NEGATIVE, &args.strategies, seed)?;
@@ -109,6 +114,7 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
             (args.study, args.mixed_seed),
             &args.strategies,
             seed,
+            args.mixed_floors,
         )?;
     }
     if let Some(dir) = &args.plots {
