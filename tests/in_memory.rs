@@ -237,8 +237,9 @@ fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
 }
 
 /// With no sign known (`--sign any`), every strategy but the paper's still ends with the
-/// optimal policy on the six rescue runs, certified, its weights reported with |w|_1 = 1; the
-/// paper's strategy refuses, since Tables II-IV are defined on its simplex.
+/// optimal policy on the six rescue runs, certified, its weights reported with |w|_1 = 1, after
+/// no fewer answers than a certificate can take; the paper's strategy refuses, since Tables
+/// II-IV are defined on its simplex.
 #[test]
 fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
     let building = Building::embedded_default().unwrap();
@@ -252,12 +253,71 @@ fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
             assert!(error.to_string().contains("--sign"), "{error}");
             continue;
         }
+        let objectives = building.objectives().len();
+        let mut runs = building
+            .robots()
+            .iter()
+            .flat_map(|robot| std::iter::repeat_n(robot, objectives));
         each_rescue_run(&building, &learning, |label, report| {
             assert!(report.certified(), "{label}");
             let norm: f64 = report.weights.as_slice().iter().map(|w| w.abs()).sum();
             assert!((norm - 1.0).abs() < 1e-9, "{label}: |w|_1 = {norm}");
+            let (_, mdp) = runs.next().unwrap();
+            let rank = difference_rank(mdp, &report.weights);
+            assert!(
+                report.queries.len() >= rank,
+                "{label}: certified after {} answers, fewer than the rank {rank} of the policies' differences",
+                report.queries.len()
+            );
         });
     }
+}
+
+/// A lower bound on the answers any certificate needs with no sign known: the rank of the
+/// differences between the policy optimal at `weights` and the policies optimal at the sign
+/// patterns of `mdp`'s features. With fewer answers W holds a line, w and -w, and a policy
+/// optimal at both ties with every other along it.
+fn difference_rank(mdp: &Mdp, weights: &Weights) -> usize {
+    let k = mdp.n_features();
+    let mut solver = ExactSolver::new(mdp);
+    let own = solver.solve(weights).unwrap().mu;
+    let patterns = (0..3usize.pow(k as u32)).map(|code| {
+        let digits = (0..k).map(|i| (code / 3usize.pow(i as u32) % 3) as f64 - 1.0);
+        digits.map(|d| d * 0.5 + 0.01).collect::<Vec<f64>>()
+    });
+    let rows: Vec<Vec<f64>> = patterns
+        .map(|w| solver.solve(&Weights::new(w).unwrap()).unwrap().mu)
+        .map(|mu| {
+            mu.as_slice()
+                .iter()
+                .zip(own.as_slice())
+                .map(|(a, b)| a - b)
+                .collect()
+        })
+        .collect();
+    rank(rows)
+}
+
+/// The rank of `rows` by Gaussian elimination, entries below 1e-9 of the largest taken as 0.
+fn rank(mut rows: Vec<Vec<f64>>) -> usize {
+    let scale = rows.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
+    let columns = rows.first().map_or(0, Vec::len);
+    let mut rank = 0;
+    for column in 0..columns {
+        let pivot = (rank..rows.len())
+            .max_by(|a, b| rows[*a][column].abs().total_cmp(&rows[*b][column].abs()));
+        let Some(pivot) = pivot.filter(|p| rows[*p][column].abs() > 1e-9 * scale) else {
+            continue;
+        };
+        rows.swap(rank, pivot);
+        let top = rows[rank].clone();
+        for row in rows.iter_mut().skip(rank + 1) {
+            let factor = row[column] / top[column];
+            row.iter_mut().zip(&top).for_each(|(x, t)| *x -= factor * t);
+        }
+        rank += 1;
+    }
+    rank
 }
 
 /// A strategy's seed (`--seed`) changes only its draws: no seed is the strategy's own (split:

@@ -98,7 +98,11 @@ pub fn run(args: &QuestionsArgs) -> Result<()> {
         args.strategy_seed
             .map_or(String::new(), |s| format!(" --strategy-seed {s}")),
         args.spread,
-        if args.mixed_floors { " --mixed-floors" } else { "" }
+        if args.mixed_floors {
+            " --mixed-floors"
+        } else {
+            ""
+        }
     );
     let seed = args.strategy_seed;
     rescue(&WeightSign::NEGATIVE, &args.strategies, seed)?;
