@@ -285,39 +285,13 @@ fn difference_rank(mdp: &Mdp, weights: &Weights) -> usize {
         let digits = (0..k).map(|i| (code / 3usize.pow(i as u32) % 3) as f64 - 1.0);
         digits.map(|d| d * 0.5 + 0.01).collect::<Vec<f64>>()
     });
-    let rows: Vec<Vec<f64>> = patterns
-        .map(|w| solver.solve(&Weights::new(w).unwrap()).unwrap().mu)
-        .map(|mu| {
-            mu.as_slice()
-                .iter()
-                .zip(own.as_slice())
-                .map(|(a, b)| a - b)
-                .collect()
-        })
-        .collect();
-    rank(rows)
-}
-
-/// The rank of `rows` by Gaussian elimination, entries below 1e-9 of the largest taken as 0.
-fn rank(mut rows: Vec<Vec<f64>>) -> usize {
-    let scale = rows.iter().flatten().fold(0.0f64, |m, x| m.max(x.abs()));
-    let columns = rows.first().map_or(0, Vec::len);
-    let mut rank = 0;
-    for column in 0..columns {
-        let pivot = (rank..rows.len())
-            .max_by(|a, b| rows[*a][column].abs().total_cmp(&rows[*b][column].abs()));
-        let Some(pivot) = pivot.filter(|p| rows[*p][column].abs() > 1e-9 * scale) else {
-            continue;
-        };
-        rows.swap(rank, pivot);
-        let top = rows[rank].clone();
-        for row in rows.iter_mut().skip(rank + 1) {
-            let factor = row[column] / top[column];
-            row.iter_mut().zip(&top).for_each(|(x, t)| *x -= factor * t);
-        }
-        rank += 1;
+    let mut rows: Vec<f64> = Vec::new();
+    for w in patterns {
+        let mu = solver.solve(&Weights::new(w).unwrap()).unwrap().mu;
+        rows.extend(mu.as_slice().iter().zip(own.as_slice()).map(|(a, b)| a - b));
     }
-    rank
+    let scale = rows.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    nalgebra::DMatrix::from_row_slice(rows.len() / k, k, &rows).rank(1e-9 * scale)
 }
 
 /// A strategy's seed (`--seed`) changes only its draws: no seed is the strategy's own (split:
