@@ -189,6 +189,11 @@ impl Tally {
         self.optimal += usize::from(optimal);
     }
 
+    /// Questions per run.
+    fn mean(&self) -> f64 {
+        self.total as f64 / self.runs.max(1) as f64
+    }
+
     fn line(&self, label: &str) -> String {
         let timing = if self.seconds > 0.0 {
             format!(
@@ -200,7 +205,7 @@ impl Tally {
         };
         format!(
             "  {label:<15} mean {:>5.2}  max {:>3}  optimal {}/{}{timing}",
-            self.total as f64 / self.runs.max(1) as f64,
+            self.mean(),
             self.max,
             self.optimal,
             self.runs
@@ -495,7 +500,6 @@ impl Floors {
     }
 
     fn line(&self) -> String {
-        let mean = |t: &Tally| t.total as f64 / t.runs.max(1) as f64;
         let deeper = match self.deeper {
             0 => String::new(),
             n => format!(" ({n} runs deeper than {MAX_DEPTH}, not counted)"),
@@ -504,7 +508,7 @@ impl Floors {
             "{}\n{}  = {:.2}x known{deeper}",
             self.known.line("floor known"),
             self.any.line("floor any"),
-            mean(&self.any) / mean(&self.known).max(1e-9)
+            self.any.mean() / self.known.mean().max(1e-9)
         )
     }
 }
