@@ -193,11 +193,12 @@ fn an_inconsistent_evaluator_is_reported() {
 }
 
 /// Learns each of the six rescue runs with `learning`, checks that its final policy is the
-/// learning robot's optimal one, and hands the report to `check` with the run's label.
+/// learning robot's optimal one, and hands the report to `check` with the run's label and
+/// the learning robot's model.
 fn each_rescue_run(
     building: &Building,
     learning: &Learning,
-    mut check: impl FnMut(&str, &irle_learner::LearnerReport),
+    mut check: impl FnMut(&str, &irle_learner::LearnerReport, &Mdp),
 ) {
     let optimal = irle_launcher::experiment::optimal_evaluations(building).unwrap();
     let strategy = learning.settings.strategy;
@@ -212,7 +213,7 @@ fn each_rescue_run(
                 "{label}: {eval} vs {}",
                 optimal[r][o]
             );
-            check(&label, &report);
+            check(&label, &report, mdp);
         }
     }
 }
@@ -223,7 +224,7 @@ fn each_rescue_run(
 fn every_strategy_reaches_the_optimal_policy_and_certifies_it() {
     let building = Building::embedded_default().unwrap();
     for strategy in Strategy::ALL {
-        each_rescue_run(&building, &Learning::of(strategy), |label, report| {
+        each_rescue_run(&building, &Learning::of(strategy), |label, report, _| {
             assert_eq!(report.certified(), strategy != Strategy::Paper, "{label}");
             if strategy != Strategy::Paper {
                 let bounds = report.regret_bounds();
@@ -253,16 +254,10 @@ fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
             assert!(error.to_string().contains("--sign"), "{error}");
             continue;
         }
-        let objectives = building.objectives().len();
-        let mut runs = building
-            .robots()
-            .iter()
-            .flat_map(|robot| std::iter::repeat_n(robot, objectives));
-        each_rescue_run(&building, &learning, |label, report| {
+        each_rescue_run(&building, &learning, |label, report, mdp| {
             assert!(report.certified(), "{label}");
             let norm: f64 = report.weights.as_slice().iter().map(|w| w.abs()).sum();
             assert!((norm - 1.0).abs() < 1e-9, "{label}: |w|_1 = {norm}");
-            let (_, mdp) = runs.next().unwrap();
             let rank = difference_rank(mdp, &report.weights);
             assert!(
                 report.queries.len() >= rank,
@@ -309,7 +304,7 @@ fn another_strategy_seed_draws_other_questions_and_still_certifies() {
     };
     let questions = |seed| {
         let mut asked = Vec::new();
-        each_rescue_run(&building, &with_seed(seed), |label, report| {
+        each_rescue_run(&building, &with_seed(seed), |label, report, _| {
             assert!(report.certified(), "{label}, seed {seed:?}");
             asked.push(report.queries.clone());
         });
