@@ -3,6 +3,7 @@
 
 use crate::harness::{TempDir, binary, run_with_timeout, unique};
 use irle_common::cli::CommandLine;
+use irle_tests::bench::floor::{difference_rank, shortest_mean};
 use irle_tests::bench::{Cli, Command as Bench, ipc::Shape};
 use std::process::Command;
 use std::time::Duration;
@@ -117,6 +118,7 @@ fn the_solver_lis_questions_features_and_noise_benchmarks_run() {
         "{questions}"
     );
     assert!(questions.contains("floor any"), "{questions}");
+    assert!(questions.contains("information     known"), "{questions}");
     let Bench::Features(mut features) = defaults("features") else {
         unreachable!("features parses as features")
     };
@@ -174,4 +176,35 @@ fn the_many_learners_benchmark_runs_every_learner_to_the_end() {
         stdout.contains("4 learners on one evaluator: 4 done (4 certified"),
         "{stdout}"
     );
+}
+
+/// The information bound of `irle-bench questions --mixed-floors`: the entropy with no least
+/// length, the least length where the entropy is below it, and Kraft's inequality between.
+#[test]
+fn the_information_bound_is_the_shortest_prefix_code() {
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    assert!(close(shortest_mean(&[0.125; 8], 0), 3.0));
+    assert!(close(shortest_mean(&[0.5, 0.25, 0.25], 0), 1.5));
+    assert!(close(shortest_mean(&[0.5, 0.25, 0.25], 2), 2.0));
+    // Eight words of at least 2 letters still need 3 each.
+    assert!(close(shortest_mean(&[0.125; 8], 2), 3.0));
+    // At least 1 letter: the likely word gets 1, the others share what Kraft leaves (3 of 1/6).
+    let skewed = shortest_mean(&[0.7, 0.1, 0.1, 0.1], 1);
+    assert!(close(skewed, 0.7 + 0.3 * 6f64.log2()), "{skewed}");
+    assert!(close(shortest_mean(&[1.0], 0), 0.0));
+}
+
+/// The rank bound counts independent differences, not policies.
+#[test]
+fn the_rank_of_policy_differences_counts_independent_directions() {
+    let line = [
+        vec![0.0, 0.0, 1.0],
+        vec![1.0, 0.0, 1.0],
+        vec![3.0, 0.0, 1.0],
+    ];
+    assert_eq!(difference_rank(&line), 1);
+    let mut plane = line.to_vec();
+    plane.push(vec![0.0, 2.0, 1.0]);
+    assert_eq!(difference_rank(&plane), 2);
+    assert_eq!(difference_rank(&[]), 0);
 }

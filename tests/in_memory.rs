@@ -7,6 +7,7 @@ use irle_launcher::in_process::LocalSolver;
 use irle_learner::ports::Evaluator;
 use irle_learner::{Learner, LearnerSettings, Outcome, Problem, Strategy, WeightSign};
 use irle_simulator::{Building, ExactSolver, Mdp};
+use irle_tests::bench::floor::difference_rank;
 
 fn default_tables() -> (Building, Tables) {
     let building = Building::embedded_default().unwrap();
@@ -258,7 +259,7 @@ fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
             assert!(report.certified(), "{label}");
             let norm: f64 = report.weights.as_slice().iter().map(|w| w.abs()).sum();
             assert!((norm - 1.0).abs() < 1e-9, "{label}: |w|_1 = {norm}");
-            let rank = difference_rank(mdp, &report.weights);
+            let rank = policies_rank(mdp, &report.weights);
             assert!(
                 report.queries.len() >= rank,
                 "{label}: certified after {} answers, fewer than the rank {rank} of the policies' differences",
@@ -270,23 +271,20 @@ fn every_strategy_but_the_papers_learns_the_six_runs_without_the_signs() {
 
 /// A lower bound on the answers any certificate needs with no sign known: the rank of the
 /// differences between the policy optimal at `weights` and the policies optimal at the sign
-/// patterns of `mdp`'s features. With fewer answers W holds a line, w and -w, and a policy
-/// optimal at both ties with every other along it.
-fn difference_rank(mdp: &Mdp, weights: &Weights) -> usize {
+/// patterns of `mdp`'s features ([`difference_rank`]).
+fn policies_rank(mdp: &Mdp, weights: &Weights) -> usize {
     let k = mdp.n_features();
     let mut solver = ExactSolver::new(mdp);
-    let own = solver.solve(weights).unwrap().mu;
     let patterns = (0..3usize.pow(k as u32)).map(|code| {
         let digits = (0..k).map(|i| (code / 3usize.pow(i as u32) % 3) as f64 - 1.0);
         digits.map(|d| d * 0.5 + 0.01).collect::<Vec<f64>>()
     });
-    let mut rows: Vec<f64> = Vec::new();
+    let mut policies = vec![solver.solve(weights).unwrap().mu.as_slice().to_vec()];
     for w in patterns {
         let mu = solver.solve(&Weights::new(w).unwrap()).unwrap().mu;
-        rows.extend(mu.as_slice().iter().zip(own.as_slice()).map(|(a, b)| a - b));
+        policies.push(mu.as_slice().to_vec());
     }
-    let scale = rows.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    nalgebra::DMatrix::from_row_slice(rows.len() / k, k, &rows).rank(1e-9 * scale)
+    difference_rank(&policies)
 }
 
 /// A strategy's seed (`--seed`) changes only its draws: no seed is the strategy's own (split:

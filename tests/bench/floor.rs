@@ -436,6 +436,11 @@ pub fn mixed_study(
     }
     if with_floors {
         println!("{}", floors.line());
+        let draws = (secrets * INFORMATION_DRAWS_PER_SECRET).max(1000);
+        println!(
+            "{}",
+            information_bound(building, draws, secret_seed)?.line(draws)
+        );
     }
     for (i, strategy) in strategies.iter().enumerate() {
         println!("{}", known[i].line(&format!("{strategy} known")));
@@ -511,4 +516,133 @@ impl Floors {
             self.any.mean() / self.known.mean().max(1e-9)
         )
     }
+}
+
+/// Draws per secret of the study for the information bound (200 secrets: 20,000 per robot).
+const INFORMATION_DRAWS_PER_SECRET: usize = 100;
+
+/// The fewest questions a learner can average on the study's secrets, from what the answers
+/// must tell: the entropy (bits) of the optimal policy told the signs; told nothing, the same
+/// with every run at least the rank of the robot's policy differences (see [`difference_rank`]).
+/// Answers are binary but for ties, which random secrets almost never meet, and the answers of
+/// a certified run name its optimal policy, so they are a prefix code for it (Shannon).
+struct InformationBound {
+    known: f64,
+    any: f64,
+}
+
+impl InformationBound {
+    fn line(&self, draws: usize) -> String {
+        format!(
+            "  information     known {:.2}  any {:.2}  = {:.2}x known  (the least mean any learner can take: the optimal policy's entropy, {draws} secrets per robot drawn as the study's)",
+            self.known,
+            self.any,
+            self.any / self.known.max(1e-9)
+        )
+    }
+}
+
+/// [`InformationBound`] from `draws` secrets per robot drawn as the mixed-sign study's (from
+/// a seed beside `secret_seed`, so the study's own secrets stay as they are), the mean over
+/// the robots.
+fn information_bound(
+    building: &Building,
+    draws: usize,
+    secret_seed: u64,
+) -> Result<InformationBound> {
+    let mut rng = SplitMix64::new(secret_seed ^ 0x1bf0_43a1);
+    let (mut any, mut known) = (0.0, 0.0);
+    for (_, mdp) in building.robots() {
+        let mut solver = ExactSolver::new(mdp);
+        // Per sign pattern, each distinct optimal policy's count.
+        let mut cells: Vec<(Vec<bool>, Vec<(Vec<f64>, usize)>)> = Vec::new();
+        for _ in 0..draws {
+            let secret = mixed_secret(mdp.n_features(), &mut rng)?;
+            let mu = solver.solve(&secret)?.mu;
+            let pattern: Vec<bool> = secret.as_slice().iter().map(|w| *w < 0.0).collect();
+            let index = match cells.iter().position(|(p, _)| *p == pattern) {
+                Some(index) => index,
+                None => {
+                    cells.push((pattern, Vec::new()));
+                    cells.len() - 1
+                }
+            };
+            count(&mut cells[index].1, mu.as_slice(), 1);
+        }
+        let mut all: Vec<(Vec<f64>, usize)> = Vec::new();
+        for (_, counts) in &cells {
+            let n: usize = counts.iter().map(|c| c.1).sum();
+            known += n as f64 / draws as f64 * shortest_mean(&shares(counts), 0);
+            for (mu, c) in counts {
+                count(&mut all, mu, *c);
+            }
+        }
+        let policies: Vec<Vec<f64>> = all.iter().map(|(mu, _)| mu.clone()).collect();
+        any += shortest_mean(&shares(&all), difference_rank(&policies));
+    }
+    let robots = building.robots().len().max(1) as f64;
+    Ok(InformationBound {
+        any: any / robots,
+        known: known / robots,
+    })
+}
+
+/// Counts `n` more of `mu` among `counts`.
+fn count(counts: &mut Vec<(Vec<f64>, usize)>, mu: &[f64], n: usize) {
+    match counts.iter_mut().find(|(known, _)| same(known, mu)) {
+        Some((_, c)) => *c += n,
+        None => counts.push((mu.to_vec(), n)),
+    }
+}
+
+/// The shares of `counts`, in order.
+fn shares(counts: &[(Vec<f64>, usize)]) -> Vec<f64> {
+    let n: usize = counts.iter().map(|c| c.1).sum();
+    counts
+        .iter()
+        .map(|c| c.1 as f64 / n.max(1) as f64)
+        .collect()
+}
+
+/// The least mean length of a binary prefix code for the distribution `p` whose every word
+/// has at least `least` letters (relaxed to real lengths, so a lower bound): lengths
+/// max(least, log2(t / p)), t making the Kraft sum 1. With `least` 0, the entropy in bits.
+pub fn shortest_mean(p: &[f64], least: usize) -> f64 {
+    let p: Vec<f64> = p.iter().copied().filter(|p| *p > 0.0).collect();
+    let floor = 0.5f64.powi(least as i32);
+    let kraft = |t: f64| p.iter().map(|p| floor.min(p / t)).sum::<f64>();
+    let t = if p.len() as f64 * floor <= 1.0 {
+        f64::MIN_POSITIVE
+    } else {
+        // kraft(1) <= 1 < kraft(0+): bisect for kraft(t) = 1.
+        let (mut low, mut high) = (0.0, 1.0);
+        for _ in 0..100 {
+            let mid = (low + high) / 2.0;
+            if kraft(mid) > 1.0 {
+                low = mid
+            } else {
+                high = mid
+            }
+        }
+        high
+    };
+    p.iter()
+        .map(|p| p * (least as f64).max((t / p).log2()))
+        .sum()
+}
+
+/// The rank of the differences between `policies`' feature expectations: with no sign known,
+/// a certificate needs at least this many answers, since with fewer W holds a line, w and -w,
+/// and a policy optimal at both ties with every other along it.
+pub fn difference_rank(policies: &[Vec<f64>]) -> usize {
+    let Some(first) = policies.first() else {
+        return 0;
+    };
+    let k = first.len();
+    let rows: Vec<f64> = policies
+        .iter()
+        .flat_map(|mu| mu.iter().zip(first).map(|(a, b)| a - b))
+        .collect();
+    let scale = rows.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    nalgebra::DMatrix::from_row_slice(policies.len(), k, &rows).rank(1e-9 * scale.max(1e-300))
 }
