@@ -119,6 +119,10 @@ fn the_solver_lis_questions_features_and_noise_benchmarks_run() {
     );
     assert!(questions.contains("floor any"), "{questions}");
     assert!(questions.contains("information     known"), "{questions}");
+    assert!(
+        questions.contains("the six rescue runs with no sign known:"),
+        "{questions}"
+    );
     let Bench::Features(mut features) = defaults("features") else {
         unreachable!("features parses as features")
     };

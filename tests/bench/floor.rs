@@ -396,7 +396,8 @@ pub const MIXED_SEED: u64 = 2028;
 /// `secrets` random secret weights of random signs (from `secret_seed`) per robot of the
 /// building: each learned by every strategy told the signs (`+,-,...`) and told nothing
 /// (`--sign any`), drawing from `seed`, with the ratio of their mean questions, and APReL's
-/// measures beside them; with `with_floors`, each secret's floor either way too.
+/// measures beside them, and the information bound below every learner; with `with_floors`,
+/// each secret's floor either way too.
 pub fn mixed_study(
     building: &Building,
     (secrets, secret_seed): (usize, u64),
@@ -436,12 +437,12 @@ pub fn mixed_study(
     }
     if with_floors {
         println!("{}", floors.line());
-        let draws = (secrets * INFORMATION_DRAWS_PER_SECRET).max(1000);
-        println!(
-            "{}",
-            information_bound(building, draws, secret_seed)?.line(draws)
-        );
     }
+    let draws = (secrets * INFORMATION_DRAWS_PER_SECRET).max(1000);
+    println!(
+        "{}",
+        information_bound(building, draws, secret_seed)?.line(draws)
+    );
     for (i, strategy) in strategies.iter().enumerate() {
         println!("{}", known[i].line(&format!("{strategy} known")));
         println!(
@@ -518,8 +519,9 @@ impl Floors {
     }
 }
 
-/// Draws per secret of the study for the information bound (200 secrets: 20,000 per robot).
-const INFORMATION_DRAWS_PER_SECRET: usize = 100;
+/// Draws per secret of the study for the information bound (200 secrets: 200,000 per robot,
+/// about 3 s).
+const INFORMATION_DRAWS_PER_SECRET: usize = 1000;
 
 /// The fewest questions a learner can average on the study's secrets, from what the answers
 /// must tell: the entropy (bits) of the optimal policy told the signs; told nothing, the same
@@ -529,6 +531,8 @@ const INFORMATION_DRAWS_PER_SECRET: usize = 100;
 struct InformationBound {
     known: f64,
     any: f64,
+    /// The length of the six rescue runs' words in the code of `any` (robot-major).
+    rescue: Vec<f64>,
 }
 
 impl InformationBound {
@@ -538,6 +542,14 @@ impl InformationBound {
             self.known,
             self.any,
             self.any / self.known.max(1e-9)
+        ) + &format!(
+            "\n  information     the six rescue runs with no sign known: {} = {:.1} (each secret's word in the code of that bound)",
+            self.rescue
+                .iter()
+                .map(|l| format!("{l:.1}"))
+                .collect::<Vec<_>>()
+                .join(", "),
+            self.rescue.iter().sum::<f64>()
         )
     }
 }
@@ -551,44 +563,73 @@ fn information_bound(
     secret_seed: u64,
 ) -> Result<InformationBound> {
     let mut rng = SplitMix64::new(secret_seed ^ 0x1bf0_43a1);
-    let (mut any, mut known) = (0.0, 0.0);
+    let (mut any, mut known, mut rescue) = (0.0, 0.0, Vec::new());
     for (_, mdp) in building.robots() {
         let mut solver = ExactSolver::new(mdp);
-        // Per sign pattern, each distinct optimal policy's count.
-        let mut cells: Vec<(Vec<bool>, Vec<(Vec<f64>, usize)>)> = Vec::new();
-        for _ in 0..draws {
-            let secret = mixed_secret(mdp.n_features(), &mut rng)?;
-            let mu = solver.solve(&secret)?.mu;
-            let pattern: Vec<bool> = secret.as_slice().iter().map(|w| *w < 0.0).collect();
-            let index = match cells.iter().position(|(p, _)| *p == pattern) {
-                Some(index) => index,
-                None => {
-                    cells.push((pattern, Vec::new()));
-                    cells.len() - 1
-                }
-            };
-            count(&mut cells[index].1, mu.as_slice(), 1);
-        }
-        let mut all: Vec<(Vec<f64>, usize)> = Vec::new();
-        for (_, counts) in &cells {
+        let mut all: Counts = Vec::new();
+        for counts in draw_cells(&mut solver, mdp.n_features(), draws, &mut rng)? {
             let n: usize = counts.iter().map(|c| c.1).sum();
-            known += n as f64 / draws as f64 * shortest_mean(&shares(counts), 0);
-            for (mu, c) in counts {
+            known += n as f64 / draws as f64 * shortest_mean(&shares(&counts), 0);
+            for (mu, c) in &counts {
                 count(&mut all, mu, *c);
             }
         }
         let policies: Vec<Vec<f64>> = all.iter().map(|(mu, _)| mu.clone()).collect();
-        any += shortest_mean(&shares(&all), difference_rank(&policies));
+        let least = difference_rank(&policies);
+        any += shortest_mean(&shares(&all), least);
+        for (_, secret) in building.objectives() {
+            let mu = solver.solve(secret)?.mu;
+            // A cell no draw met is given one draw's share: a length at most its own.
+            let mut p = shares(&all);
+            let index = match policies.iter().position(|m| same(m, mu.as_slice())) {
+                Some(index) => index,
+                None => {
+                    p.push(0.0);
+                    p.len() - 1
+                }
+            };
+            p[index] = p[index].max(1.0 / draws as f64);
+            rescue.push(code_lengths(&p, least)[index]);
+        }
     }
     let robots = building.robots().len().max(1) as f64;
     Ok(InformationBound {
         any: any / robots,
         known: known / robots,
+        rescue,
     })
 }
 
+/// The optimal policies of `draws` secrets drawn as the mixed-sign study's, counted per
+/// pattern of the secrets' signs.
+fn draw_cells(
+    solver: &mut ExactSolver,
+    k: usize,
+    draws: usize,
+    rng: &mut SplitMix64,
+) -> Result<Vec<Counts>> {
+    let mut cells: Vec<(Vec<bool>, Counts)> = Vec::new();
+    for _ in 0..draws {
+        let secret = mixed_secret(k, rng)?;
+        let mu = solver.solve(&secret)?.mu;
+        let pattern: Vec<bool> = secret.as_slice().iter().map(|w| *w < 0.0).collect();
+        let index = match cells.iter().position(|(p, _)| *p == pattern) {
+            Some(index) => index,
+            None => {
+                cells.push((pattern, Vec::new()));
+                cells.len() - 1
+            }
+        };
+        count(&mut cells[index].1, mu.as_slice(), 1);
+    }
+    Ok(cells.into_iter().map(|(_, counts)| counts).collect())
+}
+
+/// Distinct policies (their mu), each with how many draws it was optimal at.
+type Counts = Vec<(Vec<f64>, usize)>;
+
 /// Counts `n` more of `mu` among `counts`.
-fn count(counts: &mut Vec<(Vec<f64>, usize)>, mu: &[f64], n: usize) {
+fn count(counts: &mut Counts, mu: &[f64], n: usize) {
     match counts.iter_mut().find(|(known, _)| same(known, mu)) {
         Some((_, c)) => *c += n,
         None => counts.push((mu.to_vec(), n)),
@@ -596,7 +637,7 @@ fn count(counts: &mut Vec<(Vec<f64>, usize)>, mu: &[f64], n: usize) {
 }
 
 /// The shares of `counts`, in order.
-fn shares(counts: &[(Vec<f64>, usize)]) -> Vec<f64> {
+fn shares(counts: &Counts) -> Vec<f64> {
     let n: usize = counts.iter().map(|c| c.1).sum();
     counts
         .iter()
@@ -605,13 +646,23 @@ fn shares(counts: &[(Vec<f64>, usize)]) -> Vec<f64> {
 }
 
 /// The least mean length of a binary prefix code for the distribution `p` whose every word
-/// has at least `least` letters (relaxed to real lengths, so a lower bound): lengths
-/// max(least, log2(t / p)), t making the Kraft sum 1. With `least` 0, the entropy in bits.
+/// has at least `least` letters (relaxed to real lengths, so a lower bound). With `least` 0,
+/// the entropy in bits.
 pub fn shortest_mean(p: &[f64], least: usize) -> f64 {
-    let p: Vec<f64> = p.iter().copied().filter(|p| *p > 0.0).collect();
+    p.iter()
+        .zip(code_lengths(p, least))
+        .filter(|(p, _)| **p > 0.0)
+        .map(|(p, length)| p * length)
+        .sum()
+}
+
+/// The word lengths of [`shortest_mean`]'s code, one per share of `p` (infinite for 0):
+/// max(least, log2(t / p)), t making the Kraft sum 1.
+fn code_lengths(p: &[f64], least: usize) -> Vec<f64> {
     let floor = 0.5f64.powi(least as i32);
     let kraft = |t: f64| p.iter().map(|p| floor.min(p / t)).sum::<f64>();
-    let t = if p.len() as f64 * floor <= 1.0 {
+    let words = p.iter().filter(|p| **p > 0.0).count();
+    let t = if words as f64 * floor <= 1.0 {
         f64::MIN_POSITIVE
     } else {
         // kraft(1) <= 1 < kraft(0+): bisect for kraft(t) = 1.
@@ -627,8 +678,8 @@ pub fn shortest_mean(p: &[f64], least: usize) -> f64 {
         high
     };
     p.iter()
-        .map(|p| p * (least as f64).max((t / p).log2()))
-        .sum()
+        .map(|p| (least as f64).max((t / p).log2()))
+        .collect()
 }
 
 /// The rank of the differences between `policies`' feature expectations: with no sign known,
