@@ -538,7 +538,7 @@ struct InformationBound {
 impl InformationBound {
     fn line(&self, draws: usize) -> String {
         format!(
-            "  information     known {:.2}  any {:.2}  = {:.2}x known  (the least mean any learner can take: the optimal policy's entropy, {draws} secrets per robot drawn as the study's)",
+            "  information     known {:.2}  any {:.2}  = {:.2}x known  (the least mean any learner can take: the optimal policy's entropy in bits, told nothing with at least the rank per run; {draws} secrets per robot drawn as the study's)",
             self.known,
             self.any,
             self.any / self.known.max(1e-9)
