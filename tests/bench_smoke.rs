@@ -182,7 +182,7 @@ fn the_many_learners_benchmark_runs_every_learner_to_the_end() {
     );
 }
 
-/// The information bound of `irle-bench questions --mixed-floors`: the entropy with no least
+/// The information bound of `irle-bench questions` (its study): the entropy with no least
 /// length, the least length where the entropy is below it, and Kraft's inequality between.
 #[test]
 fn the_information_bound_is_the_shortest_prefix_code() {
