@@ -66,7 +66,14 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
         [(3, 1, 1), (3, 2, 1), (3, 2, 2), (3, 256, 1)]
     );
     for row in rows {
-        for path in ["iceoryx2", "iceoryx2_events_only", "socket"] {
+        // The shared-memory floor asks one question at a time, so it has no batch row.
+        let floor = row["batch"].as_u64() == Some(1);
+        assert_eq!(row["shm_floor"].is_object(), floor, "{row}");
+        let paths: &[&str] = match floor {
+            true => &["iceoryx2", "iceoryx2_events_only", "socket", "shm_floor"],
+            false => &["iceoryx2", "iceoryx2_events_only", "socket"],
+        };
+        for &path in paths {
             for figure in ["p50_us", "p99_us", "verdicts_per_s", "total_cpu_us"] {
                 let value = row[path][figure].as_f64().unwrap();
                 assert!(

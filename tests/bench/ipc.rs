@@ -1,7 +1,8 @@
 //! Verdict round trips across processes: irle's iceoryx2 `verdict` service (the real
 //! `irle-evaluator`) against the same exchange over a blocking Unix domain socket, measured in
 //! the same run with the same messages (the whole `#[repr(C)]` structs, validated on receipt
-//! on both paths), for k = 3 and 64 and 1 to 64 concurrent learners.
+//! on both paths), for k = 3 and 64 and 1 to 64 concurrent learners; and, one question at a
+//! time, through plain shared memory (`shm_floor`), the floor any such transport has here.
 
 use anyhow::{Context, Result, bail};
 use hdrhistogram::Histogram;
@@ -17,8 +18,8 @@ use std::os::unix::net::{UnixListener, UnixStream};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-const REQUEST_BYTES: usize = std::mem::size_of::<VerdictRequest>();
-const RESPONSE_BYTES: usize = std::mem::size_of::<VerdictResponse>();
+pub(super) const REQUEST_BYTES: usize = std::mem::size_of::<VerdictRequest>();
+pub(super) const RESPONSE_BYTES: usize = std::mem::size_of::<VerdictResponse>();
 
 /// Flags of `irle-bench ipc`.
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
@@ -328,9 +329,50 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
     Ok(())
 }
 
+/// A client of the shared-memory floor (`shm_floor`): the socket client's round trips, one
+/// question at a time, through its slot of the file at `args.target`.
+pub fn shm_client(args: &ClientArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.batch == 1,
+        "the shared-memory floor asks one question at a time"
+    );
+    let mut client = super::shm_floor::Client::open(&args.target)?;
+    let cpu_before = start(args.together)?;
+    let switches_before = switches();
+    let mut rng = SplitMix64::new(std::process::id() as u64);
+    let mut latencies = Vec::with_capacity(args.count);
+    let mut response = vec![0u8; RESPONSE_BYTES];
+    let (warmup, mut start) = (args.count.min(200), 0.0);
+    for i in 0..warmup + args.count {
+        if i == warmup {
+            start = now_us();
+        }
+        let request = VerdictRequest::new(&question(&mut rng, args.k, i as u64)?)?;
+        let began = Instant::now();
+        client.call(message_bytes(&request), &mut response);
+        let decoded = message_from_bytes::<VerdictResponse>(&response)
+            .context("a short response")?
+            .decode();
+        if decoded.is_err() {
+            bail!("an error response: {decoded:?}");
+        }
+        if i >= warmup {
+            latencies.push(began.elapsed().as_nanos() as u64);
+        }
+    }
+    report(
+        &latencies,
+        (start, now_us()),
+        args.count,
+        warmup + args.count,
+        (cpu_before, switches_before),
+    );
+    Ok(())
+}
+
 /// Answers one socket request as the linear evaluator with weights -1/k does: the request is
 /// validated like any received message, and a malformed one gets an error response.
-fn decide(bytes: &[u8]) -> VerdictResponse {
+pub(super) fn decide(bytes: &[u8]) -> VerdictResponse {
     let Some(request) = message_from_bytes::<VerdictRequest>(bytes) else {
         return VerdictResponse::error(0, status::BAD_LENGTH, 0, "a request of the wrong size");
     };
@@ -588,6 +630,9 @@ struct Row {
     /// notified through iceoryx2's events, as before wake words were on by default.
     iceoryx2_events_only: Figures,
     socket: Figures,
+    /// The same round trips through plain shared memory and futexes (`shm_floor`), batch 1
+    /// only: what any shared-memory transport could cost here.
+    shm_floor: Option<Figures>,
 }
 
 pub fn run(args: &IpcArgs) -> Result<()> {
@@ -613,7 +658,7 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         idle_ticks = idle_ticks.max(idle);
     }
     println!(
-        "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked; tot = the server's and every client's CPU µs per question, tot rat = iceoryx2 / socket, lower is better)"
+        "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked; tot = the server's and every client's CPU µs per question, tot rat = iceoryx2 / socket, lower is better; the shared-memory floor: the same round trips through one slot per client in /dev/shm and a futex wake-up for a side that sleeps, no iceoryx2)"
     );
     if let Some(path) = &args.json {
         let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle_ticks});
@@ -647,11 +692,21 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     let mut server = super::child_command(std::env::current_exe()?)
         .args(super::Cli::flags(uds))
         .spawn()?;
+    let floor_path = format!("/dev/shm/irle-bench-floor-{}-{k}", std::process::id());
+    let floor = super::Command::ShmServer(super::shm_floor::ShmServerArgs {
+        path: floor_path.clone(),
+        slots: limits.max_clients,
+    });
+    let mut floor_server = super::child_command(std::env::current_exe()?)
+        .args(super::Cli::flags(floor))
+        .spawn()?;
     let servers = Servers {
         experiment: &experiment,
         evaluator: evaluator.id(),
         socket: &socket,
         socket_server: server.id(),
+        floor: &floor_path,
+        floor_server: floor_server.id(),
     };
     let measured = measure_rows(args, k, &servers);
     // Let the last clients' exits settle, then watch the idle evaluator.
@@ -666,7 +721,9 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     );
     stop_child(&mut evaluator);
     stop_child(&mut server);
+    stop_child(&mut floor_server);
     let _ = std::fs::remove_file(&socket);
+    let _ = std::fs::remove_file(&floor_path);
     Ok((measured?, idle))
 }
 
@@ -735,6 +792,21 @@ fn print_row(row: &Row) {
         socket.client_blocks,
         socket.client_preemptions
     );
+    if let Some(floor) = &row.shm_floor {
+        println!(
+            "{:>18} | shared-memory floor (no iceoryx2): {:.0} verd/s = {:.2}x socket, p50 {:.1} us, p99 {:.1} us, tot {:.2} us = {:.2}x socket, blocks {:.2}; iox at {:.2}x its verd/s, {:.2}x its tot",
+            "",
+            floor.verdicts_per_s,
+            floor.verdicts_per_s / socket.verdicts_per_s.max(1e-9),
+            floor.p50_us,
+            floor.p99_us,
+            floor.total_cpu_us,
+            floor.total_cpu_us / socket.total_cpu_us.max(1e-9),
+            floor.client_blocks,
+            iceoryx2.verdicts_per_s / floor.verdicts_per_s.max(1e-9),
+            iceoryx2.total_cpu_us / floor.total_cpu_us.max(1e-9)
+        );
+    }
 }
 
 /// What the clients of one `k` talk to: the evaluator's experiment and the socket's path, with
@@ -744,15 +816,19 @@ struct Servers<'a> {
     evaluator: u32,
     socket: &'a str,
     socket_server: u32,
+    floor: &'a str,
+    floor_server: u32,
 }
 
 /// The configurations of `args.rows` at `k` features, each on both paths, printed as they come.
 fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>> {
     let started = Instant::now();
-    while !std::path::Path::new(servers.socket).exists() {
+    while !std::path::Path::new(servers.socket).exists()
+        || !std::path::Path::new(servers.floor).exists()
+    {
         anyhow::ensure!(
             started.elapsed() < Duration::from_secs(10),
-            "no socket server"
+            "no socket server or no shared-memory floor"
         );
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -786,6 +862,13 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
             super::Command::UdsClient(client(servers.socket, Switch::Off)),
             servers.socket_server,
         )?;
+        let shm_floor = match batch {
+            1 => Some(run(
+                super::Command::ShmClient(client(servers.floor, Switch::Off)),
+                servers.floor_server,
+            )?),
+            _ => None,
+        };
         let row = Row {
             k,
             learners,
@@ -793,6 +876,7 @@ fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>>
             iceoryx2,
             iceoryx2_events_only: events,
             socket,
+            shm_floor,
         };
         print_row(&row);
         rows.push(row);

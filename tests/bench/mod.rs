@@ -12,6 +12,7 @@ pub mod learners;
 pub mod lis;
 pub mod noise;
 pub mod questions;
+pub mod shm_floor;
 pub mod solver;
 pub mod stress;
 
@@ -66,6 +67,10 @@ pub enum Command {
     #[command(hide = true)]
     UdsClient(ipc::ClientArgs),
     #[command(hide = true)]
+    ShmServer(shm_floor::ShmServerArgs),
+    #[command(hide = true)]
+    ShmClient(ipc::ClientArgs),
+    #[command(hide = true)]
     SolverOne(solver::OneArgs),
     #[command(hide = true)]
     SolverFile(solver::FileArgs),
@@ -88,6 +93,8 @@ pub fn main() -> Result<()> {
         Command::IpcClient(args) => ipc::iceoryx2_client(&args),
         Command::UdsServer(args) => ipc::uds_server(&args),
         Command::UdsClient(args) => ipc::uds_client(&args),
+        Command::ShmServer(args) => shm_floor::server(&args),
+        Command::ShmClient(args) => ipc::shm_client(&args),
         Command::SolverOne(args) => solver::one(&args),
         Command::SolverFile(args) => solver::file(&args),
     }
