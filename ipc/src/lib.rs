@@ -45,6 +45,7 @@ pub use node::{
 pub use progress::{ProgressPublisher, ProgressSubscriber};
 pub use server::{RpcServer, ServeEnd};
 pub use settings::{ServerSettings, ServiceArgs, Switch, Transport, WaitSettings};
+pub use wake_words::{futex_wait, futex_wake};
 
 /// The iceoryx2 service flavour irle uses between processes.
 pub type Ipc = iceoryx2::service::ipc::Service;

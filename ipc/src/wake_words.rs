@@ -182,22 +182,7 @@ impl WakeWords {
     /// Blocks while `end`'s word still says "asleep", for at most `timeout` (or until a
     /// signal): the futex wait that [`WakeWords::wake`] ends.
     pub fn sleep(&self, end: End, timeout: std::time::Duration) {
-        let timeout = libc::timespec {
-            tv_sec: timeout.as_secs() as libc::time_t,
-            tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-        };
-        // SAFETY: the word is a live, aligned u32 in a shared mapping (so not FUTEX_PRIVATE);
-        // FUTEX_WAIT only reads it and returns at once if it is no longer 1. The result (woken,
-        // EAGAIN, ETIMEDOUT, EINTR) needs no handling: the caller looks at its queue again.
-        unsafe {
-            libc::syscall(
-                libc::SYS_futex,
-                self.word(end).as_ptr(),
-                libc::FUTEX_WAIT,
-                1u32,
-                &timeout as *const libc::timespec,
-            );
-        }
+        futex_wait(self.word(end), 1, timeout);
     }
 
     /// Sets `end` awake and, if it was asleep, wakes it from [`WakeWords::sleep`]; whether it
@@ -207,15 +192,7 @@ impl WakeWords {
         if self.word(end).swap(0, Ordering::SeqCst) == 0 {
             return false;
         }
-        // SAFETY: as in `sleep`; FUTEX_WAKE only wakes waiters on this address.
-        unsafe {
-            libc::syscall(
-                libc::SYS_futex,
-                self.word(end).as_ptr(),
-                libc::FUTEX_WAKE,
-                i32::MAX,
-            );
-        }
+        futex_wake(self.word(end));
         true
     }
 
@@ -242,6 +219,35 @@ impl Drop for WakeWords {
         if self.owned {
             let _ = std::fs::remove_file(&self.path);
         }
+    }
+}
+
+/// Blocks while `word`, in memory shared between processes, still holds `expected`, for at
+/// most `timeout` (or until a signal, or at once if it no longer does).
+pub fn futex_wait(word: &AtomicU32, expected: u32, timeout: std::time::Duration) {
+    let timeout = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
+    };
+    // SAFETY: the word is a live, aligned u32, possibly in a shared mapping (so not
+    // FUTEX_PRIVATE); FUTEX_WAIT only reads it. The result (woken, EAGAIN, ETIMEDOUT, EINTR)
+    // needs no handling: the caller looks again.
+    unsafe {
+        libc::syscall(
+            libc::SYS_futex,
+            word.as_ptr(),
+            libc::FUTEX_WAIT,
+            expected,
+            &timeout as *const libc::timespec,
+        );
+    }
+}
+
+/// Wakes every waiter of [`futex_wait`] on `word`.
+pub fn futex_wake(word: &AtomicU32) {
+    // SAFETY: as in `futex_wait`; FUTEX_WAKE only wakes waiters on this address.
+    unsafe {
+        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, i32::MAX);
     }
 }
 

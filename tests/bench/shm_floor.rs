@@ -9,6 +9,7 @@
 
 use super::ipc::{REQUEST_BYTES, RESPONSE_BYTES, decide};
 use anyhow::{Context, Result, bail};
+use irle_ipc::{futex_wait, futex_wake};
 use memmap2::{MmapOptions, MmapRaw};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::time::Duration;
@@ -115,33 +116,6 @@ impl Shared {
         unsafe {
             std::ptr::copy_nonoverlapping(self.map.as_ptr().add(at), out.as_mut_ptr(), out.len())
         }
-    }
-}
-
-/// Blocks while `word` holds `expected`, for at most `timeout` (or a signal).
-fn futex_wait(word: &AtomicU32, expected: u32, timeout: Duration) {
-    let timeout = libc::timespec {
-        tv_sec: timeout.as_secs() as libc::time_t,
-        tv_nsec: libc::c_long::from(timeout.subsec_nanos() as i32),
-    };
-    // SAFETY: a live, aligned u32 in a shared mapping (so not FUTEX_PRIVATE); FUTEX_WAIT only
-    // reads it. Any result means "look again".
-    unsafe {
-        libc::syscall(
-            libc::SYS_futex,
-            word.as_ptr(),
-            libc::FUTEX_WAIT,
-            expected,
-            &timeout as *const libc::timespec,
-        );
-    }
-}
-
-/// Wakes the waiters on `word`.
-fn futex_wake(word: &AtomicU32) {
-    // SAFETY: as in `futex_wait`; FUTEX_WAKE only wakes waiters on this address.
-    unsafe {
-        libc::syscall(libc::SYS_futex, word.as_ptr(), libc::FUTEX_WAKE, i32::MAX);
     }
 }
 
