@@ -1,7 +1,7 @@
 //! Verdict round trips across processes: irle's iceoryx2 `verdict` service (the real
 //! `irle-evaluator`) against the same exchange over a blocking Unix domain socket, measured in
 //! the same run with the same messages (the whole `#[repr(C)]` structs, validated on receipt
-//! on both paths), for k = 3 and 64 and 1 to 64 concurrent learners; and, one question at a
+//! on both paths), for k = 3 and 64 and 1 to 256 concurrent learners; and, one question at a
 //! time, through plain shared memory (`shm_floor`), the floor any such transport has here.
 
 use anyhow::{Context, Result, bail};
@@ -280,11 +280,41 @@ pub fn iceoryx2_client(args: &ClientArgs) -> Result<()> {
 pub fn uds_client(args: &ClientArgs) -> Result<()> {
     let mut stream =
         UnixStream::connect(&args.target).context("connecting to the socket server")?;
+    timed_round_trips(args, |requests, responses| {
+        stream.write_all(requests)?;
+        for response in responses.chunks_mut(RESPONSE_BYTES) {
+            stream.read_exact(response)?;
+        }
+        Ok(())
+    })
+}
+
+/// A client of the shared-memory floor (`shm_floor`): the socket client's round trips, one
+/// question at a time, through its slot of the file at `args.target`.
+pub fn shm_client(args: &ClientArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.batch == 1,
+        "the shared-memory floor asks one question at a time"
+    );
+    let mut client = super::shm_floor::Client::open(&args.target)?;
+    timed_round_trips(args, |request, response| {
+        client.call(request, response);
+        Ok(())
+    })
+}
+
+/// The round trips of a client that sends raw message bytes: `exchange` sends a batch of
+/// requests and fills the batch's responses, which are then decoded and checked; prints the
+/// client's figures ([`report`]).
+fn timed_round_trips(
+    args: &ClientArgs,
+    mut exchange: impl FnMut(&[u8], &mut [u8]) -> Result<()>,
+) -> Result<()> {
     let cpu_before = start(args.together)?;
     let switches_before = switches();
     let mut rng = SplitMix64::new(std::process::id() as u64);
     let mut latencies = Vec::with_capacity(args.count);
-    let mut response = vec![0u8; RESPONSE_BYTES];
+    let mut responses = vec![0u8; RESPONSE_BYTES * args.batch];
     let mut start = 0.0;
     // Paused runs look for lost wake-ups: every round trip counts but the first, which
     // waits for the evaluator to start.
@@ -304,10 +334,9 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
             bytes.extend_from_slice(message_bytes(&request));
         }
         let began = Instant::now();
-        stream.write_all(&bytes)?;
-        for _ in 0..args.batch {
-            stream.read_exact(&mut response)?;
-            let decoded = message_from_bytes::<VerdictResponse>(&response)
+        exchange(&bytes, &mut responses)?;
+        for response in responses.chunks(RESPONSE_BYTES) {
+            let decoded = message_from_bytes::<VerdictResponse>(response)
                 .context("a short response")?
                 .decode();
             if decoded.is_err() {
@@ -324,47 +353,6 @@ pub fn uds_client(args: &ClientArgs) -> Result<()> {
         (start, now_us()),
         args.count * args.batch,
         (warmup + args.count) * args.batch,
-        (cpu_before, switches_before),
-    );
-    Ok(())
-}
-
-/// A client of the shared-memory floor (`shm_floor`): the socket client's round trips, one
-/// question at a time, through its slot of the file at `args.target`.
-pub fn shm_client(args: &ClientArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.batch == 1,
-        "the shared-memory floor asks one question at a time"
-    );
-    let mut client = super::shm_floor::Client::open(&args.target)?;
-    let cpu_before = start(args.together)?;
-    let switches_before = switches();
-    let mut rng = SplitMix64::new(std::process::id() as u64);
-    let mut latencies = Vec::with_capacity(args.count);
-    let mut response = vec![0u8; RESPONSE_BYTES];
-    let (warmup, mut start) = (args.count.min(200), 0.0);
-    for i in 0..warmup + args.count {
-        if i == warmup {
-            start = now_us();
-        }
-        let request = VerdictRequest::new(&question(&mut rng, args.k, i as u64)?)?;
-        let began = Instant::now();
-        client.call(message_bytes(&request), &mut response);
-        let decoded = message_from_bytes::<VerdictResponse>(&response)
-            .context("a short response")?
-            .decode();
-        if decoded.is_err() {
-            bail!("an error response: {decoded:?}");
-        }
-        if i >= warmup {
-            latencies.push(began.elapsed().as_nanos() as u64);
-        }
-    }
-    report(
-        &latencies,
-        (start, now_us()),
-        args.count,
-        warmup + args.count,
         (cpu_before, switches_before),
     );
     Ok(())
@@ -619,7 +607,7 @@ pub fn stop_child(child: &mut Child) {
     let _ = child.wait();
 }
 
-/// One configuration's figures on both paths.
+/// One configuration's figures on every path.
 #[derive(serde::Serialize)]
 struct Row {
     k: usize,
@@ -820,7 +808,7 @@ struct Servers<'a> {
     floor_server: u32,
 }
 
-/// The configurations of `args.rows` at `k` features, each on both paths, printed as they come.
+/// The configurations of `args.rows` at `k` features, each on every path, printed as they come.
 fn measure_rows(args: &IpcArgs, k: usize, servers: &Servers) -> Result<Vec<Row>> {
     let started = Instant::now();
     while !std::path::Path::new(servers.socket).exists()
