@@ -159,7 +159,7 @@ where
         while responses.iter().any(Option::is_none) {
             self.wait_for_server(node, &mut clock)?;
             let port = self.port.borrow();
-            let mut pending = Vec::new();
+            let mut pending = Vec::with_capacity(requests.len().min(MAX_IN_FLIGHT));
             for (index, request) in requests
                 .iter()
                 .enumerate()
@@ -213,15 +213,15 @@ where
 
     /// Moves this client to where it should ask (between calls): to its lane when that is
     /// served (looked at now and then while asking on `name`), else to `name` while that is
-    /// served; stays put when neither is.
-    fn settle(&self, node: &Node<S>) -> Result<(), Error> {
+    /// served; stays put when neither is. Whether it asks where a server is now.
+    fn settle(&self, node: &Node<S>) -> Result<bool, Error> {
         let (on_lane, served) = {
             let port = self.port.borrow();
             (port.name == self.lane, port.served())
         };
         let look = !on_lane && self.lane_looked.get().elapsed() >= Duration::from_secs(1);
         if served && !look {
-            return Ok(());
+            return Ok(true);
         }
         self.lane_looked.set(Instant::now());
         if !on_lane && let Some(lane) = Port::open_lane(node, &self.lane, self.limits) {
@@ -236,13 +236,12 @@ where
             );
             *self.port.borrow_mut() = Port::create(&self.main, &self.name)?;
         }
-        Ok(())
+        Ok(self.servers() > 0)
     }
 
     /// Returns once the service has a server, waiting (bounded) if it has none.
     fn wait_for_server(&self, node: &Node<S>, clock: &mut WaitClock) -> Result<(), Error> {
-        self.settle(node)?;
-        if self.servers() > 0 {
+        if self.settle(node)? {
             return Ok(());
         }
         let _span =
@@ -253,10 +252,12 @@ where
             self.peer,
             self.name
         );
-        while self.servers() == 0 {
+        loop {
             cleanup_dead_nodes(node);
             self.wait(node, &|| format!("{} to appear", self.peer), clock)?;
-            self.settle(node)?;
+            if self.settle(node)? {
+                break;
+            }
         }
         // A server that is back is a sign of life: the wait for it is not charged to the answer.
         clock.progress = Instant::now();
@@ -277,6 +278,10 @@ where
         let answered = |responses: &[Option<Resp>]| {
             pending.iter().all(|(index, _)| responses[*index].is_some())
         };
+        // Whether this call has blocked and come back unanswered: only then can its server be
+        // gone (a server that is there answers; one that went away leaves its clients asleep
+        // until their slice ends), so only then is it looked for.
+        let mut slept = false;
         loop {
             for (index, response) in pending {
                 if responses[*index].is_none()
@@ -291,7 +296,7 @@ where
                 self.answer_time.record(sent.elapsed(), clock.settings.spin);
                 return Ok(());
             }
-            if self.lost_any(node, pending, responses, clock)? {
+            if slept && self.lost_any(node, pending, responses, clock)? {
                 tracing::warn!(
                     "{}: {} went away before answering; asking again when it is back",
                     self.label,
@@ -306,6 +311,7 @@ where
                 std::thread::yield_now();
             } else {
                 self.sleep_until_answered(node, pending, clock)?;
+                slept = true;
             }
         }
     }
@@ -390,21 +396,21 @@ where
         futex: Option<&WakeWords>,
         slice: Duration,
     ) -> Result<(), Error> {
-        let (since, total) = (clock.progress.elapsed(), clock.started.elapsed());
-        let served = self.servers() > 0;
+        let now = Instant::now();
+        let since = now.saturating_duration_since(clock.progress);
         let over = since > clock.settings.timeout;
-        let report = clock.reported.elapsed() >= clock.settings.report_every;
+        let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
         // No deadline on a person: while the server lives and says a person answers, wait.
-        let person = (over || report) && served && self.person_answers();
+        let person = (over || report) && self.servers() > 0 && self.person_answers();
         if over && !person {
             return Err(Error::Timeout {
                 what: format!("{} ({})", what(), self.name),
                 waited: since,
-                total,
+                total: now.saturating_duration_since(clock.started),
             });
         }
         if report {
-            clock.reported = Instant::now();
+            clock.reported = now;
             if person {
                 tracing::info!(
                     "{}: a person is answering at {}; waiting as long as it runs ({:.0} s so far)",

@@ -12,6 +12,10 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 /// Set once SIGINT or SIGTERM has arrived, or once any wait has been told of one.
 static TERMINATING: AtomicBool = AtomicBool::new(false);
 
+/// Set once [`install`] has put [`on_termination`] in place: from then on [`TERMINATING`]
+/// hears of every termination, and iceoryx2's record need not be asked.
+static IN_PLACE: AtomicBool = AtomicBool::new(false);
+
 /// The handlers that were in place for SIGINT and SIGTERM (iceoryx2's), called after ours.
 static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
 
@@ -25,10 +29,14 @@ pub(super) fn remember() {
 
 /// Whether SIGINT or SIGTERM has arrived. iceoryx2 reports any signal that cuts a wait short
 /// as an interrupt (SIGCONT after a Ctrl-Z too, which is no reason to stop); its own record is
-/// asked too, for a signal that came before [`install`].
+/// asked too while [`install`] has not run, for a signal that came before it. (Asking it
+/// takes iceoryx2's global lock, which every wait of every client would otherwise pay.)
 pub(super) fn requested() -> bool {
     if TERMINATING.load(Ordering::SeqCst) {
         return true;
+    }
+    if IN_PLACE.load(Ordering::SeqCst) {
+        return false;
     }
     let requested = iceoryx2_bb_posix::signal::SignalHandler::termination_requested();
     if requested {
@@ -44,15 +52,18 @@ pub(super) fn install() {
         // iceoryx2 installs its handlers when first asked; ask now, so ours go in front
         // (a termination that came before is remembered on the way).
         requested();
+        let mut all = true;
         for (index, signal) in SIGNALS.into_iter().enumerate() {
-            chain(index, signal);
+            all &= chain(index, signal);
         }
+        IN_PLACE.store(all, Ordering::SeqCst);
     });
 }
 
 /// Installs [`on_termination`] for `signal`, keeping the handler it replaces (its flags too:
-/// iceoryx2's leave out SA_RESTART, so that a blocking wait ends on the signal).
-fn chain(index: usize, signal: libc::c_int) {
+/// iceoryx2's leave out SA_RESTART, so that a blocking wait ends on the signal); whether it is
+/// in place.
+fn chain(index: usize, signal: libc::c_int) -> bool {
     // SAFETY: sigaction(2) with a zeroed struct to read the current action, then the same
     // action with our handler; `on_termination` is async-signal-safe (atomics and a call of
     // the previous handler only).
@@ -60,7 +71,7 @@ fn chain(index: usize, signal: libc::c_int) {
         let mut current: libc::sigaction = std::mem::zeroed();
         if libc::sigaction(signal, std::ptr::null(), &mut current) != 0 {
             tracing::debug!("cannot read the action of signal {signal}");
-            return;
+            return false;
         }
         let previous = current.sa_sigaction;
         let plain = current.sa_flags & libc::SA_SIGINFO == 0;
@@ -72,8 +83,10 @@ fn chain(index: usize, signal: libc::c_int) {
         ours.sa_flags &= !libc::SA_SIGINFO;
         if libc::sigaction(signal, &ours, std::ptr::null_mut()) != 0 {
             tracing::debug!("cannot handle signal {signal}");
+            return false;
         }
     }
+    true
 }
 
 /// The signal handler: remembers the termination, then runs the handler it replaced.
