@@ -15,11 +15,14 @@
 //! removes segments that have stayed empty for [`STALE_AFTER`], before each cleanup.
 //!
 //! A node killed while iceoryx2 removed it (or while it removed a dead one) can leave its
-//! directory holding only service and port tags: with no details and no monitor, iceoryx2 no
-//! longer sees a node there and never removes it, but every later node creation reads it
-//! again (44 of them took `irle reproduce` from 0.4 s to 1.2 s). A live node always has its
-//! details, from its creation until its own clean-up ends; so a directory of tags only, with no
-//! monitor, untouched for [`ORPHAN_AFTER`], is removed by the same sweep.
+//! directory holding only service and port tags: with no details, iceoryx2 no longer sees a
+//! node there and never removes it, nor the monitor files beside it, but every later node
+//! creation and dead-node cleanup reads them again (44 of them took `irle reproduce` from 0.4 s
+//! to 1.2 s; 38 took an iceoryx2 client's start-up from 11 to 38 ms of CPU and the evaluator's
+//! cleanup from 1.3 to 13.5 ms). A live node always has its details, from its creation until
+//! its own clean-up ends; so a directory of tags only, untouched for [`ORPHAN_AFTER`], whose
+//! monitor is absent or dead (its process ended and nobody is cleaning up after it), is
+//! removed by the same sweep, with that monitor's files.
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::MessagingPattern;
@@ -163,11 +166,12 @@ fn sweep_now() {
     remove_orphaned(orphans);
 }
 
-/// Removes each of `dirs` that is still an orphaned node directory; how many it removed.
+/// Removes each of `dirs` that is still an orphaned node directory, with the files of its dead
+/// monitor if it has one; how many it removed.
 fn remove_orphaned(dirs: Vec<PathBuf>) -> usize {
     let removed = dirs
         .into_iter()
-        .filter(|dir| is_orphaned_node_dir(dir) && std::fs::remove_dir_all(dir).is_ok())
+        .filter(|dir| is_orphaned_node_dir(dir) && remove_node_dir(dir))
         .count();
     if removed > 0 {
         tracing::debug!("removed {removed} iceoryx2 node directories holding only tags");
@@ -189,7 +193,8 @@ fn orphaned_node_dirs() -> Vec<PathBuf> {
 }
 
 /// Whether `dir` is a node's directory (named by its id) that holds nothing but service and
-/// port tags, has no monitor beside it, and has not changed for [`ORPHAN_AFTER`].
+/// port tags, has no monitor beside it but a dead one, and has not changed for
+/// [`ORPHAN_AFTER`].
 fn is_orphaned_node_dir(dir: &Path) -> bool {
     let config = Config::global_config();
     let node = &config.global.node;
@@ -206,8 +211,7 @@ fn is_orphaned_node_dir(dir: &Path) -> bool {
     if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) || !untouched {
         return false;
     }
-    let monitor = format!("{}{id}{}", config.global.prefix, node.monitor_suffix);
-    if dir.with_file_name(monitor).exists() {
+    if monitor_of(dir, id).is_some_and(|monitor| !is_dead(&monitor)) {
         return false;
     }
     let tags = [
@@ -220,6 +224,54 @@ fn is_orphaned_node_dir(dir: &Path) -> bool {
             tags.iter().any(|suffix| name.ends_with(suffix.as_str()))
         })
     })
+}
+
+/// The path of the monitor file beside node directory `dir` (of node `id`), if there is one.
+fn monitor_of(dir: &Path, id: &str) -> Option<PathBuf> {
+    let config = Config::global_config();
+    let name = format!(
+        "{}{id}{}",
+        config.global.prefix, config.global.node.monitor_suffix
+    );
+    Some(dir.with_file_name(name)).filter(|monitor| monitor.exists())
+}
+
+/// Whether iceoryx2's file-lock monitor at `monitor` says its process is dead (it ended
+/// without removing it, and nobody is cleaning up after it). A monitor that cannot be read, or
+/// whose process is starting, alive or being cleaned up after, is not dead.
+fn is_dead(monitor: &Path) -> bool {
+    use iceoryx2_bb_posix::process_state::{ProcessMonitor, ProcessState};
+    let Some(path) = file_path(monitor) else {
+        return false;
+    };
+    ProcessMonitor::new(&path)
+        .map(|m| m.state())
+        .is_ok_and(|state| matches!(state, Ok(ProcessState::Dead)))
+}
+
+/// `path` as iceoryx2's path type; `None` if it cannot be one (too long, say).
+fn file_path(path: &Path) -> Option<iceoryx2_bb_posix::process_state::FilePath> {
+    use iceoryx2_bb_posix::process_state::{FilePath, SemanticString};
+    FilePath::new(path.as_os_str().as_encoded_bytes()).ok()
+}
+
+/// Removes the orphaned node directory `dir`. A dead monitor beside it is removed too, under
+/// iceoryx2's own claim on a dead process's remains (so no other cleaner is at it); whether the
+/// directory was removed.
+fn remove_node_dir(dir: &Path) -> bool {
+    use iceoryx2_bb_posix::process_state::ProcessCleaner;
+    let id = dir.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+    let Some(monitor) = monitor_of(dir, id) else {
+        return std::fs::remove_dir_all(dir).is_ok();
+    };
+    let Some(path) = file_path(&monitor) else {
+        return false;
+    };
+    // Dropping the claim removes the monitor's files.
+    let Ok(_claim) = ProcessCleaner::new(&path) else {
+        return false;
+    };
+    std::fs::remove_dir_all(dir).is_ok()
 }
 
 /// Removes each of `paths` that is still `stale` (looked at again under the lock: it may have
@@ -408,11 +460,15 @@ mod tests {
         assert!(static_config_path::<Ipc>(&service, MessagingPattern::Event).exists());
     }
 
-    /// Makes a node directory (named by a number no node has) holding `files`, last changed
-    /// `age` ago.
+    /// Makes a node directory (named by a number, unique in this process) holding `files`,
+    /// last changed `age` ago. It lies in a directory of this process's own, not iceoryx2's:
+    /// the sweeps of tests running beside it would remove it there.
     fn node_dir_with(files: &[&str], age: Duration) -> PathBuf {
-        let nodes = PathBuf::from(Config::global_config().global.node_dir().to_string());
-        let dir = nodes.join(format!("9{}{}", std::process::id(), files.len()));
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        static MADE: AtomicUsize = AtomicUsize::new(0);
+        let nodes = std::env::temp_dir().join(format!("irle-test-nodes-{}", std::process::id()));
+        let made = MADE.fetch_add(1, Ordering::Relaxed);
+        let dir = nodes.join(format!("9{made}"));
         std::fs::create_dir_all(&dir).unwrap();
         for file in files {
             File::create(dir.join(file)).unwrap();
@@ -451,7 +507,64 @@ mod tests {
         assert!(!tags.exists(), "the orphaned directory is removed");
         assert!(young.exists() && live.exists());
         for dir in [young, live] {
-            std::fs::remove_dir_all(dir).unwrap();
+            std::fs::remove_dir_all(&dir).unwrap();
+            // The tests' own directory goes with the last of them (this fails while not empty).
+            let _ = std::fs::remove_dir(dir.parent().unwrap());
         }
+    }
+
+    /// Set in the child process of the test below, which holds a monitor until killed.
+    const MONITOR_CHILD: &str = "IRLE_DEAD_MONITOR_CHILD";
+
+    /// Creates iceoryx2's file-lock monitor at the path in [`MONITOR_CHILD`], says so on
+    /// stdout, and waits to be killed. Run only as the child of the test below.
+    #[test]
+    #[ignore = "run as a child process by a_node_directory_whose_monitor_died_is_orphaned"]
+    fn hold_a_monitor_until_killed() {
+        use iceoryx2_bb_posix::process_state::ProcessGuardBuilder;
+        let Some(at) = std::env::var_os(MONITOR_CHILD) else {
+            return;
+        };
+        let path = file_path(Path::new(&at)).unwrap();
+        let _guard = ProcessGuardBuilder::new().create(&path).unwrap();
+        println!("holding");
+        std::thread::sleep(Duration::from_secs(60));
+    }
+
+    #[test]
+    fn a_node_directory_whose_monitor_died_is_orphaned() {
+        use std::io::BufRead;
+        let old = ORPHAN_AFTER + Duration::from_secs(5);
+        let dir = node_dir_with(&["iox2_1.port_tag", "iox2_2.port_tag"], old);
+        let id = dir.file_name().unwrap().to_string_lossy().into_owned();
+        let monitor = dir.with_file_name(format!("iox2_{id}.node_monitor"));
+        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--ignored",
+                "--exact",
+                "half_created::tests::hold_a_monitor_until_killed",
+                "--nocapture",
+            ])
+            .env(MONITOR_CHILD, &monitor)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+        let held = lines.any(|line| line.is_ok_and(|l| l.contains("holding")));
+        // While its process lives, the monitor keeps the directory.
+        let alive = is_orphaned_node_dir(&dir);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(held, "the child never held its monitor");
+        assert!(!alive, "a live monitor's directory counted as orphaned");
+        assert!(monitor.exists(), "a killed process leaves its monitor");
+        assert!(
+            is_orphaned_node_dir(&dir),
+            "a dead monitor keeps its directory"
+        );
+        assert_eq!(remove_orphaned(vec![dir.clone()]), 1);
+        assert!(!dir.exists(), "the orphaned directory is removed");
+        assert!(!monitor.exists(), "the dead monitor is removed with it");
+        let _ = std::fs::remove_dir(dir.parent().unwrap());
     }
 }

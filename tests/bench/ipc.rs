@@ -584,6 +584,35 @@ fn cpu_ticks(pid: u32) -> u64 {
             .unwrap_or(0)
 }
 
+/// What the idle evaluator spent while watched.
+#[derive(Debug, Default, Clone, Copy)]
+struct Idle {
+    /// CPU ticks (user + system, from `/proc/PID/stat`), the measure.
+    ticks: u64,
+    /// CPU time in µs, exact (the scheduler's run time of every thread), so that a tick is
+    /// told apart from a cost: a tick may be a few µs of CPU that crossed a tick's boundary.
+    cpu_us: f64,
+}
+
+/// The scheduler's run time of every thread of process `pid` so far, in µs
+/// (`se.sum_exec_runtime` of `/proc/PID/task/*/sched`, in ms there); 0 where unreadable.
+fn run_time_us(pid: u32) -> f64 {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return 0.0;
+    };
+    tasks
+        .flatten()
+        .filter_map(|task| std::fs::read_to_string(task.path().join("sched")).ok())
+        .filter_map(|sched| {
+            let line = sched
+                .lines()
+                .find(|l| l.starts_with("se.sum_exec_runtime"))?;
+            line.rsplit(':').next()?.trim().parse::<f64>().ok()
+        })
+        .sum::<f64>()
+        * 1000.0
+}
+
 /// Asks a child to stop (SIGTERM), letting it go on if it is paused, and reaps it; kills it
 /// (and says so) if it has not stopped after 10 s.
 pub fn stop_child(child: &mut Child) {
@@ -639,17 +668,18 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         args.limits().max_clients
     );
     print_header();
-    let (mut rows, mut idle_ticks) = (Vec::new(), 0u64);
+    let (mut rows, mut idle) = (Vec::new(), Idle::default());
     for &k in &args.ks {
-        let (figures, idle) = run_k(args, k)?;
+        let (figures, idle_k) = run_k(args, k)?;
         rows.extend(figures);
-        idle_ticks = idle_ticks.max(idle);
+        idle.ticks = idle.ticks.max(idle_k.ticks);
+        idle.cpu_us = idle.cpu_us.max(idle_k.cpu_us);
     }
     println!(
         "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked; tot = the server's and every client's CPU µs per question, tot rat = iceoryx2 / socket, lower is better; the shared-memory floor: the same round trips through one slot per client in /dev/shm and a futex wake-up for a side that sleeps, no iceoryx2)"
     );
     if let Some(path) = &args.json {
-        let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle_ticks});
+        let document = serde_json::json!({"rows": rows, "idle_cpu_ticks": idle.ticks, "idle_cpu_us": idle.cpu_us});
         std::fs::write(path, serde_json::to_string_pretty(&document)? + "\n")
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
@@ -657,8 +687,8 @@ pub fn run(args: &IpcArgs) -> Result<()> {
 }
 
 /// Every configuration at `k` features, against one evaluator and one socket server; the
-/// rows, and the idle evaluator's CPU ticks afterwards.
-fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
+/// rows, and what the idle evaluator spent afterwards.
+fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, Idle)> {
     let experiment = format!("bench-ipc-{}-{k}", std::process::id());
     let weights: Vec<String> = (0..k).map(|_| format!("{}", -1.0 / k as f64)).collect();
     let mut evaluator_args = bench_evaluator(&experiment, &weights.join(","), None);
@@ -699,13 +729,18 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, u64)> {
     let measured = measure_rows(args, k, &servers);
     // Let the last clients' exits settle, then watch the idle evaluator.
     std::thread::sleep(Duration::from_secs(1));
-    let before = cpu_ticks(evaluator.id());
+    let before = (cpu_ticks(evaluator.id()), run_time_us(evaluator.id()));
     std::thread::sleep(Duration::from_secs_f64(args.idle_seconds));
-    let idle = cpu_ticks(evaluator.id()) - before;
+    let idle = Idle {
+        ticks: cpu_ticks(evaluator.id()).saturating_sub(before.0),
+        cpu_us: (run_time_us(evaluator.id()) - before.1).max(0.0),
+    };
     println!(
-        "    idle irle-evaluator over {} s: {idle} CPU ticks ({} ms)",
+        "    idle irle-evaluator over {} s: {} CPU ticks ({} ms), {:.0} us of CPU",
         args.idle_seconds,
-        idle * 10
+        idle.ticks,
+        idle.ticks * 10,
+        idle.cpu_us
     );
     stop_child(&mut evaluator);
     stop_child(&mut server);
