@@ -211,19 +211,18 @@ fn is_orphaned_node_dir(dir: &Path) -> bool {
     if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) || !untouched {
         return false;
     }
-    if monitor_of(dir, id).is_some_and(|monitor| !is_dead(&monitor)) {
-        return false;
-    }
     let tags = [
         node.service_tag_suffix.to_string(),
         node.port_tag_suffix.to_string(),
     ];
-    std::fs::read_dir(dir).is_ok_and(|entries| {
+    let tags_only = std::fs::read_dir(dir).is_ok_and(|entries| {
         entries.flatten().all(|entry| {
             let name = entry.file_name().to_string_lossy().into_owned();
             tags.iter().any(|suffix| name.ends_with(suffix.as_str()))
         })
-    })
+    });
+    // Asked last: a live node's directory has its details, and asking a monitor costs more.
+    tags_only && monitor_of(dir, id).is_none_or(|monitor| is_dead(&monitor))
 }
 
 /// The path of the monitor file beside node directory `dir` (of node `id`), if there is one.
