@@ -590,7 +590,8 @@ struct Idle {
     /// CPU ticks (user + system, from `/proc/PID/stat`), the measure.
     ticks: u64,
     /// CPU time in µs, exact (the scheduler's run time of every thread), so that a tick is
-    /// told apart from a cost: a tick may be a few µs of CPU that crossed a tick's boundary.
+    /// told apart from a cost: the ticks are that run time rounded, so a few µs that carry it
+    /// over a tick's boundary add one.
     cpu_us: f64,
 }
 
