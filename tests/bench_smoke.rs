@@ -93,8 +93,8 @@ fn the_ipc_benchmark_runs_and_writes_its_json() {
         }
     }
     assert!(document["idle_cpu_ticks"].is_u64(), "{document}");
-    // The exact idle CPU is read from the scheduler, in µs: at most the 0.2 s watched on
-    // every core (a reading in ms or ns, or a sum taken twice, would fall outside).
+    // The exact idle CPU is read from the scheduler (this machine kind's kernel shows it), in
+    // µs: at most the 0.2 s watched on every core.
     let idle_us = document["idle_cpu_us"].as_f64().expect("idle_cpu_us");
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get()) as f64;
     assert!((0.0..=0.2e6 * cores).contains(&idle_us), "{document}");

@@ -591,17 +591,16 @@ struct Idle {
     ticks: u64,
     /// CPU time in µs, exact (the scheduler's run time of every thread), so that a tick is
     /// told apart from a cost: the ticks are that run time rounded, so a few µs that carry it
-    /// over a tick's boundary add one.
-    cpu_us: f64,
+    /// over a tick's boundary add one. `None` where the kernel does not show it.
+    cpu_us: Option<f64>,
 }
 
 /// The scheduler's run time of every thread of process `pid` so far, in µs
-/// (`se.sum_exec_runtime` of `/proc/PID/task/*/sched`, in ms there); 0 where unreadable.
-fn run_time_us(pid: u32) -> f64 {
-    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
-        return 0.0;
-    };
-    tasks
+/// (`se.sum_exec_runtime` of `/proc/PID/task/*/sched`, in ms there); `None` where no thread's
+/// can be read (a kernel without `/proc/PID/sched`, or the process gone).
+fn run_time_us(pid: u32) -> Option<f64> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    let times: Vec<f64> = tasks
         .flatten()
         .filter_map(|task| std::fs::read_to_string(task.path().join("sched")).ok())
         .filter_map(|sched| {
@@ -610,8 +609,8 @@ fn run_time_us(pid: u32) -> f64 {
                 .find(|l| l.starts_with("se.sum_exec_runtime"))?;
             line.rsplit(':').next()?.trim().parse::<f64>().ok()
         })
-        .sum::<f64>()
-        * 1000.0
+        .collect();
+    (!times.is_empty()).then(|| times.iter().sum::<f64>() * 1000.0)
 }
 
 /// Asks a child to stop (SIGTERM), letting it go on if it is paused, and reaps it; kills it
@@ -674,7 +673,10 @@ pub fn run(args: &IpcArgs) -> Result<()> {
         let (figures, idle_k) = run_k(args, k)?;
         rows.extend(figures);
         idle.ticks = idle.ticks.max(idle_k.ticks);
-        idle.cpu_us = idle.cpu_us.max(idle_k.cpu_us);
+        idle.cpu_us = match (idle.cpu_us, idle_k.cpu_us) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            (a, b) => a.or(b),
+        };
     }
     println!(
         "(iox = iceoryx2 as shipped, with wake words; ev = iceoryx2 with IRLE_WAKE_WORDS=off, every wake-up an event; p50 ratio = iceoryx2 / socket, lower is better; verd/s ratio = iceoryx2 / socket, higher is better; srv = the server's CPU µs per question asked; tot = the server's and every client's CPU µs per question, tot rat = iceoryx2 / socket, lower is better; the shared-memory floor: the same round trips through one slot per client in /dev/shm and a futex wake-up for a side that sleeps, no iceoryx2)"
@@ -734,14 +736,20 @@ fn run_k(args: &IpcArgs, k: usize) -> Result<(Vec<Row>, Idle)> {
     std::thread::sleep(Duration::from_secs_f64(args.idle_seconds));
     let idle = Idle {
         ticks: cpu_ticks(evaluator.id()).saturating_sub(before.0),
-        cpu_us: (run_time_us(evaluator.id()) - before.1).max(0.0),
+        cpu_us: run_time_us(evaluator.id())
+            .zip(before.1)
+            .map(|(after, before)| (after - before).max(0.0)),
     };
+    let exact = idle
+        .cpu_us
+        .map_or("its exact CPU unknown".to_string(), |us| {
+            format!("{us:.0} us of CPU")
+        });
     println!(
-        "    idle irle-evaluator over {} s: {} CPU ticks ({} ms), {:.0} us of CPU",
+        "    idle irle-evaluator over {} s: {} CPU ticks ({} ms), {exact}",
         args.idle_seconds,
         idle.ticks,
         idle.ticks * 10,
-        idle.cpu_us
     );
     stop_child(&mut evaluator);
     stop_child(&mut server);
