@@ -192,6 +192,7 @@ fn the_many_learners_benchmark_runs_every_learner_to_the_end() {
         stdout.contains("4 learners on one evaluator: 4 done (4 certified"),
         "{stdout}"
     );
+    assert!(stdout.contains("ms per learner"), "{stdout}");
 }
 
 /// The information bound of `irle-bench questions` (its study): the entropy with no least

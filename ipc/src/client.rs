@@ -10,7 +10,7 @@ use crate::node::{
 };
 use crate::settings::{Transport, WaitSettings};
 use crate::wake_words::{End, WakeWords};
-use crate::{Ipc, MAX_IN_FLIGHT};
+use crate::{Ipc, MAX_IN_FLIGHT, monitors};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -211,6 +211,23 @@ where
             .number_of_servers()
     }
 
+    /// Whether a server of the service this client asks on belongs to a dead node.
+    fn a_server_died(&self, node: &Node<S>) -> bool {
+        let mut died = false;
+        self.port
+            .borrow()
+            .factory
+            .dynamic_config()
+            .list_servers(|server| {
+                died = monitors::is_node_dead::<S>(node.config(), &server.node_id);
+                match died {
+                    true => CallbackProgression::Stop,
+                    false => CallbackProgression::Continue,
+                }
+            });
+        died
+    }
+
     /// Moves this client to where it should ask (between calls): to its lane when that is
     /// served (looked at now and then while asking on `name`), else to `name` while that is
     /// served; stays put when neither is. Whether it asks where a server is now.
@@ -253,7 +270,12 @@ where
             self.name
         );
         loop {
-            cleanup_dead_nodes(node);
+            // A dead server left registered would read as served; once a second, since a
+            // look at every node costs each waiting client the number of nodes.
+            if clock.checked.elapsed() >= Duration::from_secs(1) {
+                clock.checked = Instant::now();
+                cleanup_dead_nodes(node);
+            }
             self.wait(node, &|| format!("{} to appear", self.peer), clock)?;
             if self.settle(node)? {
                 break;
@@ -356,10 +378,14 @@ where
         responses: &mut [Option<Resp>],
         clock: &mut WaitClock,
     ) -> Result<bool, Error> {
+        // Dead servers are only noticed once someone cleans up after them: looked for among
+        // this service's servers alone, since a look at every node costs each waiting client
+        // the number of nodes (see `monitors`).
         if clock.checked.elapsed() >= Duration::from_secs(1) {
-            // Dead servers are only noticed once someone cleans up after them.
             clock.checked = Instant::now();
-            cleanup_dead_nodes(node);
+            if self.a_server_died(node) {
+                cleanup_dead_nodes(node);
+            }
         }
         let mut lost = false;
         for (index, response) in pending {
@@ -537,6 +563,7 @@ struct WaitClock<'s> {
     /// The last answer or sign of life; the timeout counts from here.
     progress: Instant,
     reported: Instant,
+    /// When this call last looked for dead nodes (at most once a second).
     checked: Instant,
 }
 

@@ -125,6 +125,33 @@ pub fn sweep_empty_segments() {
     sweep_now();
 }
 
+/// How often, at most, a process of this host sweeps when it starts (see [`sweep_on_start`]).
+const SWEEP_ON_START_EVERY: Duration = Duration::from_secs(5);
+
+/// The file in iceoryx2's root whose time says when a process last swept on starting.
+const SWEPT_STAMP: &str = "irle-swept-on-start";
+
+/// [`sweep_empty_segments`], unless a process of this host did so on starting less than
+/// [`SWEEP_ON_START_EVERY`] ago: a sweep reads every segment and node of the host, so n
+/// processes starting at once would read n times theirs. What a sweep removes is litter until
+/// a dead node is cleaned up, and every cleanup sweeps first (`node::cleanup_dead_nodes`).
+pub fn sweep_on_start() {
+    let root = PathBuf::from(Config::global_config().global.root_path().to_string());
+    let stamp = root.join(SWEPT_STAMP);
+    let recent = std::fs::metadata(&stamp)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|at| SystemTime::now().duration_since(at).ok())
+        .is_some_and(|age| age < SWEEP_ON_START_EVERY);
+    if recent {
+        return;
+    }
+    // Stamped first, so that the processes starting beside this one skip; one that cannot
+    // stamp (no root yet) sweeps all the same.
+    let _ = std::fs::write(&stamp, b"");
+    sweep_empty_segments();
+}
+
 /// One sweep of [`sweep_empty_segments`].
 fn sweep_now() {
     let config = Config::global_config();

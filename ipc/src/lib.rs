@@ -26,6 +26,7 @@ pub mod client;
 mod error;
 mod half_created;
 mod lanes;
+mod monitors;
 pub mod node;
 pub mod progress;
 pub mod server;

@@ -3,7 +3,8 @@
 //! until a termination signal.
 
 use crate::error::{Error, try_ipc};
-use crate::{Ipc, IpcNode, half_created, termination};
+use crate::{Ipc, IpcNode, half_created, monitors, termination};
+use iceoryx2::node::CleanupState;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
@@ -18,18 +19,43 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     set_log_level(LogLevel::Error);
     termination::install();
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
-    // Creating a node cleans up dead ones, which an empty segment would make hang.
-    half_created::sweep_empty_segments();
+    // Litter of crashed processes (which the cleanup below also sweeps before it runs).
+    half_created::sweep_on_start();
     let node = try_ipc!(
-        NodeBuilder::new().name(&node_name).create::<Ipc>(),
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&node_config())
+            .create::<Ipc>(),
         "creating node {name:?}"
     );
     cleanup_dead_nodes(&node);
     Ok(node)
 }
 
-/// Removes the resources of dead nodes (after what would make iceoryx2's cleanup hang).
-pub(crate) fn cleanup_dead_nodes<S: Service>(node: &Node<S>) -> iceoryx2::node::CleanupState {
+/// iceoryx2's global configuration, but for the cleanups of dead nodes that a node runs when
+/// it is created or dropped and when it opens a service: each reads the details of every node
+/// (of the service's, on opening) before asking their monitors (see `monitors`), so n
+/// processes starting, opening and ending cost n² parses. irle cleans up by
+/// [`cleanup_dead_nodes`] instead: after creating the node, before opening a service, and
+/// in every wait that finds its server dead; a node dropped leaves the dead to the next
+/// process that looks.
+fn node_config() -> Config {
+    let mut config = Config::global_config().clone();
+    config.global.node.cleanup_dead_nodes_on_creation = false;
+    config.global.node.cleanup_dead_nodes_on_destruction = false;
+    config.global.service.cleanup_dead_nodes_on_open = false;
+    config
+}
+
+/// Removes the resources of dead nodes (after what would make iceoryx2's cleanup hang), if
+/// their monitors say any node is dead: iceoryx2's cleanup reads every node's details first.
+pub(crate) fn cleanup_dead_nodes<S: Service>(node: &Node<S>) -> CleanupState {
+    if !monitors::any_dead::<S>(node.config()) {
+        return CleanupState {
+            cleanups: 0,
+            failed_cleanups: 0,
+        };
+    }
     half_created::sweep_empty_segments();
     node.try_cleanup_dead_nodes()
 }
@@ -153,6 +179,10 @@ pub(crate) fn wait_until_free<S: Service>(
     held: impl Fn() -> bool,
 ) -> Result<(), Error> {
     let started = Instant::now();
+    // A dead holder is let go by a cleanup; a name nobody holds needs none.
+    if !held() {
+        return Ok(());
+    }
     cleanup_dead_nodes(node);
     if !held() {
         return Ok(());

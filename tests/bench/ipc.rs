@@ -473,7 +473,7 @@ fn measure(spawn: impl FnOnce() -> Result<Vec<Child>>, server_pid: u32) -> Resul
 
 /// CPU time (user + system) of this process (`RUSAGE_SELF`) or of its children that have been
 /// waited for (`RUSAGE_CHILDREN`), in µs.
-fn cpu_us(who: libc::c_int) -> f64 {
+pub(super) fn cpu_us(who: libc::c_int) -> f64 {
     // SAFETY: getrusage(2) fills the zeroed struct it is given.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
     unsafe { libc::getrusage(who, &mut usage) };

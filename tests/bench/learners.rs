@@ -56,15 +56,24 @@ pub fn run(args: &LearnersArgs) -> Result<()> {
         server("irle-evaluator", &evaluator)?,
     ];
     let started = Instant::now();
+    let before = super::ipc::cpu_us(libc::RUSAGE_CHILDREN);
     let outcome = run_learners(args, &service);
     let seconds = started.elapsed().as_secs_f64();
+    let learners_cpu = super::ipc::cpu_us(libc::RUSAGE_CHILDREN) - before;
     for child in &mut servers {
         super::ipc::stop_child(child);
     }
+    let servers_cpu = super::ipc::cpu_us(libc::RUSAGE_CHILDREN) - before - learners_cpu;
     let outcome = outcome?;
     println!(
         "{} learners on one evaluator: {} done ({} certified, {} questions in all), {} failed or stopped, in {seconds:.1} s",
         args.learners, outcome.done, outcome.certified, outcome.questions, outcome.failed
+    );
+    println!(
+        "CPU (user + system): learners {:.2} s in all, {:.1} ms per learner; simulator and evaluator {:.2} s",
+        learners_cpu / 1e6,
+        learners_cpu / 1e3 / args.learners.max(1) as f64,
+        servers_cpu / 1e6
     );
     Ok(())
 }
