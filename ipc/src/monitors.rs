@@ -58,9 +58,11 @@ fn is_dead<S: Service>(node: &FileName, monitors: &MonitorConfig<S>) -> bool {
 mod tests {
     use super::*;
     use crate::Ipc;
+    use iceoryx2::node::NodeView;
+    use std::time::Duration;
 
     #[test]
-    fn a_live_node_is_not_dead_and_a_node_never_made_is_not_either() {
+    fn a_live_node_is_not_dead_and_a_node_removed_is_not_either() {
         let node = NodeBuilder::new().create::<Ipc>().unwrap();
         let config = Config::global_config();
         assert!(!is_node_dead::<Ipc>(config, node.id()));
@@ -71,5 +73,86 @@ mod tests {
             !is_node_dead::<Ipc>(config, &gone),
             "a node removed is not dead"
         );
+    }
+
+    /// iceoryx2's configuration with its root at `root`, so that no other test's cleanup sees
+    /// the nodes made there, and without the cleanups that would hide a dead one.
+    fn config_at(root: &std::path::Path) -> Config {
+        let mut config = Config::global_config().clone();
+        let root = format!("{}/", root.display());
+        config
+            .global
+            .set_root_path(&iceoryx2::prelude::Path::new(root.as_bytes()).unwrap());
+        config.global.node.cleanup_dead_nodes_on_creation = false;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        config
+    }
+
+    /// Set in the child process of the test below: the root of its node.
+    const NODE_CHILD: &str = "IRLE_DEAD_NODE_CHILD";
+
+    /// Creates a node under the root in [`NODE_CHILD`], says so on stdout, and waits to be
+    /// killed. Run only as the child of the test below.
+    #[test]
+    #[ignore = "run as a child process by a_killed_processs_node_is_dead_until_cleaned_up"]
+    fn hold_a_node_until_killed() {
+        let Some(root) = std::env::var_os(NODE_CHILD) else {
+            return;
+        };
+        let config = config_at(std::path::Path::new(&root));
+        let _node = NodeBuilder::new().config(&config).create::<Ipc>().unwrap();
+        println!("holding");
+        std::thread::sleep(Duration::from_secs(60));
+    }
+
+    #[test]
+    fn a_killed_processs_node_is_dead_until_cleaned_up() {
+        use std::io::BufRead;
+        let root = RemovedOnDrop(
+            std::env::temp_dir().join(format!("irle-monitors-{}", std::process::id())),
+        );
+        let config = config_at(&root.0);
+        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([
+                "--ignored",
+                "--exact",
+                "monitors::tests::hold_a_node_until_killed",
+                "--nocapture",
+            ])
+            .env(NODE_CHILD, &root.0)
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+        let held = lines.any(|line| line.is_ok_and(|l| l.contains("holding")));
+        let alive = any_dead::<Ipc>(&config);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        assert!(held, "the child never made its node");
+        assert!(!alive, "a live node counted as dead");
+        let mut listed = None;
+        Node::<Ipc>::list(&config, |state| {
+            if let iceoryx2::node::NodeState::Dead(view) = &state {
+                listed = Some(*view.id());
+            }
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        let id = listed.expect("iceoryx2 lists the killed node as dead");
+        assert!(is_node_dead::<Ipc>(&config, &id), "the killed node is dead");
+        assert!(any_dead::<Ipc>(&config), "some node is dead");
+        let cleaner = NodeBuilder::new().config(&config).create::<Ipc>().unwrap();
+        assert_eq!(cleaner.try_cleanup_dead_nodes().cleanups, 1);
+        assert!(!any_dead::<Ipc>(&config), "no node is dead once cleaned up");
+        drop(cleaner);
+    }
+
+    /// A test's own iceoryx2 root, removed when the test ends, passed or failed.
+    struct RemovedOnDrop(std::path::PathBuf);
+
+    impl Drop for RemovedOnDrop {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 }
