@@ -10,9 +10,10 @@
 //! them never remove a file the other has just created in its place.
 //!
 //! A creator killed between creating a shared-memory segment and giving it its size leaves it
-//! empty; iceoryx2 0.10's dead-node cleanup, which every process runs when it opens its node,
-//! then waits on that segment for ever (an empty mapping has no timeout). [`sweep_empty_segments`]
-//! removes segments that have stayed empty for [`STALE_AFTER`], before each cleanup.
+//! empty; iceoryx2 0.10's dead-node cleanup (which irle runs when a node's monitor says dead,
+//! see `monitors`) then waits on that segment for ever (an empty mapping has no timeout).
+//! [`sweep_empty_segments`] removes segments that have stayed empty for [`STALE_AFTER`], before
+//! each cleanup, and [`sweep_on_start`] as processes start.
 //!
 //! A node killed while iceoryx2 removed it (or while it removed a dead one) can leave its
 //! directory holding only service and port tags: with no details, iceoryx2 no longer sees a

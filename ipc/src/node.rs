@@ -36,9 +36,9 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
 /// it is created or dropped and when it opens a service: each reads the details of every node
 /// (of the service's, on opening) before asking their monitors (see `monitors`), so n
 /// processes starting, opening and ending cost n² parses. irle cleans up by
-/// [`cleanup_dead_nodes`] instead: after creating the node, before opening a service, and
-/// in every wait that finds its server dead; a node dropped leaves the dead to the next
-/// process that looks.
+/// [`cleanup_dead_nodes`] instead: after creating the node, when opening a service fails or a
+/// name is held, and in every wait that finds its server dead; a node dropped leaves the dead
+/// to the next process that looks.
 fn node_config() -> Config {
     let mut config = Config::global_config().clone();
     config.global.node.cleanup_dead_nodes_on_creation = false;
