@@ -560,29 +560,17 @@ mod tests {
 
     #[test]
     fn a_node_directory_whose_monitor_died_is_orphaned() {
-        use std::io::BufRead;
         let old = ORPHAN_AFTER + Duration::from_secs(5);
         let dir = node_dir_with(&["iox2_1.port_tag", "iox2_2.port_tag"], old);
         let id = dir.file_name().unwrap().to_string_lossy().into_owned();
         let monitor = dir.with_file_name(format!("iox2_{id}.node_monitor"));
-        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-            .args([
-                "--ignored",
-                "--exact",
-                "half_created::tests::hold_a_monitor_until_killed",
-                "--nocapture",
-            ])
-            .env(MONITOR_CHILD, &monitor)
-            .stdout(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
-        let held = lines.any(|line| line.is_ok_and(|l| l.contains("holding")));
+        let test = "half_created::tests::hold_a_monitor_until_killed";
+        let mut child = crate::tests::holding_child(test, MONITOR_CHILD, monitor.as_os_str())
+            .expect("the child holds its monitor");
         // While its process lives, the monitor keeps the directory.
         let alive = is_orphaned_node_dir(&dir);
         child.kill().unwrap();
         child.wait().unwrap();
-        assert!(held, "the child never held its monitor");
         assert!(!alive, "a live monitor's directory counted as orphaned");
         assert!(monitor.exists(), "a killed process leaves its monitor");
         assert!(

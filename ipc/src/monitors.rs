@@ -107,28 +107,16 @@ mod tests {
 
     #[test]
     fn a_killed_processs_node_is_dead_until_cleaned_up() {
-        use std::io::BufRead;
         let root = RemovedOnDrop(
             std::env::temp_dir().join(format!("irle-monitors-{}", std::process::id())),
         );
         let config = config_at(&root.0);
-        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-            .args([
-                "--ignored",
-                "--exact",
-                "monitors::tests::hold_a_node_until_killed",
-                "--nocapture",
-            ])
-            .env(NODE_CHILD, &root.0)
-            .stdout(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
-        let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
-        let held = lines.any(|line| line.is_ok_and(|l| l.contains("holding")));
+        let test = "monitors::tests::hold_a_node_until_killed";
+        let mut child = crate::tests::holding_child(test, NODE_CHILD, root.0.as_os_str())
+            .expect("the child makes its node");
         let alive = any_dead::<Ipc>(&config);
         child.kill().unwrap();
         child.wait().unwrap();
-        assert!(held, "the child never made its node");
         assert!(!alive, "a live node counted as dead");
         let mut listed = None;
         Node::<Ipc>::list(&config, |state| {

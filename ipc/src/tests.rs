@@ -192,3 +192,27 @@ fn a_client_follows_its_server_between_the_lane_and_the_service() {
     });
     assert_eq!(client.asking_on(), name);
 }
+
+/// A child process running the ignored test `test` of this binary, with `var` set to `value`,
+/// once it has said "holding" on stdout; `None` if it ended without saying so. The child
+/// holds something (a node, a monitor) until it is killed.
+pub(crate) fn holding_child(
+    test: &str,
+    var: &str,
+    value: &std::ffi::OsStr,
+) -> Option<std::process::Child> {
+    use std::io::BufRead;
+    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+        .args(["--ignored", "--exact", test, "--nocapture"])
+        .env(var, value)
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    if lines.any(|line| line.is_ok_and(|l| l.contains("holding"))) {
+        return Some(child);
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    None
+}
