@@ -316,16 +316,31 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
         env!("CARGO_MANIFEST_DIR"),
         "/../docs/examples/experiment.toml"
     );
-    let mut command = harness::experiment_command(example, &unique("few-clients"), |_, _, _| {});
-    if let Subcommand::Experiment { service, .. } = &mut command {
-        service.max_clients = 1;
+    // Too few clients or nodes for the plan: refused, with the flags that would do.
+    for (clients, nodes, expected) in [
+        (
+            1,
+            80,
+            "--max-clients is 1: pass --max-clients 64 --max-nodes 80",
+        ),
+        (
+            64,
+            2,
+            "but --max-nodes is 2: pass --max-clients 64 --max-nodes 80",
+        ),
+    ] {
+        let mut command =
+            harness::experiment_command(example, &unique("few-clients"), |_, _, _| {});
+        if let Subcommand::Experiment { service, .. } = &mut command {
+            (service.max_clients, service.max_nodes) = (clients, nodes);
+        }
+        let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            !output.status.success() && stderr.contains(expected),
+            "{stderr}"
+        );
     }
-    let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(
-        !output.status.success() && stderr.contains("--max-clients is 1"),
-        "{stderr}"
-    );
 }
 
 /// A learner that fails before it has any estimate (nothing serves its simulator) says so in

@@ -61,3 +61,36 @@ impl Default for Limits {
         }
     }
 }
+
+/// Processes beside the clients that a service's nodes must leave room for (its server, the
+/// simulator, the launcher, monitors, bridges).
+const NODES_BESIDE_CLIENTS: usize = 16;
+
+impl Limits {
+    /// The default limits, raised where `learners` clients of one service need more.
+    pub fn for_learners(learners: usize) -> Self {
+        let default = Self::default();
+        let max_clients = default.max_clients.max(learners);
+        Self {
+            max_clients,
+            max_nodes: default.max_nodes.max(max_clients + NODES_BESIDE_CLIENTS),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn limits_for_learners_are_the_defaults_until_the_learners_need_more() {
+        assert_eq!(Limits::for_learners(3), Limits::default());
+        assert_eq!(
+            Limits::for_learners(256),
+            Limits {
+                max_clients: 256,
+                max_nodes: 272
+            }
+        );
+    }
+}

@@ -527,13 +527,7 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
             return plan_error(format!("two evaluators are called {:?}", evaluator.name));
         }
     }
-    let clients = plan.service.max_clients;
-    if plan.learners.len() > clients {
-        return plan_error(format!(
-            "{} learners ask the simulator, but --max-clients is {clients}",
-            plan.learners.len()
-        ));
-    }
+    check_limits(plan)?;
     let remote = !plan.remote_evaluators.is_empty() || plan.remote_simulator.is_some();
     let bridge = plan.bin_dir.join("irle-bridge");
     if remote && !bridge.exists() {
@@ -543,6 +537,30 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
         ));
     }
     Ok(())
+}
+
+/// Refuses a plan whose learners the services' limits cannot hold, saying which flags would.
+fn check_limits(plan: &LaunchPlan) -> Result<(), Error> {
+    let (clients, nodes) = (plan.service.max_clients, plan.service.max_nodes);
+    let learners = plan.learners.len();
+    // Every process of the experiment may open a service: the learners, the evaluators, the
+    // simulator, this launcher, and a bridge per remote service.
+    let remote = plan.remote_evaluators.len() + usize::from(plan.remote_simulator.is_some());
+    let processes = learners + plan.evaluators.len() + 2 + remote;
+    let problem = if learners > clients {
+        format!("{learners} learners ask the simulator, but --max-clients is {clients}")
+    } else if processes > nodes {
+        format!("{processes} processes open the simulator's service, but --max-nodes is {nodes}")
+    } else {
+        return Ok(());
+    };
+    let enough = services::Limits::for_learners(learners);
+    Err(Error::Plan(format!(
+        "{problem}: pass --max-clients {} --max-nodes {} (the same to every process of this \
+         experiment that you start yourself)",
+        enough.max_clients.max(clients),
+        enough.max_nodes.max(nodes).max(processes)
+    )))
 }
 
 /// Runs the plan: starts what is missing, waits for every learner's final report (restarting

@@ -51,17 +51,7 @@ impl IpcArgs {
     /// largest row unless `--max-clients` says otherwise.
     pub fn limits(&self) -> Limits {
         let largest = self.rows.iter().map(|r| r.learners).max().unwrap_or(1);
-        limits_for(self.max_clients.unwrap_or(largest))
-    }
-}
-
-/// Service limits for `learners` clients of one evaluator (at least the defaults).
-pub fn limits_for(learners: usize) -> Limits {
-    let max_clients = Limits::default().max_clients.max(learners);
-    Limits {
-        max_clients,
-        // Every client is a process of its own, beside the evaluator and the bench.
-        max_nodes: Limits::default().max_nodes.max(max_clients + 16),
+        Limits::for_learners(self.max_clients.unwrap_or(largest))
     }
 }
 

@@ -35,7 +35,7 @@ pub fn run(args: &LearnersArgs) -> Result<()> {
         "command: cargo run --release -p irle-tests --bin irle-bench -- learners --learners {} --timeout-s {}",
         args.learners, args.timeout_s
     );
-    let limits = super::ipc::limits_for(args.learners);
+    let limits = irle_common::services::Limits::for_learners(args.learners);
     let service = ServiceArgs {
         experiment: format!("bench-learners-{}", std::process::id()),
         max_clients: limits.max_clients,

@@ -99,7 +99,7 @@ fn drive(
     evaluator: &mut Option<Child>,
 ) -> Result<()> {
     let per_learner = args.round_trips.div_ceil(args.learners).max(1);
-    let limits = super::ipc::limits_for(args.learners);
+    let limits = irle_common::services::Limits::for_learners(args.learners);
     let mut children = Vec::new();
     for i in 0..args.learners {
         let path = out.join(format!("client-{i}.json"));
