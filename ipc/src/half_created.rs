@@ -23,7 +23,9 @@
 //! cleanup from 1.3 to 13.5 ms). A live node always has its details, from its creation until
 //! its own clean-up ends; so a directory of tags only, untouched for [`ORPHAN_AFTER`], whose
 //! monitor is absent or dead (its process ended and nobody is cleaning up after it), is
-//! removed by the same sweep, with that monitor's files.
+//! removed by the same sweep, with that monitor's files. So is the node of a process killed
+//! while it created itself: its details left locked, or its monitor never set up (iceoryx2
+//! reads such a monitor as "starting" for ever and never removes it).
 
 use iceoryx2::config::Config;
 use iceoryx2::prelude::MessagingPattern;
@@ -220,9 +222,9 @@ fn orphaned_node_dirs() -> Vec<PathBuf> {
         .collect()
 }
 
-/// Whether `dir` is a node's directory (named by its id) that holds nothing but service and
-/// port tags, has no monitor beside it but a dead one, and has not changed for
-/// [`ORPHAN_AFTER`].
+/// Whether `dir` is a node's directory (named by its id), unchanged for [`ORPHAN_AFTER`], of a
+/// process that died: one whose monitor never finished starting, or one holding nothing but
+/// tags and details still locked, with no monitor beside it but a dead one.
 fn is_orphaned_node_dir(dir: &Path) -> bool {
     let config = Config::global_config();
     let node = &config.global.node;
@@ -239,18 +241,46 @@ fn is_orphaned_node_dir(dir: &Path) -> bool {
     if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) || !untouched {
         return false;
     }
+    let monitor = monitor_of(dir, id);
+    // A process that died creating its monitor leaves it starting for ever, whatever its
+    // directory holds, and iceoryx2 never removes it.
+    if monitor.as_deref().is_some_and(starting_for_ever) {
+        return true;
+    }
     let tags = [
         node.service_tag_suffix.to_string(),
         node.port_tag_suffix.to_string(),
     ];
+    // Tags, and details still locked (their writer died writing them), are what a dead
+    // node leaves; a live node's details are unlocked from its creation on.
     let tags_only = std::fs::read_dir(dir).is_ok_and(|entries| {
         entries.flatten().all(|entry| {
             let name = entry.file_name().to_string_lossy().into_owned();
             tags.iter().any(|suffix| name.ends_with(suffix.as_str()))
+                || entry.metadata().is_ok_and(|m| age_if_locked(&m).is_some())
         })
     });
     // Asked last: a live node's directory has its details, and asking a monitor costs more.
-    tags_only && monitor_of(dir, id).is_none_or(|monitor| is_dead(&monitor))
+    tags_only && monitor.is_none_or(|monitor| is_dead(&monitor))
+}
+
+/// The file beside a monitor that says whose it is; iceoryx2 0.10 creates it write-only
+/// (mode 0200) and makes it readable once the monitor is set up.
+fn monitor_context(monitor: &Path) -> PathBuf {
+    PathBuf::from(format!("{}_context", monitor.display()))
+}
+
+/// Whether the monitor at `monitor` has been starting (not yet set up) for [`ORPHAN_AFTER`]:
+/// its process died while creating it, which takes a live one microseconds.
+fn starting_for_ever(monitor: &Path) -> bool {
+    std::fs::symlink_metadata(monitor_context(monitor)).is_ok_and(|m| {
+        m.is_file()
+            && m.permissions().mode() & 0o777 == 0o200
+            && m.modified()
+                .ok()
+                .and_then(|at| SystemTime::now().duration_since(at).ok())
+                .is_some_and(|age| age >= ORPHAN_AFTER)
+    })
 }
 
 /// The path of the monitor file beside node directory `dir` (of node `id`), if there is one.
@@ -283,14 +313,22 @@ fn file_path(path: &Path) -> Option<iceoryx2_bb_posix::process_state::FilePath> 
 }
 
 /// Removes the orphaned node directory `dir`. A dead monitor beside it is removed too, under
-/// iceoryx2's own claim on a dead process's remains (so no other cleaner is at it); whether the
-/// directory was removed.
+/// iceoryx2's own claim on a dead process's remains (so no other cleaner is at it), and one
+/// that never started as it is; whether the directory was removed.
 fn remove_node_dir(dir: &Path) -> bool {
     use iceoryx2_bb_posix::process_state::ProcessCleaner;
     let id = dir.file_name().and_then(|n| n.to_str()).unwrap_or_default();
     let Some(monitor) = monitor_of(dir, id) else {
         return std::fs::remove_dir_all(dir).is_ok();
     };
+    if starting_for_ever(&monitor) {
+        // No claim can be had on a monitor that never started (iceoryx2 refuses one), and no
+        // process will: its files go as they are, under the repair lock the sweep holds.
+        for file in [monitor.clone(), monitor_context(&monitor)] {
+            let _ = std::fs::remove_file(file);
+        }
+        return std::fs::remove_dir_all(dir).is_ok();
+    }
     let Some(path) = file_path(&monitor) else {
         return false;
     };
@@ -505,6 +543,52 @@ mod tests {
             .set_modified(SystemTime::now() - age)
             .unwrap();
         dir
+    }
+
+    /// Writes the file at `path` with `mode`, last changed `age` ago.
+    fn file_with(path: &Path, mode: u32, age: Duration) {
+        let file = File::create(path).unwrap();
+        file.set_modified(SystemTime::now() - age).unwrap();
+        file.set_permissions(std::fs::Permissions::from_mode(mode))
+            .unwrap();
+    }
+
+    #[test]
+    fn nodes_of_processes_killed_while_creating_themselves_are_orphaned() {
+        let old = ORPHAN_AFTER + Duration::from_secs(5);
+        // Killed writing its details: they stay locked (0600), and no monitor was made.
+        let locked = node_dir_with(&["iox2_1.port_tag"], Duration::ZERO);
+        file_with(&locked.join("iox2_node.details"), 0o600, old);
+        File::open(&locked)
+            .unwrap()
+            .set_modified(SystemTime::now() - old)
+            .unwrap();
+        assert!(is_orphaned_node_dir(&locked), "details left locked");
+        // Its details written (0400), a live node's, is not orphaned.
+        std::fs::set_permissions(
+            locked.join("iox2_node.details"),
+            std::fs::Permissions::from_mode(0o400),
+        )
+        .unwrap();
+        assert!(!is_orphaned_node_dir(&locked), "details unlocked");
+        // Killed creating its monitor: the monitor's context stays write-only (0200).
+        let id = locked.file_name().unwrap().to_string_lossy().into_owned();
+        let monitor = locked.with_file_name(format!("iox2_{id}.node_monitor"));
+        file_with(&monitor, 0o200, old);
+        file_with(&monitor_context(&monitor), 0o200, Duration::ZERO);
+        assert!(
+            !is_orphaned_node_dir(&locked),
+            "a monitor starting just now"
+        );
+        file_with(&monitor_context(&monitor), 0o200, old);
+        assert!(
+            is_orphaned_node_dir(&locked),
+            "a monitor starting for a minute"
+        );
+        assert_eq!(remove_orphaned(vec![locked.clone()]), 1);
+        assert!(!locked.exists() && !monitor.exists());
+        assert!(!monitor_context(&monitor).exists());
+        let _ = std::fs::remove_dir(locked.parent().unwrap());
     }
 
     #[test]
