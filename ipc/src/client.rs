@@ -272,8 +272,7 @@ where
         loop {
             // A dead server left registered would read as served; once a second, since a
             // look at every node costs each waiting client the number of nodes.
-            if clock.checked.elapsed() >= Duration::from_secs(1) {
-                clock.checked = Instant::now();
+            if clock.look_for_the_dead() {
                 cleanup_dead_nodes(node);
             }
             self.wait(node, &|| format!("{} to appear", self.peer), clock)?;
@@ -381,11 +380,8 @@ where
         // Dead servers are only noticed once someone cleans up after them: looked for among
         // this service's servers alone, since a look at every node costs each waiting client
         // the number of nodes (see `monitors`).
-        if clock.checked.elapsed() >= Duration::from_secs(1) {
-            clock.checked = Instant::now();
-            if self.a_server_died(node) {
-                cleanup_dead_nodes(node);
-            }
+        if clock.look_for_the_dead() && self.a_server_died(node) {
+            cleanup_dead_nodes(node);
         }
         let mut lost = false;
         for (index, response) in pending {
@@ -577,6 +573,16 @@ impl<'s> WaitClock<'s> {
             reported: now,
             checked: now,
         }
+    }
+
+    /// Whether a second has passed since this call last looked for dead nodes; if so, the
+    /// look is counted as taken now.
+    fn look_for_the_dead(&mut self) -> bool {
+        let due = self.checked.elapsed() >= Duration::from_secs(1);
+        if due {
+            self.checked = Instant::now();
+        }
+        due
     }
 }
 

@@ -70,15 +70,13 @@ fn locked_for(path: &Path) -> Option<Duration> {
 /// How long a file has been locked (since it was last written), if it is a locked static config.
 fn age_if_locked(metadata: &std::fs::Metadata) -> Option<Duration> {
     let locked = metadata.is_file() && metadata.permissions().mode() & 0o777 == LOCKED_MODE;
-    if !locked {
-        return None;
-    }
-    let written = metadata.modified().ok()?;
-    Some(
-        SystemTime::now()
-            .duration_since(written)
-            .unwrap_or(Duration::ZERO),
-    )
+    locked.then(|| age(metadata).unwrap_or(Duration::ZERO))
+}
+
+/// How long ago a file or directory last changed; `None` if unknown or in the future.
+fn age(metadata: &std::fs::Metadata) -> Option<Duration> {
+    let at = metadata.modified().ok()?;
+    SystemTime::now().duration_since(at).ok()
 }
 
 /// Opens (creating if need be) and takes irle's repair lock, trying for up to `patience`;
@@ -142,9 +140,8 @@ pub fn sweep_on_start() {
     let root = PathBuf::from(Config::global_config().global.root_path().to_string());
     let stamp = root.join(SWEPT_STAMP);
     let recent = std::fs::metadata(&stamp)
-        .and_then(|m| m.modified())
         .ok()
-        .and_then(|at| SystemTime::now().duration_since(at).ok())
+        .and_then(|m| age(&m))
         .is_some_and(|age| age < SWEEP_ON_START_EVERY);
     if recent {
         return;
@@ -231,13 +228,8 @@ fn is_orphaned_node_dir(dir: &Path) -> bool {
     let Some(id) = dir.file_name().and_then(|n| n.to_str()) else {
         return false;
     };
-    let untouched = std::fs::symlink_metadata(dir).is_ok_and(|m| {
-        m.is_dir()
-            && m.modified()
-                .ok()
-                .and_then(|at| SystemTime::now().duration_since(at).ok())
-                .is_some_and(|age| age >= ORPHAN_AFTER)
-    });
+    let untouched = std::fs::symlink_metadata(dir)
+        .is_ok_and(|m| m.is_dir() && age(&m).is_some_and(|age| age >= ORPHAN_AFTER));
     if id.is_empty() || !id.bytes().all(|b| b.is_ascii_digit()) || !untouched {
         return false;
     }
@@ -276,10 +268,7 @@ fn starting_for_ever(monitor: &Path) -> bool {
     std::fs::symlink_metadata(monitor_context(monitor)).is_ok_and(|m| {
         m.is_file()
             && m.permissions().mode() & 0o777 == 0o200
-            && m.modified()
-                .ok()
-                .and_then(|at| SystemTime::now().duration_since(at).ok())
-                .is_some_and(|age| age >= ORPHAN_AFTER)
+            && age(&m).is_some_and(|age| age >= ORPHAN_AFTER)
     })
 }
 
@@ -356,13 +345,7 @@ fn remove_still(paths: Vec<PathBuf>, stale: fn(&std::fs::Metadata) -> bool, what
 
 /// Whether a file is empty and was made at least [`STALE_AFTER`] ago.
 fn is_stale_and_empty(metadata: &std::fs::Metadata) -> bool {
-    metadata.is_file()
-        && metadata.len() == 0
-        && metadata
-            .modified()
-            .ok()
-            .and_then(|at| SystemTime::now().duration_since(at).ok())
-            .is_some_and(|age| age >= STALE_AFTER)
+    metadata.is_file() && metadata.len() == 0 && age(metadata).is_some_and(|age| age >= STALE_AFTER)
 }
 
 /// Removes the static config of `name` if its creator died while creating it, waiting up to
