@@ -52,7 +52,9 @@ pub struct Args {
     /// The page's port with --web (0: any free port; the URL is printed).
     #[arg(long, default_value_t = 8321, requires = "web")]
     pub port: u16,
-    /// With --stdin: the number of features to accept (default: any).
+    /// The number of features every question must have; a learner asking with another
+    /// number gets an error saying so (default: as many as --weights or --objective has, any
+    /// for --stdin, --human and --web).
     #[arg(long)]
     pub features: Option<usize>,
     /// Think this many milliseconds before each new answer (a person's pace; answers replayed
@@ -95,6 +97,12 @@ impl Args {
                 ));
             }
         };
+        if let Some(k) = self.features.filter(|k| *k != weights.len()) {
+            return Err(Error::Judge(format!(
+                "--features {k} but the weights have {} components",
+                weights.len()
+            )));
+        }
         let linear = LinearEvaluator::new(weights).with_indifference(self.indifference)?;
         if self.noise == 0.0 {
             return Ok((name, Box::new(linear)));

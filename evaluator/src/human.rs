@@ -32,7 +32,7 @@ pub struct HumanJudge<'a, W: Write> {
     lines: Receiver<String>,
     output: W,
     building: Building,
-    n_features: usize,
+    n_features: Option<usize>,
     waiting: Vec<Waiting>,
     asked: usize,
     stop: Box<dyn FnMut() -> bool + 'a>,
@@ -40,15 +40,15 @@ pub struct HumanJudge<'a, W: Write> {
 
 impl<'a, W: Write> HumanJudge<'a, W> {
     /// A judge reading answer lines from `lines` (closed: the person left), writing to
-    /// `output`, drawing behaviours on `building`; `stop` is asked while waiting whether to
-    /// give up (a termination signal).
+    /// `output`, drawing behaviours on `building`, taking questions of `n_features` features
+    /// (`None`: any); `stop` is asked while waiting whether to give up (a termination signal).
     pub fn new(
         lines: Receiver<String>,
         output: W,
         building: Building,
+        n_features: Option<usize>,
         stop: Box<dyn FnMut() -> bool + 'a>,
     ) -> Self {
-        let n_features = building.robots().first().map_or(0, |(_, m)| m.n_features());
         Self {
             lines,
             output,
@@ -104,7 +104,7 @@ impl<'a, W: Write> HumanJudge<'a, W> {
             }
             None => out.push_str("(the behaviours cannot be drawn: unknown robot or policy)\n"),
         }
-        let names: Vec<String> = mdp.map(|m| m.feature_names().to_vec()).unwrap_or_default();
+        let names = render::feature_names(mdp, question.first.len());
         out.push_str(&render::feature_table(
             &names,
             question.first.as_slice(),
@@ -155,7 +155,7 @@ pub fn stdin_lines() -> Receiver<String> {
 
 impl<W: Write> Judge for HumanJudge<'_, W> {
     fn n_features(&self) -> Option<usize> {
-        Some(self.n_features)
+        self.n_features
     }
 
     fn not_saved(&mut self, message: &str) {
@@ -244,7 +244,13 @@ mod tests {
             sender.send(line.to_string()).unwrap();
         }
         let mut screen = Vec::new();
-        let mut judge = HumanJudge::new(lines, &mut screen, building.clone(), Box::new(|| false));
+        let mut judge = HumanJudge::new(
+            lines,
+            &mut screen,
+            building.clone(),
+            None,
+            Box::new(|| false),
+        );
         judge.waiting(&[Waiting {
             learner: "walker-w1".into(),
             robot: "walker".into(),
@@ -280,13 +286,42 @@ mod tests {
         let building = Building::embedded_default().unwrap();
         let (sender, lines) = std::sync::mpsc::channel::<String>();
         drop(sender);
-        let mut judge = HumanJudge::new(lines, Vec::new(), building.clone(), Box::new(|| false));
+        let mut judge = HumanJudge::new(
+            lines,
+            Vec::new(),
+            building.clone(),
+            None,
+            Box::new(|| false),
+        );
         assert!(matches!(
             judge.judge(&question(&building)),
             Err(Error::Judge(_))
         ));
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let mut judge = HumanJudge::new(lines, Vec::new(), building.clone(), Box::new(|| true));
+        let mut judge =
+            HumanJudge::new(lines, Vec::new(), building.clone(), None, Box::new(|| true));
         assert_eq!(judge.judge(&question(&building)), Err(Error::Stopped));
+    }
+
+    #[test]
+    fn a_model_with_other_features_than_the_buildings_is_shown_with_numbered_features() {
+        let building = Building::embedded_default().unwrap();
+        let (_sender, lines) = std::sync::mpsc::channel::<String>();
+        let judge = HumanJudge::new(lines, Vec::new(), building.clone(), None, Box::new(|| true));
+        assert_eq!(judge.n_features(), None);
+        let mut question = question(&building);
+        question.robot = "taxi".into();
+        question.first = FeatureExpectations::new(vec![1.0, 0.0, 0.5, 2.0]).unwrap();
+        question.second = FeatureExpectations::new(vec![0.0, 1.0, 0.5, 2.0]).unwrap();
+        let screen = judge.show(&question);
+        for needle in ["feature 4", "cannot be drawn", "+1.0000"] {
+            assert!(
+                screen.contains(needle),
+                "{needle:?} missing from:\n{screen}"
+            );
+        }
+        let (_sender, lines) = std::sync::mpsc::channel::<String>();
+        let judge = HumanJudge::new(lines, Vec::new(), building, Some(4), Box::new(|| true));
+        assert_eq!(judge.n_features(), Some(4));
     }
 }

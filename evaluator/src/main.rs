@@ -25,13 +25,19 @@ fn judge<'n>(cli: &Args, node: &'n irle_ipc::IpcNode) -> Result<(String, Box<dyn
                 lines,
                 std::io::stdout(),
                 building,
+                cli.features,
                 Box::new(stop),
             );
             ("human".into(), Box::new(judge))
         }
         Answerer::Person => {
             let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
-            let judge = irle_evaluator::web::WebJudge::serve(cli.port, building, Box::new(stop))?;
+            let judge = irle_evaluator::web::WebJudge::serve(
+                cli.port,
+                building,
+                cli.features,
+                Box::new(stop),
+            )?;
             tracing::info!("answer in a browser at {}", judge.url());
             ("web".into(), Box::new(judge))
         }

@@ -84,18 +84,20 @@ fn lock(shared: &Shared) -> MutexGuard<'_, Board> {
 pub struct WebJudge<'a> {
     shared: Shared,
     building: Building,
-    n_features: usize,
+    n_features: Option<usize>,
     address: SocketAddr,
     token: Token,
     stop: Box<dyn FnMut() -> bool + 'a>,
 }
 
 impl<'a> WebJudge<'a> {
-    /// Serves the page on 127.0.0.1:`port` (0: any free port); `stop` is asked while waiting
-    /// for an answer whether to give up.
+    /// Serves the page on 127.0.0.1:`port` (0: any free port), drawing behaviours on
+    /// `building`, taking questions of `n_features` features (`None`: any); `stop` is asked
+    /// while waiting for an answer whether to give up.
     pub fn serve(
         port: u16,
         building: Building,
+        n_features: Option<usize>,
         stop: Box<dyn FnMut() -> bool + 'a>,
     ) -> Result<Self, Error> {
         let server = tiny_http::Server::http(("127.0.0.1", port))
@@ -116,7 +118,6 @@ impl<'a> WebJudge<'a> {
                 respond(&for_http, request, &gate);
             }
         });
-        let n_features = building.robots().first().map_or(0, |(_, m)| m.n_features());
         Ok(Self {
             shared,
             building,
@@ -151,11 +152,7 @@ impl<'a> WebJudge<'a> {
             progress: question.progress.to_string(),
             first_svg: svg(first, "behaviour 1"),
             second_svg: svg(second, "behaviour 2"),
-            features: mdp.map(|m| m.feature_names().to_vec()).unwrap_or_else(|| {
-                (1..=question.first.len())
-                    .map(|i| format!("feature {i}"))
-                    .collect()
-            }),
+            features: render::feature_names(mdp, question.first.len()),
             first: question.first.as_slice().to_vec(),
             second: question.second.as_slice().to_vec(),
         }
@@ -164,7 +161,7 @@ impl<'a> WebJudge<'a> {
 
 impl Judge for WebJudge<'_> {
     fn n_features(&self) -> Option<usize> {
-        Some(self.n_features)
+        self.n_features
     }
 
     fn waiting(&mut self, waiting: &[Waiting]) {

@@ -364,6 +364,14 @@ pub fn telling_start(building: &Building, mdp: &Mdp, first: &[u16], second: &[u1
         .unwrap_or(0)
 }
 
+/// The names of a question's `n` features: `mdp`'s when it has exactly `n`, else "feature i".
+pub fn feature_names(mdp: Option<&Mdp>, n: usize) -> Vec<String> {
+    match mdp {
+        Some(mdp) if mdp.n_features() == n => mdp.feature_names().to_vec(),
+        _ => (1..=n).map(|i| format!("feature {i}")).collect(),
+    }
+}
+
 /// Two feature-expectation vectors side by side with their difference, one row per feature.
 pub fn feature_table(names: &[String], first: &[f64], second: &[f64]) -> String {
     let mut out = format!(
