@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 13] = [
+const BAD_INPUT: [(&str, &str); 14] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -179,6 +179,10 @@ const BAD_INPUT: [(&str, &str); 13] = [
     ),
     ("irle-simulator --mdp grid", "is not NAME=FILE"),
     ("irle-simulator --mdp grid=MISSING", "missing.toml"),
+    (
+        "irle-evaluator --weights=1,2 --features 3",
+        "--features 3 but the weights have 2 components",
+    ),
 ];
 
 #[test]
@@ -198,6 +202,12 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
         assert!(!output.status.success(), "{line} succeeded");
         assert!(stderr.contains(expected), "{line}: {stderr}");
         assert!(!stderr.contains("panicked"), "{line} panicked: {stderr}");
+        let reason = stderr.trim_end().rsplit(": ").next().unwrap_or_default();
+        assert_eq!(
+            stderr.matches(reason).count(),
+            1,
+            "{line} repeats itself: {stderr}"
+        );
     }
 }
 

@@ -33,17 +33,17 @@ pub fn parse_experiment(text: &str) -> Result<String, String> {
 }
 
 /// A binary's exit: success, or the error and its causes on one line after the program's name
-/// (with `{:#}`, so an `anyhow` chain reads "what failed: why") and a non-zero code.
+/// (see [`chain`]) and a non-zero code.
 pub fn exit_code<E>(program: &str, result: Result<(), E>) -> std::process::ExitCode
 where
-    E: std::fmt::Display + AsRef<dyn std::error::Error + Send + Sync + 'static>,
+    E: AsRef<dyn std::error::Error + Send + Sync + 'static>,
 {
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(error) => {
             // The last word of a binary, not a log line: it is written whatever RUST_LOG says.
             use std::io::Write;
-            let _ = writeln!(std::io::stderr(), "{program}: {error:#}");
+            let _ = writeln!(std::io::stderr(), "{program}: {}", chain(error.as_ref()));
             if is_permanent(error.as_ref()) {
                 std::process::ExitCode::from(EXIT_PERMANENT)
             } else {
@@ -51,6 +51,22 @@ where
             }
         }
     }
+}
+
+/// `error` and its causes on one line, "what failed: why: ...", each cause once: one whose text
+/// an error before it already quotes (as "cannot read {path}: {source}" does) is not repeated.
+pub fn chain(error: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = error.to_string();
+    let mut cause = error.source();
+    while let Some(e) = cause {
+        let said = e.to_string();
+        if !text.contains(&said) {
+            text.push_str(": ");
+            text.push_str(&said);
+        }
+        cause = e.source();
+    }
+    text
 }
 
 /// The exit status of a process that failed for a reason a restart cannot change (a bad flag,
@@ -275,5 +291,28 @@ mod permanent_tests {
         assert!(is_permanent(&Outer(permanent("bad file"))));
         assert!(!is_permanent(&Error::CommandLine("x".into())));
         assert_eq!(permanent("bad file").to_string(), "bad file");
+    }
+
+    /// An error that quotes its cause, as `#[error("cannot read {path}: {source}")]` does.
+    #[derive(Debug, thiserror::Error)]
+    #[error("cannot read {path}: {source}")]
+    struct Quoting {
+        path: String,
+        source: std::io::Error,
+    }
+
+    #[test]
+    fn a_chain_names_each_cause_once() {
+        let missing = || std::io::Error::new(std::io::ErrorKind::NotFound, "no such file");
+        let quoting = Quoting {
+            path: "/m".into(),
+            source: missing(),
+        };
+        assert_eq!(chain(&quoting), "cannot read /m: no such file");
+        assert_eq!(chain(&Outer(permanent("bad file"))), "outer: bad file");
+        assert_eq!(
+            chain(&Outer(permanent(format!("x: {}", missing())))),
+            "outer: x: no such file"
+        );
     }
 }
