@@ -197,3 +197,39 @@ np.savez(sys.argv[1], data=data, indices=indices, indptr=indptr, shape=np.array(
     let read = irle_simulator::Mdp::from_file(&model).unwrap();
     assert_eq!(read.to_toml(), twin.to_toml());
 }
+
+/// `python -m irle_evaluator` refuses weights, an indifference or names that no learner could
+/// use with a one-line reason and exit status 2, as argparse does for any bad flag, never a
+/// traceback.
+#[test]
+fn the_python_evaluator_refuses_bad_flags_in_one_line() {
+    let python = venv_with_iceoryx2();
+    let cases = [
+        (vec!["--weights=1,x"], "is not comma-separated numbers"),
+        (vec!["--weights=nan,1"], "non-finite weight"),
+        (
+            vec!["--weights=1", "--indifference=-1"],
+            "finite and non-negative",
+        ),
+        (
+            vec!["--weights=1", "--experiment=a b"],
+            "experiment name 'a b' must be",
+        ),
+        (
+            vec!["--weights=1", "--name=x/y"],
+            "evaluator name 'x/y' must be",
+        ),
+    ];
+    for (flags, expected) in cases {
+        let output = crate::harness::run_with_timeout(
+            Command::new(&python)
+                .args(["-m", "irle_evaluator"])
+                .args(&flags),
+            std::time::Duration::from_secs(60),
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{flags:?}: {stderr}");
+        assert!(stderr.contains(expected), "{flags:?}: {stderr}");
+        assert!(!stderr.contains("Traceback"), "{flags:?}: {stderr}");
+    }
+}

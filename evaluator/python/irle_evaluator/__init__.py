@@ -188,8 +188,19 @@ def answer(request: VerdictRequest, judge: Callable[[Question], int], n_features
     return response(request.query_id, k, verdict, identity=identity)
 
 
+def check_name(what: str, text: str) -> str:
+    """`text` if it is a name irle's learners can ask for (1 to 64 characters of
+    [A-Za-z0-9_-], not starting with -), else a ValueError saying so."""
+    allowed = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
+    if not (1 <= len(text) <= NAME_LEN and set(text) <= allowed and not text.startswith("-")):
+        raise ValueError(f"{what} {text!r} must be 1 to 64 characters of [A-Za-z0-9_-], not starting with -")
+    return text
+
+
 def service_name(experiment: str, name: str) -> str:
     """The name of evaluator `name`'s verdict service in `experiment`."""
+    check_name("experiment name", experiment)
+    check_name("evaluator name", name)
     return f"irle/{experiment}/evaluator/{name}/verdict"
 
 
@@ -266,19 +277,43 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
         del declared
 
 
+def _weights(text: str) -> List[float]:
+    """`--weights`: comma-separated finite numbers, at most MAX_FEATURES of them."""
+    import argparse
+
+    try:
+        weights = [float(w) for w in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not comma-separated numbers (e.g. -0.1,-0.15,-0.75)")
+    if not all(math.isfinite(w) for w in weights):
+        raise argparse.ArgumentTypeError(f"{text!r} has a non-finite weight")
+    if len(weights) > MAX_FEATURES:
+        raise argparse.ArgumentTypeError(f"{len(weights)} weights, more than the {MAX_FEATURES} features a message holds")
+    return weights
+
+
 def main() -> int:
     """`python -m irle_evaluator --experiment E --name N --weights w1,w2,...`: a linear evaluator."""
     import argparse
 
-    parser = argparse.ArgumentParser(description="A linear irle evaluator in Python.")
-    parser.add_argument("--experiment", default="default")
-    parser.add_argument("--name", default="python")
-    parser.add_argument("--weights", required=True, help="comma-separated, e.g. -0.1,-0.15,-0.75")
-    parser.add_argument("--indifference", type=float, default=1e-10)
+    parser = argparse.ArgumentParser(
+        prog="python -m irle_evaluator",
+        description="A linear irle evaluator in Python: prefers the behaviour of the higher <w, mu>.",
+    )
+    parser.add_argument("--experiment", default="default", help="the learners' --experiment (default: default)")
+    parser.add_argument("--name", default="python", help="the evaluator's name, the learners' --evaluator (default: python)")
+    parser.add_argument("--weights", required=True, type=_weights, help="comma-separated, e.g. -0.1,-0.15,-0.75")
+    parser.add_argument("--indifference", type=float, default=1e-10, help="|<w, mu' - mu''>| below this is indifference (default 1e-10)")
     parser.add_argument("--max-clients", type=int, default=MAX_CLIENTS, help="the learners' --max-clients (default 64)")
     parser.add_argument("--max-nodes", type=int, default=MAX_NODES, help="the learners' --max-nodes (default 80)")
     args = parser.parse_args()
-    weights = [float(w) for w in args.weights.split(",")]
+    if not (math.isfinite(args.indifference) and args.indifference >= 0):
+        parser.error(f"--indifference {args.indifference} must be finite and non-negative")
+    try:
+        service_name(args.experiment, args.name)
+    except ValueError as error:
+        parser.error(str(error))
+    weights = args.weights
 
     def linear(question: Question) -> int:
         margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
