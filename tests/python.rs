@@ -233,3 +233,46 @@ fn the_python_evaluator_refuses_bad_flags_in_one_line() {
         assert!(!stderr.contains("Traceback"), "{flags:?}: {stderr}");
     }
 }
+
+/// The `models` helper refuses features that irle cannot take (out of [0, 1], not numbers, of
+/// changing or no length) with the call that gave them, before it writes anything.
+#[test]
+fn the_models_helper_names_the_call_whose_features_are_wrong() {
+    let python = venv_with(&["numpy"]);
+    let script = r#"
+import os, sys
+from irle_evaluator.models import write_npz
+
+class Env:   # two states, one action: 0 -> 1 (reward 1), 1 terminates
+    P = {0: {0: [(1.0, 1, 1.0, False)]}, 1: {0: [(1.0, 1, 0.0, True)]}}
+
+cases = [
+    (lambda s, a, n, r, t: (5.0,), "= [5.0]: 1 numbers in [0, 1] were expected"),
+    (lambda s, a, n, r, t: ("x",), "not a sequence of numbers"),
+    (lambda s, a, n, r, t: (1.0,) if s == 0 else (1.0, 0.0), "features(1, 0, 1, 0.0, True)"),
+    (lambda s, a, n, r, t: (), "1 to 64 features were expected"),
+]
+for features, expected in cases:
+    try:
+        write_npz(Env(), sys.argv[1], features, gamma=0.9)
+        sys.exit(f"written: {expected}")
+    except ValueError as error:
+        if expected not in str(error):
+            sys.exit(f"{error!r} does not say {expected!r}")
+    if os.path.exists(sys.argv[1]):
+        sys.exit("a file was written")
+print(write_npz(Env(), sys.argv[1], lambda s, a, n, r, t: (r,), gamma=0.9))
+"#;
+    let dir = crate::harness::TempDir::new(&crate::harness::unique("models-helper"));
+    let model = dir.0.join("two.npz");
+    let output = Command::new(&python)
+        .args(["-c", script])
+        .arg(&model)
+        .output()
+        .expect("python runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "1");
+    let read = irle_simulator::Mdp::from_file(&model).unwrap();
+    assert_eq!(read.n_features(), 1);
+}

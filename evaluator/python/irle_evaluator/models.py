@@ -19,6 +19,8 @@ every action stays and every feature is 0, as the episode's end is for the rewar
 is needed (``pip install numpy``); the environment's package is the user's.
 """
 
+from irle_evaluator import MAX_FEATURES
+
 __all__ = ["write_npz", "transitions"]
 
 
@@ -47,14 +49,18 @@ def _row(dynamics, state, action, features, k, end):
     successors = {}
     phi = [0.0] * k if k else None
     for probability, next_state, reward, terminated in dynamics[state][action]:
-        f = [float(x) for x in features(state, action, next_state, reward, terminated)]
+        call = f"features({state}, {action}, {next_state}, {reward}, {terminated})"
+        given = features(state, action, next_state, reward, terminated)
+        try:
+            f = [float(x) for x in given]
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{call} = {given!r}: not a sequence of numbers ({error})") from None
         if phi is None:
+            if not 1 <= len(f) <= MAX_FEATURES:
+                raise ValueError(f"{call} = {f}: 1 to {MAX_FEATURES} features were expected")
             k, phi = len(f), [0.0] * len(f)
         if len(f) != k or any(not (0.0 <= x <= 1.0) for x in f):
-            raise ValueError(
-                f"features({state}, {action}, {next_state}, {reward}, {terminated}) = {f}: "
-                f"{k} numbers in [0, 1] were expected"
-            )
+            raise ValueError(f"{call} = {f}: {k} numbers in [0, 1] were expected")
         target = end if terminated else int(next_state)
         successors[target] = successors.get(target, 0.0) + float(probability)
         phi = [total + probability * x for total, x in zip(phi, f)]
