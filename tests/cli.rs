@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 14] = [
+const BAD_INPUT: [(&str, &str); 16] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -179,6 +179,14 @@ const BAD_INPUT: [(&str, &str); 14] = [
     ),
     ("irle-simulator --mdp grid", "is not NAME=FILE"),
     ("irle-simulator --mdp grid=MISSING", "missing.toml"),
+    (
+        "irle reproduce --remote-evaluator w1=udp/10.0.0.2:7447",
+        "the bridge speaks tcp/ or tls/, not udp/",
+    ),
+    (
+        "irle-bridge import --evaluator w1 --connect nonsense",
+        "--connect nonsense: not PROTOCOL/HOST:PORT",
+    ),
     (
         "irle-evaluator --weights=1,2 --features 3",
         "--features 3 but the weights have 2 components",
@@ -290,6 +298,11 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
     let dir = TempDir::new(&unique("bad-experiments"));
     let learner = "[[learners]]\nrobot = \"walker\"\nevaluator = \"e\"\n";
     let cases = [
+        (
+            "port.toml",
+            "[[evaluators]]\nname = \"e\"\nremote = \"tcp/10.0.0.2:99999\"\n",
+            "remote \"tcp/10.0.0.2:99999\": \"99999\" is not a port",
+        ),
         (
             "nan.toml",
             "[[evaluators]]\nname = \"e\"\nweights = [nan, -0.5, -0.5]\n",

@@ -117,6 +117,28 @@ impl BridgeArgs {
     }
 }
 
+/// Why `endpoint` is not one the bridge can use (`tcp/HOST:PORT` or `tls/HOST:PORT`, as zenoh
+/// writes them, with an optional `?metadata` or `#config`), or `Ok`.
+pub fn check_endpoint(endpoint: &str) -> Result<(), String> {
+    let form = "not PROTOCOL/HOST:PORT, e.g. tcp/10.0.0.2:17447";
+    let Some((protocol, address)) = endpoint.split_once('/') else {
+        return Err(form.into());
+    };
+    if !["tcp", "tls"].contains(&protocol) {
+        return Err(format!("the bridge speaks tcp/ or tls/, not {protocol}/"));
+    }
+    let address = address.split(['?', '#']).next().unwrap_or_default();
+    let Some((host, port)) = address.rsplit_once(':') else {
+        return Err(form.into());
+    };
+    match port.parse::<u16>() {
+        Ok(port) if port > 0 && !host.is_empty() => Ok(()),
+        _ => Err(format!(
+            "{port:?} is not a port (1 to 65535), or the host is missing; {form}"
+        )),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -135,5 +157,28 @@ mod tests {
         carry.network = Some("-net".into());
         carry.answer_timeout = Some(12.5);
         assert_eq!(args.reparse().unwrap(), args);
+    }
+
+    #[test]
+    fn endpoints_are_checked_before_zenoh_sees_them() {
+        for good in [
+            "tcp/10.0.0.2:17447",
+            "tcp/[::1]:7447",
+            "tls/host.example:7447",
+            "tcp/127.0.0.1:7447#iface=lo",
+        ] {
+            assert_eq!(check_endpoint(good), Ok(()), "{good}");
+        }
+        for (bad, says) in [
+            ("nonsense", "not PROTOCOL/HOST:PORT"),
+            ("udp/10.0.0.2:7447", "not udp/"),
+            ("tcp/10.0.0.2", "not PROTOCOL/HOST:PORT"),
+            ("tcp/127.0.0.1:99999", "\"99999\" is not a port"),
+            ("tcp/:7447", "the host is missing"),
+            ("tcp/127.0.0.1:0", "\"0\" is not a port"),
+        ] {
+            let why = check_endpoint(bad).expect_err(bad);
+            assert!(why.contains(says), "{bad}: {why}");
+        }
     }
 }

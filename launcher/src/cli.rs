@@ -178,11 +178,7 @@ impl RemoteArg {
             .split_once('=')
             .ok_or_else(|| format!("{text:?} is not NAME=ENDPOINT (e.g. w1=tcp/10.0.0.2:17447)"))?;
         irle_common::cli::parse_experiment(name)?;
-        if !endpoint.contains('/') {
-            return Err(format!(
-                "{endpoint:?} is not a zenoh endpoint such as tcp/10.0.0.2:17447"
-            ));
-        }
+        irle_bridge::cli::check_endpoint(endpoint).map_err(|why| format!("{endpoint:?}: {why}"))?;
         Ok(Self {
             name: name.to_string(),
             endpoint: endpoint.to_string(),

@@ -209,12 +209,8 @@ fn remote_evaluator(
         ));
     }
     let endpoint = e.remote.clone().unwrap_or_default();
-    if !endpoint.contains('/') {
-        return Err(format!(
-            "evaluator {:?}: remote {endpoint:?} is not a zenoh endpoint such as tcp/10.0.0.2:17447",
-            e.name
-        ));
-    }
+    irle_bridge::cli::check_endpoint(&endpoint)
+        .map_err(|why| format!("evaluator {:?}: remote {endpoint:?}: {why}", e.name))?;
     let network = match &e.network {
         Some(n) => irle_common::cli::parse_experiment(n)
             .map_err(|m| format!("evaluator {:?} network: {m}", e.name))?,
