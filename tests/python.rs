@@ -261,7 +261,17 @@ for features, expected in cases:
             sys.exit(f"{error!r} does not say {expected!r}")
     if os.path.exists(sys.argv[1]):
         sys.exit("a file was written")
-print(write_npz(Env(), sys.argv[1], lambda s, a, n, r, t: (r,), gamma=0.9))
+one = lambda s, a, n, r, t: (r,)
+for names, expected in [(dict(action_names=["x", "y"]), "2 action names for 1 actions"),
+                        (dict(state_names=["a"]), "1 state names for 2 states")]:
+    try:
+        write_npz(Env(), sys.argv[1], one, gamma=0.9, **names)
+        sys.exit(f"written: {expected}")
+    except ValueError as error:
+        if expected not in str(error):
+            sys.exit(f"{error!r} does not say {expected!r}")
+print(write_npz(Env(), sys.argv[1], one, gamma=0.9, feature_names=["paid"],
+                state_names=["start", "goal"], action_names=["walk"]))
 "#;
     let dir = crate::harness::TempDir::new(&crate::harness::unique("models-helper"));
     let model = dir.0.join("two.npz");
@@ -275,4 +285,8 @@ print(write_npz(Env(), sys.argv[1], lambda s, a, n, r, t: (r,), gamma=0.9))
     assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "1");
     let read = irle_simulator::Mdp::from_file(&model).unwrap();
     assert_eq!(read.n_features(), 1);
+    // What a person judging it is shown (`irle-evaluator --web --mdp NAME=FILE`).
+    assert_eq!(read.feature_names(), ["paid"]);
+    assert_eq!(read.state_names(), ["start", "goal", "end"]);
+    assert_eq!(read.action_names(), ["walk"]);
 }

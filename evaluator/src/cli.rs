@@ -49,6 +49,11 @@ pub struct Args {
     /// behaviours, feature bars, answer buttons (keys 1, 2, =), the queue and the history.
     #[arg(long, conflicts_with_all = ["weights", "objective", "stdin", "noise", "human"])]
     pub web: bool,
+    /// With --human or --web: show the robot NAME's behaviours by the states, actions and
+    /// features of the MDP FILE (docs/mdp-format.md, e.g. the simulator's --mdp), listing the
+    /// states where the two behaviours differ; repeatable.
+    #[arg(long, value_name = "NAME=FILE", value_parser = irle_simulator::cli::ModelArg::parse)]
+    pub mdp: Vec<irle_simulator::cli::ModelArg>,
     /// The page's port with --web (0: any free port; the URL is printed).
     #[arg(long, default_value_t = 8321, requires = "web")]
     pub port: u16,
@@ -169,6 +174,10 @@ mod tests {
         let mut args = Args::parse_from(["irle-evaluator"]);
         args.web = true;
         args.port = 0;
+        args.features = Some(3);
+        args.mdp = ["taxi=/tmp/taxi.npz", "lake=/tmp/a=b.toml"]
+            .map(|m| irle_simulator::cli::ModelArg::parse(m).unwrap())
+            .to_vec();
         assert_eq!(args.reparse().unwrap(), args);
     }
 }

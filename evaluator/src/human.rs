@@ -1,13 +1,15 @@
-//! A person at a terminal as the judge: each question shows who asks, both behaviours drawn
-//! on the building, and the feature table; the person answers `1`, `2`, `=` or `?` (help).
+//! A person at a terminal as the judge: each question shows who asks, both behaviours (drawn
+//! on the building, or where they differ for a model of one's own), and the feature table; the person answers `1`, `2`, `=` or `?` (help).
 //! It works on plain standard input and output, so a script can drive it too.
 
 use crate::Error;
 use crate::judge::{Judge, Waiting};
+use crate::scene::{self, Scene, Seen};
 use irle_common::Verdict;
+use irle_common::wire::MAX_SHOWN_STATES;
 use irle_common::wire::VerdictQuestion;
-use irle_simulator::Building;
 use irle_simulator::render::{self, Behaviour};
+use irle_simulator::{Building, Mdp};
 use std::io::Write;
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::Duration;
@@ -31,7 +33,7 @@ const POLL: Duration = Duration::from_millis(200);
 pub struct HumanJudge<'a, W: Write> {
     lines: Receiver<String>,
     output: W,
-    building: Building,
+    scene: Scene,
     n_features: Option<usize>,
     waiting: Vec<Waiting>,
     asked: usize,
@@ -40,19 +42,20 @@ pub struct HumanJudge<'a, W: Write> {
 
 impl<'a, W: Write> HumanJudge<'a, W> {
     /// A judge reading answer lines from `lines` (closed: the person left), writing to
-    /// `output`, drawing behaviours on `building`, taking questions of `n_features` features
-    /// (`None`: any); `stop` is asked while waiting whether to give up (a termination signal).
+    /// `output`, showing behaviours as `scene` knows them, taking questions of `n_features`
+    /// features (`None`: any); `stop` is asked while waiting whether to give up (a termination
+    /// signal).
     pub fn new(
         lines: Receiver<String>,
         output: W,
-        building: Building,
+        scene: Scene,
         n_features: Option<usize>,
         stop: Box<dyn FnMut() -> bool + 'a>,
     ) -> Self {
         Self {
             lines,
             output,
-            building,
+            scene,
             n_features,
             waiting: Vec::new(),
             asked: 0,
@@ -82,29 +85,14 @@ impl<'a, W: Write> HumanJudge<'a, W> {
             question.progress
         ));
         let (first, second) = &question.actions;
-        let mdp = self.building.robot(&question.robot).ok();
-        let shown = mdp.and_then(|mdp| {
-            let a = Behaviour::new(&self.building, mdp, first)?;
-            let b = Behaviour::new(&self.building, mdp, second)?;
-            Some((mdp, a, b))
+        out.push_str(&match self.scene.robot(&question.robot) {
+            Seen::Drawn(building, mdp) => drawn(building, mdp, first, second),
+            Seen::Listed(mdp) => listed(mdp, first, second),
+            Seen::Unknown => UNKNOWN.to_string(),
         });
-        match shown {
-            Some((mdp, a, b)) => {
-                let start = render::telling_start(&self.building, mdp, first, second);
-                out.push_str(&format!(
-                    "Behaviour 1 (from room {}):\n{}",
-                    mdp.state_names()[start],
-                    a.text(start)
-                ));
-                out.push_str(&format!(
-                    "Behaviour 2 (from room {}):\n{}",
-                    mdp.state_names()[start],
-                    b.text(start)
-                ));
-            }
-            None => out.push_str("(the behaviours cannot be drawn: unknown robot or policy)\n"),
-        }
-        let names = render::feature_names(mdp, question.first.len());
+        let names = self
+            .scene
+            .feature_names(&question.robot, question.first.len());
         out.push_str(&render::feature_table(
             &names,
             question.first.as_slice(),
@@ -136,6 +124,54 @@ impl<'a, W: Write> HumanJudge<'a, W> {
             }
         }
     }
+}
+
+/// What is shown of a robot this judge does not know.
+const UNKNOWN: &str = "(the behaviours cannot be drawn: unknown robot or policy)\n";
+
+/// Both behaviours of a building's robot, as text on the building, from the first room where
+/// they differ.
+fn drawn(building: &Building, mdp: &Mdp, first: &[u16], second: &[u16]) -> String {
+    let (Some(a), Some(b)) = (
+        Behaviour::new(building, mdp, first),
+        Behaviour::new(building, mdp, second),
+    ) else {
+        return UNKNOWN.to_string();
+    };
+    let start = render::telling_start(building, mdp, first, second);
+    let room = &mdp.state_names()[start];
+    format!(
+        "Behaviour 1 (from room {room}):\n{}Behaviour 2 (from room {room}):\n{}",
+        a.text(start),
+        b.text(start)
+    )
+}
+
+/// Both behaviours of a model of one's own, as the states where their actions differ.
+fn listed(mdp: &Mdp, first: &[u16], second: &[u16]) -> String {
+    let Some(found) = scene::differences(mdp, first, second) else {
+        return format!(
+            "(the behaviours are not shown: they are sent for models of at most {MAX_SHOWN_STATES} states)\n"
+        );
+    };
+    if found.total == 0 {
+        return "The behaviours take the same action in every state.\n".into();
+    }
+    let shown = match found.total > found.shown.len() {
+        true => format!(", the first {} shown", found.shown.len()),
+        false => String::new(),
+    };
+    let mut out = format!(
+        "Where the behaviours differ ({}{shown}):\n  {:<16} {:<16} {:<16}\n",
+        irle_common::cli::count(found.total, "state"),
+        "state",
+        "behaviour 1",
+        "behaviour 2"
+    );
+    for [state, a, b] in &found.shown {
+        out.push_str(&format!("  {state:<16} {a:<16} {b:<16}\n"));
+    }
+    out
 }
 
 /// Reads standard input line by line on a thread of its own, so a waiting judge can still
@@ -247,7 +283,7 @@ mod tests {
         let mut judge = HumanJudge::new(
             lines,
             &mut screen,
-            building.clone(),
+            Scene::new(building.clone(), Vec::new()),
             None,
             Box::new(|| false),
         );
@@ -289,7 +325,7 @@ mod tests {
         let mut judge = HumanJudge::new(
             lines,
             Vec::new(),
-            building.clone(),
+            Scene::new(building.clone(), Vec::new()),
             None,
             Box::new(|| false),
         );
@@ -298,8 +334,13 @@ mod tests {
             Err(Error::Judge(_))
         ));
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let mut judge =
-            HumanJudge::new(lines, Vec::new(), building.clone(), None, Box::new(|| true));
+        let mut judge = HumanJudge::new(
+            lines,
+            Vec::new(),
+            Scene::new(building.clone(), Vec::new()),
+            None,
+            Box::new(|| true),
+        );
         assert_eq!(judge.judge(&question(&building)), Err(Error::Stopped));
     }
 
@@ -307,7 +348,13 @@ mod tests {
     fn a_model_with_other_features_than_the_buildings_is_shown_with_numbered_features() {
         let building = Building::embedded_default().unwrap();
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let judge = HumanJudge::new(lines, Vec::new(), building.clone(), None, Box::new(|| true));
+        let judge = HumanJudge::new(
+            lines,
+            Vec::new(),
+            Scene::new(building.clone(), Vec::new()),
+            None,
+            Box::new(|| true),
+        );
         assert_eq!(judge.n_features(), None);
         let mut question = question(&building);
         question.robot = "taxi".into();
@@ -321,7 +368,46 @@ mod tests {
             );
         }
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let judge = HumanJudge::new(lines, Vec::new(), building, Some(4), Box::new(|| true));
+        let judge = HumanJudge::new(
+            lines,
+            Vec::new(),
+            Scene::new(building, Vec::new()),
+            Some(4),
+            Box::new(|| true),
+        );
         assert_eq!(judge.n_features(), Some(4));
+    }
+
+    #[test]
+    fn a_model_of_ones_own_shows_where_the_behaviours_differ_by_its_names() {
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../docs/examples/two-states.toml"
+        ))
+        .unwrap();
+        let mdp = Mdp::from_toml_str("two-states.toml", &text).unwrap();
+        let building = Building::embedded_default().unwrap();
+        let scene = Scene::new(building.clone(), vec![("grid".into(), mdp)]);
+        let (_sender, lines) = std::sync::mpsc::channel::<String>();
+        let judge = HumanJudge::new(lines, Vec::new(), scene, None, Box::new(|| true));
+        let mut question = question(&building);
+        question.robot = "grid".into();
+        question.first = FeatureExpectations::new(vec![0.5]).unwrap();
+        question.second = FeatureExpectations::new(vec![0.25]).unwrap();
+        question.actions = (vec![0, 1], vec![0, 0]);
+        let screen = judge.show(&question);
+        for needle in [
+            "Where the behaviours differ (1 state)",
+            "go",
+            "stay",
+            "cost",
+        ] {
+            assert!(
+                screen.contains(needle),
+                "{needle:?} missing from:\n{screen}"
+            );
+        }
+        question.actions = (Vec::new(), Vec::new());
+        assert!(judge.show(&question).contains("at most 256 states"));
     }
 }

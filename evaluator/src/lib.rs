@@ -2,7 +2,7 @@
 //!
 //! [`LinearEvaluator`] is the paper's f_e = sign(<w_e, mu' - mu''>), with an indifference
 //! tolerance; [`judge`] has the judge trait and the noisy judge, [`stream`] the stdin/stdout one, [`human`] and [`web`] the terminal and
-//! browser front ends for a person, [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
+//! browser front ends for a person (showing what [`scene`] knows of each robot), [`queue`] the fair order of waiting questions, and [`ipc`] serves any judge
 //! as the `verdict` service; [`cli`] is the `irle-evaluator` command line. An evaluator sees only feature expectations, never a learner's polytope.
 
 pub mod cli;
@@ -12,6 +12,7 @@ pub mod judge;
 mod linear;
 pub mod log;
 pub mod queue;
+pub mod scene;
 pub mod stream;
 pub mod web;
 

@@ -9,32 +9,39 @@ use irle_evaluator::cli::Args;
 use irle_evaluator::ipc::Serving;
 use irle_evaluator::judge::{Answerer, Paced};
 use irle_evaluator::log::LoggedJudge;
+use irle_evaluator::scene::Scene;
 use irle_evaluator::{Judge, StreamJudge};
 use irle_simulator::Building;
 use std::process::ExitCode;
 use std::time::Duration;
+
+/// What a person's judge shows of each robot: `--building`'s robots and the models of `--mdp`.
+fn scene(cli: &Args) -> Result<Scene> {
+    let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
+    let models = irle_simulator::cli::load_models(&cli.mdp).map_err(permanent)?;
+    Ok(Scene::new(building, models))
+}
 
 /// The judge the flags ask for, and its default name.
 fn judge<'n>(cli: &Args, node: &'n irle_ipc::IpcNode) -> Result<(String, Box<dyn Judge + 'n>)> {
     let stop = move || !irle_ipc::pause(node, Duration::ZERO);
     Ok(match cli.answerer() {
         Answerer::Person if cli.human => {
-            let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
+            let scene = scene(cli)?;
             let lines = irle_evaluator::human::stdin_lines();
             let judge = irle_evaluator::human::HumanJudge::new(
                 lines,
                 std::io::stdout(),
-                building,
+                scene,
                 cli.features,
                 Box::new(stop),
             );
             ("human".into(), Box::new(judge))
         }
         Answerer::Person => {
-            let building = Building::load(cli.building.as_deref()).map_err(permanent)?;
             let judge = irle_evaluator::web::WebJudge::serve(
                 cli.port,
-                building,
+                scene(cli)?,
                 cli.features,
                 Box::new(stop),
             )?;

@@ -11,9 +11,9 @@
 
 use crate::Error;
 use crate::judge::{Judge, Waiting};
+use crate::scene::{self, Differences, Scene, Seen};
 use irle_common::Verdict;
 use irle_common::wire::VerdictQuestion;
-use irle_simulator::Building;
 use irle_simulator::render::{self, Behaviour};
 use serde::Serialize;
 use std::io::Read;
@@ -83,7 +83,7 @@ fn lock(shared: &Shared) -> MutexGuard<'_, Board> {
 /// The browser front end for a person.
 pub struct WebJudge<'a> {
     shared: Shared,
-    building: Building,
+    scene: Scene,
     n_features: Option<usize>,
     address: SocketAddr,
     token: Token,
@@ -91,12 +91,12 @@ pub struct WebJudge<'a> {
 }
 
 impl<'a> WebJudge<'a> {
-    /// Serves the page on 127.0.0.1:`port` (0: any free port), drawing behaviours on
-    /// `building`, taking questions of `n_features` features (`None`: any); `stop` is asked
+    /// Serves the page on 127.0.0.1:`port` (0: any free port), showing behaviours as `scene`
+    /// knows them, taking questions of `n_features` features (`None`: any); `stop` is asked
     /// while waiting for an answer whether to give up.
     pub fn serve(
         port: u16,
-        building: Building,
+        scene: Scene,
         n_features: Option<usize>,
         stop: Box<dyn FnMut() -> bool + 'a>,
     ) -> Result<Self, Error> {
@@ -120,7 +120,7 @@ impl<'a> WebJudge<'a> {
         });
         Ok(Self {
             shared,
-            building,
+            scene,
             n_features,
             address,
             token,
@@ -135,28 +135,65 @@ impl<'a> WebJudge<'a> {
 
     fn shown(&self, serial: u64, question: &VerdictQuestion) -> Shown {
         let (first, second) = &question.actions;
-        let mdp = self.building.robot(&question.robot).ok();
-        let svg = |actions: &[u16], label: &str| {
-            let mdp = mdp?;
-            let start = render::telling_start(&self.building, mdp, first, second);
-            let behaviour = Behaviour::new(&self.building, mdp, actions)?;
-            Some(behaviour.svg(
-                start,
-                &format!("{label}: {} ({})", question.robot, question.learner),
-            ))
+        let title = |label: &str| format!("{label}: {} ({})", question.robot, question.learner);
+        let (first_svg, second_svg) = match self.scene.robot(&question.robot) {
+            Seen::Drawn(building, mdp) => {
+                let start = render::telling_start(building, mdp, first, second);
+                let svg = |actions: &[u16], label: &str| {
+                    Some(Behaviour::new(building, mdp, actions)?.svg(start, &title(label)))
+                };
+                (svg(first, "behaviour 1"), svg(second, "behaviour 2"))
+            }
+            Seen::Listed(mdp) => match scene::differences(mdp, first, second) {
+                Some(found) => (
+                    Some(moves_html(&found, 1, &title("behaviour 1"))),
+                    Some(moves_html(&found, 2, &title("behaviour 2"))),
+                ),
+                None => (None, None),
+            },
+            Seen::Unknown => (None, None),
         };
         Shown {
             serial,
             learner: question.learner.clone(),
             robot: question.robot.clone(),
             progress: question.progress.to_string(),
-            first_svg: svg(first, "behaviour 1"),
-            second_svg: svg(second, "behaviour 2"),
-            features: render::feature_names(mdp, question.first.len()),
+            first_svg,
+            second_svg,
+            features: self
+                .scene
+                .feature_names(&question.robot, question.first.len()),
             first: question.first.as_slice().to_vec(),
             second: question.second.as_slice().to_vec(),
         }
     }
+}
+
+/// Behaviour `which` (1 or 2) of a model of one's own as an HTML table of its actions in the
+/// states where the two behaviours differ.
+fn moves_html(found: &Differences, which: usize, title: &str) -> String {
+    if found.total == 0 {
+        return format!(
+            "<p>{}: the same action in every state</p>",
+            render::escape(title)
+        );
+    }
+    let mut html = format!(
+        "<table class=\"moves\"><caption>{}</caption><tr><th>state</th><th>action</th></tr>",
+        render::escape(title)
+    );
+    for row in &found.shown {
+        let (state, action) = (render::escape(&row[0]), render::escape(&row[which]));
+        html.push_str(&format!("<tr><td>{state}</td><td>{action}</td></tr>"));
+    }
+    html.push_str("</table>");
+    let hidden = found.total - found.shown.len();
+    if hidden > 0 {
+        html.push_str(&format!(
+            "<p>and {hidden} more states where they differ</p>"
+        ));
+    }
+    html
 }
 
 impl Judge for WebJudge<'_> {
@@ -424,6 +461,29 @@ fn parse_answer(body: &str) -> Result<(u64, Verdict), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_model_of_ones_own_is_a_table_of_the_differing_states_escaped() {
+        let row = |state: &str, a: &str, b: &str| [state.to_string(), a.into(), b.into()];
+        let found = Differences {
+            shown: vec![row("s<1>", "left", "down"), row("s2", "up", "right&")],
+            total: 5,
+        };
+        let first = moves_html(&found, 1, "behaviour 1: lake (lake-env)");
+        assert!(
+            first.contains("<td>s&lt;1&gt;</td><td>left</td>"),
+            "{first}"
+        );
+        assert!(first.contains("<td>s2</td><td>up</td>"), "{first}");
+        assert!(first.contains("and 3 more states"), "{first}");
+        let second = moves_html(&found, 2, "behaviour 2");
+        assert!(second.contains("<td>right&amp;</td>"), "{second}");
+        let none = Differences {
+            shown: Vec::new(),
+            total: 0,
+        };
+        assert!(moves_html(&none, 1, "b").contains("the same action in every state"));
+    }
 
     #[test]
     fn answers_are_parsed_strictly() {

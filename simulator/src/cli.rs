@@ -43,6 +43,23 @@ impl ModelArg {
     }
 }
 
+/// The models of `--mdp` flags, by robot name, in the order given; a name given twice is an
+/// error.
+pub fn load_models(models: &[ModelArg]) -> Result<Vec<(String, crate::Mdp)>, crate::Error> {
+    let mut loaded: Vec<(String, crate::Mdp)> = Vec::new();
+    for ModelArg { name, path } in models {
+        if loaded.iter().any(|(known, _)| known == name) {
+            return Err(crate::Error::Invalid {
+                file: "--mdp".into(),
+                line: None,
+                message: format!("the robot {name:?} is named twice"),
+            });
+        }
+        loaded.push((name.clone(), crate::Mdp::from_file(path)?));
+    }
+    Ok(loaded)
+}
+
 impl serde::Serialize for ModelArg {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         let path = self

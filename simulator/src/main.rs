@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use irle_common::cli::permanent;
 use irle_common::services;
-use irle_simulator::cli::{Args, ModelArg};
+use irle_simulator::cli::Args;
 use irle_simulator::{Building, Mdp};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -21,14 +21,7 @@ fn run(cli: Args) -> Result<()> {
             .map(|(id, mdp)| (id.to_string(), mdp.clone()))
             .collect()
     } else {
-        let mut models = Vec::new();
-        for ModelArg { name, path } in &cli.mdp {
-            if models.iter().any(|(known, _)| known == name) {
-                Err(permanent(format!("--mdp names the robot {name:?} twice")))?;
-            }
-            models.push((name.clone(), Mdp::from_file(path).map_err(permanent)?));
-        }
-        models
+        irle_simulator::cli::load_models(&cli.mdp).map_err(permanent)?
     };
     let robots: Vec<(String, &Mdp)> = models.iter().map(|(n, m)| (n.clone(), m)).collect();
     let (experiment, transport) = (&cli.service.experiment, cli.service.transport());

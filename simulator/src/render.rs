@@ -387,6 +387,31 @@ pub fn feature_table(names: &[String], first: &[f64], second: &[f64]) -> String 
     out
 }
 
+/// The states where the policies `first` and `second` of `mdp` (an action index per state)
+/// take different actions, in order: each state's name and both actions' names; `None` when
+/// the actions do not fit the model.
+pub fn differences(mdp: &Mdp, first: &[u16], second: &[u16]) -> Option<Vec<[String; 3]>> {
+    let fits = |actions: &[u16]| {
+        actions.len() == mdp.n_states() && actions.iter().all(|a| usize::from(*a) < mdp.n_actions())
+    };
+    if !fits(first) || !fits(second) {
+        return None;
+    }
+    let action = |a: u16| mdp.action_names()[usize::from(a)].clone();
+    let differing = (0..mdp.n_states()).filter(|s| first[*s] != second[*s]);
+    Some(
+        differing
+            .map(|s| {
+                [
+                    mdp.state_names()[s].clone(),
+                    action(first[s]),
+                    action(second[s]),
+                ]
+            })
+            .collect(),
+    )
+}
+
 /// Text made safe for SVG and HTML.
 pub fn escape(text: &str) -> String {
     text.replace('&', "&amp;")

@@ -67,12 +67,14 @@ def _row(dynamics, state, action, features, k, end):
     return sorted(successors.items()), phi
 
 
-def write_npz(env, path, features, gamma=0.99, feature_names=None, state_names=None):
+def write_npz(env, path, features, gamma=0.99, feature_names=None, state_names=None, action_names=None):
     """Writes the dynamics of the discrete environment `env` as irle's ``.npz`` model at `path`.
 
     `features(state, action, next_state, reward, terminated)` gives the features of one
-    transition (numbers in [0, 1]); `gamma` is the discount factor in (0, 1). Returns the
-    number of features.
+    transition (numbers in [0, 1]); `gamma` is the discount factor in (0, 1). The names (of
+    the features, the states and the actions) are what a person judging in the browser or at
+    the terminal is shown (`irle-evaluator --web --mdp NAME=FILE`); by default "feature i",
+    "s<state>" and "a<action>". Returns the number of features.
     """
     import numpy as np
 
@@ -107,7 +109,13 @@ def write_npz(env, path, features, gamma=0.99, feature_names=None, state_names=N
             raise ValueError(f"{len(feature_names)} feature names for {k} features")
         names["feature_names"] = np.array(feature_names)
     states = list(state_names) if state_names is not None else [f"s{s}" for s in range(n_states)]
+    if len(states) != n_states:
+        raise ValueError(f"{len(states)} state names for {n_states} states")
     names["state_names"] = np.array(states + ["end"])
+    if action_names is not None:
+        if len(action_names) != n_actions:
+            raise ValueError(f"{len(action_names)} action names for {n_actions} actions")
+        names["action_names"] = np.array(action_names)
     np.savez(
         path,
         data=np.array(data, dtype=np.float64),
