@@ -101,7 +101,7 @@ pub enum Error {
         source: std::io::Error,
     },
     /// A state file could not be read or written.
-    #[error("{path}: {source}")]
+    #[error("the learner's state {path}: {source}")]
     StateIo {
         /// The file.
         path: std::path::PathBuf,

@@ -363,11 +363,30 @@ pub fn open(path: &Path, resume: bool, fresh: LearnerState) -> Result<Record, Er
     } else {
         (Vec::new(), None)
     };
+    check_writable(path)?;
     Ok(Record {
         recorded,
         judge,
         journal: journal(path, fresh),
     })
+}
+
+/// Fails unless a state can be saved at `path`, so a run that could not keep its answers
+/// stops before it asks anyone: makes and removes the temporary file a save writes first.
+fn check_writable(path: &Path) -> Result<(), Error> {
+    let io = |source| Error::StateIo {
+        path: path.to_path_buf(),
+        source,
+    };
+    let temporary = path.with_extension("tmp");
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(true)
+        .mode(0o600)
+        .open(&temporary)
+        .map_err(io)?;
+    std::fs::remove_file(&temporary).map_err(io)
 }
 
 /// Saves the learner's answers to `path` after each one, as `fresh` with them.
@@ -600,6 +619,32 @@ mod tests {
                 load(&path)
             );
         }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A state that cannot be saved stops the run before its first question, leaving nothing
+    /// behind where it can be saved.
+    #[test]
+    fn a_state_that_cannot_be_saved_is_refused_before_anything_is_asked() {
+        let missing = std::env::temp_dir()
+            .join(format!("irle-state-missing-{}", std::process::id()))
+            .join("learner.state");
+        let refused = open(&missing, false, state()).err().expect("no directory");
+        assert!(matches!(refused, Error::StateIo { .. }), "{refused}");
+        assert!(
+            refused.to_string().starts_with("the learner's state "),
+            "{refused}"
+        );
+        let dir = std::env::temp_dir().join(format!("irle-state-fresh-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("learner.state");
+        let record = open(&path, false, state()).unwrap();
+        assert!(record.recorded.is_empty());
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            0,
+            "left a file behind"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
