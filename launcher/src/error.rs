@@ -85,7 +85,7 @@ pub enum Error {
     #[error("bad launch plan: {0}")]
     Plan(String),
     /// The state directory or lock could not be used.
-    #[error("{path}: {source}")]
+    #[error("cannot use the state directory or lock {path}: {source}")]
     State {
         /// The file or directory.
         path: PathBuf,
