@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 16] = [
+const BAD_INPUT: [(&str, &str); 18] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -186,6 +186,14 @@ const BAD_INPUT: [(&str, &str); 16] = [
     (
         "irle-bridge import --evaluator w1 --connect nonsense",
         "--connect nonsense: not PROTOCOL/HOST:PORT",
+    ),
+    (
+        "irle-learner --robot r --evaluator e --features 65",
+        "65 is not in 1..=64",
+    ),
+    (
+        "irle-simulator --max-clients 100000",
+        "100000 is not in 1..=4096",
     ),
     (
         "irle-evaluator --weights=1,2 --features 3",
@@ -364,6 +372,20 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
             "{stderr}"
         );
     }
+    // More learners than any service takes: refused, saying to split the experiment.
+    let many = dir.0.join("many.toml");
+    let one = "[[learners]]\nrobot = \"walker\"\nevaluator = \"w1\"\n";
+    let names = (0..4097).map(|i| format!("{one}name = \"l{i}\"\n"));
+    std::fs::write(&many, names.collect::<String>()).unwrap();
+    let command = harness::experiment_command(&many, &unique("too-many"), |_, _, _| {});
+    let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success()
+            && stderr.contains("at most 4096 clients")
+            && stderr.contains("split the learners"),
+        "{stderr}"
+    );
 }
 
 /// A learner that fails before it has any estimate (nothing serves its simulator) says so in

@@ -23,6 +23,15 @@ pub fn count(count: usize, noun: &str) -> String {
     }
 }
 
+/// A whole number of at least 1 and at most `most` (a flag's count), or why not.
+pub fn parse_count(text: &str, most: usize) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if (1..=most).contains(&n) => Ok(n),
+        Ok(n) => Err(format!("{n} is not in 1..={most}")),
+        Err(e) => Err(format!("{text:?} is not a whole number: {e}")),
+    }
+}
+
 /// An experiment name: 1 to 64 characters of `[A-Za-z0-9_-]`, not starting with `-`.
 pub fn parse_experiment(text: &str) -> Result<String, String> {
     crate::RobotId::new(text)
@@ -299,6 +308,19 @@ mod permanent_tests {
     struct Quoting {
         path: String,
         source: std::io::Error,
+    }
+
+    #[test]
+    fn a_count_is_a_whole_number_in_range() {
+        assert_eq!(parse_count("64", 64), Ok(64));
+        assert_eq!(parse_count("1", 64), Ok(1));
+        assert_eq!(parse_count("0", 64), Err("0 is not in 1..=64".into()));
+        assert_eq!(parse_count("65", 64), Err("65 is not in 1..=64".into()));
+        assert!(
+            parse_count("-1", 64)
+                .unwrap_err()
+                .contains("not a whole number")
+        );
     }
 
     #[test]

@@ -7,6 +7,19 @@
 use irle_common::services::Limits;
 use std::time::Duration;
 
+/// The most clients a service takes: iceoryx2 0.10 takes about 3.5 s of system time to make a
+/// service's shared memory at 4096 (every client's slots in every process's mapping), and fails
+/// to make one at 32768.
+pub const MAX_CLIENTS: usize = 4096;
+
+/// The most processes a service takes (for [`MAX_CLIENTS`] learners and the other processes).
+pub const MAX_NODES: usize = 8192;
+
+/// A service limit of at least 1 and at most `MAX`.
+fn limit<const MAX: usize>(text: &str) -> Result<usize, String> {
+    irle_common::cli::parse_count(text, MAX)
+}
+
 /// The flags that say which services a process joins, how long it waits for peers, how it
 /// polls before it blocks, and where it writes its trace.
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
@@ -14,11 +27,12 @@ pub struct ServiceArgs {
     /// The experiment: every service name is namespaced by it, so experiments never cross.
     #[arg(long, default_value = DEFAULT_EXPERIMENT, value_parser = irle_common::cli::parse_experiment)]
     pub experiment: String,
-    /// Clients per service (learners sharing one evaluator); must be equal in every process.
-    #[arg(long, default_value_t = Limits::default().max_clients)]
+    /// Clients per service (learners sharing one evaluator), 1 to 4096; must be equal in every
+    /// process.
+    #[arg(long, default_value_t = Limits::default().max_clients, value_parser = limit::<MAX_CLIENTS>)]
     pub max_clients: usize,
-    /// Processes per service; must be equal in every process.
-    #[arg(long, default_value_t = Limits::default().max_nodes)]
+    /// Processes per service, 1 to 8192; must be equal in every process.
+    #[arg(long, default_value_t = Limits::default().max_nodes, value_parser = limit::<MAX_NODES>)]
     pub max_nodes: usize,
     /// Seconds to wait for a peer (a server to appear, an answer) before giving up.
     #[arg(long, default_value_t = DEFAULT_WAIT_TIMEOUT)]

@@ -555,6 +555,16 @@ fn check_limits(plan: &LaunchPlan) -> Result<(), Error> {
         return Ok(());
     };
     let enough = services::Limits::for_learners(learners);
+    let (most_clients, most_nodes) = (
+        irle_ipc::settings::MAX_CLIENTS,
+        irle_ipc::settings::MAX_NODES,
+    );
+    if enough.max_clients > most_clients || processes > most_nodes {
+        return Err(Error::Plan(format!(
+            "{problem}, and a service takes at most {most_clients} clients and {most_nodes} \
+             processes: split the learners into experiments of at most {most_clients}"
+        )));
+    }
     Err(Error::Plan(format!(
         "{problem}: pass --max-clients {} --max-nodes {} (the same to every process of this \
          experiment that you start yourself)",

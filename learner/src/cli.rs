@@ -38,8 +38,8 @@ pub struct Args {
     /// repeats; another seed shows how much a result owes to the draws.
     #[arg(long)]
     pub seed: Option<u64>,
-    /// The number of features.
-    #[arg(long, default_value_t = 3)]
+    /// The number of features, 1 to 64.
+    #[arg(long, default_value_t = 3, value_parser = feature_count)]
     pub features: usize,
     /// Which way the features count: `negative` (every weight at most 0, the paper's),
     /// `positive`, `any` (unknown: the learner finds out), or one of +, - and ? per feature
@@ -170,6 +170,11 @@ impl Args {
             (1..=self.features).map(|i| format!("f{i}")).collect()
         }
     }
+}
+
+/// `--features`: 1 to [`MAX_FEATURES`](irle_common::wire::MAX_FEATURES), as a message holds.
+fn feature_count(text: &str) -> Result<usize, String> {
+    irle_common::cli::parse_count(text, irle_common::wire::MAX_FEATURES)
 }
 
 #[cfg(test)]
