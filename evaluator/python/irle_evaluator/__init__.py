@@ -292,6 +292,22 @@ def _weights(text: str) -> List[float]:
     return weights
 
 
+def _count(most: int):
+    """An argparse type: a whole number from 1 to `most` (irle's service limits)."""
+    import argparse
+
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+        if not 1 <= n <= most:
+            raise argparse.ArgumentTypeError(f"{n} is not in 1..={most}")
+        return n
+
+    return parse
+
+
 def main() -> int:
     """`python -m irle_evaluator --experiment E --name N --weights w1,w2,...`: a linear evaluator."""
     import argparse
@@ -304,8 +320,8 @@ def main() -> int:
     parser.add_argument("--name", default="python", help="the evaluator's name, the learners' --evaluator (default: python)")
     parser.add_argument("--weights", required=True, type=_weights, help="comma-separated, e.g. -0.1,-0.15,-0.75")
     parser.add_argument("--indifference", type=float, default=1e-10, help="|<w, mu' - mu''>| below this is indifference (default 1e-10)")
-    parser.add_argument("--max-clients", type=int, default=MAX_CLIENTS, help="the learners' --max-clients (default 64)")
-    parser.add_argument("--max-nodes", type=int, default=MAX_NODES, help="the learners' --max-nodes (default 80)")
+    parser.add_argument("--max-clients", type=_count(4096), default=MAX_CLIENTS, help="the learners' --max-clients (default 64)")
+    parser.add_argument("--max-nodes", type=_count(8192), default=MAX_NODES, help="the learners' --max-nodes (default 80)")
     args = parser.parse_args()
     if not (math.isfinite(args.indifference) and args.indifference >= 0):
         parser.error(f"--indifference {args.indifference} must be finite and non-negative")
