@@ -189,9 +189,8 @@ fn moves_html(found: &Differences, which: usize, title: &str) -> String {
     html.push_str("</table>");
     let hidden = found.total - found.shown.len();
     if hidden > 0 {
-        html.push_str(&format!(
-            "<p>and {hidden} more states where they differ</p>"
-        ));
+        let more = irle_common::cli::count(hidden, "more state");
+        html.push_str(&format!("<p>and {more} where they differ</p>"));
     }
     html
 }
