@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 18] = [
+const BAD_INPUT: [(&str, &str); 19] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -186,6 +186,10 @@ const BAD_INPUT: [(&str, &str); 18] = [
     (
         "irle-bridge import --evaluator w1 --connect nonsense",
         "--connect nonsense: not PROTOCOL/HOST:PORT",
+    ),
+    (
+        "irle reproduce --in-process --strategy split --sign=+,?,-",
+        "objective w1's weights count the other way on walk: give --sign any",
     ),
     (
         "irle-learner --robot r --evaluator e --features 65",
@@ -310,6 +314,11 @@ fn bad_experiment_files_are_refused_before_anything_starts() {
             "port.toml",
             "[[evaluators]]\nname = \"e\"\nremote = \"tcp/10.0.0.2:99999\"\n",
             "remote \"tcp/10.0.0.2:99999\": \"99999\" is not a port",
+        ),
+        (
+            "sign.toml",
+            "[[evaluators]]\nname = \"e\"\nweights = [-0.5, 0.25, -0.25]\n",
+            "the sign negative, but evaluator \"e\"'s weights count the other way on door: give sign = \"any\"",
         ),
         (
             "nan.toml",

@@ -59,6 +59,7 @@ type Reproduced = (
 fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> Result<(), Error> {
     check_reproduce_flags(args)?;
     let building = Building::load(args.building.as_deref())?;
+    experiment::check_objectives_fit(&building, &args.sign)?;
     let trace_dir = TraceDir::create(&args.service.experiment).map_err(Error::Trace)?;
     let (tables, processes, stages) = if args.in_process {
         reproduce_in_process(args, &building, &trace_dir)?

@@ -77,6 +77,39 @@ impl Learning {
     }
 }
 
+/// What to tell a user whose sign an evaluator's true weights contradict, `theirs` being those
+/// weights' signs, as a setting of an experiment file (`in_file`) or a flag.
+pub fn give_the_sign(theirs: &str, in_file: bool) -> String {
+    let [any, these] = match in_file {
+        true => ["sign = \"any\"".to_string(), format!("sign = \"{theirs}\"")],
+        false => ["--sign any".to_string(), format!("--sign={theirs}")],
+    };
+    format!(
+        "give {any} to learn which way the features count, or {these} (the signs of those weights)"
+    )
+}
+
+/// Refuses a sign that the building's objectives, the evaluators of the paper's experiment,
+/// contradict: its learners would search where their evaluators are not, and their answers may
+/// well not show it.
+pub fn check_objectives_fit(building: &Building, sign: &WeightSign) -> Result<(), Error> {
+    let names = building
+        .robots()
+        .first()
+        .map(|(_, mdp)| mdp.feature_names().to_vec())
+        .unwrap_or_default();
+    for (id, weights) in building.objectives() {
+        if let Some((against, theirs)) = sign.against(weights.as_slice(), &names) {
+            return Err(Error::Usage(format!(
+                "--sign {sign}: objective {id}'s weights count the other way on {}: {}",
+                against.join(", "),
+                give_the_sign(&theirs, false)
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// One learning run in this process: `robot` learns objective `objective`.
 pub fn learn_in_process(
     building: &Building,

@@ -132,6 +132,9 @@ pub fn load(
         }
     }
     let learners = learners(&raw.learners, &robots, &sign).map_err(fail)?;
+    for learner in &learners {
+        check_sign(learner, &raw.evaluators, &robots).map_err(fail)?;
+    }
     let plan = LaunchPlan {
         service: service.clone(),
         bin_dir,
@@ -315,6 +318,41 @@ fn check_weight_count(
         }
     }
     Ok(())
+}
+
+/// A learner whose evaluator the file gives weights (or a building objective) must be told
+/// signs those weights have: otherwise the learner searches where its evaluator is not, and its
+/// answers may well not show it.
+fn check_sign(
+    learner: &LearnerSpec,
+    evaluators: &[RawEvaluator],
+    robots: &Robots,
+) -> Result<(), String> {
+    let Some(e) = evaluators.iter().find(|e| e.name == learner.args.evaluator) else {
+        return Ok(());
+    };
+    let weights = match (&e.weights, &e.objective, &robots.building) {
+        (Some(weights), _, _) => weights.clone(),
+        (None, Some(objective), Some(building)) => building
+            .objectives()
+            .iter()
+            .find(|(id, _)| id.as_str() == objective)
+            .map_or_else(Vec::new, |(_, w)| w.as_slice().to_vec()),
+        _ => return Ok(()),
+    };
+    let names = &learner.args.feature_names;
+    let Some((against, theirs)) = learner.args.sign.against(&weights, names) else {
+        return Ok(());
+    };
+    Err(format!(
+        "learner {:?} is told the sign {}, but evaluator {:?}'s weights count the other way on \
+         {}: {}",
+        learner.name,
+        learner.args.sign,
+        e.name,
+        against.join(", "),
+        crate::experiment::give_the_sign(&theirs, true)
+    ))
 }
 
 /// The learners of the file: known robots, known strategies, unique valid names.

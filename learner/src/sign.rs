@@ -43,6 +43,15 @@ impl FeatureSign {
         }
     }
 
+    /// Whether a weight of `weight` counts this way (0 counts every way).
+    pub fn admits(self, weight: f64) -> bool {
+        match self {
+            FeatureSign::Positive => weight >= 0.0,
+            FeatureSign::Negative => weight <= 0.0,
+            FeatureSign::Unknown => true,
+        }
+    }
+
     /// The sign of `symbol` (`+`, `-` or `?`).
     fn of_symbol(symbol: &str) -> Option<Self> {
         match symbol.trim() {
@@ -102,6 +111,34 @@ impl WeightSign {
                      per feature, e.g. +,-,?)"
                 )
             })
+    }
+
+    /// The features (by `names`) on which `weights`, an evaluator's true weights, count the
+    /// other way than these signs say, and the signs those weights have (`+`, `-`, `?` for 0);
+    /// `None` when they fit.
+    pub fn against(&self, weights: &[f64], names: &[String]) -> Option<(Vec<String>, String)> {
+        let signs = self.of(weights.len()).ok()?;
+        let against: Vec<String> = (signs.each().iter().zip(weights).enumerate())
+            .filter(|(_, (sign, w))| !sign.admits(**w))
+            .map(|(i, _)| {
+                names
+                    .get(i)
+                    .cloned()
+                    .unwrap_or_else(|| format!("feature {}", i + 1))
+            })
+            .collect();
+        if against.is_empty() {
+            return None;
+        }
+        let theirs: Vec<&str> = weights
+            .iter()
+            .map(|w| match w.partial_cmp(&0.0) {
+                Some(std::cmp::Ordering::Greater) => "+",
+                Some(std::cmp::Ordering::Less) => "-",
+                _ => "?",
+            })
+            .collect();
+        Some((against, theirs.join(",")))
     }
 
     /// These signs for `n_features` features, or why they do not fit.
@@ -353,6 +390,14 @@ fn normalised(w: Vec<f64>) -> Vec<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_sign_admits_its_weights_and_zero() {
+        use FeatureSign::*;
+        assert!(Positive.admits(0.5) && Positive.admits(0.0) && !Positive.admits(-0.5));
+        assert!(Negative.admits(-0.5) && Negative.admits(0.0) && !Negative.admits(0.5));
+        assert!(Unknown.admits(0.5) && Unknown.admits(-0.5));
+    }
 
     #[test]
     fn signs_parse_print_and_fit_the_features() {
