@@ -100,8 +100,12 @@ impl<'a> WebJudge<'a> {
         n_features: Option<usize>,
         stop: Box<dyn FnMut() -> bool + 'a>,
     ) -> Result<Self, Error> {
-        let server = tiny_http::Server::http(("127.0.0.1", port))
-            .map_err(|e| Error::Judge(format!("cannot serve the page on 127.0.0.1:{port}: {e}")))?;
+        let server = tiny_http::Server::http(("127.0.0.1", port)).map_err(|e| {
+            Error::Judge(format!(
+                "cannot serve the page on 127.0.0.1:{port}: {e} (--port P serves it on another \
+                     port; 0 takes any free one)"
+            ))
+        })?;
         let address = server
             .server_addr()
             .to_ip()
