@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 19] = [
+const BAD_INPUT: [(&str, &str); 20] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -198,6 +198,10 @@ const BAD_INPUT: [(&str, &str); 19] = [
     (
         "irle-simulator --max-clients 100000",
         "100000 is not in 1..=4096",
+    ),
+    (
+        "irle-evaluator --weights=1,2 --mdp g=x.npz",
+        "the following required arguments were not provided",
     ),
     (
         "irle-evaluator --weights=1,2 --features 3",

@@ -11,6 +11,7 @@ use std::path::PathBuf;
 /// 0 (indifferent) or -1 (prefer mu'').
 #[derive(Debug, Clone, PartialEq, clap::Parser, serde::Serialize)]
 #[command(name = "irle-evaluator", version)]
+#[command(group(clap::ArgGroup::new("person").args(["human", "web"])))]
 pub struct Args {
     /// The experiment, service limits and trace file.
     #[command(flatten)]
@@ -52,7 +53,12 @@ pub struct Args {
     /// With --human or --web: show the robot NAME's behaviours by the states, actions and
     /// features of the MDP FILE (docs/mdp-format.md, e.g. the simulator's --mdp), listing the
     /// states where the two behaviours differ; repeatable.
-    #[arg(long, value_name = "NAME=FILE", value_parser = irle_simulator::cli::ModelArg::parse)]
+    #[arg(
+        long,
+        value_name = "NAME=FILE",
+        value_parser = irle_simulator::cli::ModelArg::parse,
+        requires = "person"
+    )]
     pub mdp: Vec<irle_simulator::cli::ModelArg>,
     /// The page's port with --web (0: any free port; the URL is printed).
     #[arg(long, default_value_t = 8321, requires = "web")]
