@@ -9,7 +9,7 @@ use crate::strategy::Strategy;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Backend {
-    /// The vertex-free learner above [`VERTEX_FREE_ABOVE`] features for the strategies it
+    /// The vertex-free learner above 8 features (`VERTEX_FREE_ABOVE`) for the strategies it
     /// runs, else the vertex list (never in a report: it is resolved before the run).
     Auto,
     /// The Incremental Feasibility Algorithm over W's vertex list: an exact regret bound
