@@ -253,6 +253,19 @@ mod tests {
     use super::*;
     use irle_common::FeatureExpectations;
 
+    /// A judge of the embedded building and `models`, writing to a buffer, taking questions of
+    /// `n_features`, that is told to stop when `stop`.
+    fn judge_of(
+        lines: Receiver<String>,
+        models: Vec<(String, Mdp)>,
+        n_features: Option<usize>,
+        stop: bool,
+    ) -> HumanJudge<'static, Vec<u8>> {
+        let building = Building::embedded_default().unwrap();
+        let scene = Scene::new(building, models);
+        HumanJudge::new(lines, Vec::new(), scene, n_features, Box::new(move || stop))
+    }
+
     fn question(building: &Building) -> VerdictQuestion {
         let mdp = building.robot("puller").unwrap();
         let n = mdp.n_states();
@@ -322,25 +335,13 @@ mod tests {
         let building = Building::embedded_default().unwrap();
         let (sender, lines) = std::sync::mpsc::channel::<String>();
         drop(sender);
-        let mut judge = HumanJudge::new(
-            lines,
-            Vec::new(),
-            Scene::new(building.clone(), Vec::new()),
-            None,
-            Box::new(|| false),
-        );
+        let mut judge = judge_of(lines, Vec::new(), None, false);
         assert!(matches!(
             judge.judge(&question(&building)),
             Err(Error::Judge(_))
         ));
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let mut judge = HumanJudge::new(
-            lines,
-            Vec::new(),
-            Scene::new(building.clone(), Vec::new()),
-            None,
-            Box::new(|| true),
-        );
+        let mut judge = judge_of(lines, Vec::new(), None, true);
         assert_eq!(judge.judge(&question(&building)), Err(Error::Stopped));
     }
 
@@ -348,13 +349,7 @@ mod tests {
     fn a_model_with_other_features_than_the_buildings_is_shown_with_numbered_features() {
         let building = Building::embedded_default().unwrap();
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let judge = HumanJudge::new(
-            lines,
-            Vec::new(),
-            Scene::new(building.clone(), Vec::new()),
-            None,
-            Box::new(|| true),
-        );
+        let judge = judge_of(lines, Vec::new(), None, true);
         assert_eq!(judge.n_features(), None);
         let mut question = question(&building);
         question.robot = "taxi".into();
@@ -368,13 +363,7 @@ mod tests {
             );
         }
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
-        let judge = HumanJudge::new(
-            lines,
-            Vec::new(),
-            Scene::new(building, Vec::new()),
-            Some(4),
-            Box::new(|| true),
-        );
+        let judge = judge_of(lines, Vec::new(), Some(4), true);
         assert_eq!(judge.n_features(), Some(4));
     }
 

@@ -202,13 +202,7 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
         })?;
     let bytes = frame(STATE_VERSION, &payload);
     let temporary = path.with_extension("tmp");
-    let mut file = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(0o600)
-        .open(&temporary)
-        .map_err(io)?;
+    let mut file = create_owner_only(&temporary).map_err(io)?;
     file.write_all(&bytes).map_err(io)?;
     file.sync_all().map_err(io)?;
     std::fs::rename(&temporary, path).map_err(io)?;
@@ -379,14 +373,18 @@ fn check_writable(path: &Path) -> Result<(), Error> {
         source,
     };
     let temporary = path.with_extension("tmp");
+    create_owner_only(&temporary).map_err(io)?;
+    std::fs::remove_file(&temporary).map_err(io)
+}
+
+/// `path` created (or emptied) for writing, readable by its owner only.
+fn create_owner_only(path: &Path) -> std::io::Result<std::fs::File> {
     std::fs::OpenOptions::new()
         .write(true)
         .create(true)
         .truncate(true)
         .mode(0o600)
-        .open(&temporary)
-        .map_err(io)?;
-    std::fs::remove_file(&temporary).map_err(io)
+        .open(path)
 }
 
 /// Saves the learner's answers to `path` after each one, as `fresh` with them.
