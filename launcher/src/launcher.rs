@@ -528,6 +528,7 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
         }
     }
     check_limits(plan)?;
+    check_text(plan)?;
     let remote = !plan.remote_evaluators.is_empty() || plan.remote_simulator.is_some();
     let bridge = plan.bin_dir.join("irle-bridge");
     if remote && !bridge.exists() {
@@ -535,6 +536,37 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
             "a remote service needs {}: build it with `cargo build --release --workspace`",
             bridge.display()
         ));
+    }
+    Ok(())
+}
+
+/// Refuses a plan that cannot be written as its processes' command lines (a path that is not
+/// UTF-8: irle passes paths to its processes as text), naming the path, before anything starts.
+fn check_text(plan: &LaunchPlan) -> Result<(), Error> {
+    let flags = |who: &str, words: Result<Vec<String>, irle_common::Error>| {
+        words
+            .map(|_| ())
+            .map_err(|e| Error::Plan(format!("the command line of {who}: {e}")))
+    };
+    flags("the simulator", plan.simulator.to_args())?;
+    for e in &plan.evaluators {
+        flags(&format!("evaluator {}", e.name), e.args.to_args())?;
+    }
+    for l in &plan.learners {
+        flags(&format!("learner {}", l.name), l.args.to_args())?;
+    }
+    let state_dir = plan.durability.as_ref().map(|d| d.state_dir.as_path());
+    let paths = [
+        ("--state-dir", state_dir),
+        ("the trace directory", Some(&*plan.trace_dir)),
+    ];
+    for (what, path) in paths {
+        if let Some(path) = path.filter(|p| p.to_str().is_none()) {
+            return Err(Error::Plan(format!(
+                "{what} {} is not UTF-8, and irle passes paths to its processes as text",
+                path.display()
+            )));
+        }
     }
     Ok(())
 }

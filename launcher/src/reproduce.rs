@@ -380,6 +380,46 @@ mod tests {
         assert!(plan.learners.iter().all(|l| l.args.seed == Some(5)));
     }
 
+    /// A plan whose paths cannot be written as its processes' flags is refused by `validate`,
+    /// before anything starts, naming the path.
+    #[test]
+    fn a_path_that_is_not_utf8_is_refused_before_anything_starts() {
+        use std::os::unix::ffi::OsStrExt;
+        let building = Building::embedded_default().unwrap();
+        let not_text = std::path::PathBuf::from(std::ffi::OsStr::from_bytes(b"/tmp/\xffdir"));
+        let plan = |bad_state: bool, bad_building: bool| {
+            let mut plan = paper_plan(
+                &building,
+                bad_building.then_some(not_text.as_path()),
+                &ServiceArgs::default(),
+                &PaperOptions::default(),
+                std::env::temp_dir(),
+            );
+            plan.durability = Some(crate::launcher::Durability {
+                state_dir: if bad_state {
+                    not_text.clone()
+                } else {
+                    std::env::temp_dir()
+                },
+                resume: false,
+                keep: false,
+                max_restarts: 0,
+            });
+            crate::launcher::validate(&plan).map_err(|e| e.to_string())
+        };
+        assert_eq!(plan(false, false), Ok(()));
+        let state = plan(true, false).unwrap_err();
+        assert!(
+            state.contains("--state-dir /tmp/") && state.contains("is not UTF-8"),
+            "{state}"
+        );
+        let building = plan(false, true).unwrap_err();
+        assert!(
+            building.contains("the command line of the simulator"),
+            "{building}"
+        );
+    }
+
     /// A directory whose launcher is gone is swept; a running launcher's is not.
     #[test]
     fn trace_directories_of_killed_launchers_are_swept() {
