@@ -557,7 +557,7 @@ fn check_text(plan: &LaunchPlan) -> Result<(), Error> {
     }
     let state_dir = plan.durability.as_ref().map(|d| d.state_dir.as_path());
     let paths = [
-        ("--state-dir", state_dir),
+        ("the state directory", state_dir),
         ("the trace directory", Some(&*plan.trace_dir)),
     ];
     for (what, path) in paths {

@@ -410,7 +410,7 @@ mod tests {
         assert_eq!(plan(false, false), Ok(()));
         let state = plan(true, false).unwrap_err();
         assert!(
-            state.contains("--state-dir /tmp/") && state.contains("is not UTF-8"),
+            state.contains("the state directory /tmp/") && state.contains("is not UTF-8"),
             "{state}"
         );
         let building = plan(false, true).unwrap_err();
