@@ -130,12 +130,7 @@ impl Args {
     fn objective_weights(&self, objective: &str) -> Result<Weights, Error> {
         let building =
             Building::load(self.building.as_deref()).map_err(|e| Error::Judge(e.to_string()))?;
-        let found = building
-            .objectives()
-            .iter()
-            .find(|(id, _)| id.as_str() == objective)
-            .map(|(_, w)| w.clone());
-        found.ok_or_else(|| {
+        building.objective(objective).cloned().ok_or_else(|| {
             let known: Vec<String> = building
                 .objectives()
                 .iter()

@@ -1,5 +1,6 @@
 //! A person at a terminal as the judge: each question shows who asks, both behaviours (drawn
-//! on the building, or where they differ for a model of one's own), and the feature table; the person answers `1`, `2`, `=` or `?` (help).
+//! on the building, or where they differ for a model of one's own), and the feature table;
+//! the person answers `1`, `2`, `=` or `?` (help).
 //! It works on plain standard input and output, so a script can drive it too.
 
 use crate::Error;

@@ -243,11 +243,7 @@ fn local_evaluator(
                     e.name
                 ));
             };
-            if !building
-                .objectives()
-                .iter()
-                .any(|(id, _)| id.as_str() == objective)
-            {
+            if building.objective(objective).is_none() {
                 return Err(format!(
                     "evaluator {:?}: the building has no objective {objective:?}",
                     e.name
@@ -333,11 +329,10 @@ fn check_sign(
     };
     let weights = match (&e.weights, &e.objective, &robots.building) {
         (Some(weights), _, _) => weights.clone(),
-        (None, Some(objective), Some(building)) => building
-            .objectives()
-            .iter()
-            .find(|(id, _)| id.as_str() == objective)
-            .map_or_else(Vec::new, |(_, w)| w.as_slice().to_vec()),
+        (None, Some(objective), Some(building)) => match building.objective(objective) {
+            Some(weights) => weights.as_slice().to_vec(),
+            None => return Ok(()),
+        },
         _ => return Ok(()),
     };
     let names = &learner.args.feature_names;

@@ -160,6 +160,12 @@ impl Building {
     pub fn objectives(&self) -> &[(ObjectiveId, Weights)] {
         &self.objectives
     }
+
+    /// The weights of the objective called `name`, if the building has one.
+    pub fn objective(&self, name: &str) -> Option<&Weights> {
+        let found = self.objectives.iter().find(|(id, _)| id.as_str() == name);
+        found.map(|(_, weights)| weights)
+    }
 }
 
 fn join<'a>(names: impl Iterator<Item = &'a str>) -> String {
