@@ -19,12 +19,12 @@
 use crate::Error;
 use crate::judge::{Answerer, Judge};
 use irle_common::Verdict;
+use irle_common::files::{sibling, write_in_one_step};
 use irle_common::wire::VerdictQuestion;
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::Write;
-use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 use std::time::Instant;
 
@@ -135,38 +135,6 @@ fn create(path: &Path, judge: u64) -> std::io::Result<()> {
     write_in_one_step(path, &[&header(judge)])
 }
 
-/// Writes `parts` as the file at `path` in one step: into a file beside it (owner-only),
-/// synced, then renamed over `path`, and the directory synced.
-fn write_in_one_step(path: &Path, parts: &[&[u8]]) -> std::io::Result<()> {
-    let temporary = sibling(path, "new");
-    let mut file = std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(0o600)
-        .open(&temporary)?;
-    for part in parts {
-        file.write_all(part)?;
-    }
-    file.sync_all()?;
-    std::fs::rename(&temporary, path)?;
-    sync_directory(path)
-}
-
-/// `path` with `.suffix` added to its file name.
-fn sibling(path: &Path, suffix: &str) -> std::path::PathBuf {
-    let mut name = path.file_name().unwrap_or_default().to_os_string();
-    name.push(format!(".{suffix}"));
-    path.with_file_name(name)
-}
-
-fn sync_directory(path: &Path) -> std::io::Result<()> {
-    match path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        Some(dir) => File::open(dir)?.sync_all(),
-        None => Ok(()),
-    }
-}
-
 /// Writes the log at `path` anew, in one step: the header of `judge` and every whole record of
 /// `parsed` (read from `bytes`).
 fn rewrite(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Result<()> {
@@ -185,7 +153,8 @@ fn repair(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Re
         .map(|r| format!("bytes {}..{}", r.start, r.end))
         .collect();
     let kept = sibling(path, "damaged");
-    std::fs::write(&kept, bytes)?;
+    // The person's answers stay theirs alone, damaged or not.
+    write_in_one_step(&kept, &[bytes])?;
     rewrite(path, bytes, parsed, judge)?;
     if !where_.is_empty() {
         tracing::warn!(
@@ -652,7 +621,8 @@ mod tests {
     }
 
     /// One flipped byte in the middle costs only the record it touched: the records after it
-    /// are kept, the damage is counted, the damaged file kept, and the log repaired.
+    /// are kept, the damage is counted, the damaged file kept (owner-only, as the log), and the
+    /// log repaired.
     #[test]
     fn damage_in_the_middle_costs_only_the_record_it_touched() {
         let (dir, path) = fresh("damage");
@@ -669,7 +639,13 @@ mod tests {
         let mut judge = LoggedJudge::open(evaluator(), &path, Answerer::Costly).unwrap();
         assert_eq!(judge.replayed, 5, "one record lost, the others kept");
         assert!(judge.damaged_bytes > 0);
-        assert!(dir.join("answers.log.damaged").exists());
+        use std::os::unix::fs::PermissionsExt;
+        let kept = std::fs::metadata(dir.join("answers.log.damaged")).unwrap();
+        assert_eq!(
+            kept.permissions().mode() & 0o777,
+            0o600,
+            "the copy is owner-only"
+        );
         for id in 0..6 {
             judge.judge(&question(id, id as f64, 10.0)).unwrap();
         }

@@ -16,9 +16,8 @@ use crate::constraint::Constraint;
 use crate::problem::{Query, answer_constraints};
 use crate::replay::Journal;
 use crate::sign::WeightSign;
+use irle_common::files;
 use serde::{Deserialize, Serialize};
-use std::io::Write;
-use std::os::unix::fs::OpenOptionsExt;
 use std::path::Path;
 
 /// The state file format this build writes.
@@ -201,18 +200,7 @@ pub fn save(path: &Path, state: &LearnerState) -> Result<(), Error> {
             }
         })?;
     let bytes = frame(STATE_VERSION, &payload);
-    let temporary = path.with_extension("tmp");
-    let mut file = create_owner_only(&temporary).map_err(io)?;
-    file.write_all(&bytes).map_err(io)?;
-    file.sync_all().map_err(io)?;
-    std::fs::rename(&temporary, path).map_err(io)?;
-    if let Some(directory) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        // The rename is durable only once the directory is.
-        std::fs::File::open(directory)
-            .and_then(|d| d.sync_all())
-            .map_err(io)?;
-    }
-    Ok(())
+    files::write_in_one_step(path, &[&bytes]).map_err(io)
 }
 
 /// The file's bytes: the header for `payload` of format `version`, then the payload.
@@ -372,19 +360,9 @@ fn check_writable(path: &Path) -> Result<(), Error> {
         path: path.to_path_buf(),
         source,
     };
-    let temporary = path.with_extension("tmp");
-    create_owner_only(&temporary).map_err(io)?;
+    let temporary = files::temporary(path);
+    files::create_owner_only(&temporary).map_err(io)?;
     std::fs::remove_file(&temporary).map_err(io)
-}
-
-/// `path` created (or emptied) for writing, readable by its owner only.
-fn create_owner_only(path: &Path) -> std::io::Result<std::fs::File> {
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(true)
-        .mode(0o600)
-        .open(path)
 }
 
 /// Saves the learner's answers to `path` after each one, as `fresh` with them.
@@ -404,9 +382,7 @@ fn journal(path: &Path, fresh: LearnerState) -> Journal {
 /// costs: the learner starts over, and its evaluator answers every question it logged from its
 /// log (the launcher's evaluators log every answer), so a person is not asked them again.
 fn set_aside_damaged(path: &Path, reason: &str) -> Result<(), Error> {
-    let mut aside = path.as_os_str().to_owned();
-    aside.push(".damaged");
-    let aside = std::path::PathBuf::from(aside);
+    let aside = files::sibling(path, "damaged");
     std::fs::rename(path, &aside).map_err(|source| Error::StateIo {
         path: path.to_path_buf(),
         source,
