@@ -278,6 +278,48 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
 
+/// Ctrl-C (SIGINT) of the launcher mid-run is a stop, not a failure: the launcher names the
+/// state directory that keeps the answers and `--resume`, no learner says it failed, and the
+/// resumed run finishes with the same tables, nothing judged twice.
+#[test]
+fn an_interrupted_launcher_says_where_the_answers_are_kept_and_resumes() {
+    let experiment = unique("interrupt");
+    let dir = TempDir::new(&experiment);
+    let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
+    let mut processes = Processes::new("interrupt");
+    processes.start("first", &mut reproduce(&experiment, &state_dir, &json));
+    let started = Instant::now();
+    while saved_states(&state_dir) == 0 {
+        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    processes.signal("first", libc::SIGINT);
+    let (status, _) = processes.wait_exit("first", TIMEOUT);
+    let log = processes.log("first");
+    assert!(
+        !status.success() && !json.exists(),
+        "not interrupted:\n{log}"
+    );
+    let kept = format!("the answers so far are kept in {}", state_dir.display());
+    assert!(log.contains(&kept) && log.contains("--resume"), "{log}");
+    let failed = |line: &&str| line.starts_with("irle-learner:") && line.contains("failed");
+    assert!(
+        !log.lines().any(|line| failed(&line)),
+        "an interruption is not a failure:\n{log}"
+    );
+    let resumed = run_with_timeout(
+        &mut reproduce_with(&experiment, &state_dir, &json, true),
+        TIMEOUT,
+    );
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    check_run(&json, &state_dir);
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}
+
 /// `--resume` of a state directory that is missing (a mistyped `--state-dir`) or holds nothing
 /// saved exits 2 with a message naming the directory, and starts nothing (a new run would put
 /// every question to the person again).

@@ -41,6 +41,17 @@ pub enum Error {
     /// SIGINT or SIGTERM.
     #[error("interrupted by a termination signal")]
     Interrupted,
+    /// The run stopped for `reason` with answers saved in the state directory `dir`.
+    #[error(
+        "{reason}; the answers so far are kept in {}: the same command with --resume continues without asking them again",
+        dir.display()
+    )]
+    Resumable {
+        /// Why the run stopped.
+        reason: Box<Error>,
+        /// The state directory that holds the answers.
+        dir: PathBuf,
+    },
     /// Another launcher runs an experiment of this name.
     #[error(
         "experiment {experiment:?} is already running (another irle holds {lock}); pick another --experiment or wait for it"

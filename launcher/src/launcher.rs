@@ -466,16 +466,10 @@ fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
             source,
         })?;
     tighten(dir)?;
-    let holds_state = std::fs::read_dir(dir)
-        .map_err(|source| Error::State {
-            path: dir.clone(),
-            source,
-        })?
-        .flatten()
-        .any(|entry| {
-            let name = entry.file_name().to_string_lossy().into_owned();
-            name.ends_with(".state") || name.ends_with(".log")
-        });
+    let holds_state = holds_state(dir).map_err(|source| Error::State {
+        path: dir.clone(),
+        source,
+    })?;
     if holds_state && !durability.resume {
         return Err(Error::Unfinished { dir: dir.clone() });
     }
@@ -486,6 +480,14 @@ fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
         });
     }
     Ok(())
+}
+
+/// Whether the state directory `dir` holds a learner's state file or an answer log.
+fn holds_state(dir: &Path) -> std::io::Result<bool> {
+    Ok(std::fs::read_dir(dir)?.flatten().any(|entry| {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        name.ends_with(".state") || name.ends_with(".log")
+    }))
 }
 
 /// Removes the state files and answer logs of a finished run (and the directory, if empty).
@@ -617,6 +619,21 @@ pub fn launch(
     if let Some(durability) = &plan.durability {
         prepare_state_dir(durability)?;
     }
+    run_plan(node, plan, on_progress).map_err(|error| match &plan.durability {
+        Some(d) if holds_state(&d.state_dir).unwrap_or(false) => Error::Resumable {
+            reason: Box::new(error),
+            dir: d.state_dir.clone(),
+        },
+        _ => error,
+    })
+}
+
+/// [`launch`] once the plan is checked and the state directory ready.
+fn run_plan(
+    node: &IpcNode,
+    plan: &LaunchPlan,
+    on_progress: impl FnMut(&ProgressReport),
+) -> Result<LaunchOutcome, Error> {
     let mut children = Children::new(plan);
     let mut services = start_remote_services(node, plan, &mut children)?;
     let (started, external) = start_local_services(node, plan, &mut children)?;
