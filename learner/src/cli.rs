@@ -7,6 +7,7 @@ use crate::sign::WeightSign;
 use crate::state::{self, LearnerState, STATE_VERSION};
 use crate::strategy::Strategy;
 use irle_ipc::ServiceArgs;
+use std::path::Path;
 
 /// Learn one robot's reward weights from an evaluator's verdicts (the Incremental Feasibility
 /// Algorithm), asking the simulator for policies and the evaluator for preferences.
@@ -175,6 +176,40 @@ impl Args {
 /// `--features`: 1 to [`MAX_FEATURES`](irle_common::wire::MAX_FEATURES), as a message holds.
 fn feature_count(text: &str) -> Result<usize, String> {
     irle_common::cli::parse_count(text, irle_common::wire::MAX_FEATURES)
+}
+
+/// What a learner whose run ended in `error` exits with: a stop asked for (a signal) says what
+/// it kept, anything else is a failure.
+pub fn exit_error(name: &str, state: Option<&Path>, error: crate::Error) -> anyhow::Error {
+    if let Some(signal) = interrupted(&error) {
+        let saved = match state {
+            Some(path) if path.exists() => format!("its answers are saved in {}", path.display()),
+            Some(_) => "it had no answer to save yet".to_string(),
+            None => "without --state its answers are not kept".to_string(),
+        };
+        return anyhow::anyhow!("learner {name} stopped: {signal}; {saved}");
+    }
+    let context = format!("learner {name} failed");
+    match error.is_permanent() {
+        true => anyhow::Error::new(irle_common::cli::permanent(format!("{context}: {error}"))),
+        false => anyhow::Error::new(error).context(context),
+    }
+}
+
+/// The interruption, if the run ended because SIGINT or SIGTERM arrived while it waited for a
+/// port: a stop asked for, not a failure.
+fn interrupted(error: &crate::Error) -> Option<&irle_ipc::Error> {
+    let (crate::Error::Evaluator(port) | crate::Error::Solver(port)) = error else {
+        return None;
+    };
+    let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(port.as_ref());
+    while let Some(e) = cause {
+        if let Some(signal @ irle_ipc::Error::Interrupted(_)) = e.downcast_ref() {
+            return Some(signal);
+        }
+        cause = e.source();
+    }
+    None
 }
 
 #[cfg(test)]

@@ -7,7 +7,6 @@ use clap::Parser;
 use irle_common::cli::permanent;
 use irle_learner::cli::Args;
 use irle_learner::{Snapshot, ipc, report};
-use std::path::Path;
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -48,7 +47,11 @@ fn run(cli: Args) -> Result<()> {
                 .map_err(anyhow::Error::from_boxed)?;
             println!("{}", report::failure_summary(&name, last.as_ref()));
             linger();
-            return Err(exit_error(&name, cli.state.as_deref(), error));
+            return Err(irle_learner::cli::exit_error(
+                &name,
+                cli.state.as_deref(),
+                error,
+            ));
         }
     };
     let outcome = report
@@ -68,40 +71,6 @@ fn run(cli: Args) -> Result<()> {
         return Err(anyhow!("learner {name}: {outcome}"));
     }
     Ok(())
-}
-
-/// What a learner whose run ended in `error` exits with: a stop asked for (a signal) says what
-/// it kept, anything else is a failure.
-fn exit_error(name: &str, state: Option<&Path>, error: irle_learner::Error) -> anyhow::Error {
-    if let Some(signal) = interrupted(&error) {
-        let saved = match state {
-            Some(path) if path.exists() => format!("its answers are saved in {}", path.display()),
-            Some(_) => "it had no answer to save yet".to_string(),
-            None => "without --state its answers are not kept".to_string(),
-        };
-        return anyhow!("learner {name} stopped: {signal}; {saved}");
-    }
-    let context = format!("learner {name} failed");
-    match error.is_permanent() {
-        true => anyhow::Error::new(permanent(format!("{context}: {error}"))),
-        false => anyhow::Error::new(error).context(context),
-    }
-}
-
-/// The interruption, if the run ended because SIGINT or SIGTERM arrived while it waited for a
-/// port: a stop asked for, not a failure.
-fn interrupted(error: &irle_learner::Error) -> Option<&irle_ipc::Error> {
-    let (irle_learner::Error::Evaluator(port) | irle_learner::Error::Solver(port)) = error else {
-        return None;
-    };
-    let mut cause: Option<&(dyn std::error::Error + 'static)> = Some(port.as_ref());
-    while let Some(e) = cause {
-        if let Some(signal @ irle_ipc::Error::Interrupted(_)) = e.downcast_ref() {
-            return Some(signal);
-        }
-        cause = e.source();
-    }
-    None
 }
 
 fn main() -> ExitCode {
