@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 20] = [
+const BAD_INPUT: [(&str, &str); 23] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -157,6 +157,19 @@ const BAD_INPUT: [(&str, &str); 20] = [
         "unknown strategy \"psychic\"",
     ),
     ("irle reproduce --experiment=-rel", "not starting with -"),
+    // Outputs written when a run ends are checked before it starts: no answer is spent on them.
+    (
+        "irle reproduce --json /proc/nope/tables.json",
+        "cannot write /proc/nope/tables.json: No such file",
+    ),
+    (
+        "irle reproduce --in-process --trace /tmp",
+        "cannot write /tmp: it is a directory",
+    ),
+    (
+        "irle experiment MISSING --report /proc/nope/report",
+        "cannot write /proc/nope/report: No such file",
+    ),
     (
         "irle solve --robot walker --weights=0,0,0",
         "every policy is optimal",
@@ -226,6 +239,11 @@ fn bad_input_gives_a_clear_message_and_a_non_zero_exit() {
         assert!(!output.status.success(), "{line} succeeded");
         assert!(stderr.contains(expected), "{line}: {stderr}");
         assert!(!stderr.contains("panicked"), "{line} panicked: {stderr}");
+        let printed = String::from_utf8_lossy(&output.stdout);
+        assert!(
+            printed.is_empty(),
+            "{line} ran before it was refused: {printed}"
+        );
         let reason = stderr.trim_end().rsplit(": ").next().unwrap_or_default();
         assert_eq!(
             stderr.matches(reason).count(),

@@ -5,7 +5,7 @@
 use crate::cli::{Args, Command, DurabilityArgs, ModelFormat, ReproduceArgs, WeightList};
 use crate::report::{self, LearnerRow, Report};
 use crate::reproduce::{self, TraceDir};
-use crate::{Error, experiment, launcher};
+use crate::{Error, experiment, launcher, outputs};
 use irle_common::telemetry::{self, StageLatency};
 use irle_ipc::ServiceArgs;
 use irle_simulator::{Building, ExactSolver, Mdp};
@@ -58,6 +58,10 @@ type Reproduced = (
 /// `irle reproduce`: Tables II-IV beside the paper's, the latency by stage, and the files asked for.
 fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> Result<(), Error> {
     check_reproduce_flags(args)?;
+    outputs::check(
+        &[args.json.as_deref(), args.service.trace.as_deref()],
+        &[args.report.as_deref(), args.plots.as_deref()],
+    )?;
     let building = Building::load(args.building.as_deref())?;
     experiment::check_objectives_fit(&building, &args.sign)?;
     let trace_dir = TraceDir::create(&args.service.experiment).map_err(Error::Trace)?;
@@ -294,6 +298,10 @@ fn run_experiment(
     durability: &DurabilityArgs,
     out: &mut dyn Write,
 ) -> Result<(), Error> {
+    outputs::check(
+        &[json.as_deref(), service.trace.as_deref()],
+        &[report_dir.as_deref()],
+    )?;
     let trace_dir = TraceDir::create(&service.experiment).map_err(Error::Trace)?;
     let bin_dir = irle_common::cli::sibling_dir();
     let mut plan = crate::experiment_file::load(file, service, bin_dir, trace_dir.0.clone())?.plan;

@@ -21,6 +21,7 @@ pub mod experiment_file;
 pub mod heat_map;
 pub mod in_process;
 pub mod launcher;
+pub mod outputs;
 pub mod paper;
 pub mod report;
 pub mod reproduce;
