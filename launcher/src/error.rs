@@ -41,7 +41,7 @@ pub enum Error {
     /// SIGINT or SIGTERM.
     #[error("interrupted by a termination signal")]
     Interrupted,
-    /// The run stopped for `reason` with answers saved in the state directory `dir`.
+    /// The run was interrupted or ran out of time (`reason`) with answers saved in `dir`.
     #[error(
         "{reason}; the answers so far are kept in {}: the same command with --resume continues without asking them again",
         dir.display()

@@ -619,11 +619,16 @@ pub fn launch(
     if let Some(durability) = &plan.durability {
         prepare_state_dir(durability)?;
     }
-    run_plan(node, plan, on_progress).map_err(|error| match &plan.durability {
-        Some(d) if holds_state(&d.state_dir).unwrap_or(false) => Error::Resumable {
-            reason: Box::new(error),
-            dir: d.state_dir.clone(),
-        },
+    run_plan(node, plan, on_progress).map_err(|error| match (&error, &plan.durability) {
+        // A stop asked for, or time run out: the same command resumes it (a failure might not).
+        (Error::Interrupted | Error::Timeout(_), Some(d))
+            if holds_state(&d.state_dir).unwrap_or(false) =>
+        {
+            Error::Resumable {
+                reason: Box::new(error),
+                dir: d.state_dir.clone(),
+            }
+        }
         _ => error,
     })
 }
