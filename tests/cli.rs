@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 23] = [
+const BAD_INPUT: [(&str, &str); 24] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -146,6 +146,10 @@ const BAD_INPUT: [(&str, &str); 23] = [
     (
         "irle solve --robot walker --weights -1,0",
         "2 components but the model has 3 features",
+    ),
+    (
+        "irle solve --robot walker --weights=-1",
+        "weights have 1 component but the model has 3 features",
     ),
     ("irle solve --robot walker --weights NaN,0,0", "non-finite"),
     (

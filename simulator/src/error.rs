@@ -33,7 +33,11 @@ pub enum Error {
         known: String,
     },
     /// Weights whose length differs from the model's number of features.
-    #[error("weights have {actual} components but the model has {expected} features")]
+    #[error(
+        "weights have {} but the model has {}",
+        irle_common::cli::count(*actual, "component"),
+        irle_common::cli::count(*expected, "feature")
+    )]
     WeightsLength {
         /// The model's number of features.
         expected: usize,
