@@ -72,6 +72,18 @@ pub enum Error {
         /// What is there instead: no directory, or no state file and no answer log.
         why: &'static str,
     },
+    /// --resume of a learner whose saved state is of other settings than the plan's.
+    #[error(
+        "--resume: {state} was saved for {saved}, but this run's is {current}; nothing was started. Resume with the settings of the run that saved it, or remove the state directory to start over"
+    )]
+    ResumeMismatch {
+        /// The learner's state file.
+        state: PathBuf,
+        /// The setup it records.
+        saved: String,
+        /// The setup this plan gives the learner.
+        current: String,
+    },
     /// The state directory holds an unfinished run and --resume was not given.
     #[error(
         "{dir} holds the saved state of an unfinished run of this experiment; pass --resume to continue it, or remove the directory to start over"

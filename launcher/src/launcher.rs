@@ -482,6 +482,29 @@ fn prepare_state_dir(durability: &Durability) -> Result<(), Error> {
     Ok(())
 }
 
+/// On `--resume`, refuses before anything starts a learner whose saved state records other
+/// settings (strategy, sign, seed, features, evaluator) than the plan gives it; a damaged or
+/// unreadable state is left to the learner, which sets it aside and says so.
+pub fn check_saved_setups(plan: &LaunchPlan, durability: &Durability) -> Result<(), Error> {
+    if !durability.resume {
+        return Ok(());
+    }
+    for learner in &plan.learners {
+        let state = durability.learner_state(&learner.name);
+        let current = learner.args.fresh_state(&learner.name);
+        if let Ok(saved) = irle_learner::state::load(&state)
+            && !saved.same_setup(&current)
+        {
+            return Err(Error::ResumeMismatch {
+                state,
+                saved: saved.setup(),
+                current: current.setup(),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Whether the state directory `dir` holds a learner's state file or an answer log.
 fn holds_state(dir: &Path) -> std::io::Result<bool> {
     Ok(std::fs::read_dir(dir)?.flatten().any(|entry| {
@@ -618,6 +641,7 @@ pub fn launch(
     let _lock = ExperimentLock::acquire(&plan.service.experiment)?;
     if let Some(durability) = &plan.durability {
         prepare_state_dir(durability)?;
+        check_saved_setups(plan, durability)?;
     }
     run_plan(node, plan, on_progress).map_err(|error| match (&error, &plan.durability) {
         // A stop asked for, or time run out: the same command resumes it (a failure might not).

@@ -12,7 +12,9 @@ use std::process::ExitCode;
 fn main() -> ExitCode {
     let result = irle_launcher::commands::run(Args::parse(), &mut std::io::stdout().lock());
     let result = result.map_err(|error| match error {
-        Error::Usage(_) | Error::NothingToResume { .. } => anyhow::Error::new(permanent(error)),
+        Error::Usage(_) | Error::NothingToResume { .. } | Error::ResumeMismatch { .. } => {
+            anyhow::Error::new(permanent(error))
+        }
         other => anyhow::Error::new(other),
     });
     irle_common::cli::exit_code("irle", result)

@@ -380,6 +380,48 @@ mod tests {
         assert!(plan.learners.iter().all(|l| l.args.seed == Some(5)));
     }
 
+    /// `--resume` of a learner whose saved state records other settings is refused before
+    /// anything starts, naming the file and both setups; the same settings, or no `--resume`,
+    /// pass.
+    #[test]
+    fn a_resume_with_other_settings_than_the_saved_ones_is_refused_before_anything_starts() {
+        use crate::launcher::{Durability, check_saved_setups};
+        let building = Building::embedded_default().unwrap();
+        let dir = std::env::temp_dir().join(format!("irle-resume-setup-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut plan = paper_plan(
+            &building,
+            None,
+            &ServiceArgs::default(),
+            &PaperOptions::default(),
+            std::env::temp_dir(),
+        );
+        let durability = |resume| Durability {
+            state_dir: dir.clone(),
+            resume,
+            keep: false,
+            max_restarts: 0,
+        };
+        let learner = &plan.learners[0];
+        let path = durability(true).learner_state(&learner.name);
+        let saved = learner.args.fresh_state(&learner.name);
+        irle_learner::state::save(&path, &saved).unwrap();
+        assert!(check_saved_setups(&plan, &durability(true)).is_ok());
+        plan.learners[0].args.strategy = irle_learner::Strategy::Active;
+        assert!(check_saved_setups(&plan, &durability(false)).is_ok());
+        let refused = check_saved_setups(&plan, &durability(true))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            refused.contains(&path.display().to_string())
+                && refused.contains("strategy paper")
+                && refused.contains("strategy active")
+                && refused.contains("nothing was started"),
+            "{refused}"
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
     /// A plan whose paths cannot be written as its processes' flags is refused by `validate`,
     /// before anything starts, naming the path.
     #[test]
