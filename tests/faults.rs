@@ -5,7 +5,8 @@
 //! left running.
 
 use crate::harness::{self, Processes, TempDir, run_with_timeout, unique};
-use irle_common::SplitMix64;
+use irle_common::{SplitMix64, Weights};
+use irle_evaluator::judge::Answerer;
 use irle_launcher::cli::ReproduceArgs;
 use std::collections::HashSet;
 use std::path::Path;
@@ -370,12 +371,11 @@ fn a_second_launcher_of_a_running_experiment_is_refused() {
     assert!(status.success(), "{}", processes.log("first"));
 }
 
-/// A child that fails for a reason of its own (a state file of another learner's setup) is
-/// named in the launcher's last line with what the child said, not only with its exit status,
-/// and, since a restart cannot change it, is not restarted.
+/// `--resume` of a state file of another learner's setup is refused before anything starts
+/// (exit 2), naming the file and both setups.
 #[test]
-fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
-    let experiment = unique("damaged");
+fn a_resume_of_another_setups_state_starts_nothing() {
+    let experiment = unique("setup");
     let dir = TempDir::new(&experiment);
     let state_dir = dir.0.join("state");
     std::fs::create_dir_all(&state_dir).unwrap();
@@ -398,20 +398,45 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
     );
     let stderr = String::from_utf8_lossy(&output.stderr);
     let last = stderr.lines().last().unwrap_or("");
-    assert!(!output.status.success(), "{stderr}");
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
     assert!(
-        last.contains("walker-w1") && last.contains("saved for learner walker-w1 (robot crawler"),
+        last.contains("saved for learner walker-w1 (robot crawler")
+            && last.contains("nothing was started"),
         "the last line does not say why: {last}"
     );
-    // A restart cannot change a wrong file: the learner is not started again and again.
+    assert!(!stderr.contains("serving"), "something started: {stderr}");
+}
+
+/// A child that fails for a reason of its own (an evaluator given the answer log of another
+/// judge) is named in the launcher's last line with what the child said, not only with its
+/// exit status, and, since a restart cannot change it, is not restarted.
+#[test]
+fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
+    let experiment = unique("damaged");
+    let dir = TempDir::new(&experiment);
+    let state_dir = dir.0.join("state");
+    std::fs::create_dir_all(&state_dir).unwrap();
+    let another = irle_evaluator::LinearEvaluator::new(Weights::new(vec![-1.0, 0.0, 0.0]).unwrap());
+    let log = state_dir.join("evaluator-w1.log");
+    drop(irle_evaluator::log::LoggedJudge::open(another, &log, Answerer::Costly).unwrap());
+    let output = run_with_timeout(
+        &mut reproduce_with(&experiment, &state_dir, &dir.0.join("run.json"), true),
+        TIMEOUT,
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    let last = stderr.lines().last().unwrap_or("");
+    assert!(!output.status.success(), "{stderr}");
+    assert!(
+        last.contains("evaluator w1") && last.contains("holds the answers of judge"),
+        "the last line does not say why: {last}"
+    );
+    // A restart cannot change a wrong file: the evaluator is not started again and again.
     assert!(
         last.contains("a restart cannot change"),
         "not named permanent: {last}"
     );
     assert!(
-        !stderr
-            .lines()
-            .any(|l| l.contains("walker-w1") && l.contains("restarting")),
+        !stderr.lines().any(|l| l.contains("restarting")),
         "a permanent failure was retried: {stderr}"
     );
     wait_until_gone(&experiment, Duration::from_secs(10));
