@@ -321,6 +321,41 @@ fn an_interrupted_launcher_says_where_the_answers_are_kept_and_resumes() {
     wait_until_gone(&experiment, Duration::from_secs(10));
 }
 
+/// A run whose results cannot be delivered (its standard output closed before the tables)
+/// keeps its saved answers though it was not told to: `--resume` then gives the tables without
+/// asking anything again.
+#[test]
+fn a_run_whose_results_cannot_be_written_keeps_its_answers() {
+    let experiment = unique("unwritten");
+    let dir = TempDir::new(&experiment);
+    let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
+    let mut args = reproduce_paced(&experiment, &state_dir, &json);
+    args.durability.keep_state = false;
+    let mut command = harness::reproduce(args);
+    command.stdout(Stdio::piped());
+    let mut processes = Processes::new("unwritten");
+    drop(processes.start("closed", &mut command).stdout.take());
+    let (status, _) = processes.wait_exit("closed", TIMEOUT);
+    let log = processes.log("closed");
+    assert!(!status.success() && log.contains("Broken pipe"), "{log}");
+    assert_eq!(
+        saved_states(&state_dir),
+        6,
+        "the answers were removed:\n{log}"
+    );
+    let resumed = run_with_timeout(
+        &mut reproduce_with(&experiment, &state_dir, &json, true),
+        TIMEOUT,
+    );
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    check_run(&json, &state_dir);
+    wait_until_gone(&experiment, Duration::from_secs(10));
+}
+
 /// `--resume` of a state directory that is missing (a mistyped `--state-dir`) or holds nothing
 /// saved exits 2 with a message naming the directory, and starts nothing (a new run would put
 /// every question to the person again).

@@ -48,11 +48,13 @@ pub fn run(args: Args, out: &mut dyn Write) -> Result<(), Error> {
     }
 }
 
-/// The tables, the processes that made them (none in process) and the latency by stage.
+/// The tables, the processes that made them (none in process), the latency by stage and the
+/// saved answers to remove once the results are written.
 type Reproduced = (
     experiment::Tables,
     Option<Vec<launcher::ProcessInfo>>,
     Vec<StageLatency>,
+    Option<launcher::FinishedState>,
 );
 
 /// `irle reproduce`: Tables II-IV beside the paper's, the latency by stage, and the files asked for.
@@ -65,7 +67,7 @@ fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> Result<(), Error> {
     let building = Building::load(args.building.as_deref())?;
     experiment::check_objectives_fit(&building, &args.sign)?;
     let trace_dir = TraceDir::create(&args.service.experiment).map_err(Error::Trace)?;
-    let (tables, processes, stages) = if args.in_process {
+    let (tables, processes, stages, finished_state) = if args.in_process {
         reproduce_in_process(args, &building, &trace_dir)?
     } else {
         reproduce_across_processes(args, &building, &trace_dir)?
@@ -97,6 +99,9 @@ fn reproduce(args: &ReproduceArgs, out: &mut dyn Write) -> Result<(), Error> {
         // What the run was told, so a result file says how to repeat it.
         document["settings"] = serde_json::to_value(args).map_err(Error::Json)?;
         write_json(path, &document)?;
+    }
+    if let Some(state) = finished_state {
+        state.remove();
     }
     Ok(())
 }
@@ -211,7 +216,7 @@ fn reproduce_in_process(
     drop(guard);
     let stages =
         reproduce::summarise(&[part], args.service.trace.as_deref()).map_err(Error::Trace)?;
-    Ok((tables, None, stages))
+    Ok((tables, None, stages, None))
 }
 
 /// The paper's experiment as one process per simulator, evaluator and learner.
@@ -263,7 +268,12 @@ fn reproduce_across_processes(
     let (tables, outcome) = reproduce::across_processes(building, &plan)?;
     let stages =
         reproduce::summarise(&outcome.traces, service.trace.as_deref()).map_err(Error::Trace)?;
-    Ok((tables, Some(outcome.processes), stages))
+    Ok((
+        tables,
+        Some(outcome.processes),
+        stages,
+        outcome.finished_state,
+    ))
 }
 
 /// Table IV's heat map, and each learner's pictures when the reports are at hand (in process;
@@ -342,6 +352,9 @@ fn run_experiment(
         };
         let path = report::write(dir, &report)?;
         writeln!(out, "\nReport: {}", path.display()).map_err(Error::Write)?;
+    }
+    if let Some(state) = outcome.finished_state {
+        state.remove();
     }
     Ok(())
 }

@@ -179,7 +179,7 @@ pub struct RemoteService {
 }
 
 /// The outcome of a launch: each learner's final report, in plan order, and the processes.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct LaunchOutcome {
     /// Final progress reports, in the plan's learner order.
     pub results: Vec<ProgressReport>,
@@ -187,6 +187,44 @@ pub struct LaunchOutcome {
     pub processes: Vec<ProcessInfo>,
     /// The trace each started process wrote (complete once they have exited).
     pub traces: Vec<TracePart>,
+    /// The saved answers, to remove once the results are written (`None`: kept, or none).
+    pub finished_state: Option<FinishedState>,
+}
+
+/// A finished run's state files and answer logs that need not be kept (no `--keep-state`);
+/// [`FinishedState::remove`] removes them once the run's results are written, so a run whose
+/// results could not be written keeps its answers.
+#[derive(Debug)]
+#[must_use = "the saved answers stay until `remove` is called"]
+pub struct FinishedState {
+    dir: PathBuf,
+    files: Vec<PathBuf>,
+}
+
+impl FinishedState {
+    /// The state of `plan`'s learners and evaluators.
+    fn of(durability: &Durability, plan: &LaunchPlan) -> Self {
+        let learners = plan
+            .learners
+            .iter()
+            .map(|l| durability.learner_state(&l.name));
+        let logs = plan
+            .evaluators
+            .iter()
+            .map(|e| durability.evaluator_log(&e.name));
+        Self {
+            dir: durability.state_dir.clone(),
+            files: learners.chain(logs).collect(),
+        }
+    }
+
+    /// Removes the state files and answer logs (and the directory, if that leaves it empty).
+    pub fn remove(self) {
+        for file in &self.files {
+            let _ = std::fs::remove_file(file);
+        }
+        let _ = std::fs::remove_dir(&self.dir);
+    }
 }
 
 /// A child program with its typed arguments: what it takes to start it, or start it again.
@@ -513,17 +551,6 @@ fn holds_state(dir: &Path) -> std::io::Result<bool> {
     }))
 }
 
-/// Removes the state files and answer logs of a finished run (and the directory, if empty).
-fn remove_state(durability: &Durability, plan: &LaunchPlan) {
-    for learner in &plan.learners {
-        let _ = std::fs::remove_file(durability.learner_state(&learner.name));
-    }
-    for evaluator in &plan.evaluators {
-        let _ = std::fs::remove_file(durability.evaluator_log(&evaluator.name));
-    }
-    let _ = std::fs::remove_dir(&durability.state_dir);
-}
-
 /// Checks a plan before anything is started: names unique, every learner's `after` known,
 /// sharing only with a state directory, the bridge built where a remote service needs it.
 pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
@@ -676,15 +703,16 @@ fn run_plan(
     processes.extend(external);
     let traces = std::mem::take(&mut children.traces);
     drop(children);
-    if let Some(durability) = &plan.durability
-        && !durability.keep
-    {
-        remove_state(durability, plan);
-    }
+    let finished_state = plan
+        .durability
+        .as_ref()
+        .filter(|d| !d.keep)
+        .map(|d| FinishedState::of(d, plan));
     Ok(LaunchOutcome {
         results,
         processes,
         traces,
+        finished_state,
     })
 }
 
