@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 24] = [
+const BAD_INPUT: [(&str, &str); 25] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -173,6 +173,10 @@ const BAD_INPUT: [(&str, &str); 24] = [
     (
         "irle experiment MISSING --report /proc/nope/report",
         "cannot write /proc/nope/report: No such file",
+    ),
+    (
+        "irle-learner --robot walker --evaluator w1 --plots /proc/nope/plots",
+        "/proc/nope/plots: cannot write the pictures: No such file",
     ),
     (
         "irle solve --robot walker --weights=0,0,0",

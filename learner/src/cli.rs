@@ -104,6 +104,13 @@ impl Args {
                 "--resume needs --state FILE".into(),
             ));
         }
+        if let Some(dir) = &self.plots {
+            // Made now, so a directory that cannot be is refused before anyone is asked.
+            std::fs::create_dir_all(dir).map_err(|source| crate::Error::PictureIo {
+                path: dir.clone(),
+                source,
+            })?;
+        }
         let mut record = match &self.state {
             Some(path) => Some(state::open(path, self.resume, self.fresh_state(name))?),
             None => None,

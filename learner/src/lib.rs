@@ -93,7 +93,7 @@ pub enum Error {
         reason: String,
     },
     /// A picture could not be written.
-    #[error("{path}: cannot write the picture: {source}")]
+    #[error("{path}: cannot write the pictures: {source}")]
     PictureIo {
         /// The picture's file or directory.
         path: std::path::PathBuf,

@@ -59,8 +59,7 @@ fn run(cli: Args) -> Result<()> {
         .clone()
         .unwrap_or(irle_learner::Outcome::Stopped);
     if let (Some(dir), true) = (&cli.plots, outcome.is_success()) {
-        irle_learner::plots::pictures(dir, &name, &cli.picture_names(), &report)
-            .with_context(|| format!("cannot write pictures to {}", dir.display()))?;
+        irle_learner::plots::pictures(dir, &name, &cli.picture_names(), &report)?;
     }
     progress
         .finished(&report)
