@@ -146,7 +146,8 @@ fn decide(
     };
     if question.first.len() != k {
         let message = format!(
-            "this evaluator has {k} features, the question has {}",
+            "this evaluator has {}, the question has {}",
+            irle_common::cli::count(k, "feature"),
             question.first.len()
         );
         tracing::warn!(

@@ -25,7 +25,10 @@ pub use stream::StreamJudge;
 #[non_exhaustive]
 pub enum Error {
     /// The pair's length differs from the evaluator's number of features.
-    #[error("the evaluator has {expected} features but was shown {actual}")]
+    #[error(
+        "the evaluator has {} but was shown {actual}",
+        irle_common::cli::count(*expected, "feature")
+    )]
     FeatureCount {
         /// The evaluator's number of features.
         expected: usize,

@@ -372,8 +372,9 @@ impl RawMdp {
                 return Err(at(
                     offset,
                     format!(
-                        "{} feature values given, the MDP has {k} features",
-                        t.features.len()
+                        "{} given, the MDP has {}",
+                        irle_common::cli::count(t.features.len(), "feature value"),
+                        irle_common::cli::count(k, "feature")
                     ),
                 ));
             }
