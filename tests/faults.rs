@@ -245,12 +245,8 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
     let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
     let mut processes = Processes::new("relaunch");
     processes.start("first", &mut reproduce(&experiment, &state_dir, &json));
-    // Killed mid-run: once some answer is saved (however loaded the machine), a little later.
-    let started = Instant::now();
-    while saved_states(&state_dir) == 0 {
-        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    // Killed mid-run: once some answer is saved, a little later.
+    wait_for_a_saved_answer(&processes, &state_dir);
     std::thread::sleep(Duration::from_millis(rng.below(400) as u64));
     processes.kill("first");
     // No waiting for its children (they get SIGTERM on the parent's death and are ending):
@@ -266,17 +262,7 @@ fn a_killed_launcher_is_resumed_without_asking_anything_twice() {
         !refused.status.success() && message.contains("--resume"),
         "an unfinished run was not protected: {message}"
     );
-    let resumed = run_with_timeout(
-        &mut reproduce_with(&experiment, &state_dir, &json, true),
-        TIMEOUT,
-    );
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
-    );
-    check_run(&json, &state_dir);
-    wait_until_gone(&experiment, Duration::from_secs(10));
+    resume_and_check(&experiment, &state_dir, &json);
 }
 
 /// Ctrl-C (SIGINT) of the launcher mid-run is a stop, not a failure: the launcher names the
@@ -289,11 +275,7 @@ fn an_interrupted_launcher_says_where_the_answers_are_kept_and_resumes() {
     let (state_dir, json) = (dir.0.join("state"), dir.0.join("run.json"));
     let mut processes = Processes::new("interrupt");
     processes.start("first", &mut reproduce(&experiment, &state_dir, &json));
-    let started = Instant::now();
-    while saved_states(&state_dir) == 0 {
-        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    wait_for_a_saved_answer(&processes, &state_dir);
     processes.signal("first", libc::SIGINT);
     let (status, _) = processes.wait_exit("first", TIMEOUT);
     let log = processes.log("first");
@@ -308,17 +290,7 @@ fn an_interrupted_launcher_says_where_the_answers_are_kept_and_resumes() {
         !log.lines().any(|line| failed(&line)),
         "an interruption is not a failure:\n{log}"
     );
-    let resumed = run_with_timeout(
-        &mut reproduce_with(&experiment, &state_dir, &json, true),
-        TIMEOUT,
-    );
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
-    );
-    check_run(&json, &state_dir);
-    wait_until_gone(&experiment, Duration::from_secs(10));
+    resume_and_check(&experiment, &state_dir, &json);
 }
 
 /// A run whose results cannot be delivered (its standard output closed before the tables)
@@ -343,17 +315,7 @@ fn a_run_whose_results_cannot_be_written_keeps_its_answers() {
         6,
         "the answers were removed:\n{log}"
     );
-    let resumed = run_with_timeout(
-        &mut reproduce_with(&experiment, &state_dir, &json, true),
-        TIMEOUT,
-    );
-    assert!(
-        resumed.status.success(),
-        "{}",
-        String::from_utf8_lossy(&resumed.stderr)
-    );
-    check_run(&json, &state_dir);
-    wait_until_gone(&experiment, Duration::from_secs(10));
+    resume_and_check(&experiment, &state_dir, &json);
 }
 
 /// `--resume` of a state directory that is missing (a mistyped `--state-dir`) or holds nothing
@@ -475,6 +437,31 @@ fn a_failing_childs_own_message_reaches_the_launchers_last_line() {
         "a permanent failure was retried: {stderr}"
     );
     wait_until_gone(&experiment, Duration::from_secs(10));
+}
+
+/// Waits until some learner has saved an answer in `state_dir` (however loaded the machine).
+fn wait_for_a_saved_answer(processes: &Processes, state_dir: &Path) {
+    let started = Instant::now();
+    while saved_states(state_dir) == 0 {
+        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Resumes the run saved in `state_dir` and checks it gives the undisturbed run's tables,
+/// nothing judged twice; then waits for its processes to be gone.
+fn resume_and_check(experiment: &str, state_dir: &Path, json: &Path) {
+    let resumed = run_with_timeout(
+        &mut reproduce_with(experiment, state_dir, json, true),
+        TIMEOUT,
+    );
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    check_run(json, state_dir);
+    wait_until_gone(experiment, Duration::from_secs(10));
 }
 
 /// How many learner state files `state_dir` holds.
