@@ -179,11 +179,45 @@ pub enum Error {
 }
 
 impl Error {
-    /// Whether a restart cannot change this error (a port said so: another judge answers).
+    /// Whether a restart cannot change this error: a port said so (another judge answers), or
+    /// the peer refused the message itself (its version, a length, a number, a name, a robot),
+    /// as it would the same message again.
     pub fn is_permanent(&self) -> bool {
+        use irle_common::wire::status;
+        let refused = [
+            status::BAD_VERSION,
+            status::BAD_LENGTH,
+            status::NOT_FINITE,
+            status::UNKNOWN_ROBOT,
+            status::BAD_NAME,
+        ];
         match self {
-            Error::Solver(e) | Error::Evaluator(e) => e.is::<irle_common::cli::Permanent>(),
+            Error::Solver(e) | Error::Evaluator(e) => {
+                e.is::<irle_common::cli::Permanent>()
+                    || matches!(e.downcast_ref(), Some(irle_common::Error::Remote { status, .. })
+                        if refused.contains(status))
+            }
             _ => false,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A peer's refusal of the message itself is permanent; its failure to serve, or a lost
+    /// peer, is not.
+    #[test]
+    fn a_refused_message_is_permanent_and_a_failed_serve_is_not() {
+        let remote = |status| {
+            let message = "the question has 3 features, this evaluator takes 2".into();
+            Error::Evaluator(Box::new(irle_common::Error::Remote { status, message }))
+        };
+        use irle_common::wire::status;
+        assert!(remote(status::BAD_LENGTH).is_permanent());
+        assert!(remote(status::UNKNOWN_ROBOT).is_permanent());
+        assert!(!remote(status::FAILED).is_permanent());
+        assert!(!Error::Solver("the simulator went away".into()).is_permanent());
     }
 }
