@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 25] = [
+const BAD_INPUT: [(&str, &str); 26] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -211,6 +211,12 @@ const BAD_INPUT: [(&str, &str); 25] = [
     (
         "irle reproduce --in-process --strategy split --sign=+,?,-",
         "objective w1's weights count the other way on walk: give --sign any",
+    ),
+    // A strategy that cannot run on the signs is refused before any learner starts (before,
+    // each of the six printed the same refusal).
+    (
+        "irle reproduce --experiment bad-sign --sign any",
+        "learner walker-w1: the paper's strategy keeps the paper's simplex",
     ),
     (
         "irle-learner --robot r --evaluator e --features 65",

@@ -551,8 +551,9 @@ fn holds_state(dir: &Path) -> std::io::Result<bool> {
     }))
 }
 
-/// Checks a plan before anything is started: names unique, every learner's `after` known,
-/// sharing only with a state directory, the bridge built where a remote service needs it.
+/// Checks a plan before anything is started: names unique, every learner's settings able to
+/// run on its signs, every learner's `after` known, sharing only with a state directory, the
+/// bridge built where a remote service needs it.
 pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
     let plan_error = |message: String| Err(Error::Plan(message));
     for (i, learner) in plan.learners.iter().enumerate() {
@@ -566,6 +567,9 @@ pub fn validate(plan: &LaunchPlan) -> Result<(), Error> {
                     learner.name
                 ));
             }
+        }
+        if let Err(error) = learner.args.check_settings() {
+            return Err(Error::Usage(format!("learner {}: {error}", learner.name)));
         }
         if !learner.after.is_empty() && plan.durability.is_none() {
             return plan_error("sharing answers between learners needs a state directory".into());

@@ -462,6 +462,34 @@ mod tests {
         );
     }
 
+    /// A plan with a learner whose strategy cannot run on its signs (the paper's with an
+    /// unknown sign) is refused by `validate` as a usage error, naming the learner; a strategy
+    /// that can, passes.
+    #[test]
+    fn settings_that_cannot_run_on_their_signs_are_refused_before_anything_starts() {
+        let building = Building::embedded_default().unwrap();
+        let mut plan = paper_plan(
+            &building,
+            None,
+            &ServiceArgs::default(),
+            &PaperOptions::default(),
+            std::env::temp_dir(),
+        );
+        assert!(crate::launcher::validate(&plan).is_ok());
+        let last = plan.learners.len() - 1;
+        plan.learners[last].args.sign = WeightSign::parse("any").unwrap();
+        let refused = crate::launcher::validate(&plan).unwrap_err();
+        let message = refused.to_string();
+        assert!(matches!(refused, Error::Usage(_)), "{refused:?}");
+        assert!(
+            message.contains(&format!("learner {}:", plan.learners[last].name))
+                && message.contains("--strategy split"),
+            "{message}"
+        );
+        plan.learners[last].args.strategy = irle_learner::Strategy::Split;
+        assert!(crate::launcher::validate(&plan).is_ok());
+    }
+
     /// A directory whose launcher is gone is swept; a running launcher's is not.
     #[test]
     fn trace_directories_of_killed_launchers_are_swept() {

@@ -127,11 +127,7 @@ impl Args {
             tracing::info!("{name} starts from {shared}");
         }
         let learner = self.settings();
-        let signs = self
-            .sign
-            .of(self.features)
-            .map_err(crate::Error::Unsupported)?;
-        learner.resolve(&signs)?;
+        self.check_settings()?;
         let problem = Problem::new(self.features, self.sign.clone()).with_prior(prior);
         Ok((
             problem,
@@ -152,6 +148,16 @@ impl Args {
             seed: self.seed,
             ..LearnerSettings::default()
         }
+    }
+
+    /// The learner that runs these flags' strategy on their signs, or why none can (the
+    /// paper's strategy with an unknown sign, say): a check that needs no file and no peer.
+    pub fn check_settings(&self) -> Result<Backend, crate::Error> {
+        let signs = self
+            .sign
+            .of(self.features)
+            .map_err(crate::Error::Unsupported)?;
+        self.settings().resolve(&signs)
     }
 
     /// What the state file (`--state`) of learner `name` records about its setup.
