@@ -6,8 +6,9 @@ use std::fs::OpenOptions;
 use std::io::ErrorKind;
 use std::path::Path;
 
-/// Refuses the first of `files` (written whole at the end) or `dirs` (written into; made if
-/// missing) that could not be written, naming it.
+/// Refuses the first of `files` (written whole at the end) or `dirs` (written into; made then
+/// if missing) that could not be written, naming it. Nothing is made or changed, so a run that
+/// fails later leaves no empty directory behind.
 pub fn check(files: &[Option<&Path>], dirs: &[Option<&Path>]) -> Result<(), Error> {
     let refused = |path: &Path| {
         let path = path.to_path_buf();
@@ -17,11 +18,27 @@ pub fn check(files: &[Option<&Path>], dirs: &[Option<&Path>]) -> Result<(), Erro
         check_file(file).map_err(refused(file))?;
     }
     for dir in dirs.iter().flatten() {
-        std::fs::create_dir_all(dir)
-            .and_then(|()| probe(&dir.join(probe_name())))
-            .map_err(refused(dir))?;
+        check_dir(dir).map_err(refused(dir))?;
     }
     Ok(())
+}
+
+/// Whether files could be made in the directory `dir`, or `dir` made where it is missing: its
+/// nearest existing ancestor is a directory that takes new entries.
+fn check_dir(dir: &Path) -> std::io::Result<()> {
+    match std::fs::metadata(dir) {
+        Ok(meta) if meta.is_dir() => probe(&dir.join(probe_name())),
+        Ok(_) => Err(std::io::Error::new(
+            ErrorKind::NotADirectory,
+            "it is a file, not a directory",
+        )),
+        Err(e) if e.kind() == ErrorKind::NotFound => match dir.parent() {
+            Some(parent) if parent.as_os_str().is_empty() => check_dir(Path::new(".")),
+            Some(parent) => check_dir(parent),
+            None => Err(e),
+        },
+        Err(e) => Err(e),
+    }
 }
 
 /// Whether the file at `path` could be written, without changing it if it is there.
@@ -65,19 +82,17 @@ mod tests {
         let (json, kept, report) = (dir.join("a.json"), dir.join("b.json"), dir.join("r/s"));
         std::fs::write(&kept, b"earlier").unwrap();
         let files = [Some(json.as_path()), Some(kept.as_path()), None];
-        check(&files, &[Some(report.as_path())]).unwrap();
-        assert!(!json.exists() && report.is_dir());
+        check(&files, &[Some(report.as_path()), Some(dir.as_path())]).unwrap();
+        assert!(!json.exists() && !report.exists(), "nothing is made");
         assert_eq!(std::fs::read(&kept).unwrap(), b"earlier");
-        let names = |d: &Path| std::fs::read_dir(d).unwrap().count();
-        assert_eq!(
-            (names(&dir), names(&report)),
-            (2, 0),
-            "no probe left behind"
-        );
+        let names = std::fs::read_dir(&dir).unwrap().count();
+        assert_eq!(names, 1, "no probe left behind");
         for (files, dirs) in [
             (vec![Some(Path::new("/proc/nope/x.json"))], vec![]),
             (vec![Some(dir.as_path())], vec![]),
             (vec![], vec![Some(kept.as_path())]),
+            (vec![], vec![Some(kept.join("r").as_path())]),
+            (vec![], vec![Some(Path::new("/proc/nope/report"))]),
         ] {
             let error = check(&files, &dirs).unwrap_err().to_string();
             let named = files.iter().chain(&dirs).flatten().next().unwrap();
