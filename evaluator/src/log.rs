@@ -295,8 +295,10 @@ impl<J: Judge> LoggedJudge<J> {
             return Err(Error::Judge(format!(
                 "answer log {} holds the answers of {}, but this evaluator is {} (other \
                  weights, noise or seed, or a person where a program answered, or the \
-                 reverse): one judge's answers are never given as another's. Give this \
-                 evaluator a log of its own (--log), or move {} aside to start a new one",
+                 reverse): one judge's answers are never given as another's. Start it as \
+                 the judge that made the log, give it a log of its own (--log; for irle \
+                 reproduce or experiment, another --state-dir), or move {} aside to start a \
+                 new one",
                 path.display(),
                 describe(recorded),
                 describe(judge),
