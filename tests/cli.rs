@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 26] = [
+const BAD_INPUT: [(&str, &str); 27] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -217,6 +217,10 @@ const BAD_INPUT: [(&str, &str); 26] = [
     (
         "irle reproduce --experiment bad-sign --sign any",
         "learner walker-w1: the paper's strategy keeps the paper's simplex",
+    ),
+    (
+        "irle-learner --robot r --evaluator e --feature-names time,doors",
+        "--feature-names gives 2 names for 3 features",
     ),
     (
         "irle-learner --robot r --evaluator e --features 65",

@@ -74,7 +74,7 @@ pub struct Args {
     /// and, for 3 features, the consistent set on the weight simplex after each iteration.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<std::path::PathBuf>,
-    /// Feature names for the pictures, comma-separated (default: f1, f2, ...).
+    /// Feature names for the pictures, comma-separated, one per feature (default: f1, f2, ...).
     #[arg(long, value_delimiter = ',')]
     pub feature_names: Vec<String>,
     /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
@@ -153,6 +153,14 @@ impl Args {
     /// The learner that runs these flags' strategy on their signs, or why none can (the
     /// paper's strategy with an unknown sign, say): a check that needs no file and no peer.
     pub fn check_settings(&self) -> Result<Backend, crate::Error> {
+        let names = self.feature_names.len();
+        if names > 0 && names != self.features {
+            return Err(crate::Error::Unsupported(format!(
+                "--feature-names gives {} for {}",
+                irle_common::cli::count(names, "name"),
+                irle_common::cli::count(self.features, "feature")
+            )));
+        }
         let signs = self
             .sign
             .of(self.features)
@@ -178,7 +186,7 @@ impl Args {
 
     /// The feature names of the pictures: `--feature-names`, else f1, f2, ...
     pub fn picture_names(&self) -> Vec<String> {
-        if self.feature_names.len() == self.features {
+        if !self.feature_names.is_empty() {
             self.feature_names.clone()
         } else {
             (1..=self.features).map(|i| format!("f{i}")).collect()
