@@ -247,7 +247,7 @@ class Env:   # two states, one action: 0 -> 1 (reward 1), 1 terminates
     P = {0: {0: [(1.0, 1, 1.0, False)]}, 1: {0: [(1.0, 1, 0.0, True)]}}
 
 cases = [
-    (lambda s, a, n, r, t: (5.0,), "= [5.0]: 1 numbers in [0, 1] were expected"),
+    (lambda s, a, n, r, t: (5.0,), "= [5.0]: expected 1 number in [0, 1]"),
     (lambda s, a, n, r, t: ("x",), "not a sequence of numbers"),
     (lambda s, a, n, r, t: (1.0,) if s == 0 else (1.0, 0.0), "features(1, 0, 1, 0.0, True)"),
     (lambda s, a, n, r, t: (), "1 to 64 features were expected"),
@@ -262,8 +262,8 @@ for features, expected in cases:
     if os.path.exists(sys.argv[1]):
         sys.exit("a file was written")
 one = lambda s, a, n, r, t: (r,)
-for names, expected in [(dict(action_names=["x", "y"]), "2 action names for 1 actions"),
-                        (dict(state_names=["a"]), "1 state names for 2 states")]:
+for names, expected in [(dict(action_names=["x", "y"]), "2 action names for 1 action"),
+                        (dict(state_names=["a"]), "1 state name for 2 states")]:
     try:
         write_npz(Env(), sys.argv[1], one, gamma=0.9, **names)
         sys.exit(f"written: {expected}")
@@ -289,4 +289,34 @@ print(write_npz(Env(), sys.argv[1], one, gamma=0.9, feature_names=["paid"],
     assert_eq!(read.feature_names(), ["paid"]);
     assert_eq!(read.state_names(), ["start", "goal", "end"]);
     assert_eq!(read.action_names(), ["walk"]);
+}
+
+/// What a Python judge returns becomes a verdict only when it is one: 1, 0 or -1 as any
+/// number type (a bool, numpy's sign); a score such as 0.3, which `int` would make 0
+/// (indifference), or a text, goes back to the learner as the judge's failure, named.
+#[test]
+fn a_python_judge_that_returns_a_score_is_refused_not_read_as_indifference() {
+    let script = r#"
+import irle_evaluator as ie
+
+request = ie.VerdictRequest()
+request.version, request.n_features, request.query_id = ie.PROTOCOL_VERSION, 2, 7
+request.first_mu[0], request.second_mu[1] = 0.5, 0.25
+for given, verdict in [(1, 1), (-1, -1), (0, 0), (True, 1), (1.0, 1), (-1.0, -1)]:
+    out = ie.answer(request, lambda q: given)
+    assert (out.status, out.verdict, out.query_id) == (ie.STATUS_OK, verdict, 7), (given, out.status)
+for given, said in [(0.3, "answered 0.3, not 1, 0 or -1"), (-0.7, "answered -0.7"),
+                    ("1", "answered '1'"), (2, "answered 2"), (None, "the judge failed")]:
+    out = ie.answer(request, lambda q: given)
+    message = bytes(out.message).split(b"\0")[0].decode()
+    assert out.status == ie.STATUS_FAILED and said in message, (given, message)
+print("ok")
+"#;
+    let output = Command::new(venv_with_iceoryx2())
+        .args(["-c", script])
+        .output()
+        .expect("python runs");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{stderr}");
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "ok");
 }

@@ -180,11 +180,13 @@ def answer(request: VerdictRequest, judge: Callable[[Question], int], n_features
     except Refused as refused:
         return response(request.query_id, k, status=refused.status, message=str(refused))
     try:
-        verdict = int(judge(question))
+        given = judge(question)
+        verdict = int(given)
     except Exception as error:  # the judge's failure goes back to the learner, named
         return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge failed: {error}")
-    if verdict not in (1, 0, -1):
-        return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge answered {verdict}, not 1, 0 or -1")
+    # A score such as 0.3 is not a verdict: int() would make it 0, indifference.
+    if verdict != given or verdict not in (1, 0, -1):
+        return response(request.query_id, k, status=STATUS_FAILED, message=f"the judge answered {given!r}, not 1, 0 or -1")
     return response(request.query_id, k, verdict, identity=identity)
 
 

@@ -44,6 +44,11 @@ def _initial(model, n_states, np):
     return p0 / p0.sum()
 
 
+def _count(n, noun):
+    """`n` and `noun`, plural unless `n` is 1."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def _row(dynamics, state, action, features, k, end):
     """One state-action pair: its successors (merged, sorted) and expected features."""
     successors = {}
@@ -60,7 +65,7 @@ def _row(dynamics, state, action, features, k, end):
                 raise ValueError(f"{call} = {f}: 1 to {MAX_FEATURES} features were expected")
             k, phi = len(f), [0.0] * len(f)
         if len(f) != k or any(not (0.0 <= x <= 1.0) for x in f):
-            raise ValueError(f"{call} = {f}: {k} numbers in [0, 1] were expected")
+            raise ValueError(f"{call} = {f}: expected {_count(k, 'number')} in [0, 1]")
         target = end if terminated else int(next_state)
         successors[target] = successors.get(target, 0.0) + float(probability)
         phi = [total + probability * x for total, x in zip(phi, f)]
@@ -106,15 +111,15 @@ def write_npz(env, path, features, gamma=0.99, feature_names=None, state_names=N
     names = {}
     if feature_names is not None:
         if len(feature_names) != k:
-            raise ValueError(f"{len(feature_names)} feature names for {k} features")
+            raise ValueError(f"{_count(len(feature_names), 'feature name')} for {_count(k, 'feature')}")
         names["feature_names"] = np.array(feature_names)
     states = list(state_names) if state_names is not None else [f"s{s}" for s in range(n_states)]
     if len(states) != n_states:
-        raise ValueError(f"{len(states)} state names for {n_states} states")
+        raise ValueError(f"{_count(len(states), 'state name')} for {_count(n_states, 'state')}")
     names["state_names"] = np.array(states + ["end"])
     if action_names is not None:
         if len(action_names) != n_actions:
-            raise ValueError(f"{len(action_names)} action names for {n_actions} actions")
+            raise ValueError(f"{_count(len(action_names), 'action name')} for {_count(n_actions, 'action')}")
         names["action_names"] = np.array(action_names)
     np.savez(
         path,
