@@ -190,6 +190,37 @@ fn an_evaluator_that_is_already_served_is_used_not_replaced() {
     );
 }
 
+/// A learner of an experiment file that names an evaluator the file does not define waits for
+/// it, and the launcher says so once (a mistyped name would otherwise wait in silence); once
+/// that evaluator is served, the run finishes.
+#[test]
+fn an_evaluator_the_file_does_not_start_is_named_and_waited_for() {
+    let experiment = unique("unplanned");
+    let dir = TempDir::new(&experiment);
+    let file = dir.0.join("late.toml");
+    let text = "[[evaluators]]\nname = \"w1\"\nobjective = \"w1\"\n\n\
+                [[learners]]\nrobot = \"walker\"\nevaluator = \"w1\"\n\n\
+                [[learners]]\nrobot = \"crawler\"\nevaluator = \"late\"\n";
+    std::fs::write(&file, text).unwrap();
+    let mut processes = Processes::new("unplanned");
+    let command = harness::experiment_command(&file, &experiment, |_, _, _| {});
+    processes.start("irle", &mut harness::irle(command));
+    let said = "learner crawler-late asks evaluator \"late\", which this run does not start \
+                (it starts w1)";
+    processes.wait_for_log("irle", said, TIMEOUT);
+    let mut late = objective_args(&experiment, "w1");
+    late.name = Some("late".into());
+    processes.start("late", &mut harness::server("irle-evaluator", &late));
+    let (status, _) = processes.wait_exit("irle", TIMEOUT);
+    let log = processes.log("irle");
+    assert!(status.success(), "{log}");
+    assert_eq!(log.matches(said).count(), 1, "{log}");
+    assert!(
+        log.contains("crawler-late") && log.contains("done"),
+        "{log}"
+    );
+}
+
 #[test]
 fn sixteen_learners_share_one_evaluator_without_lost_or_misrouted_verdicts() {
     let experiment = unique("sixteen");

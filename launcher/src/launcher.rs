@@ -698,6 +698,7 @@ fn run_plan(
     let mut services = start_remote_services(node, plan, &mut children)?;
     let (started, external) = start_local_services(node, plan, &mut children)?;
     services.extend(started);
+    say_unplanned_evaluators(node, plan)?;
     let results = follow_learners(node, plan, &mut children, &services, on_progress)?;
     let mut processes: Vec<ProcessInfo> = children
         .running
@@ -718,6 +719,37 @@ fn run_plan(
         traces,
         finished_state,
     })
+}
+
+/// Says, once for each, which evaluators the learners ask that the plan does not start and
+/// nothing serves yet: the learners wait for them (a person's or a program's own), but a name
+/// mistyped in a file would otherwise wait in silence for --wait-timeout.
+fn say_unplanned_evaluators(node: &IpcNode, plan: &LaunchPlan) -> Result<(), Error> {
+    let planned = |name: &str| {
+        plan.evaluators.iter().any(|e| e.name == name)
+            || plan.remote_evaluators.iter().any(|r| r.name == name)
+    };
+    let mut said: Vec<&str> = Vec::new();
+    for learner in &plan.learners {
+        let name = learner.args.evaluator.as_str();
+        if planned(name) || said.contains(&name) || is_served(node, plan, Some(name))? {
+            continue;
+        }
+        said.push(name);
+        let defined: Vec<&str> = plan.evaluators.iter().map(|e| e.name.as_str()).collect();
+        tracing::warn!(
+            "learner {} asks evaluator {name:?}, which this run does not start ({}) and nothing \
+             serves yet: the learner waits for it; start it yourself (irle-evaluator \
+             --experiment {} --name {name} ...), or correct the name",
+            learner.name,
+            match defined.is_empty() {
+                true => "it starts none".to_string(),
+                false => format!("it starts {}", defined.join(", ")),
+            },
+            plan.service.experiment
+        );
+    }
+    Ok(())
 }
 
 /// Starts an `irle-bridge import` per remote service and waits until each serves locally;
@@ -804,8 +836,6 @@ fn is_served(node: &IpcNode, plan: &LaunchPlan, evaluator: Option<&str>) -> Resu
     })
 }
 
-/// Starts the simulator and the evaluators that are not served yet; returns the indices of
-/// those started and the external services used instead.
 /// How long a service found served must stay served to be used as it is: one held by a
 /// process that is ending (a child of a launcher killed a moment ago ends within a second) is
 /// started anew instead.
@@ -845,6 +875,8 @@ fn settled_services<'p>(
     Ok(served)
 }
 
+/// Starts the simulator and the evaluators that are not served yet; returns the indices of
+/// those started and the external services used instead.
 fn start_local_services(
     node: &IpcNode,
     plan: &LaunchPlan,
