@@ -693,8 +693,9 @@ impl VerdictResponse {
         let verdict = self.decode()?;
         if self.n_features != request.n_features {
             return Err(Error::Mismatch(format!(
-                "it is for {} features, the question has {}",
-                self.n_features, request.n_features
+                "it is for {}, the question has {}",
+                crate::cli::count(self.n_features as usize, "feature"),
+                request.n_features
             )));
         }
         Ok(verdict)

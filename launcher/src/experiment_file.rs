@@ -308,8 +308,10 @@ fn check_weight_count(
             && count != k
         {
             return Err(format!(
-                "evaluator {:?} has {count} weights for the {k} features of {robot:?}",
-                e.name
+                "evaluator {:?} has {} for the {} of {robot:?}",
+                e.name,
+                irle_common::cli::count(count, "weight"),
+                irle_common::cli::count(k, "feature")
             ));
         }
     }

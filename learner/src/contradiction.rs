@@ -46,8 +46,11 @@ impl std::fmt::Display for Contradiction {
         } else {
             write!(
                 f,
-                "no linear evaluator with {signs} gives these {} answers: {}",
-                named.len(),
+                "no linear evaluator with {signs} gives {}: {}",
+                match named.len() {
+                    1 => "this answer".to_string(),
+                    n => format!("these {n} answers"),
+                },
                 named.join("; ")
             )?;
         }

@@ -142,8 +142,8 @@ pub enum Error {
     StateExists(std::path::PathBuf),
     /// Shared answers of another evaluator or feature count.
     #[error(
-        "{path} holds answers of evaluator {:?} with {} features; this learner asks {:?} with {}",
-        saved.0, saved.1, wanted.0, wanted.1
+        "{path} holds answers of evaluator {:?} with {}; this learner asks {:?} with {}",
+        saved.0, irle_common::cli::count(saved.1, "feature"), wanted.0, wanted.1
     )]
     SharedMismatch {
         /// The state file of the shared answers.

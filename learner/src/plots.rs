@@ -272,7 +272,8 @@ pub fn simplex_plot(
             .map_err(|e| e.to_string())?;
         let cells = body.split_evenly((rows, columns));
         for (index, (record, cell)) in report.history.iter().zip(&cells).enumerate() {
-            let caption = format!("iteration {} ({} questions)", index + 1, record.questions);
+            let asked = irle_common::cli::count(record.questions, "question");
+            let caption = format!("iteration {} ({asked})", index + 1);
             let panel = cell
                 .margin(4, 4, 6, 6)
                 .titled(&caption, (FAMILY, 12))

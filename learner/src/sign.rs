@@ -148,9 +148,10 @@ impl WeightSign {
             WeightSign::Each(each) if each.len() == n_features => each.clone(),
             WeightSign::Each(each) => {
                 return Err(format!(
-                    "the sign {} has {} entries for {n_features} features",
+                    "the sign {} gives {} for {}",
                     self.name(),
-                    each.len()
+                    irle_common::cli::count(each.len(), "sign"),
+                    irle_common::cli::count(n_features, "feature")
                 ));
             }
         };

@@ -180,8 +180,12 @@ impl LearnerState {
             .seed
             .map_or("the strategy's own".to_string(), |s| s.to_string());
         format!(
-            "learner {} (robot {}, evaluator {}, strategy {}, {} features, sign {sign}, seed {seed})",
-            self.learner, self.robot, self.evaluator, self.strategy, self.n_features
+            "learner {} (robot {}, evaluator {}, strategy {}, {}, sign {sign}, seed {seed})",
+            self.learner,
+            self.robot,
+            self.evaluator,
+            self.strategy,
+            irle_common::cli::count(self.n_features as usize, "feature")
         )
     }
 }

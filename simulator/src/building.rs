@@ -6,6 +6,7 @@
 
 use crate::error::{Error, from_toml, line_of};
 use crate::mdp::{Mdp, MdpBuilder, index_names};
+use irle_common::cli::count;
 use irle_common::{ObjectiveId, RobotId, Weights};
 use serde::Deserialize;
 use std::collections::{BTreeMap, HashMap};
@@ -471,8 +472,9 @@ impl Compiler<'_> {
                 return Err(self.at(
                     weights,
                     format!(
-                        "objective {name:?} has {} weights for {n_features} features",
-                        weights.get_ref().len(),
+                        "objective {name:?} has {} for {}",
+                        count(weights.get_ref().len(), "weight"),
+                        count(n_features, "feature"),
                     ),
                 ));
             }

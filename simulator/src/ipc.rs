@@ -23,7 +23,8 @@ pub fn serve(
     let name = services::solve(experiment);
     let server = RpcServer::<SolveRequest, SolveResponse>::create(node, &name, transport)?;
     let mut models = Models::new(robots);
-    tracing::info!("serving {} robots on {name}", robots.len());
+    let robots_served = irle_common::cli::count(robots.len(), "robot");
+    tracing::info!("serving {robots_served} on {name}");
     server.serve(
         node,
         |request| match decode(request).and_then(|(robot, w)| models.solve(request, &robot, &w)) {

@@ -7,6 +7,7 @@
 //! The order of `actions` is the preferred order used to break ties between optimal actions.
 
 use crate::error::{Error, from_toml, line_of};
+use irle_common::cli::count;
 use serde::Deserialize;
 use std::collections::HashMap;
 use std::path::Path;
@@ -246,8 +247,9 @@ impl Mdp {
         }
         if self.initial.len() != n {
             return Err(fail(format!(
-                "initial distribution has {} entries for {n} states",
-                self.initial.len()
+                "initial distribution has {} for {}",
+                count(self.initial.len(), "value"),
+                count(n, "state")
             )));
         }
         check_distribution(&self.initial)
