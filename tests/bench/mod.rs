@@ -20,6 +20,25 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use irle_common::cli::CommandLine;
 
+/// A benchmark's feature count: 1 to 64, as a message holds.
+fn feature_count(text: &str) -> Result<usize, String> {
+    irle_common::cli::parse_count(text, irle_common::wire::MAX_FEATURES)
+}
+
+/// A gridworld's side: 1 to 1000, as `irle gridworld` takes.
+fn grid_side(text: &str) -> Result<usize, String> {
+    irle_common::cli::parse_count(text, 1000)
+}
+
+/// A probability in [0, 1].
+fn probability(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(p) if (0.0..=1.0).contains(&p) => Ok(p),
+        Ok(p) => Err(format!("{p} is not a probability in [0, 1]")),
+        Err(e) => Err(format!("{text:?} is not a number: {e}")),
+    }
+}
+
 /// irle's benchmarks; each compares against a baseline measured in the same run.
 #[derive(Debug, Clone, PartialEq, Parser, serde::Serialize)]
 #[command(name = "irle-bench")]

@@ -14,10 +14,10 @@ use irle_simulator::{Building, ExactSolver};
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct NoiseArgs {
     /// Evaluator seeds (each a different pattern of wrong answers).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
     pub seeds: u64,
     /// Probability that the evaluator answers wrongly.
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.1, value_parser = super::probability)]
     pub noise: f64,
     /// The query strategy.
     #[arg(long, value_parser = Strategy::parse, default_value = "active")]
