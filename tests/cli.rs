@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 27] = [
+const BAD_INPUT: [(&str, &str); 29] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -222,6 +222,9 @@ const BAD_INPUT: [(&str, &str); 27] = [
         "irle-learner --robot r --evaluator e --feature-names time,doors",
         "--feature-names gives 2 names for 3 features",
     ),
+    // The benchmarks' counts too (before: a panic, and NaN% rows).
+    ("irle-bench lis --ks 0", "0 is not in 1..=64"),
+    ("irle-bench noise --seeds 0", "0 is not a positive count"),
     (
         "irle-learner --robot r --evaluator e --features 65",
         "65 is not in 1..=64",

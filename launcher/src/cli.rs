@@ -98,7 +98,7 @@ pub enum ModelFormat {
 }
 
 /// A discount factor strictly between 0 and 1.
-fn parse_discount(text: &str) -> Result<f64, String> {
+pub fn parse_discount(text: &str) -> Result<f64, String> {
     match text.parse::<f64>() {
         Ok(gamma) if gamma > 0.0 && gamma < 1.0 => Ok(gamma),
         Ok(gamma) => Err(format!("{gamma} is not in (0, 1)")),

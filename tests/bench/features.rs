@@ -18,7 +18,7 @@ use std::time::Instant;
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct FeaturesArgs {
     /// Random MDPs per feature count.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = super::positive::<u64>)]
     pub seeds: u64,
     /// Feature counts.
     #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 12, 16], value_parser = super::feature_count)]

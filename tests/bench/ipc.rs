@@ -26,10 +26,10 @@ pub(super) const RESPONSE_BYTES: usize = std::mem::size_of::<VerdictResponse>();
 pub struct IpcArgs {
     /// Timed round trips per learner (enough that 8 learners take about a second: the spread
     /// of the clients' start-up is then a small part of the throughput's window).
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = 10_000, value_parser = super::positive::<usize>)]
     pub count: usize,
     /// Feature counts.
-    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64])]
+    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64], value_parser = super::feature_count)]
     pub ks: Vec<usize>,
     /// Configurations as LEARNERSxBATCH (learners in parallel, questions per round trip).
     #[arg(long, value_delimiter = ',', default_value = "1x1,8x1,16x1,64x1,1x8,8x8", value_parser = Shape::parse)]

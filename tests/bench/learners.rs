@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 pub struct LearnersArgs {
     /// Learner processes (`split`, the building's three robots in turn), all asking one
     /// evaluator (objective w1) and one simulator.
-    #[arg(long, default_value_t = 256)]
+    #[arg(long, default_value_t = 256, value_parser = super::at_most::<4096>)]
     pub learners: usize,
     /// Give up after this many seconds, stopping what still runs.
     #[arg(long, default_value_t = 900)]

@@ -25,6 +25,23 @@ fn feature_count(text: &str) -> Result<usize, String> {
     irle_common::cli::parse_count(text, irle_common::wire::MAX_FEATURES)
 }
 
+/// A count of at least 1 and at most `MOST`.
+fn at_most<const MOST: usize>(text: &str) -> Result<usize, String> {
+    irle_common::cli::parse_count(text, MOST)
+}
+
+/// A whole number of at least 1.
+fn positive<T>(text: &str) -> Result<T, String>
+where
+    T: std::str::FromStr<Err = std::num::ParseIntError> + PartialEq + From<u8>,
+{
+    match text.parse::<T>() {
+        Ok(n) if n == T::from(0) => Err("0 is not a positive count".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("{text:?} is not a whole number: {e}")),
+    }
+}
+
 /// A gridworld's side: 1 to 1000, as `irle gridworld` takes.
 fn grid_side(text: &str) -> Result<usize, String> {
     irle_common::cli::parse_count(text, 1000)

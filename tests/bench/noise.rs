@@ -14,7 +14,7 @@ use irle_simulator::{Building, ExactSolver};
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct NoiseArgs {
     /// Evaluator seeds (each a different pattern of wrong answers).
-    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u64).range(1..))]
+    #[arg(long, default_value_t = 20, value_parser = super::positive::<u64>)]
     pub seeds: u64,
     /// Probability that the evaluator answers wrongly.
     #[arg(long, default_value_t = 0.1, value_parser = super::probability)]

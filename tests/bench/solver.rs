@@ -20,10 +20,10 @@ const SCIPY_SCRIPT: &str = include_str!("scipy_policy_iteration.py");
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct SolverArgs {
     /// Grid sides to run (|S| = side^2).
-    #[arg(long, value_delimiter = ',', default_values_t = [32usize, 100, 317, 1000])]
+    #[arg(long, value_delimiter = ',', default_values_t = [32usize, 100, 317, 1000], value_parser = super::grid_side)]
     pub sides: Vec<usize>,
-    /// The discount factor.
-    #[arg(long, default_value_t = 0.95)]
+    /// The discount factor, in (0, 1).
+    #[arg(long, default_value_t = 0.95, value_parser = irle_launcher::cli::parse_discount)]
     pub gamma: f64,
     /// Skip the value-iteration and scipy baselines above this many states (they are slow;
     /// scipy's sparse LU of a 10^6-state model takes minutes and gigabytes).

@@ -19,10 +19,10 @@ use std::time::{Duration, Instant};
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct StressArgs {
     /// Learner processes asking concurrently.
-    #[arg(long, default_value_t = 16)]
+    #[arg(long, default_value_t = 16, value_parser = super::at_most::<4096>)]
     pub learners: usize,
     /// Round trips in all, shared evenly among the learners.
-    #[arg(long, default_value_t = 1_000_000)]
+    #[arg(long, default_value_t = 1_000_000, value_parser = super::positive::<usize>)]
     pub round_trips: usize,
     /// Seed of the pauses (each learner's sleeps and the SIGSTOP/SIGCONT schedule).
     #[arg(long, default_value_t = 1)]
