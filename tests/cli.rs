@@ -138,7 +138,7 @@ fn solve_loads_a_general_mdp_file() {
 
 /// Command lines a user might mistype, as they would type them (`BUILDING` and `MISSING`
 /// stand for a broken building file and a missing one), with what the refusal must say.
-const BAD_INPUT: [(&str, &str); 29] = [
+const BAD_INPUT: [(&str, &str); 32] = [
     (
         "irle solve --robot flyer --weights -1,0,0",
         "unknown robot \"flyer\"",
@@ -222,6 +222,17 @@ const BAD_INPUT: [(&str, &str); 29] = [
         "irle-learner --robot r --evaluator e --feature-names time,doors",
         "--feature-names gives 2 names for 3 features",
     ),
+    // Durations are numbers of seconds in range (before: a panic converting infinity).
+    (
+        "irle-bridge import --evaluator w1 --connect tcp/127.0.0.1:1 --answer-timeout=inf",
+        "inf is not from 0.1 to 86400 seconds",
+    ),
+    (
+        "irle-learner --robot r --evaluator e --linger=inf",
+        "inf is not from 0 to 3600 seconds",
+    ),
+    // A bridge that listens nowhere and connects nowhere can reach no host.
+    ("irle-bridge export --evaluator w1", "give --listen ENDPOINT"),
     // The benchmarks' counts too (before: a panic, and NaN% rows).
     ("irle-bench lis --ks 0", "0 is not in 1..=64"),
     ("irle-bench noise --seeds 0", "0 is not a positive count"),

@@ -1,5 +1,6 @@
 //! The `irle-bridge` command line, typed, so the launcher builds it as a value.
 
+use irle_common::cli::{parse_count, parse_seconds};
 use irle_ipc::ServiceArgs;
 
 /// Carry an irle service (an evaluator or the simulator) between hosts over zenoh.
@@ -61,12 +62,12 @@ pub struct BridgeArgs {
     /// they are plain `tcp/` (the README's "Across two machines" makes the files).
     #[arg(long, value_name = "DIR")]
     pub tls: Option<std::path::PathBuf>,
-    /// Seconds without traffic after which the other host counts as gone.
-    #[arg(long, default_value_t = DEFAULT_LEASE)]
+    /// Seconds without traffic after which the other host counts as gone, 0.5 to 60.
+    #[arg(long, default_value_t = DEFAULT_LEASE, value_parser = |s: &str| parse_seconds(s, 0.5, 60.0))]
     pub lease: f64,
-    /// (import) Seconds to wait for one remote answer before asking again (default: 600 for an
-    /// evaluator, whose person may take minutes; 60 for the simulator).
-    #[arg(long)]
+    /// (import) Seconds to wait for one remote answer before asking again, 0.1 to 86400
+    /// (default: 600 for an evaluator, whose person may take minutes; 60 for the simulator).
+    #[arg(long, value_parser = |s: &str| parse_seconds(s, 0.1, 86_400.0))]
     pub answer_timeout: Option<f64>,
 }
 
@@ -74,16 +75,16 @@ pub struct BridgeArgs {
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct BenchArgs {
     /// Round trips per latency measurement.
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, value_parser = |s: &str| parse_count(s, 1_000_000_000))]
     pub requests: usize,
     /// Milliseconds the relay adds in each direction for the throughput run.
     #[arg(long, default_value_t = 5)]
     pub delay_ms: u64,
     /// Clients sending 16 requests at a time each, for the throughput run.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, value_parser = |s: &str| parse_count(s, 64))]
     pub clients: usize,
-    /// Seconds per throughput measurement.
-    #[arg(long, default_value_t = 3.0)]
+    /// Seconds per throughput measurement, 0.1 to 3600.
+    #[arg(long, default_value_t = 3.0, value_parser = |s: &str| parse_seconds(s, 0.1, 3600.0))]
     pub seconds: f64,
 }
 

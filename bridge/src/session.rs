@@ -98,11 +98,12 @@ fn is_loopback(endpoint: &str) -> bool {
 /// The zenoh session of these flags: quiet (see [`quiet_config`]), with the lease, retries and
 /// (with `--tls`) mutual TLS.
 pub fn open_session(args: &BridgeArgs) -> Result<zenoh::Session, Error> {
-    if !(0.5..=60.0).contains(&args.lease) {
-        return Err(Error::Usage(format!(
-            "--lease {} must be between 0.5 and 60 seconds",
-            args.lease
-        )));
+    if args.listen.is_empty() && args.connect.is_empty() {
+        return Err(Error::Usage(
+            "give --listen ENDPOINT (this host's address, for the other to connect to) or \
+             --connect ENDPOINT (the other host's): with neither, no host can reach this one"
+                .into(),
+        ));
     }
     let flags = args.listen.iter().map(|e| ("--listen", e));
     for (flag, endpoint) in flags.chain(args.connect.iter().map(|e| ("--connect", e))) {

@@ -16,11 +16,8 @@ pub fn sibling_dir() -> std::path::PathBuf {
 
 /// `count` and `noun`, the noun in the plural unless the count is 1 ("1 answer", "3 answers").
 pub fn count(count: usize, noun: &str) -> String {
-    if count == 1 {
-        format!("1 {noun}")
-    } else {
-        format!("{count} {noun}s")
-    }
+    let plural = if count == 1 { "" } else { "s" };
+    format!("{count} {noun}{plural}")
 }
 
 /// A whole number of at least 1 and at most `most` (a flag's count), or why not.
@@ -29,6 +26,15 @@ pub fn parse_count(text: &str, most: usize) -> Result<usize, String> {
         Ok(n) if (1..=most).contains(&n) => Ok(n),
         Ok(n) => Err(format!("{n} is not in 1..={most}")),
         Err(e) => Err(format!("{text:?} is not a whole number: {e}")),
+    }
+}
+
+/// A number of seconds from `least` to `most` (a flag's duration), or why not.
+pub fn parse_seconds(text: &str, least: f64, most: f64) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(s) if (least..=most).contains(&s) => Ok(s),
+        Ok(s) => Err(format!("{s} is not from {least} to {most} seconds")),
+        Err(e) => Err(format!("{text:?} is not a number of seconds: {e}")),
     }
 }
 
@@ -103,14 +109,7 @@ pub fn permanent(error: impl std::fmt::Display) -> Permanent {
 
 /// Whether `error` or any error it was caused by is [`Permanent`].
 fn is_permanent(error: &(dyn std::error::Error + 'static)) -> bool {
-    let mut current = Some(error);
-    while let Some(e) = current {
-        if e.is::<Permanent>() {
-            return true;
-        }
-        current = e.source();
-    }
-    false
+    std::iter::successors(Some(error), |e| e.source()).any(|e| e.is::<Permanent>())
 }
 
 /// A binary's typed command line (its clap `Args`): written back as flags, and read back.

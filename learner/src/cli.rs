@@ -77,8 +77,9 @@ pub struct Args {
     /// Feature names for the pictures, comma-separated, one per feature (default: f1, f2, ...).
     #[arg(long, value_delimiter = ',')]
     pub feature_names: Vec<String>,
-    /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early).
-    #[arg(long, default_value_t = 0.5)]
+    /// Seconds to stay after finishing so monitors can read the result (SIGTERM ends it early),
+    /// 0 to 3600.
+    #[arg(long, default_value_t = 0.5, value_parser = |s: &str| irle_common::cli::parse_seconds(s, 0.0, 3600.0))]
     pub linger: f64,
 }
 
