@@ -232,7 +232,10 @@ const BAD_INPUT: [(&str, &str); 32] = [
         "inf is not from 0 to 3600 seconds",
     ),
     // A bridge that listens nowhere and connects nowhere can reach no host.
-    ("irle-bridge export --evaluator w1", "give --listen ENDPOINT"),
+    (
+        "irle-bridge export --evaluator w1",
+        "give --listen ENDPOINT",
+    ),
     // The benchmarks' counts too (before: a panic, and NaN% rows).
     ("irle-bench lis --ks 0", "0 is not in 1..=64"),
     ("irle-bench noise --seeds 0", "0 is not a positive count"),
