@@ -264,3 +264,50 @@ fn the_page_lets_in_only_its_token_its_origin_and_json() {
         200
     );
 }
+
+/// A person whose input closes while a question is shown (Ctrl-D) ends the evaluator, the
+/// question unanswered, rather than failing it and every question after it: the learner waits,
+/// and when the person is back (a new `--human` evaluator under the name) it asks again and
+/// ends where the linear w1 evaluator leads.
+#[test]
+fn a_closed_terminal_ends_the_evaluator_and_the_learner_waits_for_the_person() {
+    let experiment = unique("closed");
+    let mut processes = Processes::new("closed");
+    let simulator = crate::harness::simulator_args(&experiment);
+    processes.start(
+        "simulator",
+        &mut crate::harness::server("irle-simulator", &simulator),
+    );
+    let human = irle_evaluator::cli::Args {
+        human: true,
+        ..crate::harness::evaluator_args(&experiment)
+    };
+    let mut person = || {
+        let mut command = crate::harness::typed("irle-evaluator", &human);
+        command.stdin(Stdio::piped()).stdout(Stdio::piped());
+        command
+    };
+    let gone = processes.start("gone", &mut person());
+    let (keyboard, screen) = (gone.stdin.take().unwrap(), gone.stdout.take().unwrap());
+    processes.start("puller", &mut learner(&experiment, "puller"));
+    let shown = BufReader::new(screen)
+        .lines()
+        .map_while(Result::ok)
+        .any(|line| line.starts_with("Which do you prefer?"));
+    assert!(shown, "no question shown: {}", processes.all_logs());
+    drop(keyboard);
+    let (status, _) = processes.wait_exit("gone", TIMEOUT);
+    let log = processes.log("gone");
+    assert!(
+        status.success() && log.contains("the person's input closed"),
+        "{log}"
+    );
+    processes.wait_for_log("puller", "went away before answering", TIMEOUT);
+    let back = processes.start("back", &mut person());
+    let answers = w1_person(back);
+    let (status, stdout) = processes.wait_exit("puller", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+    processes.kill("back");
+    assert!(!answers.join().unwrap().is_empty());
+}

@@ -118,9 +118,14 @@ impl<'a, W: Write> HumanJudge<'a, W> {
                 Err(RecvTimeoutError::Timeout) if (self.stop)() => return Err(Error::Stopped),
                 Err(RecvTimeoutError::Timeout) => {}
                 Err(RecvTimeoutError::Disconnected) => {
-                    return Err(Error::Judge(
-                        "the person's input closed before an answer".into(),
-                    ));
+                    // No answer can come any more: stop serving, so the learners wait for the
+                    // person to come back rather than fail on every question.
+                    tracing::warn!(
+                        "the person's input closed (Ctrl-D, or the terminal went away): this \
+                         evaluator stops, the question unanswered; its learner asks again when \
+                         one serves this name"
+                    );
+                    return Err(Error::Stopped);
                 }
             }
         }
@@ -337,10 +342,7 @@ mod tests {
         let (sender, lines) = std::sync::mpsc::channel::<String>();
         drop(sender);
         let mut judge = judge_of(lines, Vec::new(), None, false);
-        assert!(matches!(
-            judge.judge(&question(&building)),
-            Err(Error::Judge(_))
-        ));
+        assert_eq!(judge.judge(&question(&building)), Err(Error::Stopped));
         let (_sender, lines) = std::sync::mpsc::channel::<String>();
         let mut judge = judge_of(lines, Vec::new(), None, true);
         assert_eq!(judge.judge(&question(&building)), Err(Error::Stopped));

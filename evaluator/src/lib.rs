@@ -41,8 +41,8 @@ pub enum Error {
     /// A judge could not decide (a closed terminal, a broken pipe).
     #[error("{0}")]
     Judge(String),
-    /// The person asked to stop (a termination signal while a question was shown); the
-    /// question stays unanswered.
+    /// The person asked to stop (a termination signal while a question was shown, or their
+    /// input closed); the question stays unanswered.
     #[error("stopped before an answer")]
     Stopped,
     /// An invalid shared value.
