@@ -267,44 +267,80 @@ fn the_page_lets_in_only_its_token_its_origin_and_json() {
 
 /// A person whose input closes while a question is shown (Ctrl-D) ends the evaluator, the
 /// question unanswered, rather than failing it and every question after it: the learner waits,
-/// and when the person is back (a new `--human` evaluator under the name) it asks again and
-/// ends where the linear w1 evaluator leads.
+/// and when the person is back (a new evaluator under the name) it asks again and ends where
+/// the linear w1 evaluator leads. At the terminal (`--human`) and on a pipe (`--stdin`).
 #[test]
-fn a_closed_terminal_ends_the_evaluator_and_the_learner_waits_for_the_person() {
-    let experiment = unique("closed");
+fn a_closed_input_ends_the_evaluator_and_the_learner_waits_for_the_person() {
+    let w1_stream = |child: &mut std::process::Child| {
+        let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        crate::multi_process::scripted_person(child, never, Duration::ZERO)
+    };
+    let cases: [(&str, fn(&mut irle_evaluator::cli::Args), &str, Person); 2] = [
+        (
+            "Which do you prefer?",
+            |args| args.human = true,
+            "the person's input closed",
+            w1_person,
+        ),
+        (
+            "{",
+            |args| args.stdin = true,
+            "standard input closed",
+            w1_stream,
+        ),
+    ];
+    for (prompt, front_end, said, answer_as_w1) in cases {
+        let experiment = unique("closed");
+        let mut evaluator = crate::harness::evaluator_args(&experiment);
+        front_end(&mut evaluator);
+        evaluator.name = Some("human".into());
+        closed_then_back(&experiment, &evaluator, prompt, said, answer_as_w1);
+    }
+}
+
+/// Someone who answers at an evaluator's input and prints the questions it saw.
+type Person = fn(&mut std::process::Child) -> std::thread::JoinHandle<Vec<String>>;
+
+/// One case of [`a_closed_input_ends_the_evaluator_and_the_learner_waits_for_the_person`]:
+/// the input of the evaluator of `args` closes once a line starting with `prompt` is shown; it
+/// must end saying `said`, and `back` then answers the learner's question again.
+fn closed_then_back(
+    experiment: &str,
+    args: &irle_evaluator::cli::Args,
+    prompt: &str,
+    said: &str,
+    back: Person,
+) {
     let mut processes = Processes::new("closed");
-    let simulator = crate::harness::simulator_args(&experiment);
+    let simulator = crate::harness::simulator_args(experiment);
     processes.start(
         "simulator",
         &mut crate::harness::server("irle-simulator", &simulator),
     );
-    let human = irle_evaluator::cli::Args {
-        human: true,
-        ..crate::harness::evaluator_args(&experiment)
-    };
     let mut person = || {
-        let mut command = crate::harness::typed("irle-evaluator", &human);
+        let mut command = crate::harness::typed("irle-evaluator", args);
         command.stdin(Stdio::piped()).stdout(Stdio::piped());
         command
     };
     let gone = processes.start("gone", &mut person());
     let (keyboard, screen) = (gone.stdin.take().unwrap(), gone.stdout.take().unwrap());
-    processes.start("puller", &mut learner(&experiment, "puller"));
-    let shown = BufReader::new(screen)
-        .lines()
-        .map_while(Result::ok)
-        .any(|line| line.starts_with("Which do you prefer?"));
-    assert!(shown, "no question shown: {}", processes.all_logs());
+    processes.start("puller", &mut learner(experiment, "puller"));
+    let (shown, seen) = std::sync::mpsc::channel();
+    let prompt = prompt.to_string();
+    std::thread::spawn(move || {
+        let lines = BufReader::new(screen).lines().map_while(Result::ok);
+        for line in lines.filter(|line| line.starts_with(&prompt)) {
+            let _ = shown.send(line);
+        }
+    });
+    let asked = seen.recv_timeout(TIMEOUT);
+    assert!(asked.is_ok(), "no question shown: {}", processes.all_logs());
     drop(keyboard);
     let (status, _) = processes.wait_exit("gone", TIMEOUT);
     let log = processes.log("gone");
-    assert!(
-        status.success() && log.contains("the person's input closed"),
-        "{log}"
-    );
+    assert!(status.success() && log.contains(said), "{log}");
     processes.wait_for_log("puller", "went away before answering", TIMEOUT);
-    let back = processes.start("back", &mut person());
-    let answers = w1_person(back);
+    let answers = back(processes.start("back", &mut person()));
     let (status, stdout) = processes.wait_exit("puller", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");

@@ -447,7 +447,7 @@ fn an_experiment_file_runs_its_learners_as_processes() {
 
 /// A stdin evaluator whose script answers as w1 would, `think` after each question, records
 /// every question it is shown, and stops answering (without closing) once `stop` is set.
-fn scripted_person(
+pub(crate) fn scripted_person(
     evaluator: &mut std::process::Child,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     think: Duration,

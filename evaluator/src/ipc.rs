@@ -36,8 +36,10 @@ pub fn serve(
     };
     tracing::info!("serving {service}");
     match serving {
+        // One question at a time, and a judge that stops (a signal, its input closed) leaves
+        // its question open and ends the serving.
         Serving {
-            answerer: Answerer::Person,
+            answerer: Answerer::Person | Answerer::Stream,
             ..
         } => serve_person(&server, node, judge),
         Serving { logged: true, .. } => {
@@ -49,7 +51,8 @@ pub fn serve(
     }
 }
 
-/// A person: one question at a time, learners taking turns, the queue on screen.
+/// A person (or a stream of answers): one question at a time, learners taking turns, the queue
+/// on screen.
 fn serve_person(
     server: &RpcServer<VerdictRequest, VerdictResponse>,
     node: &IpcNode,

@@ -127,9 +127,11 @@ impl<W: Write> Judge for StreamJudge<'_, W> {
         }))?;
         loop {
             let Some(line) = (self.lines)()? else {
-                return Err(Error::Judge(
-                    "standard input closed before an answer".into(),
-                ));
+                tracing::warn!(
+                    "standard input closed: this evaluator stops, the question unanswered; \
+                     its learner asks again when one serves this name"
+                );
+                return Err(Error::Stopped);
             };
             match line.trim() {
                 "1" => return Ok(Verdict::PreferFirst),
