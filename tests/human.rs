@@ -275,7 +275,7 @@ fn a_closed_input_ends_the_evaluator_and_the_learner_waits_for_the_person() {
         let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         crate::multi_process::scripted_person(child, never, Duration::ZERO)
     };
-    let cases: [(&str, fn(&mut irle_evaluator::cli::Args), &str, Person); 2] = [
+    let cases: [(&str, FrontEnd, &str, Person); 2] = [
         (
             "Which do you prefer?",
             |args| args.human = true,
@@ -298,7 +298,10 @@ fn a_closed_input_ends_the_evaluator_and_the_learner_waits_for_the_person() {
     }
 }
 
-/// Someone who answers at an evaluator's input and prints the questions it saw.
+/// What makes an evaluator's arguments one front end (`--human`, `--stdin`).
+type FrontEnd = fn(&mut irle_evaluator::cli::Args);
+
+/// Someone who answers at an evaluator's input; the thread returns the questions it saw.
 type Person = fn(&mut std::process::Child) -> std::thread::JoinHandle<Vec<String>>;
 
 /// One case of [`a_closed_input_ends_the_evaluator_and_the_learner_waits_for_the_person`]:
@@ -317,7 +320,7 @@ fn closed_then_back(
         "simulator",
         &mut crate::harness::server("irle-simulator", &simulator),
     );
-    let mut person = || {
+    let person = || {
         let mut command = crate::harness::typed("irle-evaluator", args);
         command.stdin(Stdio::piped()).stdout(Stdio::piped());
         command

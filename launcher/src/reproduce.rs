@@ -361,21 +361,25 @@ mod tests {
         assert!(!path.exists());
     }
 
-    /// `irle reproduce --seed` reaches every learner process's arguments.
-    #[test]
-    fn the_seed_reaches_every_learner() {
+    /// The paper's plan on the embedded building with `options` and the default services.
+    fn default_plan(options: &PaperOptions) -> LaunchPlan {
         let building = Building::embedded_default().unwrap();
-        let options = PaperOptions {
-            seed: Some(5),
-            ..PaperOptions::default()
-        };
-        let plan = paper_plan(
+        paper_plan(
             &building,
             None,
             &ServiceArgs::default(),
-            &options,
+            options,
             std::env::temp_dir(),
-        );
+        )
+    }
+
+    /// `irle reproduce --seed` reaches every learner process's arguments.
+    #[test]
+    fn the_seed_reaches_every_learner() {
+        let plan = default_plan(&PaperOptions {
+            seed: Some(5),
+            ..PaperOptions::default()
+        });
         assert_eq!(plan.learners.len(), 6);
         assert!(plan.learners.iter().all(|l| l.args.seed == Some(5)));
     }
@@ -386,16 +390,9 @@ mod tests {
     #[test]
     fn a_resume_with_other_settings_than_the_saved_ones_is_refused_before_anything_starts() {
         use crate::launcher::{Durability, check_saved_setups};
-        let building = Building::embedded_default().unwrap();
         let dir = std::env::temp_dir().join(format!("irle-resume-setup-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let mut plan = paper_plan(
-            &building,
-            None,
-            &ServiceArgs::default(),
-            &PaperOptions::default(),
-            std::env::temp_dir(),
-        );
+        let mut plan = default_plan(&PaperOptions::default());
         let durability = |resume| Durability {
             state_dir: dir.clone(),
             resume,
@@ -467,14 +464,7 @@ mod tests {
     /// that can, passes.
     #[test]
     fn settings_that_cannot_run_on_their_signs_are_refused_before_anything_starts() {
-        let building = Building::embedded_default().unwrap();
-        let mut plan = paper_plan(
-            &building,
-            None,
-            &ServiceArgs::default(),
-            &PaperOptions::default(),
-            std::env::temp_dir(),
-        );
+        let mut plan = default_plan(&PaperOptions::default());
         assert!(crate::launcher::validate(&plan).is_ok());
         let last = plan.learners.len() - 1;
         plan.learners[last].args.sign = WeightSign::parse("any").unwrap();
