@@ -1281,3 +1281,48 @@ fn sigterm_ends_a_stdin_evaluator_mid_question_at_once() {
     let (status, _) = processes.wait_exit("person", Duration::from_secs(10));
     assert!(status.success(), "{}", processes.all_logs());
 }
+
+/// A model whose features do not tell the behaviours apart, learned with no sign known: the
+/// learner certifies at once and reports weights 0 (W holds -w for each w), and says why, so a
+/// user who chose such features learns what is wrong with them.
+#[test]
+fn weights_no_answer_can_orient_are_reported_as_0_and_said_why() {
+    let experiment = unique("flat");
+    let dir = TempDir::new(&experiment);
+    let example = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/examples/two-states.toml"
+    );
+    let text = std::fs::read_to_string(example).unwrap();
+    let flat = dir.0.join("flat.toml");
+    std::fs::write(
+        &flat,
+        text.replace("features = [1.0]", "features = [0.0]")
+            .replace("features = [0.5]", "features = [0.0]"),
+    )
+    .unwrap();
+    let mut processes = Processes::new("flat");
+    let model = format!("flat={}", flat.display());
+    processes.start("simulator", &mut grid_simulator(&experiment, &model));
+    processes.start(
+        "hidden",
+        &mut harness::server("irle-evaluator", &hidden_args(&experiment, "-1")),
+    );
+    let mut args = learner_args(&experiment, "flat", "hidden", "flat");
+    (args.features, args.sign) = (1, irle_learner::WeightSign::parse("any").unwrap());
+    args.strategy = irle_learner::Strategy::Split;
+    processes.start("learner", &mut harness::learner(&args));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = learner_result(&stdout);
+    assert_eq!(
+        (result["weights"].clone(), result["queries"].clone()),
+        (serde_json::json!([0.0]), serde_json::json!(0)),
+        "{result}"
+    );
+    let log = processes.log("learner");
+    assert!(
+        log.contains("the weights are reported as 0") && log.contains("none could be asked"),
+        "{log}"
+    );
+}

@@ -72,6 +72,19 @@ pub fn run<S: RlSolver, E: Evaluator>(
     };
     report.askings = voted.askings;
     report.outvoted = voted.outvoted;
+    let ended = report.outcome.as_ref().is_some_and(Outcome::is_success);
+    if ended && report.weights.as_slice().iter().all(|w| *w == 0.0) {
+        // Not a weight vector anyone chose: W holds -w for each w, so its average is 0.
+        tracing::warn!(
+            "the weights are reported as 0: for each weight vector w consistent with the \
+             answers ({}), -w is consistent too, so they do not say which way the features \
+             count; features that tell the behaviours apart are needed to learn more",
+            match report.queries.len() {
+                0 => "none could be asked".to_string(),
+                n => irle_common::cli::count(n, "answer"),
+            }
+        );
+    }
     Ok(report)
 }
 
