@@ -729,6 +729,7 @@ fn say_unplanned_evaluators(node: &IpcNode, plan: &LaunchPlan) -> Result<(), Err
         plan.evaluators.iter().any(|e| e.name == name)
             || plan.remote_evaluators.iter().any(|r| r.name == name)
     };
+    let defined: Vec<&str> = plan.evaluators.iter().map(|e| e.name.as_str()).collect();
     let mut said: Vec<&str> = Vec::new();
     for learner in &plan.learners {
         let name = learner.args.evaluator.as_str();
@@ -736,7 +737,6 @@ fn say_unplanned_evaluators(node: &IpcNode, plan: &LaunchPlan) -> Result<(), Err
             continue;
         }
         said.push(name);
-        let defined: Vec<&str> = plan.evaluators.iter().map(|e| e.name.as_str()).collect();
         tracing::warn!(
             "learner {} asks evaluator {name:?}, which this run does not start ({}) and nothing \
              serves yet: the learner waits for it; start it yourself (irle-evaluator \

@@ -21,10 +21,10 @@ pub struct FeaturesArgs {
     #[arg(long, default_value_t = 20, value_parser = super::positive::<u64>)]
     pub seeds: u64,
     /// Feature counts.
-    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 12, 16], value_parser = super::feature_count)]
+    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8, 12, 16], value_parser = super::at_most::<{ irle_common::wire::MAX_FEATURES }>)]
     pub features: Vec<usize>,
     /// Grid side (|S| = side^2).
-    #[arg(long, default_value_t = 17, value_parser = super::grid_side)]
+    #[arg(long, default_value_t = 17, value_parser = super::at_most::<1000>)]
     pub side: usize,
     /// How runs stop: `certified` (the exact certificate from the advantage features the
     /// in-process solver gives) or `sampled` (what a port over IPC gets).

@@ -29,7 +29,7 @@ pub struct IpcArgs {
     #[arg(long, default_value_t = 10_000, value_parser = super::positive::<usize>)]
     pub count: usize,
     /// Feature counts.
-    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64], value_parser = super::feature_count)]
+    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 64], value_parser = super::at_most::<{ irle_common::wire::MAX_FEATURES }>)]
     pub ks: Vec<usize>,
     /// Configurations as LEARNERSxBATCH (learners in parallel, questions per round trip).
     #[arg(long, value_delimiter = ',', default_value = "1x1,8x1,16x1,64x1,1x8,8x8", value_parser = Shape::parse)]

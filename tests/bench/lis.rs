@@ -15,7 +15,7 @@ pub struct LisArgs {
     #[arg(long, default_value_t = 2_000_000)]
     pub brute_force_limit: u64,
     /// Feature counts.
-    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 4, 5, 6, 7, 8], value_parser = super::feature_count)]
+    #[arg(long, value_delimiter = ',', default_values_t = [3usize, 4, 5, 6, 7, 8], value_parser = super::at_most::<{ irle_common::wire::MAX_FEATURES }>)]
     pub ks: Vec<usize>,
     /// Constraint counts.
     #[arg(long, value_delimiter = ',', default_values_t = [10usize, 50, 100, 200], value_parser = super::positive::<usize>)]

@@ -20,12 +20,8 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use irle_common::cli::CommandLine;
 
-/// A benchmark's feature count: 1 to 64, as a message holds.
-fn feature_count(text: &str) -> Result<usize, String> {
-    irle_common::cli::parse_count(text, irle_common::wire::MAX_FEATURES)
-}
-
-/// A count of at least 1 and at most `MOST`.
+/// A count of at least 1 and at most `MOST` (a feature count: at most 64, as a message holds;
+/// a gridworld's side: at most 1000, as `irle gridworld` takes).
 fn at_most<const MOST: usize>(text: &str) -> Result<usize, String> {
     irle_common::cli::parse_count(text, MOST)
 }
@@ -40,11 +36,6 @@ where
         Ok(n) => Ok(n),
         Err(e) => Err(format!("{text:?} is not a whole number: {e}")),
     }
-}
-
-/// A gridworld's side: 1 to 1000, as `irle gridworld` takes.
-fn grid_side(text: &str) -> Result<usize, String> {
-    irle_common::cli::parse_count(text, 1000)
 }
 
 /// A probability in [0, 1].

@@ -23,10 +23,10 @@ pub struct QuestionsArgs {
     #[arg(long, default_value_t = 5)]
     pub seeds: u64,
     /// Feature counts of the random MDPs.
-    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8], value_parser = super::feature_count)]
+    #[arg(long, value_delimiter = ',', default_values_t = [4usize, 8], value_parser = super::at_most::<{ irle_common::wire::MAX_FEATURES }>)]
     pub features: Vec<usize>,
     /// Grid side of the random MDPs (|S| = side^2).
-    #[arg(long, default_value_t = 15, value_parser = super::grid_side)]
+    #[arg(long, default_value_t = 15, value_parser = super::at_most::<1000>)]
     pub side: usize,
     /// Random secret weights per robot in the study of the building (0: no study).
     #[arg(long, default_value_t = 200)]

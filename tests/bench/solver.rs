@@ -20,7 +20,7 @@ const SCIPY_SCRIPT: &str = include_str!("scipy_policy_iteration.py");
 #[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
 pub struct SolverArgs {
     /// Grid sides to run (|S| = side^2).
-    #[arg(long, value_delimiter = ',', default_values_t = [32usize, 100, 317, 1000], value_parser = super::grid_side)]
+    #[arg(long, value_delimiter = ',', default_values_t = [32usize, 100, 317, 1000], value_parser = super::at_most::<1000>)]
     pub sides: Vec<usize>,
     /// The discount factor, in (0, 1).
     #[arg(long, default_value_t = 0.95, value_parser = irle_launcher::cli::parse_discount)]
