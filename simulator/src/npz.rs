@@ -138,6 +138,7 @@ fn floats<R: Read + Seek>(
     let array = open(zip, path, name, limit)?
         .ok_or_else(|| invalid(path, format!("the archive has no array {name}")))?;
     let (descr, shape) = (array.dtype().descr(), array.shape().to_vec());
+    let fortran = array.order() == npyz::Order::Fortran;
     let failed = |e: std::io::Error| invalid(path, format!("array {name} ({descr}): {e}"));
     let values = match descr
         .trim_matches('\'')
@@ -163,7 +164,22 @@ fn floats<R: Read + Seek>(
             format!("array {name} has {} at index {at}", values[at]),
         ));
     }
-    Ok((values, shape))
+    match shape[..] {
+        [rows, columns] if fortran => Ok((row_major(&values, rows, columns), shape)),
+        [_, _, _, ..] if fortran => Err(invalid(
+            path,
+            format!("array {name} has {} axes in Fortran order", shape.len()),
+        )),
+        _ => Ok((values, shape)),
+    }
+}
+
+/// The `rows` × `columns` matrix stored column by column in `values`, row by row.
+fn row_major(values: &[f64], rows: u64, columns: u64) -> Vec<f64> {
+    let (rows, columns) = (rows as usize, columns as usize);
+    (0..rows * columns)
+        .map(|at| values[(at % columns) * rows + at / columns])
+        .collect()
 }
 
 /// A required array of integers (int32, int64 or their unsigned kinds), as i64.
@@ -486,6 +502,51 @@ mod tests {
         write(&mdp, &path).unwrap();
         let back = read(&path).unwrap();
         assert_eq!(back.to_toml(), mdp.to_toml());
+    }
+
+    /// A `.npy` of the `rows` × `columns` float64 matrix `values` (row by row), stored in
+    /// Fortran (column) order, as numpy writes `np.asfortranarray(phi)`.
+    fn fortran_npy(values: &[f64], rows: usize, columns: usize) -> Vec<u8> {
+        let mut header =
+            format!("{{'descr': '<f8', 'fortran_order': True, 'shape': ({rows}, {columns}), }}");
+        while (10 + header.len() + 1) % 64 != 0 {
+            header.push(' ');
+        }
+        header.push('\n');
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(header.as_bytes());
+        for column in 0..columns {
+            for row in 0..rows {
+                bytes.extend_from_slice(&values[row * columns + column].to_le_bytes());
+            }
+        }
+        bytes
+    }
+
+    #[test]
+    fn a_feature_matrix_in_fortran_order_is_read_by_rows_and_columns() {
+        let mdp = crate::gridworld::gridworld(4, 3, 0.9, 5).unwrap();
+        let path = scratch("c-order.npz");
+        write(&mdp, &path).unwrap();
+        let mut zip = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
+        let fortran = scratch("fortran.npz");
+        let mut out = zip::ZipWriter::new(std::fs::File::create(&fortran).unwrap());
+        for i in 0..zip.len() {
+            let entry = zip.by_index(i).unwrap();
+            if entry.name() != "phi.npy" {
+                out.raw_copy_file(entry).unwrap();
+            }
+        }
+        let (rows, k) = (mdp.n_states() * mdp.n_actions(), mdp.n_features());
+        let phi: Vec<f64> = (0..mdp.n_states())
+            .flat_map(|s| (0..mdp.n_actions()).map(move |a| (s, a)))
+            .flat_map(|(s, a)| mdp.features(s, a).to_vec())
+            .collect();
+        out.start_file("phi.npy", stored()).unwrap();
+        out.write_all(&fortran_npy(&phi, rows, k)).unwrap();
+        out.finish().unwrap();
+        assert_eq!(read(&fortran).unwrap().to_toml(), mdp.to_toml());
     }
 
     #[test]
