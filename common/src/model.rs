@@ -31,79 +31,73 @@ fn check_finite(what: &'static str, values: &[f64]) -> Result<(), Error> {
     }
 }
 
-/// A reward weight vector w: the reward of (s, a) is <w, phi(s, a)>.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "Vec<f64>", into = "Vec<f64>")]
-pub struct Weights(Vec<f64>);
+/// A vector type of finite components, at least one: its constructor, its slice and the
+/// serde conversions through `Vec<f64>`, which check it on receipt.
+macro_rules! finite_vector {
+    ($(#[$doc:meta])* $name:ident, $what:literal) => {
+        $(#[$doc])*
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(try_from = "Vec<f64>", into = "Vec<f64>")]
+        pub struct $name(Vec<f64>);
+
+        impl $name {
+            #[doc = concat!("The ", $what, " of these components; refuses empty or non-finite ones.")]
+            pub fn new(components: Vec<f64>) -> Result<Self, Error> {
+                check_finite($what, &components)?;
+                Ok(Self(components))
+            }
+
+            /// The components, one per feature.
+            pub fn as_slice(&self) -> &[f64] {
+                &self.0
+            }
+
+            /// The number of features.
+            pub fn len(&self) -> usize {
+                self.0.len()
+            }
+
+            /// Always false: there is at least one component.
+            pub fn is_empty(&self) -> bool {
+                self.0.is_empty()
+            }
+        }
+
+        impl TryFrom<Vec<f64>> for $name {
+            type Error = Error;
+            fn try_from(components: Vec<f64>) -> Result<Self, Error> {
+                Self::new(components)
+            }
+        }
+
+        impl From<$name> for Vec<f64> {
+            fn from(vector: $name) -> Self {
+                vector.0
+            }
+        }
+    };
+}
+
+finite_vector!(
+    /// A reward weight vector w: the reward of (s, a) is <w, phi(s, a)>.
+    Weights,
+    "weights"
+);
 
 impl Weights {
-    /// Weights from their components; refuses empty or non-finite vectors.
-    pub fn new(components: Vec<f64>) -> Result<Self, Error> {
-        check_finite("weights", &components)?;
-        Ok(Self(components))
-    }
-
-    /// The components, one per feature.
-    pub fn as_slice(&self) -> &[f64] {
-        &self.0
-    }
-
-    /// The number of features.
-    pub fn len(&self) -> usize {
-        self.0.len()
-    }
-
-    /// Always false: weights have at least one component.
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-
     /// <w, mu>, the evaluation of a policy whose feature expectations are `mu`.
     pub fn evaluate(&self, mu: &FeatureExpectations) -> f64 {
         dot(&self.0, mu.as_slice())
     }
 }
 
-impl TryFrom<Vec<f64>> for Weights {
-    type Error = Error;
-    fn try_from(components: Vec<f64>) -> Result<Self, Error> {
-        Self::new(components)
-    }
-}
-
-impl From<Weights> for Vec<f64> {
-    fn from(weights: Weights) -> Self {
-        weights.0
-    }
-}
-
-/// Feature expectations mu(pi): the expected discounted sum of feature vectors under a policy.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "Vec<f64>", into = "Vec<f64>")]
-pub struct FeatureExpectations(Vec<f64>);
+finite_vector!(
+    /// Feature expectations mu(pi): the expected discounted sum of feature vectors under a policy.
+    FeatureExpectations,
+    "feature expectations"
+);
 
 impl FeatureExpectations {
-    /// Feature expectations from their components; refuses empty or non-finite vectors.
-    pub fn new(components: Vec<f64>) -> Result<Self, Error> {
-        check_finite("feature expectations", &components)?;
-        Ok(Self(components))
-    }
-
-    /// The components, one per feature.
-    pub fn as_slice(&self) -> &[f64] {
-        &self.0
-    }
-
-    /// The number of features.
-    pub fn len(&self) -> usize {
-        self.0.len()
-    }
-
-    /// Always false: feature expectations have at least one component.
-    pub fn is_empty(&self) -> bool {
-        self.0.is_empty()
-    }
-
     /// `self - other`, component by component; the lengths must agree.
     pub fn difference(&self, other: &Self) -> Result<Vec<f64>, Error> {
         if self.len() != other.len() {
@@ -114,19 +108,6 @@ impl FeatureExpectations {
             });
         }
         Ok(self.0.iter().zip(&other.0).map(|(a, b)| a - b).collect())
-    }
-}
-
-impl TryFrom<Vec<f64>> for FeatureExpectations {
-    type Error = Error;
-    fn try_from(components: Vec<f64>) -> Result<Self, Error> {
-        Self::new(components)
-    }
-}
-
-impl From<FeatureExpectations> for Vec<f64> {
-    fn from(mu: FeatureExpectations) -> Self {
-        mu.0
     }
 }
 
