@@ -226,8 +226,8 @@ pub struct VerdictRequest {
     pub n_states: u32,
     /// Questions the asking learner has had answered before this one.
     pub answered: u32,
-    /// An upper bound on the learner's questions still to come, this one included; 0 if its
-    /// strategy gives none.
+    /// A bound on the learner's questions still to come, this one included, over the policies
+    /// it has found so far (it can rise when it finds more); 0 if its strategy gives none.
     pub at_most: u32,
     /// The asking learner's name, UTF-8, zero-padded (e.g. "crawler-w2").
     pub learner: [u8; NAME_LEN],
@@ -566,7 +566,8 @@ pub struct VerdictQuestion {
 pub struct AskProgress {
     /// Questions the learner has had answered before this one.
     pub answered: u32,
-    /// An upper bound on its questions still to come, this one included, if it has one.
+    /// A bound on its questions still to come, this one included, over the policies found so
+    /// far (it can rise when more are found), if it has one.
     pub at_most: Option<u32>,
 }
 
@@ -574,7 +575,10 @@ impl std::fmt::Display for AskProgress {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{} answered", self.answered)?;
         match self.at_most {
-            Some(n) => write!(f, ", at most {n} to go (this one included)"),
+            Some(n) => write!(
+                f,
+                ", at most {n} to go by the behaviours found so far (this one included)"
+            ),
             None => Ok(()),
         }
     }

@@ -318,7 +318,7 @@ mod tests {
         drop(judge);
         let screen = String::from_utf8(screen).unwrap();
         for needle in [
-            "Question 1 from learner puller-w1 (robot puller; 2 answered, at most 3 to go (this one included))",
+            "Question 1 from learner puller-w1 (robot puller; 2 answered, at most 3 to go by the behaviours found so far (this one included))",
             "1 more waiting (from walker-w1)",
             "Behaviour 1",
             "Behaviour 2",
