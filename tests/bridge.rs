@@ -174,6 +174,55 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
     );
 }
 
+/// No deadline on a person across hosts: a learner on host A whose `--wait-timeout` is 1 s
+/// waits for a person on host B (a `--stdin` evaluator) who takes 6 s an answer, while the
+/// importing bridge asks again every 2 s; that bridge says a person is answering, not that B
+/// is hung. Before, the learner gave up after 1 s: no one on A said that a person answers.
+#[test]
+fn a_person_on_the_other_host_is_waited_for_without_a_deadline() {
+    let (host_a, host_b, network) = (unique("person-a"), unique("person-b"), unique("net"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut processes = Processes::new("bridge-person");
+    let person = irle_evaluator::cli::Args {
+        stdin: true,
+        features: Some(3),
+        name: Some("w1".into()),
+        ..harness::evaluator_args(&host_b)
+    };
+    let mut command = harness::typed("irle-evaluator", &person);
+    command.stdin(Stdio::piped()).stdout(Stdio::piped());
+    let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let child = processes.start("person", &mut command);
+    let script = crate::multi_process::scripted_person(child, never, Duration::from_secs(6));
+    let carried = carry(&host_b, Some("w1"), Some(&network));
+    processes.start("export", &mut bridge(export_flags(carried, &endpoint)));
+    processes.start("simulator", &mut simulator(&host_a));
+    let carried = BridgeArgs {
+        answer_timeout: Some(2.0),
+        ..carry(&host_a, Some("w1"), Some(&network))
+    };
+    processes.start("import", &mut bridge(import_flags(carried, &endpoint)));
+    // Once A's bridge has B's word, the learner starts (sooner, it would wait 1 s at most for
+    // a bridge that has not heard from B yet).
+    processes.wait_for_log("import", "a person answers on the other host", TIMEOUT);
+    let mut args = learner_args(&host_a, "walker", "w1", "walker-w1");
+    args.strategy = irle_learner::Strategy::Split;
+    args.service.wait_timeout = 1;
+    processes.start("learner", &mut harness::learner(&args));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let split = irle_learner::Strategy::Split;
+    crate::harness::check_learner_matches_with(&learner_result(&stdout), "walker", "w1", split);
+    let (learner, import) = (processes.log("learner"), processes.log("import"));
+    assert!(learner.contains("a person is answering"), "{learner}");
+    assert!(
+        import.contains("a person is answering") && !import.contains("hung"),
+        "{import}"
+    );
+    drop(processes);
+    assert!(!script.join().unwrap().is_empty());
+}
+
 /// The paper's experiment with both evaluators and the simulator on host B and the learners on
 /// host A (`irle reproduce --remote-evaluator --remote-simulator`): the same tables as one host.
 #[test]

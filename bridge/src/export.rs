@@ -25,13 +25,14 @@ const CACHE: usize = 65_536;
 const BATCH: usize = 16;
 
 /// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in
-/// messages), repeated requests from a cache, until a termination signal.
+/// messages), repeated requests from a cache, until a termination signal. For an evaluator
+/// (`person`), it also says whether a person answers it ([`crate::person`]).
 pub fn export<Req, Resp>(
     args: &BridgeArgs,
     node: &IpcNode,
-    local: &str,
-    key: &str,
+    (local, key): (&str, &str),
     peer: &str,
+    person: bool,
 ) -> Result<(), Error>
 where
     Req: Message + Routed + Debug + ZeroCopySend + 'static,
@@ -39,11 +40,21 @@ where
 {
     let session = open_session(args)?;
     let client = RpcClient::<Req, Resp>::create(node, local, peer, &args.service.transport())?
-        .with_label("import");
+        .with_label("export");
+    // A person answering here has no deadline from this bridge either.
+    let client = if person {
+        client.patient_with_people()
+    } else {
+        client
+    };
     let queryable = session
         .declare_queryable(key)
         .wait()
         .map_err(|e| Error::Zenoh(format!("cannot serve {key}: {e}")))?;
+    let _person = match person {
+        true => Some(crate::person::answer_on(&session, key, local)?),
+        false => None,
+    };
     tracing::info!("exporting {local} as {key}");
     let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
     while irle_ipc::pause(node, Duration::ZERO) {

@@ -5,6 +5,7 @@
 
 use crate::Error;
 use crate::cli::BridgeArgs;
+use crate::person::Mirror;
 use crate::session::open_session;
 use irle_common::wire::{Message, Routed, message_bytes, message_from_bytes};
 use irle_ipc::{IpcNode, RpcServer, ZeroCopySend};
@@ -40,31 +41,38 @@ struct InFlight {
     backoff: Duration,
 }
 
+impl InFlight {
+    /// Asks again after the backoff, which doubles up to 2 s.
+    fn retry(&mut self) {
+        self.replies = None;
+        self.next_try = Instant::now() + self.backoff;
+        self.backoff = (self.backoff * 2).min(Duration::from_secs(2));
+    }
+}
+
 /// Serves the local service `local` by forwarding each request as a zenoh query on `key`
-/// (`peer` in messages), many in flight, each answered within `timeout` or asked again.
+/// (`peer` in messages), many in flight, each answered within `timeout` or asked again. For an
+/// evaluator (`person`), a person answering on the other host is declared here too.
 pub fn import<Req, Resp>(
     args: &BridgeArgs,
     node: &IpcNode,
-    local: &str,
-    key: &str,
+    (local, key): (&str, &str),
     peer: &str,
     timeout: Duration,
+    person: bool,
 ) -> Result<(), Error>
 where
     Req: Message + Routed + Debug + ZeroCopySend + 'static,
     Resp: Message + Debug + ZeroCopySend + 'static,
 {
     let session = open_session(args)?;
-    let server = RpcServer::<Req, Resp>::create(node, local, &args.service.transport())?;
+    let transport = args.service.transport();
+    let server = RpcServer::<Req, Resp>::create(node, local, &transport)?;
     tracing::info!("serving {local} from {key} on the other host");
     let mut reporter = Reporter {
         last: HashMap::new(),
     };
-    let retry = |flight: &mut InFlight| {
-        flight.replies = None;
-        flight.next_try = Instant::now() + flight.backoff;
-        flight.backoff = (flight.backoff * 2).min(Duration::from_secs(2));
-    };
+    let mirror = person.then(|| Mirror::start(&session, key, local, transport.limits));
     server.serve_deferred(
         node,
         |request| InFlight {
@@ -87,53 +95,80 @@ where
                 {
                     Ok(replies) => flight.replies = Some(replies),
                     Err(error) => {
-                        reporter.say("get", || format!("cannot ask {peer} on the other host: {error}; retrying"));
-                        retry(flight);
+                        reporter.say("get", || {
+                            format!("cannot ask {peer} on the other host: {error}; retrying")
+                        });
+                        flight.retry();
                         return None;
                     }
                 }
             }
             let replies = flight.replies.as_ref()?;
-            match replies.try_recv() {
-                Ok(None) => None,
+            let said = match replies.try_recv() {
+                Ok(None) => return None,
                 Ok(Some(reply)) => match reply.result() {
                     Ok(sample) => {
                         let bytes = sample.payload().to_bytes();
                         match message_from_bytes::<Resp>(&bytes) {
-                            Some(response) => Some(response),
-                            None => {
-                                reporter.say("malformed", || {
-                                    format!("{peer} on the other host sent {} bytes, not a response; asking again", bytes.len())
-                                });
-                                retry(flight);
-                                None
-                            }
+                            Some(response) => return Some(response),
+                            None => Trouble::Malformed(bytes.len()),
                         }
                     }
                     Err(error) => {
-                        let text = String::from_utf8_lossy(&error.payload().to_bytes()).into_owned();
-                        if text == "Timeout" {
-                            reporter.say("timeout", || {
-                                format!("no answer from {peer} on the other host within {timeout:?}: it is hung or the link is cut; asking again")
-                            });
-                        } else {
-                            reporter.say("remote", || format!("{peer} on the other host: {text}; asking again"));
+                        let text =
+                            String::from_utf8_lossy(&error.payload().to_bytes()).into_owned();
+                        match text == "Timeout" {
+                            true if mirror.as_ref().is_some_and(Mirror::person) => {
+                                Trouble::PersonAnswering
+                            }
+                            true => Trouble::Timeout,
+                            false => Trouble::Remote(text),
                         }
-                        retry(flight);
-                        None
                     }
                 },
-                Err(_) => {
-                    // The query ended with no reply at all: nobody serves it over there now.
-                    reporter.say("unavailable", || {
-                        format!("{peer} is unavailable on the other host (no replies); retrying")
-                    });
-                    retry(flight);
-                    None
-                }
-            }
+                // The query ended with no reply at all: nobody serves it over there now.
+                Err(_) => Trouble::Unavailable,
+            };
+            said.report(&mut reporter, peer, timeout);
+            flight.retry();
+            None
         },
     )?;
     tracing::info!("stopped");
     Ok(())
+}
+
+/// Why a request is asked again.
+enum Trouble {
+    /// A reply of this many bytes that is not a response.
+    Malformed(usize),
+    /// No reply within the timeout while a person answers there: no trouble, just a person.
+    PersonAnswering,
+    /// No reply within the timeout: hung, or the link cut.
+    Timeout,
+    /// The other host's error.
+    Remote(String),
+    /// No replies at all: nothing serves it there now.
+    Unavailable,
+}
+
+impl Trouble {
+    /// Says it in plain words (a person taking their time at info level, the rest as warnings).
+    fn report(self, reporter: &mut Reporter, peer: &str, timeout: Duration) {
+        match self {
+            Trouble::Malformed(bytes) => reporter.say("malformed", || {
+                format!("{peer} on the other host sent {bytes} bytes, not a response; asking again")
+            }),
+            Trouble::PersonAnswering => tracing::info!(
+                "a person is answering {peer} on the other host (no answer within {timeout:?}); still waiting"
+            ),
+            Trouble::Timeout => reporter.say("timeout", || {
+                format!("no answer from {peer} on the other host within {timeout:?}: it is hung or the link is cut; asking again")
+            }),
+            Trouble::Remote(text) => reporter.say("remote", || format!("{peer} on the other host: {text}; asking again")),
+            Trouble::Unavailable => reporter.say("unavailable", || {
+                format!("{peer} is unavailable on the other host (no replies); retrying")
+            }),
+        }
+    }
 }

@@ -22,6 +22,8 @@ pub mod export;
 #[cfg(feature = "engine")]
 pub mod import;
 #[cfg(feature = "engine")]
+pub mod person;
+#[cfg(feature = "engine")]
 pub mod session;
 
 #[cfg(feature = "engine")]
@@ -46,11 +48,22 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
         let (local, key) = (services::solve(experiment), services::solve(&network));
         let peer = "the simulator";
         if exporting {
-            return export::export::<SolveRequest, SolveResponse>(args, &node, &local, &key, peer);
+            return export::export::<SolveRequest, SolveResponse>(
+                args,
+                &node,
+                (&local, &key),
+                peer,
+                false,
+            );
         }
         let timeout = seconds(args.answer_timeout.unwrap_or(60.0));
         return import::import::<SolveRequest, SolveResponse>(
-            args, &node, &local, &key, peer, timeout,
+            args,
+            &node,
+            (&local, &key),
+            peer,
+            timeout,
+            false,
         );
     };
     irle_common::cli::parse_experiment(name)
@@ -61,8 +74,21 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
     );
     let peer = format!("evaluator {name:?}");
     if exporting {
-        return export::export::<VerdictRequest, VerdictResponse>(args, &node, &local, &key, &peer);
+        return export::export::<VerdictRequest, VerdictResponse>(
+            args,
+            &node,
+            (&local, &key),
+            &peer,
+            true,
+        );
     }
     let timeout = seconds(args.answer_timeout.unwrap_or(600.0));
-    import::import::<VerdictRequest, VerdictResponse>(args, &node, &local, &key, &peer, timeout)
+    import::import::<VerdictRequest, VerdictResponse>(
+        args,
+        &node,
+        (&local, &key),
+        &peer,
+        timeout,
+        true,
+    )
 }

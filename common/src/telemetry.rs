@@ -150,8 +150,10 @@ impl Drop for TelemetryGuard {
 
 /// The log filter without `RUST_LOG`: irle's own messages, and only warnings of the libraries
 /// below it (zenoh, iceoryx2), but for zenoh's warning at every start that gossip is off (the
-/// bridge turns it off on purpose: it has no region gateways to de-duplicate).
-pub const DEFAULT_LOG_FILTER: &str = "warn,irle=info,zenoh::net::routing::hat::peer=error";
+/// bridge turns it off on purpose: it has no region gateways to de-duplicate) and its warnings
+/// of a query's timeout, which the bridge says in plain words (or a person is taking their time).
+pub const DEFAULT_LOG_FILTER: &str = "warn,irle=info,zenoh::net::routing::hat::peer=error,\
+    zenoh::net::routing::dispatcher::queries=error";
 
 /// Installs logging to stderr (filtered by `RUST_LOG`, default [`DEFAULT_LOG_FILTER`]), each line starting
 /// with `program`, and, with `trace`, the Chrome trace of this process's spans (every span at
