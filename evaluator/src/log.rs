@@ -25,6 +25,7 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::fs::File;
 use std::io::Write;
+use std::os::fd::AsRawFd;
 use std::path::Path;
 use std::time::Instant;
 
@@ -170,6 +171,29 @@ fn repair(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Re
     Ok(())
 }
 
+/// The log at `path`, opened to append and locked for as long as the file is open: another
+/// evaluator appending to it (or writing it anew) would cut records, or lose them. An
+/// evaluator that is ending (its restart comes at once) is given [`irle_ipc::IN_USE_GRACE`].
+fn open_locked(path: &Path) -> Result<std::fs::File, Error> {
+    let file = std::fs::OpenOptions::new()
+        .append(true)
+        .open(path)
+        .map_err(|e| Error::Judge(format!("answer log {}: {e}", path.display())))?;
+    let started = Instant::now();
+    // SAFETY: flock(2) on a descriptor this function owns; the lock ends when it is closed.
+    while unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+        if started.elapsed() >= irle_ipc::IN_USE_GRACE {
+            return Err(Error::Judge(format!(
+                "answer log {} is in use by another evaluator; each needs a log of its own \
+                 (--log; for irle reproduce or experiment, another --state-dir)",
+                path.display()
+            )));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    Ok(file)
+}
+
 /// What identifies a question: both mu (bit patterns) and the attempt.
 type Key = (Vec<u64>, Vec<u64>, u32);
 
@@ -286,6 +310,7 @@ impl<J: Judge> LoggedJudge<J> {
         if !path.exists() {
             create(path, judge).map_err(io)?;
         }
+        let held = open_locked(path)?;
         let bytes = irle_common::files::read_limited(path, ANSWER_LOG_LIMIT, "an answer log")
             .map_err(io)?;
         let (recorded, start) = read_header(&bytes, path)?;
@@ -308,10 +333,11 @@ impl<J: Judge> LoggedJudge<J> {
         let parsed = parse_records(&bytes, start, path)?;
         let dropped_torn_record = parsed.end < bytes.len();
         let rewritten = Self::mend(path, &bytes, &parsed, recorded, judge).map_err(io)?;
-        let file = std::fs::OpenOptions::new()
-            .append(true)
-            .open(path)
-            .map_err(io)?;
+        // A log written anew is another file: lock it before letting the old one go.
+        let file = match rewritten {
+            true => open_locked(path)?,
+            false => held,
+        };
         if !rewritten && parsed.end < bytes.len() {
             // A torn last record (a crash mid-append): cut it off.
             file.set_len(parsed.end as u64).map_err(io)?;
@@ -568,6 +594,29 @@ mod tests {
             actions: (Vec::new(), Vec::new()),
             progress: irle_common::wire::AskProgress::default(),
         }
+    }
+
+    #[test]
+    fn a_log_another_evaluator_holds_is_refused_and_free_once_it_ends() {
+        let (dir, path) = fresh("held");
+        let mut first = LoggedJudge::open(counting(), &path, Answerer::Costly).unwrap();
+        first.judge(&question(1, 1.0, 2.0)).unwrap();
+        let error = refusal(counting(), &path, Answerer::Costly);
+        assert!(error.contains("in use by another evaluator"), "{error}");
+        // Written anew (an older irle's log), it is held all the same.
+        drop(first);
+        let bytes = std::fs::read(&path).unwrap();
+        let mut older = MAGIC_NO_JUDGE.to_vec();
+        older.extend_from_slice(&bytes[HEADER_LEN..]);
+        std::fs::write(&path, older).unwrap();
+        let mut second = LoggedJudge::open(counting(), &path, Answerer::Costly).unwrap();
+        let error = refusal(counting(), &path, Answerer::Costly);
+        assert!(error.contains("in use by another evaluator"), "{error}");
+        second.judge(&question(2, 3.0, 1.0)).unwrap();
+        drop(second);
+        let third = LoggedJudge::open(counting(), &path, Answerer::Costly).unwrap();
+        assert_eq!(third.replayed, 2);
+        std::fs::remove_dir_all(dir).unwrap();
     }
 
     #[test]
