@@ -7,6 +7,7 @@ use crate::harness::{
 };
 use irle_simulator::{Building, ExactSolver};
 use std::io::{BufRead, BufReader, Write};
+use std::os::unix::process::CommandExt;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -341,12 +342,20 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     let weights = [-0.10, -0.30, -0.60];
     let mut processes = Processes::new("python");
     processes.start("simulator", &mut simulator(&experiment));
-    // Only the installed package: `python -m irle_evaluator` is its linear evaluator.
-    processes.start(
-        "python",
-        &mut crate::python::linear_evaluator(&python, &experiment, "py", &weights),
-    );
+    // Only the installed package: `python -m irle_evaluator` is its linear evaluator, in a
+    // process group of its own, as a shell's job (not orphaned, so Ctrl-Z stops it).
+    let mut command = crate::python::linear_evaluator(&python, &experiment, "py", &weights);
+    let pid = processes.start("python", command.process_group(0)).id();
     processes.wait_for_log("python", "serving", TIMEOUT);
+    // Ctrl-Z pauses it and `fg` continues it, serving; before, iceoryx2's handling of SIGTSTP
+    // ended it.
+    processes.signal("python", libc::SIGTSTP);
+    let started = std::time::Instant::now();
+    while !is_stopped(pid) {
+        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    processes.signal("python", libc::SIGCONT);
     processes.start(
         "learner",
         &mut learner(&experiment, "crawler", "py", "crawler-py"),
@@ -1096,6 +1105,64 @@ fn a_pause_is_not_a_stop() {
             processes.all_logs()
         );
     }
+}
+
+/// Whether process `pid` is stopped (state `T` in `/proc/<pid>/stat`).
+fn is_stopped(pid: u32) -> bool {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // The state follows the command name, which is in parentheses.
+    stat.rsplit_once(") ")
+        .is_some_and(|(_, rest)| rest.starts_with('T'))
+}
+
+/// Ctrl-Z, as a terminal sends it (SIGTSTP to the job's process group), stops the simulator,
+/// the evaluator and the learner; a pause longer than the learner's `--wait-timeout` is not
+/// counted as waiting, so after `fg` (SIGCONT) the learner finishes with the in-process result.
+/// Before, iceoryx2 caught SIGTSTP, so Ctrl-Z stopped nothing; and a learner stopped for longer
+/// than its timeout gave up on its evaluator as soon as it was continued.
+#[test]
+fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
+    let experiment = unique("ctrl-z");
+    let mut processes = Processes::new("ctrl-z");
+    // One process group, as a shell makes for a job; its parent (this test) is in another group
+    // of the same session, so the group is not orphaned and SIGTSTP stops it.
+    let mut first = simulator(&experiment);
+    let group = processes.start("simulator", first.process_group(0)).id();
+    let evaluator = irle_evaluator::cli::Args {
+        think_ms: 50,
+        ..objective_args(&experiment, "w1")
+    };
+    let mut evaluator = harness::server("irle-evaluator", &evaluator);
+    processes.start("evaluator", evaluator.process_group(group as i32));
+    processes.wait_for_log("evaluator", "serving", TIMEOUT);
+    let mut args = learner_args(&experiment, "puller", "w1", "puller-w1");
+    args.service.wait_timeout = 2;
+    let mut learner = harness::learner(&args);
+    let pids = [
+        group,
+        processes
+            .start("learner", learner.process_group(group as i32))
+            .id(),
+    ];
+    // Mid-run: its 28 questions take 50 ms each to answer.
+    std::thread::sleep(Duration::from_millis(300));
+    // SAFETY: kill(2) of the process group this test made.
+    unsafe { libc::kill(-(group as i32), libc::SIGTSTP) };
+    let started = std::time::Instant::now();
+    while !pids.iter().all(|pid| is_stopped(*pid)) {
+        assert!(
+            started.elapsed() < TIMEOUT,
+            "Ctrl-Z did not stop the job:\n{}",
+            processes.all_logs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_secs(4));
+    // SAFETY: as above.
+    unsafe { libc::kill(-(group as i32), libc::SIGCONT) };
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
 }
 
 /// An evaluator replaced mid-run under its name by another judge (other weights) never ends

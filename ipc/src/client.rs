@@ -10,7 +10,7 @@ use crate::node::{
 };
 use crate::settings::{Transport, WaitSettings};
 use crate::wake_words::{End, WakeWords};
-use crate::{Ipc, MAX_IN_FLIGHT, monitors};
+use crate::{Ipc, MAX_IN_FLIGHT, monitors, termination};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -419,6 +419,7 @@ where
         slice: Duration,
     ) -> Result<(), Error> {
         let now = Instant::now();
+        clock.after_a_pause(now);
         let since = now.saturating_duration_since(clock.progress);
         let over = since > clock.settings.timeout;
         let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
@@ -556,11 +557,13 @@ type PendingResponse<S, Req, Resp> =
 struct WaitClock<'s> {
     settings: &'s WaitSettings,
     started: Instant,
-    /// The last answer or sign of life; the timeout counts from here.
+    /// The last answer or sign of life, or the end of a pause; the timeout counts from here.
     progress: Instant,
     reported: Instant,
     /// When this call last looked for dead nodes (at most once a second).
     checked: Instant,
+    /// The process's count of continues after a pause when this call last looked.
+    continued: usize,
 }
 
 impl<'s> WaitClock<'s> {
@@ -572,6 +575,17 @@ impl<'s> WaitClock<'s> {
             progress: now,
             reported: now,
             checked: now,
+            continued: termination::continued(),
+        }
+    }
+
+    /// Counts the time from now if this process has been continued after a pause since it
+    /// last looked: the time it was stopped (Ctrl-Z, and its peers with it) is not waiting.
+    fn after_a_pause(&mut self, now: Instant) {
+        let continued = termination::continued();
+        if continued != self.continued {
+            self.continued = continued;
+            (self.progress, self.reported) = (now, now);
         }
     }
 

@@ -1,4 +1,6 @@
-//! Whether this process has been asked to stop (SIGINT or SIGTERM), remembered for good.
+//! Whether this process has been asked to stop (SIGINT or SIGTERM), remembered for good, and
+//! how often it has been continued after a pause (SIGCONT), so a wait does not count the time
+//! it spent stopped against its peer.
 //!
 //! iceoryx2 records only the *last* signal a process received, and hands it to the first call
 //! that asks. A SIGTERM followed at once by a SIGCONT (what `irle` and the benchmarks send to a
@@ -12,15 +14,23 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 /// Set once SIGINT or SIGTERM has arrived, or once any wait has been told of one.
 static TERMINATING: AtomicBool = AtomicBool::new(false);
 
-/// Set once [`install`] has put [`on_termination`] in place: from then on [`TERMINATING`]
+/// Set once [`install`] has put [`on_signal`] in place: from then on [`TERMINATING`]
 /// hears of every termination, and iceoryx2's record need not be asked.
 static IN_PLACE: AtomicBool = AtomicBool::new(false);
 
-/// The handlers that were in place for SIGINT and SIGTERM (iceoryx2's), called after ours.
-static PREVIOUS: [AtomicUsize; 2] = [AtomicUsize::new(0), AtomicUsize::new(0)];
+/// How many times this process has been continued (SIGCONT, after Ctrl-Z and `fg`).
+static CONTINUED: AtomicUsize = AtomicUsize::new(0);
+
+/// The handlers that were in place for SIGINT, SIGTERM and SIGCONT (iceoryx2's), called after
+/// ours.
+static PREVIOUS: [AtomicUsize; 3] = [
+    AtomicUsize::new(0),
+    AtomicUsize::new(0),
+    AtomicUsize::new(0),
+];
 
 /// The signals handled here, in the order of [`PREVIOUS`].
-const SIGNALS: [libc::c_int; 2] = [libc::SIGINT, libc::SIGTERM];
+const SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGCONT];
 
 /// Remembers that a termination was asked for (a wait that saw one reports it here).
 pub(super) fn remember() {
@@ -45,6 +55,11 @@ pub(super) fn requested() -> bool {
     requested
 }
 
+/// How many times this process has been continued after a pause so far.
+pub(super) fn continued() -> usize {
+    CONTINUED.load(Ordering::SeqCst)
+}
+
 /// Puts the remembering handler in front of iceoryx2's, once per process.
 pub(super) fn install() {
     static INSTALLED: Once = Once::new();
@@ -57,15 +72,28 @@ pub(super) fn install() {
             all &= chain(index, signal);
         }
         IN_PLACE.store(all, Ordering::SeqCst);
+        pause_on_job_control();
     });
 }
 
-/// Installs [`on_termination`] for `signal`, keeping the handler it replaces (its flags too:
+/// Gives Ctrl-Z (SIGTSTP), and reading or writing the terminal from the background (SIGTTIN,
+/// SIGTTOU), their default action back: the process stops until `fg`. iceoryx2 catches them
+/// only to record them, which made Ctrl-Z do nothing at all.
+fn pause_on_job_control() {
+    for signal in [libc::SIGTSTP, libc::SIGTTIN, libc::SIGTTOU] {
+        // SAFETY: signal(2) setting the default action, which runs no code of ours.
+        if unsafe { libc::signal(signal, libc::SIG_DFL) } == libc::SIG_ERR {
+            tracing::debug!("cannot give signal {signal} its default action");
+        }
+    }
+}
+
+/// Installs [`on_signal`] for `signal`, keeping the handler it replaces (its flags too:
 /// iceoryx2's leave out SA_RESTART, so that a blocking wait ends on the signal); whether it is
 /// in place.
 fn chain(index: usize, signal: libc::c_int) -> bool {
     // SAFETY: sigaction(2) with a zeroed struct to read the current action, then the same
-    // action with our handler; `on_termination` is async-signal-safe (atomics and a call of
+    // action with our handler; `on_signal` is async-signal-safe (atomics and a call of
     // the previous handler only).
     unsafe {
         let mut current: libc::sigaction = std::mem::zeroed();
@@ -79,7 +107,7 @@ fn chain(index: usize, signal: libc::c_int) -> bool {
             PREVIOUS[index].store(previous, Ordering::SeqCst);
         }
         let mut ours = current;
-        ours.sa_sigaction = on_termination as *const () as libc::sighandler_t;
+        ours.sa_sigaction = on_signal as *const () as libc::sighandler_t;
         ours.sa_flags &= !libc::SA_SIGINFO;
         if libc::sigaction(signal, &ours, std::ptr::null_mut()) != 0 {
             tracing::debug!("cannot handle signal {signal}");
@@ -89,9 +117,14 @@ fn chain(index: usize, signal: libc::c_int) -> bool {
     true
 }
 
-/// The signal handler: remembers the termination, then runs the handler it replaced.
-extern "C" fn on_termination(signal: libc::c_int) {
-    TERMINATING.store(true, Ordering::SeqCst);
+/// The signal handler: remembers the termination or counts the continue, then runs the
+/// handler it replaced.
+extern "C" fn on_signal(signal: libc::c_int) {
+    if signal == libc::SIGCONT {
+        CONTINUED.fetch_add(1, Ordering::SeqCst);
+    } else {
+        TERMINATING.store(true, Ordering::SeqCst);
+    }
     let Some(index) = SIGNALS.iter().position(|s| *s == signal) else {
         return;
     };

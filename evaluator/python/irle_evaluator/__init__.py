@@ -13,12 +13,13 @@ This package holds the protocol's message layouts (protocol version 5, docs/prot
 
 `serve` blocks on irle's wake-up events (no polling), validates every request (version,
 lengths, finiteness) and answers malformed ones with an error status, and returns cleanly on
-SIGINT or SIGTERM.
+SIGINT or SIGTERM. Ctrl-Z pauses it until `fg`, as any program.
 """
 
 import ctypes
 import dataclasses
 import math
+import signal
 import sys
 from typing import Callable, Dict, List, Optional
 
@@ -253,6 +254,9 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
 
     waitset = iox2.WaitSetBuilder.new().create(iox2.ServiceType.Ipc)
     guard = waitset.attach_notification(requests)
+    # iceoryx2 puts its signal handlers in place at its first wait; ours go in after them.
+    waitset.wait_and_process_with_timeout(iox2.Duration.from_millis(1))
+    stopping = _own_signals()
     if ready is not None:
         ready(service_id)
     try:
@@ -269,7 +273,7 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
             for token in sorted(tokens):
                 wake(token)
             (_, result) = waitset.wait_and_process_with_timeout(iox2.Duration.from_secs(1))
-            if result in (iox2.WaitSetRunResult.TerminationRequest, iox2.WaitSetRunResult.Interrupt):
+            if result == iox2.WaitSetRunResult.TerminationRequest or stopping.stopped(result):
                 return
             requests.try_wait()
     except KeyboardInterrupt:
@@ -277,6 +281,44 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
     finally:
         del guard
         del declared
+        stopping.restore()
+
+
+class _Signals:
+    """SIGINT and SIGTERM noted here, so that another signal that cuts a wait short (SIGCONT
+    after Ctrl-Z and `fg`) is not taken for a stop; the handlers replaced, to restore."""
+
+    def __init__(self, previous: Dict[int, object]):
+        self.previous = previous
+        self.received: List[int] = []
+
+    def stopped(self, result: object) -> bool:
+        """Whether to stop after a wait that ended with `result`."""
+        if not self.previous:
+            # Not the main thread: iceoryx2's handling, where any interrupt stops.
+            return result == iox2.WaitSetRunResult.Interrupt
+        return bool(self.received)
+
+    def restore(self) -> None:
+        for number, handler in self.previous.items():
+            signal.signal(number, handler)
+
+
+def _own_signals() -> _Signals:
+    """Notes SIGINT and SIGTERM itself, and gives Ctrl-Z (SIGTSTP) and background terminal
+    reads and writes (SIGTTIN, SIGTTOU) their default action back: iceoryx2 catches them, so
+    Ctrl-Z ended the evaluator instead of pausing it. Only the main thread can."""
+    previous: Dict[int, object] = {}
+    noted = _Signals(previous)
+    try:
+        for number in (signal.SIGINT, signal.SIGTERM):
+            previous[number] = signal.signal(number, lambda n, _frame: noted.received.append(n))
+        for number in (signal.SIGTSTP, signal.SIGTTIN, signal.SIGTTOU):
+            previous[number] = signal.signal(number, signal.SIG_DFL)
+    except ValueError:
+        noted.restore()
+        previous.clear()
+    return noted
 
 
 def _weights(text: str) -> List[float]:
