@@ -1117,9 +1117,10 @@ fn is_stopped(pid: u32) -> bool {
 
 /// Ctrl-Z, as a terminal sends it (SIGTSTP to the job's process group), stops the simulator,
 /// the evaluator and the learner; a pause longer than the learner's `--wait-timeout` is not
-/// counted as waiting, so after `fg` (SIGCONT) the learner finishes with the in-process result.
-/// Before, iceoryx2 caught SIGTSTP, so Ctrl-Z stopped nothing; and a learner stopped for longer
-/// than its timeout gave up on its evaluator as soon as it was continued.
+/// counted as waiting, and neither is a pause of the evaluator alone (Ctrl-Z in its own
+/// terminal), so the learner finishes with the in-process result. Before, iceoryx2 caught
+/// SIGTSTP, so Ctrl-Z stopped nothing; and a learner gave up on an evaluator paused for longer
+/// than its timeout, or as soon as it was continued itself after such a pause.
 #[test]
 fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
     let experiment = unique("ctrl-z");
@@ -1129,7 +1130,7 @@ fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
     let mut first = simulator(&experiment);
     let group = processes.start("simulator", first.process_group(0)).id();
     let evaluator = irle_evaluator::cli::Args {
-        think_ms: 50,
+        think_ms: 100,
         ..objective_args(&experiment, "w1")
     };
     let mut evaluator = harness::server("irle-evaluator", &evaluator);
@@ -1144,7 +1145,7 @@ fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
             .start("learner", learner.process_group(group as i32))
             .id(),
     ];
-    // Mid-run: its 28 questions take 50 ms each to answer.
+    // Mid-run: its 28 questions take 100 ms each to answer.
     std::thread::sleep(Duration::from_millis(300));
     // SAFETY: kill(2) of the process group this test made.
     unsafe { libc::kill(-(group as i32), libc::SIGTSTP) };
@@ -1160,9 +1161,15 @@ fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
     std::thread::sleep(Duration::from_secs(4));
     // SAFETY: as above.
     unsafe { libc::kill(-(group as i32), libc::SIGCONT) };
+    std::thread::sleep(Duration::from_millis(300));
+    processes.signal("evaluator", libc::SIGSTOP);
+    std::thread::sleep(Duration::from_secs(4));
+    processes.signal("evaluator", libc::SIGCONT);
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     check_learner_matches_in_process(&learner_result(&stdout), "puller", "w1");
+    let said = processes.log("learner");
+    assert!(said.contains("\"w1\" is paused"), "{said}");
 }
 
 /// An evaluator replaced mid-run under its name by another judge (other weights) never ends

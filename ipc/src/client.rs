@@ -228,6 +228,23 @@ where
         died
     }
 
+    /// Whether a server of the service this client asks on is paused (its process stopped).
+    fn a_server_is_paused(&self) -> bool {
+        let mut paused = false;
+        self.port
+            .borrow()
+            .factory
+            .dynamic_config()
+            .list_servers(|server| {
+                paused = monitors::is_node_paused::<S>(&server.node_id);
+                match paused {
+                    true => CallbackProgression::Stop,
+                    false => CallbackProgression::Continue,
+                }
+            });
+        paused
+    }
+
     /// Moves this client to where it should ask (between calls): to its lane when that is
     /// served (looked at now and then while asking on `name`), else to `name` while that is
     /// served; stays put when neither is. Whether it asks where a server is now.
@@ -418,39 +435,7 @@ where
         futex: Option<&WakeWords>,
         slice: Duration,
     ) -> Result<(), Error> {
-        let now = Instant::now();
-        clock.after_a_pause(now);
-        let since = now.saturating_duration_since(clock.progress);
-        let over = since > clock.settings.timeout;
-        let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
-        // No deadline on a person: while the server lives and says a person answers, wait.
-        let person = (over || report) && self.servers() > 0 && self.person_answers();
-        if over && !person {
-            return Err(Error::Timeout {
-                what: format!("{} ({})", what(), self.name),
-                waited: since,
-                total: now.saturating_duration_since(clock.started),
-            });
-        }
-        if report {
-            clock.reported = now;
-            if person {
-                tracing::info!(
-                    "{}: a person is answering at {}; waiting as long as it runs ({:.0} s so far)",
-                    self.label,
-                    self.peer,
-                    since.as_secs_f64()
-                );
-            } else {
-                tracing::info!(
-                    "{}: still waiting for {} after {:.0} s ({})",
-                    self.label,
-                    what(),
-                    since.as_secs_f64(),
-                    self.name
-                );
-            }
-        }
+        self.check_deadline(what, clock, Instant::now())?;
         if let Some(words) = futex {
             // Returns when woken, at once if already woken, on a signal, or after the slice.
             words.sleep(End::Client, slice);
@@ -459,6 +444,56 @@ where
         }
         if !pause(node, Duration::ZERO) {
             return Err(Error::Interrupted(what()));
+        }
+        Ok(())
+    }
+
+    /// Gives up once the call has waited its timeout since the last answer, sign of life or
+    /// pause, but not on a paused server (Ctrl-Z in its terminal: not hung) or a person's;
+    /// says now and then what it waits for.
+    fn check_deadline(
+        &self,
+        what: &dyn Fn() -> String,
+        clock: &mut WaitClock,
+        now: Instant,
+    ) -> Result<(), Error> {
+        clock.after_a_pause(now);
+        let over = now.saturating_duration_since(clock.progress) > clock.settings.timeout;
+        let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
+        if !over && !report {
+            return Ok(());
+        }
+        let paused = self.a_server_is_paused();
+        if paused {
+            clock.progress = now;
+        }
+        let since = now.saturating_duration_since(clock.progress);
+        // No deadline on a person: while the server lives and says a person answers, wait.
+        let person = !paused && self.servers() > 0 && self.person_answers();
+        if over && !paused && !person {
+            return Err(Error::Timeout {
+                what: format!("{} ({})", what(), self.name),
+                waited: since,
+                total: now.saturating_duration_since(clock.started),
+            });
+        }
+        // A pause is said as soon as it is seen.
+        if report || paused {
+            clock.reported = now;
+            let (label, peer, waited) = (&self.label, &self.peer, since.as_secs_f64());
+            match (paused, person) {
+                (true, _) => tracing::info!(
+                    "{label}: {peer} is paused (its process is stopped); waiting for it to go on"
+                ),
+                (false, true) => tracing::info!(
+                    "{label}: a person is answering at {peer}; waiting as long as it runs ({waited:.0} s so far)"
+                ),
+                (false, false) => tracing::info!(
+                    "{label}: still waiting for {} after {waited:.0} s ({})",
+                    what(),
+                    self.name
+                ),
+            }
         }
         Ok(())
     }

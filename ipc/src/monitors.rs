@@ -1,4 +1,5 @@
-//! Which of this host's iceoryx2 nodes are dead, told by their monitors alone.
+//! Which of this host's iceoryx2 nodes are dead, told by their monitors alone, and which are
+//! paused (their process stopped: Ctrl-Z, SIGSTOP).
 //!
 //! iceoryx2 0.10's cleanup of dead nodes (`Node::try_cleanup_dead_nodes`, also run when a node
 //! is created or dropped, and for a service's nodes when it is opened) reads every node's
@@ -43,6 +44,18 @@ pub(crate) fn any_dead<S: Service>(config: &Config) -> bool {
 pub(crate) fn is_node_dead<S: Service>(config: &Config, id: &UniqueNodeId) -> bool {
     FileName::new(id.value().to_string().as_bytes())
         .is_ok_and(|node| is_dead::<S>(&node, &monitor_config::<S>(config)))
+}
+
+/// Whether the process of node `id` is stopped (state `T` or `t` in `/proc/<pid>/stat`): paused,
+/// not hung. A process whose state cannot be read is not.
+pub(crate) fn is_node_paused<S: Service>(id: &UniqueNodeId) -> bool {
+    let Ok(pid) = id.pid::<S>() else {
+        return false;
+    };
+    let stat = std::fs::read_to_string(format!("/proc/{}/stat", pid.value())).unwrap_or_default();
+    // The state follows the command name, which is in parentheses.
+    stat.rsplit_once(") ")
+        .is_some_and(|(_, rest)| rest.starts_with(['T', 't']))
 }
 
 /// Whether the monitor of `node` says dead; one that cannot be read is not (iceoryx2's cleanup
