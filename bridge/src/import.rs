@@ -104,7 +104,7 @@ where
                 }
             }
             let replies = flight.replies.as_ref()?;
-            let said = match replies.try_recv() {
+            let trouble = match replies.try_recv() {
                 Ok(None) => return None,
                 Ok(Some(reply)) => match reply.result() {
                     Ok(sample) => {
@@ -129,7 +129,7 @@ where
                 // The query ended with no reply at all: nobody serves it over there now.
                 Err(_) => Trouble::Unavailable,
             };
-            said.report(&mut reporter, peer, timeout);
+            trouble.report(&mut reporter, peer, timeout);
             flight.retry();
             None
         },
