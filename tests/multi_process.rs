@@ -350,11 +350,7 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     // Ctrl-Z pauses it and `fg` continues it, serving; before, iceoryx2's handling of SIGTSTP
     // ended it.
     processes.signal("python", libc::SIGTSTP);
-    let started = std::time::Instant::now();
-    while !is_stopped(pid) {
-        assert!(started.elapsed() < TIMEOUT, "{}", processes.all_logs());
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_until_stopped(&[pid], &processes);
     processes.signal("python", libc::SIGCONT);
     processes.start(
         "learner",
@@ -1107,12 +1103,23 @@ fn a_pause_is_not_a_stop() {
     }
 }
 
-/// Whether process `pid` is stopped (state `T` in `/proc/<pid>/stat`).
-fn is_stopped(pid: u32) -> bool {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    // The state follows the command name, which is in parentheses.
-    stat.rsplit_once(") ")
-        .is_some_and(|(_, rest)| rest.starts_with('T'))
+/// Waits until every process of `pids` is stopped (state `T` in `/proc/<pid>/stat`).
+fn wait_until_stopped(pids: &[u32], processes: &Processes) {
+    let stopped = |pid: &u32| {
+        let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+        // The state follows the command name, which is in parentheses.
+        stat.rsplit_once(") ")
+            .is_some_and(|(_, rest)| rest.starts_with('T'))
+    };
+    let started = std::time::Instant::now();
+    while !pids.iter().all(stopped) {
+        assert!(
+            started.elapsed() < TIMEOUT,
+            "not stopped:\n{}",
+            processes.all_logs()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
 }
 
 /// Ctrl-Z, as a terminal sends it (SIGTSTP to the job's process group), stops the simulator,
@@ -1149,15 +1156,7 @@ fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
     std::thread::sleep(Duration::from_millis(300));
     // SAFETY: kill(2) of the process group this test made.
     unsafe { libc::kill(-(group as i32), libc::SIGTSTP) };
-    let started = std::time::Instant::now();
-    while !pids.iter().all(|pid| is_stopped(*pid)) {
-        assert!(
-            started.elapsed() < TIMEOUT,
-            "Ctrl-Z did not stop the job:\n{}",
-            processes.all_logs()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    wait_until_stopped(&pids, &processes);
     std::thread::sleep(Duration::from_secs(4));
     // SAFETY: as above.
     unsafe { libc::kill(-(group as i32), libc::SIGCONT) };

@@ -504,6 +504,19 @@ mod tests {
         assert_eq!(back.to_toml(), mdp.to_toml());
     }
 
+    /// A copy at `copy` of the archive at `path`, every array but `phi`, open for more.
+    fn without_phi(path: &Path, copy: &Path) -> zip::ZipWriter<std::fs::File> {
+        let mut zip = zip::ZipArchive::new(std::fs::File::open(path).unwrap()).unwrap();
+        let mut out = zip::ZipWriter::new(std::fs::File::create(copy).unwrap());
+        for i in 0..zip.len() {
+            let entry = zip.by_index(i).unwrap();
+            if entry.name() != "phi.npy" {
+                out.raw_copy_file(entry).unwrap();
+            }
+        }
+        out
+    }
+
     /// A `.npy` of the `rows` × `columns` float64 matrix `values` (row by row), stored in
     /// Fortran (column) order, as numpy writes `np.asfortranarray(phi)`.
     fn fortran_npy(values: &[f64], rows: usize, columns: usize) -> Vec<u8> {
@@ -529,15 +542,8 @@ mod tests {
         let mdp = crate::gridworld::gridworld(4, 3, 0.9, 5).unwrap();
         let path = scratch("c-order.npz");
         write(&mdp, &path).unwrap();
-        let mut zip = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
         let fortran = scratch("fortran.npz");
-        let mut out = zip::ZipWriter::new(std::fs::File::create(&fortran).unwrap());
-        for i in 0..zip.len() {
-            let entry = zip.by_index(i).unwrap();
-            if entry.name() != "phi.npy" {
-                out.raw_copy_file(entry).unwrap();
-            }
-        }
+        let mut out = without_phi(&path, &fortran);
         let (rows, k) = (mdp.n_states() * mdp.n_actions(), mdp.n_features());
         let phi: Vec<f64> = (0..mdp.n_states())
             .flat_map(|s| (0..mdp.n_actions()).map(move |a| (s, a)))
@@ -557,18 +563,8 @@ mod tests {
         assert!(error.contains("not a NumPy .npz"), "{error}");
         let mdp = crate::gridworld::gridworld(3, 2, 0.9, 1).unwrap();
         write(&mdp, &path).unwrap();
-        // An archive without `phi`: rewrite it keeping every other array.
-        let bytes = std::fs::read(&path).unwrap();
-        let mut zip = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
         let other = scratch("no-phi.npz");
-        let mut out = zip::ZipWriter::new(std::fs::File::create(&other).unwrap());
-        for i in 0..zip.len() {
-            let entry = zip.by_index(i).unwrap();
-            if entry.name() != "phi.npy" {
-                out.raw_copy_file(entry).unwrap();
-            }
-        }
-        out.finish().unwrap();
+        without_phi(&path, &other).finish().unwrap();
         let error = read(&other).unwrap_err().to_string();
         assert!(error.contains("no array phi"), "{error}");
     }
