@@ -51,10 +51,9 @@ where
         .declare_queryable(key)
         .wait()
         .map_err(|e| Error::Zenoh(format!("cannot serve {key}: {e}")))?;
-    let _person = match person {
-        true => Some(crate::person::answer_on(&session, key, local)?),
-        false => None,
-    };
+    let _person = person
+        .then(|| crate::person::answer_on(&session, key, local))
+        .transpose()?;
     tracing::info!("exporting {local} as {key}");
     let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
     while irle_ipc::pause(node, Duration::ZERO) {

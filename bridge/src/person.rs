@@ -58,7 +58,10 @@ impl Mirror {
         let thread = std::thread::spawn(move || {
             let node = match irle_ipc::open_node("irle-bridge-person") {
                 Ok(node) => node,
-                Err(error) => return tracing::warn!("cannot mirror {key}: {error}"),
+                Err(error) => {
+                    tracing::warn!("cannot mirror {key}: {error}");
+                    return;
+                }
             };
             let mut declared = None;
             while !stopping.load(Ordering::SeqCst) {

@@ -26,6 +26,7 @@ use std::collections::HashMap;
 use std::fs::File;
 use std::io::Write;
 use std::os::fd::AsRawFd;
+use std::os::unix::fs::MetadataExt;
 use std::path::Path;
 use std::time::Instant;
 
@@ -172,17 +173,26 @@ fn repair(path: &Path, bytes: &[u8], parsed: &Parsed, judge: u64) -> std::io::Re
 }
 
 /// The log at `path`, opened to append and locked for as long as the file is open: another
-/// evaluator appending to it (or writing it anew) would cut records, or lose them. An
-/// evaluator that is ending (its restart comes at once) is given [`irle_ipc::IN_USE_GRACE`].
+/// evaluator appending to it (or writing it anew) would cut records, or lose them. A lock on a
+/// file that another evaluator has since replaced at `path` (made or written anew at the same
+/// moment) is let go and taken again on the new one. An evaluator that is ending (its restart
+/// comes at once) is given [`irle_ipc::IN_USE_GRACE`].
 fn open_locked(path: &Path) -> Result<std::fs::File, Error> {
-    let file = std::fs::OpenOptions::new()
-        .append(true)
-        .open(path)
-        .map_err(|e| Error::Judge(format!("answer log {}: {e}", path.display())))?;
+    let failed = |e: std::io::Error| Error::Judge(format!("answer log {}: {e}", path.display()));
+    let identity = |m: std::fs::Metadata| (m.dev(), m.ino());
     let started = Instant::now();
-    // SAFETY: flock(2) on a descriptor this function owns; the lock ends when it is closed.
-    while unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
-        if started.elapsed() >= irle_ipc::IN_USE_GRACE {
+    loop {
+        let file = std::fs::OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(failed)?;
+        // SAFETY: flock(2) on a descriptor this function owns; the lock ends when it is closed.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
+            let held = file.metadata().map(identity).map_err(failed)?;
+            if std::fs::metadata(path).map(identity).map_err(failed)? == held {
+                return Ok(file);
+            }
+        } else if started.elapsed() >= irle_ipc::IN_USE_GRACE {
             return Err(Error::Judge(format!(
                 "answer log {} is in use by another evaluator; each needs a log of its own \
                  (--log; for irle reproduce or experiment, another --state-dir)",
@@ -191,7 +201,6 @@ fn open_locked(path: &Path) -> Result<std::fs::File, Error> {
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
-    Ok(file)
 }
 
 /// What identifies a question: both mu (bit patterns) and the attempt.
