@@ -1141,13 +1141,16 @@ fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
         ..objective_args(&experiment, "w1")
     };
     let mut evaluator = harness::server("irle-evaluator", &evaluator);
-    processes.start("evaluator", evaluator.process_group(group as i32));
+    let evaluator = processes
+        .start("evaluator", evaluator.process_group(group as i32))
+        .id();
     processes.wait_for_log("evaluator", "serving", TIMEOUT);
     let mut args = learner_args(&experiment, "puller", "w1", "puller-w1");
-    args.service.wait_timeout = 2;
+    args.service.wait_timeout = 3;
     let mut learner = harness::learner(&args);
     let pids = [
         group,
+        evaluator,
         processes
             .start("learner", learner.process_group(group as i32))
             .id(),
@@ -1157,12 +1160,12 @@ fn ctrl_z_stops_the_job_and_the_time_stopped_is_not_waiting() {
     // SAFETY: kill(2) of the process group this test made.
     unsafe { libc::kill(-(group as i32), libc::SIGTSTP) };
     wait_until_stopped(&pids, &processes);
-    std::thread::sleep(Duration::from_secs(4));
+    std::thread::sleep(Duration::from_secs(5));
     // SAFETY: as above.
     unsafe { libc::kill(-(group as i32), libc::SIGCONT) };
     std::thread::sleep(Duration::from_millis(300));
     processes.signal("evaluator", libc::SIGSTOP);
-    std::thread::sleep(Duration::from_secs(4));
+    std::thread::sleep(Duration::from_secs(5));
     processes.signal("evaluator", libc::SIGCONT);
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());

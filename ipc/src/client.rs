@@ -450,7 +450,8 @@ where
 
     /// Gives up once the call has waited its timeout since the last answer, sign of life or
     /// pause, but not on a paused server (Ctrl-Z in its terminal: not hung) or a person's;
-    /// says now and then what it waits for.
+    /// says now and then what it waits for. A server seen paused is looked at every slice
+    /// until it goes on, so the whole timeout is left from then.
     fn check_deadline(
         &self,
         what: &dyn Fn() -> String,
@@ -460,10 +461,12 @@ where
         clock.after_a_pause(now);
         let over = now.saturating_duration_since(clock.progress) > clock.settings.timeout;
         let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
-        if !over && !report {
+        if !over && !report && !clock.server_paused {
             return Ok(());
         }
         let paused = self.a_server_is_paused();
+        let newly_paused = paused && !clock.server_paused;
+        clock.server_paused = paused;
         if paused {
             clock.progress = now;
         }
@@ -478,7 +481,7 @@ where
             });
         }
         // A pause is said as soon as it is seen.
-        if report || paused {
+        if report || newly_paused {
             clock.reported = now;
             let (label, peer, waited) = (&self.label, &self.peer, since.as_secs_f64());
             match (paused, person) {
@@ -599,6 +602,8 @@ struct WaitClock<'s> {
     checked: Instant,
     /// The process's count of continues after a pause when this call last looked.
     continued: usize,
+    /// Whether a server was paused when this call last looked.
+    server_paused: bool,
 }
 
 impl<'s> WaitClock<'s> {
@@ -611,6 +616,7 @@ impl<'s> WaitClock<'s> {
             reported: now,
             checked: now,
             continued: termination::continued(),
+            server_paused: false,
         }
     }
 
