@@ -16,12 +16,14 @@
 //! - `lanes`: the services beside each service that irle's server also answers on, a few
 //!   clients each, so that a response's cost does not grow with the clients;
 //! - `wake_words`, `half_created`, `termination`: sleep words in `/dev/shm`, the sweeps of
-//!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM handler.
+//!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM handler;
+//! - `bus_error`: the line a process says as a full `/dev/shm` kills it (SIGBUS).
 //!
 //! The service names and message layouts it carries are `irle_common`'s
 //! (`services`, `wire`); this crate knows nothing of what the messages mean.
 #![warn(missing_docs)]
 
+mod bus_error;
 pub mod client;
 mod error;
 mod half_created;
@@ -37,6 +39,7 @@ mod wake_words;
 /// The marker of types iceoryx2 may share between processes (irle's messages are).
 pub use iceoryx2::prelude::ZeroCopySend;
 
+pub use bus_error::{Room, shared_memory_room};
 pub use client::RpcClient;
 pub use error::Error;
 pub use node::{

@@ -3,7 +3,7 @@
 //! until a termination signal.
 
 use crate::error::{Error, try_ipc};
-use crate::{Ipc, IpcNode, half_created, monitors, termination};
+use crate::{Ipc, IpcNode, bus_error, half_created, monitors, termination};
 use iceoryx2::node::CleanupState;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
@@ -18,6 +18,7 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     // iceoryx2 warns on stderr that it uses its default configuration; irle means to.
     set_log_level(LogLevel::Error);
     termination::install();
+    bus_error::install();
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
     // Litter of crashed processes (which the cleanup below also sweeps before it runs).
     half_created::sweep_on_start();
