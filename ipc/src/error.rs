@@ -46,6 +46,19 @@ pub enum Error {
         "{0} is already in use by another running process (another experiment of this name, or a second process with this name?)"
     )]
     InUse(String),
+    /// iceoryx2's directory belongs to another user, and iceoryx2 lets only its owner in.
+    #[error(
+        "iceoryx2's directory {} belongs to another user (uid {owner}), and iceoryx2 lets one user a machine use it; give yourself your own: put `[global]`, `root-path = \"/tmp/iceoryx2-{uid}/\"` and `prefix = \"iox2_{uid}_\"` on three lines in ~/.config/iceoryx2/iceoryx2.toml (iceoryx2 reads that file in every language, so your own evaluators find the same services)",
+        root.display()
+    )]
+    OtherUsersDirectory {
+        /// iceoryx2's root directory (its `global.root-path`).
+        root: std::path::PathBuf,
+        /// The uid that owns it.
+        owner: u32,
+        /// This process's uid.
+        uid: u32,
+    },
 }
 
 /// The error of `operation` that iceoryx2 refused with `source`.

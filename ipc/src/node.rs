@@ -2,7 +2,7 @@
 //! refusing a name a live process holds, declaring facts by holding a service, and pausing
 //! until a termination signal.
 
-use crate::error::{Error, try_ipc};
+use crate::error::{self, Error, try_ipc};
 use crate::{Ipc, IpcNode, bus_error, half_created, monitors, termination};
 use iceoryx2::node::CleanupState;
 use iceoryx2::node::NodeWaitFailure;
@@ -22,15 +22,28 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
     // Litter of crashed processes (which the cleanup below also sweeps before it runs).
     half_created::sweep_on_start();
-    let node = try_ipc!(
-        NodeBuilder::new()
-            .name(&node_name)
-            .config(&node_config())
-            .create::<Ipc>(),
-        "creating node {name:?}"
-    );
+    let config = node_config();
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .create::<Ipc>()
+        .map_err(|source| {
+            let root = std::path::PathBuf::from(config.global.root_path().to_string());
+            // SAFETY: geteuid(2) cannot fail.
+            other_users_directory(root, unsafe { libc::geteuid() })
+                .unwrap_or_else(|| error::transport(format!("creating node {name:?}"))(source))
+        })?;
     cleanup_dead_nodes(&node);
     Ok(node)
+}
+
+/// Why a node could not be made, if it is that iceoryx2's directory is another user's (on a
+/// machine shared by several users, the first one's): iceoryx2 says only `InternalError`.
+/// `root` is iceoryx2's directory and `uid` this process's user (root enters any directory).
+fn other_users_directory(root: std::path::PathBuf, uid: u32) -> Option<Error> {
+    use std::os::unix::fs::MetadataExt;
+    let owner = std::fs::metadata(&root).ok()?.uid();
+    (owner != uid && uid != 0).then_some(Error::OtherUsersDirectory { root, owner, uid })
 }
 
 /// iceoryx2's global configuration, but for the cleanups of dead nodes that a node runs when
@@ -298,5 +311,38 @@ pub fn pause<S: Service>(node: &Node<S>, duration: Duration) -> bool {
             false
         }
         Err(NodeWaitFailure::Interrupt) => !terminating(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_directory_of_another_user_is_named_as_the_reason_no_node_can_be_made() {
+        use std::os::unix::fs::MetadataExt;
+        let dir = std::env::temp_dir();
+        let owner = std::fs::metadata(&dir).unwrap().uid();
+        let other = owner.wrapping_add(1).max(1);
+        let error = other_users_directory(dir.clone(), other).map(|e| e.to_string());
+        let text = error.unwrap_or_default();
+        assert!(
+            text.contains(&format!("belongs to another user (uid {owner})")),
+            "{text}"
+        );
+        assert!(
+            text.contains(&format!("root-path = \"/tmp/iceoryx2-{other}/\"")),
+            "{text}"
+        );
+        assert!(
+            text.contains(&format!("prefix = \"iox2_{other}_\"")),
+            "{text}"
+        );
+        assert!(other_users_directory(dir.clone(), owner).is_none());
+        assert!(
+            other_users_directory(dir.clone(), 0).is_none(),
+            "root enters any directory"
+        );
+        assert!(other_users_directory(dir.join("no-such-directory-here"), other).is_none());
     }
 }

@@ -19,6 +19,7 @@ SIGINT or SIGTERM. Ctrl-Z pauses it until `fg`, as any program.
 import ctypes
 import dataclasses
 import math
+import os
 import signal
 import sys
 from typing import Callable, Dict, List, Optional
@@ -218,6 +219,28 @@ def _event(node, name: str, max_nodes: int = MAX_NODES):
     )
 
 
+def _node() -> "iox2.Node":
+    """This process's iceoryx2 node; a PermissionError that says what to do when iceoryx2's
+    directory belongs to another user of the machine (iceoryx2 says only InternalError)."""
+    try:
+        return iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+    except Exception as error:
+        root = iox2.config.global_config().global_cfg.root_path.to_string()
+        uid = os.geteuid()
+        try:
+            owner = os.stat(root).st_uid
+        except OSError:
+            raise error
+        if owner == uid or uid == 0:
+            raise
+        raise PermissionError(
+            f"iceoryx2's directory {root} belongs to another user (uid {owner}), and iceoryx2 lets one user a machine use it; "
+            f'give yourself your own: put `[global]`, `root-path = "/tmp/iceoryx2-{uid}/"` and `prefix = "iox2_{uid}_"` '
+            "on three lines in ~/.config/iceoryx2/iceoryx2.toml (iceoryx2 reads that file in every language, so irle's "
+            "learners find the same services)"
+        ) from error
+
+
 def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False, identity: int = 0, max_clients: int = MAX_CLIENTS, max_nodes: int = MAX_NODES) -> None:
     """Answers every question put to evaluator `name` of `experiment` with `judge` until SIGINT
     or SIGTERM; `n_features`, if given, refuses questions of another length; `ready` is called
@@ -227,7 +250,7 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
     `fingerprint`) tells learners who answers, so a learner never mixes two judges' answers
     under one name; 0 declares nothing. `max_clients` and `max_nodes` must be the learners'
     --max-clients and --max-nodes."""
-    node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
+    node = _node()
     service_id = service_name(experiment, name)
     service = (
         node.service_builder(iox2.ServiceName.new(service_id))
@@ -382,6 +405,10 @@ def main() -> int:
     iox2.set_log_level(iox2.LogLevel.Error)
     ready = lambda s: print(f"python evaluator: serving {s}", file=sys.stderr, flush=True)
     identity = fingerprint("linear", weights, args.indifference)
-    serve(args.experiment, args.name, linear, len(weights), ready, identity=identity, max_clients=args.max_clients, max_nodes=args.max_nodes)
+    try:
+        serve(args.experiment, args.name, linear, len(weights), ready, identity=identity, max_clients=args.max_clients, max_nodes=args.max_nodes)
+    except PermissionError as error:
+        print(f"python evaluator: {error}", file=sys.stderr, flush=True)
+        return 1
     print("python evaluator: stopped", file=sys.stderr, flush=True)
     return 0
