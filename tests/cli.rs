@@ -470,3 +470,42 @@ fn a_learner_that_learned_nothing_reports_no_weights() {
     assert_eq!(line["state"], "failed", "{line}");
     assert_eq!(line["weights"], serde_json::Value::Null, "{line}");
 }
+
+/// A learner started with `soft` and `hard` limits of open files (as `ulimit -n` sets them);
+/// its standard error.
+fn learner_with_open_files(soft: u64, hard: u64) -> String {
+    use std::os::unix::process::CommandExt;
+    let mut args = harness::learner_args(&unique("files"), "walker", "w1", "walker-w1");
+    args.service.wait_timeout = 1;
+    let mut command = harness::typed("irle-learner", &args);
+    // SAFETY: setrlimit(2) between fork and exec, async-signal-safe, on the child alone.
+    unsafe {
+        command.pre_exec(move || {
+            let limit = libc::rlimit {
+                rlim_cur: soft,
+                rlim_max: hard,
+            };
+            match libc::setrlimit(libc::RLIMIT_NOFILE, &limit) {
+                0 => Ok(()),
+                _ => Err(std::io::Error::last_os_error()),
+            }
+        });
+    }
+    let output = run_with_timeout(&mut command, Duration::from_secs(60));
+    assert!(!output.status.success(), "no simulator serves, so it fails");
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// Out of open files, a process says so (iceoryx2 says only `InternalFailure`); a soft limit
+/// below the hard one is raised, so the learner gets as far as waiting for its simulator.
+#[test]
+fn running_out_of_open_files_is_named_and_a_low_soft_limit_is_raised() {
+    let out_of_files = learner_with_open_files(16, 16);
+    assert!(
+        out_of_files.contains("files open, its limit: raise it with `ulimit -n`"),
+        "{out_of_files}"
+    );
+    let raised = learner_with_open_files(16, 4096);
+    assert!(!raised.contains("files open"), "{raised}");
+    assert!(raised.contains("no answer or sign of life"), "{raised}");
+}

@@ -8,13 +8,15 @@ use std::time::Duration;
 #[non_exhaustive]
 pub enum Error {
     /// iceoryx2 refused an operation; its error is the source.
-    #[error("iceoryx2: {operation} failed: {source}")]
+    #[error("iceoryx2: {operation} failed: {source}{cause}")]
     Transport {
         /// What was being done.
         operation: String,
         /// iceoryx2's error.
         #[source]
         source: Box<dyn std::error::Error + Send + Sync + 'static>,
+        /// What irle found to be the cause, in parentheses after a space, or nothing.
+        cause: String,
     },
     /// A peer broke the request-response contract (too few responses, none at all).
     #[error("{operation}: {detail}")]
@@ -61,7 +63,8 @@ pub enum Error {
     },
 }
 
-/// The error of `operation` that iceoryx2 refused with `source`.
+/// The error of `operation` that iceoryx2 refused with `source` (saying so if this process
+/// has run out of file descriptors).
 pub(crate) fn transport<E: std::error::Error + Send + Sync + 'static>(
     operation: impl Into<String>,
 ) -> impl FnOnce(E) -> Error {
@@ -69,6 +72,7 @@ pub(crate) fn transport<E: std::error::Error + Send + Sync + 'static>(
     move |source| Error::Transport {
         operation,
         source: Box::new(source),
+        cause: crate::descriptors::exhaustion_note().unwrap_or_default(),
     }
 }
 

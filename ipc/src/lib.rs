@@ -17,7 +17,9 @@
 //!   clients each, so that a response's cost does not grow with the clients;
 //! - `wake_words`, `half_created`, `termination`: sleep words in `/dev/shm`, the sweeps of
 //!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM handler;
-//! - `bus_error`: the line a process says as a full `/dev/shm` kills it (SIGBUS).
+//! - `bus_error`: the line a process says as a full `/dev/shm` kills it (SIGBUS);
+//! - `descriptors`: the open-files limit raised to the hard one, and failures that come of it
+//!   named.
 //!
 //! The service names and message layouts it carries are `irle_common`'s
 //! (`services`, `wire`); this crate knows nothing of what the messages mean.
@@ -25,6 +27,7 @@
 
 mod bus_error;
 pub mod client;
+mod descriptors;
 mod error;
 mod half_created;
 mod lanes;

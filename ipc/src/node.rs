@@ -3,7 +3,7 @@
 //! until a termination signal.
 
 use crate::error::{self, Error, try_ipc};
-use crate::{Ipc, IpcNode, bus_error, half_created, monitors, termination};
+use crate::{Ipc, IpcNode, bus_error, descriptors, half_created, monitors, termination};
 use iceoryx2::node::CleanupState;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
@@ -19,6 +19,7 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     set_log_level(LogLevel::Error);
     termination::install();
     bus_error::install();
+    descriptors::raise_limit();
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
     // Litter of crashed processes (which the cleanup below also sweeps before it runs).
     half_created::sweep_on_start();

@@ -219,6 +219,19 @@ def _event(node, name: str, max_nodes: int = MAX_NODES):
     )
 
 
+def _raise_open_files_limit() -> None:
+    """Raises this process's soft limit of open files to its hard limit, as irle's processes do:
+    iceoryx2 holds a few files per client, more than many shells' soft limit of 1024 allows."""
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft < hard:
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
+        except (ValueError, OSError):
+            pass
+
+
 def _node() -> "iox2.Node":
     """This process's iceoryx2 node; a PermissionError that says what to do when iceoryx2's
     directory belongs to another user of the machine (iceoryx2 says only InternalError)."""
@@ -250,6 +263,7 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
     `fingerprint`) tells learners who answers, so a learner never mixes two judges' answers
     under one name; 0 declares nothing. `max_clients` and `max_nodes` must be the learners'
     --max-clients and --max-nodes."""
+    _raise_open_files_limit()
     node = _node()
     service_id = service_name(experiment, name)
     service = (
