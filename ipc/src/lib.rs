@@ -16,7 +16,7 @@
 //! - `lanes`: the services beside each service that irle's server also answers on, a few
 //!   clients each, so that a response's cost does not grow with the clients;
 //! - `wake_words`, `half_created`, `termination`: sleep words in `/dev/shm`, the sweeps of
-//!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM handler;
+//!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM/SIGHUP handler;
 //! - `bus_error`: the line a process says as a full `/dev/shm` kills it (SIGBUS);
 //! - `descriptors`: the open-files limit raised to the hard one, and failures that come of it
 //!   named.

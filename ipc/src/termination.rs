@@ -1,4 +1,5 @@
-//! Whether this process has been asked to stop (SIGINT or SIGTERM), remembered for good, and
+//! Whether this process has been asked to stop (SIGINT, SIGTERM, or SIGHUP as its terminal
+//! closes), remembered for good, and
 //! how often it has been continued after a pause (SIGCONT), so a wait does not count the time
 //! it spent stopped against its peer.
 //!
@@ -11,7 +12,7 @@
 use std::sync::Once;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-/// Set once SIGINT or SIGTERM has arrived, or once any wait has been told of one.
+/// Set once SIGINT, SIGTERM or SIGHUP has arrived, or once any wait has been told of one.
 static TERMINATING: AtomicBool = AtomicBool::new(false);
 
 /// Set once [`install`] has put [`on_signal`] in place: from then on [`TERMINATING`]
@@ -21,23 +22,25 @@ static IN_PLACE: AtomicBool = AtomicBool::new(false);
 /// How many times this process has been continued (SIGCONT, after Ctrl-Z and `fg`).
 static CONTINUED: AtomicUsize = AtomicUsize::new(0);
 
-/// The handlers that were in place for SIGINT, SIGTERM and SIGCONT (iceoryx2's), called after
-/// ours.
-static PREVIOUS: [AtomicUsize; 3] = [
+/// The handlers that were in place for SIGINT, SIGTERM, SIGCONT (iceoryx2's) and SIGHUP
+/// (none), called after ours.
+static PREVIOUS: [AtomicUsize; 4] = [
+    AtomicUsize::new(0),
     AtomicUsize::new(0),
     AtomicUsize::new(0),
     AtomicUsize::new(0),
 ];
 
-/// The signals handled here, in the order of [`PREVIOUS`].
-const SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGCONT];
+/// The signals handled here, in the order of [`PREVIOUS`]. A hang-up (the terminal closed)
+/// stops a process as SIGTERM does, so it removes what it holds rather than die with it.
+const SIGNALS: [libc::c_int; 4] = [libc::SIGINT, libc::SIGTERM, libc::SIGCONT, libc::SIGHUP];
 
 /// Remembers that a termination was asked for (a wait that saw one reports it here).
 pub(super) fn remember() {
     TERMINATING.store(true, Ordering::SeqCst);
 }
 
-/// Whether SIGINT or SIGTERM has arrived. iceoryx2 reports any signal that cuts a wait short
+/// Whether SIGINT, SIGTERM or SIGHUP has arrived. iceoryx2 reports any signal that cuts a wait short
 /// as an interrupt (SIGCONT after a Ctrl-Z too, which is no reason to stop); its own record is
 /// asked too while [`install`] has not run, for a signal that came before it. (Asking it
 /// takes iceoryx2's global lock, which every wait of every client would otherwise pay.)
@@ -90,7 +93,7 @@ fn pause_on_job_control() {
 
 /// Installs [`on_signal`] for `signal`, keeping the handler it replaces (its flags too:
 /// iceoryx2's leave out SA_RESTART, so that a blocking wait ends on the signal); whether it is
-/// in place.
+/// in place. A signal ignored (`nohup` ignores SIGHUP) stays ignored.
 fn chain(index: usize, signal: libc::c_int) -> bool {
     // SAFETY: sigaction(2) with a zeroed struct to read the current action, then the same
     // action with our handler; `on_signal` is async-signal-safe (atomics and a call of
@@ -102,6 +105,9 @@ fn chain(index: usize, signal: libc::c_int) -> bool {
             return false;
         }
         let previous = current.sa_sigaction;
+        if previous == libc::SIG_IGN {
+            return true;
+        }
         let plain = current.sa_flags & libc::SA_SIGINFO == 0;
         if plain && previous != libc::SIG_DFL && previous != libc::SIG_IGN {
             PREVIOUS[index].store(previous, Ordering::SeqCst);
@@ -165,18 +171,64 @@ mod tests {
         std::process::exit(code);
     }
 
+    /// Raises SIGHUP, as a terminal that closes does, and exits 0 only if the process lives on
+    /// to see it as a stop. Run only as the child of the test below.
     #[test]
-    fn a_termination_followed_by_a_continue_is_not_forgotten() {
-        let status = std::process::Command::new(std::env::current_exe().unwrap())
+    #[ignore = "run as a child process by a_hang_up_is_a_stop_not_a_death"]
+    fn raise_a_hang_up() {
+        if std::env::var_os(CHILD).is_none() {
+            return;
+        }
+        install();
+        // SAFETY: raise(3) runs the handler on this thread.
+        unsafe {
+            libc::raise(libc::SIGHUP);
+        }
+        std::process::exit(if requested() { 0 } else { 1 });
+    }
+
+    /// The same under `nohup`, which ignores SIGHUP before the program starts: the hang-up
+    /// stays ignored. Run only as the child of the test below.
+    #[test]
+    #[ignore = "run as a child process by a_hang_up_is_a_stop_not_a_death"]
+    fn raise_a_hang_up_under_nohup() {
+        if std::env::var_os(CHILD).is_none() {
+            return;
+        }
+        // SAFETY: signal(2) ignoring SIGHUP, as nohup does, then raise(3).
+        unsafe {
+            libc::signal(libc::SIGHUP, libc::SIG_IGN);
+            install();
+            libc::raise(libc::SIGHUP);
+        }
+        std::process::exit(if requested() { 1 } else { 0 });
+    }
+
+    /// Runs the child test `name` of this module; its exit status.
+    fn child(name: &str) -> std::process::ExitStatus {
+        std::process::Command::new(std::env::current_exe().unwrap())
             .args([
                 "--ignored",
                 "--exact",
-                "ipc::termination::tests::raise_a_termination_then_a_continue",
+                &format!("ipc::termination::tests::{name}"),
             ])
             .env(CHILD, "1")
             .stdout(std::process::Stdio::null())
             .status()
-            .unwrap();
+            .unwrap()
+    }
+
+    #[test]
+    fn a_termination_followed_by_a_continue_is_not_forgotten() {
+        let status = child("raise_a_termination_then_a_continue");
         assert!(status.success(), "{status}");
+    }
+
+    #[test]
+    fn a_hang_up_is_a_stop_not_a_death() {
+        let status = child("raise_a_hang_up");
+        assert!(status.success(), "{status}");
+        let status = child("raise_a_hang_up_under_nohup");
+        assert!(status.success(), "under nohup: {status}");
     }
 }

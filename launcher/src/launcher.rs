@@ -1026,11 +1026,14 @@ fn follow_learners(
         if !ipc::pause(node, Duration::from_millis(20)) {
             return Err(Error::Interrupted);
         }
-        for (i, subscriber) in subscribers.iter().enumerate() {
-            receive_progress(&mut following, children, i, subscriber, &mut on_progress)?;
-        }
-        restart_dead_learners(&following, children)?;
-        restart_dead_services(plan, children, services)?;
+        let mut step = || {
+            for (i, subscriber) in subscribers.iter().enumerate() {
+                receive_progress(&mut following, children, i, subscriber, &mut on_progress)?;
+            }
+            restart_dead_learners(&following, children)?;
+            restart_dead_services(plan, children, services)
+        };
+        step().map_err(|error| stop_or(node, error))?;
     }
     Ok(following.results.into_iter().flatten().collect())
 }
@@ -1045,6 +1048,17 @@ fn start_ready_learners(following: &mut Following, children: &mut Children) -> R
         }
     }
     Ok(())
+}
+
+/// `error`, or [`Error::Interrupted`] if this process has been asked to stop: the signal
+/// that stops the launcher (Ctrl-C, a closing terminal) reaches its children too, and a learner
+/// may report its interruption before the launcher's own wait has seen the signal.
+fn stop_or(node: &IpcNode, error: Error) -> Error {
+    if ipc::pause(node, Duration::ZERO) {
+        error
+    } else {
+        Error::Interrupted
+    }
 }
 
 /// Takes learner `i`'s progress messages: the final report is kept (and its process let go), a
