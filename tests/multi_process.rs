@@ -377,8 +377,9 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
         (objective.evaluate(&learned_mu) - optimal).abs() < 1e-9,
         "the learned weights' policy is not optimal for the Python evaluator"
     );
-    // The package's `serve` returns cleanly on SIGINT.
-    processes.signal("python", libc::SIGINT);
+    // The package's `serve` returns cleanly on a hang-up (its terminal closing), as on SIGINT
+    // and SIGTERM; before, SIGHUP killed it.
+    processes.signal("python", libc::SIGHUP);
     let (status, _) = processes.wait_exit("python", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     assert!(

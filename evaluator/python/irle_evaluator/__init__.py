@@ -342,13 +342,16 @@ class _Signals:
 
 
 def _own_signals() -> _Signals:
-    """Notes SIGINT and SIGTERM itself, and gives Ctrl-Z (SIGTSTP) and background terminal
-    reads and writes (SIGTTIN, SIGTTOU) their default action back: iceoryx2 catches them, so
-    Ctrl-Z ended the evaluator instead of pausing it. Only the main thread can."""
+    """Notes SIGINT, SIGTERM and SIGHUP (a closing terminal; left ignored under nohup) itself,
+    and gives Ctrl-Z (SIGTSTP) and background terminal reads and writes (SIGTTIN, SIGTTOU)
+    their default action back: iceoryx2 catches them, so Ctrl-Z ended the evaluator instead of
+    pausing it. Only the main thread can."""
     previous: Dict[int, object] = {}
     noted = _Signals(previous)
     try:
-        for number in (signal.SIGINT, signal.SIGTERM):
+        for number in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            if number == signal.SIGHUP and signal.getsignal(number) == signal.SIG_IGN:
+                continue
             previous[number] = signal.signal(number, lambda n, _frame: noted.received.append(n))
         for number in (signal.SIGTSTP, signal.SIGTTIN, signal.SIGTTOU):
             previous[number] = signal.signal(number, signal.SIG_DFL)
