@@ -21,15 +21,15 @@ static PROGRAM: OnceLock<Box<[u8]>> = OnceLock::new();
 
 /// Free and total bytes of a file system.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Room {
+struct Room {
     /// Bytes that an unprivileged process may still fill.
-    pub free: u64,
+    free: u64,
     /// The file system's size in bytes.
-    pub total: u64,
+    total: u64,
 }
 
 /// How much room `/dev/shm` has now, if it can be read.
-pub fn shared_memory_room() -> Option<Room> {
+fn shared_memory_room() -> Option<Room> {
     // SAFETY: statfs(2) on a constant path into a zeroed struct it fills; a plain system
     // call, so it is also safe in a signal handler (unlike statvfs, which may allocate).
     unsafe {

@@ -42,7 +42,6 @@ mod wake_words;
 /// The marker of types iceoryx2 may share between processes (irle's messages are).
 pub use iceoryx2::prelude::ZeroCopySend;
 
-pub use bus_error::{Room, shared_memory_room};
 pub use client::RpcClient;
 pub use error::Error;
 pub use node::{

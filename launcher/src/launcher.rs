@@ -1030,6 +1030,10 @@ fn follow_learners(
             for (i, subscriber) in subscribers.iter().enumerate() {
                 receive_progress(&mut following, children, i, subscriber, &mut on_progress)?;
             }
+            // A child that ended because this process was asked to stop is not restarted.
+            if !ipc::pause(node, Duration::ZERO) {
+                return Err(Error::Interrupted);
+            }
             restart_dead_learners(&following, children)?;
             restart_dead_services(plan, children, services)
         };
