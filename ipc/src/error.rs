@@ -63,8 +63,8 @@ pub enum Error {
     },
 }
 
-/// The error of `operation` that iceoryx2 refused with `source` (saying so if this process
-/// has run out of file descriptors).
+/// The error of `operation` that iceoryx2 refused with `source`, with the cause irle finds
+/// (no files left to open, no room in iceoryx2's directory).
 pub(crate) fn transport<E: std::error::Error + Send + Sync + 'static>(
     operation: impl Into<String>,
 ) -> impl FnOnce(E) -> Error {
@@ -72,7 +72,7 @@ pub(crate) fn transport<E: std::error::Error + Send + Sync + 'static>(
     move |source| Error::Transport {
         operation,
         source: Box::new(source),
-        cause: crate::descriptors::exhaustion_note().unwrap_or_default(),
+        cause: crate::causes::of_failure(),
     }
 }
 

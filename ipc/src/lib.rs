@@ -19,13 +19,15 @@
 //!   half-created services and orphaned node directories, and irle's SIGINT/SIGTERM/SIGHUP handler;
 //! - `bus_error`: the line a process says as a full `/dev/shm` kills it (SIGBUS);
 //! - `descriptors`: the open-files limit raised to the hard one, and failures that come of it
-//!   named.
+//!   named;
+//! - `causes`: what irle finds to be the cause of a failure iceoryx2 names only `InternalError`.
 //!
 //! The service names and message layouts it carries are `irle_common`'s
 //! (`services`, `wire`); this crate knows nothing of what the messages mean.
 #![warn(missing_docs)]
 
 mod bus_error;
+mod causes;
 pub mod client;
 mod descriptors;
 mod error;

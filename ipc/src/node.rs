@@ -3,7 +3,7 @@
 //! until a termination signal.
 
 use crate::error::{self, Error, try_ipc};
-use crate::{Ipc, IpcNode, bus_error, descriptors, half_created, monitors, termination};
+use crate::{Ipc, IpcNode, bus_error, causes, descriptors, half_created, monitors, termination};
 use iceoryx2::node::CleanupState;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
@@ -23,15 +23,13 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
     let node_name = try_ipc!(NodeName::new(name), "naming node {name:?}");
     // Litter of crashed processes (which the cleanup below also sweeps before it runs).
     half_created::sweep_on_start();
-    let config = node_config();
     let node = NodeBuilder::new()
         .name(&node_name)
-        .config(&config)
+        .config(&node_config())
         .create::<Ipc>()
         .map_err(|source| {
-            let root = std::path::PathBuf::from(config.global.root_path().to_string());
             // SAFETY: geteuid(2) cannot fail.
-            other_users_directory(root, unsafe { libc::geteuid() })
+            other_users_directory(causes::root(), unsafe { libc::geteuid() })
                 .unwrap_or_else(|| error::transport(format!("creating node {name:?}"))(source))
         })?;
     cleanup_dead_nodes(&node);
