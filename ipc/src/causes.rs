@@ -34,8 +34,8 @@ fn full_directory(root: &Path) -> Option<String> {
     };
     // Root may also fill the blocks kept back from other users.
     let blocks = if uid == 0 { fs.f_bfree } else { fs.f_bavail };
-    let free = (blocks as u64).saturating_mul(fs.f_frsize as u64);
-    let inodes = fs.f_favail as u64;
+    let free = blocks.saturating_mul(fs.f_frsize);
+    let inodes = fs.f_favail;
     is_full(free, inodes).then(|| {
         format!(
             " (the file system of {} is full: {} KiB and {inodes} inodes free; make room there)",
