@@ -1,8 +1,7 @@
 //! Why iceoryx2 failed, where it says only `InternalError` or `InternalFailure`: what irle
 //! looks at after a transport failure, so the message says what the user can change.
 
-use iceoryx2::prelude::Config;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Less room than this on the file system of iceoryx2's directory means it is full.
 const FULL_BELOW: u64 = 64 * 1024;
@@ -11,13 +10,8 @@ const FULL_BELOW: u64 = 64 * 1024;
 /// space, or nothing.
 pub(crate) fn of_failure() -> String {
     crate::descriptors::exhaustion_note()
-        .or_else(|| full_directory(&root()))
+        .or_else(|| full_directory(&crate::node::iceoryx2_root()))
         .unwrap_or_default()
-}
-
-/// iceoryx2's directory (its `global.root-path`), where every node and service has files.
-pub(crate) fn root() -> PathBuf {
-    PathBuf::from(Config::global_config().global.root_path().to_string())
 }
 
 /// The note for a full file system under `root` (no room, or no inodes, left to this user).

@@ -83,7 +83,7 @@ fn age(metadata: &std::fs::Metadata) -> Option<Duration> {
 /// `None` if it cannot be had (another process holds it, or the file cannot be made), in
 /// which case nothing is removed.
 fn repair_lock(patience: Duration) -> Option<File> {
-    let root = PathBuf::from(Config::global_config().global.root_path().to_string());
+    let root = crate::node::iceoryx2_root();
     let file = OpenOptions::new()
         .create(true)
         .truncate(false)
@@ -137,7 +137,7 @@ const SWEPT_STAMP: &str = "irle-swept-on-start";
 /// processes starting at once would read n times theirs. What a sweep removes is litter until
 /// a dead node is cleaned up, and every cleanup sweeps first (`node::cleanup_dead_nodes`).
 pub fn sweep_on_start() {
-    let root = PathBuf::from(Config::global_config().global.root_path().to_string());
+    let root = crate::node::iceoryx2_root();
     let stamp = root.join(SWEPT_STAMP);
     let recent = std::fs::metadata(&stamp)
         .ok()

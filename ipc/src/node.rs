@@ -3,7 +3,7 @@
 //! until a termination signal.
 
 use crate::error::{self, Error, try_ipc};
-use crate::{Ipc, IpcNode, bus_error, causes, descriptors, half_created, monitors, termination};
+use crate::{Ipc, IpcNode, bus_error, descriptors, half_created, monitors, termination};
 use iceoryx2::node::CleanupState;
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::prelude::*;
@@ -29,7 +29,7 @@ pub fn open_node(name: &str) -> Result<IpcNode, Error> {
         .create::<Ipc>()
         .map_err(|source| {
             // SAFETY: geteuid(2) cannot fail.
-            other_users_directory(causes::root(), unsafe { libc::geteuid() })
+            other_users_directory(iceoryx2_root(), unsafe { libc::geteuid() })
                 .unwrap_or_else(|| error::transport(format!("creating node {name:?}"))(source))
         })?;
     cleanup_dead_nodes(&node);
@@ -43,6 +43,11 @@ fn other_users_directory(root: std::path::PathBuf, uid: u32) -> Option<Error> {
     use std::os::unix::fs::MetadataExt;
     let owner = std::fs::metadata(&root).ok()?.uid();
     (owner != uid && uid != 0).then_some(Error::OtherUsersDirectory { root, owner, uid })
+}
+
+/// iceoryx2's directory (its `global.root-path`), where every node and service has files.
+pub(crate) fn iceoryx2_root() -> std::path::PathBuf {
+    std::path::PathBuf::from(Config::global_config().global.root_path().to_string())
 }
 
 /// iceoryx2's global configuration, but for the cleanups of dead nodes that a node runs when
