@@ -335,6 +335,48 @@ fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not
     assert!(!script.join().unwrap().is_empty());
 }
 
+/// A judge that computes for 3 s of CPU over its first question (a rollout, a simulation) is
+/// waited for by a learner whose `--wait-timeout` is 1 s, since its process is seen working;
+/// the idle program of the test above, which sleeps as long, is not.
+#[test]
+fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
+    let python = crate::python::venv_with_iceoryx2();
+    let experiment = unique("busy-judge");
+    let mut processes = Processes::new("busy-judge");
+    processes.start("simulator", &mut simulator(&experiment));
+    let judge = r#"
+import sys, time
+from irle_evaluator import serve
+weights, first = [-0.10, -0.15, -0.75], [True]
+def judge(question):
+    if first[0]:
+        first[0], start = False, time.process_time()
+        while time.process_time() - start < 3.0:
+            pass
+    margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
+    return 1 if margin > 0 else -1
+serve(sys.argv[1], "busy", judge, 3, lambda s: print("serving", file=sys.stderr, flush=True))
+"#;
+    let mut command = Command::new(&python);
+    command.args(["-c", judge, &experiment]);
+    processes.start("judge", &mut command);
+    processes.wait_for_log("judge", "serving", TIMEOUT);
+    let mut args = learner_args(&experiment, "walker", "busy", "walker-busy");
+    args.strategy = irle_learner::Strategy::Split;
+    args.service.wait_timeout = 1;
+    processes.start("learner", &mut harness::learner(&args));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    crate::harness::check_learner_matches_with(
+        &learner_result(&stdout),
+        "walker",
+        "w1",
+        irle_learner::strategy::Strategy::Split,
+    );
+    let said = processes.log("learner");
+    assert!(said.contains("but it is working"), "{said}");
+}
+
 #[test]
 fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     let python = crate::python::venv_with_iceoryx2();

@@ -449,8 +449,8 @@ where
     }
 
     /// Gives up once the call has waited its timeout since the last answer, sign of life or
-    /// pause, but not on a paused server (Ctrl-Z in its terminal: not hung) or a person's;
-    /// says now and then what it waits for. A server seen paused is looked at every slice
+    /// pause, but not on a paused server (Ctrl-Z in its terminal: not hung), a person's, or one
+    /// whose process is working; says now and then what it waits for. A server seen paused is looked at every slice
     /// until it goes on, so the whole timeout is left from then.
     fn check_deadline(
         &self,
@@ -459,7 +459,14 @@ where
         now: Instant,
     ) -> Result<(), Error> {
         clock.after_a_pause(now);
-        let over = now.saturating_duration_since(clock.progress) > clock.settings.timeout;
+        let from = clock.deadline_from();
+        let over = now.saturating_duration_since(from) > clock.settings.timeout;
+        // The servers' CPU time is first looked at a look's length before the deadline, so
+        // whether they work is known when it passes.
+        let near = clock.settings.timeout.saturating_sub(WORK_LOOK);
+        if now.saturating_duration_since(from) > near && !clock.looked() {
+            clock.cpu_look = self.look_at_work(from, now);
+        }
         let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
         if !over && !report && !clock.server_paused {
             return Ok(());
@@ -474,11 +481,7 @@ where
         // No deadline on a person: while the server lives and says a person answers, wait.
         let person = !paused && self.servers() > 0 && self.person_answers();
         if over && !paused && !person {
-            return Err(Error::Timeout {
-                what: format!("{} ({})", what(), self.name),
-                waited: since,
-                total: now.saturating_duration_since(clock.started),
-            });
+            return self.unless_working(what, clock, now, since);
         }
         // A pause is said as soon as it is seen.
         if report || newly_paused {
@@ -499,6 +502,85 @@ where
             }
         }
         Ok(())
+    }
+
+    /// Past the deadline: gives up unless the servers are working, which puts the deadline
+    /// off by a timeout; `since` is the time since the last answer or sign of life.
+    fn unless_working(
+        &self,
+        what: &dyn Fn() -> String,
+        clock: &mut WaitClock,
+        now: Instant,
+        since: Duration,
+    ) -> Result<(), Error> {
+        match self.servers_work(clock, now) {
+            Work::Undecided => Ok(()),
+            Work::Working(share) => {
+                clock.worked = Some(now);
+                tracing::info!(
+                    "{}: {} has not answered for {:.0} s, but it is working (its process used {:.0}% of a CPU meanwhile); waiting on",
+                    self.label,
+                    self.peer,
+                    since.as_secs_f64(),
+                    share * 100.0
+                );
+                Ok(())
+            }
+            Work::Idle => Err(Error::Timeout {
+                what: format!("{} ({})", what(), self.name),
+                waited: since,
+                total: now.saturating_duration_since(clock.started),
+            }),
+        }
+    }
+
+    /// Whether the servers' processes have been working since the deadline first passed (or
+    /// since they were last seen working): a server busy on a long request for this client or
+    /// another (a big model's solve, a judge that computes) is not hung. Told after a look of
+    /// at least [`WORK_LOOK`], by the CPU time the servers' processes used meanwhile.
+    fn servers_work(&self, clock: &mut WaitClock, now: Instant) -> Work {
+        let Some(look) = self.look_at_work(clock.deadline_from(), now) else {
+            return Work::Idle;
+        };
+        let Some(last) = clock.cpu_look.filter(|_| clock.looked()) else {
+            clock.cpu_look = Some(look);
+            return Work::Undecided;
+        };
+        let looked = now.saturating_duration_since(last.at);
+        if looked < WORK_LOOK {
+            return Work::Undecided;
+        }
+        let share = (look.cpu - last.cpu) / looked.as_secs_f64();
+        if share < WORKING_SHARE {
+            return Work::Idle;
+        }
+        // The next look counts from now, the deadline's start this one sets.
+        clock.cpu_look = Some(CpuLook { from: now, ..look });
+        Work::Working(share)
+    }
+
+    /// The servers' CPU time now, against the deadline's start `from`; `None` when none can
+    /// be read.
+    fn look_at_work(&self, from: Instant, now: Instant) -> Option<CpuLook> {
+        let cpu = self.servers_cpu_seconds()?;
+        Some(CpuLook { cpu, at: now, from })
+    }
+
+    /// The CPU time the processes of this service's servers have used, summed; `None` when
+    /// there is no server or none can be read.
+    fn servers_cpu_seconds(&self) -> Option<f64> {
+        let mut total: Option<f64> = None;
+        self.port
+            .borrow()
+            .factory
+            .dynamic_config()
+            .list_servers(|server| {
+                if let Some(cpu) = monitors::node_cpu_seconds::<S>(&server.node_id) {
+                    *total.get_or_insert(0.0) += cpu;
+                }
+                CallbackProgression::Continue
+            });
+        total
     }
 
     /// Blocks on this client's wake-up event for at most `slice`.
@@ -604,7 +686,37 @@ struct WaitClock<'s> {
     continued: usize,
     /// Whether a server was paused when this call last looked.
     server_paused: bool,
+    /// When the servers were last seen working, which puts the deadline off (see
+    /// [`WaitClock::deadline_from`]).
+    worked: Option<Instant>,
+    /// The servers' CPU time near the deadline, or when they were last seen working.
+    cpu_look: Option<CpuLook>,
 }
+
+/// The servers' CPU time at one look, and the deadline's start it was taken against.
+#[derive(Clone, Copy)]
+struct CpuLook {
+    cpu: f64,
+    at: Instant,
+    from: Instant,
+}
+
+/// What the servers' processes did while a call waited past its deadline.
+enum Work {
+    /// Too soon to tell: looked less than [`WORK_LOOK`] ago, or not yet.
+    Undecided,
+    /// Working: they used this share of a CPU since the last look.
+    Working(f64),
+    /// Not working, or not to be seen: the call gives up.
+    Idle,
+}
+
+/// The least time over which the servers' CPU time is compared.
+const WORK_LOOK: Duration = Duration::from_secs(1);
+
+/// The share of one CPU a server's process must use to count as working: far above what an
+/// idle server uses on its wake-ups, far below a computation's whole CPU.
+const WORKING_SHARE: f64 = 0.1;
 
 impl<'s> WaitClock<'s> {
     fn new(settings: &'s WaitSettings) -> Self {
@@ -617,6 +729,8 @@ impl<'s> WaitClock<'s> {
             checked: now,
             continued: termination::continued(),
             server_paused: false,
+            worked: None,
+            cpu_look: None,
         }
     }
 
@@ -628,6 +742,20 @@ impl<'s> WaitClock<'s> {
             self.continued = continued;
             (self.progress, self.reported) = (now, now);
         }
+    }
+
+    /// Where the timeout counts from: the last answer, sign of life or pause, or the last time
+    /// the servers were seen working, whichever is later.
+    fn deadline_from(&self) -> Instant {
+        self.worked
+            .map_or(self.progress, |worked| worked.max(self.progress))
+    }
+
+    /// Whether the servers' CPU time has been looked at since the deadline's start (see
+    /// [`RpcClient::servers_work`]).
+    fn looked(&self) -> bool {
+        self.cpu_look
+            .is_some_and(|look| look.from == self.deadline_from())
     }
 
     /// Whether a second has passed since this call last looked for dead nodes; if so, the

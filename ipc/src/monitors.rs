@@ -1,5 +1,5 @@
-//! Which of this host's iceoryx2 nodes are dead, told by their monitors alone, and which are
-//! paused (their process stopped: Ctrl-Z, SIGSTOP).
+//! Which of this host's iceoryx2 nodes are dead, told by their monitors alone, which are
+//! paused (their process stopped: Ctrl-Z, SIGSTOP), and how much CPU their processes used.
 //!
 //! iceoryx2 0.10's cleanup of dead nodes (`Node::try_cleanup_dead_nodes`, also run when a node
 //! is created or dropped, and for a service's nodes when it is opened) reads every node's
@@ -49,13 +49,28 @@ pub(crate) fn is_node_dead<S: Service>(config: &Config, id: &UniqueNodeId) -> bo
 /// Whether the process of node `id` is stopped (state `T` or `t` in `/proc/<pid>/stat`): paused,
 /// not hung. A process whose state cannot be read is not.
 pub(crate) fn is_node_paused<S: Service>(id: &UniqueNodeId) -> bool {
-    let Ok(pid) = id.pid::<S>() else {
-        return false;
-    };
-    let stat = std::fs::read_to_string(format!("/proc/{}/stat", pid.value())).unwrap_or_default();
-    // The state follows the command name, which is in parentheses.
-    stat.rsplit_once(") ")
-        .is_some_and(|(_, rest)| rest.starts_with(['T', 't']))
+    process_stat::<S>(id).is_some_and(|fields| fields.starts_with(['T', 't']))
+}
+
+/// The CPU time, user and system, that the process of node `id` has used so far, in seconds;
+/// `None` if it cannot be read.
+pub(crate) fn node_cpu_seconds<S: Service>(id: &UniqueNodeId) -> Option<f64> {
+    let fields = process_stat::<S>(id)?;
+    // After the command name: state (field 3), ..., utime (14) and stime (15), in clock ticks.
+    let mut times = fields.split_whitespace().skip(11);
+    let user: u64 = times.next()?.parse().ok()?;
+    let system: u64 = times.next()?.parse().ok()?;
+    // SAFETY: sysconf(3) reads a constant of the system.
+    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (ticks > 0).then(|| (user + system) as f64 / ticks as f64)
+}
+
+/// The fields of `/proc/<pid>/stat` of node `id`'s process after its command name (which is in
+/// parentheses and may hold spaces), from its state on.
+fn process_stat<S: Service>(id: &UniqueNodeId) -> Option<String> {
+    let pid = id.pid::<S>().ok()?;
+    let stat = std::fs::read_to_string(format!("/proc/{}/stat", pid.value())).ok()?;
+    stat.rsplit_once(") ").map(|(_, rest)| rest.to_owned())
 }
 
 /// Whether the monitor of `node` says dead; one that cannot be read is not (iceoryx2's cleanup
@@ -85,6 +100,35 @@ mod tests {
         assert!(
             !is_node_dead::<Ipc>(config, &gone),
             "a node removed is not dead"
+        );
+    }
+
+    #[test]
+    fn a_nodes_cpu_time_is_read_from_its_process() {
+        let node = NodeBuilder::new().create::<Ipc>().unwrap();
+        let before = node_cpu_seconds::<Ipc>(node.id()).expect("this process's CPU time");
+        let cpu = || {
+            let mut now = libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            };
+            // SAFETY: clock_gettime(2) writes the time into `now`.
+            unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut now) };
+            now.tv_sec as f64 + now.tv_nsec as f64 * 1e-9
+        };
+        let start = cpu();
+        let mut spun = 0u64;
+        while cpu() - start < 0.3 {
+            spun = std::hint::black_box(spun.wrapping_add(1));
+        }
+        let after = node_cpu_seconds::<Ipc>(node.id()).expect("this process's CPU time");
+        assert!(
+            after - before >= 0.2,
+            "{before} s, then {after} s after 0.3 s of work"
+        );
+        assert!(
+            !is_node_paused::<Ipc>(node.id()),
+            "a running process is not paused"
         );
     }
 

@@ -34,7 +34,8 @@ pub struct ServiceArgs {
     /// Processes per service, 1 to 8192; must be equal in every process.
     #[arg(long, default_value_t = Limits::default().max_nodes, value_parser = limit::<MAX_NODES>)]
     pub max_nodes: usize,
-    /// Seconds to wait for a peer (a server to appear, an answer) before giving up.
+    /// Seconds to wait for a peer (a server to appear, an answer) before giving up; never on a
+    /// peer that is paused, where a person answers, or whose process is working (using CPU).
     #[arg(long, default_value_t = DEFAULT_WAIT_TIMEOUT)]
     pub wait_timeout: u64,
     /// Write a Chrome/Perfetto trace of this process's spans to FILE (open it in ui.perfetto.dev).
@@ -156,7 +157,7 @@ pub struct Transport {
 /// How long a client waits for a peer, how often it says so, and how it polls before blocking.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WaitSettings {
-    /// Give up after this long without an answer or sign of life.
+    /// Give up after this long without an answer or sign of life (a server that works is one).
     pub timeout: Duration,
     /// Log a "still waiting" line this often.
     pub report_every: Duration,
