@@ -467,7 +467,7 @@ where
         if now.saturating_duration_since(from) > near && !clock.looked() {
             clock.cpu_look = self.look_at_work(from, now);
         }
-        let report = now.saturating_duration_since(clock.reported) >= clock.settings.report_every;
+        let report = clock.report_due(now);
         if !over && !report && !clock.server_paused {
             return Ok(());
         }
@@ -486,22 +486,39 @@ where
         // A pause is said as soon as it is seen.
         if report || newly_paused {
             clock.reported = now;
-            let (label, peer, waited) = (&self.label, &self.peer, since.as_secs_f64());
-            match (paused, person) {
-                (true, _) => tracing::info!(
-                    "{label}: {peer} is paused (its process is stopped); waiting for it to go on"
-                ),
-                (false, true) => tracing::info!(
-                    "{label}: a person is answering at {peer}; waiting as long as it runs ({waited:.0} s so far)"
-                ),
-                (false, false) => tracing::info!(
-                    "{label}: still waiting for {} after {waited:.0} s ({})",
-                    what(),
-                    self.name
-                ),
-            }
+            self.say_what_waits(what, clock, paused, person, since);
         }
         Ok(())
+    }
+
+    /// Says what this call waits for, and for how long since its last answer or sign of life.
+    fn say_what_waits(
+        &self,
+        what: &dyn Fn() -> String,
+        clock: &WaitClock,
+        paused: bool,
+        person: bool,
+        since: Duration,
+    ) {
+        let (label, peer, waited) = (&self.label, &self.peer, since.as_secs_f64());
+        let working = clock.worked.is_some_and(|worked| worked > clock.progress);
+        match (paused, person, working) {
+            (true, _, _) => tracing::info!(
+                "{label}: {peer} is paused (its process is stopped); waiting for it to go on"
+            ),
+            (false, true, _) => tracing::info!(
+                "{label}: a person is answering at {peer}; waiting as long as it runs ({waited:.0} s so far)"
+            ),
+            (false, false, true) => tracing::info!(
+                "{label}: {peer} is working, no answer yet ({waited:.0} s so far; {})",
+                self.name
+            ),
+            (false, false, false) => tracing::info!(
+                "{label}: still waiting for {} after {waited:.0} s ({})",
+                what(),
+                self.name
+            ),
+        }
     }
 
     /// Past the deadline: gives up unless the servers are working, which puts the deadline
@@ -749,6 +766,16 @@ impl<'s> WaitClock<'s> {
     fn deadline_from(&self) -> Instant {
         self.worked
             .map_or(self.progress, |worked| worked.max(self.progress))
+    }
+
+    /// Whether it is time to say what the call waits for: every so often while nothing comes,
+    /// not while answers come (each is progress), and every so often while a server is paused.
+    fn report_due(&self, now: Instant) -> bool {
+        let quiet = match self.server_paused {
+            true => self.reported,
+            false => self.reported.max(self.progress),
+        };
+        now.saturating_duration_since(quiet) >= self.settings.report_every
     }
 
     /// Whether the servers' CPU time has been looked at since the deadline's start (see
