@@ -306,22 +306,11 @@ fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not
         ..harness::weights_args(&experiment, &[-0.10, -0.15, -0.75])
     };
     processes.start("program", &mut harness::server("irle-evaluator", &slow));
-    let impatient = |evaluator: &str, name: &str| {
-        let mut args = learner_args(&experiment, "walker", evaluator, name);
-        args.strategy = irle_learner::Strategy::Split;
-        args.service.wait_timeout = 1;
-        harness::learner(&args)
-    };
-    processes.start("learner", &mut impatient("person", "walker-person"));
-    processes.start("hasty", &mut impatient("slow", "walker-slow"));
-    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
-    assert!(status.success(), "{}", processes.all_logs());
-    crate::harness::check_learner_matches_with(
-        &learner_result(&stdout),
-        "walker",
-        "w1",
-        irle_learner::strategy::Strategy::Split,
-    );
+    let learner = &mut impatient_walker(&experiment, "person", "walker-person");
+    processes.start("learner", learner);
+    let hasty = &mut impatient_walker(&experiment, "slow", "walker-slow");
+    processes.start("hasty", hasty);
+    finds_the_walkers_w1_policy(&mut processes, "learner");
     assert!(
         processes.log("learner").contains("a person is answering"),
         "{}",
@@ -333,6 +322,27 @@ fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not
     assert!(said.contains("no answer or sign of life for 1."), "{said}");
     drop(processes);
     assert!(!script.join().unwrap().is_empty());
+}
+
+/// A `split` learner of the walker, asking `evaluator`, that waits at most 1 s for an answer.
+fn impatient_walker(experiment: &str, evaluator: &str, name: &str) -> Command {
+    let mut args = learner_args(experiment, "walker", evaluator, name);
+    args.strategy = irle_learner::Strategy::Split;
+    args.service.wait_timeout = 1;
+    harness::learner(&args)
+}
+
+/// Waits for the learner started as `label` to end, and checks that it found the walker's
+/// policy of objective w1 with `split`.
+fn finds_the_walkers_w1_policy(processes: &mut Processes, label: &str) {
+    let (status, stdout) = processes.wait_exit(label, TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    crate::harness::check_learner_matches_with(
+        &learner_result(&stdout),
+        "walker",
+        "w1",
+        irle_learner::strategy::Strategy::Split,
+    );
 }
 
 /// A judge that computes for 3 s of CPU over its first question (a rollout, a simulation) is
@@ -361,18 +371,9 @@ serve(sys.argv[1], "busy", judge, 3, lambda s: print("serving", file=sys.stderr,
     command.args(["-c", judge, &experiment]);
     processes.start("judge", &mut command);
     processes.wait_for_log("judge", "serving", TIMEOUT);
-    let mut args = learner_args(&experiment, "walker", "busy", "walker-busy");
-    args.strategy = irle_learner::Strategy::Split;
-    args.service.wait_timeout = 1;
-    processes.start("learner", &mut harness::learner(&args));
-    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
-    assert!(status.success(), "{}", processes.all_logs());
-    crate::harness::check_learner_matches_with(
-        &learner_result(&stdout),
-        "walker",
-        "w1",
-        irle_learner::strategy::Strategy::Split,
-    );
+    let learner = &mut impatient_walker(&experiment, "busy", "walker-busy");
+    processes.start("learner", learner);
+    finds_the_walkers_w1_policy(&mut processes, "learner");
     let said = processes.log("learner");
     assert!(said.contains("but it is working"), "{said}");
 }
