@@ -509,3 +509,70 @@ fn running_out_of_open_files_is_named_and_a_low_soft_limit_is_raised() {
     assert!(!raised.contains("files open"), "{raised}");
     assert!(raised.contains("no answer or sign of life"), "{raised}");
 }
+
+/// `irle convert` writes a TOML model as an `.npz` archive and that archive as TOML again: the
+/// same model (names, start, every row's successors and features, bit for bit) and the same
+/// solve from each file; a file it cannot read is named, and nothing is written.
+#[test]
+fn a_model_converts_to_npz_and_back_unchanged() {
+    use irle_launcher::cli::{ConvertArgs, ModelFormat};
+    let dir = TempDir::new("convert");
+    let path = |name: &str| dir.0.join(name);
+    let run = |command: Subcommand| {
+        let output = run_with_timeout(&mut harness::irle(command), TIMEOUT);
+        let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+        (output.status.success(), stderr)
+    };
+    let made = run(Subcommand::Gridworld {
+        side: 5,
+        features: 3,
+        seed: 7,
+        gamma: 0.9,
+        format: ModelFormat::Toml,
+        output: Some(path("model.toml")),
+    });
+    assert!(made.0, "{}", made.1);
+    for (from, to) in [("model.toml", "model.npz"), ("model.npz", "again.toml")] {
+        let (mdp, output) = (path(from), path(to));
+        let (ok, stderr) = run(Subcommand::Convert(ConvertArgs { mdp, output }));
+        assert!(ok, "{from} -> {to}: {stderr}");
+    }
+    let model = |name: &str| model_contents(&irle_simulator::Mdp::from_file(&path(name)).unwrap());
+    assert_eq!(model("model.toml"), model("model.npz"));
+    assert_eq!(model("model.toml"), model("again.toml"));
+    let solved = |name: &str| {
+        let output = run_with_timeout(&mut solve(None, "0.2,-0.5,0.3", Some(path(name))), TIMEOUT);
+        assert!(output.status.success() && !output.stdout.is_empty());
+        output.stdout
+    };
+    assert_eq!(solved("model.toml"), solved("model.npz"));
+    let missing = ConvertArgs {
+        mdp: path("absent.toml"),
+        output: path("out.npz"),
+    };
+    let (ok, stderr) = run(Subcommand::Convert(missing));
+    assert!(!ok && stderr.contains("absent.toml"), "{stderr}");
+    assert!(!path("out.npz").exists());
+}
+
+/// What a model holds, as text: its names, discount and start, and each (state, action) row's
+/// features and successors in the order of their states (the formats may list them otherwise).
+fn model_contents(mdp: &irle_simulator::Mdp) -> String {
+    let mut text = format!(
+        "{:?} {:?} {:?} {} {:?}\n",
+        mdp.state_names(),
+        mdp.action_names(),
+        mdp.feature_names(),
+        mdp.gamma(),
+        mdp.initial()
+    );
+    for state in 0..mdp.n_states() {
+        for action in 0..mdp.n_actions() {
+            let (next, p) = mdp.successors(state, action);
+            let mut row: Vec<(u32, f64)> = next.iter().copied().zip(p.iter().copied()).collect();
+            row.sort_by_key(|(to, _)| *to);
+            text += &format!("{:?} {row:?}\n", mdp.features(state, action));
+        }
+    }
+    text
+}

@@ -85,6 +85,20 @@ pub enum Command {
         #[arg(long, value_name = "FILE")]
         output: Option<PathBuf>,
     },
+    /// Write a model file in the other format: TOML as a NumPy .npz archive, which reads in a
+    /// fraction of the time and memory (a 144 MB TOML model of 160,000 states took 7-13 s and
+    /// 4.1 GB to read, its .npz 0.5 s and 0.2 GB), or an archive as TOML, to read or edit.
+    Convert(ConvertArgs),
+}
+
+/// Where `irle convert` reads a model and writes it in the other format.
+#[derive(Debug, Clone, PartialEq, clap::Args, serde::Serialize)]
+pub struct ConvertArgs {
+    /// The model file to read (docs/mdp-format.md): a NumPy .npz archive, or TOML.
+    pub mdp: PathBuf,
+    /// Where to write it: a name ending in .npz gets an archive, any other TOML.
+    #[arg(long, value_name = "FILE")]
+    pub output: PathBuf,
 }
 
 /// The formats a model file can be written in.

@@ -1,8 +1,10 @@
 //! What each subcommand of `irle` does: `reproduce` (the paper's experiment, in this process
-//! or as processes), `experiment` (a TOML file of learners), `solve` and `gridworld`. Each
+//! or as processes), `experiment` (a TOML file of learners), `solve`, `gridworld` and `convert`. Each
 //! writes its results to the writer it is given; the `irle` binary passes standard output.
 
-use crate::cli::{Args, Command, DurabilityArgs, ModelFormat, ReproduceArgs, WeightList};
+use crate::cli::{
+    Args, Command, ConvertArgs, DurabilityArgs, ModelFormat, ReproduceArgs, WeightList,
+};
 use crate::report::{self, LearnerRow, Report};
 use crate::reproduce::{self, TraceDir};
 use crate::{Error, experiment, launcher, outputs};
@@ -45,6 +47,7 @@ pub fn run(args: Args, out: &mut dyn Write) -> Result<(), Error> {
             format,
             output,
         } => gridworld(side, features, seed, gamma, (format, output), out),
+        Command::Convert(args) => convert(&args),
     }
 }
 
@@ -482,6 +485,31 @@ fn gridworld(
     out: &mut dyn Write,
 ) -> Result<(), Error> {
     let mdp = irle_simulator::gridworld::gridworld(side as usize, features as usize, gamma, seed)?;
+    write_model(&mdp, (format, output), out)
+}
+
+/// `irle convert`: the model of `args.mdp` written to `args.output` in the format its name says.
+fn convert(args: &ConvertArgs) -> Result<(), Error> {
+    let mdp = Mdp::from_file(&args.mdp)?;
+    let npz = args.output.extension().is_some_and(|e| e == "npz");
+    let format = if npz {
+        ModelFormat::Npz
+    } else {
+        ModelFormat::Toml
+    };
+    write_model(
+        &mdp,
+        (format, Some(args.output.clone())),
+        &mut std::io::sink(),
+    )
+}
+
+/// Writes `mdp` in `format` to the file `output`, or to `out` as TOML text when none is named.
+fn write_model(
+    mdp: &Mdp,
+    (format, output): (ModelFormat, Option<PathBuf>),
+    out: &mut dyn Write,
+) -> Result<(), Error> {
     match (format, output) {
         (ModelFormat::Npz, Some(path)) => Ok(mdp.to_npz(&path)?),
         (ModelFormat::Npz, None) => Err(Error::Usage(

@@ -15,6 +15,11 @@ use std::path::Path;
 /// Probabilities of one row may miss 1 by at most this much.
 pub const PROBABILITY_TOLERANCE: f64 = 1e-9;
 
+/// The size of TOML text above which loading it says that an `.npz` of the model reads faster
+/// (144 MB of TOML, a gridworld of 160,000 states, took 7-13 s and 4.1 GB to read, its
+/// `.npz` 0.5 s and 0.2 GB).
+const LARGE_TOML: usize = 32_000_000;
+
 /// A validated finite MDP without reward, with transitions stored row-compressed.
 #[derive(Debug, Clone)]
 pub struct Mdp {
@@ -163,6 +168,15 @@ impl Mdp {
                 source,
             },
         )?;
+        if text.len() > LARGE_TOML {
+            tracing::info!(
+                "{}: reading {} MB of TOML takes long and about 30 times its size in memory; \
+                 the same model as .npz reads in a fraction: irle convert {} --output MODEL.npz",
+                path.display(),
+                text.len() / 1_000_000,
+                path.display()
+            );
+        }
         Self::from_toml_str(&path.display().to_string(), &text)
     }
 
