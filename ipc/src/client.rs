@@ -450,8 +450,8 @@ where
 
     /// Gives up once the call has waited its timeout since the last answer, sign of life or
     /// pause, but not on a paused server (Ctrl-Z in its terminal: not hung), a person's, or one
-    /// whose process is working; says now and then what it waits for. A server seen paused is looked at every slice
-    /// until it goes on, so the whole timeout is left from then.
+    /// whose process is working; says now and then what it waits for. A server seen paused is
+    /// looked at every slice until it goes on, so the whole timeout is left from then.
     fn check_deadline(
         &self,
         what: &dyn Fn() -> String,
@@ -806,4 +806,52 @@ fn new_token() -> u64 {
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(1);
     ((std::process::id() as u64) << 24) | NEXT.fetch_add(1, Ordering::Relaxed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_wait_says_what_it_waits_for_only_after_a_quiet_spell() {
+        let settings = WaitSettings::default();
+        let every = settings.report_every;
+        let mut clock = WaitClock::new(&settings);
+        let now = clock.started + every * 3;
+        (clock.reported, clock.progress) = (clock.started, now - every / 2);
+        assert!(!clock.report_due(now), "an answer came lately");
+        clock.progress = now - every;
+        assert!(clock.report_due(now), "nothing came for a whole spell");
+        // A paused server resets the progress at every look, and is said all the same.
+        (clock.server_paused, clock.progress) = (true, now);
+        assert!(clock.report_due(now));
+        clock.reported = now - every / 2;
+        assert!(!clock.report_due(now), "said lately");
+    }
+
+    #[test]
+    fn the_deadline_counts_from_the_later_of_the_last_answer_and_the_last_work_seen() {
+        let settings = WaitSettings::default();
+        let mut clock = WaitClock::new(&settings);
+        let start = clock.progress;
+        assert_eq!(clock.deadline_from(), start);
+        clock.worked = Some(start + Duration::from_secs(9));
+        assert_eq!(clock.deadline_from(), start + Duration::from_secs(9));
+        clock.cpu_look = Some(CpuLook {
+            cpu: 1.0,
+            at: start,
+            from: start + Duration::from_secs(9),
+        });
+        assert!(clock.looked(), "the look was taken against this deadline");
+        clock.progress = start + Duration::from_secs(12);
+        assert_eq!(
+            clock.deadline_from(),
+            clock.progress,
+            "an answer came since"
+        );
+        assert!(
+            !clock.looked(),
+            "a look against an earlier deadline is not used"
+        );
+    }
 }
