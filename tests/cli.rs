@@ -553,6 +553,25 @@ fn a_model_converts_to_npz_and_back_unchanged() {
     let (ok, stderr) = run(Subcommand::Convert(missing));
     assert!(!ok && stderr.contains("absent.toml"), "{stderr}");
     assert!(!path("out.npz").exists());
+    // Onto itself: refused before the model is touched.
+    let before = std::fs::read(path("model.npz")).unwrap();
+    let onto = ConvertArgs {
+        mdp: path("model.npz"),
+        output: dir.0.join(".").join("model.npz"),
+    };
+    let (ok, stderr) = run(Subcommand::Convert(onto));
+    assert!(
+        !ok && stderr.contains("is the model being read"),
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read(path("model.npz")).unwrap(), before);
+    // Into a directory that is not there: the output named, nothing left behind.
+    let nowhere = ConvertArgs {
+        mdp: path("model.toml"),
+        output: path("no/such/dir/m.npz"),
+    };
+    let (ok, stderr) = run(Subcommand::Convert(nowhere));
+    assert!(!ok && stderr.contains("m.npz"), "{stderr}");
 }
 
 /// What a model holds, as text: its names, discount and start, and each (state, action) row's

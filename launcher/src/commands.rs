@@ -490,6 +490,13 @@ fn gridworld(
 
 /// `irle convert`: the model of `args.mdp` written to `args.output` in the format its name says.
 fn convert(args: &ConvertArgs) -> Result<(), Error> {
+    let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
+    if same(&args.mdp, &args.output) {
+        return Err(Error::Usage(format!(
+            "--output {} is the model being read; name another file",
+            args.output.display()
+        )));
+    }
     let mdp = Mdp::from_file(&args.mdp)?;
     let npz = args.output.extension().is_some_and(|e| e == "npz");
     let format = if npz {
@@ -505,19 +512,38 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
 }
 
 /// Writes `mdp` in `format` to the file `output`, or to `out` as TOML text when none is named.
+/// A file is written beside its place and renamed there, so a failed write leaves none torn.
 fn write_model(
     mdp: &Mdp,
     (format, output): (ModelFormat, Option<PathBuf>),
     out: &mut dyn Write,
 ) -> Result<(), Error> {
-    match (format, output) {
-        (ModelFormat::Npz, Some(path)) => Ok(mdp.to_npz(&path)?),
-        (ModelFormat::Npz, None) => Err(Error::Usage(
-            "--format npz writes a binary archive: name its file with --output FILE".into(),
-        )),
-        (ModelFormat::Toml, Some(path)) => {
-            std::fs::write(&path, mdp.to_toml()).map_err(|source| Error::Output { path, source })
+    let Some(path) = output else {
+        return match format {
+            ModelFormat::Npz => Err(Error::Usage(
+                "--format npz writes a binary archive: name its file with --output FILE".into(),
+            )),
+            ModelFormat::Toml => write!(out, "{}", mdp.to_toml()).map_err(Error::Write),
+        };
+    };
+    let temporary = irle_common::files::temporary(&path);
+    let written = match format {
+        ModelFormat::Npz => mdp.to_npz(&temporary).map_err(Error::from),
+        ModelFormat::Toml => {
+            std::fs::write(&temporary, mdp.to_toml()).map_err(|source| Error::Output {
+                path: path.clone(),
+                source,
+            })
         }
-        (ModelFormat::Toml, None) => write!(out, "{}", mdp.to_toml()).map_err(Error::Write),
+    };
+    let renamed = written.and_then(|()| {
+        std::fs::rename(&temporary, &path).map_err(|source| Error::Output {
+            path: path.clone(),
+            source,
+        })
+    });
+    if renamed.is_err() {
+        let _ = std::fs::remove_file(&temporary);
     }
+    renamed
 }
