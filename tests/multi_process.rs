@@ -388,6 +388,14 @@ fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     // Only the installed package: `python -m irle_evaluator` is its linear evaluator, in a
     // process group of its own, as a shell's job (not orphaned, so Ctrl-Z stops it).
     let mut command = crate::python::linear_evaluator(&python, &experiment, "py", &weights);
+    // SAFETY: signal(2) in the child before exec. SIGHUP's default action, as a terminal's job
+    // has it: the suite itself may run under nohup, whose ignoring its children inherit.
+    unsafe {
+        command.pre_exec(|| {
+            libc::signal(libc::SIGHUP, libc::SIG_DFL);
+            Ok(())
+        });
+    }
     let pid = processes.start("python", command.process_group(0)).id();
     processes.wait_for_log("python", "serving", TIMEOUT);
     // Ctrl-Z pauses it and `fg` continues it, serving; before, iceoryx2's handling of SIGTSTP

@@ -179,6 +179,9 @@ mod tests {
         if std::env::var_os(CHILD).is_none() {
             return;
         }
+        // SAFETY: signal(2): SIGHUP's default action, as a terminal's job has it (the suite
+        // itself may run under nohup, whose ignoring its children inherit).
+        unsafe { libc::signal(libc::SIGHUP, libc::SIG_DFL) };
         install();
         // SAFETY: raise(3) runs the handler on this thread.
         unsafe {
@@ -204,18 +207,21 @@ mod tests {
         std::process::exit(if requested() { 1 } else { 0 });
     }
 
-    /// Runs the child test `name` of this module; its exit status.
+    /// Runs the child test `name` of this module; its exit status. Fails if the child ran no
+    /// test (a name that matches none would pass).
     fn child(name: &str) -> std::process::ExitStatus {
-        std::process::Command::new(std::env::current_exe().unwrap())
+        let output = std::process::Command::new(std::env::current_exe().unwrap())
             .args([
                 "--ignored",
                 "--exact",
-                &format!("ipc::termination::tests::{name}"),
+                &format!("termination::tests::{name}"),
             ])
             .env(CHILD, "1")
-            .stdout(std::process::Stdio::null())
-            .status()
-            .unwrap()
+            .output()
+            .unwrap();
+        let said = String::from_utf8_lossy(&output.stdout);
+        assert!(said.contains("running 1 test"), "{name}: {said}");
+        output.status
     }
 
     #[test]
