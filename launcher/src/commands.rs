@@ -1,6 +1,7 @@
 //! What each subcommand of `irle` does: `reproduce` (the paper's experiment, in this process
-//! or as processes), `experiment` (a TOML file of learners), `solve`, `gridworld` and `convert`. Each
-//! writes its results to the writer it is given; the `irle` binary passes standard output.
+//! or as processes), `experiment` (a TOML file of learners), `solve`, `gridworld` and
+//! `convert`. Each writes its results to the writer it is given; the `irle` binary passes
+//! standard output.
 
 use crate::cli::{
     Args, Command, ConvertArgs, DurabilityArgs, ModelFormat, ReproduceArgs, WeightList,
@@ -504,41 +505,40 @@ fn convert(args: &ConvertArgs) -> Result<(), Error> {
     } else {
         ModelFormat::Toml
     };
-    write_model(
-        &mdp,
-        (format, Some(args.output.clone())),
-        &mut std::io::sink(),
-    )
+    write_model_file(&mdp, format, &args.output)
 }
 
 /// Writes `mdp` in `format` to the file `output`, or to `out` as TOML text when none is named.
-/// A file is written beside its place and renamed there, so a failed write leaves none torn.
 fn write_model(
     mdp: &Mdp,
     (format, output): (ModelFormat, Option<PathBuf>),
     out: &mut dyn Write,
 ) -> Result<(), Error> {
-    let Some(path) = output else {
-        return match format {
-            ModelFormat::Npz => Err(Error::Usage(
-                "--format npz writes a binary archive: name its file with --output FILE".into(),
-            )),
-            ModelFormat::Toml => write!(out, "{}", mdp.to_toml()).map_err(Error::Write),
-        };
-    };
-    let temporary = irle_common::files::temporary(&path);
+    match (format, output) {
+        (format, Some(path)) => write_model_file(mdp, format, &path),
+        (ModelFormat::Npz, None) => Err(Error::Usage(
+            "--format npz writes a binary archive: name its file with --output FILE".into(),
+        )),
+        (ModelFormat::Toml, None) => write!(out, "{}", mdp.to_toml()).map_err(Error::Write),
+    }
+}
+
+/// Writes `mdp` in `format` to the file `path`: beside its place, then renamed there, so a
+/// failed write leaves no torn model.
+fn write_model_file(mdp: &Mdp, format: ModelFormat, path: &Path) -> Result<(), Error> {
+    let temporary = irle_common::files::temporary(path);
     let written = match format {
         ModelFormat::Npz => mdp.to_npz(&temporary).map_err(Error::from),
         ModelFormat::Toml => {
             std::fs::write(&temporary, mdp.to_toml()).map_err(|source| Error::Output {
-                path: path.clone(),
+                path: path.to_path_buf(),
                 source,
             })
         }
     };
     let renamed = written.and_then(|()| {
-        std::fs::rename(&temporary, &path).map_err(|source| Error::Output {
-            path: path.clone(),
+        std::fs::rename(&temporary, path).map_err(|source| Error::Output {
+            path: path.to_path_buf(),
             source,
         })
     });
