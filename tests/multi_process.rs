@@ -345,9 +345,10 @@ fn finds_the_walkers_w1_policy(processes: &mut Processes, label: &str) {
     );
 }
 
-/// A judge that computes for 3 s of CPU over its first question (a rollout, a simulation) is
-/// waited for by a learner whose `--wait-timeout` is 1 s, since its process is seen working;
-/// the idle program of the test above, which sleeps as long, is not.
+/// A judge that computes over its first question (a rollout, a simulation), 1.5 s of CPU in its
+/// own process and then 3 s in a child process it waits for, is waited for by a learner whose
+/// `--wait-timeout` is 1 s, since its processes are seen working; the idle program of the test
+/// above, which sleeps as long, is not.
 #[test]
 fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
     let python = crate::python::venv_with_iceoryx2();
@@ -355,14 +356,16 @@ fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
     let mut processes = Processes::new("busy-judge");
     processes.start("simulator", &mut simulator(&experiment));
     let judge = r#"
-import sys, time
+import subprocess, sys, time
 from irle_evaluator import serve
 weights, first = [-0.10, -0.15, -0.75], [True]
+BUSY = "import time\nstart = time.process_time()\nwhile time.process_time() - start < {}: pass"
 def judge(question):
     if first[0]:
-        first[0], start = False, time.process_time()
-        while time.process_time() - start < 3.0:
-            pass
+        first[0] = False
+        exec(BUSY.format(1.5))
+        subprocess.run([sys.executable, "-c", BUSY.format(3.0)], check=True)
+        print("computed", file=sys.stderr, flush=True)
     margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
     return 1 if margin > 0 else -1
 serve(sys.argv[1], "busy", judge, 3, lambda s: print("serving", file=sys.stderr, flush=True))
@@ -376,6 +379,11 @@ serve(sys.argv[1], "busy", judge, 3, lambda s: print("serving", file=sys.stderr,
     finds_the_walkers_w1_policy(&mut processes, "learner");
     let said = processes.log("learner");
     assert!(said.contains("but it is working"), "{said}");
+    assert!(
+        processes.log("judge").contains("computed"),
+        "{}",
+        processes.all_logs()
+    );
 }
 
 #[test]

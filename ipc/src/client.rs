@@ -535,7 +535,7 @@ where
             Work::Working(share) => {
                 clock.worked = Some(now);
                 tracing::info!(
-                    "{}: {} has not answered for {:.0} s, but it is working (its process used {:.0}% of a CPU meanwhile); waiting on",
+                    "{}: {} has not answered for {:.0} s, but it is working (its processes used {:.0}% of a CPU meanwhile); waiting on",
                     self.label,
                     self.peer,
                     since.as_secs_f64(),

@@ -1,5 +1,6 @@
 //! Which of this host's iceoryx2 nodes are dead, told by their monitors alone, which are
-//! paused (their process stopped: Ctrl-Z, SIGSTOP), and how much CPU their processes used.
+//! paused (their process stopped: Ctrl-Z, SIGSTOP), and how much CPU their processes (with
+//! their children) used.
 //!
 //! iceoryx2 0.10's cleanup of dead nodes (`Node::try_cleanup_dead_nodes`, also run when a node
 //! is created or dropped, and for a service's nodes when it is opened) reads every node's
@@ -52,17 +53,71 @@ pub(crate) fn is_node_paused<S: Service>(id: &UniqueNodeId) -> bool {
     process_stat::<S>(id).is_some_and(|fields| fields.starts_with(['T', 't']))
 }
 
-/// The CPU time, user and system, that the process of node `id` has used so far, in seconds;
-/// `None` if it cannot be read.
+/// The CPU time, user and system, that the process of node `id` and its descendants have used
+/// so far, in seconds; `None` if it cannot be read. A judge whose simulation runs in a child
+/// process works there, not in its own. This process, should it descend from the node's (a
+/// judge that started its own learner), is left out with its descendants.
 pub(crate) fn node_cpu_seconds<S: Service>(id: &UniqueNodeId) -> Option<f64> {
-    let fields = process_stat::<S>(id)?;
-    // After the command name: state (field 3), ..., utime (14) and stime (15), in clock ticks.
-    let mut times = fields.split_whitespace().skip(11);
-    let user: u64 = times.next()?.parse().ok()?;
-    let system: u64 = times.next()?.parse().ok()?;
+    let pid = id.pid::<S>().ok()?.value();
+    let ticks = tree_cpu_ticks(pid as u32, &process_table(), std::process::id())?;
     // SAFETY: sysconf(3) reads a constant of the system.
-    let ticks = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
-    (ticks > 0).then(|| (user + system) as f64 / ticks as f64)
+    let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
+    (per_second > 0).then(|| ticks as f64 / per_second as f64)
+}
+
+/// One process as `/proc/<pid>/stat` tells it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ProcessTimes {
+    pid: u32,
+    parent: u32,
+    /// Its CPU time, user and system, and that of its children it has waited for, in ticks.
+    ticks: u64,
+}
+
+/// Every process of this host that can be read.
+fn process_table() -> Vec<ProcessTimes> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(|entry| entry.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter_map(|pid| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+            parse_times(pid, &stat)
+        })
+        .collect()
+}
+
+/// The parent and CPU ticks in the text of `/proc/<pid>/stat`.
+fn parse_times(pid: u32, stat: &str) -> Option<ProcessTimes> {
+    let (_, rest) = stat.rsplit_once(") ")?;
+    // From the state (field 3): ppid (4), ..., utime, stime, cutime and cstime (14 to 17).
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let parent = fields.get(1)?.parse().ok()?;
+    let ticks = fields
+        .get(11..15)?
+        .iter()
+        .map(|f| f.parse::<u64>().ok())
+        .sum::<Option<u64>>()?;
+    Some(ProcessTimes { pid, parent, ticks })
+}
+
+/// The ticks of `root` and its descendants in `table`, leaving out `skip` and its own; `None`
+/// when `root` is not in the table.
+fn tree_cpu_ticks(root: u32, table: &[ProcessTimes], skip: u32) -> Option<u64> {
+    let mut total = table.iter().find(|p| p.pid == root)?.ticks;
+    let mut counted = std::collections::HashSet::from([root]);
+    let mut parents = vec![root];
+    while let Some(parent) = parents.pop() {
+        for child in table.iter().filter(|p| p.parent == parent && p.pid != skip) {
+            // A table read while processes come and go may hold a cycle; count each pid once.
+            if counted.insert(child.pid) {
+                total += child.ticks;
+                parents.push(child.pid);
+            }
+        }
+    }
+    Some(total)
 }
 
 /// The fields of `/proc/<pid>/stat` of node `id`'s process after its command name (which is in
@@ -130,6 +185,82 @@ mod tests {
             !is_node_paused::<Ipc>(node.id()),
             "a running process is not paused"
         );
+    }
+
+    #[test]
+    fn a_process_trees_cpu_time_counts_descendants_but_not_the_caller() {
+        let times = |pid, parent, ticks| ProcessTimes { pid, parent, ticks };
+        let table = [
+            times(10, 1, 5),
+            times(11, 10, 7),
+            times(12, 11, 11),
+            times(13, 10, 1000),
+            times(14, 13, 1000),
+            times(20, 1, 1000),
+        ];
+        assert_eq!(tree_cpu_ticks(10, &table, 13), Some(5 + 7 + 11));
+        assert_eq!(tree_cpu_ticks(11, &table, 13), Some(7 + 11));
+        assert_eq!(tree_cpu_ticks(99, &table, 13), None, "no such process");
+        // A cycle (pids reused while the table was read) is walked once.
+        let cycle = [times(10, 12, 1), times(11, 10, 2), times(12, 11, 4)];
+        assert_eq!(tree_cpu_ticks(10, &cycle, 0), Some(7));
+    }
+
+    #[test]
+    fn a_stat_line_gives_the_parent_and_every_cpu_time() {
+        // The command name may hold spaces and parentheses; the fields count from after it.
+        let stat = "42 (a (b) c) S 7 42 42 0 -1 4194560 100 0 0 0 30 12 5 3 20 0 1 0 99 0 0";
+        assert_eq!(
+            parse_times(42, stat),
+            Some(ProcessTimes {
+                pid: 42,
+                parent: 7,
+                ticks: 30 + 12 + 5 + 3
+            })
+        );
+        assert_eq!(parse_times(42, "42 (cut short) S 7"), None);
+    }
+
+    #[test]
+    fn a_nodes_cpu_time_counts_what_its_child_processes_compute() {
+        let node = NodeBuilder::new().create::<Ipc>().unwrap();
+        let child = std::process::Command::new("sh")
+            .args(["-c", "while :; do :; done"])
+            .spawn()
+            .expect("a shell");
+        let child = KilledOnDrop(child);
+        // SAFETY: sysconf(3) reads a constant of the system.
+        let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+        let seconds_of = |pid: u32| {
+            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+            Some(parse_times(pid, &stat)?.ticks as f64 / per_second)
+        };
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        let mut worked = 0.0;
+        while worked < 0.3 && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(20));
+            worked = seconds_of(child.0.id()).unwrap_or(0.0);
+        }
+        // Read in this order, each later reading of a process counts at least as much, so the
+        // tree holds this process's time and the child's (other tests' work here only adds).
+        let alone = seconds_of(std::process::id()).expect("this process's CPU time");
+        let tree = node_cpu_seconds::<Ipc>(node.id()).expect("this process's CPU time");
+        drop(child);
+        assert!(worked >= 0.3, "the child never ran: {worked} s");
+        assert!(
+            tree - alone >= worked - 1e-9,
+            "the process alone {alone} s, with its children {tree} s, a child {worked} s"
+        );
+    }
+
+    /// A child process, killed and reaped when dropped, even by a failing assertion.
+    struct KilledOnDrop(std::process::Child);
+
+    impl Drop for KilledOnDrop {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
     }
 
     /// iceoryx2's configuration with its root at `root`, so that no other test's cleanup sees
