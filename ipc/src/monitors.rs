@@ -81,18 +81,14 @@ fn process_table() -> Vec<ProcessTimes> {
     };
     entries
         .filter_map(|entry| entry.ok()?.file_name().to_str()?.parse::<u32>().ok())
-        .filter_map(|pid| {
-            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-            parse_times(pid, &stat)
-        })
+        .filter_map(|pid| parse_times(pid, &stat_after_name(pid)?))
         .collect()
 }
 
-/// The parent and CPU ticks in the text of `/proc/<pid>/stat`.
-fn parse_times(pid: u32, stat: &str) -> Option<ProcessTimes> {
-    let (_, rest) = stat.rsplit_once(") ")?;
+/// The parent and CPU ticks in the fields of `/proc/<pid>/stat` after the command name.
+fn parse_times(pid: u32, after_name: &str) -> Option<ProcessTimes> {
     // From the state (field 3): ppid (4), ..., utime, stime, cutime and cstime (14 to 17).
-    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let fields: Vec<&str> = after_name.split_whitespace().collect();
     let parent = fields.get(1)?.parse().ok()?;
     let ticks = fields
         .get(11..15)?
@@ -120,12 +116,21 @@ fn tree_cpu_ticks(root: u32, table: &[ProcessTimes], skip: u32) -> Option<u64> {
     Some(total)
 }
 
-/// The fields of `/proc/<pid>/stat` of node `id`'s process after its command name (which is in
-/// parentheses and may hold spaces), from its state on.
+/// The fields of `/proc/<pid>/stat` of node `id`'s process after its command name.
 fn process_stat<S: Service>(id: &UniqueNodeId) -> Option<String> {
-    let pid = id.pid::<S>().ok()?;
-    let stat = std::fs::read_to_string(format!("/proc/{}/stat", pid.value())).ok()?;
-    stat.rsplit_once(") ").map(|(_, rest)| rest.to_owned())
+    stat_after_name(id.pid::<S>().ok()?.value() as u32)
+}
+
+/// The fields of `/proc/<pid>/stat` after the command name (which is in parentheses and may
+/// hold spaces and parentheses), from the state on.
+fn stat_after_name(pid: u32) -> Option<String> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    after_name(&stat).map(str::to_owned)
+}
+
+/// The part of a `/proc/<pid>/stat` text after the command name.
+fn after_name(stat: &str) -> Option<&str> {
+    stat.rsplit_once(") ").map(|(_, rest)| rest)
 }
 
 /// Whether the monitor of `node` says dead; one that cannot be read is not (iceoryx2's cleanup
@@ -211,14 +216,17 @@ mod tests {
         // The command name may hold spaces and parentheses; the fields count from after it.
         let stat = "42 (a (b) c) S 7 42 42 0 -1 4194560 100 0 0 0 30 12 5 3 20 0 1 0 99 0 0";
         assert_eq!(
-            parse_times(42, stat),
+            after_name(stat).and_then(|rest| parse_times(42, rest)),
             Some(ProcessTimes {
                 pid: 42,
                 parent: 7,
                 ticks: 30 + 12 + 5 + 3
             })
         );
-        assert_eq!(parse_times(42, "42 (cut short) S 7"), None);
+        assert_eq!(
+            after_name("42 (cut short) S 7").and_then(|r| parse_times(42, r)),
+            None
+        );
     }
 
     #[test]
@@ -231,10 +239,8 @@ mod tests {
         let child = KilledOnDrop(child);
         // SAFETY: sysconf(3) reads a constant of the system.
         let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
-        let seconds_of = |pid: u32| {
-            let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-            Some(parse_times(pid, &stat)?.ticks as f64 / per_second)
-        };
+        let seconds_of =
+            |pid: u32| Some(parse_times(pid, &stat_after_name(pid)?)?.ticks as f64 / per_second);
         let deadline = std::time::Instant::now() + Duration::from_secs(60);
         let mut worked = 0.0;
         while worked < 0.3 && std::time::Instant::now() < deadline {
