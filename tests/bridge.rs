@@ -223,6 +223,46 @@ fn a_person_on_the_other_host_is_waited_for_without_a_deadline() {
     assert!(!script.join().unwrap().is_empty());
 }
 
+/// A judge on the other host that computes longer than the importing bridge's `--answer-timeout`
+/// (1.5 s of CPU, then 6 s in a child process, against 1 s) is said to be working there, and its
+/// learner gets its answer. The first timeouts may still say "hung": the exporting bridge knows
+/// the servers work after two looks at their CPU a second apart, and the importing bridge hears
+/// it within a second more, so this is the order of things at a 1 s timeout, not at 60 s.
+#[test]
+fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
+    let python = crate::python::venv_with_iceoryx2();
+    let (host_a, host_b, network) = (unique("busy-a"), unique("busy-b"), unique("net"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut processes = Processes::new("bridge-busy");
+    processes.start(
+        "judge",
+        &mut crate::python::busy_judge(&python, &host_b, "busy", 6.0),
+    );
+    processes.wait_for_log("judge", "serving", TIMEOUT);
+    let carried = carry(&host_b, Some("busy"), Some(&network));
+    processes.start("export", &mut bridge(export_flags(carried, &endpoint)));
+    processes.start("simulator", &mut simulator(&host_a));
+    let carried = BridgeArgs {
+        answer_timeout: Some(1.0),
+        ..carry(&host_a, Some("busy"), Some(&network))
+    };
+    processes.start("import", &mut bridge(import_flags(carried, &endpoint)));
+    let mut args = learner_args(&host_a, "walker", "busy", "walker-busy");
+    args.strategy = irle_learner::Strategy::Split;
+    processes.start("learner", &mut harness::learner(&args));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let split = irle_learner::Strategy::Split;
+    crate::harness::check_learner_matches_with(&learner_result(&stdout), "walker", "w1", split);
+    let import = processes.log("import");
+    assert!(
+        import.contains("on the other host is working"),
+        "{}",
+        processes.all_logs()
+    );
+    assert!(processes.log("judge").contains("computed"), "{import}");
+}
+
 /// The paper's experiment with both evaluators and the simulator on host B and the learners on
 /// host A (`irle reproduce --remote-evaluator --remote-simulator`): the same tables as one host.
 #[test]

@@ -355,24 +355,10 @@ fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
     let experiment = unique("busy-judge");
     let mut processes = Processes::new("busy-judge");
     processes.start("simulator", &mut simulator(&experiment));
-    let judge = r#"
-import subprocess, sys, time
-from irle_evaluator import serve
-weights, first = [-0.10, -0.15, -0.75], [True]
-BUSY = "import time\nstart = time.process_time()\nwhile time.process_time() - start < {}: pass"
-def judge(question):
-    if first[0]:
-        first[0] = False
-        exec(BUSY.format(1.5))
-        subprocess.run([sys.executable, "-c", BUSY.format(3.0)], check=True)
-        print("computed", file=sys.stderr, flush=True)
-    margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
-    return 1 if margin > 0 else -1
-serve(sys.argv[1], "busy", judge, 3, lambda s: print("serving", file=sys.stderr, flush=True))
-"#;
-    let mut command = Command::new(&python);
-    command.args(["-c", judge, &experiment]);
-    processes.start("judge", &mut command);
+    processes.start(
+        "judge",
+        &mut crate::python::busy_judge(&python, &experiment, "busy", 3.0),
+    );
     processes.wait_for_log("judge", "serving", TIMEOUT);
     let learner = &mut impatient_walker(&experiment, "busy", "walker-busy");
     processes.start("learner", learner);

@@ -88,6 +88,35 @@ pub fn linear_evaluator(
     command
 }
 
+/// A Python judge of `experiment` serving as `name` that computes over its first question, 1.5 s
+/// of CPU in its own process and then `in_child` s in a child process it waits for (a rollout,
+/// a simulation), saying "computed" when done; it judges by the paper's w1 and says "serving".
+pub fn busy_judge(
+    python: &std::path::Path,
+    experiment: &str,
+    name: &str,
+    in_child: f64,
+) -> Command {
+    let judge = r#"
+import subprocess, sys, time
+from irle_evaluator import serve
+weights, first = [-0.10, -0.15, -0.75], [True]
+BUSY = "import time\nstart = time.process_time()\nwhile time.process_time() - start < {}: pass"
+def judge(question):
+    if first[0]:
+        first[0] = False
+        exec(BUSY.format(1.5))
+        subprocess.run([sys.executable, "-c", BUSY.format(float(sys.argv[3]))], check=True)
+        print("computed", file=sys.stderr, flush=True)
+    margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
+    return 1 if margin > 0 else -1
+serve(sys.argv[1], sys.argv[2], judge, 3, lambda s: print("serving", file=sys.stderr, flush=True))
+"#;
+    let mut command = Command::new(python);
+    command.args(["-c", judge, experiment, name, &in_child.to_string()]);
+    command
+}
+
 /// Installs this checkout's `irle_evaluator` package into the venv of `python` (anew, so the
 /// test runs the package as it is now).
 fn install_package(python: &std::path::Path) {

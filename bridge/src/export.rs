@@ -25,8 +25,9 @@ const CACHE: usize = 65_536;
 const BATCH: usize = 16;
 
 /// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in
-/// messages), repeated requests from a cache, until a termination signal. For an evaluator
-/// (`person`), it also says whether a person answers it ([`crate::person`]).
+/// messages), repeated requests from a cache, until a termination signal. It also says whether
+/// a person answers the service and whether its servers are working ([`crate::status`]); for
+/// an evaluator (`person`) it has no deadline on a person either.
 pub fn export<Req, Resp>(
     args: &BridgeArgs,
     node: &IpcNode,
@@ -51,9 +52,12 @@ where
         .declare_queryable(key)
         .wait()
         .map_err(|e| Error::Zenoh(format!("cannot serve {key}: {e}")))?;
-    let _person = person
-        .then(|| crate::person::answer_on(&session, key, local))
-        .transpose()?;
+    let _status = crate::status::Status::serve::<Req, Resp>(
+        &session,
+        key,
+        local,
+        args.service.transport().limits,
+    )?;
     tracing::info!("exporting {local} as {key}");
     let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
     while irle_ipc::pause(node, Duration::ZERO) {

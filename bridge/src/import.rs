@@ -5,8 +5,8 @@
 
 use crate::Error;
 use crate::cli::BridgeArgs;
-use crate::person::Mirror;
 use crate::session::open_session;
+use crate::status::Mirror;
 use irle_common::wire::{Message, Routed, message_bytes, message_from_bytes};
 use irle_ipc::{IpcNode, RpcServer, ZeroCopySend};
 use std::collections::HashMap;
@@ -51,15 +51,15 @@ impl InFlight {
 }
 
 /// Serves the local service `local` by forwarding each request as a zenoh query on `key`
-/// (`peer` in messages), many in flight, each answered within `timeout` or asked again. For an
-/// evaluator (`person`), a person answering on the other host is declared here too.
+/// (`peer` in messages), many in flight, each answered within `timeout` or asked again. A person
+/// answering on the other host is declared here too, and a late answer from servers that are
+/// working there is said to be that, not a hang.
 pub fn import<Req, Resp>(
     args: &BridgeArgs,
     node: &IpcNode,
     (local, key): (&str, &str),
     peer: &str,
     timeout: Duration,
-    person: bool,
 ) -> Result<(), Error>
 where
     Req: Message + Routed + Debug + ZeroCopySend + 'static,
@@ -72,7 +72,7 @@ where
     let mut reporter = Reporter {
         last: HashMap::new(),
     };
-    let mirror = person.then(|| Mirror::start(&session, key, local, transport.limits));
+    let mirror = Mirror::start(&session, key, local, transport.limits);
     server.serve_deferred(
         node,
         |request| InFlight {
@@ -118,9 +118,8 @@ where
                         let text =
                             String::from_utf8_lossy(&error.payload().to_bytes()).into_owned();
                         match text == "Timeout" {
-                            true if mirror.as_ref().is_some_and(Mirror::person) => {
-                                Trouble::PersonAnswering
-                            }
+                            true if mirror.person() => Trouble::PersonAnswering,
+                            true if mirror.working() => Trouble::Working,
                             true => Trouble::Timeout,
                             false => Trouble::Remote(text),
                         }
@@ -144,6 +143,8 @@ enum Trouble {
     Malformed(usize),
     /// No reply within the timeout while a person answers there: no trouble, just a person.
     PersonAnswering,
+    /// No reply within the timeout while the servers there work: a long computation.
+    Working,
     /// No reply within the timeout: hung, or the link cut.
     Timeout,
     /// The other host's error.
@@ -161,6 +162,9 @@ impl Trouble {
             }),
             Trouble::PersonAnswering => tracing::info!(
                 "a person is answering {peer} on the other host (no answer within {timeout:?}); still waiting"
+            ),
+            Trouble::Working => tracing::info!(
+                "{peer} on the other host is working (no answer within {timeout:?}); still waiting"
             ),
             Trouble::Timeout => reporter.say("timeout", || {
                 format!("no answer from {peer} on the other host within {timeout:?}: it is hung or the link is cut; asking again")

@@ -22,9 +22,9 @@ pub mod export;
 #[cfg(feature = "engine")]
 pub mod import;
 #[cfg(feature = "engine")]
-pub mod person;
-#[cfg(feature = "engine")]
 pub mod session;
+#[cfg(feature = "engine")]
+pub mod status;
 
 #[cfg(feature = "engine")]
 pub use error::Error;
@@ -63,7 +63,6 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
             (&local, &key),
             peer,
             timeout,
-            false,
         );
     };
     irle_common::cli::parse_experiment(name)
@@ -83,12 +82,5 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
         );
     }
     let timeout = seconds(args.answer_timeout.unwrap_or(600.0));
-    import::import::<VerdictRequest, VerdictResponse>(
-        args,
-        &node,
-        (&local, &key),
-        &peer,
-        timeout,
-        true,
-    )
+    import::import::<VerdictRequest, VerdictResponse>(args, &node, (&local, &key), &peer, timeout)
 }

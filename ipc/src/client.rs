@@ -10,7 +10,7 @@ use crate::node::{
 };
 use crate::settings::{Transport, WaitSettings};
 use crate::wake_words::{End, WakeWords};
-use crate::{Ipc, MAX_IN_FLIGHT, monitors, termination};
+use crate::{Ipc, MAX_IN_FLIGHT, monitors, termination, work};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -568,7 +568,7 @@ where
             return Work::Undecided;
         }
         let share = (look.cpu - last.cpu) / looked.as_secs_f64();
-        if share < WORKING_SHARE {
+        if share < work::WORKING_SHARE {
             return Work::Idle;
         }
         // The next look counts from now, the deadline's start this one sets.
@@ -586,18 +586,7 @@ where
     /// The CPU time the processes of this service's servers have used, summed; `None` when
     /// there is no server or none can be read.
     fn servers_cpu_seconds(&self) -> Option<f64> {
-        let mut total: Option<f64> = None;
-        self.port
-            .borrow()
-            .factory
-            .dynamic_config()
-            .list_servers(|server| {
-                if let Some(cpu) = monitors::node_cpu_seconds::<S>(&server.node_id) {
-                    *total.get_or_insert(0.0) += cpu;
-                }
-                CallbackProgression::Continue
-            });
-        total
+        work::servers_cpu_seconds(&self.port.borrow().factory)
     }
 
     /// Blocks on this client's wake-up event for at most `slice`.
@@ -730,10 +719,6 @@ enum Work {
 
 /// The least time over which the servers' CPU time is compared.
 const WORK_LOOK: Duration = Duration::from_secs(1);
-
-/// The share of one CPU a server's process must use to count as working: far above what an
-/// idle server uses on its wake-ups, far below a computation's whole CPU.
-const WORKING_SHARE: f64 = 0.1;
 
 impl<'s> WaitClock<'s> {
     fn new(settings: &'s WaitSettings) -> Self {

@@ -20,7 +20,9 @@
 //! - `bus_error`: the line a process says as a full `/dev/shm` kills it (SIGBUS);
 //! - `descriptors`: the open-files limit raised to the hard one, and failures that come of it
 //!   named;
-//! - `causes`: what irle finds to be the cause of a failure iceoryx2 names only `InternalError`.
+//! - `causes`: what irle finds to be the cause of a failure iceoryx2 names only `InternalError`;
+//! - [`work`]: whether a service's servers are working (their processes' CPU time), for a client
+//!   past its deadline and for a bridge that tells another host.
 //!
 //! The service names and message layouts it carries are `irle_common`'s
 //! (`services`, `wire`); this crate knows nothing of what the messages mean.
@@ -40,6 +42,7 @@ pub mod server;
 pub mod settings;
 mod termination;
 mod wake_words;
+pub mod work;
 
 /// The marker of types iceoryx2 may share between processes (irle's messages are).
 pub use iceoryx2::prelude::ZeroCopySend;
@@ -54,6 +57,7 @@ pub use progress::{ProgressPublisher, ProgressSubscriber};
 pub use server::{RpcServer, ServeEnd};
 pub use settings::{ServerSettings, ServiceArgs, Switch, Transport, WaitSettings};
 pub use wake_words::{futex_wait, futex_wake};
+pub use work::WorkWatch;
 
 /// The iceoryx2 service flavour irle uses between processes.
 pub type Ipc = iceoryx2::service::ipc::Service;
