@@ -224,10 +224,12 @@ fn a_person_on_the_other_host_is_waited_for_without_a_deadline() {
 }
 
 /// A judge on the other host that computes longer than the importing bridge's `--answer-timeout`
-/// (1.5 s of CPU, then 6 s in a child process, against 1 s) is said to be working there, and its
-/// learner gets its answer. The first timeouts may still say "hung": the exporting bridge knows
-/// the servers work after two looks at their CPU a second apart, and the importing bridge hears
-/// it within a second more, so this is the order of things at a 1 s timeout, not at 60 s.
+/// and its learner's `--wait-timeout` (1.5 s of CPU, then 8 s in a child process, against 1 s
+/// and 6 s) is said to be working there, and the learner waits on for its answer. The bridge's
+/// first timeouts may still say "hung": the exporting bridge knows the servers work after two
+/// looks at their CPU a second apart, and the importing bridge hears it within a second more
+/// (the learner's 6 s leave room for that), so this is the order of things at a 1 s timeout,
+/// not at the default 60 s.
 #[test]
 fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
     let python = crate::python::venv_with_iceoryx2();
@@ -236,7 +238,7 @@ fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
     let mut processes = Processes::new("bridge-busy");
     processes.start(
         "judge",
-        &mut crate::python::busy_judge(&python, &host_b, "busy", 6.0),
+        &mut crate::python::busy_judge(&python, &host_b, "busy", 8.0),
     );
     processes.wait_for_log("judge", "serving", TIMEOUT);
     let carried = carry(&host_b, Some("busy"), Some(&network));
@@ -249,6 +251,7 @@ fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
     processes.start("import", &mut bridge(import_flags(carried, &endpoint)));
     let mut args = learner_args(&host_a, "walker", "busy", "walker-busy");
     args.strategy = irle_learner::Strategy::Split;
+    args.service.wait_timeout = 6;
     processes.start("learner", &mut harness::learner(&args));
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
@@ -261,6 +264,8 @@ fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
         processes.all_logs()
     );
     assert!(processes.log("judge").contains("computed"), "{import}");
+    let learner = processes.log("learner");
+    assert!(learner.contains("working on another host"), "{learner}");
 }
 
 /// The paper's experiment with both evaluators and the simulator on host B and the learners on

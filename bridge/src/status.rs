@@ -1,9 +1,9 @@
 //! What the service on the other host is doing, so that this host neither gives up on a person
 //! nor calls a computation a hang. The exporting bridge says on `<key>/person` whether a person
 //! answers its local service (its evaluator declares one) and whether the service's servers are
-//! working (their processes use CPU). The importing bridge asks every second; while a person
-//! answers there it declares the same on its host, so learners wait for the person as they
-//! would on one host, and when an answer is late it says which it is.
+//! working (their processes use CPU). The importing bridge asks every second and declares the
+//! same on its host while it holds, so learners wait for a person, or for servers that work,
+//! as they would on one host; when an answer is late it says which it is.
 
 use crate::Error;
 use irle_common::services::{self, Limits};
@@ -115,8 +115,7 @@ impl Status {
     }
 }
 
-/// The other host's word on its service, a person declared on this host while one answers
-/// there.
+/// The other host's word on its service, declared on this host while it holds.
 pub struct Mirror {
     /// Whether the other host last said that a person answers.
     person: Arc<AtomicBool>,
@@ -126,24 +125,35 @@ pub struct Mirror {
 }
 
 impl Mirror {
-    /// Mirrors the other host's `<key>/person` as `<local>/person` here.
+    /// Mirrors the other host's `<key>/person` as `<local>/person` (a person answers) and
+    /// `<local>/working` (its servers work) here.
     pub fn start(session: &zenoh::Session, key: &str, local: &str, limits: Limits) -> Self {
         let (person, working) = (
             Arc::new(AtomicBool::new(false)),
             Arc::new(AtomicBool::new(false)),
         );
-        let (key, local) = (
-            services::person_answers(key),
-            services::person_answers(local),
-        );
+        let key = services::person_answers(key);
+        let mut declared = [
+            Held {
+                name: services::person_answers(local),
+                said: Said::PERSON,
+                declaration: None,
+            },
+            Held {
+                name: services::works_elsewhere(local),
+                said: Said::WORKING,
+                declaration: None,
+            },
+        ];
         let (session, said_person, said_working) =
             (session.clone(), person.clone(), working.clone());
-        let mut declared = None;
         let looker = Looker::start("irle-bridge-person", move |node| {
-            if let Some((person, working)) = ask(&session, &key) {
-                hold(&mut declared, person, node, &local, limits);
-                said_person.store(declared.is_some(), Ordering::SeqCst);
-                said_working.store(working, Ordering::SeqCst);
+            if let Some(said) = ask(&session, &key) {
+                for (held, on) in declared.iter_mut().zip(said) {
+                    held.hold(on, node, limits);
+                }
+                said_person.store(declared[0].held(), Ordering::SeqCst);
+                said_working.store(declared[1].held(), Ordering::SeqCst);
             }
         });
         Self {
@@ -167,34 +177,70 @@ impl Mirror {
 /// What the other host says on `key`: whether a person answers, and whether its servers work
 /// (a bridge from before the second byte says only the first); `None` without a word (the
 /// link cut, the bridge there restarting), which keeps what was said last.
-fn ask(session: &zenoh::Session, key: &str) -> Option<(bool, bool)> {
+fn ask(session: &zenoh::Session, key: &str) -> Option<[bool; 2]> {
     let replies = session.get(key).timeout(LOOK_EVERY).wait().ok()?;
     let reply = replies.recv().ok()?;
     let sample = reply.result().ok()?;
     let bytes = sample.payload().to_bytes();
-    Some((bytes.first() == Some(&1), bytes.get(1) == Some(&1)))
+    Some([bytes.first() == Some(&1), bytes.get(1) == Some(&1)])
 }
 
-/// Declares (or stops declaring) `local` here: that a person answers.
-fn hold(
-    declared: &mut Option<Declaration>,
-    person: bool,
-    node: &IpcNode,
-    local: &str,
-    limits: Limits,
-) {
-    match (person, declared.is_some()) {
-        (true, false) => match irle_ipc::declare(node, local, limits) {
-            Ok(declaration) => {
-                tracing::info!("a person answers on the other host: no deadline here either");
-                *declared = Some(declaration);
-            }
-            Err(error) => tracing::warn!("cannot declare {local}: {error}"),
-        },
-        (false, true) => {
-            tracing::info!("no person answers on the other host any more");
-            *declared = None;
+/// One fact of the other host's, declared here (an event service held) while it holds.
+struct Held {
+    /// The event service declared.
+    name: String,
+    said: Said,
+    declaration: Option<Declaration>,
+}
+
+/// What is said as a fact starts and stops holding.
+struct Said {
+    on: &'static str,
+    off: &'static str,
+    /// Whether at info level (a person, seldom), else at debug (work, on each long request).
+    loud: bool,
+}
+
+impl Said {
+    const PERSON: Said = Said {
+        on: "a person answers on the other host: no deadline here either",
+        off: "no person answers on the other host any more",
+        loud: true,
+    };
+    const WORKING: Said = Said {
+        on: "the servers on the other host are working: no deadline here while they are",
+        off: "the servers on the other host are not working any more",
+        loud: false,
+    };
+
+    fn say(&self, line: &str) {
+        match self.loud {
+            true => tracing::info!("{line}"),
+            false => tracing::debug!("{line}"),
         }
-        _ => {}
+    }
+}
+
+impl Held {
+    fn held(&self) -> bool {
+        self.declaration.is_some()
+    }
+
+    /// Declares (or stops declaring) the fact here, as the other host says it holds (`on`).
+    fn hold(&mut self, on: bool, node: &IpcNode, limits: Limits) {
+        match (on, self.held()) {
+            (true, false) => match irle_ipc::declare(node, &self.name, limits) {
+                Ok(declaration) => {
+                    self.said.say(self.said.on);
+                    self.declaration = Some(declaration);
+                }
+                Err(error) => tracing::warn!("cannot declare {}: {error}", self.name),
+            },
+            (false, true) => {
+                self.said.say(self.said.off);
+                self.declaration = None;
+            }
+            _ => {}
+        }
     }
 }

@@ -29,6 +29,14 @@ pub fn person_answers(service: &str) -> String {
     format!("{service}/person")
 }
 
+/// The event service whose existence says that a request-response service's servers are
+/// working elsewhere (`<service>/working`): a bridge declares it while the servers it stands
+/// for on another host use CPU, and a client past its deadline waits on, as for a server it
+/// sees working.
+pub fn works_elsewhere(service: &str) -> String {
+    format!("{service}/working")
+}
+
 /// The `progress` publish-subscribe service of the learner called `learner`.
 pub fn progress(experiment: &str, learner: &str) -> String {
     format!("{ROOT}/{experiment}/learner/{learner}/progress")

@@ -543,6 +543,16 @@ where
                 );
                 Ok(())
             }
+            Work::Idle if is_declared(&services::works_elsewhere(&self.name)) => {
+                clock.worked = Some(now);
+                tracing::info!(
+                    "{}: {} has not answered for {:.0} s, but it is working on another host (its bridge says so); waiting on",
+                    self.label,
+                    self.peer,
+                    since.as_secs_f64(),
+                );
+                Ok(())
+            }
             Work::Idle => Err(Error::Timeout {
                 what: format!("{} ({})", what(), self.name),
                 waited: since,

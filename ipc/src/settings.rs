@@ -35,8 +35,8 @@ pub struct ServiceArgs {
     #[arg(long, default_value_t = Limits::default().max_nodes, value_parser = limit::<MAX_NODES>)]
     pub max_nodes: usize,
     /// Seconds to wait for a peer (a server to appear, an answer) before giving up; never on a
-    /// peer that is paused, where a person answers, or whose process (or a child process of it)
-    /// is working (using CPU).
+    /// peer that is paused, where a person answers, or whose process (or a child process of it,
+    /// or behind a bridge, its servers on the other host) is working (using CPU).
     #[arg(long, default_value_t = DEFAULT_WAIT_TIMEOUT)]
     pub wait_timeout: u64,
     /// Write a Chrome/Perfetto trace of this process's spans to FILE (open it in ui.perfetto.dev).
