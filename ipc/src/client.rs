@@ -129,6 +129,12 @@ where
         self
     }
 
+    /// Whether a bridge that serves this service declares that the servers it stands for, on
+    /// another host, are working (only while it serves: a killed bridge's word may linger).
+    fn works_elsewhere(&self) -> bool {
+        self.servers() > 0 && is_declared(&services::works_elsewhere(&self.name))
+    }
+
     /// Whether the server declares that a person answers, so there is no deadline.
     fn person_answers(&self) -> bool {
         self.person.as_deref().is_some_and(is_declared)
@@ -543,7 +549,7 @@ where
                 );
                 Ok(())
             }
-            Work::Idle if is_declared(&services::works_elsewhere(&self.name)) => {
+            Work::Idle if self.works_elsewhere() => {
                 clock.worked = Some(now);
                 tracing::info!(
                     "{}: {} has not answered for {:.0} s, but it is working on another host (its bridge says so); waiting on",
