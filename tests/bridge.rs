@@ -10,6 +10,7 @@ use crate::harness::{
     in_process_result, learner_args, learner_result, objective_args, reproduce_args,
     simulator_args, unique,
 };
+use crate::multi_process::{finds_the_walkers_w1_policy, impatient_walker};
 use irle_bridge::cli::{Args as BridgeCommand, BridgeArgs, Mode};
 use irle_common::cli::CommandLine;
 use irle_launcher::cli::{Command as Subcommand, RemoteArg};
@@ -178,6 +179,26 @@ fn learners_reach_a_remote_evaluator_through_two_bridges_across_faults() {
 /// waits for a person on host B (a `--stdin` evaluator) who takes 6 s an answer, while the
 /// importing bridge asks again every 2 s; that bridge says a person is answering, not that B
 /// is hung. Before, the learner gave up after 1 s: no one on A said that a person answers.
+/// Carries evaluator `name` of `host_b` to `host_a` under `network` through two bridges at
+/// `endpoint` (the importing one asking again after `answer_timeout` s), and starts `host_a`'s
+/// simulator.
+fn bridge_evaluator(
+    processes: &mut Processes,
+    (host_a, host_b, network): (&str, &str, &str),
+    endpoint: &str,
+    name: &str,
+    answer_timeout: f64,
+) {
+    let carried = carry(host_b, Some(name), Some(network));
+    processes.start("export", &mut bridge(export_flags(carried, endpoint)));
+    processes.start("simulator", &mut simulator(host_a));
+    let carried = BridgeArgs {
+        answer_timeout: Some(answer_timeout),
+        ..carry(host_a, Some(name), Some(network))
+    };
+    processes.start("import", &mut bridge(import_flags(carried, endpoint)));
+}
+
 #[test]
 fn a_person_on_the_other_host_is_waited_for_without_a_deadline() {
     let (host_a, host_b, network) = (unique("person-a"), unique("person-b"), unique("net"));
@@ -194,25 +215,14 @@ fn a_person_on_the_other_host_is_waited_for_without_a_deadline() {
     let never = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let child = processes.start("person", &mut command);
     let script = crate::multi_process::scripted_person(child, never, Duration::from_secs(6));
-    let carried = carry(&host_b, Some("w1"), Some(&network));
-    processes.start("export", &mut bridge(export_flags(carried, &endpoint)));
-    processes.start("simulator", &mut simulator(&host_a));
-    let carried = BridgeArgs {
-        answer_timeout: Some(2.0),
-        ..carry(&host_a, Some("w1"), Some(&network))
-    };
-    processes.start("import", &mut bridge(import_flags(carried, &endpoint)));
+    let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
+    bridge_evaluator(&mut processes, hosts, &endpoint, "w1", 2.0);
     // Once A's bridge has B's word, the learner starts (sooner, it would wait 1 s at most for
     // a bridge that has not heard from B yet).
     processes.wait_for_log("import", "a person answers on the other host", TIMEOUT);
-    let mut args = learner_args(&host_a, "walker", "w1", "walker-w1");
-    args.strategy = irle_learner::Strategy::Split;
-    args.service.wait_timeout = 1;
-    processes.start("learner", &mut harness::learner(&args));
-    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
-    assert!(status.success(), "{}", processes.all_logs());
-    let split = irle_learner::Strategy::Split;
-    crate::harness::check_learner_matches_with(&learner_result(&stdout), "walker", "w1", split);
+    let learner = &mut impatient_walker(&host_a, "w1", "walker-w1", 1);
+    processes.start("learner", learner);
+    finds_the_walkers_w1_policy(&mut processes, "learner");
     let (learner, import) = (processes.log("learner"), processes.log("import"));
     assert!(learner.contains("a person is answering"), "{learner}");
     assert!(
@@ -241,22 +251,11 @@ fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
         &mut crate::python::busy_judge(&python, &host_b, "busy", 8.0),
     );
     processes.wait_for_log("judge", "serving", TIMEOUT);
-    let carried = carry(&host_b, Some("busy"), Some(&network));
-    processes.start("export", &mut bridge(export_flags(carried, &endpoint)));
-    processes.start("simulator", &mut simulator(&host_a));
-    let carried = BridgeArgs {
-        answer_timeout: Some(1.0),
-        ..carry(&host_a, Some("busy"), Some(&network))
-    };
-    processes.start("import", &mut bridge(import_flags(carried, &endpoint)));
-    let mut args = learner_args(&host_a, "walker", "busy", "walker-busy");
-    args.strategy = irle_learner::Strategy::Split;
-    args.service.wait_timeout = 6;
-    processes.start("learner", &mut harness::learner(&args));
-    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
-    assert!(status.success(), "{}", processes.all_logs());
-    let split = irle_learner::Strategy::Split;
-    crate::harness::check_learner_matches_with(&learner_result(&stdout), "walker", "w1", split);
+    let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
+    bridge_evaluator(&mut processes, hosts, &endpoint, "busy", 1.0);
+    let learner = &mut impatient_walker(&host_a, "busy", "walker-busy", 6);
+    processes.start("learner", learner);
+    finds_the_walkers_w1_policy(&mut processes, "learner");
     let import = processes.log("import");
     assert!(
         import.contains("on the other host is working"),

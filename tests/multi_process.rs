@@ -306,9 +306,9 @@ fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not
         ..harness::weights_args(&experiment, &[-0.10, -0.15, -0.75])
     };
     processes.start("program", &mut harness::server("irle-evaluator", &slow));
-    let learner = &mut impatient_walker(&experiment, "person", "walker-person");
+    let learner = &mut impatient_walker(&experiment, "person", "walker-person", 1);
     processes.start("learner", learner);
-    let hasty = &mut impatient_walker(&experiment, "slow", "walker-slow");
+    let hasty = &mut impatient_walker(&experiment, "slow", "walker-slow", 1);
     processes.start("hasty", hasty);
     finds_the_walkers_w1_policy(&mut processes, "learner");
     assert!(
@@ -324,17 +324,23 @@ fn a_person_slower_than_the_wait_timeout_is_waited_for_and_a_slow_program_is_not
     assert!(!script.join().unwrap().is_empty());
 }
 
-/// A `split` learner of the walker, asking `evaluator`, that waits at most 1 s for an answer.
-fn impatient_walker(experiment: &str, evaluator: &str, name: &str) -> Command {
+/// A `split` learner of the walker, asking `evaluator`, that waits at most `wait_timeout` s for
+/// an answer from a server it does not see working.
+pub(crate) fn impatient_walker(
+    experiment: &str,
+    evaluator: &str,
+    name: &str,
+    wait_timeout: u64,
+) -> Command {
     let mut args = learner_args(experiment, "walker", evaluator, name);
     args.strategy = irle_learner::Strategy::Split;
-    args.service.wait_timeout = 1;
+    args.service.wait_timeout = wait_timeout;
     harness::learner(&args)
 }
 
 /// Waits for the learner started as `label` to end, and checks that it found the walker's
 /// policy of objective w1 with `split`.
-fn finds_the_walkers_w1_policy(processes: &mut Processes, label: &str) {
+pub(crate) fn finds_the_walkers_w1_policy(processes: &mut Processes, label: &str) {
     let (status, stdout) = processes.wait_exit(label, TIMEOUT);
     assert!(status.success(), "{}", processes.all_logs());
     crate::harness::check_learner_matches_with(
@@ -360,7 +366,7 @@ fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
         &mut crate::python::busy_judge(&python, &experiment, "busy", 3.0),
     );
     processes.wait_for_log("judge", "serving", TIMEOUT);
-    let learner = &mut impatient_walker(&experiment, "busy", "walker-busy");
+    let learner = &mut impatient_walker(&experiment, "busy", "walker-busy", 1);
     processes.start("learner", learner);
     finds_the_walkers_w1_policy(&mut processes, "learner");
     let said = processes.log("learner");
