@@ -155,11 +155,13 @@ fn the_end_to_end_and_bridge_benchmarks_run() {
         delay_ms: 1,
         clients: 2,
         seconds: 0.2,
+        solves: 40,
     };
     let mode = irle_bridge::cli::Mode::Bench(bridge_bench);
     let flags = irle_bridge::cli::Args { mode }.to_args().unwrap();
     let stdout = smoke("irle-bridge", &flags);
     assert!(stdout.contains("bridge / raw at p50"), "{stdout}");
+    assert!(stdout.contains("solves per batch of 40"), "{stdout}");
 }
 
 /// Lost wake-ups: 16 learners paused at random (seeded sleeps, SIGSTOP/SIGCONT) against one

@@ -8,10 +8,13 @@
 //!    baseline) and with `--clients` x 16 in flight.
 
 use anyhow::{Context, Result, anyhow};
-use irle_bridge::cli::{BenchArgs, EchoArgs};
-use irle_common::FeatureExpectations;
+use irle_bridge::cli::{Args, BenchArgs, BridgeArgs, EchoArgs, Mode};
+use irle_common::cli::CommandLine;
 use irle_common::services;
-use irle_common::wire::{VerdictQuestion, VerdictRequest, VerdictResponse};
+use irle_common::wire::{
+    Routed, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
+};
+use irle_common::{FeatureExpectations, SplitMix64, Weights};
 use irle_ipc::{self as ipc, RpcClient, Transport, WaitSettings};
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -124,49 +127,64 @@ fn relay(port: u16, target: u16, delay: Duration) -> Result<()> {
     Ok(())
 }
 
-/// Starts an evaluator on `host_b`, its exporting bridge on `listen`, and an importing bridge
-/// on `host_a` connecting to `connect`.
-fn bridged_evaluator(
+/// What a bench run carries between its two "hosts".
+#[derive(Clone, Copy)]
+enum Carried {
+    /// Evaluator "w1" of the embedded building's objective w1.
+    Evaluator,
+    /// The simulator of the embedded building.
+    Simulator,
+}
+
+/// Starts the carried server on `host_b`, its exporting bridge listening on `listen`, and an
+/// importing bridge on `host_a` connecting to `connect`.
+fn bridged(
     started: &mut Started,
-    host_a: &str,
-    host_b: &str,
-    listen: u16,
-    connect: u16,
+    carried: Carried,
+    (host_a, host_b): (&str, &str),
+    (listen, connect): (u16, u16),
 ) -> Result<()> {
     let dir = irle_common::cli::sibling_dir();
-    let quiet = |command: &mut Command| {
+    let quiet = |mut command: Command| {
         command.stdout(Stdio::null()).stderr(Stdio::null());
+        command
     };
-    let mut evaluator = Command::new(dir.join("irle-evaluator"));
-    evaluator.args(["--experiment", host_b, "--objective", "w1", "--name", "w1"]);
-    quiet(&mut evaluator);
-    started.0.push(evaluator.spawn().context("irle-evaluator")?);
-    let mut export = Command::new(dir.join("irle-bridge"));
-    export.args([
-        "export",
-        "--experiment",
-        host_b,
-        "--network",
-        host_b,
-        "--evaluator",
-        "w1",
-    ]);
-    export.args(["--listen", &format!("tcp/127.0.0.1:{listen}")]);
-    quiet(&mut export);
-    started.0.push(export.spawn()?);
-    let mut import = Command::new(dir.join("irle-bridge"));
-    import.args([
-        "import",
-        "--experiment",
-        host_a,
-        "--network",
-        host_b,
-        "--evaluator",
-        "w1",
-    ]);
-    import.args(["--connect", &format!("tcp/127.0.0.1:{connect}")]);
-    quiet(&mut import);
-    started.0.push(import.spawn()?);
+    let (server, evaluator) = match carried {
+        Carried::Evaluator => {
+            let mut server = Command::new(dir.join("irle-evaluator"));
+            server.args(["--experiment", host_b, "--objective", "w1", "--name", "w1"]);
+            (server, Some("w1".to_string()))
+        }
+        Carried::Simulator => {
+            let mut server = Command::new(dir.join("irle-simulator"));
+            server.args(["--experiment", host_b]);
+            (server, None)
+        }
+    };
+    started
+        .0
+        .push(quiet(server).spawn().context("the carried server")?);
+    let bridge = |host: &str, endpoint: String, listens: bool| -> Result<Command> {
+        let mut carry = BridgeArgs::carrying(evaluator.clone(), host_b, &endpoint);
+        carry.service.experiment = host.to_string();
+        if listens {
+            carry.listen = std::mem::take(&mut carry.connect);
+        }
+        let mode = if listens {
+            Mode::Export(carry)
+        } else {
+            Mode::Import(carry)
+        };
+        let mut command = Command::new(dir.join("irle-bridge"));
+        command.args(Args { mode }.to_args()?);
+        Ok(quiet(command))
+    };
+    started
+        .0
+        .push(bridge(host_b, format!("tcp/127.0.0.1:{listen}"), true)?.spawn()?);
+    started
+        .0
+        .push(bridge(host_a, format!("tcp/127.0.0.1:{connect}"), false)?.spawn()?);
     Ok(())
 }
 
@@ -200,7 +218,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         percentile(&bridged, 0.5) / percentile(&raw, 0.5),
         percentile(&bridged, 0.5) - percentile(&raw, 0.5)
     );
-    delayed_throughput(args, &mut started, &node)
+    delayed_throughput(args, &mut started, &node)?;
+    delayed_solves(args, &mut started, &node)
 }
 
 /// The benchmark's transport: its calls wait at most a minute.
@@ -261,7 +280,12 @@ fn bridged_round_trips(
     let tag = std::process::id();
     let (host_a, host_b) = (format!("bench-a-{tag}"), format!("bench-b-{tag}"));
     let port = free_port()?;
-    bridged_evaluator(started, &host_a, &host_b, port, port)?;
+    bridged(
+        started,
+        Carried::Evaluator,
+        (&host_a, &host_b),
+        (port, port),
+    )?;
     let verdicts = RpcClient::<VerdictRequest, VerdictResponse>::create(
         node,
         &services::verdict(&host_a, "w1"),
@@ -290,7 +314,12 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
         export_port,
         Duration::from_millis(args.delay_ms),
     )?;
-    bridged_evaluator(started, &host_c, &host_d, export_port, relay_port)?;
+    bridged(
+        started,
+        Carried::Evaluator,
+        (&host_c, &host_d),
+        (export_port, relay_port),
+    )?;
     let (service, transport) = (services::verdict(&host_c, "w1"), bench_transport());
     let delayed = RpcClient::<VerdictRequest, VerdictResponse>::create(
         node, &service, "bridged", &transport,
@@ -337,9 +366,100 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
     );
     println!("one request in flight (baseline): {sequential:>8.0}/s");
     println!(
-        "{} clients x 16 in flight:       {parallel:>8.0}/s  ({:.1}x)",
+        "{} clients x 16 at a time:       {parallel:>8.0}/s  ({:.1}x; {} in flight per client)",
         args.clients,
-        parallel / sequential.max(1e-9)
+        parallel / sequential.max(1e-9),
+        VerdictRequest::IN_FLIGHT
+    );
+    Ok(())
+}
+
+/// A batch of `count` solve requests for the puller at random weights of negative sign.
+fn solve_batch(rng: &mut SplitMix64, next: &mut u64, count: usize) -> Result<Vec<SolveRequest>> {
+    (0..count)
+        .map(|_| {
+            let weights = Weights::new((0..3).map(|_| -rng.next_f64()).collect())?;
+            *next += 1;
+            Ok(SolveRequest::new(*next, "bench", "puller", &weights)?)
+        })
+        .collect()
+}
+
+/// Seconds `client` takes to solve `batch`, every solve checked.
+fn time_batch(
+    node: &ipc::IpcNode,
+    client: &RpcClient<SolveRequest, SolveResponse>,
+    batch: &[SolveRequest],
+) -> Result<f64> {
+    let t = Instant::now();
+    for response in client.call_many(node, batch)? {
+        response
+            .decode()
+            .map_err(|e| anyhow!("a solve failed: {e}"))?;
+    }
+    Ok(t.elapsed().as_secs_f64())
+}
+
+/// A learner's batch of solves across the bridges behind a delaying relay, against the same
+/// batch asked of the simulator on its own host (the baseline); medians of the batches timed
+/// in turn for `args.seconds` each way.
+fn delayed_solves(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) -> Result<()> {
+    let tag = std::process::id();
+    let (host_e, host_f) = (format!("bench-e-{tag}"), format!("bench-f-{tag}"));
+    let (relay_port, export_port) = (free_port()?, free_port()?);
+    let delay = Duration::from_millis(args.delay_ms);
+    relay(relay_port, export_port, delay)?;
+    let (hosts, ports) = ((&*host_e, &*host_f), (export_port, relay_port));
+    bridged(started, Carried::Simulator, hosts, ports)?;
+    let transport = bench_transport();
+    let open = |host: &str, label: &str| {
+        RpcClient::<SolveRequest, SolveResponse>::create(
+            node,
+            &services::solve(host),
+            label,
+            &transport,
+        )
+    };
+    let (local, remote) = (
+        open(&host_f, "simulator")?,
+        open(&host_e, "simulator (bridged)")?,
+    );
+    let (mut rng, mut next) = (SplitMix64::new(7), 0);
+    for client in [&local, &remote] {
+        time_batch(node, client, &solve_batch(&mut rng, &mut next, 1)?)?;
+    }
+    let (mut local_s, mut remote_s) = (Vec::new(), Vec::new());
+    let t = Instant::now();
+    while local_s.is_empty() || t.elapsed().as_secs_f64() < 2.0 * args.seconds {
+        for (client, times) in [(&local, &mut local_s), (&remote, &mut remote_s)] {
+            times.push(time_batch(
+                node,
+                client,
+                &solve_batch(&mut rng, &mut next, args.solves)?,
+            )?);
+        }
+    }
+    let median = |times: &mut Vec<f64>| {
+        times.sort_by(f64::total_cmp);
+        percentile(times, 0.5)
+    };
+    let (local_s, remote_s) = (median(&mut local_s), median(&mut remote_s));
+    let n = args.solves as f64;
+    println!(
+        "\nsolves per batch of {} (the puller, random weights), {} ms added each way; medians",
+        args.solves, args.delay_ms
+    );
+    println!(
+        "on the simulator's host (baseline): {:>9.1} ms  ({:>6.0}/s)",
+        local_s * 1e3,
+        n / local_s
+    );
+    println!(
+        "across the bridges:                 {:>9.1} ms  ({:>6.0}/s, {:.1}x the baseline's time; {} in flight)",
+        remote_s * 1e3,
+        n / remote_s,
+        remote_s / local_s,
+        SolveRequest::IN_FLIGHT
     );
     Ok(())
 }

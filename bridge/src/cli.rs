@@ -86,6 +86,10 @@ pub struct BenchArgs {
     /// Seconds per throughput measurement, 0.1 to 3600.
     #[arg(long, default_value_t = 3.0, value_parser = |s: &str| parse_seconds(s, 0.1, 3600.0))]
     pub seconds: f64,
+    /// Solves per batch for the remote simulator's run, as a learner asks them (`split` with no
+    /// sign known asks 1000 a question).
+    #[arg(long, default_value_t = 1000, value_parser = |s: &str| parse_count(s, 1_000_000))]
+    pub solves: usize,
 }
 
 /// Flags of the hidden `irle-bridge echo`.

@@ -10,7 +10,7 @@ use crate::node::{
 };
 use crate::settings::{Transport, WaitSettings};
 use crate::wake_words::{End, WakeWords};
-use crate::{Ipc, MAX_IN_FLIGHT, monitors, termination, work};
+use crate::{Ipc, monitors, termination, work};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -155,7 +155,7 @@ where
         })
     }
 
-    /// Sends every request (up to [`MAX_IN_FLIGHT`] at once), notifies the server once per wave,
+    /// Sends every request (up to [`Routed::IN_FLIGHT`] at once), notifies the server once per wave,
     /// and returns the responses in request order. Waits for a server first if there is none;
     /// requests lost with a server that went away are sent again when one is back. After
     /// sending it polls for a short spin (`settings.spin`), then blocks on the wake-up event.
@@ -165,12 +165,12 @@ where
         while responses.iter().any(Option::is_none) {
             self.wait_for_server(node, &mut clock)?;
             let port = self.port.borrow();
-            let mut pending = Vec::with_capacity(requests.len().min(MAX_IN_FLIGHT));
+            let mut pending = Vec::with_capacity(requests.len().min(Req::IN_FLIGHT));
             for (index, request) in requests
                 .iter()
                 .enumerate()
                 .filter(|(i, _)| responses[*i].is_none())
-                .take(MAX_IN_FLIGHT)
+                .take(Req::IN_FLIGHT)
             {
                 let mut request = *request;
                 request.set_reply_to(self.token);
@@ -656,7 +656,7 @@ struct Port<S: Service, Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopy
 
 impl<
     S: Service,
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 > Port<S, Req, Resp>
 {

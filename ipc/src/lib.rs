@@ -65,10 +65,5 @@ pub type Ipc = iceoryx2::service::ipc::Service;
 /// A process's iceoryx2 node: one per process, opened with [`open_node`].
 pub type IpcNode = iceoryx2::node::Node<Ipc>;
 
-/// Requests a client keeps in flight at once (the services' `max_active_requests_per_client`).
-/// Few on purpose: on each response it sends, iceoryx2 0.10's server looks twice at this many
-/// channels of every connected client (`retrieve_returned_chunks`, BENCHMARKS.md §1).
-pub const MAX_IN_FLIGHT: usize = 4;
-
 #[cfg(test)]
 mod tests;

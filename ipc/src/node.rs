@@ -10,6 +10,7 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 use irle_common::services::{self, Limits};
+use irle_common::wire::Routed;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
@@ -113,7 +114,7 @@ pub(crate) fn open_request_response<S: Service, Req, Resp>(
     limits: Limits,
 ) -> Result<Factory<S, Req, Resp>, Error>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let service = service_name(name)?;
@@ -133,7 +134,7 @@ pub(crate) fn open_existing_request_response<S: Service, Req, Resp>(
     limits: Limits,
 ) -> Option<Factory<S, Req, Resp>>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let service = service_name(name).ok()?;
@@ -149,18 +150,18 @@ fn request_response_builder<S: Service, Req, Resp>(
     limits: Limits,
 ) -> iceoryx2::service::builder::request_response::Builder<Req, (), Resp, (), S>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     node.service_builder(service)
         .request_response::<Req, Resp>()
         .max_clients(limits.max_clients)
         // One server at a time (`wait_until_free`); a slot more would cost every
-        // response its channels (see MAX_IN_FLIGHT).
+        // response its channels (see `Routed::IN_FLIGHT`).
         .max_servers(1)
         .max_nodes(limits.max_nodes)
-        .max_active_requests_per_client(crate::MAX_IN_FLIGHT)
-        .max_response_buffer_size(crate::MAX_IN_FLIGHT)
+        .max_active_requests_per_client(Req::IN_FLIGHT)
+        .max_response_buffer_size(Req::IN_FLIGHT)
 }
 
 pub(crate) fn open_event<S: Service>(
@@ -260,7 +261,7 @@ pub fn request_response_exists(name: &str) -> Result<bool, Error> {
 /// Whether some process serves the request-response service `name` right now.
 pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, Error>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     cleanup_dead_nodes(node);

@@ -30,7 +30,7 @@ fn open_lanes<S: Service, Req, Resp>(
     limits: Limits,
 ) -> Vec<ServedLane<S, Req, Resp>>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let (mut lanes, lane_limits) = (Vec::new(), crate::lanes::limits(limits));

@@ -9,6 +9,7 @@ use crate::node::{Factory, open_existing_request_response};
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 use irle_common::services::Limits;
+use irle_common::wire::Routed;
 use std::fmt::Debug;
 use std::time::Instant;
 
@@ -22,7 +23,7 @@ pub(crate) fn servers_cpu_seconds<S: Service, Req, Resp>(
     factory: &Factory<S, Req, Resp>,
 ) -> Option<f64>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let mut total: Option<f64> = None;
@@ -38,7 +39,7 @@ where
 /// Watches whether the servers of one request-response service are working.
 pub struct WorkWatch<Req, Resp>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     factory: Factory<crate::Ipc, Req, Resp>,
@@ -48,7 +49,7 @@ where
 
 impl<Req, Resp> WorkWatch<Req, Resp>
 where
-    Req: Debug + ZeroCopySend + Copy + 'static,
+    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     /// Watches the service `name`; `None` while it does not exist (it is never created here).
