@@ -12,7 +12,7 @@ use irle_bridge::cli::{Args, BenchArgs, BridgeArgs, EchoArgs, Mode};
 use irle_common::cli::CommandLine;
 use irle_common::services;
 use irle_common::wire::{
-    Routed, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
+    SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
 };
 use irle_common::{FeatureExpectations, SplitMix64, Weights};
 use irle_ipc::{self as ipc, RpcClient, Transport, WaitSettings};
@@ -366,10 +366,9 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
     );
     println!("one request in flight (baseline): {sequential:>8.0}/s");
     println!(
-        "{} clients x 16 at a time:       {parallel:>8.0}/s  ({:.1}x; {} in flight per client)",
+        "{} clients x 16 at a time:       {parallel:>8.0}/s  ({:.1}x)",
         args.clients,
-        parallel / sequential.max(1e-9),
-        VerdictRequest::IN_FLIGHT
+        parallel / sequential.max(1e-9)
     );
     Ok(())
 }
@@ -455,11 +454,10 @@ fn delayed_solves(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) 
         n / local_s
     );
     println!(
-        "across the bridges:                 {:>9.1} ms  ({:>6.0}/s, {:.1}x the baseline's time; {} in flight)",
+        "across the bridges:                 {:>9.1} ms  ({:>6.0}/s, {:.1}x the baseline's time)",
         remote_s * 1e3,
         n / remote_s,
-        remote_s / local_s,
-        SolveRequest::IN_FLIGHT
+        remote_s / local_s
     );
     Ok(())
 }

@@ -21,7 +21,8 @@ fn cache_key<Req: Message + Routed>(request: &Req) -> Vec<u8> {
 
 /// Cached answers kept for repeated requests.
 const CACHE: usize = 65_536;
-/// Requests passed to the local service at once.
+/// Requests passed to the local service at once (a learner's window of 64 arrives as a few
+/// batches; each is answered in microseconds by a simulator here).
 const BATCH: usize = 16;
 
 /// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in

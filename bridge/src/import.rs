@@ -66,7 +66,8 @@ where
     Resp: Message + Debug + ZeroCopySend + 'static,
 {
     let session = open_session(args)?;
-    let transport = args.service.transport();
+    let mut transport = args.service.transport();
+    transport.server.lane_window = Some(crate::WINDOW);
     let server = RpcServer::<Req, Resp>::create(node, local, &transport)?;
     tracing::info!("serving {local} from {key} on the other host");
     let mut reporter = Reporter {

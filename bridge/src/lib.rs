@@ -29,6 +29,11 @@ pub mod status;
 #[cfg(feature = "engine")]
 pub use error::Error;
 
+/// Requests a learner keeps in flight on the importing bridge's lanes: each answer is a round
+/// trip away, so a learner gets this many per round trip (a local service allows
+/// `irle_ipc::MAX_IN_FLIGHT`, 4).
+pub const WINDOW: usize = 64;
+
 #[cfg(feature = "engine")]
 use irle_common::wire::{SolveRequest, SolveResponse, VerdictRequest, VerdictResponse};
 

@@ -7,7 +7,6 @@
 
 use crate::Error;
 use irle_common::services::{self, Limits};
-use irle_common::wire::Routed;
 use irle_ipc::{Declaration, IpcNode, WorkWatch, ZeroCopySend};
 use std::fmt::Debug;
 use std::sync::Arc;
@@ -78,7 +77,7 @@ impl Status {
         limits: Limits,
     ) -> Result<Self, Error>
     where
-        Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+        Req: Debug + ZeroCopySend + Copy + 'static,
         Resp: Debug + ZeroCopySend + Copy + 'static,
     {
         let working = Arc::new(AtomicBool::new(false));

@@ -780,15 +780,8 @@ impl Progress {
     }
 }
 
-/// A request of a request-response service: how its server wakes only the client that sent
-/// it, and how many a client keeps in flight.
+/// A request whose server should wake only the client that sent it.
 pub trait Routed {
-    /// Requests a client keeps in flight at once (the service's `max_active_requests_per_client`
-    /// and `max_response_buffer_size`). Few where answers are cheap: on each response it sends,
-    /// iceoryx2 0.10's server looks twice at this many channels of every client (BENCHMARKS.md
-    /// §1). Every process must agree, so it is fixed by the request's type.
-    const IN_FLIGHT: usize;
-
     /// The client's wake-up token (0: none).
     fn reply_to(&self) -> u64;
     /// Sets the client's wake-up token.
@@ -796,7 +789,6 @@ pub trait Routed {
 }
 
 impl Routed for SolveRequest {
-    const IN_FLIGHT: usize = 4;
     fn reply_to(&self) -> u64 {
         self.reply_to
     }
@@ -806,7 +798,6 @@ impl Routed for SolveRequest {
 }
 
 impl Routed for AdvantageRequest {
-    const IN_FLIGHT: usize = 4;
     fn reply_to(&self) -> u64 {
         self.solve.reply_to
     }
@@ -816,7 +807,6 @@ impl Routed for AdvantageRequest {
 }
 
 impl Routed for VerdictRequest {
-    const IN_FLIGHT: usize = 4;
     fn reply_to(&self) -> u64 {
         self.reply_to
     }

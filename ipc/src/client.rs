@@ -10,7 +10,7 @@ use crate::node::{
 };
 use crate::settings::{Transport, WaitSettings};
 use crate::wake_words::{End, WakeWords};
-use crate::{Ipc, monitors, termination, work};
+use crate::{Ipc, MAX_IN_FLIGHT, monitors, termination, work};
 use iceoryx2::port::client::Client;
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
@@ -79,7 +79,7 @@ where
         transport: &Transport,
     ) -> Result<Self, Error> {
         let (limits, settings) = (transport.limits, transport.wait);
-        let main = open_request_response::<S, Req, Resp>(node, name, limits)?;
+        let main = open_request_response::<S, Req, Resp>(node, name, limits, MAX_IN_FLIGHT)?;
         let requests = try_ipc!(
             open_event(node, &services::requests_event(name), limits)?
                 .notifier_builder()
@@ -155,7 +155,8 @@ where
         })
     }
 
-    /// Sends every request (up to [`Routed::IN_FLIGHT`] at once), notifies the server once per wave,
+    /// Sends every request (as many at once as the service allows: [`MAX_IN_FLIGHT`], or more
+    /// on a bridge's lane), notifies the server once per wave,
     /// and returns the responses in request order. Waits for a server first if there is none;
     /// requests lost with a server that went away are sent again when one is back. After
     /// sending it polls for a short spin (`settings.spin`), then blocks on the wake-up event.
@@ -165,12 +166,12 @@ where
         while responses.iter().any(Option::is_none) {
             self.wait_for_server(node, &mut clock)?;
             let port = self.port.borrow();
-            let mut pending = Vec::with_capacity(requests.len().min(Req::IN_FLIGHT));
+            let mut pending = Vec::with_capacity(requests.len().min(port.window));
             for (index, request) in requests
                 .iter()
                 .enumerate()
                 .filter(|(i, _)| responses[*i].is_none())
-                .take(Req::IN_FLIGHT)
+                .take(port.window)
             {
                 let mut request = *request;
                 request.set_reply_to(self.token);
@@ -652,11 +653,13 @@ struct Port<S: Service, Req: Debug + ZeroCopySend + Copy, Resp: Debug + ZeroCopy
     name: String,
     factory: Factory<S, Req, Resp>,
     client: Client<S, Req, (), Resp, ()>,
+    /// Requests it keeps in flight at once: what its service allows (a lane may allow more).
+    window: usize,
 }
 
 impl<
     S: Service,
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 > Port<S, Req, Resp>
 {
@@ -666,10 +669,15 @@ impl<
             factory.client_builder().create(),
             "creating a client of {name}"
         );
+        let window = factory
+            .static_config()
+            .max_active_requests_per_client()
+            .max(1);
         Ok(Self {
             name: name.to_string(),
             factory: factory.clone(),
             client,
+            window,
         })
     }
 

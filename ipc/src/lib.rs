@@ -65,5 +65,12 @@ pub type Ipc = iceoryx2::service::ipc::Service;
 /// A process's iceoryx2 node: one per process, opened with [`open_node`].
 pub type IpcNode = iceoryx2::node::Node<Ipc>;
 
+/// Requests a client keeps in flight at once on a documented service (its
+/// `max_active_requests_per_client`, which every process must agree on). Few on purpose: on
+/// each response it sends, iceoryx2 0.10's server looks twice at this many channels of every
+/// connected client (`retrieve_returned_chunks`, BENCHMARKS.md §1). A server's lanes may allow
+/// more ([`ServerSettings::lane_window`]); a client keeps what the service it asks on allows.
+pub const MAX_IN_FLIGHT: usize = 4;
+
 #[cfg(test)]
 mod tests;

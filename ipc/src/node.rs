@@ -10,7 +10,6 @@ use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 use iceoryx2::service::port_factory::request_response::PortFactory as RequestResponseFactory;
 use irle_common::services::{self, Limits};
-use irle_common::wire::Routed;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
@@ -108,13 +107,16 @@ pub(crate) fn open_repairing<S: Service, T, E: std::error::Error + Send + Sync +
 
 pub(crate) type Factory<S, Req, Resp> = RequestResponseFactory<S, Req, (), Resp, ()>;
 
+/// Opens (or creates) the request-response service `name`; a service created here lets a
+/// client keep `window` requests in flight (an existing one must allow at least that many).
 pub(crate) fn open_request_response<S: Service, Req, Resp>(
     node: &Node<S>,
     name: &str,
     limits: Limits,
+    window: usize,
 ) -> Result<Factory<S, Req, Resp>, Error>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let service = service_name(name)?;
@@ -123,7 +125,10 @@ where
         name,
         MessagingPattern::RequestResponse,
         "opening request-response service",
-        || request_response_builder::<S, Req, Resp>(node, &service, limits).open_or_create(),
+        || {
+            request_response_builder::<S, Req, Resp>(node, &service, limits, window)
+                .open_or_create()
+        },
     )
 }
 
@@ -134,34 +139,37 @@ pub(crate) fn open_existing_request_response<S: Service, Req, Resp>(
     limits: Limits,
 ) -> Option<Factory<S, Req, Resp>>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let service = service_name(name).ok()?;
-    request_response_builder::<S, Req, Resp>(node, &service, limits)
+    request_response_builder::<S, Req, Resp>(node, &service, limits, crate::MAX_IN_FLIGHT)
         .open()
         .ok()
 }
 
-/// The builder of a request-response service with irle's settings.
+/// The builder of a request-response service with irle's settings, `window` requests in
+/// flight per client. Each request has one response, so the response buffer stays at the
+/// documented services' size: a server's shared memory grows with window times buffer.
 fn request_response_builder<S: Service, Req, Resp>(
     node: &Node<S>,
     service: &ServiceName,
     limits: Limits,
+    window: usize,
 ) -> iceoryx2::service::builder::request_response::Builder<Req, (), Resp, (), S>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     node.service_builder(service)
         .request_response::<Req, Resp>()
         .max_clients(limits.max_clients)
         // One server at a time (`wait_until_free`); a slot more would cost every
-        // response its channels (see `Routed::IN_FLIGHT`).
+        // response its channels (see MAX_IN_FLIGHT).
         .max_servers(1)
         .max_nodes(limits.max_nodes)
-        .max_active_requests_per_client(Req::IN_FLIGHT)
-        .max_response_buffer_size(Req::IN_FLIGHT)
+        .max_active_requests_per_client(window)
+        .max_response_buffer_size(crate::MAX_IN_FLIGHT)
 }
 
 pub(crate) fn open_event<S: Service>(
@@ -261,7 +269,7 @@ pub fn request_response_exists(name: &str) -> Result<bool, Error> {
 /// Whether some process serves the request-response service `name` right now.
 pub fn is_served<Req, Resp>(node: &IpcNode, name: &str, limits: Limits) -> Result<bool, Error>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     cleanup_dead_nodes(node);
@@ -276,7 +284,8 @@ where
     if !exists {
         return Ok(false);
     }
-    let factory = open_request_response::<Ipc, Req, Resp>(node, name, limits)?;
+    let factory =
+        open_request_response::<Ipc, Req, Resp>(node, name, limits, crate::MAX_IN_FLIGHT)?;
     Ok(factory.dynamic_config().number_of_servers() > 0)
 }
 

@@ -10,7 +10,7 @@ use crate::node::{
 };
 use crate::settings::{ServerSettings, Transport};
 use crate::wake_words::{self, End, WakeWords};
-use crate::{Ipc, termination};
+use crate::{Ipc, MAX_IN_FLIGHT, termination};
 use iceoryx2::active_request::ActiveRequest;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -22,22 +22,24 @@ use irle_common::wire::Routed;
 use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
-/// Opens the lanes of the service `name` (see `lanes`) and a server port of each; a lane that
-/// cannot be had is left out (its clients then use `name` itself).
+/// Opens the lanes of the service `name` (see `lanes`), `window` requests in flight per
+/// client, and a server port of each; a lane that cannot be had is left out (its clients then
+/// use `name` itself).
 fn open_lanes<S: Service, Req, Resp>(
     node: &Node<S>,
     name: &str,
     limits: Limits,
+    window: usize,
 ) -> Vec<ServedLane<S, Req, Resp>>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let (mut lanes, lane_limits) = (Vec::new(), crate::lanes::limits(limits));
     for index in 0..crate::lanes::count(limits) {
         let lane = crate::lanes::name(name, index);
-        let opened =
-            open_request_response::<S, Req, Resp>(node, &lane, lane_limits).and_then(|factory| {
+        let opened = open_request_response::<S, Req, Resp>(node, &lane, lane_limits, window)
+            .and_then(|factory| {
                 let port = try_ipc!(
                     factory.server_builder().create(),
                     "creating a server of {lane}"
@@ -126,7 +128,7 @@ where
     /// Opens (or creates) the service `name` and its events, and becomes a server of it.
     pub fn create(node: &Node<S>, name: &str, transport: &Transport) -> Result<Self, Error> {
         let (limits, settings) = (transport.limits, transport.server);
-        let factory = open_request_response::<S, Req, Resp>(node, name, limits)?;
+        let factory = open_request_response::<S, Req, Resp>(node, name, limits, MAX_IN_FLIGHT)?;
         wait_until_free(node, name, || {
             factory.dynamic_config().number_of_servers() > 0
         })?;
@@ -136,7 +138,8 @@ where
         );
         let mut ports = vec![(factory, server)];
         if settings.lanes {
-            ports.extend(open_lanes::<S, Req, Resp>(node, name, limits));
+            let window = settings.lane_window.unwrap_or(0).max(MAX_IN_FLIGHT);
+            ports.extend(open_lanes::<S, Req, Resp>(node, name, limits, window));
         }
         let requests = try_ipc!(
             open_event(node, &services::requests_event(name), limits)?

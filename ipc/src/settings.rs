@@ -139,6 +139,7 @@ impl ServiceArgs {
                 spin: Duration::from_micros(self.server_spin_us),
                 idle_tick: Duration::from_millis(self.idle_tick_ms.max(1)),
                 lanes: self.lanes == Switch::On,
+                lane_window: None,
             },
         }
     }
@@ -194,6 +195,10 @@ pub struct ServerSettings {
     pub idle_tick: Duration,
     /// Whether to answer on the service's lanes too (see `lanes`).
     pub lanes: bool,
+    /// Requests a client may keep in flight on this server's lanes, if more than
+    /// [`crate::MAX_IN_FLIGHT`]: for a server whose answers come from far away (a bridge), since
+    /// a client then gets this many answers per round trip.
+    pub lane_window: Option<usize>,
 }
 
 impl Default for ServerSettings {
@@ -202,6 +207,7 @@ impl Default for ServerSettings {
             spin: Duration::from_micros(100),
             idle_tick: Duration::from_secs(1),
             lanes: true,
+            lane_window: None,
         }
     }
 }

@@ -216,3 +216,77 @@ pub(crate) fn holding_child(
     let _ = child.wait();
     None
 }
+
+/// Serves `name` (its lanes `window` requests wide, if given) one request at a time; the first
+/// request of each wave of `wave` (ids 0, `wave`, ...) waits until the rest of its wave has
+/// arrived, for at most a minute. Returns the most requests seen waiting at once, or `None` if
+/// a wave never filled. Request id `u64::MAX` stops it.
+fn serve_in_waves(
+    name: &str,
+    window: Option<usize>,
+    wave: usize,
+    served: &AtomicBool,
+) -> Option<usize> {
+    let node = local_node("server");
+    let mut transport = Transport::default();
+    transport.server.lane_window = window;
+    let server =
+        RpcServer::<SolveRequest, SolveResponse, Local>::create(&node, name, &transport).unwrap();
+    served.store(true, Ordering::SeqCst);
+    let mu = FeatureExpectations::new(vec![0.0, 0.0]).unwrap();
+    let (mut most, mut filled) = (0, true);
+    let pick = |waiting: &[&SolveRequest]| {
+        (0..waiting.len())
+            .min_by_key(|&i| waiting[i].request_id)
+            .unwrap_or(0)
+    };
+    server
+        .serve_queued(&node, pick, |request, waiting| {
+            let started = std::time::Instant::now();
+            let mut others = waiting().len();
+            let first_of_wave = request.request_id.is_multiple_of(wave as u64);
+            while first_of_wave && others + 1 < wave && started.elapsed().as_secs() < 60 {
+                std::thread::sleep(Duration::from_millis(1));
+                others = waiting().len();
+            }
+            most = most.max(others + 1);
+            filled &= !first_of_wave || others + 1 >= wave;
+            let answer = SolveResponse::ok(request.request_id, &[0], &mu, 0.0, 1, false);
+            (request.request_id != u64::MAX && filled).then_some(answer)
+        })
+        .unwrap();
+    filled.then_some(most)
+}
+
+#[test]
+fn a_client_keeps_as_many_requests_in_flight_as_its_lane_allows() {
+    for (window, wave, name) in [
+        (None, 4, "test/rpc/narrow"),
+        (Some(16), 16, "test/rpc/wide"),
+    ] {
+        let served = AtomicBool::new(false);
+        std::thread::scope(|scope| {
+            let server = scope.spawn(|| serve_in_waves(name, window, wave, &served));
+            until_served(&served);
+            let node = local_node("client");
+            let client = client(&node, name, quick());
+            let requests: Vec<_> = (0..2 * wave as u64).map(request).collect();
+            let answered = client.call_many(&node, &requests);
+            let on = client.asking_on();
+            // The server stops on this one without answering: the call ends at its timeout.
+            let stopper = self::client(
+                &node,
+                name,
+                WaitSettings {
+                    timeout: Duration::from_millis(500),
+                    ..WaitSettings::default()
+                },
+            );
+            let _ = stopper.call(&node, request(u64::MAX));
+            assert_eq!(server.join().unwrap(), Some(wave), "window {window:?}");
+            let ids: Vec<u64> = answered.unwrap().iter().map(|r| r.request_id).collect();
+            assert_eq!(ids, (0..2 * wave as u64).collect::<Vec<_>>());
+            assert!(on.starts_with(&format!("{name}/lane/")), "{on}");
+        });
+    }
+}

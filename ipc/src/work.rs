@@ -9,7 +9,6 @@ use crate::node::{Factory, open_existing_request_response};
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
 use irle_common::services::Limits;
-use irle_common::wire::Routed;
 use std::fmt::Debug;
 use std::time::Instant;
 
@@ -23,7 +22,7 @@ pub(crate) fn servers_cpu_seconds<S: Service, Req, Resp>(
     factory: &Factory<S, Req, Resp>,
 ) -> Option<f64>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     let mut total: Option<f64> = None;
@@ -39,7 +38,7 @@ where
 /// Watches whether the servers of one request-response service are working.
 pub struct WorkWatch<Req, Resp>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     factory: Factory<crate::Ipc, Req, Resp>,
@@ -49,7 +48,7 @@ where
 
 impl<Req, Resp> WorkWatch<Req, Resp>
 where
-    Req: Debug + ZeroCopySend + Copy + Routed + 'static,
+    Req: Debug + ZeroCopySend + Copy + 'static,
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     /// Watches the service `name`; `None` while it does not exist (it is never created here).
