@@ -13,9 +13,12 @@ use crate::harness::{
 use crate::multi_process::{finds_the_walkers_w1_policy, impatient_walker};
 use irle_bridge::cli::{Args as BridgeCommand, BridgeArgs, Mode};
 use irle_common::cli::CommandLine;
+use irle_common::wire::{SolveRequest, SolveResponse};
+use irle_ipc::{RpcClient, RpcServer};
 use irle_launcher::cli::{Command as Subcommand, RemoteArg};
 use std::collections::HashSet;
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 const TIMEOUT: Duration = Duration::from_secs(120);
@@ -588,4 +591,89 @@ fn bridges_with_tls_answer_only_hosts_of_the_same_authority() {
         "a host of another authority got answers: {}",
         processes.all_logs()
     );
+}
+
+/// Serves the solve service of `experiment` in this process, one request at a time: of requests
+/// 1 and 2, whichever comes first is answered at once and the other only once `first_seen` is
+/// set (at most a minute later); request `u64::MAX` stops it. Returns whether `first_seen` came
+/// in time.
+fn answer_one_then_wait(experiment: &str, first_seen: &AtomicBool) -> bool {
+    let node = irle_ipc::open_node("test-judge").unwrap();
+    let name = irle_common::services::solve(experiment);
+    let transport = harness::service(experiment).transport();
+    let server =
+        RpcServer::<SolveRequest, SolveResponse>::create(&node, &name, &transport).unwrap();
+    let mu = irle_common::FeatureExpectations::new(vec![0.0; 3]).unwrap();
+    let (mut in_time, mut answered_one) = (true, false);
+    let serving = server.serve_queued(
+        &node,
+        |_| 0,
+        |request, _| {
+            let started = Instant::now();
+            let waits = [1, 2].contains(&request.request_id) && answered_one;
+            answered_one |= [1, 2].contains(&request.request_id);
+            while waits && !first_seen.load(Ordering::SeqCst) {
+                if started.elapsed() > Duration::from_secs(60) {
+                    in_time = false;
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            let answer = SolveResponse::ok(request.request_id, &[0], &mu, 0.0, 1, false);
+            (request.request_id != u64::MAX).then_some(answer)
+        },
+    );
+    serving.unwrap();
+    in_time
+}
+
+/// The exporting bridge passes each answer on as soon as it is given, not once its batch's last
+/// one is: a server on B answers the second of two requests only after the first answer has
+/// reached A (whichever B gets first). Before, a learner sharing a person with others across hosts waited for the
+/// person's answers to everyone in the bridge's batch.
+#[test]
+fn each_answer_crosses_as_soon_as_it_is_given() {
+    let (host_a, host_b, network) = (unique("each-a"), unique("each-b"), unique("net"));
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut processes = Processes::new("bridge-each");
+    let (exported, imported) = (
+        carry(&host_b, None, Some(&network)),
+        carry(&host_a, None, Some(&network)),
+    );
+    processes.start("export", &mut bridge(export_flags(exported, &endpoint)));
+    processes.start("import", &mut bridge(import_flags(imported, &endpoint)));
+    let node = irle_ipc::open_node("test-learner").unwrap();
+    let open = |host: &str, timeout: Duration| {
+        let mut transport = harness::service(host).transport();
+        transport.wait.timeout = timeout;
+        let service = irle_common::services::solve(host);
+        RpcClient::<SolveRequest, SolveResponse>::create(&node, &service, "B", &transport).unwrap()
+    };
+    // The clients are had before B's server starts, so nothing below can stop the test before
+    // it stops that server.
+    let (client, stopper) = (
+        open(&host_a, TIMEOUT),
+        open(&host_b, Duration::from_millis(500)),
+    );
+    let weights = irle_common::Weights::new(vec![-1.0; 3]).unwrap();
+    let request = |id| SolveRequest::new(id, "learner", "walker", &weights).unwrap();
+    let (first_seen, mut order) = (AtomicBool::new(false), Vec::new());
+    let (warmed, asked, in_time) = std::thread::scope(|scope| {
+        let server = scope.spawn(|| answer_one_then_wait(&host_b, &first_seen));
+        // Once the link carries a first answer, the two requests reach B's bridge together.
+        let warmed = client.call(&node, request(0));
+        let asked = warmed.is_ok().then(|| {
+            client.call_each(&node, &[request(1), request(2)], |_, response| {
+                order.push(response.request_id);
+                first_seen.store(true, Ordering::SeqCst);
+            })
+        });
+        let _ = stopper.call(&node, request(u64::MAX));
+        (warmed, asked, server.join().unwrap())
+    });
+    warmed.unwrap();
+    asked.unwrap().unwrap();
+    assert!(in_time, "the first answer waited for the second");
+    order.sort_unstable();
+    assert_eq!(order, [1, 2]);
 }

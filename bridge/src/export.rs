@@ -25,6 +25,37 @@ const CACHE: usize = 65_536;
 /// batches; each is answered in microseconds by a simulator here).
 const BATCH: usize = 16;
 
+/// Asks the local service every request of `to_ask` and replies to each query as soon as its
+/// answer comes (a person's first answer does not wait for the batch's last), caching it.
+fn ask<Req, Resp>(
+    client: &RpcClient<Req, Resp>,
+    node: &IpcNode,
+    to_ask: Vec<(zenoh::query::Query, Req, Vec<u8>)>,
+    answered: &mut HashMap<Vec<u8>, Vec<u8>>,
+    peer: &str,
+) where
+    Req: Message + Routed + Debug + ZeroCopySend + 'static,
+    Resp: Message + Debug + ZeroCopySend + 'static,
+{
+    let requests: Vec<Req> = to_ask.iter().map(|(_, request, _)| *request).collect();
+    let mut replied = vec![false; to_ask.len()];
+    let outcome = client.call_each(node, &requests, |index, response| {
+        let (query, _, cache) = &to_ask[index];
+        let reply = message_bytes(response).to_vec();
+        let _ = query.reply(query.key_expr().clone(), reply.clone()).wait();
+        answered.insert(cache.clone(), reply);
+        replied[index] = true;
+    });
+    if let Err(error) = outcome {
+        tracing::warn!("{peer} could not answer: {error}");
+        for ((query, _, _), _) in to_ask.iter().zip(&replied).filter(|(_, done)| !**done) {
+            let _ = query
+                .reply_err(format!("{peer} could not answer: {error}"))
+                .wait();
+        }
+    }
+}
+
 /// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in
 /// messages), repeated requests from a cache, until a termination signal. It also says whether
 /// a person answers the service and whether its servers are working ([`crate::status`]); for
@@ -98,27 +129,10 @@ where
         if to_ask.is_empty() {
             continue;
         }
-        let requests: Vec<Req> = to_ask.iter().map(|(_, r, _)| *r).collect();
-        match client.call_many(node, &requests) {
-            Ok(responses) => {
-                if answered.len() + responses.len() > CACHE {
-                    answered.clear();
-                }
-                for ((query, _, cache), response) in to_ask.into_iter().zip(responses) {
-                    let reply = message_bytes(&response).to_vec();
-                    answered.insert(cache, reply.clone());
-                    let _ = query.reply(query.key_expr().clone(), reply).wait();
-                }
-            }
-            Err(error) => {
-                tracing::warn!("{peer} could not answer: {error}");
-                for (query, _, _) in to_ask {
-                    let _ = query
-                        .reply_err(format!("{peer} could not answer: {error}"))
-                        .wait();
-                }
-            }
+        if answered.len() + to_ask.len() > CACHE {
+            answered.clear();
         }
+        ask(&client, node, to_ask, &mut answered, peer);
     }
     tracing::info!("stopped");
     Ok(())

@@ -155,12 +155,28 @@ where
         })
     }
 
-    /// Sends every request (as many at once as the service allows: [`MAX_IN_FLIGHT`], or more
-    /// on a bridge's lane), notifies the server once per wave,
-    /// and returns the responses in request order. Waits for a server first if there is none;
-    /// requests lost with a server that went away are sent again when one is back. After
-    /// sending it polls for a short spin (`settings.spin`), then blocks on the wake-up event.
+    /// Sends every request and returns the responses in request order; see
+    /// [`RpcClient::call_each`].
     pub fn call_many(&self, node: &Node<S>, requests: &[Req]) -> Result<Vec<Resp>, Error> {
+        let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
+        self.call_each(node, requests, |index, response| {
+            responses[index] = Some(*response)
+        })?;
+        Ok(responses.into_iter().flatten().collect())
+    }
+
+    /// Sends every request (as many at once as the service allows: [`MAX_IN_FLIGHT`], or more
+    /// on a bridge's lane), notifies the server once per wave, and gives each response to
+    /// `each` with its request's index as soon as it comes (a bridge passes it on at once).
+    /// Waits for a server first if there is none; requests lost with a server that went away
+    /// are sent again when one is back. After sending it polls for a short spin
+    /// (`settings.spin`), then blocks on the wake-up event.
+    pub fn call_each(
+        &self,
+        node: &Node<S>,
+        requests: &[Req],
+        mut each: impl FnMut(usize, &Resp),
+    ) -> Result<(), Error> {
         let mut clock = WaitClock::new(&self.settings);
         let mut responses: Vec<Option<Resp>> = vec![None; requests.len()];
         while responses.iter().any(Option::is_none) {
@@ -185,9 +201,13 @@ where
                 try_ipc!(self.requests.notify(), "notifying {}/requests", self.name);
             }
             drop(port);
-            self.collect(node, &pending, &mut responses, &mut clock)?;
+            let mut answers = Answers {
+                responses: &mut responses,
+                each: &mut each,
+            };
+            self.collect(node, &pending, &mut answers, &mut clock)?;
         }
-        Ok(responses.into_iter().flatten().collect())
+        Ok(())
     }
 
     /// How long to poll for an answer before blocking: `limit`, unless recent answers took
@@ -315,7 +335,7 @@ where
         &self,
         node: &Node<S>,
         pending: &[(usize, PendingResponse<S, Req, Resp>)],
-        responses: &mut [Option<Resp>],
+        answers: &mut Answers<'_, Resp>,
         clock: &mut WaitClock,
     ) -> Result<(), Error> {
         let sent = Instant::now();
@@ -329,19 +349,19 @@ where
         let mut slept = false;
         loop {
             for (index, response) in pending {
-                if responses[*index].is_none()
+                if answers.responses[*index].is_none()
                     && let Some(answer) = try_ipc!(response.receive(), "receiving on {}", self.name)
                 {
-                    responses[*index] = Some(*answer.payload());
+                    answers.take(*index, answer.payload());
                     // An answer is progress: the deadline counts from the last one.
                     clock.progress = Instant::now();
                 }
             }
-            if answered(responses) {
+            if answered(answers.responses) {
                 self.answer_time.record(sent.elapsed(), clock.settings.spin);
                 return Ok(());
             }
-            if slept && self.lost_any(node, pending, responses, clock)? {
+            if slept && self.lost_any(node, pending, answers, clock)? {
                 tracing::warn!(
                     "{}: {} went away before answering; asking again when it is back",
                     self.label,
@@ -349,7 +369,7 @@ where
                 );
                 return Ok(());
             }
-            if answered(responses) {
+            if answered(answers.responses) {
                 return Ok(());
             }
             if Instant::now() < spin_until {
@@ -398,7 +418,7 @@ where
         &self,
         node: &Node<S>,
         pending: &[(usize, PendingResponse<S, Req, Resp>)],
-        responses: &mut [Option<Resp>],
+        answers: &mut Answers<'_, Resp>,
         clock: &mut WaitClock,
     ) -> Result<bool, Error> {
         // Dead servers are only noticed once someone cleans up after them: looked for among
@@ -409,9 +429,9 @@ where
         }
         let mut lost = false;
         for (index, response) in pending {
-            if responses[*index].is_none() && !response.is_connected() {
+            if answers.responses[*index].is_none() && !response.is_connected() {
                 match try_ipc!(response.receive(), "receiving on {}", self.name) {
-                    Some(answer) => responses[*index] = Some(*answer.payload()),
+                    Some(answer) => answers.take(*index, answer.payload()),
                     None => lost = true,
                 }
             }
@@ -645,6 +665,20 @@ impl AnswerTime {
     /// The recent typical wait.
     fn typical(&self) -> Duration {
         Duration::from_nanos(self.nanos.get())
+    }
+}
+
+/// The responses of one call so far, and who is given each as it comes.
+struct Answers<'a, Resp> {
+    responses: &'a mut [Option<Resp>],
+    each: &'a mut dyn FnMut(usize, &Resp),
+}
+
+impl<Resp: Copy> Answers<'_, Resp> {
+    /// Keeps the response to request `index` and gives it on.
+    fn take(&mut self, index: usize, response: &Resp) {
+        self.responses[index] = Some(*response);
+        (self.each)(index, response);
     }
 }
 

@@ -217,6 +217,23 @@ pub(crate) fn holding_child(
     None
 }
 
+/// The waiting request with the lowest id.
+fn lowest_id(waiting: &[&SolveRequest]) -> usize {
+    (0..waiting.len())
+        .min_by_key(|&i| waiting[i].request_id)
+        .unwrap_or(0)
+}
+
+/// Sends request id `u64::MAX`, on which the test servers below stop without answering, so the
+/// call ends at its half-second timeout.
+fn stop_with_the_last_id(node: &Node<Local>, name: &str) {
+    let settings = WaitSettings {
+        timeout: Duration::from_millis(500),
+        ..WaitSettings::default()
+    };
+    let _ = client(node, name, settings).call(node, request(u64::MAX));
+}
+
 /// Serves `name` (its lanes `window` requests wide, if given) one request at a time; the first
 /// request of each wave of `wave` (ids 0, `wave`, ...) waits until the rest of its wave has
 /// arrived, for at most a minute. Returns the most requests seen waiting at once, or `None` if
@@ -235,13 +252,8 @@ fn serve_in_waves(
     served.store(true, Ordering::SeqCst);
     let mu = FeatureExpectations::new(vec![0.0, 0.0]).unwrap();
     let (mut most, mut filled) = (0, true);
-    let pick = |waiting: &[&SolveRequest]| {
-        (0..waiting.len())
-            .min_by_key(|&i| waiting[i].request_id)
-            .unwrap_or(0)
-    };
     server
-        .serve_queued(&node, pick, |request, waiting| {
+        .serve_queued(&node, lowest_id, |request, waiting| {
             let started = std::time::Instant::now();
             let mut others = waiting().len();
             let first_of_wave = request.request_id.is_multiple_of(wave as u64);
@@ -273,20 +285,62 @@ fn a_client_keeps_as_many_requests_in_flight_as_its_lane_allows() {
             let requests: Vec<_> = (0..2 * wave as u64).map(request).collect();
             let answered = client.call_many(&node, &requests);
             let on = client.asking_on();
-            // The server stops on this one without answering: the call ends at its timeout.
-            let stopper = self::client(
-                &node,
-                name,
-                WaitSettings {
-                    timeout: Duration::from_millis(500),
-                    ..WaitSettings::default()
-                },
-            );
-            let _ = stopper.call(&node, request(u64::MAX));
+            stop_with_the_last_id(&node, name);
             assert_eq!(server.join().unwrap(), Some(wave), "window {window:?}");
             let ids: Vec<u64> = answered.unwrap().iter().map(|r| r.request_id).collect();
             assert_eq!(ids, (0..2 * wave as u64).collect::<Vec<_>>());
             assert!(on.starts_with(&format!("{name}/lane/")), "{on}");
         });
     }
+}
+
+/// Serves `name` one request at a time, answering request 1 only once `first_seen` is set (at
+/// most a minute later). Returns whether it was set in time. Request id `u64::MAX` stops it.
+fn serve_second_after_first_seen(name: &str, first_seen: &AtomicBool, served: &AtomicBool) -> bool {
+    let node = local_node("server");
+    let server =
+        RpcServer::<SolveRequest, SolveResponse, Local>::create(&node, name, &Transport::default())
+            .unwrap();
+    served.store(true, Ordering::SeqCst);
+    let mu = FeatureExpectations::new(vec![0.0, 0.0]).unwrap();
+    let mut in_time = true;
+    server
+        .serve_queued(&node, lowest_id, |request, _| {
+            let started = std::time::Instant::now();
+            while request.request_id == 1
+                && !first_seen.load(Ordering::SeqCst)
+                && started.elapsed().as_secs() < 60
+            {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            in_time &= request.request_id != 1 || first_seen.load(Ordering::SeqCst);
+            let answer = SolveResponse::ok(request.request_id, &[0], &mu, 0.0, 1, false);
+            (request.request_id != u64::MAX).then_some(answer)
+        })
+        .unwrap();
+    in_time
+}
+
+#[test]
+fn each_answer_is_handed_on_as_soon_as_it_comes() {
+    let name = "test/rpc/each";
+    let (first_seen, served) = (AtomicBool::new(false), AtomicBool::new(false));
+    std::thread::scope(|scope| {
+        let server = scope.spawn(|| serve_second_after_first_seen(name, &first_seen, &served));
+        until_served(&served);
+        let node = local_node("client");
+        let client = client(&node, name, quick());
+        let mut order = Vec::new();
+        let asked = client.call_each(&node, &[request(0), request(1)], |index, response| {
+            order.push((index, response.request_id));
+            first_seen.store(true, Ordering::SeqCst);
+        });
+        stop_with_the_last_id(&node, name);
+        assert!(
+            server.join().unwrap(),
+            "the first answer was held back until the second"
+        );
+        asked.unwrap();
+        assert_eq!(order, [(0, 0), (1, 1)]);
+    });
 }
