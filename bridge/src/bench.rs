@@ -48,6 +48,17 @@ pub fn echo(args: &EchoArgs) -> Result<()> {
 /// Children killed on drop.
 struct Started(Vec<Child>);
 
+impl Started {
+    /// The CPU seconds this process and every child have used so far (the CPU per unit of work
+    /// is the difference over a phase, divided by its work).
+    fn cpu_seconds(&self) -> f64 {
+        std::iter::once(std::process::id())
+            .chain(self.0.iter().map(Child::id))
+            .filter_map(ipc::process_cpu_seconds)
+            .sum()
+    }
+}
+
 impl Drop for Started {
     fn drop(&mut self) {
         for child in &mut self.0 {
@@ -332,7 +343,7 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
         one += 1;
     }
     let sequential = one as f64 / t.elapsed().as_secs_f64();
-    let t = Instant::now();
+    let (t, cpu) = (Instant::now(), started.cpu_seconds());
     let workers: Vec<_> = (0..args.clients)
         .map(|c| {
             let service = service.clone();
@@ -360,15 +371,17 @@ fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNo
             .map_err(|_| anyhow!("a client thread panicked"))??;
     }
     let parallel = total as f64 / t.elapsed().as_secs_f64();
+    let cpu_per_verdict = (started.cpu_seconds() - cpu) / total.max(1) as f64;
     println!(
         "\nverdicts per second across the bridges with {} ms added each way by a relay",
         args.delay_ms
     );
     println!("one request in flight (baseline): {sequential:>8.0}/s");
     println!(
-        "{} clients x 16 at a time:       {parallel:>8.0}/s  ({:.1}x)",
+        "{} clients x 16 at a time:       {parallel:>8.0}/s  ({:.1}x; CPU of every process {:.1} us per verdict)",
         args.clients,
-        parallel / sequential.max(1e-9)
+        parallel / sequential.max(1e-9),
+        cpu_per_verdict * 1e6
     );
     Ok(())
 }
@@ -384,40 +397,41 @@ fn solve_batch(rng: &mut SplitMix64, next: &mut u64, count: usize) -> Result<Vec
         .collect()
 }
 
-/// Seconds `client` takes to solve `batch`, every solve checked.
+/// Seconds `client` takes to solve `batch`, every solve checked, and the CPU seconds of every
+/// process meanwhile.
 fn time_batch(
     node: &ipc::IpcNode,
+    started: &Started,
     client: &RpcClient<SolveRequest, SolveResponse>,
     batch: &[SolveRequest],
-) -> Result<f64> {
-    let t = Instant::now();
+) -> Result<(f64, f64)> {
+    let (t, cpu) = (Instant::now(), started.cpu_seconds());
     for response in client.call_many(node, batch)? {
         response
             .decode()
             .map_err(|e| anyhow!("a solve failed: {e}"))?;
     }
-    Ok(t.elapsed().as_secs_f64())
+    Ok((t.elapsed().as_secs_f64(), started.cpu_seconds() - cpu))
 }
 
 /// A learner's batch of solves across the bridges behind a delaying relay, against the same
 /// batch asked of the simulator on its own host (the baseline); medians of the batches timed
-/// in turn for `args.seconds` each way.
+/// in turn for `args.seconds` each way, and the CPU of every process per solve.
 fn delayed_solves(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) -> Result<()> {
     let tag = std::process::id();
     let (host_e, host_f) = (format!("bench-e-{tag}"), format!("bench-f-{tag}"));
     let (relay_port, export_port) = (free_port()?, free_port()?);
-    let delay = Duration::from_millis(args.delay_ms);
-    relay(relay_port, export_port, delay)?;
+    relay(
+        relay_port,
+        export_port,
+        Duration::from_millis(args.delay_ms),
+    )?;
     let (hosts, ports) = ((&*host_e, &*host_f), (export_port, relay_port));
     bridged(started, Carried::Simulator, hosts, ports)?;
     let transport = bench_transport();
     let open = |host: &str, label: &str| {
-        RpcClient::<SolveRequest, SolveResponse>::create(
-            node,
-            &services::solve(host),
-            label,
-            &transport,
-        )
+        let service = services::solve(host);
+        RpcClient::<SolveRequest, SolveResponse>::create(node, &service, label, &transport)
     };
     let (local, remote) = (
         open(&host_f, "simulator")?,
@@ -425,36 +439,36 @@ fn delayed_solves(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) 
     );
     let (mut rng, mut next) = (SplitMix64::new(7), 0);
     for client in [&local, &remote] {
-        time_batch(node, client, &solve_batch(&mut rng, &mut next, 1)?)?;
+        time_batch(node, started, client, &solve_batch(&mut rng, &mut next, 1)?)?;
     }
-    let (mut local_s, mut remote_s) = (Vec::new(), Vec::new());
+    // Seconds per batch, and CPU seconds in all, on the simulator's host and across.
+    let mut runs = [(Vec::new(), 0.0), (Vec::new(), 0.0)];
     let t = Instant::now();
-    while local_s.is_empty() || t.elapsed().as_secs_f64() < 2.0 * args.seconds {
-        for (client, times) in [(&local, &mut local_s), (&remote, &mut remote_s)] {
-            times.push(time_batch(
-                node,
-                client,
-                &solve_batch(&mut rng, &mut next, args.solves)?,
-            )?);
+    while runs[0].0.is_empty() || t.elapsed().as_secs_f64() < 2.0 * args.seconds {
+        for (client, (times, cpu)) in [&local, &remote].into_iter().zip(&mut runs) {
+            let batch = solve_batch(&mut rng, &mut next, args.solves)?;
+            let (seconds, used) = time_batch(node, started, client, &batch)?;
+            times.push(seconds);
+            *cpu += used;
         }
     }
-    let median = |times: &mut Vec<f64>| {
-        times.sort_by(f64::total_cmp);
-        percentile(times, 0.5)
-    };
-    let (local_s, remote_s) = (median(&mut local_s), median(&mut remote_s));
     let n = args.solves as f64;
+    let [(local_s, local_cpu), (remote_s, remote_cpu)] = runs.map(|(mut times, cpu)| {
+        let solves = n * times.len() as f64;
+        times.sort_by(f64::total_cmp);
+        (percentile(&times, 0.5), cpu / solves * 1e6)
+    });
     println!(
         "\nsolves per batch of {} (the puller, random weights), {} ms added each way; medians",
         args.solves, args.delay_ms
     );
     println!(
-        "on the simulator's host (baseline): {:>9.1} ms  ({:>6.0}/s)",
+        "on the simulator's host (baseline): {:>9.1} ms  ({:>6.0}/s; CPU of every process {local_cpu:.1} us per solve)",
         local_s * 1e3,
         n / local_s
     );
     println!(
-        "across the bridges:                 {:>9.1} ms  ({:>6.0}/s, {:.1}x the baseline's time)",
+        "across the bridges:                 {:>9.1} ms  ({:>6.0}/s, {:.1}x the baseline's time; CPU {remote_cpu:.1} us per solve)",
         remote_s * 1e3,
         n / remote_s,
         remote_s / local_s

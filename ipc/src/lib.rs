@@ -49,6 +49,7 @@ pub use iceoryx2::prelude::ZeroCopySend;
 
 pub use client::RpcClient;
 pub use error::Error;
+pub use monitors::process_cpu_seconds;
 pub use node::{
     Declaration, IN_USE_GRACE, declare, is_declared, is_served, open_node, pause,
     request_response_exists, wake_server,

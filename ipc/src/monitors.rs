@@ -59,7 +59,21 @@ pub(crate) fn is_node_paused<S: Service>(id: &UniqueNodeId) -> bool {
 /// judge that started its own learner), is left out with its descendants.
 pub(crate) fn node_cpu_seconds<S: Service>(id: &UniqueNodeId) -> Option<f64> {
     let pid = id.pid::<S>().ok()?.value();
-    let ticks = tree_cpu_ticks(pid as u32, &process_table(), std::process::id())?;
+    seconds(tree_cpu_ticks(
+        pid as u32,
+        &process_table(),
+        std::process::id(),
+    )?)
+}
+
+/// The CPU time, user and system, that process `pid` and the children it has waited for have
+/// used so far, in seconds; `None` if it cannot be read (for benchmarks' CPU per unit of work).
+pub fn process_cpu_seconds(pid: u32) -> Option<f64> {
+    seconds(parse_times(pid, &stat_after_name(pid)?)?.ticks)
+}
+
+/// `ticks` of the CPU clock in seconds.
+fn seconds(ticks: u64) -> Option<f64> {
     // SAFETY: sysconf(3) reads a constant of the system.
     let per_second = unsafe { libc::sysconf(libc::_SC_CLK_TCK) };
     (per_second > 0).then(|| ticks as f64 / per_second as f64)
