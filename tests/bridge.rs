@@ -677,3 +677,53 @@ fn each_answer_crosses_as_soon_as_it_is_given() {
     order.sort_unstable();
     assert_eq!(order, [1, 2]);
 }
+
+/// A vertex-free learner whose simulator is on another host certifies its stop exactly, as on
+/// one host, and learns what it learns alone: the bridges carry the simulator's `advantages`
+/// service beside `solve`. Before, only `solve` crossed, and the learner, finding no
+/// advantages on its host, stopped on samples (`certified` false).
+#[test]
+fn a_vertex_free_learner_certifies_exactly_with_its_simulator_on_another_host() {
+    use crate::multi_process::{
+        grid_simulator, hidden_args, many_feature_learner, many_feature_model, many_feature_run,
+        result_weights,
+    };
+    let (host_a, host_b, network) = (unique("pages-a"), unique("pages-b"), unique("net"));
+    let (dir, endpoint) = (
+        TempDir::new("remote-many"),
+        format!("tcp/127.0.0.1:{}", free_port()),
+    );
+    let (path, _, hidden, weights) = many_feature_model(&dir);
+    let mut processes = Processes::new("bridge-pages");
+    let model = format!("grid={}", path.display());
+    processes.start("simulator", &mut grid_simulator(&host_b, &model));
+    let (exported, imported) = (
+        carry(&host_b, None, Some(&network)),
+        carry(&host_a, None, Some(&network)),
+    );
+    processes.start("export", &mut bridge(export_flags(exported, &endpoint)));
+    processes.start("import", &mut bridge(import_flags(imported, &endpoint)));
+    let evaluator = &hidden_args(&host_a, &weights);
+    processes.start(
+        "evaluator",
+        &mut harness::server("irle-evaluator", evaluator),
+    );
+    let rule = irle_learner::Strategy::Active;
+    processes.start("learner", &mut many_feature_learner(&host_a, rule));
+    let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = harness::learner_result(&stdout);
+    assert_eq!(result["vertex_free"], true, "{result}");
+    assert_eq!(result["certified"], true, "{result}");
+    let alone = many_feature_run(
+        &irle_simulator::Mdp::from_file(&path).unwrap(),
+        &hidden,
+        rule,
+        7,
+    );
+    assert_eq!(
+        result_weights(&result),
+        alone.weights.as_slice(),
+        "{result}"
+    );
+}

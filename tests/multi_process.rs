@@ -872,7 +872,7 @@ fn shared_answers_across_processes_equal_the_in_process_pool() {
 
 /// A 36-state gridworld with 10 features saved as an MDP file in `dir`, and 10 hidden positive
 /// weights: (the file, the model as loaded from it, the weights, the weights as a flag).
-fn many_feature_model(
+pub(crate) fn many_feature_model(
     dir: &TempDir,
 ) -> (std::path::PathBuf, irle_simulator::Mdp, Vec<f64>, String) {
     let path = dir.0.join("grid.toml");
@@ -888,7 +888,7 @@ fn many_feature_model(
 }
 
 /// The simulator of `experiment` serving the MDP file of `model` (`NAME=FILE`).
-fn grid_simulator(experiment: &str, model: &str) -> Command {
+pub(crate) fn grid_simulator(experiment: &str, model: &str) -> Command {
     let args = irle_simulator::cli::Args {
         mdp: vec![irle_simulator::cli::ModelArg::parse(model).unwrap()],
         ..simulator_args(experiment)
@@ -897,7 +897,7 @@ fn grid_simulator(experiment: &str, model: &str) -> Command {
 }
 
 /// The evaluator `hidden` of `experiment` judging with the comma-separated `weights`.
-fn hidden_args(experiment: &str, weights: &str) -> irle_evaluator::cli::Args {
+pub(crate) fn hidden_args(experiment: &str, weights: &str) -> irle_evaluator::cli::Args {
     irle_evaluator::cli::Args {
         name: Some("hidden".into()),
         weights: Some(weights.to_string()),
@@ -907,7 +907,7 @@ fn hidden_args(experiment: &str, weights: &str) -> irle_evaluator::cli::Args {
 
 /// A vertex-free learner of `many_feature_model` with `rule` (10 features, so `--learner auto`
 /// is vertex-free).
-fn many_feature_learner(experiment: &str, rule: irle_learner::Strategy) -> Command {
+pub(crate) fn many_feature_learner(experiment: &str, rule: irle_learner::Strategy) -> Command {
     harness::learner(&many_feature_args(experiment, rule))
 }
 
@@ -921,7 +921,7 @@ fn many_feature_args(experiment: &str, rule: irle_learner::Strategy) -> irle_lea
 
 /// The in-process vertex-free run (active or volume removal, samples seeded by `seed`) the
 /// processes must reproduce.
-fn many_feature_run(
+pub(crate) fn many_feature_run(
     mdp: &irle_simulator::Mdp,
     hidden: &[f64],
     rule: irle_learner::Strategy,
@@ -945,7 +945,7 @@ fn many_feature_run(
 }
 
 /// The learned weights of a learner's result line.
-fn result_weights(result: &serde_json::Value) -> Vec<f64> {
+pub(crate) fn result_weights(result: &serde_json::Value) -> Vec<f64> {
     result["weights"]
         .as_array()
         .unwrap()

@@ -43,7 +43,8 @@ pub struct BridgeArgs {
         conflicts_with = "simulator"
     )]
     pub evaluator: Option<String>,
-    /// Carry the simulator's `solve` service.
+    /// Carry the simulator's services: `solve`, and `advantages` (the pages that certify a
+    /// vertex-free learner's stop exactly).
     #[arg(long)]
     pub simulator: bool,
     /// The experiment's name on the network (keys `irle/<network>/...`; default: --experiment).

@@ -4,11 +4,11 @@
 
 use crate::Error;
 use crate::cli::BridgeArgs;
-use crate::session::open_session;
 use irle_common::wire::{Message, Routed, message_bytes, message_from_bytes};
 use irle_ipc::{IpcNode, RpcClient, ZeroCopySend};
 use std::collections::HashMap;
 use std::fmt::Debug;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -57,21 +57,20 @@ fn ask<Req, Resp>(
 }
 
 /// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in
-/// messages), repeated requests from a cache, until a termination signal. It also says whether
-/// a person answers the service and whether its servers are working ([`crate::status`]); for
-/// an evaluator (`person`) it has no deadline on a person either.
+/// messages), repeated requests from a cache, until a termination signal or `stop`. It also
+/// says whether a person answers the service and whether its servers are working
+/// ([`crate::status`]); for an evaluator (`person`) it has no deadline on a person either.
 pub fn export<Req, Resp>(
-    args: &BridgeArgs,
+    (args, session): (&BridgeArgs, &zenoh::Session),
     node: &IpcNode,
     (local, key): (&str, &str),
     peer: &str,
-    person: bool,
+    (person, stop): (bool, &AtomicBool),
 ) -> Result<(), Error>
 where
     Req: Message + Routed + Debug + ZeroCopySend + 'static,
     Resp: Message + Debug + ZeroCopySend + 'static,
 {
-    let session = open_session(args)?;
     let client = RpcClient::<Req, Resp>::create(node, local, peer, &args.service.transport())?
         .with_label("export");
     // A person answering here has no deadline from this bridge either.
@@ -85,14 +84,14 @@ where
         .wait()
         .map_err(|e| Error::Zenoh(format!("cannot serve {key}: {e}")))?;
     let _status = crate::status::Status::serve::<Req, Resp>(
-        &session,
+        session,
         key,
         local,
         args.service.transport().limits,
     )?;
     tracing::info!("exporting {local} as {key}");
     let mut answered: HashMap<Vec<u8>, Vec<u8>> = HashMap::new();
-    while irle_ipc::pause(node, Duration::ZERO) {
+    while irle_ipc::pause(node, Duration::ZERO) && !stop.load(Ordering::Relaxed) {
         let Ok(Some(first)) = queryable.recv_timeout(Duration::from_millis(200)) else {
             continue;
         };

@@ -5,12 +5,12 @@
 
 use crate::Error;
 use crate::cli::BridgeArgs;
-use crate::session::open_session;
 use crate::status::Mirror;
 use irle_common::wire::{Message, Routed, message_bytes, message_from_bytes};
 use irle_ipc::{IpcNode, RpcServer, ZeroCopySend};
 use std::collections::HashMap;
 use std::fmt::Debug;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::handlers::FifoChannelHandler;
@@ -51,21 +51,20 @@ impl InFlight {
 }
 
 /// Serves the local service `local` by forwarding each request as a zenoh query on `key`
-/// (`peer` in messages), many in flight, each answered within `timeout` or asked again. A person
-/// answering on the other host is declared here too, and a late answer from servers that are
-/// working there is said to be that, not a hang.
+/// (`peer` in messages), many in flight, each answered within `timeout` or asked again, until a
+/// termination signal or `stop`. A person answering on the other host is declared here too, and
+/// a late answer from servers that are working there is said to be that, not a hang.
 pub fn import<Req, Resp>(
-    args: &BridgeArgs,
+    (args, session): (&BridgeArgs, &zenoh::Session),
     node: &IpcNode,
     (local, key): (&str, &str),
     peer: &str,
-    timeout: Duration,
+    (timeout, stop): (Duration, &AtomicBool),
 ) -> Result<(), Error>
 where
     Req: Message + Routed + Debug + ZeroCopySend + 'static,
     Resp: Message + Debug + ZeroCopySend + 'static,
 {
-    let session = open_session(args)?;
     let mut transport = args.service.transport();
     transport.server.lane_window = Some(crate::WINDOW);
     let server = RpcServer::<Req, Resp>::create(node, local, &transport)?;
@@ -73,7 +72,7 @@ where
     let mut reporter = Reporter {
         last: HashMap::new(),
     };
-    let mirror = Mirror::start(&session, key, local, transport.limits);
+    let mirror = Mirror::start(session, key, local, transport.limits);
     server.serve_deferred(
         node,
         |request| InFlight {
@@ -133,6 +132,7 @@ where
             flight.retry();
             None
         },
+        || !stop.load(Ordering::Relaxed),
     )?;
     tracing::info!("stopped");
     Ok(())

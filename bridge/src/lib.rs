@@ -3,7 +3,8 @@
 //! the simulator are unchanged: on each host they see an ordinary local iceoryx2 service.
 //!
 //! - [`export`], on the host that has the service: answers zenoh queries on
-//!   `irle/<network>/evaluator/<name>/verdict` (or `.../simulator/solve`) by calling the local
+//!   `irle/<network>/evaluator/<name>/verdict` (or `.../simulator/solve` and
+//!   `.../simulator/advantages`, each on a thread of its own) by calling the local
 //!   service, repeated requests from a cache;
 //! - [`import`], on the host that has the learners: serves the same service locally and
 //!   forwards each request as a zenoh query, many in flight, with backoff;
@@ -35,40 +36,27 @@ pub use error::Error;
 pub const WINDOW: usize = 64;
 
 #[cfg(feature = "engine")]
-use irle_common::wire::{SolveRequest, SolveResponse, VerdictRequest, VerdictResponse};
+use irle_common::services;
+#[cfg(feature = "engine")]
+use irle_common::wire::{
+    self, AdvantageRequest, AdvantageResponse, SolveRequest, SolveResponse, VerdictRequest,
+    VerdictResponse,
+};
+#[cfg(feature = "engine")]
+use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Exports (or, with `exporting` false, imports) the service `args` name until a termination
-/// signal.
+/// Exports (or, with `exporting` false, imports) the service `args` names until a termination
+/// signal: an evaluator's `verdict`, or the simulator's `solve` and `advantages` (the pages of
+/// advantage features that certify a vertex-free learner's stop exactly).
 #[cfg(feature = "engine")]
 pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
-    use irle_common::services;
     let experiment = &args.service.experiment;
     let network = match &args.network {
         Some(name) => irle_common::cli::parse_experiment(name).map_err(Error::Usage)?,
         None => experiment.clone(),
     };
-    let node = irle_ipc::open_node("irle-bridge")?;
-    let seconds = |s: f64| std::time::Duration::from_secs_f64(s.max(0.1));
     let Some(name) = &args.evaluator else {
-        let (local, key) = (services::solve(experiment), services::solve(&network));
-        let peer = "the simulator";
-        if exporting {
-            return export::export::<SolveRequest, SolveResponse>(
-                args,
-                &node,
-                (&local, &key),
-                peer,
-                false,
-            );
-        }
-        let timeout = seconds(args.answer_timeout.unwrap_or(60.0));
-        return import::import::<SolveRequest, SolveResponse>(
-            args,
-            &node,
-            (&local, &key),
-            peer,
-            timeout,
-        );
+        return carry_simulator(args, exporting, (experiment, &network));
     };
     irle_common::cli::parse_experiment(name)
         .map_err(|m| Error::Usage(format!("--evaluator: {m}")))?;
@@ -76,16 +64,122 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
         services::verdict(experiment, name),
         services::verdict(&network, name),
     );
+    let node = irle_ipc::open_node("irle-bridge")?;
+    let how = Carry {
+        exporting,
+        person: true,
+        timeout: seconds(args.answer_timeout.unwrap_or(600.0)),
+        stop: &AtomicBool::new(false),
+        session: &session::open_session(args)?,
+    };
     let peer = format!("evaluator {name:?}");
-    if exporting {
-        return export::export::<VerdictRequest, VerdictResponse>(
-            args,
-            &node,
-            (&local, &key),
-            &peer,
-            true,
-        );
+    how.carry::<VerdictRequest, VerdictResponse>(args, &node, (&local, &key), &peer)
+}
+
+/// `s` seconds, at least 0.1.
+#[cfg(feature = "engine")]
+fn seconds(s: f64) -> std::time::Duration {
+    std::time::Duration::from_secs_f64(s.max(0.1))
+}
+
+/// How a bridge carries a service.
+#[cfg(feature = "engine")]
+#[derive(Clone, Copy)]
+struct Carry<'a> {
+    /// Export (else import).
+    exporting: bool,
+    /// An evaluator's service, whose person has no deadline from an exporting bridge either.
+    person: bool,
+    /// How long an importing bridge waits for one answer before asking again.
+    timeout: std::time::Duration,
+    /// Set to stop carrying.
+    stop: &'a AtomicBool,
+    /// The zenoh session, one per bridge (a second could not listen on the same endpoint).
+    session: &'a zenoh::Session,
+}
+
+#[cfg(feature = "engine")]
+impl Carry<'_> {
+    /// Carries the service `local` here as `key` on the network (`peer` in messages) until a
+    /// termination signal or `stop`.
+    fn carry<Req, Resp>(
+        self,
+        args: &cli::BridgeArgs,
+        node: &irle_ipc::IpcNode,
+        names: (&str, &str),
+        peer: &str,
+    ) -> Result<(), Error>
+    where
+        Req: wire::Message + wire::Routed + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
+        Resp: wire::Message + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
+    {
+        let at = (args, self.session);
+        match self.exporting {
+            true => export::export::<Req, Resp>(at, node, names, peer, (self.person, self.stop)),
+            false => import::import::<Req, Resp>(at, node, names, peer, (self.timeout, self.stop)),
+        }
     }
-    let timeout = seconds(args.answer_timeout.unwrap_or(600.0));
-    import::import::<VerdictRequest, VerdictResponse>(args, &node, (&local, &key), &peer, timeout)
+
+    /// [`Carry::carry`] with a node of its own called `node`; then stops the other services.
+    fn carry_on_node<Req, Resp>(
+        self,
+        args: &cli::BridgeArgs,
+        node: &str,
+        (local, key): (String, String),
+        peer: &str,
+    ) -> Result<(), Error>
+    where
+        Req: wire::Message + wire::Routed + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
+        Resp: wire::Message + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
+    {
+        let served = irle_ipc::open_node(node)
+            .map_err(Error::from)
+            .and_then(|node| self.carry::<Req, Resp>(args, &node, (&local, &key), peer));
+        self.stop.store(true, Ordering::Relaxed);
+        served
+    }
+}
+
+/// Carries the simulator's `solve` and `advantages` services between `experiment` here and
+/// `network`, each on a thread with a node of its own; when one ends (a signal, an error) the
+/// other stops too, and the first error is returned.
+#[cfg(feature = "engine")]
+fn carry_simulator(
+    args: &cli::BridgeArgs,
+    exporting: bool,
+    (experiment, network): (&str, &str),
+) -> Result<(), Error> {
+    let how = Carry {
+        exporting,
+        person: false,
+        timeout: seconds(args.answer_timeout.unwrap_or(60.0)),
+        stop: &AtomicBool::new(false),
+        session: &session::open_session(args)?,
+    };
+    let solve = (services::solve(experiment), services::solve(network));
+    let pages = (
+        services::advantages(experiment),
+        services::advantages(network),
+    );
+    std::thread::scope(|scope| {
+        let paged = scope.spawn(|| {
+            let peer = "the simulator's advantages service";
+            how.carry_on_node::<AdvantageRequest, AdvantageResponse>(
+                args,
+                "irle-bridge-advantages",
+                pages,
+                peer,
+            )
+        });
+        let solved = how.carry_on_node::<SolveRequest, SolveResponse>(
+            args,
+            "irle-bridge",
+            solve,
+            "the simulator",
+        );
+        let paged = paged
+            .join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+        solved.and(paged)
+    })
 }

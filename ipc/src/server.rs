@@ -506,7 +506,8 @@ impl<
 where
     Listener<S>: SynchronousMultiplexing,
 {
-    /// Serves requests whose answers come later (a bridge to another host), many in flight:
+    /// Serves requests whose answers come later (a bridge to another host), many in flight,
+    /// until a signal arrives or `tick` (called at least every idle tick) returns false:
     /// `begin` starts work on each request as it arrives; `progress` is polled for every
     /// pending one and returns its response once there is one.
     pub fn serve_deferred<T>(
@@ -514,6 +515,7 @@ where
         node: &Node<S>,
         mut begin: impl FnMut(&Req) -> T,
         mut progress: impl FnMut(&mut T) -> Option<Resp>,
+        mut tick: impl FnMut() -> bool,
     ) -> Result<ServeEnd, Error> {
         let tick_every = self.settings.idle_tick;
         let waitset = try_ipc!(WaitSetBuilder::new().create::<S>(), "creating a waitset");
@@ -521,7 +523,7 @@ where
         let mut pending: Vec<(Active<S, Req, Resp>, T)> = Vec::new();
         let mut last_cleanup = Instant::now();
         let mut idle_polls = 0usize;
-        loop {
+        while tick() {
             while let Some(active) = self.receive()? {
                 let work = begin(active.payload());
                 pending.push((active, work));
@@ -564,6 +566,7 @@ where
                 return Ok(ServeEnd::Signal);
             }
         }
+        Ok(ServeEnd::Stopped)
     }
 
     /// Answers one request at a time from a queue of every pending request, the next chosen
