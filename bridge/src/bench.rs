@@ -314,23 +314,34 @@ fn bridged_round_trips(
     Ok(bridged)
 }
 
-/// Verdicts per second across the bridges behind a delaying relay: one request in flight
-/// (the baseline), then `args.clients` clients with 16 in flight each.
-fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) -> Result<()> {
-    let tag = std::process::id();
-    let (host_c, host_d) = (format!("bench-c-{tag}"), format!("bench-d-{tag}"));
+/// Starts `carried` on a "host" behind a relay adding `args.delay_ms` each way and the
+/// bridges to a host here; returns the experiments of here and there, tagged `tags`.
+fn behind_relay(
+    args: &BenchArgs,
+    started: &mut Started,
+    carried: Carried,
+    tags: (&str, &str),
+) -> Result<(String, String)> {
+    let pid = std::process::id();
+    let hosts = (
+        format!("bench-{}-{pid}", tags.0),
+        format!("bench-{}-{pid}", tags.1),
+    );
     let (relay_port, export_port) = (free_port()?, free_port()?);
     relay(
         relay_port,
         export_port,
         Duration::from_millis(args.delay_ms),
     )?;
-    bridged(
-        started,
-        Carried::Evaluator,
-        (&host_c, &host_d),
-        (export_port, relay_port),
-    )?;
+    let ports = (export_port, relay_port);
+    bridged(started, carried, (&hosts.0, &hosts.1), ports)?;
+    Ok(hosts)
+}
+
+/// Verdicts per second across the bridges behind a delaying relay: one request in flight
+/// (the baseline), then `args.clients` clients with 16 in flight each.
+fn delayed_throughput(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) -> Result<()> {
+    let (host_c, _) = behind_relay(args, started, Carried::Evaluator, ("c", "d"))?;
     let (service, transport) = (services::verdict(&host_c, "w1"), bench_transport());
     let delayed = RpcClient::<VerdictRequest, VerdictResponse>::create(
         node, &service, "bridged", &transport,
@@ -418,16 +429,7 @@ fn time_batch(
 /// batch asked of the simulator on its own host (the baseline); medians of the batches timed
 /// in turn for `args.seconds` each way, and the CPU of every process per solve.
 fn delayed_solves(args: &BenchArgs, started: &mut Started, node: &ipc::IpcNode) -> Result<()> {
-    let tag = std::process::id();
-    let (host_e, host_f) = (format!("bench-e-{tag}"), format!("bench-f-{tag}"));
-    let (relay_port, export_port) = (free_port()?, free_port()?);
-    relay(
-        relay_port,
-        export_port,
-        Duration::from_millis(args.delay_ms),
-    )?;
-    let (hosts, ports) = ((&*host_e, &*host_f), (export_port, relay_port));
-    bridged(started, Carried::Simulator, hosts, ports)?;
+    let (host_e, host_f) = behind_relay(args, started, Carried::Simulator, ("e", "f"))?;
     let transport = bench_transport();
     let open = |host: &str, label: &str| {
         let service = services::solve(host);

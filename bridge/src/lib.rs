@@ -55,24 +55,34 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
         Some(name) => irle_common::cli::parse_experiment(name).map_err(Error::Usage)?,
         None => experiment.clone(),
     };
-    let Some(name) = &args.evaluator else {
-        return carry_simulator(args, exporting, (experiment, &network));
+    if let Some(name) = &args.evaluator {
+        irle_common::cli::parse_experiment(name)
+            .map_err(|m| Error::Usage(format!("--evaluator: {m}")))?;
+    }
+    // A person may take minutes over there; a simulator's solve takes seconds at most.
+    let timeout = if args.evaluator.is_some() {
+        600.0
+    } else {
+        60.0
     };
-    irle_common::cli::parse_experiment(name)
-        .map_err(|m| Error::Usage(format!("--evaluator: {m}")))?;
+    let how = Carry {
+        exporting,
+        person: args.evaluator.is_some(),
+        timeout: seconds(args.answer_timeout.unwrap_or(timeout)),
+        stop: &AtomicBool::new(false),
+        session: &session::open_session(args)?,
+    };
+    let Some(name) = &args.evaluator else {
+        return carry_simulator(args, how, (experiment, &network));
+    };
     let (local, key) = (
         services::verdict(experiment, name),
         services::verdict(&network, name),
     );
-    let node = irle_ipc::open_node("irle-bridge")?;
-    let how = Carry {
-        exporting,
-        person: true,
-        timeout: seconds(args.answer_timeout.unwrap_or(600.0)),
-        stop: &AtomicBool::new(false),
-        session: &session::open_session(args)?,
-    };
-    let peer = format!("evaluator {name:?}");
+    let (node, peer) = (
+        irle_ipc::open_node("irle-bridge")?,
+        format!("evaluator {name:?}"),
+    );
     how.carry::<VerdictRequest, VerdictResponse>(args, &node, (&local, &key), &peer)
 }
 
@@ -146,16 +156,9 @@ impl Carry<'_> {
 #[cfg(feature = "engine")]
 fn carry_simulator(
     args: &cli::BridgeArgs,
-    exporting: bool,
+    how: Carry,
     (experiment, network): (&str, &str),
 ) -> Result<(), Error> {
-    let how = Carry {
-        exporting,
-        person: false,
-        timeout: seconds(args.answer_timeout.unwrap_or(60.0)),
-        stop: &AtomicBool::new(false),
-        session: &session::open_session(args)?,
-    };
     let solve = (services::solve(experiment), services::solve(network));
     let pages = (
         services::advantages(experiment),
