@@ -150,6 +150,27 @@ impl Carry<'_> {
     }
 }
 
+/// Waits until this host's `advantages` service `name` is served or `given_up` says so, for a
+/// minute at most (creating a server takes milliseconds).
+#[cfg(feature = "engine")]
+fn until_served(args: &cli::BridgeArgs, name: &str, given_up: impl Fn() -> bool) {
+    let Ok(node) = irle_ipc::open_node("irle-bridge-start") else {
+        return;
+    };
+    let limits = args.service.transport().limits;
+    let started = std::time::Instant::now();
+    while !given_up() && started.elapsed() < std::time::Duration::from_secs(60) {
+        match irle_ipc::is_served::<AdvantageRequest, AdvantageResponse>(&node, name, limits) {
+            Ok(true) => return,
+            Ok(false) => std::thread::sleep(std::time::Duration::from_millis(5)),
+            Err(error) => {
+                tracing::warn!("cannot see whether {name} is served: {error}");
+                return;
+            }
+        }
+    }
+}
+
 /// Carries the simulator's `solve` and `advantages` services between `experiment` here and
 /// `network`, each on a thread with a node of its own; when one ends (a signal, an error) the
 /// other stops too, and the first error is returned.
@@ -164,6 +185,7 @@ fn carry_simulator(
         services::advantages(experiment),
         services::advantages(network),
     );
+    let local_pages = pages.0.clone();
     std::thread::scope(|scope| {
         let paged = scope.spawn(|| {
             let peer = "the simulator's advantages service";
@@ -174,6 +196,11 @@ fn carry_simulator(
                 peer,
             )
         });
+        // A learner looks for `advantages` once, at its first certificate, after solves: so an
+        // importing bridge serves it before it serves `solve`, whatever the threads' order.
+        if !how.exporting {
+            until_served(args, &local_pages, || paged.is_finished());
+        }
         let solved = how.carry_on_node::<SolveRequest, SolveResponse>(
             args,
             "irle-bridge",
