@@ -349,3 +349,29 @@ print("ok")
     assert!(output.status.success(), "{stderr}");
     assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "ok");
 }
+
+/// A full `/dev/shm` is told in words before iceoryx2 could die of it with only "Bus error":
+/// the Python package's check names the room and the remedy for 8 KiB free, passes a roomy
+/// one, and `serve` makes it first.
+#[test]
+fn the_python_evaluator_tells_a_full_shared_memory_in_words() {
+    let python = venv_with_iceoryx2();
+    let script = "import inspect, irle_evaluator as e\n\
+        m = e.shared_memory_problem(8192, 65536 * 1024)\n\
+        assert '/dev/shm has 8 KiB free of 65536 KiB' in m and '--shm-size' in m, m\n\
+        assert e.shared_memory_problem(1 << 30, 2 << 30) is None\n\
+        assert '_check_shared_memory()' in inspect.getsource(e.serve)\n\
+        print('told')";
+    let output = crate::harness::run_with_timeout(
+        Command::new(&python).args(["-c", script]),
+        std::time::Duration::from_secs(60),
+    );
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&output.stdout),
+        String::from_utf8_lossy(&output.stderr),
+    );
+    assert!(
+        output.status.success() && stdout.contains("told"),
+        "{stdout}{stderr}"
+    );
+}

@@ -18,6 +18,7 @@ SIGINT or SIGTERM. Ctrl-Z pauses it until `fg`, as any program.
 
 import ctypes
 import dataclasses
+import faulthandler
 import math
 import os
 import signal
@@ -43,6 +44,8 @@ MAX_CLIENTS = 64
 MAX_NODES = 80
 MAX_SERVERS = 1
 MAX_IN_FLIGHT = 4
+# Less free room than this in /dev/shm means it is full (as irle's processes judge it).
+SHARED_MEMORY_FULL_BELOW = 1 << 20
 
 
 class VerdictRequest(ctypes.Structure):
@@ -219,6 +222,35 @@ def _event(node, name: str, max_nodes: int = MAX_NODES):
     )
 
 
+class SharedMemoryFull(RuntimeError):
+    """/dev/shm, where iceoryx2 keeps its shared memory, has no room left."""
+
+
+def shared_memory_problem(free: int, total: int) -> Optional[str]:
+    """What to tell a user whose /dev/shm has `free` of `total` bytes, or None if it has room.
+    Out of room, iceoryx2 dies of a bus error (SIGBUS) at the first page it cannot have, and all
+    the user would see is "Bus error"."""
+    if free >= SHARED_MEMORY_FULL_BELOW:
+        return None
+    return (
+        f"shared memory is full: /dev/shm has {free // 1024} KiB free of {total // 1024} KiB, and "
+        "iceoryx2 would die of a bus error (SIGBUS) at its first new page. Give it more room "
+        "(Docker: run with --shm-size=1g; or mount -o remount,size=2g /dev/shm), or run fewer "
+        "processes, or lower max_clients and max_nodes"
+    )
+
+
+def _check_shared_memory() -> None:
+    """Raises SharedMemoryFull, in words, if /dev/shm is full (a room it cannot read passes)."""
+    try:
+        room = os.statvfs("/dev/shm")
+    except OSError:
+        return
+    problem = shared_memory_problem(room.f_bavail * room.f_frsize, room.f_blocks * room.f_frsize)
+    if problem is not None:
+        raise SharedMemoryFull(problem)
+
+
 def _raise_open_files_limit() -> None:
     """Raises this process's soft limit of open files to its hard limit, as irle's processes do:
     iceoryx2 holds a few files per client, more than many shells' soft limit of 1024 allows."""
@@ -262,7 +294,9 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
     this process runs instead of giving up after their --wait-timeout. `identity` (see
     `fingerprint`) tells learners who answers, so a learner never mixes two judges' answers
     under one name; 0 declares nothing. `max_clients` and `max_nodes` must be the learners'
-    --max-clients and --max-nodes."""
+    --max-clients and --max-nodes. A full /dev/shm raises SharedMemoryFull before anything is
+    opened."""
+    _check_shared_memory()
     _raise_open_files_limit()
     node = _node()
     service_id = service_name(experiment, name)
@@ -420,11 +454,13 @@ def main() -> int:
         return 0 if abs(margin) < args.indifference else (1 if margin > 0 else -1)
 
     iox2.set_log_level(iox2.LogLevel.Error)
+    # Should shared memory run out mid-run, the bus error at least names where it struck.
+    faulthandler.enable()
     ready = lambda s: print(f"python evaluator: serving {s}", file=sys.stderr, flush=True)
     identity = fingerprint("linear", weights, args.indifference)
     try:
         serve(args.experiment, args.name, linear, len(weights), ready, identity=identity, max_clients=args.max_clients, max_nodes=args.max_nodes)
-    except PermissionError as error:
+    except (PermissionError, SharedMemoryFull) as error:
         print(f"python evaluator: {error}", file=sys.stderr, flush=True)
         return 1
     print("python evaluator: stopped", file=sys.stderr, flush=True)
