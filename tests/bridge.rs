@@ -1,9 +1,11 @@
 //! Beyond one host: `irle-bridge` carries an evaluator's `verdict` service and the simulator's
-//! `solve` service over zenoh between two "hosts" on loopback (each its own experiment namespace in iceoryx2, joined by one zenoh
-//! link). Learners on host A reach their optimal policy through it, also when the evaluator's
-//! bridge is killed and restarted, and when it is stopped for longer than the lease; the
-//! evaluator's answer log shows no question reached it twice.
-//! The bridge is built with the workspace, so every test here runs it.
+//! `solve` and `advantages` services over zenoh between two "hosts" on loopback (each its own
+//! experiment namespace in iceoryx2, joined by one zenoh link). Learners on host A reach their
+//! optimal policy through it, also when the evaluator's bridge is killed and restarted, and
+//! when it is stopped for longer than the lease; the evaluator's answer log shows no question
+//! reached it twice. A vertex-free learner certifies its stop across hosts as on one, and each
+//! answer crosses as soon as it is given. The bridge is built with the workspace, so every test
+//! here runs it.
 
 use crate::harness::{
     self, Processes, TempDir, binary, check_learner_matches_in_process, free_port,
@@ -629,8 +631,8 @@ fn answer_one_then_wait(experiment: &str, first_seen: &AtomicBool) -> bool {
 
 /// The exporting bridge passes each answer on as soon as it is given, not once its batch's last
 /// one is: a server on B answers the second of two requests only after the first answer has
-/// reached A (whichever B gets first). Before, a learner sharing a person with others across hosts waited for the
-/// person's answers to everyone in the bridge's batch.
+/// reached A (whichever B gets first). Before, a learner sharing a person with others across
+/// hosts waited for the person's answers to everyone in the bridge's batch.
 #[test]
 fn each_answer_crosses_as_soon_as_it_is_given() {
     let (host_a, host_b, network) = (unique("each-a"), unique("each-b"), unique("net"));
