@@ -8,6 +8,7 @@
 //!    baseline) and with `--clients` x 16 in flight.
 
 use anyhow::{Context, Result, anyhow};
+use clap::Parser;
 use irle_bridge::cli::{Args, BenchArgs, BridgeArgs, EchoArgs, Mode};
 use irle_common::cli::CommandLine;
 use irle_common::services;
@@ -15,7 +16,9 @@ use irle_common::wire::{
     SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest, VerdictResponse,
 };
 use irle_common::{FeatureExpectations, SplitMix64, Weights};
+use irle_evaluator::cli::Args as EvaluatorArgs;
 use irle_ipc::{self as ipc, RpcClient, Transport, WaitSettings};
+use irle_simulator::cli::Args as SimulatorArgs;
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::process::{Child, Command, Stdio};
@@ -162,13 +165,19 @@ fn bridged(
     };
     let (server, evaluator) = match carried {
         Carried::Evaluator => {
+            let mut args = EvaluatorArgs::parse_from(["irle-evaluator"]);
+            args.service.experiment = host_b.to_string();
+            args.objective = Some("w1".to_string());
+            args.name = Some("w1".to_string());
             let mut server = Command::new(dir.join("irle-evaluator"));
-            server.args(["--experiment", host_b, "--objective", "w1", "--name", "w1"]);
+            server.args(args.to_args()?);
             (server, Some("w1".to_string()))
         }
         Carried::Simulator => {
+            let mut args = SimulatorArgs::parse_from(["irle-simulator"]);
+            args.service.experiment = host_b.to_string();
             let mut server = Command::new(dir.join("irle-simulator"));
-            server.args(["--experiment", host_b]);
+            server.args(args.to_args()?);
             (server, None)
         }
     };
@@ -200,10 +209,11 @@ fn bridged(
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
-    println!(
-        "command: target/release/irle-bridge bench --requests {} --delay-ms {} --clients {} --seconds {}",
-        args.requests, args.delay_ms, args.clients, args.seconds
-    );
+    let flags = Args {
+        mode: Mode::Bench(args.clone()),
+    }
+    .to_args()?;
+    println!("command: target/release/irle-bridge {}", flags.join(" "));
     let mut started = Started(Vec::new());
     let raw = raw_round_trips(args, &mut started)?;
     let node = ipc::open_node("irle-bridge-bench")?;
@@ -250,7 +260,14 @@ fn raw_round_trips(args: &BenchArgs, started: &mut Started) -> Result<Vec<f64>> 
     let exe = std::env::current_exe()?;
     started.0.push(
         Command::new(&exe)
-            .args(["echo", "--listen", &format!("tcp/127.0.0.1:{echo_port}")])
+            .args(
+                Args {
+                    mode: Mode::Echo(EchoArgs {
+                        listen: format!("tcp/127.0.0.1:{echo_port}"),
+                    }),
+                }
+                .to_args()?,
+            )
             .stdout(Stdio::null())
             .spawn()?,
     );
