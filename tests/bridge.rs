@@ -729,3 +729,71 @@ fn a_vertex_free_learner_certifies_exactly_with_its_simulator_on_another_host() 
         "{result}"
     );
 }
+
+/// A vertex-free learner whose simulator on another host serves `solve` but not `advantages`
+/// (a simulator of the user's own) is told so by the bridges, and stops on samples as it does
+/// on one host with such a simulator, learning what it learns alone on samples. Before, the
+/// importing bridge served `advantages` here and asked the other host for pages that never
+/// came, so the learner waited until its `--wait-timeout`.
+#[test]
+fn a_vertex_free_learner_stops_on_samples_when_the_other_host_serves_no_advantages() {
+    use crate::multi_process::{
+        hidden_args, many_feature_learner, many_feature_model, many_feature_sampled_run,
+        result_weights,
+    };
+    let (host_a, host_b, network) = (unique("solve-a"), unique("solve-b"), unique("net"));
+    let (dir, endpoint) = (
+        TempDir::new("remote-solve-only"),
+        format!("tcp/127.0.0.1:{}", free_port()),
+    );
+    let (_, mdp, hidden, weights) = many_feature_model(&dir);
+    let mut processes = Processes::new("bridge-solve-only");
+    let (exported, imported) = (
+        carry(&host_b, None, Some(&network)),
+        carry(&host_a, None, Some(&network)),
+    );
+    processes.start("export", &mut bridge(export_flags(exported, &endpoint)));
+    processes.start("import", &mut bridge(import_flags(imported, &endpoint)));
+    let evaluator = &hidden_args(&host_a, &weights);
+    processes.start(
+        "evaluator",
+        &mut harness::server("irle-evaluator", evaluator),
+    );
+    let rule = irle_learner::Strategy::Active;
+    let stop = AtomicBool::new(false);
+    let (status, stdout) = std::thread::scope(|scope| {
+        let _stop = StopOnDrop(&stop);
+        scope.spawn(|| serve_solve_only(&host_b, &mdp, &stop));
+        processes.start("learner", &mut many_feature_learner(&host_a, rule));
+        processes.wait_exit("learner", TIMEOUT)
+    });
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = harness::learner_result(&stdout);
+    assert_eq!(result["vertex_free"], true, "{result}");
+    assert_eq!(result["certified"], false, "{result}");
+    assert_eq!(result["outcome"], "sampled-stop", "{result}");
+    let alone = many_feature_sampled_run(&mdp, &hidden, rule, 7);
+    assert_eq!(
+        result_weights(&result),
+        alone.weights.as_slice(),
+        "{result}"
+    );
+}
+
+/// Sets its flag when dropped, so a thread it stops ends even if the test fails first.
+struct StopOnDrop<'a>(&'a AtomicBool);
+
+impl Drop for StopOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
+/// Serves `solve` (and no `advantages`) for the robot "grid" of `mdp` on `experiment` until
+/// `stop`, as a user's own simulator might.
+fn serve_solve_only(experiment: &str, mdp: &irle_simulator::Mdp, stop: &AtomicBool) {
+    let node = irle_ipc::open_node("test-solve-only").unwrap();
+    let transport = harness::service(experiment).transport();
+    let robots = [("grid".to_string(), mdp)];
+    irle_simulator::ipc::serve(&node, experiment, &robots, &transport, stop).unwrap();
+}

@@ -927,7 +927,30 @@ pub(crate) fn many_feature_run(
     rule: irle_learner::Strategy,
     seed: u64,
 ) -> irle_learner::LearnerReport {
-    use irle_launcher::in_process::{LocalEvaluator, LocalSolver};
+    let solver = irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp));
+    many_feature_learn(solver, hidden, rule, seed)
+}
+
+/// [`many_feature_run`] with a solver that gives no advantage features (a stop on samples).
+pub(crate) fn many_feature_sampled_run(
+    mdp: &irle_simulator::Mdp,
+    hidden: &[f64],
+    rule: irle_learner::Strategy,
+    seed: u64,
+) -> irle_learner::LearnerReport {
+    let solver = irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp));
+    let solver = irle_learner::ports::WithoutCertificate(solver);
+    many_feature_learn(solver, hidden, rule, seed)
+}
+
+/// The in-process vertex-free run with `solver`.
+fn many_feature_learn(
+    solver: impl irle_learner::ports::RlSolver,
+    hidden: &[f64],
+    rule: irle_learner::Strategy,
+    seed: u64,
+) -> irle_learner::LearnerReport {
+    use irle_launcher::in_process::LocalEvaluator;
     let settings = irle_learner::LearnerSettings {
         strategy: rule,
         backend: irle_learner::Backend::Samples,
@@ -937,7 +960,7 @@ pub(crate) fn many_feature_run(
     let hidden = irle_common::Weights::new(hidden.to_vec()).unwrap();
     irle_launcher::experiment::learn(
         irle_learner::Problem::new(hidden.len(), irle_learner::WeightSign::POSITIVE),
-        LocalSolver(ExactSolver::new(mdp)),
+        solver,
         LocalEvaluator(irle_evaluator::LinearEvaluator::new(hidden)),
         irle_learner::RunSettings::of(settings),
     )
@@ -1453,4 +1476,30 @@ fn weights_no_answer_can_orient_are_reported_as_0_and_said_why() {
         log.contains("the weights are reported as 0") && log.contains("none could be asked"),
         "{log}"
     );
+}
+
+/// The simulator serves `advantages` before `solve`: a learner looks for `advantages` once,
+/// after its first solves, so with the other order a learner that came early would stop on
+/// samples where one that came later certifies exactly.
+#[test]
+fn the_simulator_serves_advantages_before_solve() {
+    use irle_common::wire::{AdvantageRequest, AdvantageResponse, SolveRequest, SolveResponse};
+    let experiment = unique("order");
+    let mut processes = Processes::new("order");
+    let node = irle_ipc::open_node("test-order").unwrap();
+    let limits = harness::service(&experiment).transport().limits;
+    let solve = irle_common::services::solve(&experiment);
+    processes.start("simulator", &mut simulator(&experiment));
+    let served = irle_ipc::wait_until_served::<SolveRequest, SolveResponse>(
+        &node,
+        &solve,
+        limits,
+        TIMEOUT,
+        || false,
+    );
+    assert!(served.unwrap(), "{}", processes.all_logs());
+    let advantages = irle_common::services::advantages(&experiment);
+    let paged =
+        irle_ipc::is_served::<AdvantageRequest, AdvantageResponse>(&node, &advantages, limits);
+    assert!(paged.unwrap(), "solve was served before advantages");
 }

@@ -4,7 +4,10 @@
 
 use crate::Error;
 use crate::cli::BridgeArgs;
-use irle_common::wire::{Message, Routed, message_bytes, message_from_bytes};
+use irle_common::wire::{
+    AdvantageRequest, AdvantageResponse, Message, Routed, SolveRequest, SolveResponse,
+    VerdictRequest, VerdictResponse, message_bytes, message_from_bytes, status,
+};
 use irle_ipc::{IpcNode, RpcClient, ZeroCopySend};
 use std::collections::HashMap;
 use std::fmt::Debug;
@@ -24,6 +27,61 @@ const CACHE: usize = 65_536;
 /// Requests passed to the local service at once (a learner's window of 64 arrives as a few
 /// batches; each is answered in microseconds by a simulator here).
 const BATCH: usize = 16;
+
+/// A response telling the asker of a `Req` that its service has no server on this host.
+pub trait NotServed<Req> {
+    /// The response to `request` with status [`status::NOT_SERVED`] and `message`.
+    fn not_served(request: &Req, message: &str) -> Self;
+}
+
+impl NotServed<SolveRequest> for SolveResponse {
+    fn not_served(request: &SolveRequest, message: &str) -> Self {
+        SolveResponse::error(request.request_id, status::NOT_SERVED, message)
+    }
+}
+
+impl NotServed<AdvantageRequest> for AdvantageResponse {
+    fn not_served(request: &AdvantageRequest, message: &str) -> Self {
+        AdvantageResponse::error(request.solve.request_id, status::NOT_SERVED, message)
+    }
+}
+
+impl NotServed<VerdictRequest> for VerdictResponse {
+    fn not_served(request: &VerdictRequest, message: &str) -> Self {
+        let features = request.n_features as usize;
+        VerdictResponse::error(request.query_id, status::NOT_SERVED, features, message)
+    }
+}
+
+/// How an exporting bridge answers.
+#[derive(Clone, Copy)]
+pub struct Answering<'a> {
+    /// A person answers the service here: no deadline from this bridge either.
+    pub person: bool,
+    /// Set to stop exporting.
+    pub stop: &'a AtomicBool,
+    /// Whether the local service, having no server, is known not to be served on this host
+    /// (rather than not served yet); such requests get [`status::NOT_SERVED`] at once.
+    pub unserved: &'a (dyn Fn(&IpcNode) -> bool + Sync),
+}
+
+/// Never known not to be served: requests wait for the local service to appear.
+pub fn awaited(_: &IpcNode) -> bool {
+    false
+}
+
+/// Replies to every request of `to_ask` that `peer` has no server on this host.
+fn refuse_unserved<Req, Resp>(to_ask: Vec<(zenoh::query::Query, Req, Vec<u8>)>, peer: &str)
+where
+    Resp: Message + NotServed<Req>,
+{
+    let message = format!("{peer} is not served on the bridge's other host");
+    tracing::info!("{message}: told the asking host so");
+    for (query, request, _) in to_ask {
+        let reply = message_bytes(&Resp::not_served(&request, &message)).to_vec();
+        let _ = query.reply(query.key_expr().clone(), reply).wait();
+    }
+}
 
 /// Asks the local service every request of `to_ask` and replies to each query as soon as its
 /// answer comes (a person's first answer does not wait for the batch's last), caching it.
@@ -57,20 +115,21 @@ fn ask<Req, Resp>(
 }
 
 /// Answers the zenoh queries on `key` by calling the local service `local` (`peer` in
-/// messages), repeated requests from a cache, until a termination signal or `stop`. It also
-/// says whether a person answers the service and whether its servers are working
-/// ([`crate::status`]); for an evaluator (`person`) it has no deadline on a person either.
+/// messages), repeated requests from a cache, until a termination signal or `how.stop`. It
+/// also says whether a person answers the service and whether its servers are working
+/// ([`crate::status`]); for an evaluator (`how.person`) it has no deadline on a person either.
 pub fn export<Req, Resp>(
     (args, session): (&BridgeArgs, &zenoh::Session),
     node: &IpcNode,
     (local, key): (&str, &str),
     peer: &str,
-    (person, stop): (bool, &AtomicBool),
+    how: Answering,
 ) -> Result<(), Error>
 where
     Req: Message + Routed + Debug + ZeroCopySend + 'static,
-    Resp: Message + Debug + ZeroCopySend + 'static,
+    Resp: Message + NotServed<Req> + Debug + ZeroCopySend + 'static,
 {
+    let (person, stop) = (how.person, how.stop);
     let client = RpcClient::<Req, Resp>::create(node, local, peer, &args.service.transport())?
         .with_label("export");
     // A person answering here has no deadline from this bridge either.
@@ -126,6 +185,10 @@ where
             to_ask.push((query, request, cache));
         }
         if to_ask.is_empty() {
+            continue;
+        }
+        if !client.has_server() && (how.unserved)(node) {
+            refuse_unserved::<Req, Resp>(to_ask, peer);
             continue;
         }
         if answered.len() + to_ask.len() > CACHE {

@@ -71,6 +71,7 @@ pub fn run(args: &cli::BridgeArgs, exporting: bool) -> Result<(), Error> {
         timeout: seconds(args.answer_timeout.unwrap_or(timeout)),
         stop: &AtomicBool::new(false),
         session: &session::open_session(args)?,
+        unserved: &export::awaited,
     };
     let Some(name) = &args.evaluator else {
         return carry_simulator(args, how, (experiment, &network));
@@ -92,6 +93,19 @@ fn seconds(s: f64) -> std::time::Duration {
     std::time::Duration::from_secs_f64(s.max(0.1))
 }
 
+/// A response type a bridge carries for requests of type `Req`.
+#[cfg(feature = "engine")]
+trait Carried<Req>:
+    wire::Message + export::NotServed<Req> + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static
+{
+}
+
+#[cfg(feature = "engine")]
+impl<Req, T> Carried<Req> for T where
+    T: wire::Message + export::NotServed<Req> + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static
+{
+}
+
 /// How a bridge carries a service.
 #[cfg(feature = "engine")]
 #[derive(Clone, Copy)]
@@ -106,6 +120,8 @@ struct Carry<'a> {
     stop: &'a AtomicBool,
     /// The zenoh session, one per bridge (a second could not listen on the same endpoint).
     session: &'a zenoh::Session,
+    /// (export) Whether the local service, with no server, is known not to be served here.
+    unserved: &'a (dyn Fn(&irle_ipc::IpcNode) -> bool + Sync),
 }
 
 #[cfg(feature = "engine")]
@@ -121,11 +137,16 @@ impl Carry<'_> {
     ) -> Result<(), Error>
     where
         Req: wire::Message + wire::Routed + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
-        Resp: wire::Message + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
+        Resp: Carried<Req>,
     {
         let at = (args, self.session);
+        let answering = export::Answering {
+            person: self.person,
+            stop: self.stop,
+            unserved: self.unserved,
+        };
         match self.exporting {
-            true => export::export::<Req, Resp>(at, node, names, peer, (self.person, self.stop)),
+            true => export::export::<Req, Resp>(at, node, names, peer, answering),
             false => import::import::<Req, Resp>(at, node, names, peer, (self.timeout, self.stop)),
         }
     }
@@ -140,7 +161,7 @@ impl Carry<'_> {
     ) -> Result<(), Error>
     where
         Req: wire::Message + wire::Routed + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
-        Resp: wire::Message + std::fmt::Debug + irle_ipc::ZeroCopySend + 'static,
+        Resp: Carried<Req>,
     {
         let served = irle_ipc::open_node(node)
             .map_err(Error::from)
@@ -154,20 +175,15 @@ impl Carry<'_> {
 /// minute at most (creating a server takes milliseconds).
 #[cfg(feature = "engine")]
 fn until_served(args: &cli::BridgeArgs, name: &str, given_up: impl Fn() -> bool) {
-    let Ok(node) = irle_ipc::open_node("irle-bridge-start") else {
-        return;
-    };
     let limits = args.service.transport().limits;
-    let started = std::time::Instant::now();
-    while !given_up() && started.elapsed() < std::time::Duration::from_secs(60) {
-        match irle_ipc::is_served::<AdvantageRequest, AdvantageResponse>(&node, name, limits) {
-            Ok(true) => return,
-            Ok(false) => std::thread::sleep(std::time::Duration::from_millis(5)),
-            Err(error) => {
-                tracing::warn!("cannot see whether {name} is served: {error}");
-                return;
-            }
-        }
+    let minute = std::time::Duration::from_secs(60);
+    let waited = irle_ipc::open_node("irle-bridge-start").and_then(|node| {
+        irle_ipc::wait_until_served::<AdvantageRequest, AdvantageResponse>(
+            &node, name, limits, minute, given_up,
+        )
+    });
+    if let Err(error) = waited {
+        tracing::warn!("cannot see whether {name} is served: {error}");
     }
 }
 
@@ -186,10 +202,22 @@ fn carry_simulator(
         services::advantages(network),
     );
     let local_pages = pages.0.clone();
+    // A simulator here that serves `solve` without `advantages` serves no advantages: its
+    // learners on the other host are told so and certify on samples (`irle-simulator` serves
+    // `advantages` first, so while it starts, `solve` is not served either).
+    let (limits, local_solve) = (args.service.transport().limits, solve.0.clone());
+    let solve_here = |node: &irle_ipc::IpcNode| {
+        irle_ipc::is_served::<SolveRequest, SolveResponse>(node, &local_solve, limits)
+            .unwrap_or(false)
+    };
+    let paged_how = Carry {
+        unserved: &solve_here,
+        ..how
+    };
     std::thread::scope(|scope| {
         let paged = scope.spawn(|| {
             let peer = "the simulator's advantages service";
-            how.carry_on_node::<AdvantageRequest, AdvantageResponse>(
+            paged_how.carry_on_node::<AdvantageRequest, AdvantageResponse>(
                 args,
                 "irle-bridge-advantages",
                 pages,

@@ -45,6 +45,9 @@ pub mod status {
     pub const BAD_NAME: i32 = 6;
     /// The evaluator stopped before answering (never sent; the question stays open).
     pub const STOPPED: i32 = 7;
+    /// The service has no server where the request went: a bridge's other host runs a
+    /// simulator that serves `solve` but not `advantages`.
+    pub const NOT_SERVED: i32 = 8;
 }
 
 /// Copies `text` into a zero-padded fixed field, cutting at a character boundary.

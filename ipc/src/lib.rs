@@ -52,7 +52,7 @@ pub use error::Error;
 pub use monitors::process_cpu_seconds;
 pub use node::{
     Declaration, IN_USE_GRACE, declare, is_declared, is_served, open_node, pause,
-    request_response_exists, wake_server,
+    request_response_exists, wait_until_served, wake_server,
 };
 pub use progress::{ProgressPublisher, ProgressSubscriber};
 pub use server::{RpcServer, ServeEnd};

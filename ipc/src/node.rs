@@ -289,6 +289,31 @@ where
     Ok(factory.dynamic_config().number_of_servers() > 0)
 }
 
+/// Waits until the request-response service `name` is served, `given_up` says so or `within`
+/// has passed; whether it is served.
+pub fn wait_until_served<Req, Resp>(
+    node: &IpcNode,
+    name: &str,
+    limits: Limits,
+    within: std::time::Duration,
+    given_up: impl Fn() -> bool,
+) -> Result<bool, Error>
+where
+    Req: Debug + ZeroCopySend + Copy + 'static,
+    Resp: Debug + ZeroCopySend + Copy + 'static,
+{
+    let started = std::time::Instant::now();
+    loop {
+        if is_served::<Req, Resp>(node, name, limits)? {
+            return Ok(true);
+        }
+        if given_up() || started.elapsed() >= within {
+            return Ok(false);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+}
+
 /// Wakes the server of the request-response service `name` as a request would (for a
 /// thread that stops and has a sibling server in the same process to stop too).
 pub fn wake_server(node: &IpcNode, name: &str, limits: Limits) -> Result<(), Error> {

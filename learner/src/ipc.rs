@@ -8,7 +8,7 @@ use irle_common::services::{self, Limits};
 use irle_common::wire::{
     ADVANTAGES_PER_PAGE, AdvantageRequest, AdvantageResponse, AskProgress, Progress,
     ProgressReport, ProgressState, SolveRequest, SolveResponse, VerdictQuestion, VerdictRequest,
-    VerdictResponse,
+    VerdictResponse, status::NOT_SERVED,
 };
 use irle_common::{Verdict, Weights};
 use irle_ipc::{IpcNode, ProgressPublisher, RpcClient, Transport, is_served};
@@ -125,7 +125,15 @@ impl RlSolver for RemoteSolver<'_> {
             Ok(AdvantageRequest::new(solve, first))
         };
         let id = self.next_request;
-        let first = client.call(self.node, request(id, 0)?)?.decode()?;
+        let first = match client.call(self.node, request(id, 0)?)?.decode() {
+            Err(irle_common::Error::Remote { status, message }) if status == NOT_SERVED => {
+                tracing::info!("{message}: this learner's stop is checked on samples");
+                self.advantages = Some(None);
+                self.next_request += 1;
+                return Ok(None);
+            }
+            decoded => decoded?,
+        };
         let pages: Vec<AdvantageRequest> = (1..first.total.div_ceil(ADVANTAGES_PER_PAGE))
             .map(|page| request(id + page as u64, page * ADVANTAGES_PER_PAGE))
             .collect::<Result<_, _>>()?;

@@ -5,10 +5,12 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use irle_common::cli::permanent;
 use irle_common::services;
+use irle_common::wire::{AdvantageRequest, AdvantageResponse};
 use irle_simulator::cli::Args;
 use irle_simulator::{Building, Mdp};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
 
 fn run(cli: Args) -> Result<()> {
     let _telemetry = irle_common::telemetry::init("irle-simulator", cli.service.trace.as_deref())
@@ -44,6 +46,16 @@ fn run(cli: Args) -> Result<()> {
         let solve = irle_ipc::open_node("irle-simulator")
             .context("cannot join iceoryx2")
             .and_then(|node| {
+                // A learner looks for `advantages` once, after its first solves: so `solve` is
+                // served only once `advantages` is (or has failed), whatever the threads' order.
+                irle_ipc::wait_until_served::<AdvantageRequest, AdvantageResponse>(
+                    &node,
+                    &services::advantages(experiment),
+                    transport.limits,
+                    Duration::from_secs(60),
+                    || advantages.is_finished(),
+                )
+                .context("waiting for the advantages service")?;
                 irle_simulator::ipc::serve(&node, experiment, &robots, &transport, &stop)
                     .context("serving solve")
             });
