@@ -391,7 +391,15 @@ fn the_crate_graph_is_the_documented_one() {
             "evaluator",
             vec!["irle-common", "irle-ipc", "irle-simulator"],
         ),
-        ("bridge", vec!["irle-common", "irle-ipc"]),
+        (
+            "bridge",
+            vec![
+                "irle-common",
+                "irle-ipc",
+                "irle-simulator",
+                "irle-evaluator",
+            ],
+        ),
         (
             "launcher",
             vec![
@@ -420,7 +428,8 @@ fn the_crate_graph_is_the_documented_one() {
         products.sort();
         assert_eq!(found, products, "{krate}/Cargo.toml");
     }
-    // The launcher needs the bridge's command line, not its engine: no zenoh in its build.
+    // The launcher needs the bridge's command line, not its engine: no zenoh in its build (and
+    // the bridge's own uses of the simulator and evaluator, for its bench, are in the engine).
     let workspace = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
     assert!(
         workspace.contains("irle-bridge = { path = \"bridge\", default-features = false }"),
