@@ -686,48 +686,16 @@ fn each_answer_crosses_as_soon_as_it_is_given() {
 /// advantages on its host, stopped on samples (`certified` false).
 #[test]
 fn a_vertex_free_learner_certifies_exactly_with_its_simulator_on_another_host() {
-    use crate::multi_process::{
-        grid_simulator, hidden_args, many_feature_learner, many_feature_model, many_feature_run,
-        result_weights,
-    };
-    let (host_a, host_b, network) = (unique("pages-a"), unique("pages-b"), unique("net"));
-    let (dir, endpoint) = (
-        TempDir::new("remote-many"),
-        format!("tcp/127.0.0.1:{}", free_port()),
-    );
-    let (path, _, hidden, weights) = many_feature_model(&dir);
+    use crate::multi_process::{grid_simulator, many_feature_learner, many_feature_run};
     let mut processes = Processes::new("bridge-pages");
-    let model = format!("grid={}", path.display());
-    processes.start("simulator", &mut grid_simulator(&host_b, &model));
-    let (exported, imported) = (
-        carry(&host_b, None, Some(&network)),
-        carry(&host_a, None, Some(&network)),
-    );
-    processes.start("export", &mut bridge(export_flags(exported, &endpoint)));
-    processes.start("import", &mut bridge(import_flags(imported, &endpoint)));
-    let evaluator = &hidden_args(&host_a, &weights);
-    processes.start(
-        "evaluator",
-        &mut harness::server("irle-evaluator", evaluator),
-    );
+    let hosts = ManyFeatureHosts::start(&mut processes, "pages");
+    let model = format!("grid={}", hosts.path.display());
+    processes.start("simulator", &mut grid_simulator(&hosts.b, &model));
     let rule = irle_learner::Strategy::Active;
-    processes.start("learner", &mut many_feature_learner(&host_a, rule));
+    processes.start("learner", &mut many_feature_learner(&hosts.a, rule));
     let (status, stdout) = processes.wait_exit("learner", TIMEOUT);
-    assert!(status.success(), "{}", processes.all_logs());
-    let result = harness::learner_result(&stdout);
-    assert_eq!(result["vertex_free"], true, "{result}");
-    assert_eq!(result["certified"], true, "{result}");
-    let alone = many_feature_run(
-        &irle_simulator::Mdp::from_file(&path).unwrap(),
-        &hidden,
-        rule,
-        7,
-    );
-    assert_eq!(
-        result_weights(&result),
-        alone.weights.as_slice(),
-        "{result}"
-    );
+    let alone = many_feature_run(&hosts.mdp, &hosts.hidden, rule, 7);
+    assert_learned(&processes, (status, &stdout), true, &alone);
 }
 
 /// A vertex-free learner whose simulator on another host serves `solve` but not `advantages`
@@ -737,47 +705,93 @@ fn a_vertex_free_learner_certifies_exactly_with_its_simulator_on_another_host() 
 /// came, so the learner waited until its `--wait-timeout`.
 #[test]
 fn a_vertex_free_learner_stops_on_samples_when_the_other_host_serves_no_advantages() {
-    use crate::multi_process::{
-        hidden_args, many_feature_learner, many_feature_model, many_feature_sampled_run,
-        result_weights,
-    };
-    let (host_a, host_b, network) = (unique("solve-a"), unique("solve-b"), unique("net"));
-    let (dir, endpoint) = (
-        TempDir::new("remote-solve-only"),
-        format!("tcp/127.0.0.1:{}", free_port()),
-    );
-    let (_, mdp, hidden, weights) = many_feature_model(&dir);
+    use crate::multi_process::{many_feature_learn, many_feature_learner};
+    use irle_launcher::in_process::LocalSolver;
     let mut processes = Processes::new("bridge-solve-only");
-    let (exported, imported) = (
-        carry(&host_b, None, Some(&network)),
-        carry(&host_a, None, Some(&network)),
-    );
-    processes.start("export", &mut bridge(export_flags(exported, &endpoint)));
-    processes.start("import", &mut bridge(import_flags(imported, &endpoint)));
-    let evaluator = &hidden_args(&host_a, &weights);
-    processes.start(
-        "evaluator",
-        &mut harness::server("irle-evaluator", evaluator),
-    );
+    let hosts = ManyFeatureHosts::start(&mut processes, "solve-only");
     let rule = irle_learner::Strategy::Active;
     let stop = AtomicBool::new(false);
     let (status, stdout) = std::thread::scope(|scope| {
         let _stop = StopOnDrop(&stop);
-        scope.spawn(|| serve_solve_only(&host_b, &mdp, &stop));
-        processes.start("learner", &mut many_feature_learner(&host_a, rule));
+        scope.spawn(|| serve_solve_only(&hosts.b, &hosts.mdp, &stop));
+        processes.start("learner", &mut many_feature_learner(&hosts.a, rule));
         processes.wait_exit("learner", TIMEOUT)
     });
-    assert!(status.success(), "{}", processes.all_logs());
+    // Alone, with a solver that gives no advantages.
+    let solver = LocalSolver(irle_simulator::ExactSolver::new(&hosts.mdp));
+    let solver = irle_learner::ports::WithoutCertificate(solver);
+    let alone = many_feature_learn(solver, &hosts.hidden, rule, 7);
+    assert_learned(&processes, (status, &stdout), false, &alone);
     let result = harness::learner_result(&stdout);
-    assert_eq!(result["vertex_free"], true, "{result}");
-    assert_eq!(result["certified"], false, "{result}");
     assert_eq!(result["outcome"], "sampled-stop", "{result}");
-    let alone = many_feature_sampled_run(&mdp, &hidden, rule, 7);
-    assert_eq!(
-        result_weights(&result),
-        alone.weights.as_slice(),
-        "{result}"
-    );
+}
+
+/// The many-feature gridworld's two hosts: the simulator's bridges between them and the
+/// hidden evaluator on A are started; the simulator on B is the test's.
+struct ManyFeatureHosts {
+    /// The learners' host.
+    a: String,
+    /// The simulator's host.
+    b: String,
+    /// The model's file, in `_dir`.
+    path: std::path::PathBuf,
+    /// The model.
+    mdp: irle_simulator::Mdp,
+    /// The evaluator's weights.
+    hidden: Vec<f64>,
+    _dir: TempDir,
+}
+
+impl ManyFeatureHosts {
+    /// Starts the bridges and the evaluator in `processes`, with names made from `prefix`.
+    fn start(processes: &mut Processes, prefix: &str) -> Self {
+        use crate::multi_process::{hidden_args, many_feature_model};
+        let (a, b, network) = (
+            unique(&format!("{prefix}-a")),
+            unique(&format!("{prefix}-b")),
+            unique("net"),
+        );
+        let (dir, endpoint) = (
+            TempDir::new(&format!("remote-{prefix}")),
+            format!("tcp/127.0.0.1:{}", free_port()),
+        );
+        let (path, mdp, hidden, weights) = many_feature_model(&dir);
+        let (exported, imported) = (
+            carry(&b, None, Some(&network)),
+            carry(&a, None, Some(&network)),
+        );
+        processes.start("export", &mut bridge(export_flags(exported, &endpoint)));
+        processes.start("import", &mut bridge(import_flags(imported, &endpoint)));
+        let evaluator = &hidden_args(&a, &weights);
+        processes.start(
+            "evaluator",
+            &mut harness::server("irle-evaluator", evaluator),
+        );
+        Self {
+            a,
+            b,
+            path,
+            mdp,
+            hidden,
+            _dir: dir,
+        }
+    }
+}
+
+/// Checks that the vertex-free learner that ended with `status` and printed `stdout` succeeded,
+/// `certified` its stop or not, and learned the weights of `alone`.
+fn assert_learned(
+    processes: &Processes,
+    (status, stdout): (std::process::ExitStatus, &str),
+    certified: bool,
+    alone: &irle_learner::LearnerReport,
+) {
+    assert!(status.success(), "{}", processes.all_logs());
+    let result = harness::learner_result(stdout);
+    assert_eq!(result["vertex_free"], true, "{result}");
+    assert_eq!(result["certified"], certified, "{result}");
+    let learned = crate::multi_process::result_weights(&result);
+    assert_eq!(learned, alone.weights.as_slice(), "{result}");
 }
 
 /// Sets its flag when dropped, so a thread it stops ends even if the test fails first.

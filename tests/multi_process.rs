@@ -931,20 +931,8 @@ pub(crate) fn many_feature_run(
     many_feature_learn(solver, hidden, rule, seed)
 }
 
-/// [`many_feature_run`] with a solver that gives no advantage features (a stop on samples).
-pub(crate) fn many_feature_sampled_run(
-    mdp: &irle_simulator::Mdp,
-    hidden: &[f64],
-    rule: irle_learner::Strategy,
-    seed: u64,
-) -> irle_learner::LearnerReport {
-    let solver = irle_launcher::in_process::LocalSolver(ExactSolver::new(mdp));
-    let solver = irle_learner::ports::WithoutCertificate(solver);
-    many_feature_learn(solver, hidden, rule, seed)
-}
-
-/// The in-process vertex-free run with `solver`.
-fn many_feature_learn(
+/// The in-process vertex-free run with `solver` (of `many_feature_model`).
+pub(crate) fn many_feature_learn(
     solver: impl irle_learner::ports::RlSolver,
     hidden: &[f64],
     rule: irle_learner::Strategy,
