@@ -45,8 +45,8 @@ pub enum Command {
     },
     /// Print one robot's preferred optimal policy, its feature expectations mu and Eval = <w, mu>.
     Solve {
-        /// The robot of the building (ignored with --mdp).
-        #[arg(long, required_unless_present = "mdp")]
+        /// The robot of the building (not with --mdp: an MDP file is one robot).
+        #[arg(long, required_unless_present = "mdp", conflicts_with = "mdp")]
         robot: Option<String>,
         /// The weights, comma-separated, one per feature (e.g. -0.1,-0.15,-0.75).
         #[arg(long, allow_hyphen_values = true, value_parser = WeightList::parse)]
@@ -367,5 +367,25 @@ mod tests {
             "--output",
             "grid.npz",
         ]);
+    }
+
+    #[test]
+    fn a_robot_is_refused_beside_an_mdp_file_rather_than_ignored() {
+        let words = [
+            "irle",
+            "solve",
+            "--mdp",
+            "m.npz",
+            "--robot",
+            "walker",
+            "--weights=-1",
+        ];
+        let error = Args::try_parse_from(words).unwrap_err();
+        assert_eq!(
+            error.kind(),
+            clap::error::ErrorKind::ArgumentConflict,
+            "{error}"
+        );
+        assert!(error.to_string().contains("--robot"), "{error}");
     }
 }
