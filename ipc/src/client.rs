@@ -229,13 +229,13 @@ where
         self.port.borrow().name.clone()
     }
 
-    /// How many servers the service this client asks on has now.
     /// Whether the service has a server now (a dead one left registered counts, until the
     /// next call finds it dead).
     pub fn has_server(&self) -> bool {
         self.servers() > 0 || self.main.dynamic_config().number_of_servers() > 0
     }
 
+    /// How many servers the service this client asks on has now.
     fn servers(&self) -> usize {
         self.port
             .borrow()
