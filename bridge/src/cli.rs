@@ -44,7 +44,8 @@ pub struct BridgeArgs {
     )]
     pub evaluator: Option<String>,
     /// Carry the simulator's services: `solve`, and `advantages` (the pages that certify a
-    /// vertex-free learner's stop exactly).
+    /// vertex-free learner's stop exactly; a simulator that serves `solve` alone is fine, its
+    /// learners then stop on samples).
     #[arg(long)]
     pub simulator: bool,
     /// The experiment's name on the network (keys `irle/<network>/...`; default: --experiment).
