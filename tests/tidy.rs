@@ -248,15 +248,16 @@ fn has_flag_literal(line: &str) -> bool {
     })
 }
 
-/// The launcher builds its children's command lines as typed `Args`, never as flag strings.
+/// The launcher and the bridge build their children's command lines as typed `Args`, never as
+/// flag strings.
 #[test]
-fn the_launcher_writes_no_flag_literals() {
+fn the_launcher_and_bridge_write_no_flag_literals() {
     assert!(has_flag_literal(r#"args.extend(["--robot", name]);"#));
     assert!(!has_flag_literal(
         r#"bail!("--noise {} is not a probability");"#
     ));
     let mut found = Vec::new();
-    for (name, text) in sources(&["launcher"]) {
+    for (name, text) in sources(&["launcher", "bridge"]) {
         for (number, line) in code_lines(&text) {
             if !line.trim_start().starts_with("//") && has_flag_literal(line) {
                 found.push(format!("{name}:{number}: {}", line.trim()));

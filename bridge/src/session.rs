@@ -105,10 +105,10 @@ pub fn open_session(args: &BridgeArgs) -> Result<zenoh::Session, Error> {
                 .into(),
         ));
     }
-    let flags = args.listen.iter().map(|e| ("--listen", e));
-    for (flag, endpoint) in flags.chain(args.connect.iter().map(|e| ("--connect", e))) {
+    let flags = args.listen.iter().map(|e| ("listen", e));
+    for (flag, endpoint) in flags.chain(args.connect.iter().map(|e| ("connect", e))) {
         crate::cli::check_endpoint(endpoint)
-            .map_err(|why| Error::Usage(format!("{flag} {endpoint}: {why}")))?;
+            .map_err(|why| Error::Usage(format!("--{flag} {endpoint}: {why}")))?;
     }
     let endpoints: Vec<String> = args.listen.iter().chain(&args.connect).cloned().collect();
     let tls = tls_settings(args.tls.as_deref(), &endpoints)?;
