@@ -269,7 +269,10 @@ fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
     );
     assert!(processes.log("judge").contains("computed"), "{import}");
     let learner = processes.log("learner");
-    assert!(learner.contains("working on another host"), "{learner}");
+    assert!(
+        learner.contains("declares it is working elsewhere"),
+        "{learner}"
+    );
 }
 
 /// The paper's experiment with both evaluators and the simulator on host B and the learners on

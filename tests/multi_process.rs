@@ -378,6 +378,39 @@ fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
     );
 }
 
+/// A judge that waits 3 s on work outside its processes (asleep, as on a GPU server or the
+/// network) is waited for by a learner whose `--wait-timeout` is 1 s when it serves with
+/// `declare_working`, and given up on by the same learner when it does not.
+#[test]
+fn a_judge_that_declares_it_works_elsewhere_is_waited_for_and_an_idle_one_is_not() {
+    use crate::python::{FirstQuestion, slow_judge};
+    let python = crate::python::venv_with_iceoryx2();
+    let experiment = unique("waiting-judge");
+    let mut processes = Processes::new("waiting-judge");
+    processes.start("simulator", &mut simulator(&experiment));
+    for (name, declare_working) in [("declared", true), ("idle", false)] {
+        let first = FirstQuestion {
+            asleep: 3.0,
+            declare_working,
+            ..FirstQuestion::default()
+        };
+        let judge = &mut slow_judge(&python, (&experiment, name), first);
+        processes.start(name, judge);
+        processes.wait_for_log(name, "serving", TIMEOUT);
+    }
+    let patient = &mut impatient_walker(&experiment, "declared", "walker-declared", 1);
+    processes.start("learner", patient);
+    let hasty = &mut impatient_walker(&experiment, "idle", "walker-idle", 1);
+    processes.start("hasty", hasty);
+    finds_the_walkers_w1_policy(&mut processes, "learner");
+    let said = processes.log("learner");
+    assert!(said.contains("declares it is working elsewhere"), "{said}");
+    let (status, _) = processes.wait_exit("hasty", TIMEOUT);
+    let said = processes.log("hasty");
+    assert!(!status.success(), "{said}");
+    assert!(said.contains("no answer or sign of life for 1."), "{said}");
+}
+
 #[test]
 fn a_python_evaluator_drives_a_learner_to_the_optimal_policy() {
     let python = crate::python::venv_with_iceoryx2();

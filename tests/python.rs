@@ -97,23 +97,57 @@ pub fn busy_judge(
     name: &str,
     in_child: f64,
 ) -> Command {
+    let first = FirstQuestion {
+        own_cpu: 1.5,
+        in_child,
+        ..FirstQuestion::default()
+    };
+    slow_judge(python, (experiment, name), first)
+}
+
+/// What a slow judge of the tests does over its first question, in this order.
+#[derive(Clone, Copy, Default)]
+pub struct FirstQuestion {
+    /// Seconds of CPU in its own process.
+    pub own_cpu: f64,
+    /// Seconds of CPU in a child process it waits for.
+    pub in_child: f64,
+    /// Seconds asleep, as a judge waiting on a GPU server or the network is.
+    pub asleep: f64,
+    /// Whether it serves with `declare_working`.
+    pub declare_working: bool,
+}
+
+/// A Python judge serving as `name` of `experiment` that takes its time over its first
+/// question as `first` says, then says "computed"; it judges by the paper's w1 and says
+/// "serving" once served.
+pub fn slow_judge(
+    python: &std::path::Path,
+    (experiment, name): (&str, &str),
+    first: FirstQuestion,
+) -> Command {
     let judge = r#"
 import subprocess, sys, time
 from irle_evaluator import serve
 weights, first = [-0.10, -0.15, -0.75], [True]
+own, child, asleep, declare = float(sys.argv[3]), float(sys.argv[4]), float(sys.argv[5]), sys.argv[6] == "1"
 BUSY = "import time\nstart = time.process_time()\nwhile time.process_time() - start < {}: pass"
 def judge(question):
     if first[0]:
         first[0] = False
-        exec(BUSY.format(1.5))
-        subprocess.run([sys.executable, "-c", BUSY.format(float(sys.argv[3]))], check=True)
+        exec(BUSY.format(own))
+        if child > 0:
+            subprocess.run([sys.executable, "-c", BUSY.format(child)], check=True)
+        time.sleep(asleep)
         print("computed", file=sys.stderr, flush=True)
     margin = sum(w * (a - b) for w, a, b in zip(weights, question.first_mu, question.second_mu))
     return 1 if margin > 0 else -1
-serve(sys.argv[1], sys.argv[2], judge, 3, lambda s: print("serving", file=sys.stderr, flush=True))
+serve(sys.argv[1], sys.argv[2], judge, 3, lambda s: print("serving", file=sys.stderr, flush=True), declare_working=declare)
 "#;
     let mut command = Command::new(python);
-    command.args(["-c", judge, experiment, name, &in_child.to_string()]);
+    command.args(["-c", judge, experiment, name]);
+    command.args([first.own_cpu, first.in_child, first.asleep].map(|s| s.to_string()));
+    command.arg(if first.declare_working { "1" } else { "0" });
     command
 }
 

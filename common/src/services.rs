@@ -31,8 +31,9 @@ pub fn person_answers(service: &str) -> String {
 
 /// The event service whose existence says that a request-response service's servers are
 /// working elsewhere (`<service>/working`): a bridge declares it while the servers it stands
-/// for on another host use CPU, and a client past its deadline waits on, as for a server it
-/// sees working.
+/// for on another host use CPU, a judge while it waits on work outside its processes (a GPU
+/// server, a web service), and a client past its deadline waits on, as for a server it sees
+/// working.
 pub fn works_elsewhere(service: &str) -> String {
     format!("{service}/working")
 }

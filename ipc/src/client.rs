@@ -129,8 +129,9 @@ where
         self
     }
 
-    /// Whether a bridge that serves this service declares that the servers it stands for, on
-    /// another host, are working (only while it serves: a killed bridge's word may linger).
+    /// Whether a server declares that it works elsewhere: a bridge for the servers it stands
+    /// for on another host, or a judge waiting on work outside its processes (counted only
+    /// while a server serves: a killed server's word may linger).
     fn works_elsewhere(&self) -> bool {
         self.servers() > 0 && is_declared(&services::works_elsewhere(&self.name))
     }
@@ -579,7 +580,7 @@ where
             Work::Idle if self.works_elsewhere() => {
                 clock.worked = Some(now);
                 tracing::info!(
-                    "{}: {} has not answered for {:.0} s, but it is working on another host (its bridge says so); waiting on",
+                    "{}: {} has not answered for {:.0} s, but it declares it is working elsewhere (on another host behind a bridge, or on work outside its processes); waiting on",
                     self.label,
                     self.peer,
                     since.as_secs_f64(),

@@ -286,7 +286,7 @@ def _node() -> "iox2.Node":
         ) from error
 
 
-def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False, identity: int = 0, max_clients: int = MAX_CLIENTS, max_nodes: int = MAX_NODES) -> None:
+def serve(experiment: str, name: str, judge: Callable[[Question], int], n_features: Optional[int] = None, ready: Optional[Callable[[str], None]] = None, person: bool = False, identity: int = 0, max_clients: int = MAX_CLIENTS, max_nodes: int = MAX_NODES, declare_working: bool = False) -> None:
     """Answers every question put to evaluator `name` of `experiment` with `judge` until SIGINT
     or SIGTERM; `n_features`, if given, refuses questions of another length; `ready` is called
     with the service name once it is served. With `person`, the service declares that a person
@@ -294,8 +294,12 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
     this process runs instead of giving up after their --wait-timeout. `identity` (see
     `fingerprint`) tells learners who answers, so a learner never mixes two judges' answers
     under one name; 0 declares nothing. `max_clients` and `max_nodes` must be the learners'
-    --max-clients and --max-nodes. A full /dev/shm raises SharedMemoryFull before anything is
-    opened."""
+    --max-clients and --max-nodes. With `declare_working`, the service declares that it is
+    working (the event service `<service>/working`) while `judge` runs, so learners wait past
+    their --wait-timeout for a judge that waits on work outside this process and its children
+    (a model on a GPU server, a web service, a process it did not start); a judge that
+    computes here needs nothing declared, since its CPU time is seen. A full /dev/shm raises
+    SharedMemoryFull before anything is opened."""
     _check_shared_memory()
     _raise_open_files_limit()
     node = _node()
@@ -332,15 +336,19 @@ def serve(experiment: str, name: str, judge: Callable[[Question], int], n_featur
         ready(service_id)
     try:
         while True:
-            tokens = set()
+            tokens, working = set(), None
             while True:
                 active = server.receive()
                 if active is None:
                     break
+                if declare_working and working is None:
+                    # Held while this wake's questions are judged: its existence is the word.
+                    working = _event(node, service_id + "/working", max_nodes)
                 request = active.payload().contents
                 active.send_copy(answer(request, judge, n_features, identity))
                 tokens.add(request.reply_to)
                 active.delete()
+            del working
             for token in sorted(tokens):
                 wake(token)
             (_, result) = waitset.wait_and_process_with_timeout(iox2.Duration.from_secs(1))
