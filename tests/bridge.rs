@@ -13,6 +13,7 @@ use crate::harness::{
     simulator_args, unique,
 };
 use crate::multi_process::{finds_the_walkers_w1_policy, impatient_walker};
+use crate::python::FirstQuestion;
 use irle_bridge::cli::{Args as BridgeCommand, BridgeArgs, Mode};
 use irle_common::cli::CommandLine;
 use irle_common::wire::{SolveRequest, SolveResponse};
@@ -247,18 +248,40 @@ fn a_person_on_the_other_host_is_waited_for_without_a_deadline() {
 /// not at the default 60 s.
 #[test]
 fn a_judge_that_computes_on_the_other_host_is_said_to_be_working() {
+    let first = FirstQuestion {
+        own_cpu: 1.5,
+        in_child: 8.0,
+        ..FirstQuestion::default()
+    };
+    a_slow_judge_on_the_other_host_is_said_to_be_working("busy", first);
+}
+
+/// A judge on the other host that waits 8 s on work outside its processes, and says so
+/// (`declare_working`), is said to be working there too.
+#[test]
+fn a_judge_that_declares_it_works_elsewhere_on_the_other_host_is_said_to_be_working() {
+    let first = FirstQuestion {
+        asleep: 8.0,
+        declare_working: true,
+        ..FirstQuestion::default()
+    };
+    a_slow_judge_on_the_other_host_is_said_to_be_working("asleep", first);
+}
+
+/// A learner on host A with a `--wait-timeout` of 6 s, asking a judge on host B that takes its
+/// time over its first question as `first` says, through bridges whose `--answer-timeout` is
+/// 1 s, waits on for the answer, told that the judge is working.
+fn a_slow_judge_on_the_other_host_is_said_to_be_working(label: &str, first: FirstQuestion) {
     let python = crate::python::venv_with_iceoryx2();
-    let (host_a, host_b, network) = (unique("busy-a"), unique("busy-b"), unique("net"));
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut processes = Processes::new("bridge-busy");
-    processes.start(
-        "judge",
-        &mut crate::python::busy_judge(&python, &host_b, "busy", 8.0),
-    );
+    let (host_a, host_b) = (unique(&format!("{label}-a")), unique(&format!("{label}-b")));
+    let (network, endpoint) = (unique("net"), format!("tcp/127.0.0.1:{}", free_port()));
+    let mut processes = Processes::new(&format!("bridge-{label}"));
+    let judge = &mut crate::python::slow_judge(&python, (&host_b, "slow"), first);
+    processes.start("judge", judge);
     processes.wait_for_log("judge", "serving", TIMEOUT);
     let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
-    bridge_evaluator(&mut processes, hosts, &endpoint, "busy", 1.0);
-    let learner = &mut impatient_walker(&host_a, "busy", "walker-busy", 6);
+    bridge_evaluator(&mut processes, hosts, &endpoint, "slow", 1.0);
+    let learner = &mut impatient_walker(&host_a, "slow", "walker-slow", 6);
     processes.start("learner", learner);
     finds_the_walkers_w1_policy(&mut processes, "learner");
     let import = processes.log("import");

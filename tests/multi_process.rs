@@ -361,10 +361,13 @@ fn a_judge_that_computes_longer_than_the_wait_timeout_is_waited_for() {
     let experiment = unique("busy-judge");
     let mut processes = Processes::new("busy-judge");
     processes.start("simulator", &mut simulator(&experiment));
-    processes.start(
-        "judge",
-        &mut crate::python::busy_judge(&python, &experiment, "busy", 3.0),
-    );
+    let first = crate::python::FirstQuestion {
+        own_cpu: 1.5,
+        in_child: 3.0,
+        ..Default::default()
+    };
+    let judge = &mut crate::python::slow_judge(&python, (&experiment, "busy"), first);
+    processes.start("judge", judge);
     processes.wait_for_log("judge", "serving", TIMEOUT);
     let learner = &mut impatient_walker(&experiment, "busy", "walker-busy", 1);
     processes.start("learner", learner);

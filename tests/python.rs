@@ -88,23 +88,6 @@ pub fn linear_evaluator(
     command
 }
 
-/// A Python judge of `experiment` serving as `name` that computes over its first question, 1.5 s
-/// of CPU in its own process and then `in_child` s in a child process it waits for (a rollout,
-/// a simulation), saying "computed" when done; it judges by the paper's w1 and says "serving".
-pub fn busy_judge(
-    python: &std::path::Path,
-    experiment: &str,
-    name: &str,
-    in_child: f64,
-) -> Command {
-    let first = FirstQuestion {
-        own_cpu: 1.5,
-        in_child,
-        ..FirstQuestion::default()
-    };
-    slow_judge(python, (experiment, name), first)
-}
-
 /// What a slow judge of the tests does over its first question, in this order.
 #[derive(Clone, Copy, Default)]
 pub struct FirstQuestion {

@@ -1,14 +1,15 @@
 //! Whether a service's servers are working: the CPU time their processes (with the processes
-//! they started) use between two looks. A client waiting past its deadline looks so before it
-//! gives up ([`crate::RpcClient`]); [`WorkWatch`] looks so for a process that is not waiting,
-//! such as a bridge telling another host that its simulator or judge is computing.
+//! they started) use between two looks, or their word that they work elsewhere. A client
+//! waiting past its deadline looks so before it gives up ([`crate::RpcClient`]); [`WorkWatch`]
+//! looks so for a process that is not waiting, such as a bridge telling another host that its
+//! simulator or judge is working.
 
 use crate::IpcNode;
 use crate::monitors;
-use crate::node::{Factory, open_existing_request_response};
+use crate::node::{Factory, is_declared, open_existing_request_response};
 use iceoryx2::prelude::*;
 use iceoryx2::service::Service;
-use irle_common::services::Limits;
+use irle_common::services::{self, Limits};
 use std::fmt::Debug;
 use std::time::Instant;
 
@@ -42,6 +43,8 @@ where
     Resp: Debug + ZeroCopySend + Copy + 'static,
 {
     factory: Factory<crate::Ipc, Req, Resp>,
+    /// The event service whose existence says that a server works elsewhere.
+    elsewhere: String,
     /// The servers' CPU time at the last look, and when it was taken.
     last: Option<(f64, Instant)>,
 }
@@ -56,6 +59,7 @@ where
         let factory = open_existing_request_response::<crate::Ipc, Req, Resp>(node, name, limits)?;
         Some(Self {
             factory,
+            elsewhere: services::works_elsewhere(name),
             last: None,
         })
     }
@@ -72,9 +76,12 @@ where
     }
 
     /// Whether the servers used at least a tenth of a CPU since the last look (so not at the
-    /// first).
+    /// first), or, while a server serves, one declares that it works elsewhere (a judge
+    /// waiting on a GPU server; see [`services::works_elsewhere`]).
     pub fn working(&mut self) -> bool {
-        self.share().is_some_and(|share| share >= WORKING_SHARE)
+        let computing = self.share().is_some_and(|share| share >= WORKING_SHARE);
+        let served = self.factory.dynamic_config().number_of_servers() > 0;
+        computing || (served && is_declared(&self.elsewhere))
     }
 }
 
@@ -126,5 +133,27 @@ mod tests {
             share >= (0.2 - 0.02) / wall,
             "a share of {share} after {worked} s of work in {wall} s"
         );
+    }
+
+    #[test]
+    fn a_watch_takes_a_servers_word_that_it_works_elsewhere_only_while_it_serves() {
+        let node = NodeBuilder::new().create::<Ipc>().unwrap();
+        let name = format!("irle/test-elsewhere-{}/verdict", std::process::id());
+        let transport = Transport::default();
+        let server =
+            RpcServer::<SolveRequest, SolveResponse, Ipc>::create(&node, &name, &transport)
+                .unwrap();
+        let limits = transport.limits;
+        let mut watch = WorkWatch::<SolveRequest, SolveResponse>::open(&node, &name, limits)
+            .expect("the served service");
+        assert!(
+            !watch.working(),
+            "no word, and nothing to compare at the first look"
+        );
+        let word = crate::declare(&node, &services::works_elsewhere(&name), limits).unwrap();
+        assert!(watch.working(), "the server's word");
+        drop(server);
+        assert!(!watch.working(), "the word of a service no one serves");
+        drop(word);
     }
 }
