@@ -268,6 +268,36 @@ fn a_judge_that_declares_it_works_elsewhere_on_the_other_host_is_said_to_be_work
     a_slow_judge_on_the_other_host_is_said_to_be_working("asleep", first);
 }
 
+/// When the link to a judge said to be working is cut (the exporting bridge killed), the
+/// importing bridge stops saying so after its silent looks, and the learner, whose
+/// `--wait-timeout` is 6 s, gives up instead of waiting for good.
+#[test]
+fn a_word_of_work_lapses_when_the_other_host_falls_silent() {
+    let python = crate::python::venv_with_iceoryx2();
+    let (host_a, host_b) = (unique("silent-a"), unique("silent-b"));
+    let (network, endpoint) = (unique("net"), format!("tcp/127.0.0.1:{}", free_port()));
+    let mut processes = Processes::new("bridge-silent");
+    let first = FirstQuestion {
+        asleep: 600.0,
+        declare_working: true,
+        ..FirstQuestion::default()
+    };
+    let judge = &mut crate::python::slow_judge(&python, (&host_b, "slow"), first);
+    processes.start("judge", judge);
+    processes.wait_for_log("judge", "serving", TIMEOUT);
+    let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
+    bridge_evaluator(&mut processes, hosts, &endpoint, "slow", 1.0);
+    let learner = &mut impatient_walker(&host_a, "slow", "walker-slow", 6);
+    processes.start("learner", learner);
+    processes.wait_for_log("import", "on the other host is working", TIMEOUT);
+    processes.kill("export");
+    let (status, _) = processes.wait_exit("learner", TIMEOUT);
+    let (learner, import) = (processes.log("learner"), processes.log("import"));
+    assert!(!status.success(), "{learner}");
+    assert!(learner.contains("no answer or sign of life"), "{learner}");
+    assert!(import.contains("no word from the other host"), "{import}");
+}
+
 /// A learner on host A with a `--wait-timeout` of 6 s, asking a judge on host B that takes its
 /// time over its first question as `first` says, through bridges whose `--answer-timeout` is
 /// 1 s, waits on for the answer, told that the judge is working.

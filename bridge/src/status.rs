@@ -19,6 +19,11 @@ use zenoh::query::Queryable;
 /// How often each side looks.
 const LOOK_EVERY: Duration = Duration::from_secs(1);
 
+/// After this many looks without a word from the other host (the link cut, its bridge gone),
+/// its servers are no longer said to work here, so learners' deadlines count again; a person
+/// is still waited for.
+const SILENT_LOOKS: u32 = 10;
+
 /// A thread that looks every second until dropped, then is stopped and joined.
 struct Looker {
     stop: Arc<AtomicBool>,
@@ -147,14 +152,29 @@ impl Mirror {
         ];
         let (session, said_person, said_working) =
             (session.clone(), person.clone(), working.clone());
+        let mut silent = 0;
         let looker = Looker::start("irle-bridge-person", move |node| {
-            if let Some(said) = ask(&session, &key) {
-                for (held, on) in declared.iter_mut().zip(said) {
-                    held.hold(on, node, limits);
+            let said = match ask(&session, &key) {
+                Some(said) => {
+                    silent = 0;
+                    said
                 }
-                said_person.store(declared[0].held(), Ordering::SeqCst);
-                said_working.store(declared[1].held(), Ordering::SeqCst);
+                None => {
+                    silent += 1;
+                    if silent < SILENT_LOOKS || !declared[1].held() {
+                        return;
+                    }
+                    tracing::info!(
+                        "no word from the other host for {SILENT_LOOKS} s: its servers are no longer said to work here"
+                    );
+                    [declared[0].held(), false]
+                }
+            };
+            for (held, on) in declared.iter_mut().zip(said) {
+                held.hold(on, node, limits);
             }
+            said_person.store(declared[0].held(), Ordering::SeqCst);
+            said_working.store(declared[1].held(), Ordering::SeqCst);
         });
         Self {
             person,
@@ -176,7 +196,8 @@ impl Mirror {
 
 /// What the other host says on `key`: whether a person answers, and whether its servers work
 /// (a bridge from before the second byte says only the first); `None` without a word (the
-/// link cut, the bridge there restarting), which keeps what was said last.
+/// link cut, the bridge there restarting), which keeps what was said last for a while
+/// ([`SILENT_LOOKS`]) and a person's word for good.
 fn ask(session: &zenoh::Session, key: &str) -> Option<[bool; 2]> {
     let replies = session.get(key).timeout(LOOK_EVERY).wait().ok()?;
     let reply = replies.recv().ok()?;
