@@ -273,22 +273,12 @@ fn a_judge_that_declares_it_works_elsewhere_on_the_other_host_is_said_to_be_work
 /// `--wait-timeout` is 6 s, gives up instead of waiting for good.
 #[test]
 fn a_word_of_work_lapses_when_the_other_host_falls_silent() {
-    let python = crate::python::venv_with_iceoryx2();
-    let (host_a, host_b) = (unique("silent-a"), unique("silent-b"));
-    let (network, endpoint) = (unique("net"), format!("tcp/127.0.0.1:{}", free_port()));
-    let mut processes = Processes::new("bridge-silent");
     let first = FirstQuestion {
         asleep: 600.0,
         declare_working: true,
         ..FirstQuestion::default()
     };
-    let judge = &mut crate::python::slow_judge(&python, (&host_b, "slow"), first);
-    processes.start("judge", judge);
-    processes.wait_for_log("judge", "serving", TIMEOUT);
-    let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
-    bridge_evaluator(&mut processes, hosts, &endpoint, "slow", 1.0);
-    let learner = &mut impatient_walker(&host_a, "slow", "walker-slow", 6);
-    processes.start("learner", learner);
+    let mut processes = slow_judge_across_hosts("silent", first);
     processes.wait_for_log("import", "on the other host is working", TIMEOUT);
     processes.kill("export");
     let (status, _) = processes.wait_exit("learner", TIMEOUT);
@@ -302,17 +292,7 @@ fn a_word_of_work_lapses_when_the_other_host_falls_silent() {
 /// time over its first question as `first` says, through bridges whose `--answer-timeout` is
 /// 1 s, waits on for the answer, told that the judge is working.
 fn a_slow_judge_on_the_other_host_is_said_to_be_working(label: &str, first: FirstQuestion) {
-    let python = crate::python::venv_with_iceoryx2();
-    let (host_a, host_b) = (unique(&format!("{label}-a")), unique(&format!("{label}-b")));
-    let (network, endpoint) = (unique("net"), format!("tcp/127.0.0.1:{}", free_port()));
-    let mut processes = Processes::new(&format!("bridge-{label}"));
-    let judge = &mut crate::python::slow_judge(&python, (&host_b, "slow"), first);
-    processes.start("judge", judge);
-    processes.wait_for_log("judge", "serving", TIMEOUT);
-    let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
-    bridge_evaluator(&mut processes, hosts, &endpoint, "slow", 1.0);
-    let learner = &mut impatient_walker(&host_a, "slow", "walker-slow", 6);
-    processes.start("learner", learner);
+    let mut processes = slow_judge_across_hosts(label, first);
     finds_the_walkers_w1_policy(&mut processes, "learner");
     let import = processes.log("import");
     assert!(
@@ -326,6 +306,24 @@ fn a_slow_judge_on_the_other_host_is_said_to_be_working(label: &str, first: Firs
         learner.contains("declares it is working elsewhere"),
         "{learner}"
     );
+}
+
+/// A Python judge on host B that takes its time over its first question as `first` says
+/// ("judge"), the bridges with an `--answer-timeout` of 1 s ("export", "import") and the
+/// simulator on host A, and a learner there with a `--wait-timeout` of 6 s ("learner").
+fn slow_judge_across_hosts(label: &str, first: FirstQuestion) -> Processes {
+    let python = crate::python::venv_with_iceoryx2();
+    let (host_a, host_b) = (unique(&format!("{label}-a")), unique(&format!("{label}-b")));
+    let (network, endpoint) = (unique("net"), format!("tcp/127.0.0.1:{}", free_port()));
+    let mut processes = Processes::new(&format!("bridge-{label}"));
+    let judge = &mut crate::python::slow_judge(&python, (&host_b, "slow"), first);
+    processes.start("judge", judge);
+    processes.wait_for_log("judge", "serving", TIMEOUT);
+    let hosts = (host_a.as_str(), host_b.as_str(), network.as_str());
+    bridge_evaluator(&mut processes, hosts, &endpoint, "slow", 1.0);
+    let learner = &mut impatient_walker(&host_a, "slow", "walker-slow", 6);
+    processes.start("learner", learner);
+    processes
 }
 
 /// The paper's experiment with both evaluators and the simulator on host B and the learners on
